@@ -1,0 +1,9 @@
+# ahrs_core: math only. It links Eigen and nothing else, so a core source that includes a
+# hal/, drivers/ or firmware/ header does not compile (host_tests checks that it does not).
+add_library(ahrs_core STATIC
+  src/placeholder.cpp
+)
+target_include_directories(ahrs_core PUBLIC include)
+target_link_libraries(ahrs_core PUBLIC Eigen3::Eigen PRIVATE ahrs_warnings)
+# Fixed-size Eigen only: any dynamic allocation inside Eigen is a bug.
+target_compile_definitions(ahrs_core PUBLIC EIGEN_NO_AUTOMATIC_RESIZING)

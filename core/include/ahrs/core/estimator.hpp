@@ -1,0 +1,84 @@
+// The estimator facade that firmware/ and the tools step: the paper's quaternion EKF
+// (METHOD.md sections 1-6) followed by the error compensator (sections 7-8).
+//
+// CONTRACT shared by core/, firmware/ and host_tests/: add members freely, but do not change or
+// remove what is here without updating every user.
+//
+// Everything here is fixed-size float, allocation-free, OS-free and exception-free.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+namespace ahrs::core {
+
+using Vec3f = std::array<float, 3>;
+using Quatf = std::array<float, 4>;  // Hamilton, scalar first: {w, x, y, z}
+
+enum class NavFrame : std::uint8_t { Ned, Enu };
+enum class Vertical : std::uint8_t { Measured, Predicted };  // METHOD.md A4
+enum class EstimatorKind : std::uint8_t {
+  Ekf,      // the paper's 4-state EKF alone
+  EkfComp,  // EKF + error prediction filter + PI + regulator
+};
+enum class Regulator : std::uint8_t {
+  Fixed,    // eps taken from the parameters (e.g. fitted by `ahrs tune`)
+  Running,  // causal running mean: eps_k = -(1/k) sum_{j<=k} p_j
+  Offline,  // the paper's Eq. 28 whole-record mean: needs two passes (tools only)
+};
+
+// Output flags (a bit set; documented in the README, written to the estimate CSV).
+enum OutputFlag : std::uint32_t {
+  kFlagInitialising = 1u << 0,  // still collecting the TRIAD window; q not valid yet
+  kFlagAccRejected = 1u << 1,   // accelerometer unusable (|f| ~ 0 or non-finite): no update
+  kFlagMagRejected = 1u << 2,   // magnetometer unusable (parallel to f, zero, non-finite)
+  kFlagMagStale = 1u << 3,      // no fresh magnetometer sample this step (input said so)
+  kFlagGyroInvalid = 1u << 4,   // non-finite gyro or dt: prediction skipped
+  kFlagDtClamped = 1u << 5,     // dt outside (0, dt_max_s]: step treated as a gap
+};
+
+struct EkfParams {
+  float sigma_g_rads = 0.005f;    // per-sample gyro noise std incl. unmodelled bias [rad/s]
+  float kc = 3e-6f;               // constant part of U [dimensionless variance]
+  float kr_per_rad = 1e-3f;       // alpha-proportional part of U [1/rad]
+  float c_mag = 30.0f;            // magnetometer / accelerometer variance ratio [-]
+  float sigma0_rad = 0.1f;        // initial attitude std per axis [rad]
+  float init_window_s = 0.0f;     // TRIAD averaging window [s]; 0 = first sample only
+  float dt_max_s = 0.1f;          // a larger dt is a gap: no prediction, flag set [s]
+  NavFrame frame = NavFrame::Enu;
+  Vertical vertical = Vertical::Measured;
+};
+
+struct CompensatorParams {
+  Vec3f kp = {0.0f, 0.0f, 0.0f};    // proportional gain per channel (roll, pitch, yaw) [deg/deg]
+  Vec3f ki = {0.0f, 0.0f, 0.0f};    // integral gain per channel [deg/(deg s)]
+  Vec3f eps_deg = {0.0f, 0.0f, 0.0f};  // regulator constant (Regulator::Fixed) [deg]
+  Vec3f psi0_deg = {1.0f, 1.0f, 1.0f};  // initial Psi [deg]; gains are specific to it
+  Regulator regulator = Regulator::Fixed;
+};
+
+struct EstimatorParams {
+  EstimatorKind kind = EstimatorKind::EkfComp;
+  EkfParams ekf{};
+  CompensatorParams comp{};
+};
+
+// One input sample in SI units, sensor frame (mag already in the accel/gyro axes).
+struct Sample {
+  float dt_s = 0.0f;  // time since the previous sample [s]; ignored on the first
+  Vec3f gyr_rads{};
+  Vec3f acc_ms2{};
+  Vec3f mag_uT{};
+  bool mag_fresh = true;  // false: mag holds an old value (or none); no mag update
+};
+
+struct Output {
+  Quatf q{1.0f, 0.0f, 0.0f, 0.0f};  // sensor -> earth in ENU (always ENU here), unit, w >= 0
+  Vec3f euler_deg{};                // ZYX roll, pitch, yaw of the EKF, in the nav frame of params
+  Vec3f euler_comp_deg{};           // after the compensator (== euler_deg for EstimatorKind::Ekf)
+  Vec3f psi_deg{};                  // error prediction filter state Psi_k [deg]
+  Vec3f psi_int_degs{};             // integral of Psi [deg s]
+  std::uint32_t flags = 0;          // OutputFlag bits
+};
+
+}  // namespace ahrs::core

@@ -1,0 +1,50 @@
+# Host test suites (GoogleTest). Cross builds run them through CMAKE_CROSSCOMPILING_EMULATOR.
+if(CMAKE_CROSSCOMPILING OR AHRS_GTEST_FROM_SOURCE)
+  # GoogleTest for the target, from Debian's source package (no download).
+  set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+  set(BUILD_GMOCK ON CACHE BOOL "" FORCE)
+  add_subdirectory(/usr/src/googletest ${CMAKE_BINARY_DIR}/googletest EXCLUDE_FROM_ALL SYSTEM)
+  add_library(GTest::gtest ALIAS gtest)
+  add_library(GTest::gtest_main ALIAS gtest_main)
+  add_library(GTest::gmock ALIAS gmock)
+else()
+  find_package(GTest REQUIRED)
+endif()
+include(GoogleTest)
+
+set(AHRS_TEST_ENV "AHRS_BROAD_DIR=${AHRS_BROAD_DIR}" "AHRS_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+
+# ahrs_add_test(NAME SOURCES src... [LIBS lib...] [LABELS label...])
+#   One GoogleTest executable; each TEST() becomes one ctest test (discovered at test time,
+#   which also works through qemu-user).
+function(ahrs_add_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} ahrs_test_support GTest::gtest_main GTest::gmock ahrs_warnings)
+  gtest_discover_tests(${name}
+    DISCOVERY_MODE PRE_TEST
+    DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "${AHRS_TEST_ENV}" LABELS "${T_LABELS}")
+endfunction()
+
+# Shared test helpers (allocation counter, data paths).
+add_library(ahrs_test_support STATIC support/test_support.cpp)
+target_include_directories(ahrs_test_support PUBLIC support)
+target_link_libraries(ahrs_test_support PUBLIC GTest::gtest PRIVATE ahrs_warnings)
+
+# Layering: core/ must not reach hal/drivers/firmware headers, and core/ + drivers/ must not
+# include OS headers. The probe target links exactly what ahrs_core links; building it must fail.
+add_library(core_include_probe STATIC EXCLUDE_FROM_ALL support/core_include_probe.cpp)
+target_link_libraries(core_include_probe PRIVATE Eigen3::Eigen)
+target_include_directories(core_include_probe PRIVATE $<TARGET_PROPERTY:ahrs_core,INCLUDE_DIRECTORIES>)
+add_test(NAME layering.core_cannot_include_hal
+  COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target core_include_probe)
+set_tests_properties(layering.core_cannot_include_hal PROPERTIES WILL_FAIL TRUE)
+add_test(NAME layering.no_os_headers_in_core_and_drivers
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/support/check_layering.sh ${CMAKE_SOURCE_DIR})
+
+add_subdirectory(core)
+add_subdirectory(hal)
+add_subdirectory(drivers)
+add_subdirectory(firmware)
+add_subdirectory(packaging)

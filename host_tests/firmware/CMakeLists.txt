@@ -1,0 +1,1 @@
+# tests of firmware/ (ahrs_add_test(...))

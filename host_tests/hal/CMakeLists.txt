@@ -1,0 +1,1 @@
+# tests of hal/ (ahrs_add_test(...))

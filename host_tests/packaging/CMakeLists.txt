@@ -1,0 +1,1 @@
+# tests of packaging/ (ahrs_add_test(...))
