@@ -1,8 +1,9 @@
 # ahrs_firmware: everything of the program but main(); the program `ahrs`.
 # Source lists are explicit and split by owner: tools/sources.cmake (replay, tune, eval, bench,
-# replay CSV I/O) and run/sources.cmake (the timed loop, config, telemetry, recording).
+# replay CSV I/O), tools/bench.cmake (bench) and run/sources.cmake (the timed loop, config, telemetry, recording).
 set(AHRS_FIRMWARE_SOURCES)
 include(${CMAKE_CURRENT_LIST_DIR}/tools/sources.cmake)
+include(${CMAKE_CURRENT_LIST_DIR}/tools/bench.cmake)
 include(${CMAKE_CURRENT_LIST_DIR}/run/sources.cmake)
 
 add_library(ahrs_firmware STATIC ${AHRS_FIRMWARE_SOURCES})

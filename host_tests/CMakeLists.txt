@@ -46,5 +46,6 @@ add_test(NAME layering.no_os_headers_in_core_and_drivers
 add_subdirectory(core)
 add_subdirectory(hal)
 add_subdirectory(drivers)
+add_subdirectory(tools)
 add_subdirectory(firmware)
 add_subdirectory(packaging)

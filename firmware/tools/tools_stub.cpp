@@ -13,5 +13,4 @@ int missing(const char* what) {
 int cmd_replay(int, char** argv) { return missing(argv[0]); }
 int cmd_tune(int, char** argv) { return missing(argv[0]); }
 int cmd_eval(int, char** argv) { return missing(argv[0]); }
-int cmd_bench(int, char** argv) { return missing(argv[0]); }
 }  // namespace ahrs::firmware

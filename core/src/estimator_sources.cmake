@@ -1,0 +1,1 @@
+# estimator sources: list(APPEND AHRS_CORE_SOURCES ${CMAKE_CURRENT_LIST_DIR}/file.cpp)

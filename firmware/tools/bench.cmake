@@ -1,0 +1,3 @@
+list(APPEND AHRS_FIRMWARE_SOURCES
+  ${CMAKE_CURRENT_LIST_DIR}/bench_stub.cpp
+)

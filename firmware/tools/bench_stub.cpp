@@ -1,0 +1,11 @@
+// Placeholder until `ahrs bench` lands: says so and fails.
+#include <cstdio>
+
+#include "ahrs/firmware/commands.hpp"
+
+namespace ahrs::firmware {
+int cmd_bench(int, char** argv) {
+  std::fprintf(stderr, "%s: not implemented yet (issue #3)\n", argv[0]);
+  return 1;
+}
+}  // namespace ahrs::firmware

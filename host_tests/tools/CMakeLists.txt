@@ -1,0 +1,1 @@
+# tests of firmware/tools (replay, tune, eval, metrics, golden replay)
