@@ -45,7 +45,12 @@ apt_install() {  # apt_install PKG... : installs the missing ones, or tells how 
     || die "apt-get install $miss failed"
 }
 
-ensure_host_deps() { apt_install "${AHRS_HOST_PKGS[@]}"; }
+ensure_host_deps() {
+  apt_install "${AHRS_HOST_PKGS[@]}"
+  # Node.js + npm for the MAVLink interop test (node-mavlink). Machines that already have a
+  # Node.js from elsewhere keep it (Debian's npm package conflicts with other nodejs builds).
+  command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install nodejs npm
+}
 
 ensure_cross_deps() {
   apt_install "${AHRS_CROSS_PKGS[@]}"
