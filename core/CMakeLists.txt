@@ -1,6 +1,6 @@
 # ahrs_core: math only. It links Eigen and nothing else, so a core source that includes a
 # hal/, drivers/ or firmware/ header does not compile (host_tests checks that it does not).
-set(AHRS_CORE_SOURCES src/placeholder.cpp)
+set(AHRS_CORE_SOURCES)
 include(${CMAKE_CURRENT_LIST_DIR}/src/estimator_sources.cmake)  # EKF, TRIAD, compensator, Euler
 include(${CMAKE_CURRENT_LIST_DIR}/src/metrics_sources.cmake)    # BROAD metrics, least squares
 add_library(ahrs_core STATIC ${AHRS_CORE_SOURCES})

@@ -1,1 +1,2 @@
-# estimator sources: list(APPEND AHRS_CORE_SOURCES ${CMAKE_CURRENT_LIST_DIR}/file.cpp)
+# estimator sources (owner: core): EKF, TRIAD, compensator, Euler
+list(APPEND AHRS_CORE_SOURCES ${CMAKE_CURRENT_LIST_DIR}/attitude_estimator.cpp)

@@ -1,0 +1,115 @@
+// ahrs::core::AttitudeEstimator: the paper's 4-state quaternion EKF (METHOD.md sections 1-6)
+// followed by the attitude error compensator (sections 7-8).
+//
+// Layout (STYLE.md): EstimatorParams (estimator.hpp; tunables with units and defaults), Coefficients
+// (derived in configure() only), State (everything that changes per sample; reset() touches only
+// it). Fixed-size float, allocation-free, OS-free, exception-free.
+//
+// Typical use:
+//   AttitudeEstimator est;          // default parameters
+//   est.configure(params);          // optional; resets the state
+//   Output o = est.step(sample);    // once per sample; o.q is sensor -> ENU, w >= 0
+#pragma once
+
+#include <Eigen/Core>
+#include <string_view>
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/core/quaternion.hpp"
+
+namespace ahrs::core {
+
+// The name strings used by every command line (--estimator): "ekf", "ekf+comp".
+std::string_view to_string(EstimatorKind kind) noexcept;
+// true and kind set when name is one of the strings of to_string(); false otherwise.
+bool parse_estimator_kind(std::string_view name, EstimatorKind& kind) noexcept;
+// The accepted names, for help texts: "ekf|ekf+comp".
+std::string_view estimator_kind_names() noexcept;
+
+// Why params cannot be used (a static message naming the field and the rule), or "" when they can.
+// configure() does not check: callers that take parameters from users call this first.
+std::string_view validate_params(const EstimatorParams& params) noexcept;
+
+// TRIAD (METHOD.md section 2, corrected): the rotation C_b^n that maps the measured specific force
+// f to u_n (up) and the horizontal part of m to the horizontal part of n_n. Returns false (q left
+// unchanged) when f is zero/non-finite or f and m are parallel.
+bool triad(const V3& f_b, const V3& m_b, const V3& up_n, const V3& north_n, Quat4& q) noexcept;
+
+// The compensator's linear part (METHOD.md section 8): p = kp o Psi + ki o I, per channel [deg].
+Vec3f compensator_p(const CompensatorParams& comp, const Vec3f& psi_deg, const Vec3f& psi_int_degs) noexcept;
+// Theta_comp = Theta_EKF - (p + eps), roll and yaw re-wrapped to (-180, 180] [deg]. This is what
+// the estimator applies online; the tools use it for the offline regulator (Eq. 28) in a second
+// pass with eps = -mean(p) over the record.
+Vec3f compensate_euler(const Vec3f& euler_deg, const Vec3f& p_deg, const Vec3f& eps_deg) noexcept;
+
+class AttitudeEstimator {
+ public:
+  AttitudeEstimator() noexcept { configure(EstimatorParams{}); }
+  explicit AttitudeEstimator(const EstimatorParams& p) noexcept { configure(p); }
+
+  // Sets the parameters, derives the coefficients and resets the state.
+  void configure(const EstimatorParams& params) noexcept;
+  // Back to "not initialised": the next sample(s) start TRIAD again. Parameters are kept.
+  void reset() noexcept;
+  // One sample. Never produces NaN from bad input: see OutputFlag.
+  Output step(const Sample& s) noexcept;
+  const EstimatorParams& params() const noexcept { return params_; }
+
+  // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
+  bool initialised() const noexcept { return state_.initialised; }
+  const Quat4& nav_quaternion() const noexcept { return state_.q; }
+  const M4& covariance() const noexcept { return state_.p; }
+  // The compensator's Psi [deg] and its integral [deg s].
+  const V3& psi_deg() const noexcept { return state_.psi; }
+
+ private:
+  struct Coefficients {
+    V3 up_n = V3(0.0f, 0.0f, 1.0f);     // u_n: direction of the specific force at rest (nav)
+    V3 north_n = V3(0.0f, 1.0f, 0.0f);  // n_n: horizontal magnetic north (nav)
+    float q_scale = 0.0f;               // sigma_g^2 / 4 [rad^2/s^2]; Q = q_scale dt^2 Xi Xi^T
+    float p0_scale = 0.0f;              // sigma0^2 / 4 [rad^2]
+    float kc = 0.0f;                    // U = kc + kr alpha
+    float kr = 0.0f;                    // [1/rad]
+    float c_mag = 0.0f;                 // R_mag = c_mag U
+    float dt_max_s = 0.0f;
+    float init_window_s = 0.0f;
+    bool ned = false;
+    bool predicted_vertical = false;
+    bool compensate = true;
+    Regulator regulator = Regulator::Fixed;
+    V3 kp = V3::Zero();
+    V3 ki = V3::Zero();
+    V3 eps = V3::Zero();
+    V3 psi0 = V3::Zero();  // [deg]
+  };
+  struct State {
+    M4 p = M4::Zero();         // covariance of q
+    Quat4 q = Quat4(1.0f, 0.0f, 0.0f, 0.0f);  // q_nb, a posteriori, unit (sign free)
+    bool initialised = false;
+    // TRIAD window accumulators
+    V3 acc_sum = V3::Zero();
+    V3 mag_sum = V3::Zero();
+    float window_s = 0.0f;
+    bool window_started = false;
+    // compensator
+    V3 psi = V3::Zero();        // Psi_k [deg]
+    V3 psi_int = V3::Zero();    // integral of Psi [deg s]
+    V3 wn_prev = V3::Zero();   // omega^n_{k-1} [rad/s]
+    bool have_wn_prev = false;  // false on the first step after init: Psi_dot_0 = 0
+    V3 p_mean = V3::Zero();     // running mean of p (Regulator::Running)
+    std::uint32_t p_count = 0;
+  };
+
+  Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
+  void predict(const V3& w, float dt) noexcept;
+  void update(const V3& f, const V3& m, bool use_mag, std::uint32_t& flags) noexcept;
+  void normalise() noexcept;
+  void compensator_step(const V3& w_b, float dt, bool propagate) noexcept;
+  Output make_output(std::uint32_t flags) noexcept;
+
+  EstimatorParams params_{};
+  Coefficients coef_{};
+  State state_{};
+};
+
+}  // namespace ahrs::core
