@@ -1,3 +1,5 @@
 list(APPEND AHRS_FIRMWARE_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/run_stub.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/telemetry.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/config.cpp
 )

@@ -1,1 +1,5 @@
-# tests of firmware/ (ahrs_add_test(...))
+# tests of firmware/run (the `ahrs run` program: encoders, config, loop, interop)
+ahrs_add_test(firmware_run_unit_tests
+  SOURCES test_telemetry.cpp test_config.cpp
+  LIBS ahrs_firmware
+  LABELS firmware unit)

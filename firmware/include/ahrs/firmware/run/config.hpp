@@ -1,0 +1,105 @@
+// Configuration of `ahrs run`: a TOML file (toml++) plus command-line overrides (CLI11).
+// Start-up only: parsing may allocate and reports errors as text; the loop never touches it.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
+
+namespace ahrs::firmware::run {
+
+enum class DeviceKind : std::uint8_t { SimSpi, SimI2c, I2c, Spi };
+enum class DrdyKind : std::uint8_t { Auto, Gpio, Timer };
+enum class AttitudeSource : std::uint8_t { Compensated, Raw };
+
+struct DeviceSpec {
+  DeviceKind kind = DeviceKind::SimSpi;
+  std::string path = "synthetic";  // recording for sim-*, "synthetic", or the device node
+  std::uint8_t i2c_address = 0x68;
+  [[nodiscard]] bool simulated() const noexcept {
+    return kind == DeviceKind::SimSpi || kind == DeviceKind::SimI2c;
+  }
+  [[nodiscard]] bool synthetic() const noexcept { return simulated() && path == "synthetic"; }
+};
+
+struct DrdySpec {
+  DrdyKind kind = DrdyKind::Auto;
+  std::string chip;            // gpio: chip name or path ("gpiochip0")
+  unsigned line = 0;           // gpio: line offset
+  bool falling = false;        // gpio: falling edge (active-low INT pin)
+  double timer_rate_hz = 0.0;  // timer: rate
+};
+
+struct Protocols {
+  bool mavlink = false;
+  bool nmea = false;
+  bool text = false;
+  [[nodiscard]] bool any() const noexcept { return mavlink || nmea || text; }
+};
+
+struct RunConfig {
+  // [device]
+  DeviceSpec device{};
+  DrdySpec drdy{};
+  double sample_rate_hz = 200.0;      // chip output data rate requested from the driver
+  int gyro_range_dps = 2000;          // 250 | 500 | 1000 | 2000
+  int accel_range_g = 16;             // 2 | 4 | 8 | 16
+  int dlpf_hz = 92;                   // chip DLPF bandwidth (gyro)
+  double synthetic_duration_s = 20.0; // length of the synthetic motion (sim-*:synthetic)
+  std::uint64_t synthetic_seed = 1;
+  // [output]
+  Protocols protocols{false, false, true};
+  std::string serial = "-";
+  int baud = 115200;
+  double output_rate_hz = 50.0;   // decimated from the loop rate
+  AttitudeSource attitude = AttitudeSource::Compensated;
+  // [mavlink]
+  int mavlink_sysid = 1;
+  int mavlink_compid = 200;       // MAV_COMP_ID_IMU
+  double heartbeat_hz = 1.0;
+  bool mavlink_highres_imu = true;
+  // [mount]  v_body(FRD) = mount * v_sensor
+  Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, -1.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
+  // [estimator]
+  core::EstimatorParams estimator{};
+  // [realtime]
+  int sched_fifo_priority = 0;  // 0 = off, 1..99
+  bool mlockall = false;
+  int cpu = -1;                 // -1 = no affinity
+  // [run]
+  double duration_s = 0.0;      // 0 = until the source ends or a signal
+  bool realtime = false;        // simulated devices: pace by timestamps
+  std::string record;           // replay CSV of the samples
+  std::string estimates;        // estimate CSV
+  double reopen_backoff_min_s = 0.1;
+  double reopen_backoff_max_s = 2.0;
+  // test / measurement hooks (command line only)
+  bool latency_report = false;
+  bool count_allocations = false;
+  std::string inject;           // data-ready fault injection spec (simulated devices)
+  bool quiet = false;
+};
+
+// Parses "sim-spi:FILE", "sim-i2c:synthetic", "i2c:/dev/i2c-1:0x68", "spi:/dev/spidev0.0".
+// Returns an error message, or empty on success.
+std::string parse_device(const std::string& text, DeviceSpec& out);
+// Parses "gpio:CHIP:LINE[:falling|:rising]" or "timer:RATE_HZ" (or "auto").
+std::string parse_drdy(const std::string& text, DrdySpec& out);
+// Parses "mavlink,nmea,text" (any non-empty subset).
+std::string parse_protocols(const std::string& text, Protocols& out);
+
+// Loads `path` into `cfg` (only the keys present change). Errors name "path:line:column",
+// the key, the value and the allowed range. Returns the error text, empty on success.
+std::string load_config_file(const std::string& path, RunConfig& cfg);
+// Same for a TOML document held in memory (`source_name` is used in messages).
+std::string load_config_string(const std::string& toml_text, const std::string& source_name,
+                               RunConfig& cfg);
+
+// Cross-field checks after file + overrides (e.g. output rate <= sample rate). Empty if fine.
+std::string validate(const RunConfig& cfg);
+
+}  // namespace ahrs::firmware::run

@@ -1,0 +1,435 @@
+// `ahrs run` configuration: TOML file parsing with file:line:column errors, device/drdy specs.
+#include "ahrs/firmware/run/config.hpp"
+
+#include <toml++/toml.h>
+
+#include <cmath>
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <functional>
+#include <map>
+#include <sstream>
+
+namespace ahrs::firmware::run {
+
+namespace {
+
+std::string trim(std::string s) {
+  const auto b = s.find_first_not_of(" \t");
+  const auto e = s.find_last_not_of(" \t");
+  return b == std::string::npos ? std::string() : s.substr(b, e - b + 1);
+}
+
+bool parse_double(const std::string& s, double& v) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  v = std::strtod(s.c_str(), &end);
+  return end == s.c_str() + s.size() && std::isfinite(v);
+}
+
+bool parse_ulong(const std::string& s, unsigned long& v, int base = 10) {
+  if (s.empty() || s[0] == '-' || s[0] == '+') return false;
+  char* end = nullptr;
+  v = std::strtoul(s.c_str(), &end, base);
+  return end == s.c_str() + s.size();
+}
+
+std::string fmt_num(double v) {
+  std::ostringstream o;
+  o << v;
+  return o.str();
+}
+
+std::string where(const std::string& file, const toml::source_region& r) {
+  std::ostringstream o;
+  o << file << ':' << r.begin.line << ':' << r.begin.column;
+  return o.str();
+}
+
+// One key's handler: checks the node and stores the value, or returns an error (without location).
+using Handler = std::function<std::string(const toml::node&)>;
+
+Handler number(double& dst, double lo, double hi, bool lo_open = false) {
+  return [&dst, lo, hi, lo_open](const toml::node& n) -> std::string {
+    double v = 0.0;
+    if (auto i = n.value_exact<std::int64_t>())
+      v = static_cast<double>(*i);
+    else if (auto f = n.value_exact<double>())
+      v = *f;
+    else
+      return "expected a number";
+    const bool below = lo_open ? !(v > lo) : !(v >= lo);
+    if (!std::isfinite(v) || below || v > hi)
+      return fmt_num(v) + " is out of range " + (lo_open ? "(" : "[") + fmt_num(lo) + ", " + fmt_num(hi) + "]";
+    dst = v;
+    return {};
+  };
+}
+
+Handler number_f(float& dst, double lo, double hi, bool lo_open = false) {
+  return [&dst, lo, hi, lo_open](const toml::node& n) -> std::string {
+    double v = 0.0;
+    auto h = number(v, lo, hi, lo_open);
+    std::string e = h(n);
+    if (e.empty()) dst = static_cast<float>(v);
+    return e;
+  };
+}
+
+Handler integer(int& dst, std::int64_t lo, std::int64_t hi) {
+  return [&dst, lo, hi](const toml::node& n) -> std::string {
+    auto i = n.value_exact<std::int64_t>();
+    if (!i) return "expected an integer";
+    if (*i < lo || *i > hi)
+      return std::to_string(*i) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    dst = static_cast<int>(*i);
+    return {};
+  };
+}
+
+Handler one_of(int& dst, std::vector<int> allowed) {
+  return [&dst, allowed](const toml::node& n) -> std::string {
+    auto i = n.value_exact<std::int64_t>();
+    std::string list;
+    for (int a : allowed) list += (list.empty() ? "" : ", ") + std::to_string(a);
+    if (!i) return "expected an integer, one of {" + list + "}";
+    for (int a : allowed)
+      if (*i == a) {
+        dst = a;
+        return {};
+      }
+    return std::to_string(*i) + " is not one of {" + list + "}";
+  };
+}
+
+Handler boolean(bool& dst) {
+  return [&dst](const toml::node& n) -> std::string {
+    auto b = n.value_exact<bool>();
+    if (!b) return "expected true or false";
+    dst = *b;
+    return {};
+  };
+}
+
+Handler string_with(std::function<std::string(const std::string&)> f) {
+  return [f](const toml::node& n) -> std::string {
+    auto s = n.value_exact<std::string>();
+    if (!s) return "expected a string";
+    return f(*s);
+  };
+}
+
+Handler string(std::string& dst) {
+  return string_with([&dst](const std::string& s) {
+    dst = s;
+    return std::string();
+  });
+}
+
+template <typename E>
+Handler choice(E& dst, std::vector<std::pair<std::string, E>> options) {
+  return string_with([&dst, options](const std::string& s) -> std::string {
+    std::string list;
+    for (const auto& [name, val] : options) {
+      if (s == name) {
+        dst = val;
+        return {};
+      }
+      list += (list.empty() ? "\"" : ", \"") + name + "\"";
+    }
+    return "\"" + s + "\" is not one of " + list;
+  });
+}
+
+Handler vec3(core::Vec3f& dst, double lo, double hi) {
+  return [&dst, lo, hi](const toml::node& n) -> std::string {
+    const toml::array* a = n.as_array();
+    if (!a || a->size() != 3) return "expected an array of 3 numbers";
+    core::Vec3f v{};
+    for (std::size_t i = 0; i < 3; ++i) {
+      double d = 0.0;
+      std::string e = number(d, lo, hi)((*a)[i]);
+      if (!e.empty()) return "element " + std::to_string(i) + ": " + e;
+      v[i] = static_cast<float>(d);
+    }
+    dst = v;
+    return {};
+  };
+}
+
+Handler mat3(Mat3f& dst) {
+  return [&dst](const toml::node& n) -> std::string {
+    const toml::array* a = n.as_array();
+    if (!a || a->size() != 3) return "expected 3 rows of 3 numbers";
+    Mat3f m{};
+    for (std::size_t i = 0; i < 3; ++i) {
+      const toml::array* row = (*a)[i].as_array();
+      if (!row || row->size() != 3) return "row " + std::to_string(i) + ": expected 3 numbers";
+      for (std::size_t j = 0; j < 3; ++j) {
+        double d = 0.0;
+        std::string e = number(d, -1.0, 1.0)((*row)[j]);
+        if (!e.empty()) return "row " + std::to_string(i) + " column " + std::to_string(j) + ": " + e;
+        m[i][j] = static_cast<float>(d);
+      }
+    }
+    // A rotation: orthonormal rows, determinant +1.
+    for (std::size_t i = 0; i < 3; ++i)
+      for (std::size_t j = 0; j < 3; ++j) {
+        double dot = 0.0;
+        for (std::size_t k = 0; k < 3; ++k) dot += static_cast<double>(m[i][k]) * static_cast<double>(m[j][k]);
+        if (std::fabs(dot - (i == j ? 1.0 : 0.0)) > 1e-3)
+          return "not a rotation matrix (rows must be orthonormal within 1e-3)";
+      }
+    auto e = [&m](std::size_t i, std::size_t j) { return static_cast<double>(m[i][j]); };
+    const double det = e(0, 0) * (e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1)) -
+                       e(0, 1) * (e(1, 0) * e(2, 2) - e(1, 2) * e(2, 0)) +
+                       e(0, 2) * (e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0));
+    if (det < 0.0) return "determinant is -1 (a reflection, not a rotation)";
+    dst = m;
+    return {};
+  };
+}
+
+using Section = std::map<std::string, Handler>;
+
+std::string apply(const toml::table& root, const std::string& file, std::map<std::string, Section>& schema) {
+  for (auto&& [key, node] : root) {
+    const std::string name(key.str());
+    auto sec = schema.find(name);
+    if (sec == schema.end()) {
+      std::string list;
+      for (const auto& [s, _] : schema) list += (list.empty() ? "" : ", ") + s;
+      return where(file, key.source()) + ": unknown section [" + name + "] (known: " + list + ")";
+    }
+    const toml::table* t = node.as_table();
+    if (!t) return where(file, key.source()) + ": '" + name + "' must be a table [" + name + "]";
+    for (auto&& [k, v] : *t) {
+      const std::string kn(k.str());
+      auto h = sec->second.find(kn);
+      if (h == sec->second.end()) {
+        std::string list;
+        for (const auto& [s, _] : sec->second) list += (list.empty() ? "" : ", ") + s;
+        return where(file, k.source()) + ": unknown key '" + name + "." + kn + "' (known in [" + name + "]: " + list + ")";
+      }
+      std::string e = h->second(v);
+      if (!e.empty()) return where(file, v.source()) + ": " + name + "." + kn + ": " + e;
+    }
+  }
+  return {};
+}
+
+std::map<std::string, Section> make_schema(RunConfig& c) {
+  core::EstimatorParams& ep = c.estimator;
+  std::map<std::string, Section> s;
+  s["device"] = {
+      {"device", string_with([&c](const std::string& v) { return parse_device(v, c.device); })},
+      {"drdy", string_with([&c](const std::string& v) { return parse_drdy(v, c.drdy); })},
+      {"sample_rate_hz", number(c.sample_rate_hz, 4.0, 1000.0)},
+      {"gyro_range_dps", one_of(c.gyro_range_dps, {250, 500, 1000, 2000})},
+      {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
+      {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
+      {"synthetic_duration_s", number(c.synthetic_duration_s, 0.0, 86400.0, true)},
+      {"synthetic_seed", [&c](const toml::node& n) -> std::string {
+         auto i = n.value_exact<std::int64_t>();
+         if (!i || *i < 0) return "expected a non-negative integer";
+         c.synthetic_seed = static_cast<std::uint64_t>(*i);
+         return {};
+       }},
+  };
+  s["output"] = {
+      {"protocol", string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); })},
+      {"serial", string(c.serial)},
+      {"baud", one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600})},
+      {"rate_hz", number(c.output_rate_hz, 0.0, 1000.0, true)},
+      {"attitude", choice(c.attitude, {{"compensated", AttitudeSource::Compensated}, {"raw", AttitudeSource::Raw}})},
+      {"reopen_backoff_min_s", number(c.reopen_backoff_min_s, 0.001, 60.0)},
+      {"reopen_backoff_max_s", number(c.reopen_backoff_max_s, 0.001, 600.0)},
+  };
+  s["mavlink"] = {
+      {"sysid", integer(c.mavlink_sysid, 1, 255)},
+      {"compid", integer(c.mavlink_compid, 1, 255)},
+      {"heartbeat_hz", number(c.heartbeat_hz, 0.0, 10.0, true)},
+      {"highres_imu", boolean(c.mavlink_highres_imu)},
+  };
+  s["mount"] = {{"matrix", mat3(c.mount)}};
+  s["realtime"] = {
+      {"sched_fifo_priority", integer(c.sched_fifo_priority, 0, 99)},
+      {"mlockall", boolean(c.mlockall)},
+      {"cpu", integer(c.cpu, -1, 1023)},
+  };
+  s["recording"] = {
+      {"record", string(c.record)},
+      {"estimates", string(c.estimates)},
+  };
+  s["run"] = {
+      {"duration_s", number(c.duration_s, 0.0, 1e9)},
+      {"realtime", boolean(c.realtime)},
+  };
+  s["estimator"] = {
+      {"kind", choice(ep.kind, {{"ekf", core::EstimatorKind::Ekf}, {"ekf+comp", core::EstimatorKind::EkfComp}})},
+      {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
+      {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
+      {"sigma_g_rads", number_f(ep.ekf.sigma_g_rads, 0.0, 10.0, true)},
+      {"kc", number_f(ep.ekf.kc, 0.0, 1.0)},
+      {"kr_per_rad", number_f(ep.ekf.kr_per_rad, 0.0, 10.0)},
+      {"c_mag", number_f(ep.ekf.c_mag, 0.0, 1e6, true)},
+      {"sigma0_rad", number_f(ep.ekf.sigma0_rad, 0.0, 3.2, true)},
+      {"init_window_s", number_f(ep.ekf.init_window_s, 0.0, 60.0)},
+      {"dt_max_s", number_f(ep.ekf.dt_max_s, 0.0, 10.0, true)},
+      {"kp", vec3(ep.comp.kp, -100.0, 100.0)},
+      {"ki", vec3(ep.comp.ki, -100.0, 100.0)},
+      {"eps_deg", vec3(ep.comp.eps_deg, -180.0, 180.0)},
+      {"psi0_deg", vec3(ep.comp.psi0_deg, -180.0, 180.0)},
+      {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
+  };
+  return s;
+}
+
+}  // namespace
+
+std::string parse_device(const std::string& text, DeviceSpec& out) {
+  const std::string usage =
+      "expected sim-spi:REC.csv[.gz], sim-i2c:REC.csv[.gz], sim-spi:synthetic, sim-i2c:synthetic, "
+      "i2c:/dev/i2c-N:ADDR or spi:/dev/spidevB.C";
+  const auto colon = text.find(':');
+  if (colon == std::string::npos || colon + 1 >= text.size())
+    return "device '" + text + "': " + usage;
+  const std::string kind = text.substr(0, colon);
+  std::string rest = text.substr(colon + 1);
+  DeviceSpec d;
+  d.path = rest;
+  if (kind == "sim-spi") {
+    d.kind = DeviceKind::SimSpi;
+  } else if (kind == "sim-i2c") {
+    d.kind = DeviceKind::SimI2c;
+  } else if (kind == "spi") {
+    d.kind = DeviceKind::Spi;
+  } else if (kind == "i2c") {
+    d.kind = DeviceKind::I2c;
+    const auto c2 = rest.rfind(':');
+    if (c2 == std::string::npos) return "device '" + text + "': i2c needs an address, e.g. i2c:/dev/i2c-1:0x68";
+    unsigned long addr = 0;
+    const std::string a = rest.substr(c2 + 1);
+    const bool hex = a.size() > 2 && a[0] == '0' && (a[1] == 'x' || a[1] == 'X');
+    if (!parse_ulong(hex ? a.substr(2) : a, addr, hex ? 16 : 10) || addr < 0x08 || addr > 0x77)
+      return "device '" + text + "': I2C address '" + a + "' is not in [0x08, 0x77] (MPU-9250: 0x68 or 0x69)";
+    d.path = rest.substr(0, c2);
+    d.i2c_address = static_cast<std::uint8_t>(addr);
+  } else {
+    return "device '" + text + "': unknown kind '" + kind + "'; " + usage;
+  }
+  if (d.path.empty()) return "device '" + text + "': empty path; " + usage;
+  out = d;
+  return {};
+}
+
+std::string parse_drdy(const std::string& text, DrdySpec& out) {
+  const std::string usage = "expected gpio:CHIP:LINE[:falling|:rising], timer:RATE_HZ or auto";
+  DrdySpec d;
+  if (text == "auto") {
+    out = d;
+    return {};
+  }
+  if (text.rfind("timer:", 0) == 0) {
+    d.kind = DrdyKind::Timer;
+    if (!parse_double(text.substr(6), d.timer_rate_hz) || d.timer_rate_hz < 1.0 || d.timer_rate_hz > 10000.0)
+      return "drdy '" + text + "': timer rate must be a number in [1, 10000] Hz";
+    out = d;
+    return {};
+  }
+  if (text.rfind("gpio:", 0) == 0) {
+    d.kind = DrdyKind::Gpio;
+    std::string rest = text.substr(5);
+    std::vector<std::string> parts;
+    std::string cur;
+    for (char ch : rest) {
+      if (ch == ':') {
+        parts.push_back(cur);
+        cur.clear();
+      } else {
+        cur += ch;
+      }
+    }
+    parts.push_back(cur);
+    if (parts.size() < 2 || parts.size() > 3 || parts[0].empty()) return "drdy '" + text + "': " + usage;
+    unsigned long line = 0;
+    if (!parse_ulong(parts[1], line) || line > 1023) return "drdy '" + text + "': line '" + parts[1] + "' is not an integer in [0, 1023]";
+    d.chip = parts[0];
+    d.line = static_cast<unsigned>(line);
+    if (parts.size() == 3) {
+      if (parts[2] == "falling") d.falling = true;
+      else if (parts[2] != "rising") return "drdy '" + text + "': edge '" + parts[2] + "' is not falling or rising";
+    }
+    out = d;
+    return {};
+  }
+  return "drdy '" + text + "': " + usage;
+}
+
+std::string parse_protocols(const std::string& text, Protocols& out) {
+  Protocols p{false, false, false};
+  std::string cur;
+  std::vector<std::string> items;
+  for (char ch : text + ",") {
+    if (ch == ',') {
+      items.push_back(trim(cur));
+      cur.clear();
+    } else {
+      cur += ch;
+    }
+  }
+  for (const std::string& it : items) {
+    if (it == "mavlink") p.mavlink = true;
+    else if (it == "nmea") p.nmea = true;
+    else if (it == "text") p.text = true;
+    else if (it == "none" && items.size() == 1) return out = p, std::string();
+    else return "protocol '" + it + "' is not one of mavlink, nmea, text (comma-separated), or none";
+  }
+  out = p;
+  return {};
+}
+
+std::string load_config_string(const std::string& toml_text, const std::string& source_name, RunConfig& cfg) {
+  toml::table root;
+  try {
+    root = toml::parse(toml_text, source_name);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream o;
+    o << source_name << ':' << e.source().begin.line << ':' << e.source().begin.column << ": " << e.description();
+    return o.str();
+  }
+  RunConfig work = cfg;
+  auto schema = make_schema(work);
+  std::string err = apply(root, source_name, schema);
+  if (!err.empty()) return err;
+  cfg = work;
+  return {};
+}
+
+std::string load_config_file(const std::string& path, RunConfig& cfg) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return "config " + path + ": cannot open (" + std::string(std::strerror(errno)) + ")";
+  std::string text;
+  char buf[4096];
+  std::size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
+  const bool bad = std::ferror(f) != 0;
+  std::fclose(f);
+  if (bad) return "config " + path + ": read error";
+  return load_config_string(text, path, cfg);
+}
+
+std::string validate(const RunConfig& c) {
+  if (!c.protocols.any() && c.estimates.empty() && c.record.empty() && !c.latency_report)
+    return "nothing to output: no --protocol, --estimates or --record";
+  if (c.output_rate_hz > c.sample_rate_hz && !c.device.simulated())
+    return "output rate " + fmt_num(c.output_rate_hz) + " Hz is above the sample rate " + fmt_num(c.sample_rate_hz) + " Hz";
+  if (c.reopen_backoff_min_s > c.reopen_backoff_max_s) return "output.reopen_backoff_min_s is above reopen_backoff_max_s";
+  if (c.realtime && !c.device.simulated()) return "--realtime applies to simulated devices only (a real chip is always real time)";
+  if (c.drdy.kind == DrdyKind::Gpio && c.device.simulated()) return "--drdy gpio: needs a real device (i2c: or spi:)";
+  return {};
+}
+
+}  // namespace ahrs::firmware::run

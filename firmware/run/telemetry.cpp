@@ -1,0 +1,370 @@
+// Telemetry encoders: MAVLink v2, NMEA 0183, text. Fixed buffers, no heap, no exceptions.
+#include "ahrs/firmware/run/telemetry.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstring>
+
+namespace ahrs::firmware::run {
+
+namespace {
+
+constexpr float kPi = 3.14159265358979f;
+constexpr float kRadToDeg = 180.0f / kPi;
+constexpr float kDegToRad = kPi / 180.0f;
+
+// NED <- ENU (its own inverse).
+constexpr Mat3f kNedFromEnu{{{0.0f, 1.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
+
+Mat3f mul(const Mat3f& a, const Mat3f& b) noexcept {
+  Mat3f c{};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      float s = 0.0f;
+      for (int k = 0; k < 3; ++k) s += a[i][k] * b[k][j];
+      c[i][j] = s;
+    }
+  return c;
+}
+
+Mat3f transpose(const Mat3f& a) noexcept {
+  Mat3f t{};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) t[i][j] = a[j][i];
+  return t;
+}
+
+// A tiny append-only writer into a char span: no heap, no locale.
+class Writer {
+ public:
+  explicit Writer(std::span<char> out) noexcept : out_(out) {}
+  void put(std::string_view s) noexcept {
+    if (!ok_ || s.size() > out_.size() - len_) {
+      ok_ = false;
+      return;
+    }
+    std::memcpy(out_.data() + len_, s.data(), s.size());
+    len_ += s.size();
+  }
+  void put(char c) noexcept { put(std::string_view(&c, 1)); }
+  void fixed(float v, int decimals) noexcept {
+    if (!ok_) return;
+    if (!std::isfinite(v)) {
+      put("nan");
+      return;
+    }
+    if (v == 0.0f) v = 0.0f;  // no "-0.000"
+    auto r = std::to_chars(out_.data() + len_, out_.data() + out_.size(), v,
+                           std::chars_format::fixed, decimals);
+    if (r.ec != std::errc{}) {
+      ok_ = false;
+      return;
+    }
+    len_ = static_cast<std::size_t>(r.ptr - out_.data());
+  }
+  void fixed(double v, int decimals) noexcept {
+    if (!ok_) return;
+    auto r = std::to_chars(out_.data() + len_, out_.data() + out_.size(), v,
+                           std::chars_format::fixed, decimals);
+    if (r.ec != std::errc{}) {
+      ok_ = false;
+      return;
+    }
+    len_ = static_cast<std::size_t>(r.ptr - out_.data());
+  }
+  void hex(std::uint32_t v) noexcept {
+    if (!ok_) return;
+    auto r = std::to_chars(out_.data() + len_, out_.data() + out_.size(), v, 16);
+    if (r.ec != std::errc{}) {
+      ok_ = false;
+      return;
+    }
+    len_ = static_cast<std::size_t>(r.ptr - out_.data());
+  }
+  void hex2_upper(std::uint8_t v) noexcept {
+    constexpr char kDigits[] = "0123456789ABCDEF";
+    put(kDigits[v >> 4]);
+    put(kDigits[v & 0x0F]);
+  }
+  [[nodiscard]] std::size_t size() const noexcept { return ok_ ? len_ : 0; }
+  [[nodiscard]] bool ok() const noexcept { return ok_; }
+  [[nodiscard]] const char* data() const noexcept { return out_.data(); }
+  [[nodiscard]] std::size_t len() const noexcept { return len_; }
+
+ private:
+  std::span<char> out_;
+  std::size_t len_ = 0;
+  bool ok_ = true;
+};
+
+// Little-endian payload packing.
+class Packer {
+ public:
+  explicit Packer(std::uint8_t* p) noexcept : p_(p) {}
+  void u8(std::uint8_t v) noexcept { p_[n_++] = v; }
+  void u16(std::uint16_t v) noexcept {
+    u8(static_cast<std::uint8_t>(v & 0xFF));
+    u8(static_cast<std::uint8_t>(v >> 8));
+  }
+  void i16(std::int16_t v) noexcept { u16(static_cast<std::uint16_t>(v)); }
+  void u32(std::uint32_t v) noexcept {
+    for (int i = 0; i < 4; ++i) u8(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
+  }
+  void u64(std::uint64_t v) noexcept {
+    for (int i = 0; i < 8; ++i) u8(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
+  }
+  void f32(float v) noexcept {
+    std::uint32_t bits = 0;
+    std::memcpy(&bits, &v, sizeof bits);
+    u32(bits);
+  }
+  [[nodiscard]] std::size_t size() const noexcept { return n_; }
+
+ private:
+  std::uint8_t* p_;
+  std::size_t n_ = 0;
+};
+
+}  // namespace
+
+// ---- frames ---------------------------------------------------------------------------------
+
+Mat3f matrix_from_quat(const Quatf& q) noexcept {
+  const float w = q[0], x = q[1], y = q[2], z = q[3];
+  Mat3f r{};
+  r[0] = {1.0f - 2.0f * (y * y + z * z), 2.0f * (x * y - w * z), 2.0f * (x * z + w * y)};
+  r[1] = {2.0f * (x * y + w * z), 1.0f - 2.0f * (x * x + z * z), 2.0f * (y * z - w * x)};
+  r[2] = {2.0f * (x * z - w * y), 2.0f * (y * z + w * x), 1.0f - 2.0f * (x * x + y * y)};
+  return r;
+}
+
+Quatf quat_from_matrix(const Mat3f& r) noexcept {
+  // Shepperd's method: pick the largest of w, x, y, z for accuracy.
+  const float tr = r[0][0] + r[1][1] + r[2][2];
+  Quatf q{};
+  if (tr >= r[0][0] && tr >= r[1][1] && tr >= r[2][2]) {
+    const float s = 2.0f * std::sqrt(1.0f + tr);
+    q = {0.25f * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s};
+  } else if (r[0][0] >= r[1][1] && r[0][0] >= r[2][2]) {
+    const float s = 2.0f * std::sqrt(1.0f + r[0][0] - r[1][1] - r[2][2]);
+    q = {(r[2][1] - r[1][2]) / s, 0.25f * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s};
+  } else if (r[1][1] >= r[2][2]) {
+    const float s = 2.0f * std::sqrt(1.0f + r[1][1] - r[0][0] - r[2][2]);
+    q = {(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25f * s, (r[1][2] + r[2][1]) / s};
+  } else {
+    const float s = 2.0f * std::sqrt(1.0f + r[2][2] - r[0][0] - r[1][1]);
+    q = {(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25f * s};
+  }
+  const float n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  const float sign = q[0] < 0.0f ? -1.0f : 1.0f;
+  for (float& c : q) c = sign * c / n;
+  return q;
+}
+
+Quatf quat_from_euler_deg(const Vec3f& rpy_deg) noexcept {
+  const float hr = 0.5f * rpy_deg[0] * kDegToRad;
+  const float hp = 0.5f * rpy_deg[1] * kDegToRad;
+  const float hy = 0.5f * rpy_deg[2] * kDegToRad;
+  const float cr = std::cos(hr), sr = std::sin(hr);
+  const float cp = std::cos(hp), sp = std::sin(hp);
+  const float cy = std::cos(hy), sy = std::sin(hy);
+  Quatf q{cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
+          sy * cp * cr - cy * sp * sr};
+  if (q[0] < 0.0f)
+    for (float& c : q) c = -c;
+  return q;
+}
+
+BodyAttitude body_attitude(const Quatf& q_sensor_enu, const Mat3f& mount,
+                           const Vec3f& gyr_sensor_rads) noexcept {
+  const Mat3f r_nb = mul(mul(kNedFromEnu, matrix_from_quat(q_sensor_enu)), transpose(mount));
+  BodyAttitude a;
+  a.q_ned = quat_from_matrix(r_nb);
+  a.roll_rad = std::atan2(r_nb[2][1], r_nb[2][2]);
+  const float s = -r_nb[2][0];
+  a.pitch_rad = std::asin(s > 1.0f ? 1.0f : (s < -1.0f ? -1.0f : s));
+  a.yaw_rad = std::atan2(r_nb[1][0], r_nb[0][0]);
+  for (int i = 0; i < 3; ++i)
+    a.rate_rads[static_cast<std::size_t>(i)] = mount[static_cast<std::size_t>(i)][0] * gyr_sensor_rads[0] +
+                                               mount[static_cast<std::size_t>(i)][1] * gyr_sensor_rads[1] +
+                                               mount[static_cast<std::size_t>(i)][2] * gyr_sensor_rads[2];
+  return a;
+}
+
+float heading_deg(float yaw_rad) noexcept {
+  float h = yaw_rad * kRadToDeg;
+  if (h < 0.0f) h += 360.0f;
+  if (h >= 360.0f) h -= 360.0f;
+  return h;
+}
+
+// ---- MAVLink --------------------------------------------------------------------------------
+
+std::uint16_t crc_mcrf4xx_accumulate(std::uint8_t byte, std::uint16_t crc) noexcept {
+  std::uint8_t tmp = static_cast<std::uint8_t>(byte ^ static_cast<std::uint8_t>(crc & 0xFF));
+  tmp = static_cast<std::uint8_t>(tmp ^ static_cast<std::uint8_t>(tmp << 4));
+  return static_cast<std::uint16_t>((crc >> 8) ^ (static_cast<std::uint16_t>(tmp) << 8) ^
+                                    (static_cast<std::uint16_t>(tmp) << 3) ^
+                                    (static_cast<std::uint16_t>(tmp) >> 4));
+}
+
+std::uint16_t crc_mcrf4xx(std::span<const std::uint8_t> bytes, std::uint16_t crc) noexcept {
+  for (std::uint8_t b : bytes) crc = crc_mcrf4xx_accumulate(b, crc);
+  return crc;
+}
+
+std::size_t MavlinkEncoder::frame(std::span<std::uint8_t> out, const mavlink::MessageInfo& msg,
+                                  std::span<const std::uint8_t> payload) noexcept {
+  if (out.size() < mavlink::kMaxFrame || payload.size() > mavlink::kMaxPayload) return 0;
+  // MAVLink v2 payload truncation: trailing zero bytes are dropped, the first byte always stays.
+  std::size_t len = payload.size();
+  while (len > 1 && payload[len - 1] == 0) --len;
+  std::uint8_t* p = out.data();
+  p[0] = mavlink::kStx;
+  p[1] = static_cast<std::uint8_t>(len);
+  p[2] = 0;  // incompat_flags: not signed
+  p[3] = 0;  // compat_flags
+  p[4] = seq_++;
+  p[5] = sysid_;
+  p[6] = compid_;
+  p[7] = static_cast<std::uint8_t>(msg.id & 0xFF);
+  p[8] = static_cast<std::uint8_t>((msg.id >> 8) & 0xFF);
+  p[9] = static_cast<std::uint8_t>((msg.id >> 16) & 0xFF);
+  if (len > 0) std::memcpy(p + mavlink::kHeaderLen, payload.data(), len);
+  std::uint16_t crc = crc_mcrf4xx(std::span<const std::uint8_t>(p + 1, mavlink::kHeaderLen - 1 + len));
+  crc = crc_mcrf4xx_accumulate(msg.crc_extra, crc);
+  p[mavlink::kHeaderLen + len] = static_cast<std::uint8_t>(crc & 0xFF);
+  p[mavlink::kHeaderLen + len + 1] = static_cast<std::uint8_t>(crc >> 8);
+  return mavlink::kHeaderLen + len + 2;
+}
+
+std::size_t MavlinkEncoder::heartbeat(std::span<std::uint8_t> out, bool healthy) noexcept {
+  std::array<std::uint8_t, mavlink::kHeartbeat.payload_len> pl{};
+  Packer pk(pl.data());
+  pk.u32(0);                               // custom_mode
+  pk.u8(mavlink::kMavTypeGeneric);         // type
+  pk.u8(mavlink::kMavAutopilotInvalid);    // autopilot: not a flight controller
+  pk.u8(0);                                // base_mode
+  pk.u8(healthy ? mavlink::kMavStateActive : mavlink::kMavStateCritical);  // system_status
+  pk.u8(mavlink::kMavlinkVersion);         // mavlink_version
+  return frame(out, mavlink::kHeartbeat, pl);
+}
+
+std::size_t MavlinkEncoder::attitude(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
+                                     const BodyAttitude& a) noexcept {
+  std::array<std::uint8_t, mavlink::kAttitude.payload_len> pl{};
+  Packer pk(pl.data());
+  pk.u32(time_boot_ms);
+  pk.f32(a.roll_rad);
+  pk.f32(a.pitch_rad);
+  pk.f32(a.yaw_rad);
+  pk.f32(a.rate_rads[0]);
+  pk.f32(a.rate_rads[1]);
+  pk.f32(a.rate_rads[2]);
+  return frame(out, mavlink::kAttitude, pl);
+}
+
+std::size_t MavlinkEncoder::attitude_quaternion(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
+                                                const BodyAttitude& a) noexcept {
+  std::array<std::uint8_t, mavlink::kAttitudeQuaternion.payload_len> pl{};
+  Packer pk(pl.data());
+  pk.u32(time_boot_ms);
+  for (float c : a.q_ned) pk.f32(c);  // q1..q4 = w, x, y, z
+  pk.f32(a.rate_rads[0]);
+  pk.f32(a.rate_rads[1]);
+  pk.f32(a.rate_rads[2]);
+  // extension repr_offset_q[4] omitted (all zero = no offset; v2 truncation allows it)
+  return frame(out, mavlink::kAttitudeQuaternion, pl);
+}
+
+std::size_t MavlinkEncoder::highres_imu(std::span<std::uint8_t> out, const ImuReport& imu) noexcept {
+  constexpr float kUtToGauss = 0.01f;
+  constexpr std::uint16_t kUpdatedAccGyrMagTemp = 0x01FF | 0x1000;
+  std::array<std::uint8_t, mavlink::kHighresImu.payload_len> pl{};
+  Packer pk(pl.data());
+  pk.u64(imu.time_us);
+  for (float v : imu.acc_ms2) pk.f32(v);
+  for (float v : imu.gyr_rads) pk.f32(v);
+  for (float v : imu.mag_uT) pk.f32(v * kUtToGauss);
+  pk.f32(0.0f);  // abs_pressure (no sensor)
+  pk.f32(0.0f);  // diff_pressure
+  pk.f32(0.0f);  // pressure_alt
+  pk.f32(imu.temp_degC);
+  pk.u16(kUpdatedAccGyrMagTemp);
+  return frame(out, mavlink::kHighresImu, pl);
+}
+
+// ---- NMEA -----------------------------------------------------------------------------------
+
+std::uint8_t nmea_checksum(std::string_view body) noexcept {
+  std::uint8_t c = 0;
+  for (char ch : body) c = static_cast<std::uint8_t>(c ^ static_cast<std::uint8_t>(ch));
+  return c;
+}
+
+namespace {
+std::size_t nmea_finish(Writer& w) noexcept {
+  if (!w.ok() || w.len() < 1) return 0;
+  const std::uint8_t cs = nmea_checksum(std::string_view(w.data() + 1, w.len() - 1));
+  w.put('*');
+  w.hex2_upper(cs);
+  w.put("\r\n");
+  if (w.size() > kNmeaMaxSentence) return 0;
+  return w.size();
+}
+}  // namespace
+
+std::size_t nmea_hchdt(std::span<char> out, float heading) noexcept {
+  Writer w(out);
+  w.put("$HCHDT,");
+  w.fixed(heading, 1);
+  w.put(",T");
+  return nmea_finish(w);
+}
+
+std::size_t nmea_ptnthtm(std::span<char> out, float heading, float pitch, float roll, float dip,
+                         float mag_len_uT) noexcept {
+  Writer w(out);
+  w.put("$PTNTHTM,");
+  w.fixed(heading, 1);
+  w.put(",N,");
+  w.fixed(pitch, 1);
+  w.put(",N,");
+  w.fixed(roll, 1);
+  w.put(",N,");
+  w.fixed(dip, 1);
+  w.put(',');
+  w.fixed(mag_len_uT, 1);
+  return nmea_finish(w);
+}
+
+// ---- text -----------------------------------------------------------------------------------
+
+std::size_t text_line(std::span<char> out, const TextRecord& r) noexcept {
+  Writer w(out);
+  w.put("t=");
+  w.fixed(r.t_s, 4);
+  w.put(" q=");
+  for (std::size_t i = 0; i < 4; ++i) {
+    if (i) w.put(',');
+    w.fixed(r.q_enu[i], 5);
+  }
+  w.put(" rpy=");
+  for (std::size_t i = 0; i < 3; ++i) {
+    if (i) w.put(',');
+    w.fixed(r.euler_deg[i], 2);
+  }
+  w.put(" rpy_comp=");
+  for (std::size_t i = 0; i < 3; ++i) {
+    if (i) w.put(',');
+    w.fixed(r.euler_comp_deg[i], 2);
+  }
+  w.put(" est=0x");
+  w.hex(r.est_flags);
+  w.put(" imu=0x");
+  w.hex(r.sample_flags);
+  w.put('\n');
+  return w.size();
+}
+
+}  // namespace ahrs::firmware::run

@@ -1,0 +1,149 @@
+// Config file + device/drdy/protocol specs: values, errors with file:line:column and ranges.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "ahrs/firmware/run/config.hpp"
+#include "test_support.hpp"
+
+using namespace ahrs::firmware::run;
+
+TEST(Config, ShippedDefaultConfigParses) {
+  RunConfig c;
+  const std::string path = ahrs::test::source_dir() + "/firmware/packaging/ahrs.toml";
+  const std::string err = load_config_file(path, c);
+  EXPECT_EQ(err, "");
+  EXPECT_EQ(validate(c), "");
+  EXPECT_EQ(c.device.kind, DeviceKind::Spi);
+  EXPECT_TRUE(c.protocols.mavlink);
+}
+
+TEST(Config, ValuesAreApplied) {
+  RunConfig c;
+  const std::string err = load_config_string(R"(
+[device]
+device = "sim-i2c:synthetic"
+drdy = "timer:500"
+sample_rate_hz = 500
+[output]
+protocol = "mavlink,nmea"
+rate_hz = 25.5
+attitude = "raw"
+[mavlink]
+sysid = 7
+compid = 201
+[mount]
+matrix = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]
+[estimator]
+kind = "ekf"
+kp = [0.1, 0.2, 0.3]
+[realtime]
+sched_fifo_priority = 50
+)", "t.toml", c);
+  ASSERT_EQ(err, "");
+  EXPECT_EQ(c.device.kind, DeviceKind::SimI2c);
+  EXPECT_TRUE(c.device.synthetic());
+  EXPECT_EQ(c.drdy.kind, DrdyKind::Timer);
+  EXPECT_DOUBLE_EQ(c.drdy.timer_rate_hz, 500.0);
+  EXPECT_TRUE(c.protocols.mavlink && c.protocols.nmea && !c.protocols.text);
+  EXPECT_DOUBLE_EQ(c.output_rate_hz, 25.5);
+  EXPECT_EQ(c.attitude, AttitudeSource::Raw);
+  EXPECT_EQ(c.mavlink_sysid, 7);
+  EXPECT_EQ(c.mount[0][1], 1.0f);
+  EXPECT_EQ(c.estimator.kind, ahrs::core::EstimatorKind::Ekf);
+  EXPECT_FLOAT_EQ(c.estimator.comp.kp[2], 0.3f);
+  EXPECT_EQ(c.sched_fifo_priority, 50);
+}
+
+TEST(Config, UnknownKeyNamesFileLineColumn) {
+  RunConfig c;
+  const std::string err = load_config_string("[output]\nrate_hz = 10\n  speling = 3\n", "x.toml", c);
+  EXPECT_NE(err.find("x.toml:3:3"), std::string::npos) << err;
+  EXPECT_NE(err.find("unknown key 'output.speling'"), std::string::npos) << err;
+  EXPECT_DOUBLE_EQ(c.output_rate_hz, 50.0) << "a failed load changes nothing";
+}
+
+TEST(Config, UnknownSection) {
+  RunConfig c;
+  const std::string err = load_config_string("\n[outptu]\nrate_hz = 10\n", "x.toml", c);
+  EXPECT_NE(err.find("x.toml:2:"), std::string::npos) << err;
+  EXPECT_NE(err.find("unknown section [outptu]"), std::string::npos) << err;
+}
+
+TEST(Config, OutOfRangeShowsAllowedRange) {
+  RunConfig c;
+  std::string err = load_config_string("[mavlink]\nsysid = 0\n", "r.toml", c);
+  EXPECT_NE(err.find("r.toml:2:9"), std::string::npos) << err;
+  EXPECT_NE(err.find("mavlink.sysid: 0 is out of range [1, 255]"), std::string::npos) << err;
+  err = load_config_string("[device]\ngyro_range_dps = 300\n", "r.toml", c);
+  EXPECT_NE(err.find("300 is not one of {250, 500, 1000, 2000}"), std::string::npos) << err;
+  err = load_config_string("[output]\nrate_hz = -1.0\n", "r.toml", c);
+  EXPECT_NE(err.find("-1 is out of range (0, 1000]"), std::string::npos) << err;
+  err = load_config_string("[output]\nattitude = \"cooked\"\n", "r.toml", c);
+  EXPECT_NE(err.find("\"cooked\" is not one of \"compensated\", \"raw\""), std::string::npos) << err;
+  err = load_config_string("[realtime]\nmlockall = 1\n", "r.toml", c);
+  EXPECT_NE(err.find("expected true or false"), std::string::npos) << err;
+  err = load_config_string("[mount]\nmatrix = [[1,0,0],[0,1,0],[0,0,-1]]\n", "r.toml", c);
+  EXPECT_NE(err.find("reflection"), std::string::npos) << err;
+  err = load_config_string("[mount]\nmatrix = [[1,0,0],[0.5,1,0],[0,0,1]]\n", "r.toml", c);
+  EXPECT_NE(err.find("not a rotation"), std::string::npos) << err;
+}
+
+TEST(Config, SyntaxErrorHasLocation) {
+  RunConfig c;
+  const std::string err = load_config_string("[output]\nrate_hz = = 3\n", "s.toml", c);
+  EXPECT_EQ(err.rfind("s.toml:2:", 0), 0u) << err;
+}
+
+TEST(Config, MissingFile) {
+  RunConfig c;
+  const std::string err = load_config_file("/nonexistent/ahrs.toml", c);
+  EXPECT_NE(err.find("/nonexistent/ahrs.toml"), std::string::npos);
+  EXPECT_NE(err.find("No such file"), std::string::npos) << err;
+}
+
+TEST(DeviceSpec, Forms) {
+  DeviceSpec d;
+  EXPECT_EQ(parse_device("sim-spi:synthetic", d), "");
+  EXPECT_TRUE(d.synthetic());
+  EXPECT_EQ(parse_device("sim-i2c:/data/rec.csv.gz", d), "");
+  EXPECT_EQ(d.kind, DeviceKind::SimI2c);
+  EXPECT_EQ(d.path, "/data/rec.csv.gz");
+  EXPECT_EQ(parse_device("i2c:/dev/i2c-1:0x69", d), "");
+  EXPECT_EQ(d.kind, DeviceKind::I2c);
+  EXPECT_EQ(d.path, "/dev/i2c-1");
+  EXPECT_EQ(d.i2c_address, 0x69);
+  EXPECT_EQ(parse_device("spi:/dev/spidev0.0", d), "");
+  EXPECT_EQ(d.kind, DeviceKind::Spi);
+  EXPECT_NE(parse_device("i2c:/dev/i2c-1", d), "");
+  EXPECT_NE(parse_device("i2c:/dev/i2c-1:0x80", d), "");
+  EXPECT_NE(parse_device("usb:/dev/x", d), "");
+  EXPECT_NE(parse_device("sim-spi:", d), "");
+}
+
+TEST(DrdySpec, Forms) {
+  DrdySpec d;
+  EXPECT_EQ(parse_drdy("gpio:gpiochip0:17:falling", d), "");
+  EXPECT_EQ(d.kind, DrdyKind::Gpio);
+  EXPECT_EQ(d.chip, "gpiochip0");
+  EXPECT_EQ(d.line, 17u);
+  EXPECT_TRUE(d.falling);
+  EXPECT_EQ(parse_drdy("gpio:gpiochip0:4", d), "");
+  EXPECT_FALSE(d.falling);
+  EXPECT_EQ(parse_drdy("timer:1000", d), "");
+  EXPECT_DOUBLE_EQ(d.timer_rate_hz, 1000.0);
+  EXPECT_NE(parse_drdy("timer:0", d), "");
+  EXPECT_NE(parse_drdy("timer:1k", d), "");
+  EXPECT_NE(parse_drdy("gpio:gpiochip0:x", d), "");
+  EXPECT_NE(parse_drdy("gpio:gpiochip0:4:both", d), "");
+}
+
+TEST(Protocols, Combinations) {
+  Protocols p;
+  EXPECT_EQ(parse_protocols("mavlink,nmea", p), "");
+  EXPECT_TRUE(p.mavlink && p.nmea && !p.text);
+  EXPECT_EQ(parse_protocols("text", p), "");
+  EXPECT_TRUE(!p.mavlink && !p.nmea && p.text);
+  EXPECT_NE(parse_protocols("mavlink,json", p), "");
+  EXPECT_NE(parse_protocols("", p), "");
+}
