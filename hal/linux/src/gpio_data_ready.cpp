@@ -1,0 +1,165 @@
+#include "ahrs/hal/linux/gpio_data_ready.hpp"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+
+#ifdef AHRS_HAVE_GPIOD
+#include <gpiod.h>
+#include <sys/stat.h>
+#endif
+
+#include "util.hpp"
+
+namespace ahrs::hal {
+
+GpioDataReady::~GpioDataReady() { close(); }
+
+bool GpioDataReady::chip_path(std::string_view chip, char (&out)[kMaxPathBytes]) noexcept {
+  if (chip.empty()) {
+    out[0] = '\0';
+    return false;
+  }
+  if (chip.front() == '/') return detail::copy_path(chip, out);
+  bool digits = true;
+  for (char c : chip) digits = digits && c >= '0' && c <= '9';
+  int n = digits ? std::snprintf(out, kMaxPathBytes, "/dev/gpiochip%.*s", static_cast<int>(chip.size()), chip.data())
+                 : std::snprintf(out, kMaxPathBytes, "/dev/%.*s", static_cast<int>(chip.size()), chip.data());
+  if (n < 0 || static_cast<std::size_t>(n) >= kMaxPathBytes || chip.find('/') != std::string_view::npos) {
+    out[0] = '\0';
+    return false;
+  }
+  return true;
+}
+
+#ifdef AHRS_HAVE_GPIOD
+
+void GpioDataReady::close() noexcept {
+  if (line_ != nullptr) {
+    gpiod_line_release(line_);
+    line_ = nullptr;
+  }
+  if (chip_ != nullptr) {
+    gpiod_chip_close(chip_);
+    chip_ = nullptr;
+  }
+}
+
+Status GpioDataReady::open(const GpioConfig& config) noexcept {
+  close();
+  error_.clear();
+  counters_ = GpioCounters{};
+  if (!chip_path(config.chip, path_)) {
+    return error_.set(Status::InvalidArgument, "GPIO chip", "(name)", 0,
+                      "expected a chip name (gpiochip0), a number (0) or a /dev path, up to 127 bytes");
+  }
+  config_ = config;
+  config_.chip = {};  // the caller's string may not outlive us; path_ holds it
+
+  struct stat st {};
+  if (::stat(path_, &st) != 0) {
+    const int e = errno;
+    return error_.set(status_from_errno(e), "GPIO open chip", path_, e);
+  }
+  if (!S_ISCHR(st.st_mode)) {
+    char detail_text[96];
+    std::snprintf(detail_text, sizeof detail_text, "is %s, not a gpiochip character device",
+                  detail::file_kind(st.st_mode));
+    return error_.set(Status::WrongDevice, "GPIO open chip", path_, 0, detail_text);
+  }
+  errno = 0;
+  chip_ = gpiod_chip_open(path_);
+  if (chip_ == nullptr) {
+    const int e = errno != 0 ? errno : ENODEV;
+    // libgpiod reports a character device that is not a GPIO chip as ENOTTY / ENODEV.
+    const Status s = (e == ENOTTY || e == ENODEV || e == EINVAL) ? Status::WrongDevice : status_from_errno(e);
+    return error_.set(s, "GPIO open chip (not a gpiochip?)", path_, e);
+  }
+  const unsigned lines = gpiod_chip_num_lines(chip_);
+  if (config.line >= lines) {
+    close();
+    char what[64];
+    std::snprintf(what, sizeof what, "GPIO line %u on", config.line);
+    char detail_text[64];
+    std::snprintf(detail_text, sizeof detail_text, "offset out of range, the chip has %u lines (0..%u)", lines,
+                  lines == 0 ? 0U : lines - 1U);
+    return error_.set(Status::InvalidArgument, what, path_, 0, detail_text);
+  }
+  line_ = gpiod_chip_get_line(chip_, config.line);
+  if (line_ == nullptr) {
+    const int e = errno;
+    close();
+    char what[64];
+    std::snprintf(what, sizeof what, "GPIO get line %u on", config.line);
+    return error_.set(status_from_errno(e), what, path_, e);
+  }
+  const int flags = config.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
+  const int rc = config.edge == Edge::Rising ? gpiod_line_request_rising_edge_events_flags(line_, kConsumer, flags)
+                                             : gpiod_line_request_falling_edge_events_flags(line_, kConsumer, flags);
+  if (rc != 0) {
+    const int e = errno;
+    line_ = nullptr;  // not requested: nothing to release; the chip owns the line object
+    close();
+    char what[80];
+    std::snprintf(what, sizeof what, "GPIO request %s-edge events on line %u of",
+                  config.edge == Edge::Rising ? "rising" : "falling", config.line);
+    return error_.set(status_from_errno(e), what, path_, e);
+  }
+  return Status::Ok;
+}
+
+Status GpioDataReady::wait(std::int64_t timeout_ns, DataReadyEvent& ev) noexcept {
+  if (line_ == nullptr) {
+    return error_.set(Status::InvalidArgument, "GPIO wait on", path_[0] != '\0' ? path_ : "(no chip)", 0,
+                      "the line is not open");
+  }
+  if (timeout_ns < 0) return error_.set(Status::InvalidArgument, "GPIO wait on", path_, 0, "negative timeout");
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(timeout_ns / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(timeout_ns % 1'000'000'000);
+  const int rc = gpiod_line_event_wait(line_, &ts);
+  if (rc == 0) {
+    ++counters_.timeouts;
+    return Status::Timeout;
+  }
+  if (rc < 0) {
+    const int e = errno;
+    if (e == EINTR) return Status::NoData;
+    return error_.set(status_from_errno(e), "GPIO wait for an edge on", path_, e);
+  }
+  gpiod_line_event events[kMaxQueuedEvents];
+  const int n = gpiod_line_event_read_multiple(line_, events, kMaxQueuedEvents);
+  if (n <= 0) {
+    const int e = n < 0 ? errno : EIO;
+    if (e == EINTR || e == EAGAIN) return Status::NoData;
+    return error_.set(status_from_errno(e), "GPIO read line event on", path_, e);
+  }
+  const gpiod_line_event& last = events[n - 1];
+  ev.timestamp_ns = static_cast<std::int64_t>(last.ts.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(last.ts.tv_nsec);
+  ev.missed = static_cast<std::uint32_t>(n - 1);
+  ev.late = false;
+  ++counters_.events;
+  counters_.missed_edges += ev.missed;
+  return Status::Ok;
+}
+
+#else  // !AHRS_HAVE_GPIOD
+
+void GpioDataReady::close() noexcept {}
+
+Status GpioDataReady::open(const GpioConfig& config) noexcept {
+  error_.clear();
+  if (!chip_path(config.chip, path_)) detail::copy_path("(invalid chip name)", path_);
+  return error_.set(Status::Unsupported, "GPIO data-ready on", path_, 0,
+                    "built without libgpiod (reconfigure with libgpiod-dev for the target installed)");
+}
+
+Status GpioDataReady::wait(std::int64_t /*timeout_ns*/, DataReadyEvent& /*ev*/) noexcept {
+  return error_.set(Status::Unsupported, "GPIO data-ready on", path_[0] != '\0' ? path_ : "(no chip)", 0,
+                    "built without libgpiod");
+}
+
+#endif
+
+}  // namespace ahrs::hal
