@@ -1,1 +1,5 @@
-# metrics sources: list(APPEND AHRS_CORE_SOURCES ${CMAKE_CURRENT_LIST_DIR}/file.cpp)
+# metrics sources (TOOLS engineer): BROAD / paper metrics and least squares.
+list(APPEND AHRS_CORE_SOURCES
+  ${CMAKE_CURRENT_LIST_DIR}/metrics.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/lsq.cpp
+)

@@ -1,0 +1,65 @@
+// Running the estimator over a loaded recording and scoring it: the engine of `ahrs replay`,
+// `ahrs tune` and `ahrs eval` (tools only; start-up heap is fine here, the per-sample loop itself
+// allocates nothing).
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/core/lsq.hpp"
+#include "ahrs/core/metrics.hpp"
+#include "ahrs/firmware/tools/replay_csv.hpp"
+
+namespace ahrs::firmware::tools {
+
+struct RunOptions {
+  std::size_t max_samples = 0;                  // 0 = every row
+  EstimateCsvWriter* estimates = nullptr;       // optional per-row output
+  std::function<void(std::size_t done, std::size_t total)> progress;  // called every ~2 % of rows
+  bool collect_fit = false;                     // fill RunResult::fit
+};
+
+struct RunResult {
+  core::AccuracyMetric raw;   // EKF output (Output::q and Output::euler_deg)
+  core::AccuracyMetric comp;  // compensated Euler angles (as a quaternion for BROAD's metric)
+  // Per channel (roll, pitch, yaw): least squares of the raw wrapped Euler error on
+  // [Psi, integral Psi, 1] over the scored rows (only with RunOptions::collect_fit).
+  std::array<core::LeastSquares3, 3> fit{};
+  core::Vec3d p_mean{};           // mean of p = kp o Psi + ki o I over the initialised rows (Eq. 28)
+  std::size_t samples = 0;
+  std::size_t initialising = 0;   // rows with kFlagInitialising
+  std::array<std::size_t, 6> flag_counts{};  // rows with OutputFlag bit i set
+  core::EstimatorParams params{}; // what was actually run (after the offline regulator's pass)
+};
+
+// Runs `params` over `data`. Regulator::Offline runs two passes (the first finds -mean(p), the
+// second applies it as a fixed eps). Returns false with `error` when the output has a non-finite
+// estimate on a scored sample or the estimate file cannot be written.
+[[nodiscard]] bool run_estimator(const ReplayData& data, const core::EstimatorParams& params,
+                                 const RunOptions& options, RunResult& result, std::string& error);
+
+// Runs fn(i) for i in [0, n) on `threads` threads (0 = hardware concurrency, at most n).
+void parallel_for(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& fn);
+
+// Loads every file (in parallel). Returns false with the first error.
+[[nodiscard]] bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& out,
+                            const ReadOptions& options, unsigned threads, bool quiet, std::string& error);
+
+// The files of a folder ending in .csv or .csv.gz, sorted; or the arguments themselves when they
+// are files. Returns false with `error` when a path is missing or a folder has no such file.
+[[nodiscard]] bool expand_inputs(const std::vector<std::string>& args, std::vector<std::string>& files,
+                                 std::string& error);
+
+// Fits the compensator (kp, ki, eps per channel) from accumulated least squares; regulator Fixed.
+// Returns false with `error` if a channel is singular.
+[[nodiscard]] bool fit_compensator(const std::array<core::LeastSquares3, 3>& fit, core::CompensatorParams& comp,
+                                   std::string& error);
+
+// Short name of a recording for tables: the `source` metadata without "BROAD ", else the file name.
+[[nodiscard]] std::string trial_name(const ReplayData& d);
+
+}  // namespace ahrs::firmware::tools

@@ -1,0 +1,155 @@
+// The replay CSV format (../shared/design/REPLAY_FORMAT.md): reader and writers.
+//
+// Reader: plain or gzip files (zlib reads both), loads everything into memory at start-up (heap is
+// fine there). Every rule of REPLAY_FORMAT.md is enforced; errors read
+// "file:line:column: expected ..., found ...".
+//
+// Writers (ReplayCsvWriter, EstimateCsvWriter): usable from the firmware loop, i.e. no heap per
+// row: each row is formatted into a fixed member buffer with snprintf and written with fwrite.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "ahrs/core/estimator.hpp"
+
+namespace ahrs::firmware::tools {
+
+// Bits of the optional `status` column that the reader interprets itself (the column holds the
+// drivers' SampleFlag bits, drivers/include/ahrs/drivers/imu_sample.hpp, plus this one).
+// kStatusSensorDropout: the recorder had no gyro/accel sample for this row; nan is allowed in the
+// gyr_* and acc_* columns of that row only.
+inline constexpr std::uint32_t kStatusSensorDropout = 1u << 31;
+// SampleFlag bits that allow nan in mag_* (kSampleMagOverflow | kSampleMagInvalid) and that make a
+// row's magnetometer not fresh (additionally kSampleMagStale).
+inline constexpr std::uint32_t kStatusMagUnusable = (1u << 2) | (1u << 9);
+inline constexpr std::uint32_t kStatusMagNotFresh = kStatusMagUnusable | (1u << 1);
+
+struct ReplayRow {
+  double t_s = 0.0;
+  core::Vec3f gyr_rads{};
+  core::Vec3f acc_ms2{};
+  core::Vec3f mag_uT{};
+  core::Quatf ref_q{};    // nan where unknown or when the file has no ref_* columns
+  std::int8_t moving = -1;  // 0/1; -1 when the file has no `moving` column
+  std::uint32_t status = 0; // 0 when the file has no `status` column
+  bool mag_fresh = true;    // from `status` (not stale/overflow/invalid) and finite mag
+};
+
+struct ReplayWarning {
+  std::string text;  // "file:line:column: ..." or "file: ..."
+};
+
+struct ReplayData {
+  std::string path;
+  std::vector<std::pair<std::string, std::string>> metadata;  // `# key: value`, in file order
+  std::vector<std::string> columns;                           // header, as written
+  bool has_ref = false;
+  bool has_moving = false;
+  bool has_status = false;
+  double rate_hz = 0.0;       // metadata rate_hz, else 1 / median(dt)
+  std::size_t gap_count = 0;  // dt > 3 nominal periods
+  double max_gap_s = 0.0;
+  std::size_t truncated_rows_dropped = 0;  // only with ReadOptions::allow_truncated_last_line
+  std::vector<ReplayWarning> warnings;
+  std::vector<ReplayRow> rows;
+
+  // The metadata value for `key` or nullptr.
+  [[nodiscard]] const std::string* meta(const std::string& key) const;
+  // Number of rows with moving == 1 and a finite reference (the rows the metrics score).
+  [[nodiscard]] std::size_t scored_rows() const;
+};
+
+struct ReadOptions {
+  std::size_t max_rows = 0;               // 0 = all; otherwise stop after this many data rows
+  bool allow_truncated_last_line = false; // false: a last line without '\n' is an error;
+                                          // true: it is dropped and reported as a warning
+  bool require_reference = false;         // error if the header has no ref_* columns
+};
+
+// Reads `path` into `out`. Returns false with `error` set ("file:line:column: ...") on any
+// violation of the format. Warnings (gaps, dropped truncated line) land in out.warnings.
+[[nodiscard]] bool read_replay_csv(const std::string& path, ReplayData& out, std::string& error,
+                                   const ReadOptions& options = {});
+
+// Parses text already in memory (what read_replay_csv does after reading the file); `path` is used
+// in the messages only. Exposed for tests.
+[[nodiscard]] bool parse_replay_csv(const std::string& path, const std::string& text, ReplayData& out,
+                                    std::string& error, const ReadOptions& options = {});
+
+// Conversion of a row to the estimator's input (dt from the previous row's time; 0 for the first).
+[[nodiscard]] core::Sample to_sample(const ReplayRow& row, double prev_t_s, bool first) noexcept;
+
+// ---- writers ---------------------------------------------------------------------------------
+
+// Writes the replay CSV: metadata, header
+//   t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z[,ref_qw,ref_qx,ref_qy,ref_qz,moving],status
+// then one row per write_row(). Floats with 9 significant digits (exact float32 round trip).
+// open()/metadata() may allocate; write_row() does not.
+class ReplayCsvWriter {
+ public:
+  ReplayCsvWriter() = default;
+  ReplayCsvWriter(const ReplayCsvWriter&) = delete;
+  ReplayCsvWriter& operator=(const ReplayCsvWriter&) = delete;
+  ~ReplayCsvWriter();
+
+  // Opens `path` for writing ("-" = stdout). Returns false with `error` set.
+  [[nodiscard]] bool open(const std::string& path, bool with_reference, std::string& error);
+  // Uses an already open FILE* (not closed by close()).
+  void attach(std::FILE* f, bool with_reference) noexcept;
+  // `# key: value` lines; only before the first row. Newlines in key/value are replaced by spaces.
+  [[nodiscard]] bool metadata(const char* key, const char* value) noexcept;
+  // Header (written automatically by the first write_row if not called).
+  [[nodiscard]] bool header() noexcept;
+  // One sample. t_s in seconds; status = SampleFlag bits (+ kStatusSensorDropout).
+  [[nodiscard]] bool write_row(double t_s, const core::Vec3f& gyr_rads, const core::Vec3f& acc_ms2,
+                               const core::Vec3f& mag_uT, std::uint32_t status) noexcept;
+  [[nodiscard]] bool write_row(const ReplayRow& row) noexcept;
+  [[nodiscard]] bool flush() noexcept;
+  [[nodiscard]] bool close() noexcept;
+  [[nodiscard]] std::size_t rows_written() const noexcept { return rows_; }
+
+ private:
+  std::FILE* f_ = nullptr;
+  bool owned_ = false;
+  bool with_ref_ = false;
+  bool header_done_ = false;
+  std::size_t rows_ = 0;
+  std::array<char, 512> buf_{};
+};
+
+// Writes the estimate CSV:
+//   t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags
+// with metadata (program version, estimator and parameters, source, nav frame of the Euler angles).
+class EstimateCsvWriter {
+ public:
+  EstimateCsvWriter() = default;
+  EstimateCsvWriter(const EstimateCsvWriter&) = delete;
+  EstimateCsvWriter& operator=(const EstimateCsvWriter&) = delete;
+  ~EstimateCsvWriter();
+
+  [[nodiscard]] bool open(const std::string& path, std::string& error);
+  void attach(std::FILE* f) noexcept;
+  // Standard metadata block: program, version, estimator kind and every parameter, source, frame.
+  [[nodiscard]] bool standard_metadata(const core::EstimatorParams& params, const char* source) noexcept;
+  [[nodiscard]] bool metadata(const char* key, const char* value) noexcept;
+  [[nodiscard]] bool header() noexcept;
+  [[nodiscard]] bool write_row(double t_s, const core::Output& out) noexcept;
+  [[nodiscard]] bool flush() noexcept;
+  [[nodiscard]] bool close() noexcept;
+  [[nodiscard]] std::size_t rows_written() const noexcept { return rows_; }
+
+ private:
+  std::FILE* f_ = nullptr;
+  bool owned_ = false;
+  bool header_done_ = false;
+  std::size_t rows_ = 0;
+  std::array<char, 512> buf_{};
+};
+
+}  // namespace ahrs::firmware::tools

@@ -1,0 +1,23 @@
+// Shared pieces of the tools' command lines: built-in default parameters, summaries, JSON.
+#pragma once
+
+#include <cstdio>
+#include <string>
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/firmware/tools/evaluation.hpp"
+
+namespace ahrs::firmware::tools {
+
+// The committed firmware/tools/default_params.toml, compiled in (see sources.cmake).
+const char* default_params_toml() noexcept;
+// The built-in default parameters (default_params.toml parsed on top of estimator.hpp's defaults).
+// Aborts with a message if the compiled-in file does not parse (a build defect, tested).
+core::EstimatorParams default_params();
+
+// "1.234" or "nan".
+std::string fmt(double v, int decimals = 3);
+// JSON object with the metrics of one run ("broad_ekf", "broad_comp", "euler_ekf", "euler_comp").
+std::string metrics_json(const RunResult& r);
+
+}  // namespace ahrs::firmware::tools

@@ -1,0 +1,10 @@
+#include <cstdio>
+
+#include "ahrs/firmware/commands.hpp"
+
+namespace ahrs::firmware {
+int cmd_eval(int, char** argv) {
+  std::fprintf(stderr, "%s: not implemented yet (issue #3)\n", argv[0]);
+  return 1;
+}
+}  // namespace ahrs::firmware

@@ -1,0 +1,208 @@
+#include "ahrs/firmware/tools/evaluation.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include "ahrs/core/attitude_estimator.hpp"
+
+namespace ahrs::firmware::tools {
+namespace {
+
+bool run_once(const ReplayData& data, const core::EstimatorParams& params, const RunOptions& opt, RunResult& r,
+              std::string& error) {
+  r = RunResult{};
+  r.params = params;
+  core::AttitudeEstimator est(params);
+  const core::NavFrame frame = params.ekf.frame;
+  const bool comp = params.kind == core::EstimatorKind::EkfComp;
+  const std::size_t n = opt.max_samples != 0 ? std::min(opt.max_samples, data.rows.size()) : data.rows.size();
+  const std::size_t step = std::max<std::size_t>(1, n / 50);
+  core::Vec3d p_sum{};
+  std::size_t p_n = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const ReplayRow& row = data.rows[i];
+    const core::Sample s = to_sample(row, i == 0 ? 0.0 : data.rows[i - 1].t_s, i == 0);
+    const core::Output o = est.step(s);
+    for (std::size_t b = 0; b < r.flag_counts.size(); ++b)
+      if ((o.flags & (1u << b)) != 0) ++r.flag_counts[b];
+    const bool init = (o.flags & core::kFlagInitialising) != 0;
+    if (init) ++r.initialising;
+    if (!init) {
+      const core::Vec3f p = core::compensator_p(params.comp, o.psi_deg, o.psi_int_degs);
+      for (std::size_t c = 0; c < 3; ++c) p_sum[c] += static_cast<double>(p[c]);
+      ++p_n;
+    }
+    if (opt.estimates != nullptr && !opt.estimates->write_row(row.t_s, o)) {
+      error = "cannot write the estimate file (disk full?) at row " + std::to_string(i + 1);
+      return false;
+    }
+    if (data.has_ref && data.has_moving) {
+      const bool moving = row.moving == 1;
+      r.raw.add(o.q, o.euler_deg, row.ref_q, moving, frame);
+      if (comp) {
+        r.comp.add(core::enu_quat_from_euler_deg(o.euler_comp_deg, frame), o.euler_comp_deg, row.ref_q, moving, frame);
+      } else {
+        r.comp.add(o.q, o.euler_deg, row.ref_q, moving, frame);
+      }
+      if (opt.collect_fit && moving && core::all_finite(row.ref_q)) {
+        core::Vec3d e{};
+        if (core::euler_error_deg(o.euler_deg, row.ref_q, frame, e)) {
+          for (std::size_t c = 0; c < 3; ++c)
+            r.fit[c].add({static_cast<double>(o.psi_deg[c]), static_cast<double>(o.psi_int_degs[c]), 1.0}, e[c]);
+        }
+      }
+    }
+    if (opt.progress && (i % step == 0 || i + 1 == n)) opt.progress(i + 1, n);
+  }
+  r.samples = n;
+  if (p_n != 0)
+    for (std::size_t c = 0; c < 3; ++c) r.p_mean[c] = p_sum[c] / static_cast<double>(p_n);
+  if (r.raw.estimate_nan() != 0 || r.comp.estimate_nan() != 0) {
+    error = data.path + ": " + std::to_string(std::max(r.raw.estimate_nan(), r.comp.estimate_nan())) +
+            " scored samples have a non-finite estimate";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool run_estimator(const ReplayData& data, const core::EstimatorParams& params, const RunOptions& options,
+                   RunResult& result, std::string& error) {
+  if (params.kind == core::EstimatorKind::EkfComp && params.comp.regulator == core::Regulator::Offline) {
+    // Eq. 28: eps = -(1/N) sum p over the whole record, then the same record again with it.
+    core::EstimatorParams first = params;
+    first.comp.regulator = core::Regulator::Fixed;
+    first.comp.eps_deg = {0.0f, 0.0f, 0.0f};
+    RunOptions quiet = options;
+    quiet.estimates = nullptr;
+    quiet.collect_fit = false;
+    RunResult r1;
+    if (!run_once(data, first, quiet, r1, error)) return false;
+    core::EstimatorParams second = first;
+    for (std::size_t c = 0; c < 3; ++c) second.comp.eps_deg[c] = static_cast<float>(-r1.p_mean[c]);
+    return run_once(data, second, options, result, error);
+  }
+  return run_once(data, params, options, result, error);
+}
+
+void parallel_for(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& fn) {
+  if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  threads = static_cast<unsigned>(std::min<std::size_t>(threads, n));
+  if (threads <= 1) {
+    for (std::size_t i = 0; i < n; ++i) fn(i);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::vector<std::thread> pool;
+  pool.reserve(threads);
+  for (unsigned t = 0; t < threads; ++t)
+    pool.emplace_back([&] {
+      for (std::size_t i = next++; i < n; i = next++) fn(i);
+    });
+  for (auto& th : pool) th.join();
+}
+
+bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& out, const ReadOptions& options,
+              unsigned threads, bool quiet, std::string& error) {
+  out.assign(paths.size(), ReplayData{});
+  std::vector<std::string> errors(paths.size());
+  std::vector<char> ok(paths.size(), 0);
+  std::mutex m;
+  std::size_t done = 0;
+  parallel_for(paths.size(), threads, [&](std::size_t i) {
+    ok[i] = read_replay_csv(paths[i], out[i], errors[i], options) ? 1 : 0;
+    std::lock_guard<std::mutex> lock(m);
+    ++done;
+    if (!quiet) std::fprintf(stderr, "[load %zu/%zu] %s: %zu rows\n", done, paths.size(), paths[i].c_str(), out[i].rows.size());
+  });
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    if (!ok[i]) {
+      error = errors[i];
+      return false;
+    }
+    if (!quiet)
+      for (const auto& w : out[i].warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
+  }
+  return true;
+}
+
+bool expand_inputs(const std::vector<std::string>& args, std::vector<std::string>& files, std::string& error) {
+  namespace fs = std::filesystem;
+  files.clear();
+  for (const std::string& a : args) {
+    std::error_code ec;
+    if (fs::is_directory(a, ec)) {
+      std::vector<std::string> found;
+      for (const auto& e : fs::directory_iterator(a, ec)) {
+        const std::string name = e.path().filename().string();
+        auto ends = [&](const std::string& s) {
+          return name.size() > s.size() && name.compare(name.size() - s.size(), s.size(), s) == 0;
+        };
+        if (e.is_regular_file() && (ends(".csv") || ends(".csv.gz"))) found.push_back(e.path().string());
+      }
+      if (ec) {
+        error = a + ": cannot list: " + ec.message();
+        return false;
+      }
+      if (found.empty()) {
+        error = a + ": no .csv or .csv.gz files in this folder";
+        return false;
+      }
+      std::sort(found.begin(), found.end());
+      files.insert(files.end(), found.begin(), found.end());
+    } else if (fs::exists(a, ec)) {
+      files.push_back(a);
+    } else {
+      error = a + ": no such file or folder";
+      return false;
+    }
+  }
+  if (files.empty()) {
+    error = "no input files";
+    return false;
+  }
+  return true;
+}
+
+bool fit_compensator(const std::array<core::LeastSquares3, 3>& fit, core::CompensatorParams& comp,
+                     std::string& error) {
+  static const char* const kChannel[3] = {"roll", "pitch", "yaw"};
+  for (std::size_t c = 0; c < 3; ++c) {
+    core::LeastSquares3::Vec b{};
+    if (!fit[c].solve(b)) {
+      error = std::string("least squares for the ") + kChannel[c] + " channel is singular (" +
+              std::to_string(fit[c].count()) + " scored samples; Psi constant or too few samples)";
+      return false;
+    }
+    comp.kp[c] = static_cast<float>(b[0]);
+    comp.ki[c] = static_cast<float>(b[1]);
+    comp.eps_deg[c] = static_cast<float>(b[2]);  // u = p + eps is fitted to e
+  }
+  comp.regulator = core::Regulator::Fixed;
+  return true;
+}
+
+std::string trial_name(const ReplayData& d) {
+  if (const std::string* s = d.meta("source")) {
+    std::string v = *s;
+    if (v.rfind("BROAD ", 0) == 0) v = v.substr(6);
+    const std::size_t sp = v.find(' ');
+    if (sp != std::string::npos) v = v.substr(0, sp);
+    if (!v.empty()) return v;
+  }
+  std::string name = std::filesystem::path(d.path).filename().string();
+  for (const char* ext : {".gz", ".csv"}) {
+    const std::string e(ext);
+    if (name.size() > e.size() && name.compare(name.size() - e.size(), e.size(), e) == 0)
+      name.resize(name.size() - e.size());
+  }
+  return name;
+}
+
+}  // namespace ahrs::firmware::tools

@@ -1,0 +1,250 @@
+#include "ahrs/firmware/tools/params_file.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "ahrs/core/attitude_estimator.hpp"
+
+namespace ahrs::firmware::tools {
+
+const char* to_string(core::Regulator r) noexcept {
+  switch (r) {
+    case core::Regulator::Fixed: return "fixed";
+    case core::Regulator::Running: return "running";
+    case core::Regulator::Offline: return "offline";
+  }
+  return "?";
+}
+const char* to_string(core::NavFrame f) noexcept { return f == core::NavFrame::Ned ? "ned" : "enu"; }
+const char* to_string(core::Vertical v) noexcept { return v == core::Vertical::Predicted ? "predicted" : "measured"; }
+
+bool parse_regulator(const std::string& s, core::Regulator& r) noexcept {
+  if (s == "fixed") r = core::Regulator::Fixed;
+  else if (s == "running") r = core::Regulator::Running;
+  else if (s == "offline") r = core::Regulator::Offline;
+  else return false;
+  return true;
+}
+
+namespace {
+
+std::string at(const std::string& name, const toml::source_region& src) {
+  return name + ":" + std::to_string(src.begin.line) + ":" + std::to_string(src.begin.column) + ": ";
+}
+
+enum class Rule { Positive, NonNegative, Any };
+
+bool get_float(const std::string& name, const std::string& key, const toml::node& n, Rule rule, float& out,
+               std::string& error) {
+  double v = 0.0;
+  if (const auto* f = n.as_floating_point()) v = f->get();
+  else if (const auto* i = n.as_integer()) v = static_cast<double>(i->get());
+  else {
+    error = at(name, n.source()) + key + ": expected a number";
+    return false;
+  }
+  if (!std::isfinite(v)) {
+    error = at(name, n.source()) + key + ": expected a finite number";
+    return false;
+  }
+  if (rule == Rule::Positive && !(v > 0.0)) {
+    error = at(name, n.source()) + key + ": expected a number > 0, found " + std::to_string(v);
+    return false;
+  }
+  if (rule == Rule::NonNegative && !(v >= 0.0)) {
+    error = at(name, n.source()) + key + ": expected a number >= 0, found " + std::to_string(v);
+    return false;
+  }
+  if (std::fabs(v) > 3.0e38) {
+    error = at(name, n.source()) + key + ": expected a number that fits a float, found " + std::to_string(v);
+    return false;
+  }
+  out = static_cast<float>(v);
+  return true;
+}
+
+bool get_vec3(const std::string& name, const std::string& key, const toml::node& n, core::Vec3f& out,
+              std::string& error) {
+  const auto* a = n.as_array();
+  if (a == nullptr || a->size() != 3) {
+    error = at(name, n.source()) + key + ": expected an array of 3 numbers [roll, pitch, yaw]";
+    return false;
+  }
+  for (std::size_t i = 0; i < 3; ++i)
+    if (!get_float(name, key + "[" + std::to_string(i) + "]", *a->get(i), Rule::Any, out[i], error)) return false;
+  return true;
+}
+
+bool get_string(const std::string& name, const std::string& key, const toml::node& n, std::string& out,
+                std::string& error) {
+  const auto* s = n.as_string();
+  if (s == nullptr) {
+    error = at(name, n.source()) + key + ": expected a string";
+    return false;
+  }
+  out = s->get();
+  return true;
+}
+
+bool apply(const std::string& name, const toml::table& root, core::EstimatorParams& p, std::string& error) {
+  for (auto&& [k, v] : root) {
+    const std::string key(k.str());
+    if (key == "estimator") {
+      std::string s;
+      if (!get_string(name, key, v, s, error)) return false;
+      if (!core::parse_estimator_kind(s, p.kind)) {
+        error = at(name, v.source()) + "estimator: expected one of " + std::string(core::estimator_kind_names()) +
+                ", found '" + s + "'";
+        return false;
+      }
+    } else if (key == "ekf" || key == "compensator") {
+      const auto* t = v.as_table();
+      if (t == nullptr) {
+        error = at(name, v.source()) + key + ": expected a table [" + key + "]";
+        return false;
+      }
+      for (auto&& [k2, v2] : *t) {
+        const std::string key2(k2.str());
+        const std::string full = key + "." + key2;
+        bool ok = true;
+        bool known = true;
+        if (key == "ekf") {
+          auto& e = p.ekf;
+          if (key2 == "sigma_g_rads") ok = get_float(name, full, v2, Rule::Positive, e.sigma_g_rads, error);
+          else if (key2 == "kc") ok = get_float(name, full, v2, Rule::NonNegative, e.kc, error);
+          else if (key2 == "kr_per_rad") ok = get_float(name, full, v2, Rule::NonNegative, e.kr_per_rad, error);
+          else if (key2 == "c_mag") ok = get_float(name, full, v2, Rule::Positive, e.c_mag, error);
+          else if (key2 == "sigma0_rad") ok = get_float(name, full, v2, Rule::Positive, e.sigma0_rad, error);
+          else if (key2 == "init_window_s") ok = get_float(name, full, v2, Rule::NonNegative, e.init_window_s, error);
+          else if (key2 == "dt_max_s") ok = get_float(name, full, v2, Rule::Positive, e.dt_max_s, error);
+          else if (key2 == "frame" || key2 == "vertical") {
+            std::string s;
+            ok = get_string(name, full, v2, s, error);
+            if (ok && key2 == "frame") {
+              if (s == "enu") e.frame = core::NavFrame::Enu;
+              else if (s == "ned") e.frame = core::NavFrame::Ned;
+              else {
+                error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + s + "'";
+                ok = false;
+              }
+            } else if (ok) {
+              if (s == "measured") e.vertical = core::Vertical::Measured;
+              else if (s == "predicted") e.vertical = core::Vertical::Predicted;
+              else {
+                error = at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + s + "'";
+                ok = false;
+              }
+            }
+          } else known = false;
+        } else {
+          auto& c = p.comp;
+          if (key2 == "kp") ok = get_vec3(name, full, v2, c.kp, error);
+          else if (key2 == "ki") ok = get_vec3(name, full, v2, c.ki, error);
+          else if (key2 == "eps_deg") ok = get_vec3(name, full, v2, c.eps_deg, error);
+          else if (key2 == "psi0_deg") ok = get_vec3(name, full, v2, c.psi0_deg, error);
+          else if (key2 == "regulator") {
+            std::string s;
+            ok = get_string(name, full, v2, s, error);
+            if (ok && !parse_regulator(s, c.regulator)) {
+              error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" + s + "'";
+              ok = false;
+            }
+          } else known = false;
+        }
+        if (!known) {
+          const auto src = k2.source().begin.line != 0 ? k2.source() : v2.source();
+          error = at(name, src) + "unknown key '" + full + "'";
+          return false;
+        }
+        if (!ok) return false;
+      }
+    } else {
+      const auto src = k.source().begin.line != 0 ? k.source() : v.source();
+      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf] or [compensator])";
+      return false;
+    }
+  }
+  const std::string_view why = core::validate_params(p);
+  if (!why.empty()) {
+    error = name + ": " + std::string(why);
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool parse_params_text(const std::string& name, const std::string& text, core::EstimatorParams& params,
+                       std::string& error) {
+  core::EstimatorParams p = params;
+  try {
+    const toml::table root = toml::parse(text, name);
+    if (!apply(name, root, p, error)) return false;
+  } catch (const toml::parse_error& e) {
+    error = at(name, e.source()) + std::string(e.description());
+    return false;
+  }
+  params = p;
+  return true;
+}
+
+bool load_params_file(const std::string& path, core::EstimatorParams& params, std::string& error) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    error = path + ": cannot open: " + std::strerror(errno);
+    return false;
+  }
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return parse_params_text(path, ss.str(), params, error);
+}
+
+std::string format_params(const core::EstimatorParams& p, const std::string& comment) {
+  std::string s;
+  std::istringstream lines(comment);
+  for (std::string l; std::getline(lines, l);) s += "# " + l + "\n";
+  char buf[512];
+  auto d = [](float x) { return static_cast<double>(x); };
+  std::snprintf(buf, sizeof buf, "estimator = \"%s\"\n\n", std::string(core::to_string(p.kind)).c_str());
+  s += buf;
+  const auto& e = p.ekf;
+  std::snprintf(buf, sizeof buf,
+                "[ekf]\nsigma_g_rads = %.9g\nkc = %.9g\nkr_per_rad = %.9g\nc_mag = %.9g\nsigma0_rad = %.9g\n"
+                "init_window_s = %.9g\ndt_max_s = %.9g\nframe = \"%s\"\nvertical = \"%s\"\n\n",
+                d(e.sigma_g_rads), d(e.kc), d(e.kr_per_rad), d(e.c_mag), d(e.sigma0_rad), d(e.init_window_s),
+                d(e.dt_max_s), to_string(e.frame), to_string(e.vertical));
+  s += buf;
+  const auto& c = p.comp;
+  auto v3 = [&](const char* k, const core::Vec3f& v) {
+    std::snprintf(buf, sizeof buf, "%s = [%.9g, %.9g, %.9g]\n", k, d(v[0]), d(v[1]), d(v[2]));
+    s += buf;
+  };
+  s += "[compensator]\n";
+  v3("kp", c.kp);
+  v3("ki", c.ki);
+  v3("eps_deg", c.eps_deg);
+  v3("psi0_deg", c.psi0_deg);
+  s += std::string("regulator = \"") + to_string(c.regulator) + "\"\n";
+  return s;
+}
+
+bool save_params_file(const std::string& path, const core::EstimatorParams& params, const std::string& comment,
+                      std::string& error) {
+  const std::string text = format_params(params, comment);
+  std::FILE* f = path == "-" ? stdout : std::fopen(path.c_str(), "w");
+  if (f == nullptr) {
+    error = path + ": cannot open for writing: " + std::strerror(errno);
+    return false;
+  }
+  bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  ok = (f == stdout ? std::fflush(f) == 0 : std::fclose(f) == 0) && ok;
+  if (!ok) error = path + ": write failed";
+  return ok;
+}
+
+}  // namespace ahrs::firmware::tools

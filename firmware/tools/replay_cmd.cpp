@@ -1,0 +1,166 @@
+// ahrs replay FILE [--estimator ekf|ekf+comp] [--params FILE] [--out EST.csv] [--json] ...
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <string>
+#include <unistd.h>
+
+#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/tools/evaluation.hpp"
+#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/tools/report.hpp"
+
+namespace ahrs::firmware {
+
+namespace tools {
+// Resolves --estimator / --params / --regulator into parameters (shared by replay and eval).
+bool resolve_params(const std::string& params_path, const std::string& estimator, const std::string& regulator,
+                    core::EstimatorParams& p, std::string& source, std::string& error) {
+  if (params_path.empty()) {
+    p = default_params();
+    source = "built-in firmware/tools/default_params.toml";
+  } else {
+    p = core::EstimatorParams{};
+    if (!load_params_file(params_path, p, error)) return false;
+    source = params_path;
+  }
+  if (!estimator.empty() && !core::parse_estimator_kind(estimator, p.kind)) {
+    error = "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + estimator + "'";
+    return false;
+  }
+  if (!regulator.empty() && !parse_regulator(regulator, p.comp.regulator)) {
+    error = "--regulator: expected fixed|running|offline, found '" + regulator + "'";
+    return false;
+  }
+  return true;
+}
+}  // namespace tools
+
+int cmd_replay(int argc, char** argv) {
+  using namespace tools;
+  const core::EstimatorParams defaults = default_params();
+  CLI::App app{
+      "Sample replay: runs the estimator over a recording in the replay CSV format (plain or gzip) as fast as\n"
+      "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
+      "moving samples with a finite reference) and the paper's roll/pitch/yaw RMSE before and after compensation.\n"
+      "Without --params the built-in parameters are used: firmware/tools/default_params.toml compiled in\n"
+      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\", EKF parameters and compensator gains fitted by `ahrs tune`).",
+      argv[0]};
+  std::string file, params_path, estimator, out_path, regulator;
+  bool json = false, quiet = false, allow_truncated = false;
+  std::size_t max_samples = 0;
+  app.add_option("FILE", file, "recording (replay CSV, .csv or .csv.gz)")->required();
+  app.add_option("--estimator", estimator,
+                 "ekf | ekf+comp (default: the params file's `estimator`; built-in: " +
+                     std::string(core::to_string(defaults.kind)) + ")");
+  app.add_option("--params", params_path, "parameter file (TOML, as written by `ahrs tune`) instead of the built-in one");
+  app.add_option("--out", out_path, "write the estimate CSV here ('-' = stdout, not with --json)");
+  app.add_flag("--json", json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
+  app.add_option("--max-samples", max_samples, "replay only the first N rows (0 = all)");
+  app.add_option("--regulator", regulator,
+                 "override the compensator regulator: fixed (eps from the params) | running (causal mean) | "
+                 "offline (Eq. 28 whole-record mean, two passes)");
+  app.add_flag("--quiet,-q", quiet, "no progress or warnings on stderr");
+  app.add_flag("--allow-truncated", allow_truncated, "drop a truncated last line (with a warning) instead of failing");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;
+  }
+  if (json && out_path == "-") {
+    std::fprintf(stderr, "%s: --json and --out - both write to stdout; choose one\n", argv[0]);
+    return 2;
+  }
+
+  core::EstimatorParams p;
+  std::string source, error;
+  if (!resolve_params(params_path, estimator, regulator, p, source, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 2;
+  }
+
+  ReplayData data;
+  ReadOptions ro;
+  ro.max_rows = max_samples;
+  ro.allow_truncated_last_line = allow_truncated;
+  if (!quiet) std::fprintf(stderr, "reading %s ...\n", file.c_str());
+  if (!read_replay_csv(file, data, error, ro)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 2;
+  }
+  if (!quiet)
+    for (const auto& w : data.warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
+
+  EstimateCsvWriter writer;
+  RunOptions opt;
+  if (!out_path.empty()) {
+    if (!writer.open(out_path, error)) {
+      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+      return 1;
+    }
+    if (!writer.standard_metadata(p, file.c_str()) || !writer.metadata("params", source.c_str())) {
+      std::fprintf(stderr, "%s: %s: write failed\n", argv[0], out_path.c_str());
+      return 1;
+    }
+    opt.estimates = &writer;
+  }
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  if (!quiet && data.rows.size() > 20000) {
+    opt.progress = [tty](std::size_t done, std::size_t total) {
+      std::fprintf(stderr, tty ? "\rreplay: %zu / %zu samples (%3.0f %%)" : "replay: %zu / %zu samples (%3.0f %%)\n",
+                   done, total, 100.0 * static_cast<double>(done) / static_cast<double>(total));
+      if (tty && done == total) std::fputc('\n', stderr);
+    };
+  }
+  RunResult r;
+  if (!run_estimator(data, p, opt, r, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 1;
+  }
+  if (!writer.close()) {
+    std::fprintf(stderr, "%s: %s: write failed\n", argv[0], out_path.c_str());
+    return 1;
+  }
+  const bool scored = data.has_ref && data.has_moving;
+  const bool comp = r.params.kind == core::EstimatorKind::EkfComp;
+  if (json) {
+    std::string s = "{\"file\":\"" + file + "\",\"trial\":\"" + trial_name(data) + "\",\"estimator\":\"" +
+                    std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
+                    to_string(r.params.comp.regulator) + "\",\"params\":\"" + source + "\",\"samples\":" +
+                    std::to_string(r.samples) + ",\"initialising\":" + std::to_string(r.initialising) +
+                    ",\"gaps\":" + std::to_string(data.gap_count) + ",\"scored\":" + (scored ? "true" : "false");
+    if (scored) s += ",\"metrics\":" + metrics_json(r);
+    s += "}\n";
+    std::fputs(s.c_str(), stdout);
+    return 0;
+  }
+  std::FILE* o = out_path == "-" ? stderr : stdout;
+  std::fprintf(o, "file:       %s (%zu samples, %.3f Hz, %zu time gaps)\n", file.c_str(), r.samples, data.rate_hz,
+               data.gap_count);
+  std::fprintf(o, "estimator:  %s, regulator %s, params: %s\n", std::string(core::to_string(r.params.kind)).c_str(),
+               to_string(r.params.comp.regulator), source.c_str());
+  if (!scored) {
+    std::fprintf(o, "metrics:    none (the file has no ref_q*/moving columns)\n");
+    return 0;
+  }
+  const auto b0 = r.raw.broad(), b1 = r.comp.broad();
+  const auto e0 = r.raw.euler(), e1 = r.comp.euler();
+  std::fprintf(o, "scored:     %zu samples (moving = 1, finite reference)\n", b0.n);
+  std::fprintf(o, "BROAD RMSE [deg]     total  heading  inclination\n");
+  std::fprintf(o, "  EKF              %7s  %7s  %7s\n", fmt(b0.total_deg).c_str(), fmt(b0.heading_deg).c_str(),
+               fmt(b0.inclination_deg).c_str());
+  if (comp)
+    std::fprintf(o, "  compensated      %7s  %7s  %7s\n", fmt(b1.total_deg).c_str(), fmt(b1.heading_deg).c_str(),
+                 fmt(b1.inclination_deg).c_str());
+  std::fprintf(o, "paper RMSE [deg]      roll    pitch      yaw   (Euler ZYX in %s)\n", to_string(r.params.ekf.frame));
+  std::fprintf(o, "  before           %7s  %7s  %7s\n", fmt(e0.rpy_deg[0]).c_str(), fmt(e0.rpy_deg[1]).c_str(),
+               fmt(e0.rpy_deg[2]).c_str());
+  if (comp)
+    std::fprintf(o, "  after            %7s  %7s  %7s\n", fmt(e1.rpy_deg[0]).c_str(), fmt(e1.rpy_deg[1]).c_str(),
+                 fmt(e1.rpy_deg[2]).c_str());
+  return 0;
+}
+
+}  // namespace ahrs::firmware

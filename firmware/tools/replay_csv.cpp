@@ -1,0 +1,634 @@
+// Replay CSV reader and writers. See replay_csv.hpp and ../shared/design/REPLAY_FORMAT.md.
+#include "ahrs/firmware/tools/replay_csv.hpp"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string_view>
+#include <system_error>
+
+#ifndef AHRS_VERSION
+#define AHRS_VERSION "unknown"
+#endif
+
+namespace ahrs::firmware::tools {
+namespace {
+
+constexpr float kNanF = std::numeric_limits<float>::quiet_NaN();
+
+// Column indices of the known columns (-1 when absent).
+enum Col : int {
+  kT = 0,
+  kGx, kGy, kGz,
+  kAx, kAy, kAz,
+  kMx, kMy, kMz,
+  kQw, kQx, kQy, kQz,
+  kMoving,
+  kStatus,
+  kNumKnown
+};
+constexpr const char* kKnownNames[kNumKnown] = {
+    "t_s",    "gyr_x",  "gyr_y",  "gyr_z",  "acc_x",  "acc_y", "acc_z",  "mag_x",
+    "mag_y",  "mag_z",  "ref_qw", "ref_qx", "ref_qy", "ref_qz", "moving", "status"};
+
+std::string where(const std::string& path, std::size_t line, std::size_t col) {
+  return path + ":" + std::to_string(line) + ":" + std::to_string(col) + ": ";
+}
+
+std::string show(std::string_view s) {
+  constexpr std::size_t kMax = 40;
+  std::string r = "'";
+  r += s.size() > kMax ? std::string(s.substr(0, kMax)) + "..." : std::string(s);
+  r += "'";
+  return r;
+}
+
+bool is_nan_text(std::string_view s) {
+  if (s.size() != 3 && s.size() != 4) return false;
+  std::string_view v = s;
+  if (v.front() == '-' || v.front() == '+') v.remove_prefix(1);
+  if (v.size() != 3) return false;
+  return (v[0] == 'n' || v[0] == 'N') && (v[1] == 'a' || v[1] == 'A') && (v[2] == 'n' || v[2] == 'N');
+}
+
+// Parses a complete number; nan only when allow_nan. Returns "" on success, else what was wrong.
+template <typename T>
+std::string parse_number(std::string_view field, bool allow_nan, T& value) {
+  if (field.empty()) return "expected a number, found an empty field";
+  if (is_nan_text(field)) {
+    if (!allow_nan) return "expected a finite number, found " + show(field) + " (nan is allowed only in ref_* columns, and in sensor columns of rows whose status flags a dropout)";
+    value = std::numeric_limits<T>::quiet_NaN();
+    return {};
+  }
+  const char* b = field.data();
+  const char* e = b + field.size();
+  if (*b == '+') ++b;  // from_chars does not take a leading '+'
+  auto [ptr, ec] = std::from_chars(b, e, value);
+  if (ec == std::errc::result_out_of_range) return "expected a number in range, found " + show(field);
+  if (ec != std::errc() || ptr == b) return "expected a number, found " + show(field);
+  if (ptr != e) {
+    return "expected a number, found " + show(field) + " (trailing " + show(std::string_view(ptr, static_cast<std::size_t>(e - ptr))) + ")";
+  }
+  if (!std::isfinite(value)) return "expected a finite number, found " + show(field);
+  return {};
+}
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  return s;
+}
+
+bool read_whole_file(const std::string& path, std::string& text, std::string& error) {
+  gzFile f = gzopen(path.c_str(), "rb");
+  if (f == nullptr) {
+    error = path + ": cannot open: " + std::strerror(errno);
+    return false;
+  }
+  text.clear();
+  std::vector<char> chunk(1u << 16);
+  for (;;) {
+    const int n = gzread(f, chunk.data(), static_cast<unsigned>(chunk.size()));
+    if (n < 0) {
+      int code = 0;
+      const char* msg = gzerror(f, &code);
+      error = path + ": read error after " + std::to_string(text.size()) + " bytes: " + (msg ? msg : "?") +
+              " (corrupt or truncated gzip file?)";
+      gzclose(f);
+      return false;
+    }
+    if (n == 0) break;
+    text.append(chunk.data(), static_cast<std::size_t>(n));
+  }
+  // A gzip stream cut short returns the data it had and then Z_BUF_ERROR at the end.
+  int code = 0;
+  const char* msg = gzerror(f, &code);
+  if (code != Z_OK && code != Z_STREAM_END) {
+    error = path + ": " + (msg ? msg : "read error") + " after " + std::to_string(text.size()) +
+            " bytes (truncated gzip file?)";
+    gzclose(f);
+    return false;
+  }
+  gzclose(f);
+  return true;
+}
+
+}  // namespace
+
+const std::string* ReplayData::meta(const std::string& key) const {
+  for (const auto& kv : metadata)
+    if (kv.first == key) return &kv.second;
+  return nullptr;
+}
+
+std::size_t ReplayData::scored_rows() const {
+  std::size_t n = 0;
+  for (const ReplayRow& r : rows)
+    if (r.moving == 1 && std::isfinite(r.ref_q[0]) && std::isfinite(r.ref_q[1]) && std::isfinite(r.ref_q[2]) &&
+        std::isfinite(r.ref_q[3]))
+      ++n;
+  return n;
+}
+
+bool read_replay_csv(const std::string& path, ReplayData& out, std::string& error, const ReadOptions& options) {
+  std::string text;
+  if (!read_whole_file(path, text, error)) return false;
+  return parse_replay_csv(path, text, out, error, options);
+}
+
+bool parse_replay_csv(const std::string& path, const std::string& text, ReplayData& out, std::string& error,
+                      const ReadOptions& options) {
+  out = ReplayData{};
+  out.path = path;
+  std::array<int, kNumKnown> idx{};
+  idx.fill(-1);
+  std::size_t ncols = 0;
+  bool have_header = false;
+  std::size_t header_line = 0;
+  std::vector<std::string_view> fields;
+  std::vector<std::size_t> field_col;  // 1-based character column of each field
+
+  std::size_t pos = 0;
+  std::size_t line_no = 0;
+  double prev_t = 0.0;
+  std::size_t prev_line = 0;
+  const std::size_t n = text.size();
+  if (n == 0) {
+    error = path + ": empty file (expected metadata lines and a header)";
+    return false;
+  }
+  if (text.find('\0') != std::string::npos) {
+    const std::size_t z = text.find('\0');
+    const std::size_t l = static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(z), '\n')) + 1;
+    const std::size_t ls = text.rfind('\n', z);
+    error = where(path, l, z - (ls == std::string::npos ? 0 : ls + 1) + 1) +
+            "expected text, found a NUL byte (binary or corrupt file)";
+    return false;
+  }
+
+  while (pos < n) {
+    ++line_no;
+    const std::size_t nl = text.find('\n', pos);
+    const bool terminated = nl != std::string::npos;
+    const std::size_t end = terminated ? nl : n;
+    std::string_view line(text.data() + pos, end - pos);
+    pos = terminated ? nl + 1 : n;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (trim(line).empty()) continue;  // blank lines carry nothing
+
+    if (line.front() == '#') {
+      // `# key: value`; lines without a colon are plain comments.
+      std::string_view body = line.substr(1);
+      const std::size_t colon = body.find(':');
+      if (colon != std::string_view::npos) {
+        std::string key(trim(body.substr(0, colon)));
+        std::string value(trim(body.substr(colon + 1)));
+        if (!key.empty()) out.metadata.emplace_back(std::move(key), std::move(value));
+      }
+      continue;
+    }
+
+    // Split into fields with their columns.
+    fields.clear();
+    field_col.clear();
+    std::size_t fs = 0;
+    for (std::size_t i = 0; i <= line.size(); ++i) {
+      if (i == line.size() || line[i] == ',') {
+        fields.push_back(line.substr(fs, i - fs));
+        field_col.push_back(fs + 1);
+        fs = i + 1;
+      }
+    }
+
+    if (!have_header) {
+      header_line = line_no;
+      for (std::size_t i = 0; i < fields.size(); ++i) {
+        const std::string name(trim(fields[i]));
+        if (name.empty()) {
+          error = where(path, line_no, field_col[i]) + "expected a column name in the header, found an empty field";
+          return false;
+        }
+        for (std::size_t j = 0; j < i; ++j) {
+          if (out.columns[j] == name) {
+            error = where(path, line_no, field_col[i]) + "expected unique column names, found '" + name +
+                    "' again (first at column " + std::to_string(field_col[j]) + ")";
+            return false;
+          }
+        }
+        out.columns.push_back(name);
+        for (int k = 0; k < kNumKnown; ++k)
+          if (name == kKnownNames[k]) idx[static_cast<std::size_t>(k)] = static_cast<int>(i);
+      }
+      ncols = fields.size();
+      std::string missing;
+      for (int k = kT; k <= kMz; ++k)
+        if (idx[static_cast<std::size_t>(k)] < 0) missing += std::string(missing.empty() ? "" : ", ") + kKnownNames[k];
+      if (!missing.empty()) {
+        error = where(path, line_no, 1) + "expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: " +
+                missing + (terminated ? "" : " (and no data rows)");
+        return false;
+      }
+      int nref = 0;
+      for (int k = kQw; k <= kQz; ++k) nref += idx[static_cast<std::size_t>(k)] >= 0 ? 1 : 0;
+      if (nref != 0 && nref != 4) {
+        error = where(path, line_no, 1) + "expected all four of ref_qw, ref_qx, ref_qy, ref_qz or none, found " +
+                std::to_string(nref);
+        return false;
+      }
+      out.has_ref = nref == 4;
+      out.has_moving = idx[kMoving] >= 0;
+      out.has_status = idx[kStatus] >= 0;
+      if (options.require_reference && !out.has_ref) {
+        error = where(path, line_no, 1) + "expected ref_qw, ref_qx, ref_qy, ref_qz columns (a reference is needed), found none";
+        return false;
+      }
+      have_header = true;
+      if (!terminated) {
+        error = where(path, line_no, line.size() + 1) + "expected an end of line after the header, found the end of the file (truncated?)";
+        return false;
+      }
+      continue;
+    }
+
+    // Data row.
+    if (!terminated) {
+      const std::string msg = where(path, line_no, line.size() + 1) +
+                              "expected an end of line, found the end of the file: the last line is truncated";
+      if (!options.allow_truncated_last_line) {
+        error = msg + " (pass --allow-truncated to drop it)";
+        return false;
+      }
+      out.warnings.push_back({msg + "; dropped"});
+      ++out.truncated_rows_dropped;
+      break;
+    }
+    if (fields.size() != ncols) {
+      const std::size_t c = fields.size() < ncols ? line.size() + 1 : field_col[ncols];
+      error = where(path, line_no, c) + "expected " + std::to_string(ncols) + " fields (header line " +
+              std::to_string(header_line) + "), found " + std::to_string(fields.size());
+      return false;
+    }
+    ReplayRow row;
+    row.ref_q = {kNanF, kNanF, kNanF, kNanF};
+    auto field = [&](int k) -> std::pair<std::string_view, std::size_t> {
+      const auto i = static_cast<std::size_t>(idx[static_cast<std::size_t>(k)]);
+      return {fields[i], field_col[i]};
+    };
+    auto fail = [&](int k, const std::string& what) {
+      const auto [f, c] = field(k);
+      (void)f;
+      error = where(path, line_no, c) + kKnownNames[k] + ": " + what;
+      return false;
+    };
+    // status first: it decides where nan is allowed.
+    if (out.has_status) {
+      const auto [f, c] = field(kStatus);
+      std::uint32_t s = 0;
+      const char* b = f.data();
+      const char* e = b + f.size();
+      auto [ptr, ec] = std::from_chars(b, e, s);
+      if (f.empty() || ec != std::errc() || ptr != e)
+        return fail(kStatus, "expected an unsigned integer (flag bits), found " + show(f));
+      row.status = s;
+    }
+    const bool sensor_nan_ok = (row.status & kStatusSensorDropout) != 0;
+    const bool mag_nan_ok = (row.status & kStatusMagUnusable) != 0 || sensor_nan_ok;
+    {
+      const auto [f, c] = field(kT);
+      (void)c;
+      const std::string why = parse_number(f, false, row.t_s);
+      if (!why.empty()) return fail(kT, why);
+    }
+    for (int k = kGx; k <= kMz; ++k) {
+      const bool nan_ok = k >= kMx ? mag_nan_ok : sensor_nan_ok;
+      float v = 0.0f;
+      const std::string why = parse_number(field(k).first, nan_ok, v);
+      if (!why.empty()) return fail(k, why);
+      const auto a = static_cast<std::size_t>((k - kGx) % 3);
+      if (k <= kGz) row.gyr_rads[a] = v;
+      else if (k <= kAz) row.acc_ms2[a] = v;
+      else row.mag_uT[a] = v;
+    }
+    if (out.has_ref) {
+      for (int k = kQw; k <= kQz; ++k) {
+        float v = 0.0f;
+        const std::string why = parse_number(field(k).first, true, v);
+        if (!why.empty()) return fail(k, why);
+        row.ref_q[static_cast<std::size_t>(k - kQw)] = v;
+      }
+    }
+    if (out.has_moving) {
+      const auto [f, c] = field(kMoving);
+      (void)c;
+      if (f == "0") row.moving = 0;
+      else if (f == "1") row.moving = 1;
+      else return fail(kMoving, "expected 0 or 1, found " + show(f));
+    }
+    row.mag_fresh = (row.status & kStatusMagNotFresh) == 0 && std::isfinite(row.mag_uT[0]) &&
+                    std::isfinite(row.mag_uT[1]) && std::isfinite(row.mag_uT[2]);
+    if (!out.rows.empty()) {
+      if (!(row.t_s > prev_t)) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "expected t_s to increase strictly, found %.9g after %.9g (line %zu)", row.t_s,
+                      prev_t, prev_line);
+        return fail(kT, buf);
+      }
+    }
+    prev_t = row.t_s;
+    prev_line = line_no;
+    out.rows.push_back(row);
+    if (options.max_rows != 0 && out.rows.size() >= options.max_rows) break;
+  }
+
+  if (!have_header) {
+    error = path + ":" + std::to_string(line_no) + ":1: expected a header line (t_s,gyr_x,...), found the end of the file";
+    return false;
+  }
+  if (out.rows.empty()) {
+    error = path + ":" + std::to_string(line_no + 1) + ":1: expected data rows after the header, found none";
+    return false;
+  }
+
+  // Nominal rate: metadata rate_hz if present and valid, else 1 / median dt.
+  double rate = 0.0;
+  if (const std::string* r = out.meta("rate_hz")) {
+    double v = 0.0;
+    const std::string why = parse_number(std::string_view(*r), false, v);
+    if (!why.empty() || !(v > 0.0)) {
+      error = path + ": metadata rate_hz: expected a positive number, found '" + *r + "'";
+      return false;
+    }
+    rate = v;
+  } else if (out.rows.size() >= 2) {
+    std::vector<double> dts;
+    dts.reserve(out.rows.size() - 1);
+    for (std::size_t i = 1; i < out.rows.size(); ++i) dts.push_back(out.rows[i].t_s - out.rows[i - 1].t_s);
+    std::nth_element(dts.begin(), dts.begin() + static_cast<std::ptrdiff_t>(dts.size() / 2), dts.end());
+    rate = 1.0 / dts[dts.size() / 2];
+  }
+  out.rate_hz = rate;
+  if (rate > 0.0) {
+    const double limit = 3.0 / rate;
+    std::size_t first_gap = 0;
+    for (std::size_t i = 1; i < out.rows.size(); ++i) {
+      const double dt = out.rows[i].t_s - out.rows[i - 1].t_s;
+      if (dt > limit) {
+        if (out.gap_count == 0) first_gap = i;
+        ++out.gap_count;
+        out.max_gap_s = std::max(out.max_gap_s, dt);
+      }
+    }
+    if (out.gap_count != 0) {
+      char buf[256];
+      std::snprintf(buf, sizeof buf,
+                    "%s: %zu time gap(s) longer than 3 nominal periods (%.6g s at %.6g Hz); largest %.6g s; "
+                    "first before t_s = %.9g (data row %zu)",
+                    path.c_str(), out.gap_count, limit, rate, out.max_gap_s, out.rows[first_gap].t_s, first_gap + 1);
+      out.warnings.push_back({buf});
+    }
+  }
+  return true;
+}
+
+core::Sample to_sample(const ReplayRow& row, double prev_t_s, bool first) noexcept {
+  core::Sample s;
+  s.dt_s = first ? 0.0f : static_cast<float>(row.t_s - prev_t_s);
+  s.gyr_rads = row.gyr_rads;
+  s.acc_ms2 = row.acc_ms2;
+  s.mag_uT = row.mag_uT;
+  s.mag_fresh = row.mag_fresh;
+  return s;
+}
+
+// ---- writers ---------------------------------------------------------------------------------
+namespace {
+
+bool open_file(const std::string& path, std::FILE*& f, bool& owned, std::string& error) {
+  if (path == "-") {
+    f = stdout;
+    owned = false;
+    return true;
+  }
+  f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) {
+    error = path + ": cannot open for writing: " + std::strerror(errno);
+    return false;
+  }
+  owned = true;
+  return true;
+}
+
+bool write_meta(std::FILE* f, const char* key, const char* value, char* buf, std::size_t cap) noexcept {
+  if (f == nullptr) return false;
+  const int n = std::snprintf(buf, cap, "# %s: %s\n", key, value);
+  if (n < 0) return false;
+  std::size_t len = std::min(static_cast<std::size_t>(n), cap - 1);
+  // Keep it one line.
+  for (std::size_t i = 0; i + 1 < len; ++i)
+    if (buf[i] == '\n' || buf[i] == '\r') buf[i] = ' ';
+  if (static_cast<std::size_t>(n) >= cap) buf[len - 1] = '\n';  // over-long value: truncated, still one line
+  return std::fwrite(buf, 1, len, f) == len;
+}
+
+// %.9g of a float (exact round trip); nan as "nan".
+int put_float(char* p, std::size_t cap, float v) noexcept {
+  if (std::isnan(v)) return std::snprintf(p, cap, "nan");
+  return std::snprintf(p, cap, "%.9g", static_cast<double>(v));
+}
+
+}  // namespace
+
+ReplayCsvWriter::~ReplayCsvWriter() { (void)close(); }
+
+bool ReplayCsvWriter::open(const std::string& path, bool with_reference, std::string& error) {
+  (void)close();
+  if (!open_file(path, f_, owned_, error)) return false;
+  with_ref_ = with_reference;
+  header_done_ = false;
+  rows_ = 0;
+  return true;
+}
+
+void ReplayCsvWriter::attach(std::FILE* f, bool with_reference) noexcept {
+  (void)close();
+  f_ = f;
+  owned_ = false;
+  with_ref_ = with_reference;
+  header_done_ = false;
+  rows_ = 0;
+}
+
+bool ReplayCsvWriter::metadata(const char* key, const char* value) noexcept {
+  if (header_done_) return false;
+  return write_meta(f_, key, value, buf_.data(), buf_.size());
+}
+
+bool ReplayCsvWriter::header() noexcept {
+  if (f_ == nullptr) return false;
+  if (header_done_) return true;
+  header_done_ = true;
+  const char* h = with_ref_ ? "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,ref_qw,ref_qx,ref_qy,ref_qz,"
+                              "moving,status\n"
+                            : "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status\n";
+  return std::fputs(h, f_) >= 0;
+}
+
+bool ReplayCsvWriter::write_row(double t_s, const core::Vec3f& gyr_rads, const core::Vec3f& acc_ms2,
+                                const core::Vec3f& mag_uT, std::uint32_t status) noexcept {
+  ReplayRow r;
+  r.t_s = t_s;
+  r.gyr_rads = gyr_rads;
+  r.acc_ms2 = acc_ms2;
+  r.mag_uT = mag_uT;
+  r.status = status;
+  r.ref_q = {kNanF, kNanF, kNanF, kNanF};
+  r.moving = 0;
+  return write_row(r);
+}
+
+bool ReplayCsvWriter::write_row(const ReplayRow& row) noexcept {
+  if (f_ == nullptr) return false;
+  if (!header_done_ && !header()) return false;
+  char* p = buf_.data();
+  const std::size_t cap = buf_.size();
+  std::size_t len = 0;
+  auto room = [&] { return cap - len; };
+  int k = std::snprintf(p, cap, "%.9f", row.t_s);
+  if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+  len += static_cast<std::size_t>(k);
+  auto add_f = [&](float v) {
+    if (room() < 2) return false;
+    p[len++] = ',';
+    const int m = put_float(p + len, room(), v);
+    if (m < 0 || static_cast<std::size_t>(m) >= room()) return false;
+    len += static_cast<std::size_t>(m);
+    return true;
+  };
+  for (float v : row.gyr_rads) if (!add_f(v)) return false;
+  for (float v : row.acc_ms2) if (!add_f(v)) return false;
+  for (float v : row.mag_uT) if (!add_f(v)) return false;
+  if (with_ref_) {
+    for (float v : row.ref_q) if (!add_f(v)) return false;
+    k = std::snprintf(p + len, room(), ",%d", row.moving == 1 ? 1 : 0);
+    if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+    len += static_cast<std::size_t>(k);
+  }
+  k = std::snprintf(p + len, room(), ",%u\n", static_cast<unsigned>(row.status));
+  if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+  len += static_cast<std::size_t>(k);
+  if (std::fwrite(p, 1, len, f_) != len) return false;
+  ++rows_;
+  return true;
+}
+
+bool ReplayCsvWriter::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
+
+bool ReplayCsvWriter::close() noexcept {
+  if (f_ == nullptr) return true;
+  bool ok = std::fflush(f_) == 0;
+  if (owned_) ok = std::fclose(f_) == 0 && ok;
+  f_ = nullptr;
+  owned_ = false;
+  return ok;
+}
+
+// ---- estimate writer -------------------------------------------------------------------------
+
+EstimateCsvWriter::~EstimateCsvWriter() { (void)close(); }
+
+bool EstimateCsvWriter::open(const std::string& path, std::string& error) {
+  (void)close();
+  if (!open_file(path, f_, owned_, error)) return false;
+  header_done_ = false;
+  rows_ = 0;
+  return true;
+}
+
+void EstimateCsvWriter::attach(std::FILE* f) noexcept {
+  (void)close();
+  f_ = f;
+  owned_ = false;
+  header_done_ = false;
+  rows_ = 0;
+}
+
+bool EstimateCsvWriter::metadata(const char* key, const char* value) noexcept {
+  if (header_done_) return false;
+  return write_meta(f_, key, value, buf_.data(), buf_.size());
+}
+
+bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const char* source) noexcept {
+  char v[384];
+  bool ok = metadata("program", "ahrs " AHRS_VERSION);
+  ok = metadata("estimator", p.kind == core::EstimatorKind::Ekf ? "ekf" : "ekf+comp") && ok;
+  std::snprintf(v, sizeof v,
+                "sigma_g_rads=%.9g kc=%.9g kr_per_rad=%.9g c_mag=%.9g sigma0_rad=%.9g init_window_s=%.9g "
+                "dt_max_s=%.9g frame=%s vertical=%s",
+                static_cast<double>(p.ekf.sigma_g_rads), static_cast<double>(p.ekf.kc),
+                static_cast<double>(p.ekf.kr_per_rad), static_cast<double>(p.ekf.c_mag),
+                static_cast<double>(p.ekf.sigma0_rad), static_cast<double>(p.ekf.init_window_s),
+                static_cast<double>(p.ekf.dt_max_s), p.ekf.frame == core::NavFrame::Ned ? "ned" : "enu",
+                p.ekf.vertical == core::Vertical::Measured ? "measured" : "predicted");
+  ok = metadata("ekf", v) && ok;
+  const auto& c = p.comp;
+  auto d = [](float x) { return static_cast<double>(x); };
+  std::snprintf(v, sizeof v,
+                "kp=[%.9g,%.9g,%.9g] ki=[%.9g,%.9g,%.9g] eps_deg=[%.9g,%.9g,%.9g] psi0_deg=[%.9g,%.9g,%.9g] "
+                "regulator=%s",
+                d(c.kp[0]), d(c.kp[1]), d(c.kp[2]), d(c.ki[0]), d(c.ki[1]), d(c.ki[2]), d(c.eps_deg[0]),
+                d(c.eps_deg[1]), d(c.eps_deg[2]), d(c.psi0_deg[0]), d(c.psi0_deg[1]), d(c.psi0_deg[2]),
+                c.regulator == core::Regulator::Fixed     ? "fixed"
+                : c.regulator == core::Regulator::Running ? "running"
+                                                          : "offline");
+  ok = metadata("compensator", v) && ok;
+  ok = metadata("source", source != nullptr ? source : "") && ok;
+  ok = metadata("quaternion", "qw,qx,qy,qz: Hamilton, scalar first, sensor -> earth in ENU (x east, y north, z up), w >= 0") && ok;
+  ok = metadata("euler_frame", p.ekf.frame == core::NavFrame::Ned
+                                   ? "NED (roll/pitch/yaw ZYX of sensor -> NED, degrees; yaw clockwise from magnetic north)"
+                                   : "ENU (roll/pitch/yaw ZYX of sensor -> ENU, degrees; yaw counter-clockwise from east)") &&
+       ok;
+  ok = metadata("flags", "bit0 initialising, bit1 accel rejected, bit2 mag rejected, bit3 mag stale, bit4 gyro invalid, "
+                         "bit5 dt out of range") &&
+       ok;
+  return ok;
+}
+
+bool EstimateCsvWriter::header() noexcept {
+  if (f_ == nullptr) return false;
+  if (header_done_) return true;
+  header_done_ = true;
+  return std::fputs("t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags\n", f_) >= 0;
+}
+
+bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
+  if (f_ == nullptr) return false;
+  if (!header_done_ && !header()) return false;
+  auto d = [](float x) { return static_cast<double>(x); };
+  const int n = std::snprintf(buf_.data(), buf_.size(),
+                              "%.9f,%.9g,%.9g,%.9g,%.9g,%.7g,%.7g,%.7g,%.7g,%.7g,%.7g,%u\n", t_s, d(o.q[0]), d(o.q[1]),
+                              d(o.q[2]), d(o.q[3]), d(o.euler_deg[0]), d(o.euler_deg[1]), d(o.euler_deg[2]),
+                              d(o.euler_comp_deg[0]), d(o.euler_comp_deg[1]), d(o.euler_comp_deg[2]),
+                              static_cast<unsigned>(o.flags));
+  if (n < 0 || static_cast<std::size_t>(n) >= buf_.size()) return false;
+  const auto len = static_cast<std::size_t>(n);
+  if (std::fwrite(buf_.data(), 1, len, f_) != len) return false;
+  ++rows_;
+  return true;
+}
+
+bool EstimateCsvWriter::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
+
+bool EstimateCsvWriter::close() noexcept {
+  if (f_ == nullptr) return true;
+  bool ok = std::fflush(f_) == 0;
+  if (owned_) ok = std::fclose(f_) == 0 && ok;
+  f_ = nullptr;
+  owned_ = false;
+  return ok;
+}
+
+}  // namespace ahrs::firmware::tools

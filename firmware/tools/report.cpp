@@ -1,0 +1,49 @@
+#include "ahrs/firmware/tools/report.hpp"
+
+#include <cmath>
+#include <cstdlib>
+
+#include "ahrs/firmware/tools/params_file.hpp"
+
+namespace ahrs::firmware::tools {
+
+core::EstimatorParams default_params() {
+  core::EstimatorParams p;
+  std::string error;
+  if (!parse_params_text("<built-in default_params.toml>", default_params_toml(), p, error)) {
+    std::fprintf(stderr, "ahrs: internal error: %s\n", error.c_str());
+    std::abort();
+  }
+  return p;
+}
+
+std::string fmt(double v, int decimals) {
+  if (!std::isfinite(v)) return "nan";
+  char b[64];
+  std::snprintf(b, sizeof b, "%.*f", decimals, v);
+  return b;
+}
+
+namespace {
+std::string num(double v) {
+  if (!std::isfinite(v)) return "null";
+  char b[64];
+  std::snprintf(b, sizeof b, "%.6f", v);
+  return b;
+}
+std::string broad_json(const core::BroadRmse& b) {
+  return "{\"total_deg\":" + num(b.total_deg) + ",\"heading_deg\":" + num(b.heading_deg) +
+         ",\"inclination_deg\":" + num(b.inclination_deg) + ",\"n\":" + std::to_string(b.n) + "}";
+}
+std::string euler_json(const core::EulerRmse& e) {
+  return "{\"roll_deg\":" + num(e.rpy_deg[0]) + ",\"pitch_deg\":" + num(e.rpy_deg[1]) + ",\"yaw_deg\":" +
+         num(e.rpy_deg[2]) + ",\"n\":" + std::to_string(e.n) + "}";
+}
+}  // namespace
+
+std::string metrics_json(const RunResult& r) {
+  return "{\"broad_ekf\":" + broad_json(r.raw.broad()) + ",\"broad_comp\":" + broad_json(r.comp.broad()) +
+         ",\"euler_ekf\":" + euler_json(r.raw.euler()) + ",\"euler_comp\":" + euler_json(r.comp.euler()) + "}";
+}
+
+}  // namespace ahrs::firmware::tools
