@@ -1,0 +1,108 @@
+#include "ahrs/drivers/synthetic_motion.hpp"
+
+#include <cmath>
+
+namespace ahrs::drivers {
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+constexpr double kG = 9.80665;
+
+// v_sensor = R(q)^T v_enu, q = sensor -> ENU (Hamilton, w first).
+std::array<double, 3> rotate_inverse(const std::array<double, 4>& q, const std::array<double, 3>& v) {
+  const double w = q[0], x = -q[1], y = -q[2], z = -q[3];  // conjugate
+  // t = 2 * cross(q.xyz, v); v' = v + w t + cross(q.xyz, t)
+  const double tx = 2.0 * (y * v[2] - z * v[1]);
+  const double ty = 2.0 * (z * v[0] - x * v[2]);
+  const double tz = 2.0 * (x * v[1] - y * v[0]);
+  return {v[0] + w * tx + (y * tz - z * ty), v[1] + w * ty + (z * tx - x * tz),
+          v[2] + w * tz + (x * ty - y * tx)};
+}
+}  // namespace
+
+SyntheticMotion::SyntheticMotion(const SyntheticMotionParams& p) noexcept : p_(p) { restart(); }
+
+void SyntheticMotion::restart() noexcept {
+  rng_ = p_.seed * 0x9E3779B97F4A7C15ull + 0x2545F4914F6CDD1Dull;
+  index_ = 0;
+  // Start tilted and turned a little, so no axis is special.
+  const double a = 0.3, ax = 0.48, ay = 0.6, az = 0.64;  // unit axis
+  q_ = {std::cos(a / 2), ax * std::sin(a / 2), ay * std::sin(a / 2), az * std::sin(a / 2)};
+  if (!p_.moving) q_ = {1.0, 0.0, 0.0, 0.0};
+}
+
+std::uint64_t SyntheticMotion::next_u64() noexcept {  // splitmix64
+  std::uint64_t z = (rng_ += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+double SyntheticMotion::gauss() noexcept {  // Box-Muller, one value per call
+  const double u1 = (static_cast<double>(next_u64() >> 11) + 1.0) * (1.0 / 9007199254740993.0);
+  const double u2 = static_cast<double>(next_u64() >> 11) * (1.0 / 9007199254740992.0);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
+}
+
+hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
+  const double dt = 1.0 / p_.rate_hz;
+  const double t = static_cast<double>(index_) * dt;
+  if (t > p_.duration_s) return hal::Status::NoData;
+
+  // Angular rate (sensor frame), smooth.
+  std::array<double, 3> w{};
+  if (p_.moving) {
+    const double f = p_.rot_base_freq_hz, A = p_.rot_amplitude_rads;
+    w = {A * std::sin(2 * kPi * f * t) * std::cos(2 * kPi * 0.31 * f * t),
+         A * 0.8 * std::sin(2 * kPi * 1.7 * f * t + 1.0),
+         A * 0.6 * std::sin(2 * kPi * 2.3 * f * t + 2.0)};
+  }
+  // Translation: p = A sin(2 pi f t + phase_i), a = -A (2 pi f)^2 sin(...), ENU.
+  std::array<double, 3> acc_enu{0.0, 0.0, kG};
+  if (p_.moving) {
+    const double om = 2 * kPi * p_.trans_freq_hz;
+    for (int i = 0; i < 3; ++i)
+      acc_enu[static_cast<std::size_t>(i)] -=
+          p_.trans_amplitude_m * om * om * std::sin(om * t + 0.9 * i);
+  }
+  const double dip = static_cast<double>(p_.dip_deg) * kDeg;
+  const double B = static_cast<double>(p_.field_uT);
+  const std::array<double, 3> mag_enu{0.0, B * std::cos(dip), -B * std::sin(dip)};
+
+  const std::array<double, 3> f_s = rotate_inverse(q_, acc_enu);
+  const std::array<double, 3> m_s = rotate_inverse(q_, mag_enu);
+
+  const double sg = p_.noise ? static_cast<double>(p_.gyro_noise_dps_rtHz) * kDeg * std::sqrt(p_.rate_hz / 2) : 0.0;
+  const double sa = p_.noise ? static_cast<double>(p_.accel_noise_ug_rtHz) * 1e-6 * kG * std::sqrt(p_.rate_hz / 2) : 0.0;
+  const double sm = p_.noise ? static_cast<double>(p_.mag_noise_uT) : 0.0;
+
+  out.t_ns = static_cast<std::int64_t>(std::llround(t * 1e9));
+  for (std::size_t i = 0; i < 3; ++i) {
+    out.gyr_rads[i] = static_cast<float>(w[i] + static_cast<double>(p_.gyro_bias_dps[i]) * kDeg + sg * gauss());
+    out.acc_ms2[i] = static_cast<float>(f_s[i] + sa * gauss());
+    out.mag_uT[i] = static_cast<float>(m_s[i] + sm * gauss());
+  }
+  out.ref_q = {static_cast<float>(q_[0]), static_cast<float>(q_[1]), static_cast<float>(q_[2]),
+               static_cast<float>(q_[3])};
+  out.has_ref = true;
+  out.moving = p_.moving;
+
+  // Integrate the true rate over one step (exact for constant w): q <- q * exp(w dt / 2).
+  const double wn = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+  if (wn > 0.0) {
+    const double h = wn * dt / 2, s = std::sin(h) / wn;
+    const std::array<double, 4> d{std::cos(h), w[0] * s, w[1] * s, w[2] * s};
+    const auto& a = q_;
+    std::array<double, 4> r{a[0] * d[0] - a[1] * d[1] - a[2] * d[2] - a[3] * d[3],
+                            a[0] * d[1] + a[1] * d[0] + a[2] * d[3] - a[3] * d[2],
+                            a[0] * d[2] - a[1] * d[3] + a[2] * d[0] + a[3] * d[1],
+                            a[0] * d[3] + a[1] * d[2] - a[2] * d[1] + a[3] * d[0]};
+    const double n = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]);
+    for (auto& c : r) c /= n;
+    q_ = r;
+  }
+  ++index_;
+  return hal::Status::Ok;
+}
+
+}  // namespace ahrs::drivers
