@@ -206,3 +206,129 @@ std::string trial_name(const ReplayData& d) {
 }
 
 }  // namespace ahrs::firmware::tools
+
+namespace ahrs::firmware::tools {
+
+namespace {
+core::EstimatorParams ekf_pass_params(const core::EstimatorParams& base) {
+  core::EstimatorParams p = base;
+  p.kind = core::EstimatorKind::EkfComp;  // Psi and its integral are needed for the fit
+  p.comp.kp = {0.0f, 0.0f, 0.0f};
+  p.comp.ki = {0.0f, 0.0f, 0.0f};
+  p.comp.eps_deg = {0.0f, 0.0f, 0.0f};
+  p.comp.regulator = core::Regulator::Fixed;
+  return p;
+}
+}  // namespace
+
+bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorParams& base, const SetEvalOptions& o,
+                  std::vector<FileEval>& out, core::CompensatorParams& pooled, std::string& error) {
+  const std::size_t n = data.size();
+  out.assign(n, FileEval{});
+  std::vector<std::string> errs(n);
+  std::vector<char> ok(n, 1);
+  std::mutex m;
+  std::size_t done = 0;
+  const core::EstimatorParams p1 = ekf_pass_params(base);
+  parallel_for(n, o.threads, [&](std::size_t i) {
+    RunOptions ro;
+    ro.max_samples = o.max_samples;
+    ro.collect_fit = true;
+    out[i].trial = trial_name(data[i]);
+    if (!data[i].has_ref || !data[i].has_moving) {
+      errs[i] = data[i].path + ": no ref_q*/moving columns: cannot be scored";
+      ok[i] = 0;
+      return;
+    }
+    ok[i] = run_estimator(data[i], p1, ro, out[i].ekf, errs[i]) ? 1 : 0;
+    std::lock_guard<std::mutex> lock(m);
+    ++done;
+    if (!o.quiet) std::fprintf(stderr, "[ekf %zu/%zu] %s\n", done, n, out[i].trial.c_str());
+  });
+  for (std::size_t i = 0; i < n; ++i)
+    if (!ok[i]) {
+      error = errs[i];
+      return false;
+    }
+  std::array<core::LeastSquares3, 3> all{};
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t c = 0; c < 3; ++c) all[c].merge(out[i].ekf.fit[c]);
+  pooled = base.comp;
+  if (!fit_compensator(all, pooled, error)) {
+    error = "pooled fit over " + std::to_string(n) + " files: " + error;
+    return false;
+  }
+  if (!o.compensate) return true;
+  done = 0;
+  parallel_for(n, o.threads, [&](std::size_t i) {
+    RunOptions ro;
+    ro.max_samples = o.max_samples;
+    std::array<core::LeastSquares3, 3> others = all;
+    for (std::size_t c = 0; c < 3; ++c) others[c].subtract(out[i].ekf.fit[c]);
+    FileEval& f = out[i];
+    f.gains_in = base.comp;
+    f.gains_cv = base.comp;
+    std::string e;
+    if (!fit_compensator(out[i].ekf.fit, f.gains_in, e)) {
+      errs[i] = f.trial + ": in-sample fit: " + e;
+      ok[i] = 0;
+      return;
+    }
+    if (n >= 2 && !fit_compensator(others, f.gains_cv, e)) {
+      errs[i] = f.trial + ": leave-one-out fit: " + e;
+      ok[i] = 0;
+      return;
+    }
+    core::EstimatorParams pin = base, pcv = base;
+    pin.kind = pcv.kind = core::EstimatorKind::EkfComp;
+    pin.comp = f.gains_in;
+    pcv.comp = f.gains_cv;
+    pin.comp.regulator = pcv.comp.regulator = o.regulator;
+    if (!run_estimator(data[i], pin, ro, f.in_sample, errs[i])) {
+      ok[i] = 0;
+      return;
+    }
+    if (n >= 2 && !run_estimator(data[i], pcv, ro, f.cv, errs[i])) {
+      ok[i] = 0;
+      return;
+    }
+    std::lock_guard<std::mutex> lock(m);
+    ++done;
+    if (!o.quiet) std::fprintf(stderr, "[compensator %zu/%zu] %s\n", done, n, f.trial.c_str());
+  });
+  for (std::size_t i = 0; i < n; ++i)
+    if (!ok[i]) {
+      error = errs[i];
+      return false;
+    }
+  return true;
+}
+
+bool mean_total_rmse(const std::vector<ReplayData>& data, const core::EstimatorParams& base, unsigned threads,
+                     std::size_t max_samples, double& cost, std::string& error) {
+  const std::size_t n = data.size();
+  std::vector<double> t(n, 0.0);
+  std::vector<std::string> errs(n);
+  std::vector<char> ok(n, 1);
+  core::EstimatorParams p = base;
+  p.kind = core::EstimatorKind::Ekf;
+  parallel_for(n, threads, [&](std::size_t i) {
+    RunOptions ro;
+    ro.max_samples = max_samples;
+    RunResult r;
+    ok[i] = run_estimator(data[i], p, ro, r, errs[i]) ? 1 : 0;
+    t[i] = r.raw.broad().total_deg;
+  });
+  double s = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!ok[i]) {
+      error = errs[i];
+      return false;
+    }
+    s += t[i];
+  }
+  cost = n != 0 ? s / static_cast<double>(n) : 0.0;
+  return true;
+}
+
+}  // namespace ahrs::firmware::tools

@@ -62,4 +62,36 @@ void parallel_for(std::size_t n, unsigned threads, const std::function<void(std:
 // Short name of a recording for tables: the `source` metadata without "BROAD ", else the file name.
 [[nodiscard]] std::string trial_name(const ReplayData& d);
 
+// ---- the compensator's evaluation over a set of files (ahrs tune --cross-validate, ahrs eval) ----
+
+struct FileEval {
+  std::string trial;
+  RunResult ekf;        // the EKF alone (base EKF parameters)
+  RunResult in_sample;  // compensator fitted on this file only (what the paper does)
+  RunResult cv;         // compensator fitted on all the other files (leave-one-file-out)
+  core::CompensatorParams gains_in{};
+  core::CompensatorParams gains_cv{};
+};
+
+struct SetEvalOptions {
+  unsigned threads = 0;
+  bool quiet = false;
+  std::size_t max_samples = 0;
+  bool compensate = true;  // false: only the EKF pass
+  // Regulator of the evaluated compensator: Fixed uses the fitted eps; Running / Offline replace it.
+  core::Regulator regulator = core::Regulator::Fixed;
+};
+
+// Pass 1: the EKF (base.ekf) over every file, collecting the per-file least squares. Pass 2 (if
+// options.compensate and there are >= 2 files): per file the in-sample and the leave-one-out fits
+// applied through the estimator. `pooled` receives the fit over all files. Deterministic for any
+// thread count (each file is independent; sums are taken in file order).
+[[nodiscard]] bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorParams& base,
+                                const SetEvalOptions& options, std::vector<FileEval>& out,
+                                core::CompensatorParams& pooled, std::string& error);
+
+// Mean over files of the EKF's BROAD total RMSE for `ekf` (the cost of the EKF search).
+[[nodiscard]] bool mean_total_rmse(const std::vector<ReplayData>& data, const core::EstimatorParams& base,
+                                   unsigned threads, std::size_t max_samples, double& cost, std::string& error);
+
 }  // namespace ahrs::firmware::tools
