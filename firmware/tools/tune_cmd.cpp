@@ -1,10 +1,265 @@
+// ahrs tune FILES...|DIR [--out PARAMS.toml] [--cross-validate] [--ekf] ...
+#include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
 
+#include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/tools/evaluation.hpp"
+#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
-int cmd_tune(int, char** argv) {
-  std::fprintf(stderr, "%s: not implemented yet (issue #3)\n", argv[0]);
-  return 1;
+namespace tools {
+bool resolve_params(const std::string& params_path, const std::string& estimator, const std::string& regulator,
+                    core::EstimatorParams& p, std::string& source, std::string& error);
+
+namespace {
+
+constexpr std::size_t kNumSearch = 5;
+const char* const kSearchNames[kNumSearch] = {"sigma_g_rads", "kc", "kr_per_rad", "c_mag", "sigma0_rad"};
+
+float& search_param(core::EkfParams& e, std::size_t j) {
+  switch (j) {
+    case 0: return e.sigma_g_rads;
+    case 1: return e.kc;
+    case 2: return e.kr_per_rad;
+    case 3: return e.c_mag;
+    default: return e.sigma0_rad;
+  }
 }
+
+struct Search {
+  const std::vector<ReplayData>* data = nullptr;
+  core::EstimatorParams base{};
+  unsigned threads = 0;
+  std::size_t max_samples = 0;
+  bool quiet = false;
+  std::map<std::array<float, kNumSearch>, double> cache;
+  std::size_t evaluations = 0;
+
+  bool cost(const core::EkfParams& e, double& c, std::string& error) {
+    std::array<float, kNumSearch> key{};
+    core::EkfParams tmp = e;
+    for (std::size_t j = 0; j < kNumSearch; ++j) key[j] = search_param(tmp, j);
+    if (auto it = cache.find(key); it != cache.end()) {
+      c = it->second;
+      return true;
+    }
+    core::EstimatorParams p = base;
+    p.ekf = e;
+    if (!mean_total_rmse(*data, p, threads, max_samples, c, error)) return false;
+    cache[key] = c;
+    ++evaluations;
+    if (!quiet) {
+      std::fprintf(stderr, "[ekf search %3zu] sigma_g=%.4g kc=%.4g kr=%.4g c=%.4g sigma0=%.4g -> mean total %.4f deg\n",
+                   evaluations, static_cast<double>(key[0]), static_cast<double>(key[1]), static_cast<double>(key[2]),
+                   static_cast<double>(key[3]), static_cast<double>(key[4]), c);
+    }
+    return true;
+  }
+};
+
+}  // namespace
+}  // namespace tools
+
+int cmd_tune(int argc, char** argv) {
+  using namespace tools;
+  CLI::App app{
+      "Fits the compensator gains the paper's way, made reproducible: the predicted error u = Kp Psi + Ki int(Psi)\n"
+      "+ eps is linear in (Kp, Ki, eps), so per channel (roll, pitch, yaw) a least-squares fit of the EKF's wrapped\n"
+      "Euler error (estimate - reference, moving samples with a finite reference) on [Psi, int Psi, 1], pooled over\n"
+      "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and the\n"
+      "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first searches\n"
+      "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the EKF).\n"
+      "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.",
+      argv[0]};
+  std::vector<std::string> inputs;
+  std::string out_path = "-", params_path, estimator = "ekf+comp";
+  bool cross = false, ekf = false, quiet = false;
+  unsigned threads = 0;
+  std::size_t max_samples = 0;
+  app.add_option("FILES", inputs, "recordings with a reference, or folders of them")->required();
+  app.add_option("--out", out_path, "params file to write ('-' = stdout)")->capture_default_str();
+  app.add_option("--params", params_path, "starting parameters (TOML) instead of the built-in ones");
+  app.add_option("--estimator", estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
+  app.add_flag("--cross-validate", cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
+  app.add_flag("--ekf", ekf, "search the EKF parameters first (minutes; progress on stderr)");
+  app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
+  app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
+  app.add_flag("--quiet,-q", quiet, "no progress on stderr");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  core::EstimatorParams base;
+  std::string source, error;
+  if (!resolve_params(params_path, "", "", base, source, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 2;
+  }
+  core::EstimatorKind out_kind{};
+  if (!core::parse_estimator_kind(estimator, out_kind)) {
+    std::fprintf(stderr, "%s: --estimator: expected %s, found '%s'\n", argv[0],
+                 std::string(core::estimator_kind_names()).c_str(), estimator.c_str());
+    return 2;
+  }
+  std::vector<std::string> files;
+  if (!expand_inputs(inputs, files, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 2;
+  }
+  if (cross && files.size() < 2) {
+    std::fprintf(stderr, "%s: --cross-validate needs at least 2 files\n", argv[0]);
+    return 2;
+  }
+  std::vector<ReplayData> data;
+  ReadOptions ro;
+  ro.max_rows = max_samples;
+  ro.require_reference = true;
+  if (!load_all(files, data, ro, threads, quiet, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 2;
+  }
+  for (const auto& d : data)
+    if (!d.has_moving) {
+      std::fprintf(stderr, "%s: %s: no `moving` column: cannot be scored\n", argv[0], d.path.c_str());
+      return 2;
+    }
+
+  std::string comment = "ahrs tune: parameters fitted on " + std::to_string(files.size()) + " file(s):\n";
+  for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
+  comment += "EKF parameters from: " + source + (ekf ? " then searched (--ekf)" : "") + "\n";
+  comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
+             "gains are specific to psi0_deg.\n";
+
+  // (c) EKF search.
+  if (ekf) {
+    Search s;
+    s.data = &data;
+    s.base = base;
+    s.threads = threads;
+    s.max_samples = max_samples;
+    s.quiet = quiet;
+    core::EkfParams best = base.ekf;
+    double best_c = 0.0;
+    if (!s.cost(best, best_c, error)) {
+      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+      return 1;
+    }
+    const double start_c = best_c;
+    for (const double f : {4.0, 2.0, std::sqrt(2.0)}) {
+      for (int sweep = 0; sweep < 6; ++sweep) {
+        bool improved = false;
+        for (std::size_t j = 0; j < kNumSearch; ++j) {
+          for (const double m : {f, 1.0 / f}) {
+            core::EkfParams t = best;
+            search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
+            if (!(search_param(t, j) > 0.0f)) continue;
+            double c = 0.0;
+            if (!s.cost(t, c, error)) {
+              std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+              return 1;
+            }
+            if (c < best_c - 1e-6) {
+              best = t;
+              best_c = c;
+              improved = true;
+              break;
+            }
+          }
+        }
+        if (!improved) break;
+      }
+    }
+    // Flatness: the cost at x sqrt(2) and / sqrt(2) of each parameter around the optimum.
+    std::string flat = "EKF search: mean BROAD total RMSE " + fmt(start_c, 4) + " -> " + fmt(best_c, 4) +
+                       " deg (" + std::to_string(s.evaluations) + " evaluations); flatness at the optimum, cost change for\n"
+                       "each parameter x/ sqrt2 and x sqrt2:\n";
+    for (std::size_t j = 0; j < kNumSearch; ++j) {
+      double c[2] = {0.0, 0.0};
+      int k = 0;
+      for (const double m : {1.0 / std::sqrt(2.0), std::sqrt(2.0)}) {
+        core::EkfParams t = best;
+        search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
+        if (!s.cost(t, c[k++], error)) {
+          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+          return 1;
+        }
+      }
+      char line[200];
+      std::snprintf(line, sizeof line, "  %-13s %-10.4g  %+.2f %% / %+.2f %%\n", kSearchNames[j],
+                    static_cast<double>(search_param(best, j)), 100.0 * (c[0] - best_c) / best_c,
+                    100.0 * (c[1] - best_c) / best_c);
+      flat += line;
+    }
+    std::fputs(flat.c_str(), stderr);
+    comment += flat;
+    base.ekf = best;
+  }
+
+  // (a) + (b) compensator fit (and leave-one-out).
+  SetEvalOptions so;
+  so.threads = threads;
+  so.quiet = quiet;
+  so.compensate = cross;
+  so.regulator = core::Regulator::Fixed;
+  std::vector<FileEval> ev;
+  core::CompensatorParams pooled;
+  if (!evaluate_set(data, base, so, ev, pooled, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 1;
+  }
+  {
+    std::array<core::LeastSquares3, 3> all{};
+    for (const auto& f : ev)
+      for (std::size_t c = 0; c < 3; ++c) all[c].merge(f.ekf.fit[c]);
+    const char* ch[3] = {"roll", "pitch", "yaw"};
+    comment += "fit (pooled): channel, samples, RMS error before -> after the fit [deg]:\n";
+    for (std::size_t c = 0; c < 3; ++c) {
+      const core::LeastSquares3::Vec b{static_cast<double>(pooled.kp[c]), static_cast<double>(pooled.ki[c]),
+                                       static_cast<double>(pooled.eps_deg[c])};
+      const double n = static_cast<double>(all[c].count());
+      char line[160];
+      std::snprintf(line, sizeof line, "  %-5s %zu  %.3f -> %.3f\n", ch[c], all[c].count(), std::sqrt(all[c].sum_y2() / n),
+                    std::sqrt(std::max(0.0, all[c].residual(b)) / n));
+      comment += line;
+    }
+  }
+  if (cross) {
+    std::string table = "leave-one-file-out (gains fitted on the other files), BROAD total / heading / inclination RMSE [deg]:\n";
+    double s0 = 0.0, s1 = 0.0;
+    for (const auto& f : ev) {
+      const auto a = f.ekf.raw.broad(), b = f.cv.comp.broad();
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-36s EKF %6.3f %6.3f %6.3f   comp %6.3f %6.3f %6.3f   %+6.1f %%\n",
+                    f.trial.c_str(), a.total_deg, a.heading_deg, a.inclination_deg, b.total_deg, b.heading_deg,
+                    b.inclination_deg, 100.0 * (b.total_deg - a.total_deg) / a.total_deg);
+      table += line;
+      s0 += a.total_deg;
+      s1 += b.total_deg;
+    }
+    const double k = 1.0 / static_cast<double>(ev.size());
+    char line[200];
+    std::snprintf(line, sizeof line, "  mean total: EKF %.3f, compensated (cross-validated) %.3f (%+.1f %%)\n", s0 * k,
+                  s1 * k, 100.0 * (s1 - s0) / s0);
+    table += line;
+    std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
+    comment += table;
+  }
+  core::EstimatorParams outp = base;
+  outp.kind = out_kind;
+  outp.comp = pooled;
+  if (!save_params_file(out_path, outp, comment, error)) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+    return 1;
+  }
+  if (!quiet && out_path != "-") std::fprintf(stderr, "wrote %s\n", out_path.c_str());
+  return 0;
+}
+
 }  // namespace ahrs::firmware
