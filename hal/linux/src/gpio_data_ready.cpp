@@ -72,8 +72,12 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
   chip_ = gpiod_chip_open(path_);
   if (chip_ == nullptr) {
     const int e = errno != 0 ? errno : ENODEV;
-    // libgpiod reports a character device that is not a GPIO chip as ENOTTY / ENODEV.
-    const Status s = (e == ENOTTY || e == ENODEV || e == EINVAL) ? Status::WrongDevice : status_from_errno(e);
+    // The path exists and is a character device (checked above), so apart from permissions and
+    // resource limits a failure means it is not a GPIO chip (libgpiod 1.6 then reports ENOTTY,
+    // ENODEV or ENOENT, depending on what its sysfs check tripped over).
+    const Status s = (e == EACCES || e == EPERM)                  ? Status::PermissionDenied
+                     : (e == ENOMEM || e == EMFILE || e == ENFILE) ? Status::IoError
+                                                                  : Status::WrongDevice;
     return error_.set(s, "GPIO open chip (not a gpiochip?)", path_, e);
   }
   const unsigned lines = gpiod_chip_num_lines(chip_);
