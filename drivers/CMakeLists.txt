@@ -3,6 +3,9 @@
 add_library(ahrs_drivers STATIC
   src/synthetic_motion.cpp
   src/sim_mpu9250.cpp
+  src/mpu9250.cpp
+  src/mag_adapter.cpp
+  src/bus_accounting.cpp
 )
 target_include_directories(ahrs_drivers PUBLIC include)
 target_link_libraries(ahrs_drivers PUBLIC ahrs_hal PRIVATE ahrs_warnings)

@@ -1,0 +1,199 @@
+// MPU-9250 / MPU-9255 + AK8963 driver over a hal::RegisterBus (I2C or SPI).
+//
+// Use (FIRMWARE):
+//   drivers::MasterMagAdapter mag(bus);                  // or BypassMagAdapter(ak_bus) on I2C
+//   drivers::Mpu9250 imu(bus, clock, cfg, &mag);
+//   if (imu.start() != Ok) -> report imu.last_error().message, exit
+//   loop: data_ready.wait(timeout, ev);
+//         s = imu.read(ev.timestamp_ns, sample, ev.missed);   // also call it on Timeout
+//         Ok     -> sample is new (flags say what is fresh/stale/saturated/...)
+//         NoData -> no sample this time (recovering from a chip reset, FIFO realigned, ...)
+//         other  -> a transfer failed (counted in health().bus_errors, text in last_error())
+//         In FIFO mode, while backlog() > 0 call read() again for the queued frames.
+//
+// start() runs the start-up state machine to completion (sleeping on hal::Clock until each
+// deadline): H_RESET (100 ms) -> WHO_AM_I probe (retries until probe_timeout) -> I2C_IF_DIS on SPI
+// -> SIGNAL_PATH_RESET (100 ms) -> wake (10 ms) -> configuration table written and read back ->
+// AK8963: SRST, WIA = 0x48, power-down, fuse ROM, ASA x3, power-down, continuous mode 2 16-bit
+// (>= 1 ms in power-down between modes) -> SLV0 streaming of ST1..ST2 (8 bytes, read rate
+// mag_read_rate_hz via I2C_MST_DLY) -> optional FIFO reset/enable. The same machine runs without
+// blocking inside read() when a reset chip is detected (one step per call, deadlines from the clock).
+//
+// read() per cycle: ONE burst INT_STATUS..GYRO_ZOUT_L (+ EXT_SENS_DATA_00..07 with the internal
+// master) at Speed::SensorRead (FIFO mode: FIFO count + one frame), a bypass ST1..ST2 read when due,
+// and one health transfer: a configuration-table entry read back (round robin) or I2C_MST_STATUS.
+// Conversion: counts -> SI with the configured full scale, temperature raw/333.87 + 21, ASA, AK8963
+// axes -> accel axes (x = my, y = mx, z = -mz), calibration (sensor frame), then the mount rotation.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+
+#include "ahrs/drivers/imu_sample.hpp"
+#include "ahrs/drivers/mag_adapter.hpp"
+#include "ahrs/drivers/mpu9250_registers.hpp"
+#include "ahrs/hal/clock.hpp"
+#include "ahrs/hal/register_bus.hpp"
+#include "ahrs/hal/status.hpp"
+
+namespace ahrs::drivers {
+
+inline constexpr std::array<float, 9> kIdentity3{1.0f, 0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 1.0f};
+
+// Calibration hooks, applied in the sensor (accel) frame before the mount rotation:
+//   gyr = gyr_raw - gyro_bias;  acc = acc_matrix (acc_raw - acc_offset);  mag = mag_matrix (mag_raw - mag_offset)
+struct Calibration {
+  std::array<float, 3> gyro_bias_rads{};
+  std::array<float, 3> acc_offset_ms2{};
+  std::array<float, 9> acc_matrix = kIdentity3;  // row-major
+  std::array<float, 3> mag_offset_uT{};           // hard iron
+  std::array<float, 9> mag_matrix = kIdentity3;   // soft iron, row-major
+};
+
+struct Mpu9250Config {
+  mpu9250::GyroRange gyro_range = mpu9250::GyroRange::Dps2000;
+  mpu9250::AccelRange accel_range = mpu9250::AccelRange::G16;
+  mpu9250::GyroDlpf gyro_dlpf = mpu9250::GyroDlpf::Bw41Hz;        // DLPF_CFG 3: 41 Hz, Fs 1 kHz
+  std::uint8_t gyro_fchoice_b = 0;                                  // 0 = DLPF in use (1..3 bypass it)
+  mpu9250::AccelDlpf accel_dlpf = mpu9250::AccelDlpf::Bw44_8Hz;
+  bool accel_dlpf_bypass = false;                                   // ACCEL_FCHOICE_B = 1 (4 kHz)
+  std::uint8_t smplrt_div = 4;   // 1 kHz / (1 + 4) = 200 Hz; must be 0 when the DLPF does not apply
+  bool int_latched = false;      // false: 50 us pulse per sample; true: held until INT_STATUS is read
+  bool int_active_low = false;
+  bool int_open_drain = false;
+  bool int_any_read_clears = false;  // INT_ANYRD_2CLEAR
+  bool data_ready_interrupt = true;  // INT_ENABLE.RAW_RDY_EN
+  bool fifo = false;                 // read samples through the FIFO (stop-when-full mode)
+  float mag_read_rate_hz = 200.0f;   // SLV0 read rate target (>= 2x the AK8963's 100 Hz)
+  std::array<float, 9> mount_rotation = kIdentity3;  // body <- sensor, row-major, a proper rotation
+  Calibration calibration{};
+  std::int64_t reset_wait_ns = mpu9250::kResetTime_ns;
+  std::int64_t signal_path_reset_wait_ns = mpu9250::kSignalPathResetTime_ns;
+  std::int64_t wake_wait_ns = mpu9250::kWakeTime_ns;
+  std::int64_t probe_timeout_ns = 1'000'000'000;  // keep retrying WHO_AM_I this long after reset
+  std::int64_t mag_op_timeout_ns = 50'000'000;    // one SLV4 transfer
+  std::int64_t mag_silence_timeout_ns = 200'000'000;  // no AK8963 measurement this long -> reconfigure
+};
+
+struct SelfTestResult {
+  std::array<float, 3> gyro_ratio{};   // STR / ST_OTP per axis (0 when the OTP code is 0)
+  std::array<float, 3> accel_ratio{};
+  std::array<float, 3> gyro_response_dps{};
+  std::array<float, 3> accel_response_g{};
+  std::array<float, 3> gyro_offset_dps{};
+  bool gyro_pass = false;
+  bool accel_pass = false;
+  bool mag_run = false;
+  std::array<float, 3> mag_counts{};  // AK8963 self-test field after ASA
+  bool mag_pass = false;
+};
+
+class Mpu9250 {
+ public:
+  Mpu9250(hal::RegisterBus& bus, hal::Clock& clock, const Mpu9250Config& cfg = {},
+          MagAdapter* mag = nullptr) noexcept;
+
+  // Validates the configuration and runs the start-up state machine to completion.
+  // Errors: InvalidArgument (bad config), WrongDevice (WHO_AM_I / WIA / ASA), Nack / BusError,
+  // Timeout (a deadline passed), IoError (configuration read-back mismatch).
+  [[nodiscard]] hal::Status start() noexcept;
+  // One cycle. `missed_events` = DataReadyEvent::missed. See the header comment.
+  [[nodiscard]] hal::Status read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_events = 0) noexcept;
+  // AN-MPU-9250A-03 self-test (changes the configuration; start() again afterwards). Needs a
+  // started driver. The chip is sampled every 1 ms through the clock.
+  [[nodiscard]] hal::Status self_test(SelfTestResult& out) noexcept;
+
+  [[nodiscard]] const HealthCounters& health() const noexcept { return health_; }
+  [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept { return err_; }
+  [[nodiscard]] const Mpu9250Config& config() const noexcept { return cfg_; }
+  void set_calibration(const Calibration& c) noexcept { cfg_.calibration = c; }
+  [[nodiscard]] bool running() const noexcept { return state_ == State::Running; }
+  [[nodiscard]] std::uint8_t who_am_i() const noexcept { return who_am_i_; }
+  [[nodiscard]] const std::array<std::uint8_t, 3>& asa() const noexcept { return asa_; }
+  [[nodiscard]] bool mag_available() const noexcept { return mag_ok_; }
+  [[nodiscard]] float sample_rate_hz() const noexcept;
+  [[nodiscard]] std::uint8_t mag_slave_delay() const noexcept { return mag_dly_; }
+  [[nodiscard]] std::uint32_t backlog() const noexcept { return backlog_; }
+  [[nodiscard]] std::size_t config_entries() const noexcept { return n_entries_; }
+  // Bytes per burst / FIFO frame the driver reads each cycle.
+  [[nodiscard]] std::size_t burst_bytes() const noexcept;
+
+  // Checks a configuration without touching the bus; Ok or InvalidArgument with `err` set.
+  [[nodiscard]] static hal::Status validate(const Mpu9250Config& cfg, hal::BusKind bus, const MagAdapter* mag,
+                                            hal::ErrorInfo& err) noexcept;
+
+ private:
+  enum class State : std::uint8_t {
+    Idle, Reset, WaitReset, Probe, WaitSignalPath, Wake, WaitWake, Configure, MagInit, MagStream,
+    FifoSetup, Verify, Running, Failed
+  };
+  enum class Phase : std::uint8_t { Base, MagStream, Fifo };
+  struct Entry {
+    std::uint8_t reg;
+    std::uint8_t value;  // written
+    std::uint8_t set;    // bits that must read back 1
+    std::uint8_t clear;  // bits that must read back 0
+    Phase phase;
+  };
+
+  [[nodiscard]] hal::Status step() noexcept;  // one state-machine step; NoData = wait for deadline_
+  [[nodiscard]] hal::Status mag_step() noexcept;
+  void build_table() noexcept;
+  void add(mpu9250::Register r, std::uint8_t value, std::uint8_t set, std::uint8_t clear, Phase ph) noexcept;
+  [[nodiscard]] hal::Status write_phase(Phase ph) noexcept;
+  [[nodiscard]] hal::Status fifo_reset() noexcept;
+  [[nodiscard]] hal::Status wr(mpu9250::Register r, std::uint8_t v) noexcept;
+  [[nodiscard]] hal::Status rd(mpu9250::Register r, std::span<std::uint8_t> out,
+                               hal::Speed speed = hal::Speed::Config) noexcept;
+  [[nodiscard]] hal::Status check_who_am_i(std::uint8_t v) noexcept;
+  void begin_recovery() noexcept;
+  void health_step(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept;
+  void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept;
+  void convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample& out) noexcept;
+  [[nodiscard]] hal::Status average(int n, std::array<float, 3>& gyr_lsb, std::array<float, 3>& acc_lsb) noexcept;
+  [[nodiscard]] hal::Status mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept;
+
+  hal::RegisterBus& bus_;
+  hal::Clock& clock_;
+  Mpu9250Config cfg_;
+  MagAdapter* mag_;
+  HealthCounters health_{};
+  hal::ErrorInfo err_{};
+
+  State state_ = State::Idle;
+  std::int64_t deadline_ = 0;
+  std::int64_t probe_deadline_ = 0;
+  bool recovering_ = false;
+  std::uint8_t who_am_i_ = 0;
+
+  std::array<Entry, 24> table_{};
+  std::size_t n_entries_ = 0;
+  std::size_t health_idx_ = 0;
+  std::uint8_t user_ctrl_base_ = 0;
+  std::uint8_t fifo_sources_ = 0;
+
+  // magnetometer
+  bool mag_ok_ = false;
+  std::uint8_t mag_dly_ = 0;
+  std::size_t mag_script_ = 0;
+  std::uint8_t mag_phase_ = 0;  // 0 begin, 1 poll, 2 wait
+  std::int64_t mag_deadline_ = 0;
+  std::array<std::uint8_t, 3> asa_{};
+  std::array<float, 3> asa_scale_{1.0f, 1.0f, 1.0f};
+  std::array<std::uint8_t, 8> last_mag_block_{};
+  bool have_mag_block_ = false;
+  std::array<float, 3> last_mag_uT_{};
+  bool have_mag_value_ = false;
+  std::int64_t last_mag_activity_ns_ = 0;
+  std::int64_t next_bypass_read_ns_ = 0;
+
+  // data path
+  std::array<std::uint8_t, 14> last_imu_{};
+  bool have_imu_ = false;
+  std::uint32_t pending_flags_ = 0;
+  std::uint32_t backlog_ = 0;
+};
+
+}  // namespace ahrs::drivers

@@ -1,0 +1,846 @@
+#include "ahrs/drivers/mpu9250.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "ahrs/drivers/ak8963_registers.hpp"
+
+namespace ahrs::drivers {
+
+namespace m = mpu9250;
+namespace ak = ak8963;
+using hal::Status;
+using m::Register;
+
+namespace {
+constexpr std::size_t kImuBytes = 14;  // ACCEL_XOUT_H .. GYRO_ZOUT_L
+constexpr std::size_t kMagBytes = 8;   // ST1 .. ST2
+constexpr std::int64_t kPollPeriod_ns = 1'000'000;
+constexpr std::int64_t kRecoveryRetry_ns = 1'000'000'000;
+
+std::int16_t be16(const std::uint8_t* p) {
+  return static_cast<std::int16_t>(static_cast<std::uint16_t>((p[0] << 8) | p[1]));
+}
+std::int16_t le16(const std::uint8_t* p) {
+  return static_cast<std::int16_t>(static_cast<std::uint16_t>((p[1] << 8) | p[0]));
+}
+std::array<float, 3> mul(const std::array<float, 9>& M, const std::array<float, 3>& v) {
+  return {M[0] * v[0] + M[1] * v[1] + M[2] * v[2], M[3] * v[0] + M[4] * v[1] + M[5] * v[2],
+          M[6] * v[0] + M[7] * v[1] + M[8] * v[2]};
+}
+const char* who_am_i_meaning(std::uint8_t v) {
+  switch (v) {
+    case m::kWhoAmIMpu6500: return "MPU-6500 (accel+gyro only, no AK8963 magnetometer)";
+    case m::kWhoAmIMpu6050: return "MPU-6050 / MPU-9150 family (different register map)";
+    case m::kWhoAmIMpu6515: return "MPU-6515 (no magnetometer)";
+    case m::kWhoAmIMpu6880: return "MPU-6880 (no magnetometer)";
+    case 0x00:
+    case 0xFF: return "no device answering (bus stuck low/high)";
+    default: return "unknown device";
+  }
+}
+const char* reg_name(std::uint8_t r) {
+  switch (static_cast<Register>(r)) {
+    case Register::SMPLRT_DIV: return "SMPLRT_DIV";
+    case Register::CONFIG: return "CONFIG";
+    case Register::GYRO_CONFIG: return "GYRO_CONFIG";
+    case Register::ACCEL_CONFIG: return "ACCEL_CONFIG";
+    case Register::ACCEL_CONFIG2: return "ACCEL_CONFIG2";
+    case Register::FIFO_EN: return "FIFO_EN";
+    case Register::I2C_MST_CTRL: return "I2C_MST_CTRL";
+    case Register::I2C_SLV0_ADDR: return "I2C_SLV0_ADDR";
+    case Register::I2C_SLV0_REG: return "I2C_SLV0_REG";
+    case Register::I2C_SLV0_CTRL: return "I2C_SLV0_CTRL";
+    case Register::I2C_SLV4_CTRL: return "I2C_SLV4_CTRL";
+    case Register::I2C_MST_STATUS: return "I2C_MST_STATUS";
+    case Register::INT_PIN_CFG: return "INT_PIN_CFG";
+    case Register::INT_ENABLE: return "INT_ENABLE";
+    case Register::INT_STATUS: return "INT_STATUS";
+    case Register::ACCEL_XOUT_H: return "ACCEL_XOUT_H";
+    case Register::I2C_MST_DELAY_CTRL: return "I2C_MST_DELAY_CTRL";
+    case Register::SIGNAL_PATH_RESET: return "SIGNAL_PATH_RESET";
+    case Register::USER_CTRL: return "USER_CTRL";
+    case Register::PWR_MGMT_1: return "PWR_MGMT_1";
+    case Register::PWR_MGMT_2: return "PWR_MGMT_2";
+    case Register::FIFO_COUNTH: return "FIFO_COUNTH";
+    case Register::FIFO_R_W: return "FIFO_R_W";
+    case Register::WHO_AM_I: return "WHO_AM_I";
+    default: return "register";
+  }
+}
+
+// The AK8963 start-up script (reference §6.6): power-down between every mode change.
+enum class MagCheck : std::uint8_t { None, Wia, AsaX, AsaY, AsaZ };
+struct MagOp {
+  bool write;
+  ak::Register reg;
+  std::uint8_t value;
+  std::int64_t wait_ns;
+  MagCheck check;
+};
+constexpr std::uint8_t mode(ak::Mode md, bool bit16) {
+  return static_cast<std::uint8_t>(ak::CNTL1::MODE.put(static_cast<std::uint8_t>(md)) | (bit16 ? ak::CNTL1::BIT : 0u));
+}
+constexpr std::array<MagOp, 9> kMagScript{{
+    {true, ak::Register::CNTL2, ak::CNTL2::SRST, ak::kSoftResetWait_ns, MagCheck::None},
+    {false, ak::Register::WIA, 0, 0, MagCheck::Wia},
+    {true, ak::Register::CNTL1, mode(ak::Mode::PowerDown, false), ak::kModeChangeWait_ns, MagCheck::None},
+    {true, ak::Register::CNTL1, mode(ak::Mode::FuseRom, true), ak::kModeChangeWait_ns, MagCheck::None},
+    {false, ak::Register::ASAX, 0, 0, MagCheck::AsaX},
+    {false, ak::Register::ASAY, 0, 0, MagCheck::AsaY},
+    {false, ak::Register::ASAZ, 0, 0, MagCheck::AsaZ},
+    {true, ak::Register::CNTL1, mode(ak::Mode::PowerDown, false), ak::kModeChangeWait_ns, MagCheck::None},
+    {true, ak::Register::CNTL1, mode(ak::Mode::Continuous2, true), ak::kModeChangeWait_ns, MagCheck::None},
+}};
+}  // namespace
+
+Mpu9250::Mpu9250(hal::RegisterBus& bus, hal::Clock& clock, const Mpu9250Config& cfg, MagAdapter* mag) noexcept
+    : bus_(bus), clock_(clock), cfg_(cfg), mag_(mag) {}
+
+float Mpu9250::sample_rate_hz() const noexcept {
+  return m::sample_rate_hz(cfg_.gyro_fchoice_b, static_cast<std::uint8_t>(cfg_.gyro_dlpf), cfg_.smplrt_div);
+}
+
+std::size_t Mpu9250::burst_bytes() const noexcept {
+  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
+  return (cfg_.fifo ? 0u : 1u) + kImuBytes + (master ? kMagBytes : 0u);
+}
+
+// ---- validation --------------------------------------------------------------------------------
+Status Mpu9250::validate(const Mpu9250Config& c, hal::BusKind bus, const MagAdapter* mag, hal::ErrorInfo& err) noexcept {
+  char d[160];
+  auto bad = [&](const char* field) { return err.set(Status::InvalidArgument, "mpu9250 config", field, 0, d); };
+  if (static_cast<unsigned>(c.gyro_range) > 3) {
+    std::snprintf(d, sizeof d, "%u is not a GYRO_FS_SEL code (0..3 = 250/500/1000/2000 dps)", static_cast<unsigned>(c.gyro_range));
+    return bad("gyro_range");
+  }
+  if (static_cast<unsigned>(c.accel_range) > 3) {
+    std::snprintf(d, sizeof d, "%u is not an ACCEL_FS_SEL code (0..3 = 2/4/8/16 g)", static_cast<unsigned>(c.accel_range));
+    return bad("accel_range");
+  }
+  if (static_cast<unsigned>(c.gyro_dlpf) > m::CONFIG::DLPF_CFG.max_value()) {
+    std::snprintf(d, sizeof d, "%u is not a DLPF_CFG code (0..7)", static_cast<unsigned>(c.gyro_dlpf));
+    return bad("gyro_dlpf");
+  }
+  if (static_cast<unsigned>(c.accel_dlpf) > m::ACCEL_CONFIG2::A_DLPFCFG.max_value()) {
+    std::snprintf(d, sizeof d, "%u is not an A_DLPFCFG code (0..7)", static_cast<unsigned>(c.accel_dlpf));
+    return bad("accel_dlpf");
+  }
+  if (c.gyro_fchoice_b > m::GYRO_CONFIG::FCHOICE_B.max_value()) {
+    std::snprintf(d, sizeof d, "%u is not an FCHOICE_B value (0..3; 0 = DLPF in use)", c.gyro_fchoice_b);
+    return bad("gyro_fchoice_b");
+  }
+  const auto dlpf = static_cast<std::uint8_t>(c.gyro_dlpf);
+  if (c.smplrt_div != 0 && !m::smplrt_div_applies(c.gyro_fchoice_b, dlpf)) {
+    std::snprintf(d, sizeof d,
+                  "%u is ignored at FCHOICE_B=%u DLPF_CFG=%u (%.0f Hz); it applies only with FCHOICE_B=0, "
+                  "DLPF_CFG 1..6 (RM 4.4)",
+                  c.smplrt_div, c.gyro_fchoice_b, dlpf,
+                  static_cast<double>(m::internal_rate_hz(c.gyro_fchoice_b, dlpf)));
+    return bad("smplrt_div");
+  }
+  if (!(c.mag_read_rate_hz > 0.0f) || !std::isfinite(c.mag_read_rate_hz)) {
+    std::snprintf(d, sizeof d, "%g Hz must be a positive number", static_cast<double>(c.mag_read_rate_hz));
+    return bad("mag_read_rate_hz");
+  }
+  if (mag != nullptr && mag->path() == MagPath::Bypass && bus == hal::BusKind::Spi) {
+    std::snprintf(d, sizeof d, "the AK8963 bypass path needs an I2C host; on SPI use the internal master");
+    return bad("mag path");
+  }
+  const auto& R = c.mount_rotation;
+  float max_err = 0.0f;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      float dot = 0.0f;
+      for (int k = 0; k < 3; ++k) dot += R[static_cast<std::size_t>(3 * i + k)] * R[static_cast<std::size_t>(3 * j + k)];
+      max_err = std::max(max_err, std::fabs(dot - (i == j ? 1.0f : 0.0f)));
+    }
+  const float det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) +
+                    R[2] * (R[3] * R[7] - R[4] * R[6]);
+  if (!(max_err < 1e-3f) || !(std::fabs(det - 1.0f) < 1e-3f)) {
+    std::snprintf(d, sizeof d, "not a proper rotation (|R R^T - I| = %g, det = %g); give a row-major body<-sensor rotation",
+                  static_cast<double>(max_err), static_cast<double>(det));
+    return bad("mount_rotation");
+  }
+  const auto& k = c.calibration;
+  auto finite = [](const auto& a) { return std::all_of(a.begin(), a.end(), [](float v) { return std::isfinite(v); }); };
+  if (!finite(k.gyro_bias_rads) || !finite(k.acc_offset_ms2) || !finite(k.acc_matrix) || !finite(k.mag_offset_uT) ||
+      !finite(k.mag_matrix)) {
+    std::snprintf(d, sizeof d, "a calibration value is not finite");
+    return bad("calibration");
+  }
+  if (c.reset_wait_ns <= 0 || c.signal_path_reset_wait_ns < 0 || c.wake_wait_ns < 0 || c.probe_timeout_ns <= 0 ||
+      c.mag_op_timeout_ns <= 0 || c.mag_silence_timeout_ns <= 0) {
+    std::snprintf(d, sizeof d, "waits and timeouts must be positive");
+    return bad("timing");
+  }
+  return Status::Ok;
+}
+
+// ---- bus helpers -------------------------------------------------------------------------------
+Status Mpu9250::wr(Register r, std::uint8_t v) noexcept {
+  const Status s = bus_.write(m::addr(r), v);
+  if (s != Status::Ok) {
+    char d[150];
+    std::snprintf(d, sizeof d, "write 0x%02X to %s (0x%02X): %.90s", v, reg_name(m::addr(r)), m::addr(r),
+                  bus_.last_error().message);
+    err_.set(s, "mpu9250", "", 0, d);
+  }
+  return s;
+}
+
+Status Mpu9250::rd(Register r, std::span<std::uint8_t> out, hal::Speed speed) noexcept {
+  const Status s = bus_.read(m::addr(r), out, speed);
+  if (s != Status::Ok) {
+    char d[150];
+    std::snprintf(d, sizeof d, "read %zu bytes from %s (0x%02X): %.90s", out.size(), reg_name(m::addr(r)), m::addr(r),
+                  bus_.last_error().message);
+    err_.set(s, "mpu9250", "", 0, d);
+  }
+  return s;
+}
+
+Status Mpu9250::check_who_am_i(std::uint8_t v) noexcept {
+  if (v == m::kWhoAmIMpu9250 || v == m::kWhoAmIMpu9255) {
+    who_am_i_ = v;
+    return Status::Ok;
+  }
+  char d[150];
+  std::snprintf(d, sizeof d, "read 0x%02X = %s; this driver needs 0x71 (MPU-9250) or 0x73 (MPU-9255)", v,
+                who_am_i_meaning(v));
+  return err_.set(Status::WrongDevice, "mpu9250", "WHO_AM_I (0x75)", 0, d);
+}
+
+// ---- configuration table -----------------------------------------------------------------------
+void Mpu9250::add(Register r, std::uint8_t value, std::uint8_t set, std::uint8_t clear, Phase ph) noexcept {
+  if (n_entries_ < table_.size()) table_[n_entries_++] = Entry{m::addr(r), value, set, clear, ph};
+}
+
+void Mpu9250::build_table() noexcept {
+  n_entries_ = 0;
+  health_idx_ = 0;
+  const bool spi = bus_.kind() == hal::BusKind::Spi;
+  const bool master = mag_ != nullptr && mag_->path() == MagPath::InternalMaster;
+  const bool bypass = mag_ != nullptr && mag_->path() == MagPath::Bypass;
+  auto exact = [&](Register r, std::uint8_t v, Phase ph) { add(r, v, v, static_cast<std::uint8_t>(~v), ph); };
+
+  const std::uint8_t pm1 = m::PWR_MGMT_1::CLKSEL.put(m::PWR_MGMT_1::kClkAutoPll);
+  add(Register::PWR_MGMT_1, pm1, pm1,
+      m::PWR_MGMT_1::SLEEP | m::PWR_MGMT_1::CYCLE | m::PWR_MGMT_1::GYRO_STANDBY | m::PWR_MGMT_1::PD_PTAT, Phase::Base);
+  exact(Register::PWR_MGMT_2, 0, Phase::Base);
+  exact(Register::SMPLRT_DIV, cfg_.smplrt_div, Phase::Base);
+  const std::uint8_t config = static_cast<std::uint8_t>(m::CONFIG::DLPF_CFG.put(static_cast<std::uint8_t>(cfg_.gyro_dlpf)) |
+                                                        (cfg_.fifo ? m::CONFIG::FIFO_MODE : 0u));
+  exact(Register::CONFIG, config, Phase::Base);
+  exact(Register::GYRO_CONFIG,
+        static_cast<std::uint8_t>(m::GYRO_CONFIG::GYRO_FS_SEL.put(static_cast<std::uint8_t>(cfg_.gyro_range)) |
+                                  m::GYRO_CONFIG::FCHOICE_B.put(cfg_.gyro_fchoice_b)),
+        Phase::Base);
+  exact(Register::ACCEL_CONFIG, m::ACCEL_CONFIG::ACCEL_FS_SEL.put(static_cast<std::uint8_t>(cfg_.accel_range)), Phase::Base);
+  const std::uint8_t ac2 = static_cast<std::uint8_t>(m::ACCEL_CONFIG2::A_DLPFCFG.put(static_cast<std::uint8_t>(cfg_.accel_dlpf)) |
+                                                     (cfg_.accel_dlpf_bypass ? m::ACCEL_CONFIG2::ACCEL_FCHOICE_B : 0u));
+  // bits 7:4 are reserved (D12): not checked
+  add(Register::ACCEL_CONFIG2, ac2, ac2,
+      static_cast<std::uint8_t>(~ac2 & (m::ACCEL_CONFIG2::ACCEL_FCHOICE_B | m::ACCEL_CONFIG2::A_DLPFCFG.mask())), Phase::Base);
+  const std::uint8_t pin = static_cast<std::uint8_t>(
+      (cfg_.int_active_low ? m::INT_PIN_CFG::ACTL : 0u) | (cfg_.int_open_drain ? m::INT_PIN_CFG::OPEN : 0u) |
+      (cfg_.int_latched ? m::INT_PIN_CFG::LATCH_INT_EN : 0u) |
+      (cfg_.int_any_read_clears ? m::INT_PIN_CFG::INT_ANYRD_2CLEAR : 0u) | (bypass ? m::INT_PIN_CFG::BYPASS_EN : 0u));
+  exact(Register::INT_PIN_CFG, pin, Phase::Base);
+  exact(Register::INT_ENABLE, cfg_.data_ready_interrupt ? m::INT_ENABLE::RAW_RDY_EN : std::uint8_t{0}, Phase::Base);
+  if (master) {
+    exact(Register::I2C_MST_CTRL,
+          static_cast<std::uint8_t>(m::I2C_MST_CTRL::WAIT_FOR_ES | m::I2C_MST_CTRL::I2C_MST_P_NSR |
+                                    m::I2C_MST_CTRL::I2C_MST_CLK.put(m::I2C_MST_CTRL::kClk400kHz)),
+          Phase::Base);
+  }
+  const std::uint8_t uc = static_cast<std::uint8_t>((spi ? m::USER_CTRL::I2C_IF_DIS : 0u) |
+                                                    (master ? m::USER_CTRL::I2C_MST_EN : 0u) |
+                                                    (cfg_.fifo ? m::USER_CTRL::FIFO_EN : 0u));
+  user_ctrl_base_ = static_cast<std::uint8_t>(uc & ~m::USER_CTRL::FIFO_EN);
+  // I2C_IF_DIS may read back 0 on some parts (D6): written, never checked.
+  add(Register::USER_CTRL, user_ctrl_base_, static_cast<std::uint8_t>(uc & ~m::USER_CTRL::I2C_IF_DIS),
+      static_cast<std::uint8_t>(~uc & (m::USER_CTRL::FIFO_EN | m::USER_CTRL::I2C_MST_EN)), Phase::Base);
+
+  // Magnetometer streaming: SLV0 reads ST1..ST2 (8 bytes) every 1 + I2C_MST_DLY samples.
+  const float ratio = sample_rate_hz() / cfg_.mag_read_rate_hz;
+  const float dly_f = std::clamp(std::floor(ratio) - 1.0f, 0.0f, static_cast<float>(m::I2C_SLV4_CTRL::I2C_MST_DLY.max_value()));
+  mag_dly_ = master ? static_cast<std::uint8_t>(dly_f) : 0;
+  if (master) {
+    exact(Register::I2C_SLV0_ADDR,
+          static_cast<std::uint8_t>(m::I2C_SLV_ADDR::RNW | m::I2C_SLV_ADDR::ID.put(ak::kI2cAddress)), Phase::MagStream);
+    exact(Register::I2C_SLV0_REG, ak::addr(ak::Register::ST1), Phase::MagStream);
+    exact(Register::I2C_SLV0_CTRL,
+          static_cast<std::uint8_t>(m::I2C_SLV_CTRL::EN | m::I2C_SLV_CTRL::LENG.put(static_cast<std::uint8_t>(kMagBytes))),
+          Phase::MagStream);
+    const std::uint8_t d = m::I2C_SLV4_CTRL::I2C_MST_DLY.put(mag_dly_);
+    add(Register::I2C_SLV4_CTRL, d, d, static_cast<std::uint8_t>(m::I2C_SLV4_CTRL::I2C_MST_DLY.mask() & ~d), Phase::MagStream);
+    exact(Register::I2C_MST_DELAY_CTRL,
+          static_cast<std::uint8_t>(m::I2C_MST_DELAY_CTRL::DELAY_ES_SHADOW |
+                                    (mag_dly_ > 0 ? m::I2C_MST_DELAY_CTRL::I2C_SLV0_DLY_EN : 0u)),
+          Phase::MagStream);
+  }
+  fifo_sources_ = 0;
+  if (cfg_.fifo) {
+    fifo_sources_ = static_cast<std::uint8_t>(m::FIFO_EN::ACCEL | m::FIFO_EN::TEMP_OUT | m::FIFO_EN::GYRO_XOUT |
+                                              m::FIFO_EN::GYRO_YOUT | m::FIFO_EN::GYRO_ZOUT |
+                                              (master ? m::FIFO_EN::SLV_0 : 0u));
+    exact(Register::FIFO_EN, fifo_sources_, Phase::Fifo);
+  }
+}
+
+Status Mpu9250::write_phase(Phase ph) noexcept {
+  for (std::size_t i = 0; i < n_entries_; ++i) {
+    if (table_[i].phase != ph || table_[i].reg == m::addr(Register::FIFO_EN)) continue;
+    const Status s = wr(static_cast<Register>(table_[i].reg), table_[i].value);
+    if (s != Status::Ok) return s;
+  }
+  return Status::Ok;
+}
+
+Status Mpu9250::fifo_reset() noexcept {  // reference §6.4 reset procedure
+  Status s = wr(Register::FIFO_EN, 0);
+  if (s == Status::Ok) s = wr(Register::USER_CTRL, static_cast<std::uint8_t>(user_ctrl_base_ | m::USER_CTRL::FIFO_RST));
+  if (s == Status::Ok) s = wr(Register::USER_CTRL, static_cast<std::uint8_t>(user_ctrl_base_ | m::USER_CTRL::FIFO_EN));
+  if (s == Status::Ok) s = wr(Register::FIFO_EN, fifo_sources_);
+  backlog_ = 0;
+  return s;
+}
+
+// ---- start-up state machine --------------------------------------------------------------------
+Status Mpu9250::start() noexcept {
+  err_.clear();
+  if (const Status v = validate(cfg_, bus_.kind(), mag_, err_); v != Status::Ok) {
+    state_ = State::Failed;
+    return v;
+  }
+  state_ = State::Reset;
+  recovering_ = false;
+  for (int guard = 0; guard < 100000; ++guard) {
+    const Status s = step();
+    if (s == Status::Ok) return s;
+    if (s != Status::NoData) {
+      state_ = State::Failed;
+      return s;
+    }
+    if (clock_.now_ns() < deadline_) {
+      const Status z = clock_.sleep_until(deadline_);
+      if (z != Status::Ok) return err_.set(z, "mpu9250", "start", 0, "clock sleep failed");
+    }
+  }
+  state_ = State::Failed;
+  return err_.set(Status::Timeout, "mpu9250", "start", 0, "start-up state machine did not finish");
+}
+
+void Mpu9250::begin_recovery() noexcept {
+  ++health_.resets;
+  recovering_ = true;
+  state_ = State::Reset;
+  have_imu_ = false;
+  have_mag_block_ = false;
+  backlog_ = 0;
+}
+
+Status Mpu9250::step() noexcept {
+  const std::int64_t now = clock_.now_ns();
+  const bool spi = bus_.kind() == hal::BusKind::Spi;
+  deadline_ = now;
+  switch (state_) {
+    case State::Idle:
+    case State::Failed:
+    case State::Running:
+      return state_ == State::Running ? Status::Ok : err_.set(Status::InvalidArgument, "mpu9250", "read", 0, "not started");
+    case State::Reset: {
+      // Aux-bus safety: stop the internal master before H_RESET (reference §6.1). Failures are
+      // expected here when the chip is itself in reset; the probe below decides.
+      (void)bus_.write(m::addr(Register::USER_CTRL), spi ? m::USER_CTRL::I2C_IF_DIS : std::uint8_t{0});
+      (void)bus_.write(m::addr(Register::PWR_MGMT_1), m::PWR_MGMT_1::H_RESET);
+      mag_ok_ = false;
+      have_imu_ = false;
+      deadline_ = now + cfg_.reset_wait_ns;
+      probe_deadline_ = deadline_ + cfg_.probe_timeout_ns;
+      state_ = State::WaitReset;
+      return Status::NoData;
+    }
+    case State::WaitReset:
+      if (now < probe_deadline_ - cfg_.probe_timeout_ns) {
+        deadline_ = probe_deadline_ - cfg_.probe_timeout_ns;
+        return Status::NoData;
+      }
+      state_ = State::Probe;
+      [[fallthrough]];
+    case State::Probe: {
+      std::uint8_t v = 0;
+      const Status s = rd(Register::WHO_AM_I, std::span<std::uint8_t>(&v, 1));
+      if (s != Status::Ok || v == 0x00 || v == 0xFF) {
+        if (now < probe_deadline_) {
+          deadline_ = now + 10 * m::kNsPerMs;
+          return Status::NoData;
+        }
+        if (s != Status::Ok) return s;  // err_ says which transfer failed and why
+        return check_who_am_i(v);
+      }
+      if (const Status w = check_who_am_i(v); w != Status::Ok) return w;
+      if (spi) {  // right after start-up, so the part cannot fall into I2C mode (PS §7.1)
+        if (const Status w = wr(Register::USER_CTRL, m::USER_CTRL::I2C_IF_DIS); w != Status::Ok) return w;
+      }
+      if (const Status w = wr(Register::SIGNAL_PATH_RESET, m::SIGNAL_PATH_RESET::ALL); w != Status::Ok) return w;
+      deadline_ = now + cfg_.signal_path_reset_wait_ns;
+      state_ = State::WaitSignalPath;
+      return Status::NoData;
+    }
+    case State::WaitSignalPath:
+      state_ = State::Wake;
+      return Status::NoData;  // deadline was set when entering
+    case State::Wake: {
+      if (const Status w = wr(Register::PWR_MGMT_1, m::PWR_MGMT_1::CLKSEL.put(m::PWR_MGMT_1::kClkAutoPll)); w != Status::Ok)
+        return w;
+      deadline_ = now + cfg_.wake_wait_ns;
+      state_ = State::WaitWake;
+      return Status::NoData;
+    }
+    case State::WaitWake:
+      state_ = State::Configure;
+      return Status::NoData;
+    case State::Configure: {
+      build_table();
+      if (const Status w = write_phase(Phase::Base); w != Status::Ok) return w;
+      if (mag_ != nullptr) {
+        mag_->set_master_delay(0);
+        mag_script_ = 0;
+        mag_phase_ = 0;
+        state_ = State::MagInit;
+      } else {
+        state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
+      }
+      return Status::NoData;
+    }
+    case State::MagInit: {
+      const Status s = mag_step();
+      if (s != Status::Ok) return s;
+      state_ = State::MagStream;
+      return Status::NoData;
+    }
+    case State::MagStream:
+      if (const Status w = write_phase(Phase::MagStream); w != Status::Ok) return w;
+      mag_->set_master_delay(mag_dly_);
+      mag_ok_ = true;
+      have_mag_block_ = false;
+      last_mag_activity_ns_ = now;
+      next_bypass_read_ns_ = now;
+      state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
+      return Status::NoData;
+    case State::FifoSetup:
+      if (const Status w = fifo_reset(); w != Status::Ok) return w;
+      state_ = State::Verify;
+      return Status::NoData;
+    case State::Verify: {
+      for (std::size_t i = 0; i < n_entries_; ++i) {
+        const Entry& e = table_[i];
+        std::uint8_t v = 0;
+        if (const Status s = rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)); s != Status::Ok) return s;
+        if ((v & e.set) != e.set || (v & e.clear) != 0) {
+          ++health_.bad_register;
+          char d[150];
+          std::snprintf(d, sizeof d, "%s (0x%02X) reads 0x%02X after writing 0x%02X (bits 0x%02X must be set, 0x%02X clear)",
+                        reg_name(e.reg), e.reg, v, e.value, e.set, e.clear);
+          return err_.set(Status::IoError, "mpu9250", "configuration read-back", 0, d);
+        }
+      }
+      std::uint8_t st = 0;
+      if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1)); s != Status::Ok) return s;
+      state_ = State::Running;
+      if (recovering_) pending_flags_ |= kSampleReconfigured;
+      recovering_ = false;
+      return Status::Ok;
+    }
+  }
+  return Status::InvalidArgument;
+}
+
+Status Mpu9250::mag_step() noexcept {
+  const std::int64_t now = clock_.now_ns();
+  const MagOp& op = kMagScript[mag_script_];
+  if (mag_phase_ == 0) {
+    const Status s = op.write ? mag_->begin_write(ak::addr(op.reg), op.value) : mag_->begin_read(ak::addr(op.reg));
+    if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
+    mag_deadline_ = now + cfg_.mag_op_timeout_ns;
+    mag_phase_ = 1;
+  }
+  if (mag_phase_ == 1) {
+    std::uint8_t v = 0;
+    const Status s = mag_->poll(v);
+    if (s == Status::NoData) {
+      if (now >= mag_deadline_) {
+        char d[120];
+        std::snprintf(d, sizeof d, "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set)",
+                      ak::addr(op.reg), static_cast<long long>(cfg_.mag_op_timeout_ns / m::kNsPerMs));
+        return err_.set(Status::Timeout, "mpu9250", "AK8963", 0, d);
+      }
+      deadline_ = now + kPollPeriod_ns;
+      return Status::NoData;
+    }
+    if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
+    char d[150];
+    switch (op.check) {
+      case MagCheck::Wia:
+        if (v != ak::kWia) {
+          std::snprintf(d, sizeof d,
+                        "WIA (0x00) read 0x%02X, expected 0x48: no AK8963 behind this MPU-9250 (MPU-6500-based board?)", v);
+          return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
+        }
+        break;
+      case MagCheck::AsaX:
+      case MagCheck::AsaY:
+      case MagCheck::AsaZ: {
+        const std::size_t i = static_cast<std::size_t>(op.check) - static_cast<std::size_t>(MagCheck::AsaX);
+        if (v == 0x00 || v == 0xFF) {
+          std::snprintf(d, sizeof d, "ASA%c (0x%02X) read 0x%02X: fuse ROM not readable (not in fuse-ROM mode?)",
+                        static_cast<char>('X' + i), ak::addr(op.reg), v);
+          return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
+        }
+        asa_[i] = v;
+        asa_scale_[i] = (static_cast<float>(v) + ak::kAsaOffset) / ak::kAsaDivisor;
+        break;
+      }
+      case MagCheck::None:
+        break;
+    }
+    mag_phase_ = 2;
+    deadline_ = now + op.wait_ns;
+    return Status::NoData;
+  }
+  // phase 2: the wait after the op has passed (step() is called again only at deadline_)
+  mag_phase_ = 0;
+  ++mag_script_;
+  if (mag_script_ >= kMagScript.size()) return Status::Ok;
+  return Status::NoData;
+}
+
+// ---- data path ---------------------------------------------------------------------------------
+void Mpu9250::health_step(std::int64_t now) noexcept {
+  (void)now;
+  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
+  const std::size_t slots = n_entries_ + (master ? 1u : 0u);
+  if (slots == 0) return;
+  const std::size_t idx = health_idx_++ % slots;
+  std::uint8_t v = 0;
+  if (idx == n_entries_) {  // the internal master's NACK bits
+    if (rd(Register::I2C_MST_STATUS, std::span<std::uint8_t>(&v, 1)) != Status::Ok) {
+      ++health_.bus_errors;
+      return;
+    }
+    if (v & m::I2C_MST_STATUS::I2C_SLV0_NACK) ++health_.mag_nacks;
+    return;
+  }
+  const Entry& e = table_[idx];
+  if (rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)) != Status::Ok) {
+    ++health_.bus_errors;
+    return;
+  }
+  if ((v & e.set) != e.set || (v & e.clear) != 0) {
+    ++health_.bad_register;
+    char d[150];
+    std::snprintf(d, sizeof d, "%s (0x%02X) reads 0x%02X, configured 0x%02X: chip reset or brown-out; reconfiguring",
+                  reg_name(e.reg), e.reg, v, e.value);
+    err_.set(Status::IoError, "mpu9250", "health read-back", 0, d);
+    begin_recovery();
+  }
+}
+
+void Mpu9250::convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample& out) noexcept {
+  if (!mag_ok_) {
+    out.flags |= kSampleMagInvalid;
+    return;
+  }
+  bool fresh = false;
+  if (mag8 != nullptr) {
+    const std::uint8_t st1 = mag8[0], st2 = mag8[7];
+    const bool changed = !have_mag_block_ || std::memcmp(mag8, last_mag_block_.data(), kMagBytes) != 0;
+    std::memcpy(last_mag_block_.data(), mag8, kMagBytes);
+    have_mag_block_ = true;
+    if ((st1 & ak::ST1::DRDY) && changed) {
+      last_mag_activity_ns_ = now;
+      if (st2 & ak::ST2::HOFL) {
+        ++health_.mag_overflows;
+        out.flags |= kSampleMagOverflow;
+      } else if (!(st2 & ak::ST2::BITM)) {
+        ++health_.bad_register;  // CNTL1.BIT lost: the AK8963 is not in 16-bit mode
+      } else {
+        std::array<float, 3> h{};
+        for (std::size_t i = 0; i < 3; ++i)
+          h[i] = static_cast<float>(le16(mag8 + 1 + 2 * i)) * asa_scale_[i] * ak::kUtPerLsb16;
+        // AK8963 axes -> accel axes: x = my, y = mx, z = -mz (reference §4)
+        std::array<float, 3> ma{h[1], h[0], -h[2]};
+        for (std::size_t i = 0; i < 3; ++i) ma[i] -= cfg_.calibration.mag_offset_uT[i];
+        last_mag_uT_ = mul(cfg_.calibration.mag_matrix, ma);
+        have_mag_value_ = true;
+        fresh = true;
+      }
+    }
+  }
+  if (fresh) {
+    out.flags |= kSampleMagFresh;
+  } else {
+    ++health_.mag_stale;
+    out.flags |= kSampleMagStale;
+  }
+  if (!have_mag_value_) {
+    out.flags |= kSampleMagInvalid;
+    out.mag_uT = {};
+  } else {
+    out.mag_uT = mul(cfg_.mount_rotation, last_mag_uT_);
+  }
+}
+
+void Mpu9250::convert(const std::uint8_t* imu, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept {
+  out.t_ns = t_ns;
+  const float alsb = m::kAccelLsbPerG[static_cast<std::size_t>(cfg_.accel_range)];
+  const float glsb = m::kGyroLsbPerDps[static_cast<std::size_t>(cfg_.gyro_range)];
+  std::array<float, 3> a{}, g{};
+  for (std::size_t i = 0; i < 3; ++i) {
+    const std::int16_t ra = be16(imu + 2 * i), rg = be16(imu + 8 + 2 * i);
+    if (ra == m::kRawMax || ra == m::kRawMin) out.flags |= kSampleAccSaturated;
+    if (rg == m::kRawMax || rg == m::kRawMin) out.flags |= kSampleGyrSaturated;
+    a[i] = static_cast<float>(ra) / alsb * m::kStandardGravity_ms2 - cfg_.calibration.acc_offset_ms2[i];
+    g[i] = static_cast<float>(rg) / glsb * m::kRadPerDeg - cfg_.calibration.gyro_bias_rads[i];
+  }
+  out.acc_ms2 = mul(cfg_.mount_rotation, mul(cfg_.calibration.acc_matrix, a));
+  out.gyr_rads = mul(cfg_.mount_rotation, g);
+  out.temp_degC = static_cast<float>(be16(imu + 6)) / m::kTempLsbPerDegC + m::kTempOffsetDegC;
+  convert_mag(mag8, clock_.now_ns(), out);
+}
+
+Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_events) noexcept {
+  out = ImuSample{};
+  out.t_ns = t_ns;
+  if (missed_events != 0) {
+    health_.data_ready_missed += missed_events;
+    pending_flags_ |= kSampleDataReadyMissed;
+  }
+  const std::int64_t now = clock_.now_ns();
+  if (state_ == State::Idle || (state_ == State::Failed && !recovering_))
+    return err_.set(Status::InvalidArgument, "mpu9250", "read", 0, "read() before a successful start()");
+  if (state_ != State::Running) {
+    if (state_ == State::Failed) {  // a recovery attempt failed: retry after a pause
+      if (now < deadline_) return Status::NoData;
+      state_ = State::Reset;
+    }
+    if (now < deadline_) return Status::NoData;
+    const Status s = step();
+    if (s == Status::NoData || s == Status::Ok) return Status::NoData;
+    if (s == Status::BusError || s == Status::Nack) ++health_.bus_errors;
+    state_ = State::Failed;  // recovering_ stays true: retry later
+    deadline_ = now + kRecoveryRetry_ns;
+    return s;
+  }
+
+  std::array<std::uint8_t, 1 + kImuBytes + kMagBytes> buf{};
+  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
+  const std::uint8_t* imu = nullptr;
+  const std::uint8_t* mag8 = nullptr;
+  std::int64_t t = t_ns;
+  if (!cfg_.fifo) {
+    const std::size_t n = 1 + kImuBytes + (master ? kMagBytes : 0u);
+    if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(buf.data(), n), hal::Speed::SensorRead);
+        s != Status::Ok) {
+      ++health_.bus_errors;
+      return s;
+    }
+    imu = buf.data() + 1;
+    if (master) mag8 = buf.data() + 1 + kImuBytes;
+  } else {
+    bool have = false;
+    const std::size_t frame = kImuBytes + (master ? kMagBytes : 0u);
+    if (const Status s = read_fifo_frame(std::span<std::uint8_t>(buf.data(), frame), have); s != Status::Ok) {
+      ++health_.bus_errors;
+      return s;
+    }
+    if (!have) {
+      health_step(now);
+      return Status::NoData;
+    }
+    imu = buf.data();
+    if (master) mag8 = buf.data() + kImuBytes;
+    const float rate = sample_rate_hz();
+    t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(1e9f / rate);
+  }
+  // A chip that reset reads all-zero sensor registers (asleep, registers at reset values).
+  if (std::all_of(imu, imu + kImuBytes, [](std::uint8_t b) { return b == 0; })) {
+    ++health_.bad_register;
+    err_.set(Status::IoError, "mpu9250", "sensor registers", 0, "all zero: chip reset or asleep; reconfiguring");
+    begin_recovery();
+    return Status::NoData;
+  }
+  if (!cfg_.fifo) {
+    if (have_imu_ && std::memcmp(imu, last_imu_.data(), kImuBytes) == 0) {
+      ++health_.duplicates;
+      out.flags |= kSampleDuplicate;
+    }
+    std::memcpy(last_imu_.data(), imu, kImuBytes);
+    have_imu_ = true;
+  }
+  std::array<std::uint8_t, kMagBytes> bypass_block{};
+  if (mag_ok_ && mag_->path() == MagPath::Bypass && now >= next_bypass_read_ns_) {
+    if (mag_->read_block(ak::addr(ak::Register::ST1), bypass_block) == Status::Ok) {
+      mag8 = bypass_block.data();
+    } else {
+      ++health_.bus_errors;
+      err_.set(Status::BusError, "mpu9250", "AK8963 bypass read", 0, mag_->last_error().message);
+    }
+    next_bypass_read_ns_ = now + static_cast<std::int64_t>(1e9f / cfg_.mag_read_rate_hz);
+  }
+  convert(imu, mag8, t, out);
+  out.flags |= pending_flags_;
+  pending_flags_ = 0;
+  health_step(now);
+  if (state_ != State::Running) return Status::NoData;  // the read-back found a reset chip
+  if (mag_ok_ && now - last_mag_activity_ns_ > cfg_.mag_silence_timeout_ns) {
+    // The AK8963 stopped measuring (own reset, lost mode): configure everything again.
+    ++health_.bad_register;
+    err_.set(Status::IoError, "mpu9250", "AK8963", 0, "no new measurement within the silence timeout; reconfiguring");
+    begin_recovery();
+  }
+  ++health_.samples;
+  return Status::Ok;
+}
+
+Status Mpu9250::read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept {
+  have = false;
+  std::array<std::uint8_t, 2> c{};
+  if (const Status s = rd(Register::FIFO_COUNTH, c, hal::Speed::SensorRead); s != Status::Ok) return s;
+  const std::size_t count = (static_cast<std::size_t>(m::FIFO_COUNTH::FIFO_CNT_HI.get(c[0])) << 8) | c[1];
+  if (count + frame.size() > m::kFifoSize) {  // full (stop mode drops the rest): alignment is gone
+    ++health_.fifo_overflows;
+    pending_flags_ |= kSampleFifoOverflow;
+    return fifo_reset();
+  }
+  if (count % frame.size() != 0) {  // integrity: not a whole number of frames
+    ++health_.fifo_misaligned;
+    pending_flags_ |= kSampleFifoOverflow;
+    return fifo_reset();
+  }
+  if (count == 0) return Status::Ok;
+  if (const Status s = rd(Register::FIFO_R_W, frame, hal::Speed::SensorRead); s != Status::Ok) return s;
+  backlog_ = static_cast<std::uint32_t>(count / frame.size() - 1);
+  have = true;
+  return Status::Ok;
+}
+
+// ---- self-test ---------------------------------------------------------------------------------
+Status Mpu9250::average(int n, std::array<float, 3>& g, std::array<float, 3>& a) noexcept {
+  g = {};
+  a = {};
+  std::array<std::uint8_t, kImuBytes> b{};
+  for (int k = 0; k < n; ++k) {
+    (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);  // 1 kHz
+    if (const Status s = rd(Register::ACCEL_XOUT_H, b, hal::Speed::SensorRead); s != Status::Ok) return s;
+    for (std::size_t i = 0; i < 3; ++i) {
+      a[i] += static_cast<float>(be16(b.data() + 2 * i));
+      g[i] += static_cast<float>(be16(b.data() + 8 + 2 * i));
+    }
+  }
+  for (std::size_t i = 0; i < 3; ++i) {
+    a[i] /= static_cast<float>(n);
+    g[i] /= static_cast<float>(n);
+  }
+  return Status::Ok;
+}
+
+Status Mpu9250::mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept {
+  Status s = write ? mag_->begin_write(reg, value) : mag_->begin_read(reg);
+  const std::int64_t end = clock_.now_ns() + cfg_.mag_op_timeout_ns;
+  while (s == Status::Ok) {
+    s = mag_->poll(out);
+    if (s != Status::NoData) break;
+    if (clock_.now_ns() >= end) return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "SLV4 transfer timed out");
+    (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);
+    s = Status::Ok;
+  }
+  if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963 self-test", 0, mag_->last_error().message);
+  return Status::Ok;
+}
+
+Status Mpu9250::self_test(SelfTestResult& r) noexcept {
+  r = SelfTestResult{};
+  if (state_ != State::Running) return err_.set(Status::InvalidArgument, "mpu9250", "self_test", 0, "start() first");
+  state_ = State::Idle;  // the configuration is changed: start() again afterwards
+  auto settle = [&] { (void)clock_.sleep_until(clock_.now_ns() + m::kSelfTestSettle_ns); };
+  // AN-ST step 1: 1 kHz, DLPF 92 Hz, +-250 dps, +-2 g.
+  Status s = wr(Register::SMPLRT_DIV, 0);
+  if (s == Status::Ok) s = wr(Register::CONFIG, m::CONFIG::DLPF_CFG.put(static_cast<std::uint8_t>(m::GyroDlpf::Bw92Hz)));
+  if (s == Status::Ok) s = wr(Register::GYRO_CONFIG, 0);
+  if (s == Status::Ok) s = wr(Register::ACCEL_CONFIG2, m::ACCEL_CONFIG2::A_DLPFCFG.put(static_cast<std::uint8_t>(m::AccelDlpf::Bw99Hz)));
+  if (s == Status::Ok) s = wr(Register::ACCEL_CONFIG, 0);
+  if (s != Status::Ok) return s;
+  settle();
+  std::array<float, 3> og{}, oa{}, sg{}, sa{};
+  if ((s = average(m::kSelfTestSamples, og, oa)) != Status::Ok) return s;
+  s = wr(Register::GYRO_CONFIG, m::GYRO_CONFIG::SELF_TEST.put(m::GYRO_CONFIG::SELF_TEST.max_value()));
+  if (s == Status::Ok) s = wr(Register::ACCEL_CONFIG, m::ACCEL_CONFIG::SELF_TEST.put(m::ACCEL_CONFIG::SELF_TEST.max_value()));
+  if (s != Status::Ok) return s;
+  settle();
+  if ((s = average(m::kSelfTestSamples, sg, sa)) != Status::Ok) return s;
+  s = wr(Register::GYRO_CONFIG, 0);
+  if (s == Status::Ok) s = wr(Register::ACCEL_CONFIG, 0);
+  if (s != Status::Ok) return s;
+  settle();
+  std::array<std::uint8_t, 3> cg{}, ca{};
+  if ((s = rd(Register::SELF_TEST_X_GYRO, cg)) != Status::Ok) return s;
+  if ((s = rd(Register::SELF_TEST_X_ACCEL, ca)) != Status::Ok) return s;
+  const float glsb = m::kGyroLsbPerDps[0], alsb = m::kAccelLsbPerG[0];
+  r.gyro_pass = r.accel_pass = true;
+  for (std::size_t i = 0; i < 3; ++i) {
+    const float str_g = sg[i] - og[i], str_a = sa[i] - oa[i];
+    r.gyro_response_dps[i] = str_g / glsb;
+    r.accel_response_g[i] = str_a / alsb;
+    r.gyro_offset_dps[i] = og[i] / glsb;
+    if (cg[i] != 0) {
+      const float otp = m::kSelfTestOtpBase_lsb * std::pow(m::kSelfTestOtpGrowth, static_cast<float>(cg[i]) - 1.0f);
+      r.gyro_ratio[i] = str_g / otp;
+      r.gyro_pass &= r.gyro_ratio[i] > m::kSelfTestGyroMinRatio;
+    } else {
+      r.gyro_pass &= std::fabs(r.gyro_response_dps[i]) >= m::kSelfTestGyroMinAbs_dps;
+    }
+    r.gyro_pass &= std::fabs(r.gyro_offset_dps[i]) <= m::kSelfTestGyroMaxOffset_dps;
+    if (ca[i] != 0) {
+      const float otp = m::kSelfTestOtpBase_lsb * std::pow(m::kSelfTestOtpGrowth, static_cast<float>(ca[i]) - 1.0f);
+      r.accel_ratio[i] = str_a / otp;
+      r.accel_pass &= r.accel_ratio[i] > m::kSelfTestAccelMinRatio && r.accel_ratio[i] < m::kSelfTestAccelMaxRatio;
+    } else {
+      const float g = std::fabs(r.accel_response_g[i]);
+      r.accel_pass &= g >= m::kSelfTestAccelMinAbs_g && g <= m::kSelfTestAccelMaxAbs_g;
+    }
+  }
+  if (mag_ok_) {  // AK8963 self-test (AKM §6.4.5): PD -> ASTC.SELF -> mode 1000 -> DRDY -> data -> ASTC 0 -> PD
+    r.mag_run = true;
+    std::uint8_t v = 0;
+    if (mag_->path() == MagPath::InternalMaster && (s = wr(Register::I2C_SLV0_CTRL, 0)) != Status::Ok) return s;
+    mag_->set_master_delay(0);
+    auto wait_mode = [&] { (void)clock_.sleep_until(clock_.now_ns() + ak::kModeChangeWait_ns); };
+    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
+    wait_mode();
+    if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
+    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
+    const std::int64_t end = clock_.now_ns() + 100 * m::kNsPerMs;
+    for (;;) {
+      if ((s = mag_transfer(false, ak::addr(ak::Register::ST1), 0, v)) != Status::Ok) return s;
+      if (v & ak::ST1::DRDY) break;
+      if (clock_.now_ns() >= end) return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "ST1.DRDY not set within 100 ms");
+      (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);
+    }
+    std::array<std::uint8_t, 7> d{};
+    for (std::uint8_t i = 0; i < 7; ++i)
+      if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) != Status::Ok) return s;
+    if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), 0, v)) != Status::Ok) return s;
+    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
+    for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * asa_scale_[i];
+    r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 && std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 &&
+                 r.mag_counts[2] >= ak::kSelfTestZMin16 && r.mag_counts[2] <= ak::kSelfTestZMax16;
+  }
+  return Status::Ok;
+}
+
+}  // namespace ahrs::drivers
