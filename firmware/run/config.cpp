@@ -1,6 +1,8 @@
 // `ahrs run` configuration: TOML file parsing with file:line:column errors, device/drdy specs.
 #include "ahrs/firmware/run/config.hpp"
 
+#include "ahrs/firmware/tools/params_file.hpp"
+
 #include <toml++/toml.h>
 
 #include <cmath>
@@ -268,6 +270,7 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"realtime", boolean(c.realtime)},
   };
   s["estimator"] = {
+      {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
       {"kind", choice(ep.kind, {{"ekf", core::EstimatorKind::Ekf}, {"ekf+comp", core::EstimatorKind::EkfComp}})},
       {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
       {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
@@ -401,6 +404,21 @@ std::string load_config_string(const std::string& toml_text, const std::string& 
     return o.str();
   }
   RunConfig work = cfg;
+  // [estimator] params = "FILE": a parameter file of `ahrs tune` is the base; the other
+  // [estimator] keys of this file then override single values.
+  if (const toml::node* pn = root.at_path("estimator.params").node()) {
+    auto ps = pn->value_exact<std::string>();
+    if (!ps) return where(source_name, pn->source()) + ": estimator.params: expected a string (a parameter file path)";
+    std::string path = *ps;
+    if (!path.empty() && path[0] != '/') {
+      const auto slash = source_name.rfind('/');
+      if (slash != std::string::npos) path = source_name.substr(0, slash + 1) + path;
+    }
+    std::string perr;
+    if (!path.empty() && !tools::load_params_file(path, work.estimator, perr))
+      return where(source_name, pn->source()) + ": estimator.params: " + perr;
+    work.params_file = path;
+  }
   auto schema = make_schema(work);
   std::string err = apply(root, source_name, schema);
   if (!err.empty()) return err;

@@ -64,8 +64,9 @@ struct RunConfig {
   bool mavlink_highres_imu = true;
   // [mount]  v_body(FRD) = mount * v_sensor
   Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, -1.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
-  // [estimator]
+  // [estimator]  (base: the built-in tuned parameters of the tools, or `params` = FILE)
   core::EstimatorParams estimator{};
+  std::string params_file;
   // [realtime]
   int sched_fifo_priority = 0;  // 0 = off, 1..99
   bool mlockall = false;

@@ -1,0 +1,184 @@
+// The timed loop of `ahrs run`: data-ready -> driver read -> estimator (EKF + compensator) ->
+// recorders -> encoders -> serial. Everything it touches is allocated before run() starts; run()
+// itself never allocates, never throws, and reports every anomaly in LoopStats.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <csignal>
+#include <cstddef>
+#include <cstdint>
+
+#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/drivers/imu_sample.hpp"
+#include "ahrs/firmware/run/config.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
+#include "ahrs/hal/byte_sink.hpp"
+#include "ahrs/hal/clock.hpp"
+#include "ahrs/hal/data_ready.hpp"
+
+namespace ahrs::firmware::tools {
+class ReplayCsvWriter;
+class EstimateCsvWriter;
+}  // namespace ahrs::firmware::tools
+
+namespace ahrs::firmware::run {
+
+// What the loop reads samples from: the MPU-9250 driver on a real or simulated bus (adapters in
+// firmware/run/devices.cpp), or a scripted source in tests.
+class ImuSource {
+ public:
+  virtual ~ImuSource() = default;
+  // Reads the sample that data-ready event `ev` announced. Ok with `out` filled; NoData when
+  // the source has nothing (end of a recording: see finished()); a failure status otherwise.
+  [[nodiscard]] virtual hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept = 0;
+  // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
+  [[nodiscard]] virtual bool finished() const noexcept { return false; }
+  [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
+  // Text of the last failure (fixed storage inside the source).
+  [[nodiscard]] virtual const char* last_error() const noexcept = 0;
+};
+
+struct LoopOptions {
+  Protocols protocols{false, false, true};
+  std::int64_t output_period_ns = 20'000'000;     // telemetry decimation (by sample timestamps)
+  std::int64_t heartbeat_period_ns = 1'000'000'000;
+  AttitudeSource attitude = AttitudeSource::Compensated;
+  Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, -1.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
+  std::uint8_t sysid = 1;
+  std::uint8_t compid = 200;
+  bool highres_imu = true;
+  std::int64_t duration_ns = 0;            // 0 = no limit (sample time since the first sample)
+  std::int64_t wait_timeout_ns = 100'000'000;  // data-ready wait slice (signals are seen in between)
+  std::uint32_t max_consecutive_timeouts = 20;  // then the run stops: the source is dead
+  std::uint32_t max_consecutive_failures = 50;  // read / data-ready failures in a row
+  std::int64_t nominal_period_ns = 5'000'000;   // sample period, for gap detection only
+  std::int64_t reopen_backoff_min_ns = 100'000'000;
+  std::int64_t reopen_backoff_max_ns = 2'000'000'000;
+  // Pacing of simulated devices in real time: when set, each sample waits until
+  // pace_clock time start + (t_sample - t_first). Null: as fast as possible.
+  hal::Clock* pace_clock = nullptr;
+  bool latency = false;                    // measure data-ready -> write latency
+  bool estimates_every_sample = true;
+};
+
+// Latency histogram, 1 us buckets up to 20 ms, fixed storage.
+class LatencyHistogram {
+ public:
+  static constexpr std::size_t kBuckets = 20000;
+  void add(std::int64_t ns) noexcept;
+  [[nodiscard]] std::uint64_t count() const noexcept { return count_; }
+  // Value at quantile q in [0, 1] [ns] (bucket upper edge; max for 1.0).
+  [[nodiscard]] std::int64_t quantile_ns(double q) const noexcept;
+  [[nodiscard]] std::int64_t max_ns() const noexcept { return max_; }
+  [[nodiscard]] std::int64_t min_ns() const noexcept { return count_ ? min_ : 0; }
+  [[nodiscard]] std::uint64_t over_range() const noexcept { return over_; }
+
+ private:
+  std::array<std::uint32_t, kBuckets> buckets_{};
+  std::uint64_t count_ = 0;
+  std::uint64_t over_ = 0;
+  std::int64_t max_ = 0;
+  std::int64_t min_ = INT64_MAX;
+};
+
+struct LoopStats {
+  std::uint64_t events = 0;            // data-ready events
+  std::uint64_t samples = 0;           // samples read and stepped through the estimator
+  std::uint64_t duplicates = 0;        // same timestamp or driver-flagged duplicate: not stepped
+  std::uint64_t non_monotonic = 0;     // timestamp went backwards: not stepped
+  std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
+  std::uint64_t late_events = 0;       // data-ready delivered late
+  std::uint64_t gaps = 0;              // timestamp gaps > 1.5 nominal periods
+  std::uint64_t gap_samples = 0;       // samples missing in those gaps (estimated from dt)
+  std::uint64_t timeouts = 0;          // data-ready waits that ended without an event
+  std::uint64_t drdy_failures = 0;
+  std::uint64_t read_failures = 0;     // driver read returned a failure
+  std::uint64_t no_data = 0;           // driver had no new sample for an event
+  std::uint64_t outputs = 0;           // telemetry slots (decimated samples)
+  std::uint64_t messages = 0;          // MAVLink frames + NMEA sentences + text lines encoded
+  std::uint64_t bytes_written = 0;
+  std::uint64_t bytes_dropped = 0;     // not accepted by the device (short write, device gone)
+  std::uint64_t short_writes = 0;
+  std::uint64_t write_failures = 0;    // write reported a failure (device gone, I/O error)
+  std::uint64_t reopen_attempts = 0;
+  std::uint64_t reopens = 0;           // successful reopen after a failure
+  std::uint64_t hup_reopens = 0;       // SIGHUP-requested reopens
+  std::uint64_t record_failures = 0;   // recorder / estimate writer failures
+  std::uint64_t est_flag_counts[6] = {};  // per OutputFlag bit: steps with it set
+  std::int64_t first_t_ns = 0;
+  std::int64_t last_t_ns = 0;
+  std::int64_t wall_start_ns = 0;      // loop clock at start and end
+  std::int64_t wall_end_ns = 0;
+  bool stopped_by_signal = false;
+  bool source_finished = false;
+  bool duration_reached = false;
+  bool failed = false;                 // stopped by consecutive failures
+  char failure[200] = {};
+};
+
+// Flags the signal handlers set; run() polls them.
+struct LoopSignals {
+  volatile std::sig_atomic_t stop = 0;
+  volatile std::sig_atomic_t hup = 0;
+};
+
+// Called for every stepped sample (tests and the accuracy summary); must not allocate.
+class SampleObserver {
+ public:
+  virtual ~SampleObserver() = default;
+  virtual void on_sample(const drivers::ImuSample& s, const core::Output& out) noexcept = 0;
+};
+
+class RunLoop {
+ public:
+  RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy, ImuSource& imu,
+          core::AttitudeEstimator& estimator) noexcept;
+
+  void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
+  void set_recorder(tools::ReplayCsvWriter* w) noexcept { record_ = w; }
+  void set_estimates(tools::EstimateCsvWriter* w) noexcept { estimates_ = w; }
+  void set_observer(SampleObserver* o) noexcept { observer_ = o; }
+
+  // Runs until a stop signal, the duration, the end of the source, or persistent failure.
+  void run(LoopSignals& signals) noexcept;
+
+  [[nodiscard]] const LoopStats& stats() const noexcept { return stats_; }
+  [[nodiscard]] const LatencyHistogram& latency() const noexcept { return latency_; }
+  [[nodiscard]] const core::Output& last_output() const noexcept { return last_out_; }
+
+ private:
+  void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
+  void emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, const core::Output& out) noexcept;
+  void write_bytes(const std::uint8_t* data, std::size_t n) noexcept;
+  void service_sink(bool hup) noexcept;
+  void fail(const char* what, const char* detail) noexcept;
+
+  LoopOptions opt_;
+  hal::Clock& clock_;
+  hal::DataReady& drdy_;
+  ImuSource& imu_;
+  core::AttitudeEstimator& est_;
+  hal::ByteSink* sink_ = nullptr;
+  tools::ReplayCsvWriter* record_ = nullptr;
+  tools::EstimateCsvWriter* estimates_ = nullptr;
+  SampleObserver* observer_ = nullptr;
+
+  MavlinkEncoder mavlink_;
+  std::array<std::uint8_t, mavlink::kMaxFrame> mav_buf_{};
+  std::array<char, kTextMaxLine> text_buf_{};
+  LoopStats stats_{};
+  LatencyHistogram latency_{};
+  core::Output last_out_{};
+  std::int64_t prev_t_ns_ = 0;
+  bool have_prev_ = false;
+  std::int64_t next_output_ns_ = 0;
+  std::int64_t next_heartbeat_ns_ = 0;
+  std::int64_t pace_start_ns_ = 0;
+  // sink state
+  bool sink_down_ = false;
+  std::int64_t reopen_at_ns_ = 0;
+  std::int64_t backoff_ns_ = 0;
+};
+
+}  // namespace ahrs::firmware::run

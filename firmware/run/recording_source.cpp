@@ -1,0 +1,20 @@
+#include "ahrs/firmware/run/recording_source.hpp"
+
+#include <cmath>
+
+namespace ahrs::firmware::run {
+
+hal::Status RecordingSource::next(drivers::TruthSample& out) noexcept {
+  if (index_ >= data_.rows.size()) return hal::Status::NoData;
+  const tools::ReplayRow& r = data_.rows[index_++];
+  out.t_ns = static_cast<std::int64_t>(std::llround(r.t_s * 1e9));
+  out.gyr_rads = r.gyr_rads;
+  out.acc_ms2 = r.acc_ms2;
+  out.mag_uT = r.mag_uT;
+  out.has_ref = data_.has_ref && std::isfinite(r.ref_q[0]);
+  out.ref_q = out.has_ref ? r.ref_q : std::array<float, 4>{1.0f, 0.0f, 0.0f, 0.0f};
+  out.moving = r.moving == 1;
+  return hal::Status::Ok;
+}
+
+}  // namespace ahrs::firmware::run

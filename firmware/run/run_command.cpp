@@ -1,0 +1,388 @@
+// `ahrs run`: config + command line, device start-up, real-time options, signals, the loop,
+// and the summary on stderr.
+#include <CLI/CLI.hpp>
+#include <sched.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/metrics.hpp"
+#include "ahrs/drivers/sim_mpu9250.hpp"
+#include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/run/config.hpp"
+#include "ahrs/firmware/run/devices.hpp"
+#include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/tools/report.hpp"
+#include "ahrs/hal/linux/open_sink.hpp"
+
+namespace ahrs::firmware {
+
+namespace run {
+namespace {
+
+LoopSignals g_signals;
+
+extern "C" void on_stop_signal(int) { g_signals.stop = 1; }
+extern "C" void on_hup_signal(int) { g_signals.hup = 1; }
+
+std::string install_signals() {
+  struct sigaction sa {};
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = 0;  // no SA_RESTART: a blocking wait returns early and the loop sees the flag
+  sa.sa_handler = on_stop_signal;
+  if (sigaction(SIGINT, &sa, nullptr) != 0 || sigaction(SIGTERM, &sa, nullptr) != 0)
+    return std::string("sigaction: ") + std::strerror(errno);
+  sa.sa_handler = on_hup_signal;
+  if (sigaction(SIGHUP, &sa, nullptr) != 0) return std::string("sigaction SIGHUP: ") + std::strerror(errno);
+  sa.sa_handler = SIG_IGN;  // a closed pipe / pty peer must be an error code, not a kill
+  if (sigaction(SIGPIPE, &sa, nullptr) != 0) return std::string("sigaction SIGPIPE: ") + std::strerror(errno);
+  return {};
+}
+
+// Real-time options: each fails loudly (exit 1) when not permitted.
+std::string apply_realtime(const RunConfig& c) {
+  if (c.cpu >= 0) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(static_cast<unsigned>(c.cpu), &set);
+    if (sched_setaffinity(0, sizeof set, &set) != 0)
+      return "--cpu " + std::to_string(c.cpu) + ": sched_setaffinity failed: " + std::strerror(errno) +
+             " (is CPU " + std::to_string(c.cpu) + " online and allowed for this process?)";
+  }
+  if (c.mlockall && ::mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+    return std::string("--mlockall: mlockall(MCL_CURRENT|MCL_FUTURE) failed: ") + std::strerror(errno) +
+           " (raise the memlock limit: ulimit -l unlimited, or LimitMEMLOCK=infinity in the unit)";
+  if (c.sched_fifo_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = c.sched_fifo_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+      return "--sched-fifo " + std::to_string(c.sched_fifo_priority) + ": sched_setscheduler(SCHED_FIFO) failed: " +
+             std::strerror(errno) + " (needs CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that priority)";
+  }
+  return {};
+}
+
+// Accuracy against the known truth of a simulated device (synthetic motion or a recording with
+// a reference), with the BROAD metric functions of core/metrics.hpp. No heap.
+class TruthObserver final : public SampleObserver {
+ public:
+  TruthObserver(const drivers::SimMpu9250& sim, core::NavFrame frame) : sim_(sim), frame_(frame) {}
+  void on_sample(const drivers::ImuSample&, const core::Output& out) noexcept override {
+    const drivers::TruthSample& t = sim_.current();
+    if (!t.has_ref || (out.flags & core::kFlagInitialising)) return;
+    metric_.add(out.q, out.euler_deg, t.ref_q, t.moving, frame_);
+    // the compensated attitude, scored the same way
+    const core::Quatd qc = core::nav_to_enu(core::quat_from_euler_zyx_deg(
+        {out.euler_comp_deg[0], out.euler_comp_deg[1], out.euler_comp_deg[2]}), frame_);
+    const core::Quatf qcf{static_cast<float>(qc[0]), static_cast<float>(qc[1]), static_cast<float>(qc[2]),
+                          static_cast<float>(qc[3])};
+    metric_comp_.add(qcf, out.euler_comp_deg, t.ref_q, t.moving, frame_);
+  }
+  const core::AccuracyMetric& raw() const { return metric_; }
+  const core::AccuracyMetric& comp() const { return metric_comp_; }
+
+ private:
+  const drivers::SimMpu9250& sim_;
+  core::NavFrame frame_;
+  core::AccuracyMetric metric_{};
+  core::AccuracyMetric metric_comp_{};
+};
+
+void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
+                   const tools::ReplayCsvWriter* rec, const tools::EstimateCsvWriter* est) {
+  const LoopStats& s = loop.stats();
+  const double span_s = static_cast<double>(s.last_t_ns - s.first_t_ns) * 1e-9;
+  const double wall_s = static_cast<double>(s.wall_end_ns - s.wall_start_ns) * 1e-9;
+  const char* why = s.stopped_by_signal ? "signal" : s.duration_reached ? "duration reached"
+                    : s.source_finished ? "end of the source" : s.failed ? "failure" : "stopped";
+  std::FILE* o = stderr;
+  std::fprintf(o, "ahrs run summary (%s; ended by %s)\n", dev.description.c_str(), why);
+  std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
+               static_cast<unsigned long long>(s.samples), span_s,
+               span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
+  if (dev.pace_clock == nullptr && cfg.device.simulated() && cfg.drdy.kind != DrdyKind::Timer)
+    std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
+  else
+    std::fprintf(o, ", %.2f s wall\n", wall_s);
+  std::fprintf(o, "  data-ready     %llu events, %llu missed, %llu late, %llu timeouts, %llu failures\n",
+               static_cast<unsigned long long>(s.events), static_cast<unsigned long long>(s.missed_events),
+               static_cast<unsigned long long>(s.late_events), static_cast<unsigned long long>(s.timeouts),
+               static_cast<unsigned long long>(s.drdy_failures));
+  std::fprintf(o, "  samples seen   %llu duplicates (not stepped), %llu time steps back, %llu gaps (%llu samples "
+               "missing by timestamps), %llu no-data reads, %llu read failures\n",
+               static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.non_monotonic),
+               static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.gap_samples),
+               static_cast<unsigned long long>(s.no_data), static_cast<unsigned long long>(s.read_failures));
+  const drivers::HealthCounters h = dev.imu->health();
+  std::fprintf(o, "  driver health  bus_errors=%u bad_register=%u data_ready_missed=%u fifo_overflows=%u "
+               "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u\n",
+               h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
+               h.resets, h.duplicates);
+  std::fprintf(o, "  estimator      initialising=%llu acc_rejected=%llu mag_rejected=%llu mag_stale=%llu "
+               "gyro_invalid=%llu dt_clamped=%llu (steps with the flag)\n",
+               static_cast<unsigned long long>(s.est_flag_counts[0]), static_cast<unsigned long long>(s.est_flag_counts[1]),
+               static_cast<unsigned long long>(s.est_flag_counts[2]), static_cast<unsigned long long>(s.est_flag_counts[3]),
+               static_cast<unsigned long long>(s.est_flag_counts[4]), static_cast<unsigned long long>(s.est_flag_counts[5]));
+  std::fprintf(o, "  telemetry      %llu output slots (%.1f Hz), %llu messages, %llu bytes written, %llu bytes "
+               "dropped, %llu short writes, %llu write failures, %llu reopens (%llu attempts), %llu SIGHUP reopens\n",
+               static_cast<unsigned long long>(s.outputs),
+               span_s > 0 ? static_cast<double>(s.outputs) / span_s : 0.0,
+               static_cast<unsigned long long>(s.messages), static_cast<unsigned long long>(s.bytes_written),
+               static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
+               static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
+               static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
+  if (rec || est)
+    std::fprintf(o, "  recording      %zu sample rows, %zu estimate rows, %llu write failures\n",
+                 rec ? rec->rows_written() : 0, est ? est->rows_written() : 0,
+                 static_cast<unsigned long long>(s.record_failures));
+  if (truth) {
+    const core::BroadRmse r = truth->raw().broad();
+    const core::BroadRmse c = truth->comp().broad();
+    if (r.n > 0) {
+      std::fprintf(o, "  accuracy       vs known truth over %zu moving samples (BROAD RMSE, deg): total %.3f, "
+                   "heading %.3f, inclination %.3f (EKF)\n", r.n, r.total_deg, r.heading_deg, r.inclination_deg);
+      if (cfg.estimator.kind == core::EstimatorKind::EkfComp)
+        std::fprintf(o, "                 compensated: total %.3f, heading %.3f, inclination %.3f\n", c.total_deg,
+                     c.heading_deg, c.inclination_deg);
+    } else {
+      std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
+    }
+  }
+  if (cfg.latency_report) {
+    const LatencyHistogram& l = loop.latency();
+    std::fprintf(o, "  latency        data-ready -> bytes handed to the sink, %llu outputs: p50 %.1f us, p99 %.1f us, "
+                 "max %.1f us, min %.1f us (%llu above 20 ms)\n",
+                 static_cast<unsigned long long>(l.count()), static_cast<double>(l.quantile_ns(0.5)) * 1e-3,
+                 static_cast<double>(l.quantile_ns(0.99)) * 1e-3, static_cast<double>(l.max_ns()) * 1e-3,
+                 static_cast<double>(l.min_ns()) * 1e-3, static_cast<unsigned long long>(l.over_range()));
+  }
+  if (s.failed) std::fprintf(o, "  FAILED         %s\n", s.failure);
+}
+
+}  // namespace
+}  // namespace run
+
+int cmd_run(int argc, char** argv) {
+  using namespace run;
+  RunConfig cfg;
+  cfg.estimator = tools::default_params();
+  CLI::App app{
+      "The firmware: reads the MPU-9250 (real or simulated), steps the EKF + error compensator on every sample and\n"
+      "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
+      "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
+      "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
+      "Exit codes: 0 ok, 1 runtime failure (device, real-time option refused), 2 usage or configuration error.",
+      argv[0]};
+  std::string config_path, device, drdy, protocol, serial, attitude, params_path, inject;
+  double output_rate = 0, duration = 0, sample_rate = 0, synth_duration = 0;
+  int baud = 0, sysid = 0, compid = 0, sched_fifo = 0, cpu = -1;
+  std::uint64_t seed = 0;
+  app.add_option("--config", config_path, "TOML configuration file (e.g. /etc/ahrs/ahrs.toml)");
+  auto* o_device = app.add_option("--device", device,
+      "sim-spi:REC.csv[.gz] | sim-i2c:REC.csv[.gz] | sim-spi:synthetic | sim-i2c:synthetic | i2c:/dev/i2c-N:0x68 | "
+      "spi:/dev/spidevB.C (default sim-spi:synthetic)");
+  auto* o_drdy = app.add_option("--drdy", drdy,
+      "data-ready: gpio:CHIP:LINE[:falling|:rising] | timer:RATE_HZ | auto (auto: the simulated chip's INT for sim-*, "
+      "a timer at the sample rate otherwise)");
+  auto* o_proto = app.add_option("--protocol", protocol, "mavlink | nmea | text, comma-separated to combine, or none (default text)");
+  auto* o_serial = app.add_option("--serial", serial, "output: tty, pty, regular file, or - for stdout (default -)");
+  auto* o_baud = app.add_option("--baud", baud, "serial speed (default 115200)");
+  auto* o_rate = app.add_option("--output-rate", output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
+  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated)");
+  auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
+  auto* o_params = app.add_option("--params", params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
+  auto* o_record = app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
+  auto* o_est = app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+  auto* o_duration = app.add_option("--duration", duration, "stop after this many seconds of sample time (0 = no limit)");
+  bool realtime_flag = false, mlock_flag = false;
+  auto* o_realtime = app.add_flag("--realtime", realtime_flag, "simulated devices: pace by the sample timestamps instead of as fast as possible");
+  auto* o_sysid = app.add_option("--sysid", sysid, "MAVLink system id 1..255 (default 1)");
+  auto* o_compid = app.add_option("--compid", compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
+  auto* o_fifo = app.add_option("--sched-fifo", sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
+  auto* o_mlock = app.add_flag("--mlockall", mlock_flag, "lock all memory (fails if not permitted)");
+  auto* o_cpu = app.add_option("--cpu", cpu, "pin to this CPU (fails if not possible)");
+  auto* o_synth = app.add_option("--synthetic-duration", synth_duration, "length of the synthetic motion in seconds (default 20)");
+  auto* o_seed = app.add_option("--seed", seed, "seed of the synthetic motion (default 1)");
+  app.add_flag("--latency-report", cfg.latency_report,
+               "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
+  app.add_option("--inject", inject,
+                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready lost), "
+                 "drdy-late:N (every Nth late), stuck-data, mag-overflow, fail-every:N (every Nth bus transfer fails)");
+  app.add_flag("--quiet,-q", cfg.quiet, "no start-up messages (the summary is still printed)");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  auto usage_error = [&](const std::string& m) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], m.c_str());
+    return 2;
+  };
+  if (!config_path.empty()) {
+    const std::string err = load_config_file(config_path, cfg);
+    if (!err.empty()) return usage_error(err);
+  }
+  // command-line overrides
+  std::string err;
+  if (!params_path.empty() && *o_params) {
+    cfg.estimator = tools::default_params();
+    if (!tools::load_params_file(params_path, cfg.estimator, err)) return usage_error(err);
+  }
+  if (*o_device && !(err = parse_device(device, cfg.device)).empty()) return usage_error("--device: " + err);
+  if (*o_drdy && !(err = parse_drdy(drdy, cfg.drdy)).empty()) return usage_error("--drdy: " + err);
+  if (*o_proto && !(err = parse_protocols(protocol, cfg.protocols)).empty()) return usage_error("--protocol: " + err);
+  if (*o_serial) cfg.serial = serial;
+  if (*o_baud) cfg.baud = baud;
+  if (*o_rate) {
+    if (!(output_rate > 0.0 && output_rate <= 1000.0)) return usage_error("--output-rate: must be in (0, 1000] Hz");
+    cfg.output_rate_hz = output_rate;
+  }
+  if (*o_att) {
+    if (attitude == "compensated") cfg.attitude = AttitudeSource::Compensated;
+    else if (attitude == "raw") cfg.attitude = AttitudeSource::Raw;
+    else return usage_error("--attitude: expected compensated or raw, found '" + attitude + "'");
+  }
+  if (*o_sample_rate) {
+    if (!(sample_rate >= 4.0 && sample_rate <= 1000.0)) return usage_error("--sample-rate: must be in [4, 1000] Hz");
+    cfg.sample_rate_hz = sample_rate;
+  }
+  if (*o_duration) {
+    if (!(duration >= 0.0)) return usage_error("--duration: must be >= 0 s");
+    cfg.duration_s = duration;
+  }
+  if (*o_realtime) cfg.realtime = true;
+  if (*o_sysid) {
+    if (sysid < 1 || sysid > 255) return usage_error("--sysid: must be in [1, 255]");
+    cfg.mavlink_sysid = sysid;
+  }
+  if (*o_compid) {
+    if (compid < 1 || compid > 255) return usage_error("--compid: must be in [1, 255]");
+    cfg.mavlink_compid = compid;
+  }
+  if (*o_fifo) {
+    if (sched_fifo < 0 || sched_fifo > 99) return usage_error("--sched-fifo: must be in [0, 99]");
+    cfg.sched_fifo_priority = sched_fifo;
+  }
+  if (*o_mlock) cfg.mlockall = true;
+  if (*o_cpu) cfg.cpu = cpu;
+  if (*o_synth) {
+    if (!(synth_duration > 0.0)) return usage_error("--synthetic-duration: must be > 0 s");
+    cfg.synthetic_duration_s = synth_duration;
+  }
+  if (*o_seed) cfg.synthetic_seed = seed;
+  (void)o_record;
+  (void)o_est;
+  cfg.inject = inject;
+  if (!(err = validate(cfg)).empty()) return usage_error(err);
+  const std::string_view perr = core::validate_params(cfg.estimator);
+  if (!perr.empty()) return usage_error("estimator parameters: " + std::string(perr));
+
+  // ---- start-up (may allocate) -------------------------------------------------------------
+  if (!(err = install_signals()).empty()) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+    return 1;
+  }
+  DeviceStack dev;
+  if (!(err = open_device(cfg, dev)).empty()) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+    return 1;
+  }
+  hal::OpenedSink sink;
+  if (cfg.protocols.any()) {
+    hal::SinkOptions so;
+    so.baud = static_cast<std::uint32_t>(cfg.baud);
+    so.file_mode = hal::FileMode::Truncate;
+    sink = hal::open_sink(cfg.serial, so);
+    if (!sink.sink) {
+      std::fprintf(stderr, "%s: --serial %s: %s\n", argv[0], cfg.serial.c_str(), sink.error.message);
+      return 1;
+    }
+  }
+  tools::ReplayCsvWriter recorder;
+  tools::EstimateCsvWriter estimates;
+  if (!cfg.record.empty()) {
+    if (!recorder.open(cfg.record, false, err)) {
+      std::fprintf(stderr, "%s: --record: %s\n", argv[0], err.c_str());
+      return 1;
+    }
+    char rate[32];
+    std::snprintf(rate, sizeof rate, "%g", dev.sample_rate_hz);
+    if (!recorder.metadata("source", ("ahrs run " AHRS_VERSION " --device " + device).c_str()) ||
+        !recorder.metadata("rate_hz", rate) || !recorder.metadata("frame", "sensor (accel/gyro axes)") ||
+        !recorder.metadata("units", "t_s s, gyr rad/s, acc m/s^2, mag uT, status = SampleFlag bits") ||
+        !recorder.header()) {
+      std::fprintf(stderr, "%s: --record %s: write failed\n", argv[0], cfg.record.c_str());
+      return 1;
+    }
+  }
+  if (!cfg.estimates.empty()) {
+    if (!estimates.open(cfg.estimates, err)) {
+      std::fprintf(stderr, "%s: --estimates: %s\n", argv[0], err.c_str());
+      return 1;
+    }
+    if (!estimates.standard_metadata(cfg.estimator, dev.description.c_str()) || !estimates.header()) {
+      std::fprintf(stderr, "%s: --estimates %s: write failed\n", argv[0], cfg.estimates.c_str());
+      return 1;
+    }
+  }
+  core::AttitudeEstimator estimator(cfg.estimator);
+
+  LoopOptions lo;
+  lo.protocols = cfg.protocols;
+  lo.output_period_ns = static_cast<std::int64_t>(std::llround(1e9 / cfg.output_rate_hz));
+  lo.heartbeat_period_ns = static_cast<std::int64_t>(std::llround(1e9 / cfg.heartbeat_hz));
+  lo.attitude = cfg.attitude;
+  lo.mount = cfg.mount;
+  lo.sysid = static_cast<std::uint8_t>(cfg.mavlink_sysid);
+  lo.compid = static_cast<std::uint8_t>(cfg.mavlink_compid);
+  lo.highres_imu = cfg.mavlink_highres_imu;
+  lo.duration_ns = static_cast<std::int64_t>(std::llround(cfg.duration_s * 1e9));
+  lo.nominal_period_ns = static_cast<std::int64_t>(std::llround(1e9 / dev.sample_rate_hz));
+  lo.reopen_backoff_min_ns = static_cast<std::int64_t>(std::llround(cfg.reopen_backoff_min_s * 1e9));
+  lo.reopen_backoff_max_ns = static_cast<std::int64_t>(std::llround(cfg.reopen_backoff_max_s * 1e9));
+  lo.pace_clock = dev.pace_clock;
+  lo.latency = cfg.latency_report;
+  RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  if (sink.sink) loop.set_sink(sink.sink.get());
+  if (!cfg.record.empty()) loop.set_recorder(&recorder);
+  if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
+  std::unique_ptr<TruthObserver> truth;
+  if (dev.sim) {
+    truth = std::make_unique<TruthObserver>(*dev.sim, cfg.estimator.ekf.frame);
+    loop.set_observer(truth.get());
+  }
+  if (!(err = apply_realtime(cfg)).empty()) {
+    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+    return 1;
+  }
+  if (!cfg.quiet)
+    std::fprintf(stderr, "ahrs run: %s, %.1f Hz, output %s%s%s at %.1f Hz to %s\n", dev.description.c_str(),
+                 dev.sample_rate_hz, cfg.protocols.mavlink ? "mavlink " : "", cfg.protocols.nmea ? "nmea " : "",
+                 cfg.protocols.text ? "text " : "", cfg.output_rate_hz, cfg.protocols.any() ? cfg.serial.c_str() : "(none)");
+
+  // ---- the loop (no heap from here) ---------------------------------------------------------
+  loop.run(g_signals);
+
+  bool write_ok = true;
+  if (!cfg.record.empty() && !recorder.close()) write_ok = false;
+  if (!cfg.estimates.empty() && !estimates.close()) write_ok = false;
+  print_summary(cfg, dev, loop, truth.get(), cfg.record.empty() ? nullptr : &recorder,
+                cfg.estimates.empty() ? nullptr : &estimates);
+  if (!write_ok || loop.stats().record_failures > 0) {
+    std::fprintf(stderr, "%s: writing the recording failed (%llu row failures)\n", argv[0],
+                 static_cast<unsigned long long>(loop.stats().record_failures));
+    return 1;
+  }
+  return loop.stats().failed ? 1 : 0;
+}
+
+}  // namespace ahrs::firmware
