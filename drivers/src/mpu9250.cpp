@@ -637,6 +637,10 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     return s;
   }
 
+  // A caller that stalled (no read for half the silence timeout) gives no evidence about the
+  // AK8963: restart its watchdog instead of reconfiguring a healthy chip.
+  if (now - last_read_ns_ > cfg_.mag_silence_timeout_ns / 2) last_mag_activity_ns_ = now;
+  last_read_ns_ = now;
   std::array<std::uint8_t, 1 + kImuBytes + kMagBytes> buf{};
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   const std::uint8_t* imu = nullptr;
@@ -647,6 +651,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(buf.data(), n), hal::Speed::SensorRead);
         s != Status::Ok) {
       ++health_.bus_errors;
+      verify_all_ = true;
       return s;
     }
     imu = buf.data() + 1;
@@ -656,6 +661,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     const std::size_t frame = kImuBytes + (master ? kMagBytes : 0u);
     if (const Status s = read_fifo_frame(std::span<std::uint8_t>(buf.data(), frame), have); s != Status::Ok) {
       ++health_.bus_errors;
+      verify_all_ = true;
       return s;
     }
     if (!have) {
@@ -666,6 +672,16 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     if (master) mag8 = buf.data() + kImuBytes;
     const float rate = sample_rate_hz();
     t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(1e9f / rate);
+  }
+  // After failed transfers the chip may have reset meanwhile (it does not answer during its reset
+  // time): check the whole configuration before delivering data again.
+  if (verify_all_) {
+    verify_all_ = false;
+    for (std::size_t i = 0; i < n_entries_ && state_ == State::Running; ++i) {
+      health_idx_ = i;
+      health_step(now);
+    }
+    if (state_ != State::Running) return Status::NoData;
   }
   // A chip that reset reads all-zero sensor registers (asleep, registers at reset values).
   if (std::all_of(imu, imu + kImuBytes, [](std::uint8_t b) { return b == 0; })) {
@@ -822,6 +838,9 @@ Status Mpu9250::self_test(SelfTestResult& r) noexcept {
     auto wait_mode = [&] { (void)clock_.sleep_until(clock_.now_ns() + ak::kModeChangeWait_ns); };
     if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
     wait_mode();
+    // DRDY survives power-down -> mode (AKM 6.4.2): read ST2 so an old measurement is not taken
+    // for the self-test result.
+    if ((s = mag_transfer(false, ak::addr(ak::Register::ST2), 0, v)) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
     const std::int64_t end = clock_.now_ns() + 100 * m::kNsPerMs;

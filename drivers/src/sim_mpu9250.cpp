@@ -115,14 +115,14 @@ void SimMpu9250::render_data() noexcept {
     const auto factory = static_cast<std::int16_t>(static_cast<std::uint16_t>(cfg_.accel_factory_trim[i]) & 0xFFFEu);
     float a = cur_.acc_ms2[i] / m::kStandardGravity_ms2 * alsb +
               static_cast<float>(trim - factory) * alsb / m::kAccelLsbPerG[3];
-    if (ac & (m::ACCEL_CONFIG::AX_ST_EN >> i)) a += cfg_.accel_self_test_response_lsb[i] / afs_div;
+    if (ac & (m::ACCEL_CONFIG::AX_ST_EN >> i)) a += cfg_.accel_self_test_response_lsb[i] * cfg_.self_test_actual_scale / afs_div;
     const bool a_off = pm2 & (m::PWR_MGMT_2::DIS_XA >> i);
     put_be(d + 2 * i, a_off ? std::int16_t{0} : saturate16(a, m::kRawMin, m::kRawMax));
     // gyro: truth + OFFS * 4 / 2^FS (additive, D3) + self-test response
     const std::uint8_t go = static_cast<std::uint8_t>(A(Register::XG_OFFSET_H) + 2 * i);
     const auto offs = get_be(&regs_[go]);
     float g = cur_.gyr_rads[i] / m::kRadPerDeg * glsb + static_cast<float>(offs) * 4.0f / fs_div;
-    if (gc & (m::GYRO_CONFIG::XGYRO_CTEN >> i)) g += cfg_.gyro_self_test_response_lsb[i] / fs_div;
+    if (gc & (m::GYRO_CONFIG::XGYRO_CTEN >> i)) g += cfg_.gyro_self_test_response_lsb[i] * cfg_.self_test_actual_scale / fs_div;
     const bool g_off = pm2 & (m::PWR_MGMT_2::DIS_XG >> i);
     put_be(d + 8 + 2 * i, g_off ? std::int16_t{0} : saturate16(g, m::kRawMin, m::kRawMax));
   }

@@ -48,6 +48,7 @@ struct SimConfig {
   std::array<float, 3> gyro_self_test_response_lsb{9000.0f, 9500.0f, 8800.0f};  // at FS 0
   std::array<float, 3> accel_self_test_response_lsb{7000.0f, 7300.0f, 9000.0f};  // at FS 0
   std::array<std::int16_t, 3> ak_self_test_counts{20, -30, -1800};
+  float self_test_actual_scale = 1.0f;  // actual response / factory response (a worn part: < 0.5)
   float temperature_degC = 30.0f;
   // Deliberate model errors, used to prove the tests can fail (never on in normal use).
   bool mutation_wrong_mag_remap = false;  // feeds the AK8963 as if its axes equalled the accel axes

@@ -1,0 +1,296 @@
+// Every injected fault: the exact status and counter, and recovery within a stated number of cycles.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "rig.hpp"
+
+namespace ahrs::drivers {
+namespace {
+namespace m = mpu9250;
+using hal::Status;
+using m::Register;
+using test::Path;
+using test::Rig;
+
+void warm_up(Rig& r, int n = 50) {
+  for (int i = 0; i < n; ++i) {
+    ImuSample s;
+    ASSERT_EQ(r.step(s), Status::Ok) << r.drv.last_error().message;
+  }
+}
+
+// Cycles until the next Ok sample; the sample is returned in `s`.
+int cycles_to_ok(Rig& r, ImuSample& s, int limit, int* errors = nullptr, Status* first_error = nullptr) {
+  for (int i = 1; i <= limit; ++i) {
+    const Status st = r.step(s);
+    if (st == Status::Ok) return i;
+    if (st != Status::NoData && st != Status::Timeout) {
+      if (errors != nullptr) ++*errors;
+      if (first_error != nullptr && *first_error == Status::Ok) *first_error = st;
+    }
+  }
+  return -1;
+}
+
+TEST(Faults, FailingTransferOnTheBurstRegister) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster}) {
+    for (Status fs : {Status::BusError, Status::Nack}) {
+      SCOPED_TRACE(std::string(test::path_name(p)) + " " + std::string(hal::to_string(fs)));
+      Rig r(p);
+      ASSERT_EQ(r.drv.start(), Status::Ok);
+      warm_up(r);
+      r.sim.faults().fail_register = m::addr(Register::GYRO_ZOUT_L);
+      r.sim.faults().fail_status = fs;
+      for (int i = 0; i < 5; ++i) {
+        ImuSample s;
+        EXPECT_EQ(r.step(s), fs);
+      }
+      EXPECT_EQ(r.drv.health().bus_errors, 5u);
+      EXPECT_NE(std::strstr(r.drv.last_error().message, "INT_STATUS (0x3A)"), nullptr) << r.drv.last_error().message;
+      r.sim.faults().fail_register = -1;
+      ImuSample s;
+      EXPECT_EQ(cycles_to_ok(r, s, 1), 1);  // recovery: the next cycle
+      EXPECT_EQ(r.drv.health().resets, 0u);
+    }
+  }
+}
+
+TEST(Faults, EveryNthTransferFails) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass}) {
+    SCOPED_TRACE(test::path_name(p));
+    Rig r(p);
+    ASSERT_EQ(r.drv.start(), Status::Ok);
+    warm_up(r);
+    const auto base = r.sim.counters().injected_failures;
+    r.sim.faults().fail_every_nth = 13;
+    int ok = 0, bad = 0;
+    for (int i = 0; i < 1000; ++i) {
+      ImuSample s;
+      const Status st = r.step(s);
+      if (st == Status::Ok) ++ok;
+      else if (st == Status::BusError) ++bad;
+    }
+    const auto injected = r.sim.counters().injected_failures - base;
+    EXPECT_GT(injected, 100u);
+    EXPECT_EQ(r.drv.health().bus_errors, injected);  // every failed transfer counted once
+    EXPECT_EQ(ok + bad, 1000);
+    EXPECT_GT(ok, 700);
+    EXPECT_EQ(r.drv.health().resets, 0u);
+  }
+}
+
+TEST(Faults, DeviceNotAnswering) {
+  Rig r(Path::I2cMaster);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  warm_up(r, 10);
+  r.sim.faults().nack_all = true;
+  ImuSample s;
+  EXPECT_EQ(r.step(s), Status::Nack);
+  EXPECT_EQ(r.drv.health().bus_errors, 1u);
+  r.sim.faults().nack_all = false;
+  EXPECT_EQ(cycles_to_ok(r, s, 1), 1);
+}
+
+// Recovery bound at 200 Hz, stated: a chip that resets mid-run delivers again within 130 cycles
+// (650 ms): up to 100 ms of the chip's own reset, then H_RESET 100 ms + SIGNAL_PATH_RESET 100 ms
+// + wake 10 ms + the AK8963 script (9 SLV4 transfers, one per cycle) and the read-back.
+constexpr int kResetRecoveryCycles = 130;
+
+TEST(Faults, ChipResetMidRunIsDetectedAndReconfigured) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass, Path::NoMag}) {
+    for (bool with_mag : {true, false}) {
+      SCOPED_TRACE(std::string(test::path_name(p)) + (with_mag ? " +mag reset" : " mpu only"));
+      Mpu9250Config cfg;
+      Rig r(p, cfg);
+      ASSERT_EQ(r.drv.start(), Status::Ok);
+      warm_up(r, 100);
+      r.sim.inject_power_on_reset(with_mag);
+      ImuSample s;
+      const int n = cycles_to_ok(r, s, 400);
+      std::printf("[%s%s] chip reset -> first sample after %d cycles (bus errors %u)\n", test::path_name(p),
+                  with_mag ? " +mag" : "", n, r.drv.health().bus_errors);
+      ASSERT_GT(n, 0);
+      EXPECT_LE(n, kResetRecoveryCycles);
+      EXPECT_TRUE(s.flags & kSampleReconfigured);
+      EXPECT_EQ(r.drv.health().resets, 1u);
+      EXPECT_EQ(r.drv.health().bad_register, 1u);
+      // Correct data again, and the magnetometer fresh again.
+      const auto tol = test::tolerance(cfg, r.sim.config());
+      int fresh = 0;
+      for (int i = 0; i < 100; ++i) {
+        ASSERT_EQ(r.step(s), Status::Ok) << r.drv.last_error().message;
+        EXPECT_FALSE(s.flags & kSampleReconfigured);
+        for (std::size_t k = 0; k < 3; ++k) EXPECT_NEAR(s.gyr_rads[k], r.sim.current().gyr_rads[k], tol.gyr_rads);
+        fresh += (s.flags & kSampleMagFresh) != 0;
+      }
+      if (p != Path::NoMag) { EXPECT_GT(fresh, 40); }
+      EXPECT_EQ(r.drv.health().resets, 1u);
+      EXPECT_EQ(r.sim.counters().ak_mode_violations, 0u);
+    }
+  }
+}
+
+TEST(Faults, StuckDataIsFlaggedAsDuplicate) {
+  Rig r(Path::SpiMaster);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  warm_up(r);
+  r.sim.faults().stuck_data = true;
+  int flagged = 0;
+  for (int i = 0; i < 10; ++i) {
+    ImuSample s;
+    ASSERT_EQ(r.step(s), Status::Ok);
+    flagged += (s.flags & kSampleDuplicate) != 0;
+  }
+  EXPECT_EQ(flagged, 10);
+  EXPECT_EQ(r.drv.health().duplicates, 10u);
+  r.sim.faults().stuck_data = false;
+  ImuSample s;
+  ASSERT_EQ(r.step(s), Status::Ok);
+  EXPECT_FALSE(s.flags & kSampleDuplicate);
+  EXPECT_EQ(r.drv.health().duplicates, 10u);
+}
+
+TEST(Faults, MagOverflowNeverReachesTheOutputAsFresh) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass}) {
+    SCOPED_TRACE(test::path_name(p));
+    Rig r(p);
+    ASSERT_EQ(r.drv.start(), Status::Ok);
+    warm_up(r);
+    ImuSample s;
+    std::array<float, 3> last{};
+    do {
+      ASSERT_EQ(r.step(s), Status::Ok);
+    } while (!(s.flags & kSampleMagFresh));
+    last = s.mag_uT;
+    r.sim.faults().mag_overflow = true;
+    int overflow_flags = 0;
+    for (int i = 0; i < 200; ++i) {
+      ASSERT_EQ(r.step(s), Status::Ok);
+      EXPECT_FALSE(s.flags & kSampleMagFresh);
+      EXPECT_TRUE(s.flags & kSampleMagStale);
+      EXPECT_EQ(s.mag_uT, last);  // the last valid value is held
+      overflow_flags += (s.flags & kSampleMagOverflow) != 0;
+    }
+    EXPECT_EQ(static_cast<std::uint32_t>(overflow_flags), r.drv.health().mag_overflows);
+    EXPECT_NEAR(overflow_flags, 100, 2);  // every 100 Hz measurement of the 1 s
+    EXPECT_EQ(r.drv.health().resets, 0u);  // the AK8963 is alive: no reconfiguration
+    r.sim.faults().mag_overflow = false;
+    int n = 0;
+    do {
+      ASSERT_EQ(r.step(s), Status::Ok);
+      ++n;
+    } while (!(s.flags & kSampleMagFresh) && n < 10);
+    EXPECT_LE(n, 3);  // fresh again with the next measurement (10 ms = 2 cycles)
+  }
+}
+
+TEST(Faults, MissingAndLateDataReady) {
+  Rig r(Path::I2cMaster);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  warm_up(r);
+  r.dr.faults().miss_every_nth = 7;
+  r.dr.faults().late_every_nth = 5;
+  int flagged = 0, late = 0, ok = 0;
+  for (int i = 0; i < 600; ++i) {
+    ImuSample s;
+    hal::DataReadyEvent ev;
+    ASSERT_EQ(r.step(s, &ev), Status::Ok);
+    ++ok;
+    flagged += (s.flags & kSampleDataReadyMissed) != 0;
+    late += ev.late;
+  }
+  EXPECT_EQ(static_cast<std::uint32_t>(flagged), r.drv.health().data_ready_missed);
+  EXPECT_GT(flagged, 80);
+  EXPECT_GT(late, 100);
+  EXPECT_EQ(ok, 600);
+}
+
+TEST(Faults, MagNackCountedThenRecovered) {
+  Mpu9250Config cfg;
+  Rig r(Path::SpiMaster, cfg);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  warm_up(r);
+  r.sim.faults().mag_nack = true;
+  ImuSample s;
+  int ok = 0;
+  for (int i = 0; i < 30; ++i) {  // 150 ms < the 200 ms silence timeout
+    ASSERT_EQ(r.step(s), Status::Ok);
+    ++ok;
+    EXPECT_FALSE(s.flags & kSampleMagFresh);
+  }
+  EXPECT_GE(r.drv.health().mag_nacks, 1u);
+  // After the 200 ms silence timeout the driver reconfigures; the AK8963 start-up then fails with
+  // Nack (and is retried every second).
+  Status first = Status::Ok;
+  int ok_after = 0;
+  for (int i = 0; i < 150; ++i) {
+    const Status st = r.step(s);
+    if (st == Status::Ok) ++ok_after;
+    else if (st != Status::NoData && st != Status::Timeout && first == Status::Ok) first = st;
+  }
+  EXPECT_LE(ok_after, 11);  // until the silence timeout (40 cycles since the fault)
+  EXPECT_EQ(first, Status::Nack);
+  EXPECT_NE(std::strstr(r.drv.last_error().message, "did not acknowledge"), nullptr) << r.drv.last_error().message;
+  EXPECT_EQ(r.drv.health().resets, 1u);
+  r.sim.faults().mag_nack = false;
+  // Retry after 1 s (200 cycles) + the reconfiguration.
+  const int n = cycles_to_ok(r, s, 200 + kResetRecoveryCycles);
+  EXPECT_GT(n, 0);
+  EXPECT_TRUE(s.flags & kSampleReconfigured);
+  int fresh = 0;
+  for (int i = 0; i < 40; ++i) {
+    ASSERT_EQ(r.step(s), Status::Ok);
+    fresh += (s.flags & kSampleMagFresh) != 0;
+  }
+  EXPECT_GT(fresh, 15);
+}
+
+TEST(Faults, FifoOverflowResetsAndRealigns) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster}) {
+    SCOPED_TRACE(test::path_name(p));
+    Mpu9250Config cfg;
+    cfg.fifo = true;
+    Rig r(p, cfg);
+    ASSERT_EQ(r.drv.start(), Status::Ok);
+    warm_up(r);
+    for (int i = 0; i < 60; ++i) {  // the loop stalls for 300 ms: the FIFO fills up
+      std::int64_t t = 0;
+      ASSERT_EQ(r.sim.advance(t), Status::Ok);
+      r.clock.set(t);
+    }
+    ImuSample s;
+    EXPECT_EQ(r.step(s), Status::NoData);
+    EXPECT_EQ(r.drv.health().fifo_overflows, 1u);
+    EXPECT_EQ(r.sim.fifo_count(), 0u);
+    const Status again = r.step(s);
+    ASSERT_EQ(again, Status::Ok) << "fifo " << r.sim.fifo_count() << " ovf " << r.drv.health().fifo_overflows
+                                 << " mis " << r.drv.health().fifo_misaligned << " " << r.drv.last_error().message;  // realigned at the next sample
+    EXPECT_TRUE(s.flags & kSampleFifoOverflow);
+    const auto tol = test::tolerance(cfg, r.sim.config());
+    for (int i = 0; i < 50; ++i) {
+      ASSERT_EQ(r.step(s), Status::Ok) << i << " fifo " << r.sim.fifo_count() << " ovf " << r.drv.health().fifo_overflows
+                                       << " mis " << r.drv.health().fifo_misaligned << " resets " << r.drv.health().resets
+                                       << " " << r.drv.last_error().message;
+      for (std::size_t k = 0; k < 3; ++k) EXPECT_NEAR(s.acc_ms2[k], r.sim.current().acc_ms2[k], tol.acc_ms2);
+    }
+    // Misalignment (a byte taken behind the driver's back) is caught by the count check.
+    std::uint8_t b = 0;
+    std::int64_t t = 0;
+    ASSERT_EQ(r.sim.advance(t), Status::Ok);
+    r.clock.set(t);
+    ASSERT_EQ(r.bus.read(m::addr(Register::FIFO_R_W), std::span<std::uint8_t>(&b, 1)), Status::Ok);
+    EXPECT_EQ(r.step(s), Status::NoData);
+    EXPECT_EQ(r.drv.health().fifo_misaligned, 1u);
+    ASSERT_EQ(r.step(s), Status::Ok);
+    // A stuck overflow bit (D13) causes no false overflow: the driver uses the count.
+    r.sim.faults().fifo_overflow_bit_stuck = true;
+    for (int i = 0; i < 100; ++i) ASSERT_EQ(r.step(s), Status::Ok);
+    EXPECT_EQ(r.drv.health().fifo_overflows, 1u);
+  }
+}
+
+}  // namespace
+}  // namespace ahrs::drivers

@@ -1,0 +1,242 @@
+// Register maps and the simulated chip on its own (behaviour from MPU9250_REFERENCE.md).
+#include <gtest/gtest.h>
+
+#include <array>
+
+#include "rig.hpp"
+
+namespace ahrs::drivers {
+namespace {
+namespace m = mpu9250;
+namespace ak = ak8963;
+using hal::Status;
+using m::Register;
+
+TEST(RegisterMap, FieldsAndRules) {
+  EXPECT_EQ(m::GYRO_CONFIG::GYRO_FS_SEL.put(3), 0x18);
+  EXPECT_EQ(m::GYRO_CONFIG::GYRO_FS_SEL.get(0x1B), 3);
+  EXPECT_EQ(m::CONFIG::DLPF_CFG.mask(), 0x07);
+  EXPECT_EQ(m::I2C_SLV4_CTRL::I2C_MST_DLY.mask(), 0x1F);
+  EXPECT_EQ(ak::CNTL1::MODE.put(static_cast<std::uint8_t>(ak::Mode::Continuous2)) | ak::CNTL1::BIT, 0x16);
+  EXPECT_EQ(m::addr(Register::WHO_AM_I), 0x75);
+  EXPECT_EQ(m::addr(Register::EXT_SENS_DATA_23), 0x60);
+  EXPECT_EQ(ak::addr(ak::Register::ASAZ), 0x12);
+  // SMPLRT_DIV applies only with FCHOICE_B = 00 and DLPF_CFG 1..6 (RM 4.4, D22).
+  EXPECT_FLOAT_EQ(m::sample_rate_hz(0, 3, 4), 200.0f);
+  EXPECT_FLOAT_EQ(m::sample_rate_hz(0, 0, 4), 8000.0f);
+  EXPECT_FLOAT_EQ(m::sample_rate_hz(0, 7, 4), 8000.0f);
+  EXPECT_FLOAT_EQ(m::sample_rate_hz(1, 3, 4), 32000.0f);
+}
+
+struct SimOnly {
+  hal::VirtualClock clock{0};
+  SyntheticMotion src{};
+  SimMpu9250 sim;
+  explicit SimOnly(const SimConfig& c = {}) : sim(src, clock, c) { clock.advance(200'000'000); }
+  std::uint8_t r(hal::RegisterBus& b, Register reg) {
+    std::uint8_t v = 0xEE;
+    EXPECT_EQ(b.read(m::addr(reg), std::span<std::uint8_t>(&v, 1)), Status::Ok);
+    return v;
+  }
+  void w(hal::RegisterBus& b, Register reg, std::uint8_t v) { EXPECT_EQ(b.write(m::addr(reg), v), Status::Ok); }
+  void tick() {
+    std::int64_t t = 0;
+    ASSERT_EQ(sim.advance(t), Status::Ok);
+    clock.set(t);
+  }
+};
+
+TEST(Sim, ResetValuesAndHardReset) {
+  SimOnly s;
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::PWR_MGMT_1), m::kPwrMgmt1ResetValue);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::WHO_AM_I), m::kWhoAmIMpu9250);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::GYRO_CONFIG), 0);
+  s.w(s.sim.i2c(), Register::GYRO_CONFIG, 0x18);
+  s.w(s.sim.i2c(), Register::PWR_MGMT_1, m::PWR_MGMT_1::H_RESET);
+  std::uint8_t v = 0;
+  // Within the reset time: I2C does not acknowledge, SPI reads zeros.
+  EXPECT_EQ(s.sim.i2c().read(m::addr(Register::WHO_AM_I), std::span<std::uint8_t>(&v, 1)), Status::Nack);
+  EXPECT_EQ(s.r(s.sim.spi(), Register::WHO_AM_I), 0x00);
+  s.clock.advance(s.sim.config().reset_time_ns);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::GYRO_CONFIG), 0);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::PWR_MGMT_1), m::kPwrMgmt1ResetValue);
+  // Accel factory trim survives (reloaded), bit 0 reserved.
+  const auto trim = s.sim.config().accel_factory_trim[0];
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::XA_OFFSET_H), static_cast<std::uint8_t>(static_cast<std::uint16_t>(trim) >> 8));
+}
+
+TEST(Sim, SpiViewAndI2cInterfaceDisable) {
+  SimOnly s;
+  std::array<std::uint8_t, 2> b{};
+  EXPECT_EQ(s.sim.spi().read(0x80 | 0x75, b), Status::InvalidArgument);  // the flag belongs to the frame
+  s.w(s.sim.spi(), Register::USER_CTRL, m::USER_CTRL::I2C_IF_DIS);
+  std::uint8_t v = 0;
+  EXPECT_EQ(s.sim.i2c().read(m::addr(Register::WHO_AM_I), std::span<std::uint8_t>(&v, 1)), Status::Nack);
+  EXPECT_EQ(s.r(s.sim.spi(), Register::WHO_AM_I), m::kWhoAmIMpu9250);
+  // Sticky (D6): writing USER_CTRL = 0 does not bring I2C back.
+  s.w(s.sim.spi(), Register::USER_CTRL, 0);
+  EXPECT_EQ(s.sim.i2c().read(m::addr(Register::WHO_AM_I), std::span<std::uint8_t>(&v, 1)), Status::Nack);
+}
+
+TEST(Sim, BypassOnlyWithSwitchAndMasterOff) {
+  SimOnly s;
+  std::uint8_t v = 0;
+  EXPECT_EQ(s.sim.ak8963().read(0x00, std::span<std::uint8_t>(&v, 1)), Status::Nack);
+  s.w(s.sim.i2c(), Register::INT_PIN_CFG, m::INT_PIN_CFG::BYPASS_EN);
+  ASSERT_EQ(s.sim.ak8963().read(0x00, std::span<std::uint8_t>(&v, 1)), Status::Ok);
+  EXPECT_EQ(v, ak::kWia);
+  s.w(s.sim.i2c(), Register::USER_CTRL, m::USER_CTRL::I2C_MST_EN);
+  EXPECT_EQ(s.sim.ak8963().read(0x00, std::span<std::uint8_t>(&v, 1)), Status::Nack);
+}
+
+TEST(Sim, Ak8963WrapWindowsFuseRomAndLatching) {
+  SimOnly s;
+  s.w(s.sim.i2c(), Register::INT_PIN_CFG, m::INT_PIN_CFG::BYPASS_EN);
+  auto& ak = s.sim.ak8963();
+  std::array<std::uint8_t, 4> b{};
+  ASSERT_EQ(ak.write(ak::addr(ak::Register::ASTC), ak::ASTC::SELF), Status::Ok);
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ASTC), b), Status::Ok);  // 0x0C, 0x00, 0x01, 0x02
+  EXPECT_EQ(b[0], ak::ASTC::SELF);
+  EXPECT_EQ(b[1], ak::kWia);
+  // ASA only correct in fuse-ROM mode; 3-byte window wraps 0x12 -> 0x10.
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ASAX), b), Status::Ok);
+  EXPECT_EQ(b[0], 0);
+  ASSERT_EQ(ak.write(ak::addr(ak::Register::CNTL1), 0x1F), Status::Ok);
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ASAX), b), Status::Ok);
+  EXPECT_EQ(b[0], s.sim.config().asa[0]);
+  EXPECT_EQ(b[3], s.sim.config().asa[0]);
+  ASSERT_EQ(ak.write(ak::addr(ak::Register::CNTL1), 0x00), Status::Ok);
+  s.clock.advance(1'000'000);
+  ASSERT_EQ(ak.write(ak::addr(ak::Register::CNTL1), 0x16), Status::Ok);  // continuous 2, 16 bit
+  EXPECT_EQ(s.sim.counters().ak_mode_violations, 0u);
+  for (int i = 0; i < 4; ++i) s.tick();  // 20 ms of source time at 200 Hz
+  std::array<std::uint8_t, 8> st{};
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ST1), std::span<std::uint8_t>(st.data(), 7)), Status::Ok);  // no ST2!
+  EXPECT_TRUE(st[0] & ak::ST1::DRDY);
+  const auto frozen = st;
+  for (int i = 0; i < 6; ++i) s.tick();
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ST1), std::span<std::uint8_t>(st.data(), 7)), Status::Ok);
+  EXPECT_TRUE(st[0] & ak::ST1::DOR);  // measurements were skipped while locked
+  EXPECT_TRUE(std::equal(st.begin() + 1, st.begin() + 7, frozen.begin() + 1));  // data protected
+  ASSERT_EQ(ak.read(ak::addr(ak::Register::ST2), std::span<std::uint8_t>(st.data(), 1)), Status::Ok);
+  EXPECT_TRUE(st[0] & ak::ST2::BITM);
+  // Direct mode change without power-down is flagged.
+  ASSERT_EQ(ak.write(ak::addr(ak::Register::CNTL1), 0x12), Status::Ok);
+  EXPECT_EQ(s.sim.counters().ak_mode_violations, 1u);
+}
+
+TEST(Sim, IntStatusReadClearsAndAnyReadOption) {
+  SimOnly s;
+  s.w(s.sim.i2c(), Register::PWR_MGMT_1, 0x01);
+  s.tick();
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::INT_STATUS) & m::INT_STATUS::RAW_DATA_RDY_INT, 1);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::INT_STATUS), 0);
+  s.w(s.sim.i2c(), Register::INT_PIN_CFG, m::INT_PIN_CFG::INT_ANYRD_2CLEAR);
+  s.tick();
+  (void)s.r(s.sim.i2c(), Register::WHO_AM_I);
+  EXPECT_EQ(s.r(s.sim.i2c(), Register::INT_STATUS), 0);
+}
+
+TEST(Sim, QuantisationSaturationAndBigEndian) {
+  SyntheticMotionParams p;
+  p.moving = false;
+  p.noise = false;
+  hal::VirtualClock clock{0};
+  SyntheticMotion src(p);
+  SimMpu9250 sim(src, clock);
+  clock.advance(200'000'000);
+  ASSERT_EQ(sim.i2c().write(m::addr(Register::ACCEL_CONFIG), m::ACCEL_CONFIG::ACCEL_FS_SEL.put(0)), Status::Ok);
+  std::int64_t t = 0;
+  ASSERT_EQ(sim.advance(t), Status::Ok);
+  std::array<std::uint8_t, 6> b{};
+  ASSERT_EQ(sim.i2c().read(m::addr(Register::ACCEL_XOUT_H), b), Status::Ok);
+  const auto az = static_cast<std::int16_t>(static_cast<std::uint16_t>((b[4] << 8) | b[5]));
+  EXPECT_NEAR(az, 16384, 1);  // +1 g on Z lying flat, +-2 g range
+  // Saturation: a 20 m/s^2 x-force at +-2 g clips at 32767.
+  struct Big final : SampleSource {
+    hal::ErrorInfo e{};
+    hal::Status next(TruthSample& o) noexcept override {
+      o = {};
+      o.acc_ms2 = {30.0f, 0.0f, 0.0f};
+      o.gyr_rads = {-10.0f, 0.0f, 0.0f};
+      return hal::Status::Ok;
+    }
+    const hal::ErrorInfo& last_error() const noexcept override { return e; }
+  } big;
+  SimMpu9250 sim2(big, clock);
+  clock.advance(200'000'000);
+  ASSERT_EQ(sim2.advance(t), Status::Ok);
+  std::array<std::uint8_t, 14> d{};
+  ASSERT_EQ(sim2.i2c().read(m::addr(Register::ACCEL_XOUT_H), d), Status::Ok);
+  EXPECT_EQ(d[0], 0x7F);
+  EXPECT_EQ(d[1], 0xFF);
+  EXPECT_EQ(d[8], 0x80);  // gyro x -573 dps at +-250: -32768
+  EXPECT_EQ(d[9], 0x00);
+}
+
+TEST(Sim, InternalMasterSlv0CopiesWithDelayAndSlv4) {
+  SimOnly s;
+  auto& b = s.sim.i2c();
+  s.w(b, Register::USER_CTRL, m::USER_CTRL::I2C_MST_EN);
+  // SLV4 single read of WIA: done at the next sample tick only.
+  s.w(b, Register::I2C_SLV4_ADDR, m::I2C_SLV_ADDR::RNW | ak::kI2cAddress);
+  s.w(b, Register::I2C_SLV4_REG, ak::addr(ak::Register::WIA));
+  s.w(b, Register::I2C_SLV4_CTRL, m::I2C_SLV4_CTRL::I2C_SLV4_EN);
+  EXPECT_EQ(s.r(b, Register::I2C_MST_STATUS) & m::I2C_MST_STATUS::I2C_SLV4_DONE, 0);
+  s.clock.advance(1'000'000);  // 1 kHz reset rate: one period
+  const std::uint8_t st = s.r(b, Register::I2C_MST_STATUS);
+  EXPECT_TRUE(st & m::I2C_MST_STATUS::I2C_SLV4_DONE);
+  EXPECT_EQ(s.r(b, Register::I2C_MST_STATUS), 0);  // read-clear
+  EXPECT_EQ(s.r(b, Register::I2C_SLV4_DI), ak::kWia);
+  // SLV0: read WIA..INFO (2 bytes) every 1 + 2 ticks, with BYTE_SW + GRP=0 swapping (0x00,0x01).
+  s.w(b, Register::I2C_SLV0_ADDR, m::I2C_SLV_ADDR::RNW | ak::kI2cAddress);
+  s.w(b, Register::I2C_SLV0_REG, 0x00);
+  s.w(b, Register::I2C_SLV0_CTRL, m::I2C_SLV_CTRL::EN | m::I2C_SLV_CTRL::BYTE_SW | 2);
+  s.w(b, Register::I2C_SLV4_CTRL, m::I2C_SLV4_CTRL::I2C_MST_DLY.put(2));
+  s.w(b, Register::I2C_MST_DELAY_CTRL, m::I2C_MST_DELAY_CTRL::I2C_SLV0_DLY_EN);
+  int copies = 0;
+  for (int i = 0; i < 9; ++i) {
+    s.w(b, Register::I2C_SLV0_DO, 0);  // harmless write; EXT_SENS is read-only
+    s.tick();
+    std::array<std::uint8_t, 2> e{};
+    ASSERT_EQ(b.read(m::addr(Register::EXT_SENS_DATA_00), e), Status::Ok);
+    if (e[1] == ak::kWia) ++copies;
+  }
+  EXPECT_GE(copies, 7);  // first copy within 1 + DLY ticks, then the bytes stay
+  EXPECT_GE(s.sim.counters().samples, 9u);
+  // Wrong slave address -> NACK bit, bytes kept.
+  s.w(b, Register::I2C_SLV0_ADDR, m::I2C_SLV_ADDR::RNW | 0x0D);
+  s.w(b, Register::I2C_MST_DELAY_CTRL, 0);
+  s.tick();
+  EXPECT_TRUE(s.r(b, Register::I2C_MST_STATUS) & m::I2C_MST_STATUS::I2C_SLV0_NACK);
+}
+
+TEST(Sim, FifoFramesOverflowModesAndReset) {
+  for (bool stop_mode : {true, false}) {
+    SimOnly s;
+    auto& b = s.sim.i2c();
+    s.w(b, Register::CONFIG, stop_mode ? m::CONFIG::FIFO_MODE : 0);
+    s.w(b, Register::FIFO_EN, m::FIFO_EN::ACCEL | m::FIFO_EN::GYRO_XOUT | m::FIFO_EN::GYRO_YOUT | m::FIFO_EN::GYRO_ZOUT);
+    s.tick();
+    EXPECT_EQ(s.sim.fifo_count(), 0u);  // USER_CTRL.FIFO_EN gates writes
+    s.w(b, Register::USER_CTRL, m::USER_CTRL::FIFO_EN);
+    s.tick();
+    EXPECT_EQ(s.sim.fifo_count(), 12u);
+    std::array<std::uint8_t, 2> c{};
+    ASSERT_EQ(b.read(m::addr(Register::FIFO_COUNTH), c), Status::Ok);
+    EXPECT_EQ(c[0] << 8 | c[1], 12);
+    std::array<std::uint8_t, 12> f{}, d{};
+    ASSERT_EQ(b.read(m::addr(Register::FIFO_R_W), f), Status::Ok);
+    ASSERT_EQ(b.read(m::addr(Register::ACCEL_XOUT_H), std::span<std::uint8_t>(d.data(), 6)), Status::Ok);
+    EXPECT_TRUE(std::equal(d.begin(), d.begin() + 6, f.begin()));
+    for (int i = 0; i < 50; ++i) s.tick();  // 600 bytes > 512
+    EXPECT_EQ(s.sim.fifo_count(), m::kFifoSize);
+    EXPECT_TRUE(s.r(b, Register::INT_STATUS) & m::INT_STATUS::FIFO_OFLOW_INT);
+    s.w(b, Register::USER_CTRL, m::USER_CTRL::FIFO_EN | m::USER_CTRL::FIFO_RST);
+    EXPECT_EQ(s.sim.fifo_count(), 0u);
+    EXPECT_EQ(s.r(b, Register::USER_CTRL), m::USER_CTRL::FIFO_EN);  // FIFO_RST self-clears
+  }
+}
+
+}  // namespace
+}  // namespace ahrs::drivers
