@@ -606,9 +606,10 @@ bool SimMpu9250::ak_write(std::uint8_t reg, std::uint8_t v) noexcept {
 }
 
 // ---- data-ready ----------------------------------------------------------------------------------
-Status SimDataReady::wait(std::int64_t /*timeout_ns*/, hal::DataReadyEvent& ev) noexcept {
+Status SimDataReady::wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noexcept {
   ev = {};
   std::uint32_t missed = 0;
+  std::int64_t quiet_since = -1;  // first sample time without a pin event in this wait
   for (;;) {
     std::int64_t t = 0;
     const Status st = sim_.advance(t);
@@ -619,9 +620,13 @@ Status SimDataReady::wait(std::int64_t /*timeout_ns*/, hal::DataReadyEvent& ev) 
       ++missed;
       continue;
     }
-    if (!(sim_.peek(Register::INT_ENABLE) & m::INT_ENABLE::RAW_RDY_EN) || sim_.peek(Register::PWR_MGMT_1) & m::PWR_MGMT_1::SLEEP) {
+    if (!(sim_.peek(Register::INT_ENABLE) & m::INT_ENABLE::RAW_RDY_EN) ||
+        (sim_.peek(Register::PWR_MGMT_1) & m::PWR_MGMT_1::SLEEP)) {
+      // The pin does not move: the wait lasts timeout_ns of chip time (at least one sample).
+      if (quiet_since < 0) quiet_since = t;
+      if (t - quiet_since < timeout_ns) continue;
       if (clock_ != nullptr) clock_->set(t);
-      return Status::Timeout;  // the pin does not move
+      return Status::Timeout;
     }
     if (faults_.miss_every_nth != 0 && ticks_ % faults_.miss_every_nth == 0) {
       ++missed;

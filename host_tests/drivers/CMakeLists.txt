@@ -3,3 +3,9 @@ ahrs_add_test(drivers_test
   SOURCES registers_sim_test.cpp driver_test.cpp faults_test.cpp bus_time_test.cpp
   LIBS ahrs_drivers
   LABELS drivers)
+
+# A BROAD recording through the simulated chip: needs the TOOLS replay CSV reader (in ahrs_firmware).
+ahrs_add_test(drivers_broad_test
+  SOURCES broad_register_path_test.cpp
+  LIBS ahrs_firmware ahrs_drivers
+  LABELS drivers)
