@@ -3,7 +3,6 @@
 #include <cerrno>
 #include <new>
 
-#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -21,18 +20,6 @@ std::string_view to_string(SinkKind k) noexcept {
   return "unknown";
 }
 
-namespace {
-
-bool is_tty_path(const char* path) noexcept {
-  const int fd = detail::open_retry(path, O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
-  if (fd < 0) return true;  // cannot tell: let SerialPort report why it cannot be opened
-  const bool tty = ::isatty(fd) != 0;
-  int tmp = fd;
-  detail::close_fd(tmp);
-  return tty;
-}
-
-}  // namespace
 
 OpenedSink open_sink(std::string_view path, const SinkOptions& options) {
   OpenedSink r;
@@ -49,16 +36,21 @@ OpenedSink open_sink(std::string_view path, const SinkOptions& options) {
   struct stat st {};
   const bool exists = ::stat(p, &st) == 0;
   const bool under_dev = path.substr(0, 5) == "/dev/";
-  if ((exists && S_ISCHR(st.st_mode) && is_tty_path(p)) || (!exists && under_dev)) {
-    r.kind = SinkKind::Serial;
+  if ((exists && S_ISCHR(st.st_mode)) || (!exists && under_dev)) {
+    // Opened once as a tty (opening a UART twice would toggle its modem lines twice).
     auto port = std::make_unique<SerialPort>();
     r.status = port->open(path, options.baud);
-    if (r.status != Status::Ok) {
-      r.error = port->last_error();
+    const bool not_a_tty = exists && r.status == Status::WrongDevice && port->last_error().errno_value == ENOTTY;
+    if (!not_a_tty) {
+      r.kind = SinkKind::Serial;
+      if (r.status != Status::Ok) {
+        r.error = port->last_error();
+        return r;
+      }
+      r.sink = std::move(port);
       return r;
     }
-    r.sink = std::move(port);
-    return r;
+    // A character device that is not a tty (/dev/null, /dev/full): written like a file.
   }
   r.kind = SinkKind::File;
   auto file = std::make_unique<FileSink>();

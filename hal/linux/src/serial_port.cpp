@@ -89,7 +89,9 @@ Status SerialPort::open_current() noexcept {
       char detail_text[96];
       std::snprintf(detail_text, sizeof detail_text, "is %s, not a tty (tcgetattr: errno %d)",
                     have_stat ? detail::file_kind(st.st_mode) : "not a tty", e);
-      return error_.set(Status::WrongDevice, "serial open", path_, 0, detail_text);
+      error_.set(Status::WrongDevice, "serial open", path_, 0, detail_text);
+      error_.errno_value = e;  // kept for callers (open_sink falls back to a file sink on ENOTTY)
+      return Status::WrongDevice;
     }
     return error_.set(status_from_errno(e), "serial tcgetattr", path_, e);
   }
