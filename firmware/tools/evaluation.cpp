@@ -37,7 +37,8 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
       for (std::size_t c = 0; c < 3; ++c) p_sum[c] += static_cast<double>(p[c]);
       ++p_n;
     }
-    if (opt.estimates != nullptr && !opt.estimates->write_row(row.t_s, o)) {
+    if (opt.estimates != nullptr && (opt.estimates_every <= 1 || i % opt.estimates_every == 0) &&
+        !opt.estimates->write_row(row.t_s, o)) {
       error = "cannot write the estimate file (disk full?) at row " + std::to_string(i + 1);
       return false;
     }
@@ -304,7 +305,7 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
   return true;
 }
 
-bool mean_total_rmse(const std::vector<ReplayData>& data, const core::EstimatorParams& base, unsigned threads,
+bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
                      std::size_t max_samples, double& cost, std::string& error) {
   const std::size_t n = data.size();
   std::vector<double> t(n, 0.0);
@@ -316,7 +317,7 @@ bool mean_total_rmse(const std::vector<ReplayData>& data, const core::EstimatorP
     RunOptions ro;
     ro.max_samples = max_samples;
     RunResult r;
-    ok[i] = run_estimator(data[i], p, ro, r, errs[i]) ? 1 : 0;
+    ok[i] = run_estimator(*data[i], p, ro, r, errs[i]) ? 1 : 0;
     t[i] = r.raw.broad().total_deg;
   });
   double s = 0.0;

@@ -49,13 +49,16 @@ int cmd_replay(int argc, char** argv) {
       argv[0]};
   std::string file, params_path, estimator, out_path, regulator;
   bool json = false, quiet = false, allow_truncated = false;
-  std::size_t max_samples = 0;
+  std::size_t max_samples = 0, out_every = 1;
   app.add_option("FILE", file, "recording (replay CSV, .csv or .csv.gz)")->required();
   app.add_option("--estimator", estimator,
                  "ekf | ekf+comp (default: the params file's `estimator`; built-in: " +
                      std::string(core::to_string(defaults.kind)) + ")");
   app.add_option("--params", params_path, "parameter file (TOML, as written by `ahrs tune`) instead of the built-in one");
   app.add_option("--out", out_path, "write the estimate CSV here ('-' = stdout, not with --json)");
+  app.add_option("--out-every", out_every, "write only every N-th estimate row (rows 0, N, 2N, ...)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_flag("--json", json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
   app.add_option("--max-samples", max_samples, "replay only the first N rows (0 = all)");
   app.add_option("--regulator", regulator,
@@ -105,10 +108,14 @@ int cmd_replay(int argc, char** argv) {
       return 1;
     }
     opt.estimates = &writer;
+    opt.estimates_every = out_every;
   }
   const bool tty = isatty(STDERR_FILENO) != 0;
   if (!quiet && data.rows.size() > 20000) {
-    opt.progress = [tty](std::size_t done, std::size_t total) {
+    opt.progress = [tty, last = std::size_t{0}](std::size_t done, std::size_t total) mutable {
+      const std::size_t decile = done * 10 / total;
+      if (!tty && decile == last && done != total) return;  // logs: every 10 %
+      last = decile;
       std::fprintf(stderr, tty ? "\rreplay: %zu / %zu samples (%3.0f %%)" : "replay: %zu / %zu samples (%3.0f %%)\n",
                    done, total, 100.0 * static_cast<double>(done) / static_cast<double>(total));
       if (tty && done == total) std::fputc('\n', stderr);

@@ -609,7 +609,7 @@ bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
   if (!header_done_ && !header()) return false;
   auto d = [](float x) { return static_cast<double>(x); };
   const int n = std::snprintf(buf_.data(), buf_.size(),
-                              "%.9f,%.9g,%.9g,%.9g,%.9g,%.7g,%.7g,%.7g,%.7g,%.7g,%.7g,%u\n", t_s, d(o.q[0]), d(o.q[1]),
+                              "%.9f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u\n", t_s, d(o.q[0]), d(o.q[1]),
                               d(o.q[2]), d(o.q[3]), d(o.euler_deg[0]), d(o.euler_deg[1]), d(o.euler_deg[2]),
                               d(o.euler_comp_deg[0]), d(o.euler_comp_deg[1]), d(o.euler_comp_deg[2]),
                               static_cast<unsigned>(o.flags));

@@ -33,7 +33,7 @@ float& search_param(core::EkfParams& e, std::size_t j) {
 }
 
 struct Search {
-  const std::vector<ReplayData>* data = nullptr;
+  std::vector<const ReplayData*> data;
   core::EstimatorParams base{};
   unsigned threads = 0;
   std::size_t max_samples = 0;
@@ -51,7 +51,7 @@ struct Search {
     }
     core::EstimatorParams p = base;
     p.ekf = e;
-    if (!mean_total_rmse(*data, p, threads, max_samples, c, error)) return false;
+    if (!mean_total_rmse(data, p, threads, max_samples, c, error)) return false;
     cache[key] = c;
     ++evaluations;
     if (!quiet) {
@@ -62,6 +62,62 @@ struct Search {
     return true;
   }
 };
+
+// Coordinate search in log space (factors 4, 2, sqrt 2) on the mean BROAD total RMSE of the EKF.
+bool ekf_search(const std::vector<const ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
+                std::size_t max_samples, bool quiet, const std::string& label, core::EkfParams& best,
+                std::string& flat, std::string& error) {
+  Search s;
+  s.data = files;
+  s.base = base;
+  s.threads = threads;
+  s.max_samples = max_samples;
+  s.quiet = quiet;
+  (void)label;
+  best = base.ekf;
+  double best_c = 0.0;
+  if (!s.cost(best, best_c, error)) return false;
+  const double start_c = best_c;
+  for (const double f : {4.0, 2.0, std::sqrt(2.0)}) {
+    for (int sweep = 0; sweep < 6; ++sweep) {
+      bool improved = false;
+      for (std::size_t j = 0; j < kNumSearch; ++j) {
+        for (const double m : {f, 1.0 / f}) {
+          core::EkfParams t = best;
+          search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
+          if (!(search_param(t, j) > 0.0f)) continue;
+          double c = 0.0;
+          if (!s.cost(t, c, error)) return false;
+          if (c < best_c - 1e-6) {
+            best = t;
+            best_c = c;
+            improved = true;
+            break;
+          }
+        }
+      }
+      if (!improved) break;
+    }
+  }
+  flat = "EKF search over " + std::to_string(files.size()) + " files: mean BROAD total RMSE " + fmt(start_c, 4) +
+         " -> " + fmt(best_c, 4) + " deg (" + std::to_string(s.evaluations) +
+         " evaluations); flatness at the optimum,\ncost change for each parameter / sqrt2 and x sqrt2:\n";
+  for (std::size_t j = 0; j < kNumSearch; ++j) {
+    double c[2] = {0.0, 0.0};
+    int k = 0;
+    for (const double m : {1.0 / std::sqrt(2.0), std::sqrt(2.0)}) {
+      core::EkfParams t = best;
+      search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
+      if (!s.cost(t, c[k++], error)) return false;
+    }
+    char line[200];
+    std::snprintf(line, sizeof line, "  %-13s %-10.4g  %+.2f %% / %+.2f %%\n", kSearchNames[j],
+                  static_cast<double>(search_param(best, j)), 100.0 * (c[0] - best_c) / best_c,
+                  100.0 * (c[1] - best_c) / best_c);
+    flat += line;
+  }
+  return true;
+}
 
 }  // namespace
 }  // namespace tools
@@ -137,68 +193,60 @@ int cmd_tune(int argc, char** argv) {
   comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
              "gains are specific to psi0_deg.\n";
 
-  // (c) EKF search.
+  // (c) EKF search (and, with --cross-validate, its leave-one-file-out check).
   if (ekf) {
-    Search s;
-    s.data = &data;
-    s.base = base;
-    s.threads = threads;
-    s.max_samples = max_samples;
-    s.quiet = quiet;
-    core::EkfParams best = base.ekf;
-    double best_c = 0.0;
-    if (!s.cost(best, best_c, error)) {
+    std::vector<const ReplayData*> all;
+    for (const auto& d : data) all.push_back(&d);
+    core::EkfParams best;
+    std::string flat;
+    if (!ekf_search(all, base, threads, max_samples, quiet, "", best, flat, error)) {
       std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
       return 1;
     }
-    const double start_c = best_c;
-    for (const double f : {4.0, 2.0, std::sqrt(2.0)}) {
-      for (int sweep = 0; sweep < 6; ++sweep) {
-        bool improved = false;
-        for (std::size_t j = 0; j < kNumSearch; ++j) {
-          for (const double m : {f, 1.0 / f}) {
-            core::EkfParams t = best;
-            search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
-            if (!(search_param(t, j) > 0.0f)) continue;
-            double c = 0.0;
-            if (!s.cost(t, c, error)) {
-              std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-              return 1;
-            }
-            if (c < best_c - 1e-6) {
-              best = t;
-              best_c = c;
-              improved = true;
-              break;
-            }
-          }
-        }
-        if (!improved) break;
-      }
-    }
-    // Flatness: the cost at x sqrt(2) and / sqrt(2) of each parameter around the optimum.
-    std::string flat = "EKF search: mean BROAD total RMSE " + fmt(start_c, 4) + " -> " + fmt(best_c, 4) +
-                       " deg (" + std::to_string(s.evaluations) + " evaluations); flatness at the optimum, cost change for\n"
-                       "each parameter x/ sqrt2 and x sqrt2:\n";
-    for (std::size_t j = 0; j < kNumSearch; ++j) {
-      double c[2] = {0.0, 0.0};
-      int k = 0;
-      for (const double m : {1.0 / std::sqrt(2.0), std::sqrt(2.0)}) {
-        core::EkfParams t = best;
-        search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
-        if (!s.cost(t, c[k++], error)) {
+    std::fputs(flat.c_str(), stderr);
+    comment += flat;
+    if (cross) {
+      std::string table =
+          "EKF search, leave-one-file-out (parameters searched on the other files, applied to the left-out one),\n"
+          "BROAD total RMSE [deg]: starting parameters vs searched:\n";
+      double s0 = 0.0, s1 = 0.0;
+      for (std::size_t i = 0; i < data.size(); ++i) {
+        std::vector<const ReplayData*> others;
+        for (std::size_t j = 0; j < data.size(); ++j)
+          if (j != i) others.push_back(&data[j]);
+        core::EkfParams b;
+        std::string f;
+        if (!ekf_search(others, base, threads, max_samples, true, trial_name(data[i]), b, f, error)) {
           std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
           return 1;
         }
+        core::EstimatorParams p0 = base, p1 = base;
+        p1.ekf = b;
+        double c0 = 0.0, c1 = 0.0;
+        if (!mean_total_rmse({&data[i]}, p0, 1, max_samples, c0, error) ||
+            !mean_total_rmse({&data[i]}, p1, 1, max_samples, c1, error)) {
+          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+          return 1;
+        }
+        char line[320];
+        std::snprintf(line, sizeof line,
+                      "  %-36s %6.3f -> %6.3f (%+5.1f %%)  [sigma_g=%.3g kc=%.3g kr=%.3g c=%.3g sigma0=%.3g]\n",
+                      trial_name(data[i]).c_str(), c0, c1, 100.0 * (c1 - c0) / c0, static_cast<double>(b.sigma_g_rads),
+                      static_cast<double>(b.kc), static_cast<double>(b.kr_per_rad), static_cast<double>(b.c_mag),
+                      static_cast<double>(b.sigma0_rad));
+        table += line;
+        if (!quiet) std::fprintf(stderr, "[ekf search cross-validation %zu/%zu] %s", i + 1, data.size(), line);
+        s0 += c0;
+        s1 += c1;
       }
+      const double k = 1.0 / static_cast<double>(data.size());
       char line[200];
-      std::snprintf(line, sizeof line, "  %-13s %-10.4g  %+.2f %% / %+.2f %%\n", kSearchNames[j],
-                    static_cast<double>(search_param(best, j)), 100.0 * (c[0] - best_c) / best_c,
-                    100.0 * (c[1] - best_c) / best_c);
-      flat += line;
+      std::snprintf(line, sizeof line, "  mean total: starting %.3f, searched on the other files %.3f (%+.1f %%)\n",
+                    s0 * k, s1 * k, 100.0 * (s1 - s0) / s0);
+      table += line;
+      std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
+      comment += table;
     }
-    std::fputs(flat.c_str(), stderr);
-    comment += flat;
     base.ekf = best;
   }
 

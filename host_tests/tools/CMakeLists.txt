@@ -1,1 +1,21 @@
-# tests of firmware/tools (replay, tune, eval, metrics, golden replay)
+# tests of firmware/tools (replay CSV I/O, params files, metrics, least squares, golden replay,
+# accuracy on the BROAD files). BROAD files are read from AHRS_BROAD_DIR at test time.
+ahrs_add_test(tools_io_test
+  SOURCES replay_csv_test.cpp params_file_test.cpp
+  LIBS ahrs_firmware ZLIB::ZLIB
+  LABELS tools)
+ahrs_add_test(tools_metrics_test
+  SOURCES metrics_test.cpp lsq_test.cpp
+  LIBS ahrs_firmware
+  LABELS tools)
+# Change indication: 10,000 samples of BROAD 07 against the committed golden output
+# (regenerate with host_tests/tools/golden/regenerate.sh, see its header).
+ahrs_add_test(tools_golden_test
+  SOURCES golden_replay_test.cpp
+  LIBS ahrs_firmware
+  LABELS tools)
+# Whole-file accuracy on the 8 BROAD files (thresholds slightly above the measured figures).
+ahrs_add_test(tools_accuracy_test
+  SOURCES broad_accuracy_test.cpp
+  LIBS ahrs_firmware
+  LABELS tools slow)

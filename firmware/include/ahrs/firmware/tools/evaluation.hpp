@@ -19,6 +19,7 @@ namespace ahrs::firmware::tools {
 struct RunOptions {
   std::size_t max_samples = 0;                  // 0 = every row
   EstimateCsvWriter* estimates = nullptr;       // optional per-row output
+  std::size_t estimates_every = 1;              // write every N-th row only (row 0, N, 2N, ...)
   std::function<void(std::size_t done, std::size_t total)> progress;  // called every ~2 % of rows
   bool collect_fit = false;                     // fill RunResult::fit
 };
@@ -91,7 +92,7 @@ struct SetEvalOptions {
                                 core::CompensatorParams& pooled, std::string& error);
 
 // Mean over files of the EKF's BROAD total RMSE for `ekf` (the cost of the EKF search).
-[[nodiscard]] bool mean_total_rmse(const std::vector<ReplayData>& data, const core::EstimatorParams& base,
+[[nodiscard]] bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base,
                                    unsigned threads, std::size_t max_samples, double& cost, std::string& error);
 
 }  // namespace ahrs::firmware::tools

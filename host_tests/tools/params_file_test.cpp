@@ -1,0 +1,101 @@
+// Params files (TOML): round trip, the built-in defaults, errors with file:line:column.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/tools/report.hpp"
+
+using namespace ahrs::firmware::tools;
+using ahrs::core::EstimatorParams;
+
+namespace {
+std::string error_of(const std::string& text) {
+  EstimatorParams p;
+  std::string err;
+  EXPECT_FALSE(parse_params_text("p.toml", text, p, err)) << "accepted:\n" << text;
+  return err;
+}
+}  // namespace
+
+TEST(ParamsFile, RoundTripIsExact) {
+  EstimatorParams p;
+  p.kind = ahrs::core::EstimatorKind::Ekf;
+  p.ekf.sigma_g_rads = 0.0123456789f;
+  p.ekf.kc = 7.5e-7f;
+  p.ekf.c_mag = 42.4264069f;
+  p.ekf.frame = ahrs::core::NavFrame::Ned;
+  p.ekf.vertical = ahrs::core::Vertical::Predicted;
+  p.ekf.init_window_s = 0.5f;
+  p.comp.kp = {-0.16f, 1e-3f, 0.487f};
+  p.comp.ki = {0.0122f, -0.0143f, 0.026f};
+  p.comp.eps_deg = {0.578f, 1.58f, -4.14f};
+  p.comp.psi0_deg = {1.0f, 2.0f, 3.0f};
+  p.comp.regulator = ahrs::core::Regulator::Running;
+  const std::string text = format_params(p, "a comment\nsecond line");
+  EXPECT_EQ(text.rfind("# a comment\n# second line\n", 0), 0u) << text;
+  EstimatorParams q;
+  std::string err;
+  ASSERT_TRUE(parse_params_text("p.toml", text, q, err)) << err << "\n" << text;
+  EXPECT_EQ(q.kind, p.kind);
+  EXPECT_EQ(q.ekf.sigma_g_rads, p.ekf.sigma_g_rads);
+  EXPECT_EQ(q.ekf.kc, p.ekf.kc);
+  EXPECT_EQ(q.ekf.c_mag, p.ekf.c_mag);
+  EXPECT_EQ(q.ekf.frame, p.ekf.frame);
+  EXPECT_EQ(q.ekf.vertical, p.ekf.vertical);
+  EXPECT_EQ(q.ekf.init_window_s, p.ekf.init_window_s);
+  EXPECT_EQ(q.comp.kp, p.comp.kp);
+  EXPECT_EQ(q.comp.ki, p.comp.ki);
+  EXPECT_EQ(q.comp.eps_deg, p.comp.eps_deg);
+  EXPECT_EQ(q.comp.psi0_deg, p.comp.psi0_deg);
+  EXPECT_EQ(q.comp.regulator, p.comp.regulator);
+}
+
+TEST(ParamsFile, AbsentKeysKeepDefaultsIntegersAccepted) {
+  EstimatorParams q;
+  std::string err;
+  ASSERT_TRUE(parse_params_text("p.toml", "[ekf]\nc_mag = 20\n", q, err)) << err;
+  EXPECT_EQ(q.ekf.c_mag, 20.0f);
+  EXPECT_EQ(q.ekf.kc, EstimatorParams{}.ekf.kc);
+}
+
+TEST(ParamsFile, BuiltInDefaultsParse) {
+  EstimatorParams d = default_params();
+  EXPECT_TRUE(ahrs::core::validate_params(d).empty());
+  EXPECT_GT(d.ekf.sigma_g_rads, 0.0f);
+}
+
+TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
+  std::string e = error_of("estimator = \"ekf\"\n[ekf]\nsigma_g = 0.01\n");
+  EXPECT_NE(e.find("p.toml:3:1: unknown key 'ekf.sigma_g'"), std::string::npos) << e;
+  e = error_of("bogus = 1\n");
+  EXPECT_NE(e.find("p.toml:1:1: unknown key 'bogus'"), std::string::npos) << e;
+  e = error_of("[ekf]\nkc = -1e-6\n");
+  EXPECT_NE(e.find("p.toml:2:6: ekf.kc: expected a number >= 0"), std::string::npos) << e;
+  e = error_of("[ekf]\nsigma_g_rads = 0\n");
+  EXPECT_NE(e.find("p.toml:2:16: ekf.sigma_g_rads: expected a number > 0"), std::string::npos) << e;
+  e = error_of("[ekf]\nframe = \"nwu\"\n");
+  EXPECT_NE(e.find("p.toml:2:9: ekf.frame: expected \"enu\" or \"ned\", found 'nwu'"), std::string::npos) << e;
+  e = error_of("[compensator]\nkp = [1, 2]\n");
+  EXPECT_NE(e.find("p.toml:2:6: compensator.kp: expected an array of 3 numbers"), std::string::npos) << e;
+  e = error_of("[compensator]\nki = [1, \"x\", 2]\n");
+  EXPECT_NE(e.find("p.toml:2:10: compensator.ki[1]: expected a number"), std::string::npos) << e;
+  e = error_of("[compensator]\nregulator = \"sometimes\"\n");
+  EXPECT_NE(e.find("p.toml:2:13: compensator.regulator: expected \"fixed\", \"running\" or \"offline\""),
+            std::string::npos)
+      << e;
+  e = error_of("estimator = \"kalman\"\n");
+  EXPECT_NE(e.find("p.toml:1:13: estimator: expected one of ekf|ekf+comp, found 'kalman'"), std::string::npos) << e;
+  e = error_of("[ekf\nkc = 1\n");  // TOML syntax error
+  EXPECT_EQ(e.rfind("p.toml:1:", 0), 0u) << e;
+  e = error_of("[ekf]\nc_mag = 1e300\n");
+  EXPECT_NE(e.find("fits a float"), std::string::npos) << e;
+}
+
+TEST(ParamsFile, MissingFileNamesIt) {
+  EstimatorParams p;
+  std::string err;
+  EXPECT_FALSE(load_params_file("/nonexistent/p.toml", p, err));
+  EXPECT_NE(err.find("/nonexistent/p.toml: cannot open"), std::string::npos) << err;
+}

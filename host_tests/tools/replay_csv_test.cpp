@@ -1,0 +1,364 @@
+// Replay CSV reader rules (REPLAY_FORMAT.md) and the two writers.
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "test_support.hpp"
+
+using namespace ahrs::firmware::tools;
+using ahrs::core::Output;
+
+namespace {
+
+const char* kHeader = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,ref_qw,ref_qx,ref_qy,ref_qz,moving\n";
+
+std::string row(double t, const char* ref = "1,0,0,0", int moving = 0) {
+  char b[256];
+  std::snprintf(b, sizeof b, "%.4f,0.01,0.02,0.03,0.1,0.2,9.8,20,0,-40,%s,%d\n", t, ref, moving);
+  return b;
+}
+
+std::string tmp_path(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("ahrs_tools_test_" + std::to_string(::getpid()) + "_" + name)).string();
+}
+
+void write_plain(const std::string& path, const std::string& text) {
+  std::ofstream o(path, std::ios::binary);
+  o << text;
+}
+
+void write_gzip(const std::string& path, const std::string& text) {
+  gzFile f = gzopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ(gzwrite(f, text.data(), static_cast<unsigned>(text.size())), static_cast<int>(text.size()));
+  gzclose(f);
+}
+
+// Parses text; expects failure and returns the message.
+std::string error_of(const std::string& text, const ReadOptions& o = {}) {
+  ReplayData d;
+  std::string err;
+  EXPECT_FALSE(parse_replay_csv("t.csv", text, d, err, o)) << "accepted:\n" << text;
+  return err;
+}
+
+std::string good_file() {
+  return "# source: unit test\n# rate_hz: 100\n" + std::string(kHeader) + row(0.00) + row(0.01, "nan,nan,nan,nan", 1) +
+         row(0.02, "0.5,0.5,0.5,0.5", 1);
+}
+
+}  // namespace
+
+TEST(ReplayCsvReader, ParsesValuesMetadataAndOptionalColumns) {
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", good_file(), d, err)) << err;
+  ASSERT_EQ(d.rows.size(), 3u);
+  ASSERT_NE(d.meta("source"), nullptr);
+  EXPECT_EQ(*d.meta("source"), "unit test");
+  EXPECT_DOUBLE_EQ(d.rate_hz, 100.0);
+  EXPECT_TRUE(d.has_ref);
+  EXPECT_TRUE(d.has_moving);
+  EXPECT_FALSE(d.has_status);
+  EXPECT_FLOAT_EQ(d.rows[1].gyr_rads[2], 0.03f);
+  EXPECT_FLOAT_EQ(d.rows[1].acc_ms2[2], 9.8f);
+  EXPECT_FLOAT_EQ(d.rows[1].mag_uT[2], -40.0f);
+  EXPECT_TRUE(std::isnan(d.rows[1].ref_q[0]));
+  EXPECT_FLOAT_EQ(d.rows[2].ref_q[3], 0.5f);
+  EXPECT_EQ(d.rows[0].moving, 0);
+  EXPECT_EQ(d.rows[2].moving, 1);
+  EXPECT_EQ(d.scored_rows(), 1u);  // row 1 has a nan reference
+  EXPECT_EQ(d.gap_count, 0u);
+  EXPECT_TRUE(d.warnings.empty());
+}
+
+TEST(ReplayCsvReader, MissingOptionalColumnsAndColumnOrderFromHeader) {
+  // No ref_*, no moving, permuted columns and an unknown extra column.
+  const std::string text =
+      "extra,mag_z,mag_y,mag_x,acc_z,acc_y,acc_x,gyr_z,gyr_y,gyr_x,t_s\n"
+      "hello,-40,0,20,9.8,0.2,0.1,0.03,0.02,0.01,0.5\n"
+      "world,-41,1,21,9.7,0.3,0.2,0.04,0.03,0.02,0.6\n";
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err)) << err;
+  EXPECT_FALSE(d.has_ref);
+  EXPECT_FALSE(d.has_moving);
+  ASSERT_EQ(d.rows.size(), 2u);
+  EXPECT_DOUBLE_EQ(d.rows[1].t_s, 0.6);
+  EXPECT_FLOAT_EQ(d.rows[1].gyr_rads[0], 0.02f);
+  EXPECT_FLOAT_EQ(d.rows[1].mag_uT[0], 21.0f);
+  EXPECT_FLOAT_EQ(d.rows[1].mag_uT[2], -41.0f);
+  EXPECT_EQ(d.rows[0].moving, -1);
+  EXPECT_TRUE(std::isnan(d.rows[0].ref_q[0]));
+  EXPECT_EQ(d.scored_rows(), 0u);
+  EXPECT_NEAR(d.rate_hz, 10.0, 1e-9);  // no rate_hz metadata: 1 / median dt
+}
+
+TEST(ReplayCsvReader, PlainAndGzipGiveTheSameRows) {
+  const std::string plain = tmp_path("plain.csv"), gz = tmp_path("gz.csv.gz");
+  write_plain(plain, good_file());
+  write_gzip(gz, good_file());
+  ReplayData a, b;
+  std::string err;
+  ASSERT_TRUE(read_replay_csv(plain, a, err)) << err;
+  ASSERT_TRUE(read_replay_csv(gz, b, err)) << err;
+  ASSERT_EQ(a.rows.size(), b.rows.size());
+  for (std::size_t i = 0; i < a.rows.size(); ++i) {
+    EXPECT_EQ(a.rows[i].t_s, b.rows[i].t_s);
+    EXPECT_EQ(a.rows[i].mag_uT, b.rows[i].mag_uT);
+  }
+  EXPECT_EQ(a.metadata, b.metadata);
+  std::filesystem::remove(plain);
+  std::filesystem::remove(gz);
+}
+
+TEST(ReplayCsvReader, TruncatedGzipIsAnError) {
+  std::string big = "# rate_hz: 100\n" + std::string(kHeader);
+  for (int i = 0; i < 3000; ++i) big += row(i * 0.01);
+  const std::string gz = tmp_path("cut.csv.gz");
+  write_gzip(gz, big);
+  const auto size = std::filesystem::file_size(gz);
+  std::filesystem::resize_file(gz, size / 2);
+  ReplayData d;
+  std::string err;
+  EXPECT_FALSE(read_replay_csv(gz, d, err));
+  EXPECT_NE(err.find(gz), std::string::npos) << err;
+  EXPECT_NE(err.find("truncated"), std::string::npos) << err;
+  std::filesystem::remove(gz);
+}
+
+TEST(ReplayCsvReader, MissingFileNamesTheFile) {
+  ReplayData d;
+  std::string err;
+  EXPECT_FALSE(read_replay_csv("/nonexistent/x.csv", d, err));
+  EXPECT_NE(err.find("/nonexistent/x.csv: cannot open"), std::string::npos) << err;
+}
+
+TEST(ReplayCsvReader, BadNumberIsAnErrorWithLineAndColumn) {
+  // Line 3 (after one metadata line and the header); gyr_y starts at column 13.
+  std::string text = "# rate_hz: 100\n" + std::string(kHeader) + "0.0000,0.01,1.0abc,0.03,0.1,0.2,9.8,20,0,-40,1,0,0,0,0\n";
+  const std::string e = error_of(text);
+  EXPECT_NE(e.find("t.csv:3:13: gyr_y: expected a number, found '1.0abc'"), std::string::npos) << e;
+  // Empty field.
+  text = std::string(kHeader) + "0.0000,0.01,,0.03,0.1,0.2,9.8,20,0,-40,1,0,0,0,0\n";
+  EXPECT_NE(error_of(text).find("t.csv:2:13: gyr_y: expected a number, found an empty field"), std::string::npos);
+  // Out of float range, inf, hex garbage, spaces.
+  for (const char* bad : {"1e99", "inf", "0x1p3", " 1", "1 "}) {
+    text = std::string(kHeader) + "0.0000,0.01," + bad + ",0.03,0.1,0.2,9.8,20,0,-40,1,0,0,0,0\n";
+    EXPECT_NE(error_of(text).find("t.csv:2:13: gyr_y:"), std::string::npos) << bad;
+  }
+}
+
+TEST(ReplayCsvReader, NanOnlyInReferenceOrFlaggedDropouts) {
+  std::string text = std::string(kHeader) + "0.0000,0.01,0.02,0.03,0.1,0.2,9.8,nan,0,-40,1,0,0,0,0\n";
+  std::string e = error_of(text);
+  EXPECT_NE(e.find("t.csv:2:35: mag_x: expected a finite number, found 'nan'"), std::string::npos) << e;
+  text = std::string(kHeader) + "nan,0.01,0.02,0.03,0.1,0.2,9.8,1,0,-40,1,0,0,0,0\n";
+  EXPECT_NE(error_of(text).find("t.csv:2:1: t_s:"), std::string::npos);
+  // moving must be 0 or 1.
+  text = std::string(kHeader) + "0,0.01,0.02,0.03,0.1,0.2,9.8,1,0,-40,1,0,0,0,nan\n";
+  EXPECT_NE(error_of(text).find("moving: expected 0 or 1, found 'nan'"), std::string::npos);
+  // With a status column: nan mag allowed when the row flags the magnetometer invalid (bit 9),
+  // nan gyro/accel when it flags a sensor dropout (bit 31); otherwise still an error.
+  const std::string h = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status\n";
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", h + "0,0.1,0.2,0.3,0,0,9.8,nan,nan,nan,512\n0.01,nan,nan,nan,nan,nan,nan,1,2,3,2147483648\n",
+                               d, err))
+      << err;
+  EXPECT_FALSE(d.rows[0].mag_fresh);
+  EXPECT_TRUE(std::isnan(d.rows[1].gyr_rads[0]));
+  EXPECT_TRUE(d.rows[1].mag_fresh);
+  e = error_of(h + "0,0.1,0.2,0.3,0,0,9.8,1,nan,1,0\n");
+  EXPECT_NE(e.find("t.csv:2:25: mag_y: expected a finite number"), std::string::npos) << e;
+  e = error_of(h + "0,nan,0.2,0.3,0,0,9.8,1,1,1,512\n");
+  EXPECT_NE(e.find("t.csv:2:3: gyr_x:"), std::string::npos) << e;
+  e = error_of(h + "0,0,0.2,0.3,0,0,9.8,1,1,1,-1\n");
+  EXPECT_NE(e.find("t.csv:2:27: status: expected an unsigned integer"), std::string::npos) << e;
+  // stale magnetometer: not fresh
+  ASSERT_TRUE(parse_replay_csv("t.csv", h + "0,0.1,0.2,0.3,0,0,9.8,1,2,3,2\n", d, err)) << err;
+  EXPECT_FALSE(d.rows[0].mag_fresh);
+}
+
+TEST(ReplayCsvReader, TimeMustIncreaseStrictly) {
+  std::string text = std::string(kHeader) + row(0.0) + row(0.01) + row(0.01);
+  std::string e = error_of(text);
+  EXPECT_NE(e.find("t.csv:4:1: t_s: expected t_s to increase strictly, found 0.01 after 0.01 (line 3)"),
+            std::string::npos)
+      << e;
+  text = std::string(kHeader) + row(0.0) + row(0.02) + row(0.01);
+  e = error_of(text);
+  EXPECT_NE(e.find("t.csv:4:1: t_s: expected t_s to increase strictly"), std::string::npos) << e;
+}
+
+TEST(ReplayCsvReader, GapsAreCountedAsWarnings) {
+  // 100 Hz: dt 0.03 is exactly 3 periods (no gap), 0.05 and 0.2 are gaps.
+  std::string text = "# rate_hz: 100\n" + std::string(kHeader) + row(0.0) + row(0.01) + row(0.04) + row(0.09) +
+                     row(0.29) + row(0.30);
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err)) << err;
+  EXPECT_EQ(d.rows.size(), 6u);
+  EXPECT_EQ(d.gap_count, 2u);
+  EXPECT_NEAR(d.max_gap_s, 0.2, 1e-9);
+  ASSERT_EQ(d.warnings.size(), 1u);
+  EXPECT_NE(d.warnings[0].text.find("2 time gap(s) longer than 3 nominal periods"), std::string::npos)
+      << d.warnings[0].text;
+  EXPECT_NE(d.warnings[0].text.find("first before t_s = 0.09 (data row 4)"), std::string::npos) << d.warnings[0].text;
+}
+
+TEST(ReplayCsvReader, TruncatedLastLineIsReportedNotDropped) {
+  std::string text = std::string(kHeader) + row(0.0) + row(0.01);
+  text += "0.0200,0.01,0.02";  // cut in the middle, no newline
+  std::string e = error_of(text);
+  EXPECT_NE(e.find("t.csv:4:17: expected an end of line, found the end of the file: the last line is truncated"),
+            std::string::npos)
+      << e;
+  // Even a complete-looking last line without '\n' may be cut inside its last number.
+  text = std::string(kHeader) + row(0.0);
+  text += "0.0100,0.01,0.02,0.03,0.1,0.2,9.8,20,0,-40,1,0,0,0,0";
+  EXPECT_NE(error_of(text).find("t.csv:3:"), std::string::npos);
+  ReadOptions o;
+  o.allow_truncated_last_line = true;
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err, o)) << err;
+  EXPECT_EQ(d.rows.size(), 1u);
+  EXPECT_EQ(d.truncated_rows_dropped, 1u);
+  ASSERT_EQ(d.warnings.size(), 1u);
+  EXPECT_NE(d.warnings[0].text.find("t.csv:3:"), std::string::npos);
+  EXPECT_NE(d.warnings[0].text.find("dropped"), std::string::npos);
+}
+
+TEST(ReplayCsvReader, HeaderRules) {
+  // Missing required column (mag_z) on the header line 2.
+  std::string e = error_of("# a: b\nt_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y\n0,0,0,0,0,0,0,0,0\n");
+  EXPECT_NE(e.find("t.csv:2:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: mag_z"),
+            std::string::npos)
+      << e;
+  // Partial reference.
+  e = error_of("t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,ref_qw\n0,0,0,0,0,0,0,0,0,0,1\n");
+  EXPECT_NE(e.find("t.csv:1:1: expected all four of ref_qw"), std::string::npos) << e;
+  // Duplicate column.
+  e = error_of("t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,gyr_x\n0,0,0,0,0,0,0,0,0,0,1\n");
+  EXPECT_NE(e.find("t.csv:1:59: expected unique column names, found 'gyr_x' again (first at column 5)"),
+            std::string::npos)
+      << e;
+  // No header, no rows, empty file.
+  EXPECT_NE(error_of("# only: metadata\n").find("expected a header line"), std::string::npos);
+  EXPECT_NE(error_of(kHeader).find("t.csv:2:1: expected data rows after the header, found none"), std::string::npos);
+  EXPECT_NE(error_of("").find("empty file"), std::string::npos);
+  // A reference is required by the tools that score.
+  ReadOptions o;
+  o.require_reference = true;
+  EXPECT_NE(error_of("t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n0,0,0,0,0,0,0,0,0,0\n", o)
+                .find("expected ref_qw"),
+            std::string::npos);
+}
+
+TEST(ReplayCsvReader, FieldCountMustMatchTheHeader) {
+  std::string e = error_of(std::string(kHeader) + "0,0,0,0,0,0,0,0,0,0,1,0,0,0\n");
+  EXPECT_NE(e.find("t.csv:2:28: expected 15 fields (header line 1), found 14"), std::string::npos) << e;
+  e = error_of(std::string(kHeader) + "0,0,0,0,0,0,0,0,0,0,1,0,0,0,0,7\n");
+  EXPECT_NE(e.find("t.csv:2:31: expected 15 fields (header line 1), found 16"), std::string::npos) << e;
+}
+
+TEST(ReplayCsvReader, CrLfAndMaxRows) {
+  std::string text = std::string(kHeader) + row(0.0) + row(0.01) + row(0.02);
+  std::string crlf;
+  for (char c : text) {
+    if (c == '\n') crlf += '\r';
+    crlf += c;
+  }
+  ReplayData d;
+  std::string err;
+  ReadOptions o;
+  o.max_rows = 2;
+  ASSERT_TRUE(parse_replay_csv("t.csv", crlf, d, err, o)) << err;
+  EXPECT_EQ(d.rows.size(), 2u);
+  EXPECT_EQ(d.rows[1].moving, 0);
+}
+
+TEST(ReplayCsvWriter, RoundTripsExactlyAndAllocatesNothingPerRow) {
+  const std::string path = tmp_path("rec.csv");
+  ReplayCsvWriter w;
+  std::string err;
+  ASSERT_TRUE(w.open(path, false, err)) << err;
+  ASSERT_TRUE(w.metadata("rate_hz", "200"));
+  ASSERT_TRUE(w.metadata("source", "unit\ntest"));  // newline must not break the format
+  ahrs::core::Vec3f g{0.1f, -0.2f, 3.14159274f}, a{0.0f, 1e-7f, 9.80665f}, m{12.3456789f, -0.0f, -45.6f};
+  ASSERT_TRUE(w.write_row(0.0, g, a, m, 1u));
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::size_t allocs = 0;
+  {
+    ahrs::test::HeapGuard guard;
+    for (int i = 1; i < 1000; ++i) {
+      g[0] = 0.001f * static_cast<float>(i) + 1.0f / 3.0f;
+      ahrs::core::Vec3f mm = (i % 7 == 0) ? ahrs::core::Vec3f{nan, nan, nan} : m;
+      ASSERT_TRUE(w.write_row(0.005 * i, g, a, mm, (i % 7 == 0) ? 512u : 1u));
+    }
+    allocs = guard.allocations();
+  }
+  EXPECT_EQ(allocs, 0u);
+  EXPECT_FALSE(w.metadata("late", "x"));  // metadata only before the rows
+  ASSERT_TRUE(w.close());
+  ReplayData d;
+  ASSERT_TRUE(read_replay_csv(path, d, err)) << err;
+  ASSERT_EQ(d.rows.size(), 1000u);
+  EXPECT_TRUE(d.has_status);
+  EXPECT_EQ(*d.meta("source"), "unit test");
+  EXPECT_EQ(d.rows[999].gyr_rads[0], 0.001f * 999.0f + 1.0f / 3.0f);  // exact float round trip
+  EXPECT_EQ(d.rows[0].mag_uT[0], 12.3456789f);
+  EXPECT_EQ(d.rows[0].acc_ms2[1], 1e-7f);
+  EXPECT_TRUE(std::isnan(d.rows[7].mag_uT[0]));
+  EXPECT_EQ(d.rows[7].status, 512u);
+  EXPECT_FALSE(d.rows[7].mag_fresh);
+  EXPECT_TRUE(d.rows[8].mag_fresh);
+  EXPECT_DOUBLE_EQ(d.rows[999].t_s, 0.005 * 999);
+  std::filesystem::remove(path);
+}
+
+TEST(EstimateCsvWriter, HeaderMetadataAndNoHeapPerRow) {
+  const std::string path = tmp_path("est.csv");
+  EstimateCsvWriter w;
+  std::string err;
+  ASSERT_TRUE(w.open(path, err)) << err;
+  ahrs::core::EstimatorParams p;
+  p.ekf.frame = ahrs::core::NavFrame::Ned;
+  ASSERT_TRUE(w.standard_metadata(p, "some/file.csv.gz"));
+  Output o;
+  o.q = {0.5f, 0.5f, 0.5f, 0.5f};
+  o.euler_deg = {1.0f, 2.0f, 3.0f};
+  o.euler_comp_deg = {1.5f, 2.5f, 3.5f};
+  o.flags = 5;
+  ASSERT_TRUE(w.write_row(0.0, o));
+  std::size_t allocs = 0;
+  {
+    ahrs::test::HeapGuard guard;
+    for (int i = 1; i < 500; ++i) ASSERT_TRUE(w.write_row(0.01 * i, o));
+    allocs = guard.allocations();
+  }
+  EXPECT_EQ(allocs, 0u);
+  ASSERT_TRUE(w.close());
+  std::ifstream in(path);
+  std::string line, header;
+  std::string meta;
+  int rows = 0;
+  while (std::getline(in, line)) {
+    if (line[0] == '#') meta += line + "\n";
+    else if (header.empty()) header = line;
+    else ++rows;
+  }
+  EXPECT_EQ(header, "t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags");
+  EXPECT_EQ(rows, 500);
+  for (const char* k : {"# program: ahrs ", "# estimator: ekf+comp", "# ekf: sigma_g_rads=", "# compensator: kp=",
+                        "# source: some/file.csv.gz", "# euler_frame: NED"})
+    EXPECT_NE(meta.find(k), std::string::npos) << k << "\n" << meta;
+  std::filesystem::remove(path);
+}
