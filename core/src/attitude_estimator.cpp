@@ -2,6 +2,7 @@
 #include "ahrs/core/attitude_estimator.hpp"
 
 #include <cmath>
+#include <cstring>
 
 namespace ahrs::core {
 
@@ -100,6 +101,9 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
   c.kc = p.ekf.kc;
   c.kr = p.ekf.kr_per_rad;
   c.c_mag = p.ekf.c_mag;
+  c.w_acc = p.ekf.c_mag / (1.0f + p.ekf.c_mag);
+  c.w_mag = 1.0f / (1.0f + p.ekf.c_mag);
+  c.r_shared = p.ekf.c_mag / (1.0f + p.ekf.c_mag);
   c.dt_max_s = p.ekf.dt_max_s;
   c.init_window_s = p.ekf.init_window_s;
   c.predicted_vertical = p.ekf.vertical == Vertical::Predicted;
@@ -127,14 +131,14 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   st.window_started = true;
   if (acc_ok) st.acc_sum += to_v3(s.acc_ms2);
   if (mag_ok) st.mag_sum += to_v3(s.mag_uT);
-  if (st.window_s < coef_.init_window_s) return make_output(flags);
+  if (st.window_s < coef_.init_window_s) return finish(flags, Vec3f{}, 0.0f, false, false);
   Quat4 q0;
   if (!triad(st.acc_sum, st.mag_sum, coef_.up_n, coef_.north_n, q0)) {
     // Nothing usable yet (no valid accel/mag, or parallel): start the window again.
     st.acc_sum.setZero();
     st.mag_sum.setZero();
     st.window_s = 0.0f;
-    return make_output(flags);
+    return finish(flags, Vec3f{}, 0.0f, false, false);
   }
   st.initialised = true;
   st.q = q0;
@@ -144,8 +148,105 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   st.have_wn_prev = false;
   st.p_mean.setZero();
   st.p_count = 0;
-  return make_output(flags & ~static_cast<std::uint32_t>(kFlagInitialising));
+  return finish(flags & ~static_cast<std::uint32_t>(kFlagInitialising), Vec3f{}, 0.0f, false, false);
 }
+
+namespace {
+
+// The hot path works on 4-float vectors (GCC/Clang vector extension: SSE on x86-64, NEON on
+// aarch64, scalar code where the target has no vector unit). P is held as its four columns.
+typedef float f4 __attribute__((vector_size(16)));
+typedef int i4 __attribute__((vector_size(16)));
+
+struct Cols {
+  f4 c0, c1, c2, c3;
+};
+
+inline f4 to_f4(const Quat4& q) noexcept { return f4{q[0], q[1], q[2], q[3]}; }
+inline Quat4 to_quat(f4 v) noexcept { return Quat4(v[0], v[1], v[2], v[3]); }
+inline float dot4(f4 a, f4 b) noexcept {
+  const f4 t = a * b;
+  return (t[0] + t[1]) + (t[2] + t[3]);
+}
+inline Cols load(const M4& m) noexcept {
+  Cols c;
+  std::memcpy(&c, m.data(), sizeof c);
+  return c;
+}
+inline void store(const Cols& c, M4& m) noexcept { std::memcpy(m.data(), &c, sizeof c); }
+// M v for M given by columns.
+inline f4 mul(const Cols& m, f4 v) noexcept { return m.c0 * v[0] + m.c1 * v[1] + m.c2 * v[2] + m.c3 * v[3]; }
+inline Cols transpose(const Cols& m) noexcept {
+#if defined(__clang__)
+  const f4 t0 = __builtin_shufflevector(m.c0, m.c1, 0, 4, 1, 5), t1 = __builtin_shufflevector(m.c2, m.c3, 0, 4, 1, 5);
+  const f4 t2 = __builtin_shufflevector(m.c0, m.c1, 2, 6, 3, 7), t3 = __builtin_shufflevector(m.c2, m.c3, 2, 6, 3, 7);
+  return {__builtin_shufflevector(t0, t1, 0, 1, 4, 5), __builtin_shufflevector(t0, t1, 2, 3, 6, 7),
+          __builtin_shufflevector(t2, t3, 0, 1, 4, 5), __builtin_shufflevector(t2, t3, 2, 3, 6, 7)};
+#else
+  const f4 t0 = __builtin_shuffle(m.c0, m.c1, i4{0, 4, 1, 5}), t1 = __builtin_shuffle(m.c2, m.c3, i4{0, 4, 1, 5});
+  const f4 t2 = __builtin_shuffle(m.c0, m.c1, i4{2, 6, 3, 7}), t3 = __builtin_shuffle(m.c2, m.c3, i4{2, 6, 3, 7});
+  return {__builtin_shuffle(t0, t1, i4{0, 1, 4, 5}), __builtin_shuffle(t0, t1, i4{2, 3, 6, 7}),
+          __builtin_shuffle(t2, t3, i4{0, 1, 4, 5}), __builtin_shuffle(t2, t3, i4{2, 3, 6, 7})};
+#endif
+}
+
+// e_i (x) q for the nav axis i (0, 1, 2): the direction of a small nav-frame rotation about e_i.
+template <int I>
+f4 axis_times(f4 q) noexcept {
+  if constexpr (I == 0) return f4{-q[1], q[0], -q[3], q[2]};
+  if constexpr (I == 1) return f4{-q[2], q[3], q[0], -q[1]};
+  return f4{-q[3], -q[2], q[1], q[0]};
+}
+
+// C_b^n(q) as 9 floats, row-major.
+struct Dcm {
+  float m[3][3];
+  explicit Dcm(f4 q) noexcept {
+    const float w = q[0], x = q[1], y = q[2], z = q[3];
+    const float ww = w * w, xx = x * x, yy = y * y, zz = z * z;
+    const float xy = x * y, xz = x * z, yz = y * z, wx = w * x, wy = w * y, wz = w * z;
+    m[0][0] = ww + xx - yy - zz;
+    m[0][1] = 2.0f * (xy - wz);
+    m[0][2] = 2.0f * (xz + wy);
+    m[1][0] = 2.0f * (xy + wz);
+    m[1][1] = ww - xx + yy - zz;
+    m[1][2] = 2.0f * (yz - wx);
+    m[2][0] = 2.0f * (xz - wy);
+    m[2][1] = 2.0f * (yz + wx);
+    m[2][2] = ww - xx - yy + zz;
+  }
+  void apply(const float v[3], float out[3]) const noexcept {
+    const float v0 = v[0], v1 = v[1], v2 = v[2];
+    out[0] = m[0][0] * v0 + m[0][1] * v1 + m[0][2] * v2;
+    out[1] = m[1][0] * v0 + m[1][1] * v1 + m[1][2] * v2;
+    out[2] = m[2][0] * v0 + m[2][1] * v1 + m[2][2] * v2;
+  }
+};
+
+// One scalar measurement: row 2 b^T, innovation y (at q^-), variance r. dq is the correction so far.
+inline void scalar_update(Cols& p, f4& dq, f4 b, float y, float r) noexcept {
+  const f4 pb = mul(p, b);
+  const float inv_s = 1.0f / (4.0f * dot4(b, pb) + r);
+  const f4 k = pb * (2.0f * inv_s);                  // Kalman gain K = P H^T / S
+  dq += k * (y - 2.0f * dot4(b, dq));               // innovation re-linearised: same as the batch update
+  const f4 k2 = k + k;                               // P -= K (H P) = K (2 pb)^T
+  p.c0 -= k2 * pb[0];
+  p.c1 -= k2 * pb[1];
+  p.c2 -= k2 * pb[2];
+  p.c3 -= k2 * pb[3];
+}
+
+}  // namespace
+
+// The EKF's hot path, on local copies (p, q) of the state that step() keeps in registers.
+struct EstimatorKernel {
+  using Coef = AttitudeEstimator::Coefficients;
+  static void predict(const Coef& coef, Cols& p, f4& q, const Vec3f& w, float dt) noexcept;
+  template <bool Ned>
+  static void update(const Coef& coef, Cols& p, f4& q, const Vec3f& f, const Vec3f& m, bool use_mag,
+                     std::uint32_t& flags) noexcept;
+  static void normalise(Cols& p, f4& q) noexcept;
+};
 
 Output AttitudeEstimator::step(const Sample& s) noexcept {
   const bool acc_ok = finite3(s.acc_ms2) && (s.acc_ms2[0] * s.acc_ms2[0] + s.acc_ms2[1] * s.acc_ms2[1] +
@@ -157,134 +258,221 @@ Output AttitudeEstimator::step(const Sample& s) noexcept {
   std::uint32_t flags = 0;
   const bool gyro_ok = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
   const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= coef_.dt_max_s;
-  const V3 w = to_v3(s.gyr_rads);
   const bool propagate = gyro_ok && dt_ok;
   if (!gyro_ok) flags |= kFlagGyroInvalid;
   else if (!dt_ok) flags |= kFlagDtClamped;
-  if (propagate) predict(w, s.dt_s);
-
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
-  if (acc_ok) {
-    update(to_v3(s.acc_ms2), to_v3(s.mag_uT), mag_ok, flags);
-  } else {
-    flags |= kFlagAccRejected;
+  if (!acc_ok) flags |= kFlagAccRejected;
+
+  if (propagate || acc_ok) {
+    Cols p = load(state_.p);
+    f4 q = to_f4(state_.q);
+    if (propagate) EstimatorKernel::predict(coef_, p, q, s.gyr_rads, s.dt_s);
+    if (acc_ok) {
+      if (coef_.ned) {
+        EstimatorKernel::update<true>(coef_, p, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+      } else {
+        EstimatorKernel::update<false>(coef_, p, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+      }
+    }
+    EstimatorKernel::normalise(p, q);
+    store(p, state_.p);
+    state_.q = to_quat(q);
   }
-  if (propagate || acc_ok) normalise();
-  if (coef_.compensate && gyro_ok) compensator_step(w, s.dt_s, propagate);
-  return make_output(flags);
+  return finish(flags, s.gyr_rads, s.dt_s, coef_.compensate && gyro_ok, propagate);
 }
 
-void AttitudeEstimator::predict(const V3& w, float dt) noexcept {
-  State& st = state_;
-  const M4 f = transition_matrix(w, dt);
-  const M4 q = (coef_.q_scale * dt * dt) * xi_xi_t(st.q);  // Xi(q_{k-1}^+)
-  st.q = f * st.q;
-  const M4 fp = f * st.p;
-  st.p = fp * f.transpose() + q;
+// q^- = F_k q^+, P^- = F_k P^+ F_k^T + Q_k (METHOD.md section 3).
+void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w, float dt) noexcept {
+  // F_k = cos(theta/2) I4 + (dt/2) sinc(theta/2) Omega(w), theta = |w| dt; f0..f3 are its columns.
+  float c = 1.0f, sc = 1.0f;
+  cos_sinc(0.5f * dt * std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]), c, sc);
+  const float k = 0.5f * dt * sc;
+  const float a = k * w[0], b = k * w[1], d = k * w[2];
+  const f4 f0{c, a, b, d}, f1{-a, c, -d, b}, f2{-b, d, c, -a}, f3{-d, -b, a, c};
+  const Cols f{f0, f1, f2, f3};
+  const f4 qprev = q;
+  q = mul(f, qprev);
+  // G = F P (columns F p_j), then F P F^T = G F^T: column j = sum_i g_i F(j, i).
+  const Cols g{mul(f, p.c0), mul(f, p.c1), mul(f, p.c2), mul(f, p.c3)};
+  p.c0 = g.c0 * c + g.c1 * (-a) + g.c2 * (-b) + g.c3 * (-d);
+  p.c1 = g.c0 * a + g.c1 * c + g.c2 * (-d) + g.c3 * b;
+  p.c2 = g.c0 * b + g.c1 * d + g.c2 * c + g.c3 * (-a);
+  p.c3 = g.c0 * d + g.c1 * (-b) + g.c2 * a + g.c3 * c;
+  // Q_k = sigma_g^2 dt^2/4 Xi(q) Xi(q)^T with q = q_{k-1}^+, and Xi Xi^T = |q|^2 I4 - q q^T.
+  const float qs = coef_.q_scale * dt * dt;
+  const f4 sq = qprev * qs;
+  const float dg = qs * dot4(qprev, qprev);
+  p.c0 += f4{dg, 0.0f, 0.0f, 0.0f} - sq * qprev[0];
+  p.c1 += f4{0.0f, dg, 0.0f, 0.0f} - sq * qprev[1];
+  p.c2 += f4{0.0f, 0.0f, dg, 0.0f} - sq * qprev[2];
+  p.c3 += f4{0.0f, 0.0f, 0.0f, dg} - sq * qprev[3];
 }
 
-void AttitudeEstimator::update(const V3& f, const V3& m, bool use_mag, std::uint32_t& flags) noexcept {
-  State& st = state_;
-  const Quat4 q0 = st.q;  // q_k^-: H and y are taken here
-  const V3 s = f / f.norm();
-  const V3 h_up = predict_nav_vector(q0, coef_.up_n);
-  const Eigen::Matrix<float, 3, 4> j_up = nav_vector_jacobian(q0, coef_.up_n);
+// The 6-row update of METHOD.md section 4 (H = dh/dq at q^-, y = z - h(q^-), R = diag(U I3, c U I3),
+// sequential scalar updates) computed through an exactly equivalent 4-row form:
+//  * For a unit q and a unit nav vector r, the rows of dh_r/dq = 2 W_r are orthonormal (W_r W_r^T = I3)
+//    and span {q, a (x) q, b (x) q}, with a, b the nav axes orthogonal to r. Since R is isotropic
+//    within each block (U I3 or c U I3), rotating the three rows of a block to this basis changes
+//    neither K y nor K H P. The innovation along the row 2 (a (x) q) is then (r x a) . z_n, along 2 q
+//    it is r . z_n - 1, where z_n = C_b^n(q^-) z is the measured unit vector in the nav frame.
+//  * The accelerometer block (r = up) and the magnetometer block (r = north) share the rows q and
+//    east (x) q. Two scalar measurements of the same row with variances U and cU are exactly one
+//    measurement with variance cU/(1+c) and the innovation (c y_acc + y_mag)/(1+c).
+// So four scalar updates (rows q, east (x) q, north (x) q, up (x) q) replace six, and each row is a
+// signed permutation of q. host_tests/core compares this against the plain 6x6 Joseph-form update.
+template <bool Ned>
+void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& q, const Vec3f& f, const Vec3f& m, bool use_mag,
+                             std::uint32_t& flags) noexcept {
+  constexpr int kNorth = Ned ? 0 : 1;  // north = +e_kNorth, east = +e_kEast, up = kUp * e_2
+  constexpr int kEast = Ned ? 1 : 0;
+  constexpr float kUp = Ned ? -1.0f : 1.0f;
+  const f4 q0 = q;  // q_k^-: H and y are taken here
+  const Dcm c(q0);
+  const float inv_f = 1.0f / std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+  const float s_b[3] = {f[0] * inv_f, f[1] * inv_f, f[2] * inv_f};
+  float s_n[3];  // s_k in the nav frame
+  c.apply(s_b, s_n);
 
-  // alpha = arccos(clamp(s . C_n^b u_n)) [rad]; U = Kc + Kr alpha.
-  float cos_alpha = s.dot(h_up);
-  cos_alpha = cos_alpha > 1.0f ? 1.0f : (cos_alpha < -1.0f ? -1.0f : cos_alpha);
-  const float u = coef_.kc + coef_.kr * std::acos(cos_alpha);
+  // alpha = arccos(s . C_n^b u_n) = 2 asin(|s_n - u_n| / 2): the same angle, better conditioned in
+  // float near 0 and cheaper than acos. U = Kc + Kr alpha.
+  const float dz = s_n[2] - kUp;
+  float half_chord = 0.5f * std::sqrt(s_n[0] * s_n[0] + s_n[1] * s_n[1] + dz * dz);
+  half_chord = half_chord > 1.0f ? 1.0f : half_chord;
+  const float u = coef_.kc + coef_.kr * (2.0f * std::asin(half_chord));
 
-  Quat4 dq = Quat4::Zero();
-  M4& p = st.p;
-  auto scalar_update = [&](const Eigen::Matrix<float, 1, 4>& h, float y, float r) {
-    const Quat4 ph = p * h.transpose();
-    const float inv_s = 1.0f / (h.dot(ph) + r);
-    const Quat4 k = ph * inv_s;
-    dq += k * (y - h.dot(dq));  // innovation re-linearised: same as the batch update at q^-
-    p.noalias() -= k * ph.transpose();
-  };
-  const V3 y_up = s - h_up;
-  for (int i = 0; i < 3; ++i) scalar_update(j_up.row(i), y_up[i], u);
+  const float y_acc_q = kUp * s_n[2] - 1.0f;  // along q
+  const float y_acc_e = s_n[kNorth];          // along east (x) q: (up x east) = north
+  const float y_acc_n = -s_n[kEast];          // along north (x) q: (up x north) = -east
 
+  f4 dq{0.0f, 0.0f, 0.0f, 0.0f};
+  bool mag_used = false;
   if (use_mag) {
-    const V3 vert = coef_.predicted_vertical ? V3(h_up / h_up.norm()) : s;
-    const V3 m_perp = m - vert.dot(m) * vert;
-    const float np = m_perp.norm();
-    if (np > kMinMagPerpRatio * m.norm()) {
-      const V3 y_n = m_perp / np - predict_nav_vector(q0, coef_.north_n);
-      const Eigen::Matrix<float, 3, 4> j_n = nav_vector_jacobian(q0, coef_.north_n);
-      const float r_mag = coef_.c_mag * u;
-      for (int i = 0; i < 3; ++i) scalar_update(j_n.row(i), y_n[i], r_mag);
+    float m_n[3];
+    c.apply(m.data(), m_n);
+    const float* v = s_n;
+    const float up[3] = {0.0f, 0.0f, kUp};
+    if (coef_.predicted_vertical) v = up;  // C_n^b(q^-) u_n, seen from the nav frame
+    const float vm = v[0] * m_n[0] + v[1] * m_n[1] + v[2] * m_n[2];
+    const float mp[3] = {m_n[0] - vm * v[0], m_n[1] - vm * v[1], m_n[2] - vm * v[2]};
+    const float np2 = mp[0] * mp[0] + mp[1] * mp[1] + mp[2] * mp[2];
+    const float mn2 = m_n[0] * m_n[0] + m_n[1] * m_n[1] + m_n[2] * m_n[2];
+    if (np2 > kMinMagPerpRatio * kMinMagPerpRatio * mn2) {
+      mag_used = true;
+      const float inv_np = 1.0f / std::sqrt(np2);  // mb = mp / |mp|: measured horizontal north (nav)
+      const float y_mag_q = mp[kNorth] * inv_np - 1.0f;
+      const float y_mag_e = -kUp * mp[2] * inv_np;  // (north x east) = -up
+      const float y_mag_u = mp[kEast] * inv_np;     // (north x up) = east
+      const float wa = coef_.w_acc, wm = coef_.w_mag;
+      const float r_shared = coef_.r_shared * u;
+      scalar_update(p, dq, q0, wa * y_acc_q + wm * y_mag_q, r_shared);
+      scalar_update(p, dq, axis_times<kEast>(q0), wa * y_acc_e + wm * y_mag_e, r_shared);
+      scalar_update(p, dq, axis_times<kNorth>(q0), y_acc_n, u);
+      scalar_update(p, dq, axis_times<2>(q0) * kUp, y_mag_u, coef_.c_mag * u);
     } else {
       flags |= kFlagMagRejected;
     }
   }
-  st.q = q0 + dq;
-}
-
-void AttitudeEstimator::normalise() noexcept {
-  State& st = state_;
-  st.q /= st.q.norm();
-  // P <- J P J, J = I - q q^T, written as P - q a^T - a q^T with a = P q - (q.Pq / 2) q.
-  const Quat4 pq = st.p * st.q;
-  const Quat4 a = pq - (0.5f * st.q.dot(pq)) * st.q;
-  st.p.noalias() -= st.q * a.transpose();
-  st.p.noalias() -= a * st.q.transpose();
-  const M4 pt = st.p.transpose();
-  st.p = 0.5f * (st.p + pt);
-}
-
-void AttitudeEstimator::compensator_step(const V3& w_b, float dt, bool propagate) noexcept {
-  State& st = state_;
-  const V3 wn = rotate_body_to_nav(st.q, w_b);  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
-  if (propagate) {
-    // (I + [a x]) Psi_k = (I - [c x]) Psi_{k-1}, a = dt/2 w^n_k, c = dt/2 w^n_{k-1} (c = 0 first step)
-    const float h = 0.5f * dt;
-    const V3 a = h * wn;
-    V3 b = st.psi;
-    if (st.have_wn_prev) b -= (h * st.wn_prev).cross(st.psi);
-    // (I + [a x])^-1 b = (b - a x b + (a.b) a) / (1 + |a|^2)
-    const V3 psi = (b - a.cross(b) + a.dot(b) * a) / (1.0f + a.squaredNorm());
-    st.psi_int += h * (psi + st.psi);
-    st.psi = psi;
+  if (!mag_used) {
+    scalar_update(p, dq, q0, y_acc_q, u);
+    scalar_update(p, dq, axis_times<kEast>(q0), y_acc_e, u);
+    scalar_update(p, dq, axis_times<kNorth>(q0), y_acc_n, u);
   }
-  st.wn_prev = wn;
-  st.have_wn_prev = true;
+  q = q0 + dq;
 }
 
-Output AttitudeEstimator::make_output(std::uint32_t flags) noexcept {
-  const State& st = state_;
+// METHOD.md section 5: q <- q/|q|, P <- J P J^T with J = I - q q^T, P <- (P + P^T)/2.
+void EstimatorKernel::normalise(Cols& p, f4& q) noexcept {
+  q = q * (1.0f / std::sqrt(dot4(q, q)));
+  // J P J = P - q a^T - a q^T with a = P q - (q.Pq / 2) q.
+  const f4 pq = mul(p, q);
+  const f4 a = pq - q * (0.5f * dot4(q, pq));
+  p.c0 -= q * a[0] + a * q[0];
+  p.c1 -= q * a[1] + a * q[1];
+  p.c2 -= q * a[2] + a * q[2];
+  p.c3 -= q * a[3] + a * q[3];
+  const Cols t = transpose(p);
+  p.c0 = (p.c0 + t.c0) * 0.5f;
+  p.c1 = (p.c1 + t.c1) * 0.5f;
+  p.c2 = (p.c2 + t.c2) * 0.5f;
+  p.c3 = (p.c3 + t.c3) * 0.5f;
+}
+
+Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt, bool compensate,
+                                 bool propagate) noexcept {
+  State& st = state_;
   Output o;
   o.flags = flags;
   if (!st.initialised) return o;
-  const Quat4& q = st.q;
-  Quat4 qe = q;
+  const f4 q = to_f4(st.q);
+  const Dcm c(q);  // C_b^n(q_k^+)
+
+  if (compensate) {
+    float wn[3];  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
+    c.apply(w_b.data(), wn);
+    if (propagate) {
+      // (I + [a x]) Psi_k = (I - [c x]) Psi_{k-1}, a = dt/2 w^n_k, c = dt/2 w^n_{k-1}; c = 0 on the
+      // first step (Psi_dot_0 = 0). Closed form: (I + [a x])^-1 b = (b - a x b + (a.b) a) / (1 + |a|^2).
+      const float h = 0.5f * dt;
+      const float a0 = h * wn[0], a1 = h * wn[1], a2 = h * wn[2];
+      const float p0 = st.psi[0], p1 = st.psi[1], p2 = st.psi[2];
+      float b0 = p0, b1 = p1, b2 = p2;
+      if (st.have_wn_prev) {
+        const float c0 = h * st.wn_prev[0], c1 = h * st.wn_prev[1], c2 = h * st.wn_prev[2];
+        b0 -= c1 * p2 - c2 * p1;
+        b1 -= c2 * p0 - c0 * p2;
+        b2 -= c0 * p1 - c1 * p0;
+      }
+      const float ab = a0 * b0 + a1 * b1 + a2 * b2;
+      const float inv = 1.0f / (1.0f + a0 * a0 + a1 * a1 + a2 * a2);
+      const float n0 = (b0 - (a1 * b2 - a2 * b1) + ab * a0) * inv;
+      const float n1 = (b1 - (a2 * b0 - a0 * b2) + ab * a1) * inv;
+      const float n2 = (b2 - (a0 * b1 - a1 * b0) + ab * a2) * inv;
+      st.psi_int[0] += h * (n0 + p0);  // trapezoid
+      st.psi_int[1] += h * (n1 + p1);
+      st.psi_int[2] += h * (n2 + p2);
+      st.psi = V3(n0, n1, n2);
+    }
+    st.wn_prev = V3(wn[0], wn[1], wn[2]);
+    st.have_wn_prev = true;
+  }
+
+  f4 qe = q;
   if (coef_.ned) {
     // q_ENU = q_EN (x) q_NED, q_EN = [0, 1/sqrt2, 1/sqrt2, 0]
-    constexpr float s = 0.70710678118654752f;
-    qe = Quat4(-s * (q[1] + q[2]), s * (q[0] + q[3]), s * (q[0] - q[3]), s * (q[2] - q[1]));
+    constexpr float r2 = 0.70710678118654752f;
+    qe = f4{-r2 * (q[1] + q[2]), r2 * (q[0] + q[3]), r2 * (q[0] - q[3]), r2 * (q[2] - q[1])};
   }
   if (qe[0] < 0.0f) qe = -qe;
   o.q = {qe[0], qe[1], qe[2], qe[3]};
-  const V3 e = kRadToDeg * euler_zyx(q);
-  o.euler_deg = to_arr(e);
+
+  // ZYX Euler angles from C = Rz(yaw) Ry(pitch) Rx(roll) (METHOD.md section 6).
+  const float sp = -c.m[2][0];
+  o.euler_deg = {kRadToDeg * atan2_via_atan(c.m[2][1], c.m[2][2]),
+                 kRadToDeg * std::asin(sp > 1.0f ? 1.0f : (sp < -1.0f ? -1.0f : sp)),
+                 kRadToDeg * atan2_via_atan(c.m[1][0], c.m[0][0])};
   if (!coef_.compensate) {
     o.euler_comp_deg = o.euler_deg;
     return o;
   }
   o.psi_deg = to_arr(st.psi);
   o.psi_int_degs = to_arr(st.psi_int);
-  const V3 pk = coef_.kp.cwiseProduct(st.psi) + coef_.ki.cwiseProduct(st.psi_int);
-  V3 eps = coef_.eps;
-  if (coef_.regulator == Regulator::Running) {
-    State& mst = state_;
-    ++mst.p_count;
-    mst.p_mean += (pk - mst.p_mean) / static_cast<float>(mst.p_count);
-    eps = -mst.p_mean;
+  float pk[3], eps[3];
+  for (int i = 0; i < 3; ++i) {
+    pk[i] = coef_.kp[i] * st.psi[i] + coef_.ki[i] * st.psi_int[i];
+    eps[i] = coef_.eps[i];
   }
-  o.euler_comp_deg = compensate_euler(o.euler_deg, to_arr(pk), to_arr(eps));
+  if (coef_.regulator == Regulator::Running) {
+    ++st.p_count;
+    const float inv_n = 1.0f / static_cast<float>(st.p_count);
+    for (int i = 0; i < 3; ++i) {
+      st.p_mean[i] += (pk[i] - st.p_mean[i]) * inv_n;
+      eps[i] = -st.p_mean[i];
+    }
+  }
+  o.euler_comp_deg = {wrap_deg(o.euler_deg[0] - (pk[0] + eps[0])), o.euler_deg[1] - (pk[1] + eps[1]),
+                      wrap_deg(o.euler_deg[2] - (pk[2] + eps[2]))};
   return o;
 }
 

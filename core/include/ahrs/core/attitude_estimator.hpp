@@ -71,6 +71,9 @@ class AttitudeEstimator {
     float kc = 0.0f;                    // U = kc + kr alpha
     float kr = 0.0f;                    // [1/rad]
     float c_mag = 0.0f;                 // R_mag = c_mag U
+    float w_acc = 0.0f;                 // c / (1 + c): weight of the accel innovation on shared rows
+    float w_mag = 0.0f;                 // 1 / (1 + c): weight of the mag innovation on shared rows
+    float r_shared = 0.0f;              // c / (1 + c): variance of a shared row / U
     float dt_max_s = 0.0f;
     float init_window_s = 0.0f;
     bool ned = false;
@@ -101,11 +104,9 @@ class AttitudeEstimator {
   };
 
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
-  void predict(const V3& w, float dt) noexcept;
-  void update(const V3& f, const V3& m, bool use_mag, std::uint32_t& flags) noexcept;
-  void normalise() noexcept;
-  void compensator_step(const V3& w_b, float dt, bool propagate) noexcept;
-  Output make_output(std::uint32_t flags) noexcept;
+  friend struct EstimatorKernel;  // predict / update / normalise, in the .cpp
+  // Compensator step (when compensate), Euler angles and the Output of the current state.
+  Output finish(std::uint32_t flags, const Vec3f& w_b, float dt, bool compensate, bool propagate) noexcept;
 
   EstimatorParams params_{};
   Coefficients coef_{};
