@@ -21,7 +21,7 @@ const std::map<std::string, double> kEkfTotal = {
     {"25", 3.851}, {"27", 9.648}, {"31", 4.037}, {"33", 4.894},
 };
 constexpr double kMargin = 1.02;  // 2 % above measured
-constexpr double kDefaultMeanTotal = 99.0;  // measured: filled in below
+constexpr double kDefaultMeanTotal = 3.614;  // measured mean total of the built-in default (in-sample)
 
 const std::vector<ReplayData>& broad() {
   static std::vector<ReplayData> data;
