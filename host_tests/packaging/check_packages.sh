@@ -326,6 +326,38 @@ if [ -n "$inst_arch" ]; then
   check "dpkg: purge removes the conffile, the user and its group; device groups stay" purged
 fi
 
+# compare_estimates HOST.csv TARGET.csv: the estimate CSVs of two builds. Header comments, t_s,
+# the quaternion and the flags must be identical (the EKF is plain float C++, -ffp-contract=off);
+# the Euler angles come from the target's libm (atan2f/asinf differ by an ulp between glibc's
+# x86-64 and ARM implementations), so they may differ by at most 1e-4 deg.
+compare_estimates() {
+  python3 - "$1" "$2" <<'PY'
+import sys
+def load(p):
+    with open(p) as f:
+        lines = f.read().splitlines()
+    return [l for l in lines if l.startswith('#')], [l.split(',') for l in lines if not l.startswith('#')]
+hc, h = load(sys.argv[1]); tc, t = load(sys.argv[2])
+if hc != tc: sys.exit('header comments differ')
+if len(h) != len(t) or len(h) < 2: sys.exit(f'row counts differ or empty: {len(h)} vs {len(t)}')
+names = h[0]
+if names != t[0]: sys.exit(f'columns differ: {names} vs {t[0]}')
+euler = {i for i, n in enumerate(names) if n.endswith('_deg')}
+if not euler or 'qw' not in names: sys.exit(f'unexpected columns {names}')
+worst, rows = 0.0, 0
+for k, (a, b) in enumerate(zip(h[1:], t[1:]), start=2):
+    if a == b: continue
+    rows += 1
+    for i, (x, y) in enumerate(zip(a, b)):
+        if x == y: continue
+        if i not in euler: sys.exit(f'row {k} column {names[i]}: {x} vs {y} (must be identical)')
+        d = abs(float(x) - float(y))
+        worst = max(worst, d)
+        if not d <= 1e-4: sys.exit(f'row {k} column {names[i]}: {x} vs {y}: |diff| {d} > 1e-4 deg')
+print(f'{len(h) - 1} rows; quaternions identical; {rows} rows with Euler differences, max {worst:.2g} deg')
+PY
+}
+
 # ---- ARM binaries from the packages under qemu-user: same results as the host build ----------------
 HOSTBIN=$HOSTB/firmware/ahrs
 broad_file=$(ls "$BROAD"/02_*.csv.gz 2>/dev/null | head -n 1)
@@ -338,7 +370,7 @@ else
   host_err=$WORK/host-replay.err
   if "$HOSTBIN" replay "$broad_file" --out "$WORK/host.csv" >"$WORK/host-replay.out" 2>"$host_err"; then
     replay_ready=1
-    rows=$(($(wc -l <"$WORK/host.csv") - 1))
+    rows=$(($(grep -vc "^#" "$WORK/host.csv") - 1))
     if [ "$rows" -gt 1000 ]; then ok "host: ahrs replay $(basename "$broad_file") wrote $rows estimate rows"
     else bad "host: ahrs replay wrote only $rows estimate rows"; fi
   elif grep -q 'not implemented yet' "$host_err"; then
@@ -369,10 +401,22 @@ for arch in arm64 armhf; do
     same_replay() {
       "${emu[@]}" "$bin" replay "$broad_file" --out "$WORK/$arch.csv" >"$WORK/$arch-replay.out" 2>"$WORK/$arch-replay.err" \
         || { cat "$WORK/$arch-replay.err"; return 1; }
-      cmp "$WORK/host.csv" "$WORK/$arch.csv" && echo "$(wc -l <"$WORK/$arch.csv") lines identical"
+      compare_estimates "$WORK/host.csv" "$WORK/$arch.csv"
     }
-    check "$arch: packaged binary's replay of $(basename "$broad_file") under qemu equals the host build's estimates exactly (-ffp-contract=off)" same_replay
+    check "$arch: packaged binary's replay of $(basename "$broad_file") under qemu = host build's (time, quaternion, flags exact; Euler <= 1e-4 deg)" same_replay
   fi
+  packaged_config_runs() {
+    "${emu[@]}" "$bin" run --config "$WORK/$arch/root/etc/ahrs/ahrs.toml" --device sim-spi:synthetic \
+      --protocol text --serial - --duration 1 >"$WORK/$arch-run.out" 2>"$WORK/$arch-run.err" \
+      || { cat "$WORK/$arch-run.err"; return 1; }
+    "$HOSTBIN" run --config "$WORK/$arch/root/etc/ahrs/ahrs.toml" --device sim-spi:synthetic \
+      --protocol text --serial - --duration 1 >"$WORK/host-run.out" 2>/dev/null || return 1
+    local n m
+    n=$(grep -c '^t=' "$WORK/$arch-run.out"); m=$(grep -c '^t=' "$WORK/host-run.out")
+    echo "$arch: $n text lines, host: $m"
+    [ "$n" -gt 0 ] && [ "$n" = "$m" ]
+  }
+  check "$arch: packaged binary + packaged /etc/ahrs/ahrs.toml run the simulated chip for 1 s (same line count as the host)" packaged_config_runs
 done
 
 # ---- scripts/deploy ----------------------------------------------------------------------------------
