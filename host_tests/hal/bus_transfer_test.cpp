@@ -159,6 +159,7 @@ struct SpiXfer {
 };
 struct FakeSpi {
   std::uint8_t mode = 0, bits = 0;
+  std::uint32_t max_hz = 0;
   bool mode_sticks = true;  // false: the driver ignores the mode we set
   int fail_errno = 0;
   std::vector<SpiXfer> xfers;
@@ -181,6 +182,10 @@ int fake_spi_ioctl(int /*fd*/, unsigned long request, void* arg) noexcept {
   }
   if (request == SPI_IOC_RD_BITS_PER_WORD) {
     *static_cast<std::uint8_t*>(arg) = g_spi.bits;
+    return 0;
+  }
+  if (request == SPI_IOC_WR_MAX_SPEED_HZ) {
+    g_spi.max_hz = *static_cast<std::uint32_t*>(arg);
     return 0;
   }
   if (request == SPI_IOC_MESSAGE(1)) {
@@ -211,6 +216,7 @@ class SpiTransfer : public ::testing::Test {
 TEST_F(SpiTransfer, OpenSetsMode3And8Bits) {
   EXPECT_EQ(g_spi.mode, SPI_MODE_3);
   EXPECT_EQ(g_spi.bits, 8);
+  EXPECT_EQ(g_spi.max_hz, 500'000U) << "the device default (transfers without a speed): the config speed";
   EXPECT_EQ(bus.config().config_hz, 500'000U);
   EXPECT_EQ(bus.config().sensor_read_hz, 16'000'000U);
 }

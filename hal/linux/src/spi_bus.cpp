@@ -113,6 +113,17 @@ Status SpiBus::open(std::string_view device_path, const SpiConfig& config) noexc
   };
   Status s = setting(SPI_IOC_WR_MODE, SPI_IOC_RD_MODE, kMode, "mode");
   if (s == Status::Ok) s = setting(SPI_IOC_WR_BITS_PER_WORD, SPI_IOC_RD_BITS_PER_WORD, kBitsPerWord, "bits per word");
+  if (s == Status::Ok) {
+    // The default speed of the device (used by transfers that give none): the safe config speed.
+    // Every transfer still sets its own speed_hz.
+    std::uint32_t hz = config_.config_hz;
+    if (ioctl_(fd, SPI_IOC_WR_MAX_SPEED_HZ, &hz) != 0) {
+      const int e = errno;
+      char what[64];
+      std::snprintf(what, sizeof what, "SPI set max speed %u Hz on", static_cast<unsigned>(config_.config_hz));
+      s = error_.set(status_from_errno(e), what, path_, e);
+    }
+  }
   if (s != Status::Ok) {
     detail::close_fd(fd);
     return s;

@@ -1,7 +1,8 @@
 // RegisterBus over Linux spidev (/dev/spidevB.C).
 //
 //  * open(): the node must be a character device; SPI mode 3 and 8 bits per word are written
-//    and read back (a mismatch is WrongDevice); speeds are validated first.
+//    and read back (a mismatch is WrongDevice); speeds are validated first; the device default
+//    speed (SPI_IOC_WR_MAX_SPEED_HZ) is set to config_hz.
 //  * per-transfer speed (spi_ioc_transfer.speed_hz): Speed::Config transfers (every write, and
 //    configuration reads) use config_hz (MPU-9250: at most 1 MHz); Speed::SensorRead reads use
 //    sensor_read_hz (MPU-9250: at most 20 MHz, sensor and interrupt registers only). Speeds of
