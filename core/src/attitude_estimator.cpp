@@ -297,9 +297,9 @@ void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w,
   // G = F P (columns F p_j), then F P F^T = G F^T: column j = sum_i g_i F(j, i).
   const Cols g{mul(f, p.c0), mul(f, p.c1), mul(f, p.c2), mul(f, p.c3)};
   p.c0 = g.c0 * c + g.c1 * (-a) + g.c2 * (-b) + g.c3 * (-d);
-  p.c1 = g.c0 * a + g.c1 * c + g.c2 * (-d) + g.c3 * b;
-  p.c2 = g.c0 * b + g.c1 * d + g.c2 * c + g.c3 * (-a);
-  p.c3 = g.c0 * d + g.c1 * (-b) + g.c2 * a + g.c3 * c;
+  p.c1 = g.c0 * a + g.c1 * c + g.c2 * d + g.c3 * (-b);
+  p.c2 = g.c0 * b + g.c1 * (-d) + g.c2 * c + g.c3 * a;
+  p.c3 = g.c0 * d + g.c1 * b + g.c2 * (-a) + g.c3 * c;
   // Q_k = sigma_g^2 dt^2/4 Xi(q) Xi(q)^T with q = q_{k-1}^+, and Xi Xi^T = |q|^2 I4 - q q^T.
   const float qs = coef_.q_scale * dt * dt;
   const f4 sq = qprev * qs;
