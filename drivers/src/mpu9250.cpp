@@ -222,8 +222,9 @@ void Mpu9250::build_table() noexcept {
   n_entries_ = 0;
   health_idx_ = 0;
   const bool spi = bus_.kind() == hal::BusKind::Spi;
-  const bool master = mag_ != nullptr && mag_->path() == MagPath::InternalMaster;
-  const bool bypass = mag_ != nullptr && mag_->path() == MagPath::Bypass;
+  const bool use_mag = mag_ != nullptr && !mag_suspended_;
+  const bool master = use_mag && mag_->path() == MagPath::InternalMaster;
+  const bool bypass = use_mag && mag_->path() == MagPath::Bypass;
   auto exact = [&](Register r, std::uint8_t v, Phase ph) { add(r, v, v, static_cast<std::uint8_t>(~v), ph); };
 
   const std::uint8_t pm1 = m::PWR_MGMT_1::CLKSEL.put(m::PWR_MGMT_1::kClkAutoPll);
@@ -336,6 +337,7 @@ Status Mpu9250::start() noexcept {
 
 void Mpu9250::begin_recovery() noexcept {
   ++health_.resets;
+  mag_suspended_ = false;  // try the magnetometer again
   recovering_ = true;
   state_ = State::Reset;
   have_imu_ = false;
@@ -407,7 +409,7 @@ Status Mpu9250::step() noexcept {
     case State::Configure: {
       build_table();
       if (const Status w = write_phase(Phase::Base); w != Status::Ok) return w;
-      if (mag_ != nullptr) {
+      if (mag_ != nullptr && !mag_suspended_) {
         mag_->set_master_delay(0);
         mag_script_ = 0;
         mag_phase_ = 0;
@@ -419,7 +421,18 @@ Status Mpu9250::step() noexcept {
     }
     case State::MagInit: {
       const Status s = mag_step();
-      if (s != Status::Ok) return s;
+      if (s == Status::NoData) return s;
+      if (s != Status::Ok) {
+        if (!recovering_) return s;  // start(): a missing magnetometer is an error
+        // Recovery: do not let a dead magnetometer stop the IMU. Configure without it, flag the
+        // samples kSampleMagInvalid and try the magnetometer again later (full reconfiguration).
+        if (s == Status::Nack) ++health_.mag_nacks;
+        else ++health_.bus_errors;
+        mag_suspended_ = true;
+        mag_retry_at_ns_ = now + cfg_.mag_retry_ns;
+        state_ = State::Configure;
+        return Status::NoData;
+      }
       state_ = State::MagStream;
       return Status::NoData;
     }
@@ -641,6 +654,10 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
   // AK8963: restart its watchdog instead of reconfiguring a healthy chip.
   if (now - last_read_ns_ > cfg_.mag_silence_timeout_ns / 2) last_mag_activity_ns_ = now;
   last_read_ns_ = now;
+  if (mag_suspended_ && now >= mag_retry_at_ns_) {
+    begin_recovery();
+    return Status::NoData;
+  }
   std::array<std::uint8_t, 1 + kImuBytes + kMagBytes> buf{};
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   const std::uint8_t* imu = nullptr;

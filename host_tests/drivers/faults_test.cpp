@@ -209,43 +209,49 @@ TEST(Faults, MissingAndLateDataReady) {
 }
 
 TEST(Faults, MagNackCountedThenRecovered) {
-  Mpu9250Config cfg;
-  Rig r(Path::SpiMaster, cfg);
-  ASSERT_EQ(r.drv.start(), Status::Ok);
-  warm_up(r);
-  r.sim.faults().mag_nack = true;
-  ImuSample s;
-  int ok = 0;
-  for (int i = 0; i < 30; ++i) {  // 150 ms < the 200 ms silence timeout
-    ASSERT_EQ(r.step(s), Status::Ok);
-    ++ok;
-    EXPECT_FALSE(s.flags & kSampleMagFresh);
+  for (Path p : {Path::SpiMaster, Path::I2cBypass}) {
+    SCOPED_TRACE(test::path_name(p));
+    Mpu9250Config cfg;
+    Rig r(p, cfg);
+    ASSERT_EQ(r.drv.start(), Status::Ok);
+    warm_up(r);
+    r.sim.faults().mag_nack = true;
+    ImuSample s;
+    for (int i = 0; i < 30; ++i) {  // 150 ms < the 200 ms silence timeout: IMU data continue
+      ASSERT_EQ(r.step(s), Status::Ok);
+      EXPECT_FALSE(s.flags & kSampleMagFresh);
+      EXPECT_TRUE(s.flags & kSampleMagStale);
+    }
+    if (p == Path::SpiMaster) { EXPECT_GE(r.drv.health().mag_nacks, 1u); }  // SLV0_NACK seen by the health slot
+    if (p == Path::I2cBypass) { EXPECT_GE(r.drv.health().bus_errors, 1u); }  // the bypass read NACKed
+    // After the silence timeout the driver reconfigures; the AK8963 does not answer, so the IMU is
+    // configured without it: samples again within the reset bound, flagged MagInvalid.
+    int n = 0;
+    for (n = 1; n <= 20 + kResetRecoveryCycles; ++n)
+      if (r.step(s) == Status::Ok && (s.flags & kSampleReconfigured)) break;
+    ASSERT_LE(n, 20 + kResetRecoveryCycles) << "not back within the bound";
+    EXPECT_TRUE(s.flags & kSampleReconfigured);
+    EXPECT_TRUE(s.flags & kSampleMagInvalid);
+    EXPECT_TRUE(r.drv.mag_suspended());
+    EXPECT_EQ(r.drv.health().resets, 1u);
+    EXPECT_NE(std::strstr(r.drv.last_error().message, "acknowledge"), nullptr) << r.drv.last_error().message;
+    const auto tol = test::tolerance(cfg, r.sim.config());
+    for (int i = 0; i < 100; ++i) {
+      ASSERT_EQ(r.step(s), Status::Ok);
+      EXPECT_TRUE(s.flags & kSampleMagInvalid);
+      EXPECT_NEAR(s.gyr_rads[0], r.sim.current().gyr_rads[0], tol.gyr_rads);
+    }
+    r.sim.faults().mag_nack = false;
+    // Retried after mag_retry_ns (5 s = 1000 cycles) with a full reconfiguration.
+    int cycles = 0, fresh = 0;
+    while (cycles < 1000 + 2 * kResetRecoveryCycles && fresh == 0) {
+      ++cycles;
+      if (r.step(s) == Status::Ok && (s.flags & kSampleMagFresh)) ++fresh;
+    }
+    EXPECT_EQ(fresh, 1) << "no fresh magnetometer sample within " << cycles << " cycles";
+    EXPECT_FALSE(r.drv.mag_suspended());
+    EXPECT_EQ(r.drv.health().resets, 2u);
   }
-  EXPECT_GE(r.drv.health().mag_nacks, 1u);
-  // After the 200 ms silence timeout the driver reconfigures; the AK8963 start-up then fails with
-  // Nack (and is retried every second).
-  Status first = Status::Ok;
-  int ok_after = 0;
-  for (int i = 0; i < 150; ++i) {
-    const Status st = r.step(s);
-    if (st == Status::Ok) ++ok_after;
-    else if (st != Status::NoData && st != Status::Timeout && first == Status::Ok) first = st;
-  }
-  EXPECT_LE(ok_after, 11);  // until the silence timeout (40 cycles since the fault)
-  EXPECT_EQ(first, Status::Nack);
-  EXPECT_NE(std::strstr(r.drv.last_error().message, "did not acknowledge"), nullptr) << r.drv.last_error().message;
-  EXPECT_EQ(r.drv.health().resets, 1u);
-  r.sim.faults().mag_nack = false;
-  // Retry after 1 s (200 cycles) + the reconfiguration.
-  const int n = cycles_to_ok(r, s, 200 + kResetRecoveryCycles);
-  EXPECT_GT(n, 0);
-  EXPECT_TRUE(s.flags & kSampleReconfigured);
-  int fresh = 0;
-  for (int i = 0; i < 40; ++i) {
-    ASSERT_EQ(r.step(s), Status::Ok);
-    fresh += (s.flags & kSampleMagFresh) != 0;
-  }
-  EXPECT_GT(fresh, 15);
 }
 
 TEST(Faults, FifoOverflowResetsAndRealigns) {

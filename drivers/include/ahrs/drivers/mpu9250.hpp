@@ -18,6 +18,8 @@
 // (>= 1 ms in power-down between modes) -> SLV0 streaming of ST1..ST2 (8 bytes, read rate
 // mag_read_rate_hz via I2C_MST_DLY) -> optional FIFO reset/enable. The same machine runs without
 // blocking inside read() when a reset chip is detected (one step per call, deadlines from the clock).
+// If the AK8963 fails during such a recovery, the IMU is configured without it (samples flagged
+// kSampleMagInvalid, mag_suspended() true) and the whole configuration is retried after mag_retry_ns.
 //
 // read() per cycle: ONE burst INT_STATUS..GYRO_ZOUT_L (+ EXT_SENS_DATA_00..07 with the internal
 // master) at Speed::SensorRead (FIFO mode: FIFO count + one frame), a bypass ST1..ST2 read when due,
@@ -75,6 +77,7 @@ struct Mpu9250Config {
   std::int64_t probe_timeout_ns = 1'000'000'000;  // keep retrying WHO_AM_I this long after reset
   std::int64_t mag_op_timeout_ns = 50'000'000;    // one SLV4 transfer
   std::int64_t mag_silence_timeout_ns = 200'000'000;  // no AK8963 measurement this long -> reconfigure
+  std::int64_t mag_retry_ns = 5'000'000'000;  // magnetometer lost in a recovery: retry after this
 };
 
 struct SelfTestResult {
@@ -113,6 +116,8 @@ class Mpu9250 {
   [[nodiscard]] std::uint8_t who_am_i() const noexcept { return who_am_i_; }
   [[nodiscard]] const std::array<std::uint8_t, 3>& asa() const noexcept { return asa_; }
   [[nodiscard]] bool mag_available() const noexcept { return mag_ok_; }
+  // True while running without the magnetometer after it failed during a recovery.
+  [[nodiscard]] bool mag_suspended() const noexcept { return mag_suspended_; }
   [[nodiscard]] float sample_rate_hz() const noexcept;
   [[nodiscard]] std::uint8_t mag_slave_delay() const noexcept { return mag_dly_; }
   [[nodiscard]] std::uint32_t backlog() const noexcept { return backlog_; }
@@ -196,6 +201,8 @@ class Mpu9250 {
   std::uint32_t pending_flags_ = 0;
   std::uint32_t backlog_ = 0;
   bool verify_all_ = false;
+  bool mag_suspended_ = false;  // the magnetometer failed during a recovery: running without it
+  std::int64_t mag_retry_at_ns_ = 0;
   std::int64_t last_read_ns_ = 0;  // set by a failed data transfer: read back the whole table next time
 };
 
