@@ -143,11 +143,11 @@ int cmd_eval(int argc, char** argv) {
   const char* reg = to_string(base.comp.regulator);
 
   if (json) {
-    std::string s = "{\"params\":\"" + source + "\",\"estimator\":\"" + estimator + "\",\"regulator\":\"" + reg +
-                    "\",\"files\":[";
+    std::string s = "{\"params\":" + json_string(source) + ",\"estimator\":" + json_string(estimator) +
+                    ",\"regulator\":\"" + reg + "\",\"files\":[";
     for (std::size_t i = 0; i < ev.size(); ++i) {
       const auto& f = ev[i];
-      s += std::string(i ? "," : "") + "{\"trial\":\"" + f.trial + "\",\"n\":" + std::to_string(f.ekf.raw.broad().n) +
+      s += std::string(i ? "," : "") + "{\"trial\":" + json_string(f.trial) + ",\"n\":" + std::to_string(f.ekf.raw.broad().n) +
            ",\"ekf\":" + jrow(row(f.ekf.raw));
       if (comp) s += ",\"in_sample\":" + jrow(row(f.in_sample.comp));
       if (cv) s += ",\"cross_validated\":" + jrow(row(f.cv.comp));

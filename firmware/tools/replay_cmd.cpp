@@ -133,9 +133,9 @@ int cmd_replay(int argc, char** argv) {
   const bool scored = data.has_ref && data.has_moving;
   const bool comp = r.params.kind == core::EstimatorKind::EkfComp;
   if (json) {
-    std::string s = "{\"file\":\"" + file + "\",\"trial\":\"" + trial_name(data) + "\",\"estimator\":\"" +
-                    std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
-                    to_string(r.params.comp.regulator) + "\",\"params\":\"" + source + "\",\"samples\":" +
+    std::string s = "{\"file\":" + json_string(file) + ",\"trial\":" + json_string(trial_name(data)) +
+                    ",\"estimator\":\"" + std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
+                    to_string(r.params.comp.regulator) + "\",\"params\":" + json_string(source) + ",\"samples\":" +
                     std::to_string(r.samples) + ",\"initialising\":" + std::to_string(r.initialising) +
                     ",\"gaps\":" + std::to_string(data.gap_count) + ",\"scored\":" + (scored ? "true" : "false");
     if (scored) s += ",\"metrics\":" + metrics_json(r);

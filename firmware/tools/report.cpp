@@ -17,6 +17,23 @@ core::EstimatorParams default_params() {
   return p;
 }
 
+std::string json_string(const std::string& s) {
+  std::string r = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      r += '\\';
+      r += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char b[8];
+      std::snprintf(b, sizeof b, "\\u%04x", static_cast<unsigned>(static_cast<unsigned char>(c)));
+      r += b;
+    } else {
+      r += c;
+    }
+  }
+  return r + "\"";
+}
+
 std::string fmt(double v, int decimals) {
   if (!std::isfinite(v)) return "nan";
   char b[64];

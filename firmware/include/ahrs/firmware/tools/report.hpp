@@ -15,6 +15,8 @@ const char* default_params_toml() noexcept;
 // Aborts with a message if the compiled-in file does not parse (a build defect, tested).
 core::EstimatorParams default_params();
 
+// A JSON string literal (quoted, escaped).
+std::string json_string(const std::string& s);
 // "1.234" or "nan".
 std::string fmt(double v, int decimals = 3);
 // JSON object with the metrics of one run ("broad_ekf", "broad_comp", "euler_ekf", "euler_comp").
