@@ -36,6 +36,11 @@ check() {
   local d=$1; shift
   if "$@" >"$LOG" 2>&1; then ok "$d"; else bad "$d"; sed 's/^/    | /' "$LOG" | tail -n 15; fi
 }
+# check_v: the same, and on PASS also shows what the check measured (its output).
+check_v() {
+  local d=$1; shift
+  if "$@" >"$LOG" 2>&1; then ok "$d"; sed 's/^/    /' "$LOG" | tail -n 8; else bad "$d"; sed 's/^/    | /' "$LOG" | tail -n 15; fi
+}
 say() { echo "$*" >&2; }  # a check's explanation (shown on failure)
 
 version=$(sed -n 's/^project(ahrs VERSION \([0-9][0-9.]*\).*/\1/p' "$REPO/CMakeLists.txt" | head -n 1)-1
@@ -134,7 +139,7 @@ for arch in $ARCHS; do
   check "$arch: files, owners and modes (dpkg-deb -c)" check_files "$deb"
   check "$arch: usr/bin/ahrs is a $(elf_machine "$arch") executable" check_elf "$arch" "$WORK/$arch/root"
   check "$arch: conffiles lists /etc/ahrs/ahrs.toml" check_conffiles "$WORK/$arch/ctrl"
-  check "$arch: Depends covers every NEEDED library; libc6 bound <= bookworm's 2.36" check_depends "$deb" "$WORK/$arch/root"
+  check_v "$arch: Depends covers every NEEDED library; libc6 bound <= bookworm's 2.36" check_depends "$deb" "$WORK/$arch/root"
   check "$arch: maintainer scripts postinst/prerm/postrm present, executable, sh -n clean" check_scripts "$WORK/$arch/ctrl"
   for f in usr/lib/systemd/system/ahrs.service usr/lib/udev/rules.d/60-ahrs.rules etc/ahrs/ahrs.toml \
     usr/lib/modules-load.d/ahrs.conf; do
@@ -211,15 +216,14 @@ else
     done
     if grep -vE '^(#|$|DeviceAllow=char-)' "$UNIT" | grep -q '^DeviceAllow='; then say "path DeviceAllow entries"; return 1; fi
   }
-  check "unit: DeviceAllow uses kernel device groups (char-i2c, char-spi, char-gpiochip, ttys)" device_groups
+  check_v "unit: DeviceAllow uses kernel device groups (char-i2c, char-spi, char-gpiochip, ttys)" device_groups
   security_score() {
     local out
     out=$(systemd-analyze security --offline=yes --root="$SDROOT" --threshold=30 ahrs.service 2>&1) || { echo "$out" | tail -n 3; return 1; }
     echo "$out" | tail -n 1
   }
   if systemd-analyze security --help 2>/dev/null | grep -q -- --offline; then
-    check "unit: systemd-analyze security --offline exposure <= 3.0" security_score
-    echo "    $(systemd-analyze security --offline=yes --root="$SDROOT" ahrs.service 2>/dev/null | tail -n 1)"
+    check_v "unit: systemd-analyze security --offline: exposure within --threshold=30 (3.0 of 10)" security_score
   else
     skip "unit: systemd-analyze security --offline not supported by this systemd"
   fi
@@ -390,7 +394,7 @@ for arch in arm64 armhf; do
     b=$("$HOSTBIN" --version) || return 1
     echo "$arch: $a, host: $b"; [ "$a" = "$b" ]
   }
-  check "$arch: packaged binary runs under ${emu[0]} (--version equals the host build's)" same_version
+  check_v "$arch: packaged binary runs under ${emu[0]} (--version equals the host build's)" same_version
   same_help() {
     "${emu[@]}" "$bin" --help >"$WORK/$arch.help" || return 1
     "$HOSTBIN" --help >"$WORK/host.help" || return 1
@@ -403,7 +407,7 @@ for arch in arm64 armhf; do
         || { cat "$WORK/$arch-replay.err"; return 1; }
       compare_estimates "$WORK/host.csv" "$WORK/$arch.csv"
     }
-    check "$arch: packaged binary's replay of $(basename "$broad_file") under qemu = host build's (time, quaternion, flags exact; Euler <= 1e-4 deg)" same_replay
+    check_v "$arch: packaged binary's replay of $(basename "$broad_file") under qemu = host build's (time, quaternion, flags exact; Euler <= 1e-4 deg)" same_replay
   fi
   packaged_config_runs() {
     "${emu[@]}" "$bin" run --config "$WORK/$arch/root/etc/ahrs/ahrs.toml" --device sim-spi:synthetic \
@@ -416,7 +420,7 @@ for arch in arm64 armhf; do
     echo "$arch: $n text lines, host: $m"
     [ "$n" -gt 0 ] && [ "$n" = "$m" ]
   }
-  check "$arch: packaged binary + packaged /etc/ahrs/ahrs.toml run the simulated chip for 1 s (same line count as the host)" packaged_config_runs
+  check_v "$arch: packaged binary + packaged /etc/ahrs/ahrs.toml run the simulated chip for 1 s (same line count as the host)" packaged_config_runs
 done
 
 # ---- scripts/deploy ----------------------------------------------------------------------------------
