@@ -71,5 +71,32 @@ check "scripts/package mips: exit 2, names the known architectures" \
   fails_with 2 "unknown architecture 'mips'" "$REPO/scripts/package" mips
 check "scripts/package --help: exit 0" fails_with 0 "usage: scripts/package ARCH" "$REPO/scripts/package" --help
 
+# The README's serial-to-UDP bridge for a ground station, on a pty pair instead of a USB adapter:
+#   socat -u FILE:/dev/ttyUSB0,rawer,b115200 UDP-SENDTO:GCS_ADDRESS:14550
+udp_bridge() {
+  command -v socat >/dev/null || { echo "socat not installed"; return 1; }
+  local a=$WORK/ptyA b=$WORK/ptyB out=$WORK/udp.bin port=$((20000 + $$ % 20000)) pids=() i n last written
+  socat pty,rawer,b115200,link="$a" pty,rawer,b115200,link="$b" & pids+=($!)
+  for i in $(seq 50); do [ -e "$a" ] && [ -e "$b" ] && break; sleep 0.1; done
+  socat -u UDP-RECV:"$port" OPEN:"$out",creat,trunc & pids+=($!)
+  socat -u FILE:"$b",rawer,b115200 UDP-SENDTO:127.0.0.1:"$port" & pids+=($!)
+  sleep 0.3
+  "$PROG" run --device sim-spi:synthetic --protocol mavlink --serial "$a" --duration 2 -q 2>"$WORK/run.err" \
+    || { cat "$WORK/run.err"; kill "${pids[@]}"; return 1; }
+  written=$(sed -n 's/.* \([0-9][0-9]*\) bytes written.*/\1/p' "$WORK/run.err")
+  last=-1
+  for i in $(seq 50); do  # until the received file stops growing
+    n=$(stat -c %s "$out" 2>/dev/null || echo 0)
+    [ "$n" = "$written" ] && break
+    [ "$n" = "$last" ] && [ "$n" != 0 ] && [ "$i" -gt 10 ] && break
+    last=$n; sleep 0.1
+  done
+  kill "${pids[@]}" 2>/dev/null; wait "${pids[@]}" 2>/dev/null
+  echo "written $written bytes, received over UDP $(stat -c %s "$out") bytes, first byte $(head -c 1 "$out" | od -An -tx1 | tr -d ' ')"
+  [ -n "$written" ] && [ "$written" -gt 0 ] && [ "$(stat -c %s "$out")" = "$written" ] \
+    && [ "$(head -c 1 "$out" | od -An -tx1 | tr -d ' ')" = fd ]
+}
+check "README bridge: socat serial -> UDP carries the whole MAVLink v2 stream (0xFD frames, every byte)" udp_bridge
+
 echo "$pass passed, $fail failed"
 [ $fail = 0 ]
