@@ -19,6 +19,13 @@ constexpr std::size_t kImuBytes = 14;  // ACCEL_XOUT_H .. GYRO_ZOUT_L
 constexpr std::size_t kMagBytes = 8;   // ST1 .. ST2
 constexpr std::int64_t kPollPeriod_ns = 1'000'000;
 constexpr std::int64_t kRecoveryRetry_ns = 1'000'000'000;
+constexpr std::int64_t kProbeRetry_ns = 10'000'000;        // WHO_AM_I retry period after reset
+constexpr std::int64_t kAkSelfTestTimeout_ns = 100'000'000;  // ST1.DRDY in self-test mode (9 ms max)
+constexpr int kStartGuardSteps = 100000;                     // start(): state-machine steps at most
+constexpr double kNsPerS = 1e9;
+// Bytes a bus reads when nothing drives it (pull-ups: 0xFF; a stuck line / SPI during reset: 0x00).
+constexpr std::uint8_t kBusIdleLow = 0x00;
+constexpr std::uint8_t kBusIdleHigh = 0xFF;
 
 std::int16_t be16(const std::uint8_t* p) {
   return static_cast<std::int16_t>(static_cast<std::uint16_t>((p[0] << 8) | p[1]));
@@ -36,8 +43,8 @@ const char* who_am_i_meaning(std::uint8_t v) {
     case m::kWhoAmIMpu6050: return "MPU-6050 / MPU-9150 family (different register map)";
     case m::kWhoAmIMpu6515: return "MPU-6515 (no magnetometer)";
     case m::kWhoAmIMpu6880: return "MPU-6880 (no magnetometer)";
-    case 0x00:
-    case 0xFF: return "no device answering (bus stuck low/high)";
+    case kBusIdleLow:
+    case kBusIdleHigh: return "no device answering (bus stuck low/high)";
     default: return "unknown device";
   }
 }
@@ -319,7 +326,7 @@ Status Mpu9250::start() noexcept {
   }
   state_ = State::Reset;
   recovering_ = false;
-  for (int guard = 0; guard < 100000; ++guard) {
+  for (int guard = 0; guard < kStartGuardSteps; ++guard) {
     const Status s = step();
     if (s == Status::Ok) return s;
     if (s != Status::NoData) {
@@ -376,9 +383,9 @@ Status Mpu9250::step() noexcept {
     case State::Probe: {
       std::uint8_t v = 0;
       const Status s = rd(Register::WHO_AM_I, std::span<std::uint8_t>(&v, 1));
-      if (s != Status::Ok || v == 0x00 || v == 0xFF) {
+      if (s != Status::Ok || v == kBusIdleLow || v == kBusIdleHigh) {
         if (now < probe_deadline_) {
-          deadline_ = now + 10 * m::kNsPerMs;
+          deadline_ = now + kProbeRetry_ns;
           return Status::NoData;
         }
         if (s != Status::Ok) return s;  // err_ says which transfer failed and why
@@ -509,7 +516,7 @@ Status Mpu9250::mag_step() noexcept {
       case MagCheck::AsaY:
       case MagCheck::AsaZ: {
         const std::size_t i = static_cast<std::size_t>(op.check) - static_cast<std::size_t>(MagCheck::AsaX);
-        if (v == 0x00 || v == 0xFF) {
+        if (v == kBusIdleLow || v == kBusIdleHigh) {
           std::snprintf(d, sizeof d, "ASA%c (0x%02X) read 0x%02X: fuse ROM not readable (not in fuse-ROM mode?)",
                         static_cast<char>('X' + i), ak::addr(op.reg), v);
           return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
@@ -688,7 +695,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     imu = buf.data();
     if (master) mag8 = buf.data() + kImuBytes;
     const float rate = sample_rate_hz();
-    t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(1e9f / rate);
+    t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
   }
   // After failed transfers the chip may have reset meanwhile (it does not answer during its reset
   // time): check the whole configuration before delivering data again.
@@ -723,7 +730,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
       ++health_.bus_errors;
       err_.set(Status::BusError, "mpu9250", "AK8963 bypass read", 0, mag_->last_error().message);
     }
-    next_bypass_read_ns_ = now + static_cast<std::int64_t>(1e9f / cfg_.mag_read_rate_hz);
+    next_bypass_read_ns_ = now + static_cast<std::int64_t>(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz));
   }
   convert(imu, mag8, t, out);
   out.flags |= pending_flags_;
@@ -860,7 +867,7 @@ Status Mpu9250::self_test(SelfTestResult& r) noexcept {
     if ((s = mag_transfer(false, ak::addr(ak::Register::ST2), 0, v)) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
-    const std::int64_t end = clock_.now_ns() + 100 * m::kNsPerMs;
+    const std::int64_t end = clock_.now_ns() + kAkSelfTestTimeout_ns;
     for (;;) {
       if ((s = mag_transfer(false, ak::addr(ak::Register::ST1), 0, v)) != Status::Ok) return s;
       if (v & ak::ST1::DRDY) break;

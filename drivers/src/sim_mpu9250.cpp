@@ -13,6 +13,10 @@ using m::Register;
 namespace {
 constexpr std::uint8_t A(Register r) { return m::addr(r); }
 constexpr std::uint8_t AK(ak::Register r) { return ak::addr(r); }
+constexpr std::uint8_t kAkInfoValue = 0x9A;           // INFO content is not documented (AKM 8.3.2)
+constexpr std::int64_t kAkPowerDownMin_ns = 100'000;  // Twat: >= 100 us in power-down (AKM 6.3)
+constexpr std::uint16_t kAccelTrimReservedBit = 0x0001;  // XA_OFFSET_L bit 0 (RM 4.39)
+constexpr float kNsPerS = 1e9f;
 
 std::int16_t saturate16(float v, std::int32_t lo, std::int32_t hi) {
   const float r = std::nearbyint(v);
@@ -81,7 +85,7 @@ void SimMpu9250::reset_registers() noexcept {
     const auto w = static_cast<std::uint16_t>(cfg_.accel_factory_trim[i]);
     const std::uint8_t h = static_cast<std::uint8_t>(A(Register::XA_OFFSET_H) + 3 * i);
     regs_[h] = static_cast<std::uint8_t>(w >> 8);
-    regs_[h + 1] = static_cast<std::uint8_t>(w & 0xFEu);  // bit 0 reserved
+    regs_[h + 1] = static_cast<std::uint8_t>(w & 0xFFu & ~kAccelTrimReservedBit);  // bit 0 reserved
   }
   fifo_head_ = fifo_count_ = 0;
   fifo_count_latched_ = 0;
@@ -111,8 +115,8 @@ void SimMpu9250::render_data() noexcept {
   for (std::uint8_t i = 0; i < 3; ++i) {
     // accel: truth + (trim - factory trim) in 2048 LSB/g + self-test response (scaled by 2^-FS)
     const std::uint8_t h = static_cast<std::uint8_t>(A(Register::XA_OFFSET_H) + 3 * i);
-    const auto trim = static_cast<std::int16_t>(static_cast<std::uint16_t>((regs_[h] << 8) | (regs_[h + 1] & 0xFEu)));
-    const auto factory = static_cast<std::int16_t>(static_cast<std::uint16_t>(cfg_.accel_factory_trim[i]) & 0xFFFEu);
+    const auto trim = static_cast<std::int16_t>(static_cast<std::uint16_t>((regs_[h] << 8) | (regs_[h + 1] & ~kAccelTrimReservedBit)));
+    const auto factory = static_cast<std::int16_t>(static_cast<std::uint16_t>(cfg_.accel_factory_trim[i]) & static_cast<std::uint16_t>(~kAccelTrimReservedBit));
     float a = cur_.acc_ms2[i] / m::kStandardGravity_ms2 * alsb +
               static_cast<float>(trim - factory) * alsb / m::kAccelLsbPerG[3];
     if (ac & (m::ACCEL_CONFIG::AX_ST_EN >> i)) a += cfg_.accel_self_test_response_lsb[i] * cfg_.self_test_actual_scale / afs_div;
@@ -346,7 +350,7 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
       if (v & m::I2C_SLV4_CTRL::I2C_SLV4_EN) {
         slv4_pending_ = true;
         const float rate = configured_rate_hz();
-        slv4_due_ns_ = now_ns() + static_cast<std::int64_t>(1e9f / rate);
+        slv4_due_ns_ = now_ns() + static_cast<std::int64_t>(kNsPerS / rate);
       }
       return;
     case Register::FIFO_R_W:
@@ -464,7 +468,7 @@ Status SimMpu9250::AkView::write(std::uint8_t reg, std::uint8_t value) noexcept 
 void SimMpu9250::ak_reset() noexcept {
   ak_.fill(0);
   ak_[AK(ak::Register::WIA)] = cfg_.ak_wia;
-  ak_[AK(ak::Register::INFO)] = 0x9A;  // value not documented
+  ak_[AK(ak::Register::INFO)] = kAkInfoValue;
   ak_locked_ = false;
   ak_i2c_disabled_ = false;
   ak_single_pending_ = false;
@@ -568,7 +572,7 @@ bool SimMpu9250::ak_write(std::uint8_t reg, std::uint8_t v) noexcept {
       if (old_mode != ak::Mode::PowerDown && new_mode != ak::Mode::PowerDown && new_mode != old_mode)
         ++counters_.ak_mode_violations;  // must pass through power-down (D17)
       if (old_mode == ak::Mode::PowerDown && new_mode != ak::Mode::PowerDown &&
-          t - ak_powerdown_since_ns_ < 100'000)
+          t - ak_powerdown_since_ns_ < kAkPowerDownMin_ns)
         ++counters_.ak_mode_violations;  // less than 100 us in power-down
       ak_[AK(ak::Register::CNTL1)] = static_cast<std::uint8_t>(v & (ak::CNTL1::BIT | ak::CNTL1::MODE.mask()));
       switch (new_mode) {
