@@ -5,14 +5,68 @@
 #include <cstring>
 #include <ctime>
 
+#include <sys/stat.h>
+
 #ifdef AHRS_HAVE_GPIOD
 #include <gpiod.h>
-#include <sys/stat.h>
 #endif
 
 #include "util.hpp"
 
 namespace ahrs::hal {
+
+// ---- libgpiod v1 behind GpiodApi ----------------------------------------------------------
+
+#ifdef AHRS_HAVE_GPIOD
+
+namespace {
+
+gpiod_chip* sys_chip_open(const char* path) noexcept { return gpiod_chip_open(path); }
+void sys_chip_close(gpiod_chip* c) noexcept { gpiod_chip_close(c); }
+unsigned sys_num_lines(gpiod_chip* c) noexcept { return gpiod_chip_num_lines(c); }
+gpiod_line* sys_get_line(gpiod_chip* c, unsigned offset) noexcept { return gpiod_chip_get_line(c, offset); }
+int sys_request(gpiod_line* l, const char* consumer, bool rising, bool active_low) noexcept {
+  const int flags = active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
+  return rising ? gpiod_line_request_rising_edge_events_flags(l, consumer, flags)
+                : gpiod_line_request_falling_edge_events_flags(l, consumer, flags);
+}
+void sys_release(gpiod_line* l) noexcept { gpiod_line_release(l); }
+int sys_wait(gpiod_line* l, std::int64_t timeout_ns) noexcept {
+  // Clamped to 2^31-1 s (68 years) so that a "forever" timeout fits a 32-bit time_t (armhf).
+  constexpr std::int64_t kMaxSeconds = 2'147'483'647;
+  if (timeout_ns / 1'000'000'000 > kMaxSeconds) timeout_ns = kMaxSeconds * 1'000'000'000;
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(timeout_ns / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(timeout_ns % 1'000'000'000);
+  return gpiod_line_event_wait(l, &ts);
+}
+int sys_read(gpiod_line* l, std::int64_t* t_ns, unsigned max) noexcept {
+  gpiod_line_event events[GpioDataReady::kMaxQueuedEvents];
+  if (max > GpioDataReady::kMaxQueuedEvents) max = GpioDataReady::kMaxQueuedEvents;
+  const int n = gpiod_line_event_read_multiple(l, events, max);
+  for (int i = 0; i < n; ++i) {
+    t_ns[i] = static_cast<std::int64_t>(events[i].ts.tv_sec) * 1'000'000'000 +
+              static_cast<std::int64_t>(events[i].ts.tv_nsec);
+  }
+  return n;
+}
+
+constexpr GpiodApi kSystemApi{sys_chip_open, sys_chip_close, sys_num_lines, sys_get_line,
+                              sys_request,   sys_release,    sys_wait,      sys_read};
+
+}  // namespace
+
+const GpiodApi* system_gpiod_api() noexcept { return &kSystemApi; }
+
+#else
+
+const GpiodApi* system_gpiod_api() noexcept { return nullptr; }
+
+#endif
+
+// ---- GpioDataReady ------------------------------------------------------------------------
+
+GpioDataReady::GpioDataReady(const GpiodApi* api) noexcept : api_(api != nullptr ? api : system_gpiod_api()) {}
 
 GpioDataReady::~GpioDataReady() { close(); }
 
@@ -33,15 +87,14 @@ bool GpioDataReady::chip_path(std::string_view chip, char (&out)[kMaxPathBytes])
   return true;
 }
 
-#ifdef AHRS_HAVE_GPIOD
-
 void GpioDataReady::close() noexcept {
+  if (api_ == nullptr) return;
   if (line_ != nullptr) {
-    gpiod_line_release(line_);
+    api_->line_release(line_);
     line_ = nullptr;
   }
   if (chip_ != nullptr) {
-    gpiod_chip_close(chip_);
+    api_->chip_close(chip_);
     chip_ = nullptr;
   }
 }
@@ -50,7 +103,13 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
   close();
   error_.clear();
   counters_ = GpioCounters{};
-  if (!chip_path(config.chip, path_)) {
+  const bool named = chip_path(config.chip, path_);
+  if (api_ == nullptr) {
+    if (!named) detail::copy_path("(invalid chip name)", path_);
+    return error_.set(Status::Unsupported, "GPIO data-ready on", path_, 0,
+                      "built without libgpiod (reconfigure with libgpiod-dev for the target installed)");
+  }
+  if (!named) {
     return error_.set(Status::InvalidArgument, "GPIO chip", "(name)", 0,
                       "expected a chip name (gpiochip0), a number (0) or a /dev path, up to 127 bytes");
   }
@@ -69,7 +128,7 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
     return error_.set(Status::WrongDevice, "GPIO open chip", path_, 0, detail_text);
   }
   errno = 0;
-  chip_ = gpiod_chip_open(path_);
+  chip_ = api_->chip_open(path_);
   if (chip_ == nullptr) {
     const int e = errno != 0 ? errno : ENODEV;
     // The path exists and is a character device (checked above), so apart from permissions and
@@ -80,7 +139,7 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
                                                                   : Status::WrongDevice;
     return error_.set(s, "GPIO open chip (not a gpiochip?)", path_, e);
   }
-  const unsigned lines = gpiod_chip_num_lines(chip_);
+  const unsigned lines = api_->chip_num_lines(chip_);
   if (config.line >= lines) {
     close();
     char what[64];
@@ -90,7 +149,7 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
                   lines == 0 ? 0U : lines - 1U);
     return error_.set(Status::InvalidArgument, what, path_, 0, detail_text);
   }
-  line_ = gpiod_chip_get_line(chip_, config.line);
+  line_ = api_->chip_get_line(chip_, config.line);
   if (line_ == nullptr) {
     const int e = errno;
     close();
@@ -98,10 +157,7 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
     std::snprintf(what, sizeof what, "GPIO get line %u on", config.line);
     return error_.set(status_from_errno(e), what, path_, e);
   }
-  const int flags = config.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
-  const int rc = config.edge == Edge::Rising ? gpiod_line_request_rising_edge_events_flags(line_, kConsumer, flags)
-                                             : gpiod_line_request_falling_edge_events_flags(line_, kConsumer, flags);
-  if (rc != 0) {
+  if (api_->request_events(line_, kConsumer, config.edge == Edge::Rising, config.active_low) != 0) {
     const int e = errno;
     line_ = nullptr;  // not requested: nothing to release; the chip owns the line object
     close();
@@ -114,56 +170,39 @@ Status GpioDataReady::open(const GpioConfig& config) noexcept {
 }
 
 Status GpioDataReady::wait(std::int64_t timeout_ns, DataReadyEvent& ev) noexcept {
+  if (api_ == nullptr) {
+    return error_.set(Status::Unsupported, "GPIO data-ready on", path_[0] != '\0' ? path_ : "(no chip)", 0,
+                      "built without libgpiod");
+  }
   if (line_ == nullptr) {
     return error_.set(Status::InvalidArgument, "GPIO wait on", path_[0] != '\0' ? path_ : "(no chip)", 0,
                       "the line is not open");
   }
   if (timeout_ns < 0) return error_.set(Status::InvalidArgument, "GPIO wait on", path_, 0, "negative timeout");
-  timespec ts{};
-  ts.tv_sec = static_cast<time_t>(timeout_ns / 1'000'000'000);
-  ts.tv_nsec = static_cast<long>(timeout_ns % 1'000'000'000);
-  const int rc = gpiod_line_event_wait(line_, &ts);
+  const int rc = api_->event_wait(line_, timeout_ns);
   if (rc == 0) {
     ++counters_.timeouts;
     return Status::Timeout;
   }
   if (rc < 0) {
     const int e = errno;
-    if (e == EINTR) return Status::NoData;
+    if (e == EINTR) return Status::NoData;  // a signal: nothing yet, not a failure
     return error_.set(status_from_errno(e), "GPIO wait for an edge on", path_, e);
   }
-  gpiod_line_event events[kMaxQueuedEvents];
-  const int n = gpiod_line_event_read_multiple(line_, events, kMaxQueuedEvents);
+  std::int64_t stamps[kMaxQueuedEvents];
+  const int n = api_->event_read(line_, stamps, kMaxQueuedEvents);
   if (n <= 0) {
     const int e = n < 0 ? errno : EIO;
     if (e == EINTR || e == EAGAIN) return Status::NoData;
     return error_.set(status_from_errno(e), "GPIO read line event on", path_, e);
   }
-  const gpiod_line_event& last = events[n - 1];
-  ev.timestamp_ns = static_cast<std::int64_t>(last.ts.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(last.ts.tv_nsec);
-  ev.missed = static_cast<std::uint32_t>(n - 1);
+  const int count = n > static_cast<int>(kMaxQueuedEvents) ? static_cast<int>(kMaxQueuedEvents) : n;
+  ev.timestamp_ns = stamps[count - 1];
+  ev.missed = static_cast<std::uint32_t>(count - 1);
   ev.late = false;
   ++counters_.events;
   counters_.missed_edges += ev.missed;
   return Status::Ok;
 }
-
-#else  // !AHRS_HAVE_GPIOD
-
-void GpioDataReady::close() noexcept {}
-
-Status GpioDataReady::open(const GpioConfig& config) noexcept {
-  error_.clear();
-  if (!chip_path(config.chip, path_)) detail::copy_path("(invalid chip name)", path_);
-  return error_.set(Status::Unsupported, "GPIO data-ready on", path_, 0,
-                    "built without libgpiod (reconfigure with libgpiod-dev for the target installed)");
-}
-
-Status GpioDataReady::wait(std::int64_t /*timeout_ns*/, DataReadyEvent& /*ev*/) noexcept {
-  return error_.set(Status::Unsupported, "GPIO data-ready on", path_[0] != '\0' ? path_ : "(no chip)", 0,
-                    "built without libgpiod");
-}
-
-#endif
 
 }  // namespace ahrs::hal

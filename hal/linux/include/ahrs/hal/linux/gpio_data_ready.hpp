@@ -1,7 +1,7 @@
 // DataReady from a GPIO line event (libgpiod v1), e.g. the MPU-9250 INT pin.
 //
-// Compiled only with AHRS_HAVE_GPIOD (CMake detects the target's libgpiod); otherwise open()
-// returns Unsupported with "built without libgpiod" and kAvailable is false.
+// libgpiod is used only with AHRS_HAVE_GPIOD (CMake detects the target's libgpiod); otherwise
+// open() returns Unsupported with "built without libgpiod" and kAvailable is false.
 //
 //  * chip: a name ("gpiochip0" -> /dev/gpiochip0), a number ("0" -> /dev/gpiochip0) or a path
 //    ("/dev/gpiochip4"); line: the offset on that chip; edge: Rising or Falling; active_low
@@ -29,6 +29,25 @@ namespace ahrs::hal {
 
 enum class Edge : std::uint8_t { Rising, Falling };
 
+// The libgpiod v1 calls GpioDataReady makes, as function pointers: system_gpiod_api() wraps
+// libgpiod; host tests pass a fake to drive open() and wait() without a GPIO chip.
+struct GpiodApi {
+  gpiod_chip* (*chip_open)(const char* path) noexcept;  // null + errno on failure
+  void (*chip_close)(gpiod_chip* chip) noexcept;
+  unsigned (*chip_num_lines)(gpiod_chip* chip) noexcept;
+  gpiod_line* (*chip_get_line)(gpiod_chip* chip, unsigned offset) noexcept;  // null + errno
+  // Requests edge events on the line: 0, or -1 + errno.
+  int (*request_events)(gpiod_line* line, const char* consumer, bool rising, bool active_low) noexcept;
+  void (*line_release)(gpiod_line* line) noexcept;
+  // 1 when an event is queued, 0 on timeout, -1 + errno.
+  int (*event_wait)(gpiod_line* line, std::int64_t timeout_ns) noexcept;
+  // Reads up to `max` queued events' kernel timestamps [ns], oldest first: count, or -1 + errno.
+  int (*event_read)(gpiod_line* line, std::int64_t* timestamps_ns, unsigned max) noexcept;
+};
+
+// The libgpiod implementation; null when built without libgpiod.
+[[nodiscard]] const GpiodApi* system_gpiod_api() noexcept;
+
 struct GpioConfig {
   std::string_view chip = "gpiochip0";  // name, number or /dev path
   unsigned line = 0;                    // line offset on the chip
@@ -54,7 +73,8 @@ class GpioDataReady final : public DataReady {
   static constexpr unsigned kMaxQueuedEvents = 16;  // read per wait(); more stay queued
   static constexpr std::size_t kMaxPathBytes = 128;
 
-  GpioDataReady() noexcept = default;
+  // api = null: libgpiod (open() returns Unsupported when built without it).
+  explicit GpioDataReady(const GpiodApi* api = nullptr) noexcept;
   ~GpioDataReady() override;
   GpioDataReady(const GpioDataReady&) = delete;
   GpioDataReady& operator=(const GpioDataReady&) = delete;
@@ -72,6 +92,7 @@ class GpioDataReady final : public DataReady {
   [[nodiscard]] static bool chip_path(std::string_view chip, char (&out)[kMaxPathBytes]) noexcept;
 
  private:
+  const GpiodApi* api_;
   gpiod_chip* chip_ = nullptr;
   gpiod_line* line_ = nullptr;
   GpioConfig config_{};
