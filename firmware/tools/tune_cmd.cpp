@@ -143,7 +143,7 @@ int cmd_tune(int argc, char** argv) {
   app.add_option("--params", params_path, "starting parameters (TOML) instead of the built-in ones");
   app.add_option("--estimator", estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
   app.add_flag("--cross-validate", cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
-  app.add_flag("--ekf", ekf, "search the EKF parameters first (minutes; progress on stderr)");
+  app.add_flag("--ekf", ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
   app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
   app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
   app.add_flag("--quiet,-q", quiet, "no progress on stderr");
