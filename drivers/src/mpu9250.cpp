@@ -681,6 +681,16 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     imu = buf.data() + 1;
     if (master) mag8 = buf.data() + 1 + kImuBytes;
   } else {
+    if (cfg_.int_latched && !cfg_.int_any_read_clears && cfg_.data_ready_interrupt) {
+      // A latched pin stays asserted until INT_STATUS is read; the FIFO path does not read it.
+      std::uint8_t st = 0;
+      if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1), hal::Speed::SensorRead);
+          s != Status::Ok) {
+        ++health_.bus_errors;
+        verify_all_ = true;
+        return s;
+      }
+    }
     bool have = false;
     const std::size_t frame = kImuBytes + (master ? kMagBytes : 0u);
     if (const Status s = read_fifo_frame(std::span<std::uint8_t>(buf.data(), frame), have); s != Status::Ok) {

@@ -615,6 +615,10 @@ Status SimDataReady::wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noex
   std::uint32_t missed = 0;
   std::int64_t quiet_since = -1;  // first sample time without a pin event in this wait
   for (;;) {
+    // LATCH_INT_EN = 1: the pin stays asserted until INT_STATUS is cleared, so a new sample makes
+    // no new edge while the previous status is still pending (RM 4.19).
+    const bool pin_held = (sim_.peek(Register::INT_PIN_CFG) & m::INT_PIN_CFG::LATCH_INT_EN) &&
+                          (sim_.peek(Register::INT_STATUS) & m::INT_STATUS::RAW_DATA_RDY_INT);
     std::int64_t t = 0;
     const Status st = sim_.advance(t);
     if (st == Status::NoData) return err_.set(Status::Disconnected, "sim", "data-ready", 0, "end of the sample source");
@@ -625,7 +629,7 @@ Status SimDataReady::wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noex
       continue;
     }
     if (!(sim_.peek(Register::INT_ENABLE) & m::INT_ENABLE::RAW_RDY_EN) ||
-        (sim_.peek(Register::PWR_MGMT_1) & m::PWR_MGMT_1::SLEEP)) {
+        (sim_.peek(Register::PWR_MGMT_1) & m::PWR_MGMT_1::SLEEP) || pin_held) {
       // The pin does not move: the wait lasts timeout_ns of chip time (at least one sample).
       if (quiet_since < 0) quiet_since = t;
       if (t - quiet_since < timeout_ns) continue;

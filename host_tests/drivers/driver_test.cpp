@@ -295,6 +295,36 @@ TEST(Driver, FifoModeRoundTrips) {
   }
 }
 
+// LATCH_INT_EN: the pin stays asserted until INT_STATUS is cleared. The driver clears it on every
+// path (burst from INT_STATUS; an extra read in FIFO mode), so no edge is lost; a reader that does
+// not clear it gets no further edges.
+TEST(Driver, LatchedInterruptIsClearedEveryCycle) {
+  for (bool fifo : {false, true}) {
+    SCOPED_TRACE(fifo ? "fifo" : "registers");
+    Mpu9250Config cfg;
+    cfg.int_latched = true;
+    cfg.fifo = fifo;
+    Rig r(Path::SpiMaster, cfg);
+    ASSERT_EQ(r.drv.start(), Status::Ok);
+    int ok = 0;
+    for (int i = 0; i < 300; ++i) {
+      ImuSample s;
+      hal::DataReadyEvent ev;
+      ok += r.step(s, &ev) == Status::Ok;
+      EXPECT_EQ(ev.missed, 0u);
+    }
+    EXPECT_EQ(ok, 300);
+    EXPECT_EQ(r.drv.health().data_ready_missed, 0u);
+  }
+  Mpu9250Config cfg;
+  cfg.int_latched = true;
+  Rig r(Path::SpiMaster, cfg);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  hal::DataReadyEvent ev;
+  ASSERT_EQ(r.dr.wait(0, ev), Status::Ok);
+  EXPECT_EQ(r.dr.wait(0, ev), Status::Timeout);  // nobody read INT_STATUS: no new edge
+}
+
 TEST(Driver, SelfTestPassesAndFailsPerFactoryTrim) {
   for (float scale : {1.0f, 0.3f}) {
     SCOPED_TRACE(scale);

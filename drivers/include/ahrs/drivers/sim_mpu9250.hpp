@@ -208,8 +208,8 @@ class SimMpu9250 {
 // (plus `late_ns` for a late event), so a replay runs as fast as possible. Samples whose time is
 // already past (the caller was busy, e.g. reconfiguring) are advanced through and reported in
 // ev.missed. At the end of the source: Status::Disconnected with last_error() saying so.
-// No event is delivered while INT_ENABLE.RAW_RDY_EN = 0 or the chip sleeps (the pin does not
-// move): the chip keeps sampling for timeout_ns of its time (at least one sample), then Timeout.
+// No event is delivered while INT_ENABLE.RAW_RDY_EN = 0, the chip sleeps, or (LATCH_INT_EN = 1)
+// the previous RAW_DATA_RDY_INT was never cleared (the pin does not move): the chip keeps sampling for timeout_ns of its time (at least one sample), then Timeout.
 // A chip that reset has RAW_RDY_EN = 0: call Mpu9250::read() on Timeout too, so it can recover.
 struct SimDataReadyFaults {
   std::uint32_t miss_every_nth = 0;  // every Nth event is lost (the chip still samples)
