@@ -293,6 +293,23 @@ TEST(Driver, FifoModeRoundTrips) {
     EXPECT_EQ(r.drv.health().fifo_overflows, 0u);
     EXPECT_EQ(r.drv.backlog(), 0u);
   }
+  // 1 kHz: the SLV0 read is delayed (I2C_MST_DLY 4, 200 Hz), so most FIFO frames repeat the last
+  // magnetometer block; only new blocks count as fresh.
+  Mpu9250Config cfg;
+  cfg.fifo = true;
+  cfg.smplrt_div = 0;
+  SyntheticMotionParams sp;
+  sp.rate_hz = 1000.0;
+  sp.duration_s = 2.0;
+  Rig r(Path::SpiMaster, cfg, sp);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  EXPECT_EQ(r.drv.mag_slave_delay(), 4);
+  const auto tol = test::tolerance(cfg, r.sim.config());
+  const auto e = run(r, 1000, cfg);
+  EXPECT_EQ(e.samples, 1000);
+  EXPECT_LE(e.gyr, tol.gyr_rads);
+  EXPECT_LE(e.mag, tol.mag_uT);
+  EXPECT_NEAR(e.fresh, 100, 2);
 }
 
 // LATCH_INT_EN: the pin stays asserted until INT_STATUS is cleared. The driver clears it on every
