@@ -19,3 +19,7 @@ ahrs_add_test(tools_accuracy_test
   SOURCES broad_accuracy_test.cpp
   LIBS ahrs_firmware
   LABELS tools slow)
+# Paths compiled in (AHRS_SOURCE_DIR does not reach the tests' environment, see the report).
+target_compile_definitions(tools_golden_test PRIVATE AHRS_TOOLS_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+target_compile_definitions(tools_metrics_test PRIVATE
+  AHRS_TOOLS_BROAD_SCORE="${CMAKE_SOURCE_DIR}/../shared/tools/broad_score.py")

@@ -22,7 +22,7 @@ using namespace ahrs::firmware::tools;
 
 namespace {
 
-std::string golden_dir() { return ahrs::test::source_dir() + "/host_tests/tools/golden"; }
+std::string golden_dir() { return AHRS_TOOLS_GOLDEN_DIR; }
 
 struct Table {
   std::vector<std::string> header;

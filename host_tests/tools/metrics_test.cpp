@@ -36,7 +36,11 @@ double deg(double rad) { return rad * 180.0 / kPi; }
 std::string python() {
   return std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
 }
-std::string scorer() { return ahrs::test::source_dir() + "/../shared/tools/broad_score.py"; }
+// The scorer next to the BROAD data (<broad>/../../tools), else the one beside the source tree.
+std::string scorer() {
+  const std::string near_data = ahrs::test::broad_dir() + "/../../tools/broad_score.py";
+  return std::filesystem::exists(near_data) ? near_data : std::string(AHRS_TOOLS_BROAD_SCORE);
+}
 
 // Runs broad_score.py and returns its JSON line.
 std::string run_scorer(const std::string& replay, const std::string& est) {
