@@ -424,11 +424,16 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt
         b1 -= c2 * p0 - c0 * p2;
         b2 -= c0 * p1 - c1 * p0;
       }
+      // x / (1 + s) is evaluated as x - x s/(1 + s): rounding 1 + s (s ~ 1e-6) to float would bias
+      // |Psi| by up to 6e-8 per step, i.e. 1e-3 over 1e5 steps; this way the invariant |Psi| holds
+      // to float noise.
       const float ab = a0 * b0 + a1 * b1 + a2 * b2;
-      const float inv = 1.0f / (1.0f + a0 * a0 + a1 * a1 + a2 * a2);
-      const float n0 = (b0 - (a1 * b2 - a2 * b1) + ab * a0) * inv;
-      const float n1 = (b1 - (a2 * b0 - a0 * b2) + ab * a1) * inv;
-      const float n2 = (b2 - (a0 * b1 - a1 * b0) + ab * a2) * inv;
+      const float s2 = a0 * a0 + a1 * a1 + a2 * a2;
+      const float shrink = s2 / (1.0f + s2);
+      const float x0 = b0 - (a1 * b2 - a2 * b1) + ab * a0;
+      const float x1 = b1 - (a2 * b0 - a0 * b2) + ab * a1;
+      const float x2 = b2 - (a0 * b1 - a1 * b0) + ab * a2;
+      const float n0 = x0 - x0 * shrink, n1 = x1 - x1 * shrink, n2 = x2 - x2 * shrink;
       st.psi_int[0] += h * (n0 + p0);  // trapezoid
       st.psi_int[1] += h * (n1 + p1);
       st.psi_int[2] += h * (n2 + p2);

@@ -1,1 +1,18 @@
-# tests of core/ (ahrs_add_test(...))
+# tests of core/ (owner: core)
+ahrs_add_test(core_math_test SOURCES core_math_test.cpp LIBS ahrs_core LABELS core)
+ahrs_add_test(core_estimator_test SOURCES core_estimator_test.cpp LIBS ahrs_core LABELS core)
+# Eigen must not allocate in the estimator loop: with EIGEN_RUNTIME_NO_MALLOC,
+# Eigen::internal::set_is_malloc_allowed(false) turns any Eigen heap allocation into an assertion.
+target_compile_definitions(core_estimator_test PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+
+# Google Benchmark suite for the step functions (host only, not a ctest):
+#   cmake --build BUILD --target core_step_benchmark && BUILD/host_tests/core/core_step_benchmark
+if(NOT CMAKE_CROSSCOMPILING)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_executable(core_step_benchmark EXCLUDE_FROM_ALL core_step_benchmark.cpp)
+    target_link_libraries(core_step_benchmark PRIVATE ahrs_core benchmark::benchmark ahrs_warnings)
+  else()
+    message(STATUS "ahrs: Google Benchmark not found (libbenchmark-dev): core_step_benchmark not built")
+  endif()
+endif()

@@ -58,7 +58,7 @@ class AttitudeEstimator {
   // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
   bool initialised() const noexcept { return state_.initialised; }
   const Quat4& nav_quaternion() const noexcept { return state_.q; }
-  const M4& covariance() const noexcept { return state_.p; }
+  M4 covariance() const noexcept { return state_.p; }
   // The compensator's Psi [deg] and its integral [deg s].
   const V3& psi_deg() const noexcept { return state_.psi; }
 
