@@ -10,9 +10,23 @@ namespace ahrs::drivers {
 namespace m = mpu9250;
 using hal::Status;
 
+namespace {
+constexpr int kRetries = 2;  // extra attempts for an idempotent transfer
+bool glitch(Status s) { return s == Status::BusError || s == Status::Nack; }
+}  // namespace
+
+Status MasterMagAdapter::write(std::uint8_t reg, std::uint8_t v) noexcept {
+  Status s = bus_.write(reg, v);
+  for (int i = 0; i < kRetries && glitch(s); ++i) {
+    ++glitches_;
+    s = bus_.write(reg, v);
+  }
+  return s;
+}
+
 Status MasterMagAdapter::start(std::uint8_t addr, std::uint8_t ak_reg) noexcept {
-  Status s = bus_.write(m::addr(m::Register::I2C_SLV4_ADDR), addr);
-  if (s == Status::Ok) s = bus_.write(m::addr(m::Register::I2C_SLV4_REG), ak_reg);
+  Status s = write(m::addr(m::Register::I2C_SLV4_ADDR), addr);
+  if (s == Status::Ok) s = write(m::addr(m::Register::I2C_SLV4_REG), ak_reg);
   if (s != Status::Ok) return err_.set(s, "ak8963 via SLV4", "I2C_SLV4_ADDR/REG", 0, bus_.last_error().message);
   return Status::Ok;
 }
@@ -22,9 +36,9 @@ Status MasterMagAdapter::begin_write(std::uint8_t ak_reg, std::uint8_t value) no
   reg_ = ak_reg;
   Status s = start(static_cast<std::uint8_t>(m::I2C_SLV_ADDR::ID.put(ak8963::kI2cAddress)), ak_reg);
   if (s != Status::Ok) return s;
-  s = bus_.write(m::addr(m::Register::I2C_SLV4_DO), value);  // DO before EN (RM §4.17)
+  s = write(m::addr(m::Register::I2C_SLV4_DO), value);  // DO before EN (RM §4.17)
   if (s == Status::Ok)
-    s = bus_.write(m::addr(m::Register::I2C_SLV4_CTRL),
+    s = write(m::addr(m::Register::I2C_SLV4_CTRL),
                    static_cast<std::uint8_t>(m::I2C_SLV4_CTRL::I2C_SLV4_EN | m::I2C_SLV4_CTRL::I2C_MST_DLY.put(dly_)));
   if (s != Status::Ok) return err_.set(s, "ak8963 via SLV4", "I2C_SLV4_DO/CTRL", 0, bus_.last_error().message);
   return Status::Ok;
@@ -36,18 +50,20 @@ Status MasterMagAdapter::begin_read(std::uint8_t ak_reg) noexcept {
   Status s = start(static_cast<std::uint8_t>(m::I2C_SLV_ADDR::RNW | m::I2C_SLV_ADDR::ID.put(ak8963::kI2cAddress)),
                    ak_reg);
   if (s != Status::Ok) return s;
-  s = bus_.write(m::addr(m::Register::I2C_SLV4_CTRL),
+  s = write(m::addr(m::Register::I2C_SLV4_CTRL),
                  static_cast<std::uint8_t>(m::I2C_SLV4_CTRL::I2C_SLV4_EN | m::I2C_SLV4_CTRL::I2C_MST_DLY.put(dly_)));
   if (s != Status::Ok) return err_.set(s, "ak8963 via SLV4", "I2C_SLV4_CTRL", 0, bus_.last_error().message);
   return Status::Ok;
 }
 
 Status MasterMagAdapter::poll(std::uint8_t& value) noexcept {
+  slave_nacked_ = false;
   std::uint8_t st = 0;
   // One read: DONE and NACK are both cleared by it, so both are checked here (reference §6.2).
   Status s = bus_.read(m::addr(m::Register::I2C_MST_STATUS), std::span<std::uint8_t>(&st, 1));
   if (s != Status::Ok) return err_.set(s, "ak8963 via SLV4", "I2C_MST_STATUS", 0, bus_.last_error().message);
   if (st & m::I2C_MST_STATUS::I2C_SLV4_NACK) {
+    slave_nacked_ = true;
     char d[80];
     std::snprintf(d, sizeof d, "AK8963 (0x0C) did not acknowledge the %s of register 0x%02X (SLV4_NACK)",
                   reading_ ? "read" : "write", reg_);
@@ -56,6 +72,10 @@ Status MasterMagAdapter::poll(std::uint8_t& value) noexcept {
   if (!(st & m::I2C_MST_STATUS::I2C_SLV4_DONE)) return Status::NoData;
   if (reading_) {
     s = bus_.read(m::addr(m::Register::I2C_SLV4_DI), std::span<std::uint8_t>(&value, 1));
+    for (int i = 0; i < kRetries && glitch(s); ++i) {  // I2C_SLV4_DI is not read-clear
+      ++glitches_;
+      s = bus_.read(m::addr(m::Register::I2C_SLV4_DI), std::span<std::uint8_t>(&value, 1));
+    }
     if (s != Status::Ok) return err_.set(s, "ak8963 via SLV4", "I2C_SLV4_DI", 0, bus_.last_error().message);
   }
   return Status::Ok;

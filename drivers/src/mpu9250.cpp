@@ -23,6 +23,9 @@ constexpr std::int64_t kProbeRetry_ns = 10'000'000;        // WHO_AM_I retry per
 constexpr std::int64_t kAkSelfTestTimeout_ns = 100'000'000;  // ST1.DRDY in self-test mode (9 ms max)
 constexpr int kStartGuardSteps = 100000;                     // start(): state-machine steps at most
 constexpr double kNsPerS = 1e9;
+constexpr int kConfigRetries = 2;  // extra attempts for a failed configuration transfer
+constexpr int kMaxPollGlitches = 8;  // failed I2C_MST_STATUS polls tolerated per AK8963 operation
+bool is_bus_glitch(Status s) { return s == Status::BusError || s == Status::Nack; }
 // Bytes a bus reads when nothing drives it (pull-ups: 0xFF; a stuck line / SPI during reset: 0x00).
 constexpr std::uint8_t kBusIdleLow = 0x00;
 constexpr std::uint8_t kBusIdleHigh = 0xFF;
@@ -188,7 +191,12 @@ Status Mpu9250::validate(const Mpu9250Config& c, hal::BusKind bus, const MagAdap
 
 // ---- bus helpers -------------------------------------------------------------------------------
 Status Mpu9250::wr(Register r, std::uint8_t v) noexcept {
-  const Status s = bus_.write(m::addr(r), v);
+  Status s = bus_.write(m::addr(r), v);
+  // Configuration writes are idempotent: retry a glitch (each failure is counted).
+  for (int retry = 0; s != Status::Ok && is_bus_glitch(s) && retry < kConfigRetries; ++retry) {
+    ++health_.bus_errors;
+    s = bus_.write(m::addr(r), v);
+  }
   if (s != Status::Ok) {
     char d[150];
     std::snprintf(d, sizeof d, "write 0x%02X to %s (0x%02X): %.90s", v, reg_name(m::addr(r)), m::addr(r),
@@ -199,7 +207,14 @@ Status Mpu9250::wr(Register r, std::uint8_t v) noexcept {
 }
 
 Status Mpu9250::rd(Register r, std::span<std::uint8_t> out, hal::Speed speed) noexcept {
-  const Status s = bus_.read(m::addr(r), out, speed);
+  Status s = bus_.read(m::addr(r), out, speed);
+  // Outside the running data path (start-up, recovery) a read without side effects is retried.
+  const bool retry_ok = state_ != State::Running && r != Register::FIFO_R_W && r != Register::INT_STATUS &&
+                        r != Register::I2C_MST_STATUS && r != Register::WHO_AM_I;
+  for (int retry = 0; retry_ok && s != Status::Ok && is_bus_glitch(s) && retry < kConfigRetries; ++retry) {
+    ++health_.bus_errors;
+    s = bus_.read(m::addr(r), out, speed);
+  }
   if (s != Status::Ok) {
     char d[150];
     std::snprintf(d, sizeof d, "read %zu bytes from %s (0x%02X): %.90s", out.size(), reg_name(m::addr(r)), m::addr(r),
@@ -419,6 +434,8 @@ Status Mpu9250::step() noexcept {
       if (mag_ != nullptr && !mag_suspended_) {
         mag_->set_master_delay(0);
         mag_script_ = 0;
+        mag_op_retries_ = 0;
+        mag_poll_glitches_ = 0;
         mag_phase_ = 0;
         state_ = State::MagInit;
       } else {
@@ -481,10 +498,27 @@ Status Mpu9250::step() noexcept {
 }
 
 Status Mpu9250::mag_step() noexcept {
+  const std::uint32_t g0 = mag_->glitches();
+  const Status r = mag_step_inner();
+  health_.bus_errors += mag_->glitches() - g0;  // transfers the adapter repeated
+  return r;
+}
+
+Status Mpu9250::mag_step_inner() noexcept {
   const std::int64_t now = clock_.now_ns();
   const MagOp& op = kMagScript[mag_script_];
+  // A bus glitch on the host side of a transfer repeats the whole (idempotent) AK8963 operation.
+  auto glitch = [&](Status s) {
+    if (!is_bus_glitch(s) || mag_op_retries_ >= kConfigRetries) return false;
+    ++mag_op_retries_;
+    ++health_.bus_errors;
+    mag_phase_ = 0;
+    deadline_ = now;
+    return true;
+  };
   if (mag_phase_ == 0) {
     const Status s = op.write ? mag_->begin_write(ak::addr(op.reg), op.value) : mag_->begin_read(ak::addr(op.reg));
+    if (s != Status::Ok && glitch(s)) return Status::NoData;
     if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
     mag_deadline_ = now + cfg_.mag_op_timeout_ns;
     mag_phase_ = 1;
@@ -493,6 +527,8 @@ Status Mpu9250::mag_step() noexcept {
     std::uint8_t v = 0;
     const Status s = mag_->poll(v);
     if (s == Status::NoData) {
+      if (now >= mag_deadline_ && mag_poll_glitches_ > 0 && glitch(Status::BusError))
+        return Status::NoData;  // a failed poll may have cleared DONE: repeat the op
       if (now >= mag_deadline_) {
         char d[120];
         std::snprintf(d, sizeof d, "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set)",
@@ -502,7 +538,21 @@ Status Mpu9250::mag_step() noexcept {
       deadline_ = now + kPollPeriod_ns;
       return Status::NoData;
     }
+    // An AK8963 NACK (SLV4_NACK) is an answer, not a host-bus glitch: not retried. A failed read
+    // of I2C_MST_STATUS (read-clear) is polled again; if it had cleared DONE, the op times out
+    // and is repeated.
+    const bool ak_nack = s == Status::Nack && mag_->slave_nacked();
+    if (s != Status::Ok && !ak_nack && is_bus_glitch(s) && mag_->path() == MagPath::InternalMaster &&
+        mag_poll_glitches_ < kMaxPollGlitches) {
+      ++mag_poll_glitches_;
+      ++health_.bus_errors;
+      deadline_ = now + kPollPeriod_ns;
+      return Status::NoData;
+    }
+    if (s != Status::Ok && !ak_nack && glitch(s)) return Status::NoData;
     if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
+    mag_op_retries_ = 0;
+    mag_poll_glitches_ = 0;
     char d[150];
     switch (op.check) {
       case MagCheck::Wia:

@@ -87,6 +87,7 @@ void SimMpu9250::reset_registers() noexcept {
     regs_[h] = static_cast<std::uint8_t>(w >> 8);
     regs_[h + 1] = static_cast<std::uint8_t>(w & 0xFFu & ~kAccelTrimReservedBit);  // bit 0 reserved
   }
+  rendered_ = false;
   fifo_head_ = fifo_count_ = 0;
   fifo_count_latched_ = 0;
   fifo_last_byte_ = 0;
@@ -104,7 +105,7 @@ void SimMpu9250::inject_power_on_reset(bool include_mag) noexcept {
 
 // ---- data path ---------------------------------------------------------------------------------
 void SimMpu9250::render_data() noexcept {
-  if (!have_sample_ || faults_.stuck_data) return;
+  if (!have_sample_ || (faults_.stuck_data && rendered_)) return;  // stuck: frozen at the last value
   if (regs_[A(Register::PWR_MGMT_1)] & m::PWR_MGMT_1::SLEEP) return;
   const std::uint8_t gc = regs_[A(Register::GYRO_CONFIG)], ac = regs_[A(Register::ACCEL_CONFIG)];
   const std::uint8_t gfs = m::GYRO_CONFIG::GYRO_FS_SEL.get(gc), afs = m::ACCEL_CONFIG::ACCEL_FS_SEL.get(ac);
@@ -130,6 +131,7 @@ void SimMpu9250::render_data() noexcept {
     const bool g_off = pm2 & (m::PWR_MGMT_2::DIS_XG >> i);
     put_be(d + 8 + 2 * i, g_off ? std::int16_t{0} : saturate16(g, m::kRawMin, m::kRawMax));
   }
+  rendered_ = true;
   put_be(d + 6, saturate16((cfg_.temperature_degC - m::kTempOffsetDegC) * m::kTempLsbPerDegC, m::kRawMin,
                            m::kRawMax));
 }

@@ -82,6 +82,24 @@ TEST(Faults, EveryNthTransferFails) {
   }
 }
 
+// A flaky bus during start-up: every configuration transfer is retried (up to 2 more times), so
+// start() succeeds; every failure is counted.
+TEST(Faults, StartUpSurvivesEveryNthTransferFailing) {
+  for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass}) {
+    for (std::uint32_t nth : {5u, 7u, 13u}) {
+      SCOPED_TRACE(std::string(test::path_name(p)) + " every " + std::to_string(nth));
+      Rig r(p);
+      r.sim.faults().fail_every_nth = nth;
+      ASSERT_EQ(r.drv.start(), Status::Ok) << r.drv.last_error().message;
+      EXPECT_GT(r.drv.health().bus_errors, 0u);
+      EXPECT_EQ(r.drv.asa(), r.sim.config().asa);
+      EXPECT_EQ(r.sim.counters().ak_mode_violations, 0u);
+      r.sim.faults().fail_every_nth = 0;
+      warm_up(r, 20);
+    }
+  }
+}
+
 TEST(Faults, DeviceNotAnswering) {
   Rig r(Path::I2cMaster);
   ASSERT_EQ(r.drv.start(), Status::Ok);
@@ -131,6 +149,21 @@ TEST(Faults, ChipResetMidRunIsDetectedAndReconfigured) {
       EXPECT_EQ(r.sim.counters().ak_mode_violations, 0u);
     }
   }
+}
+
+TEST(Faults, StuckFromTheStartIsFlaggedToo) {
+  Rig r(Path::SpiMaster);
+  r.sim.faults().stuck_data = true;
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  ImuSample s;
+  ASSERT_EQ(r.step(s), Status::Ok);
+  int flagged = 0;
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_EQ(r.step(s), Status::Ok);
+    flagged += (s.flags & kSampleDuplicate) != 0;
+  }
+  EXPECT_EQ(flagged, 20);
+  EXPECT_EQ(r.drv.health().resets, 0u);
 }
 
 TEST(Faults, StuckDataIsFlaggedAsDuplicate) {

@@ -31,6 +31,10 @@ class MagAdapter {
   // The I2C_MST_DLY value the master must keep in I2C_SLV4_CTRL (master only; ignored by bypass).
   virtual void set_master_delay(std::uint8_t dly) noexcept { (void)dly; }
   [[nodiscard]] virtual const hal::ErrorInfo& last_error() const noexcept = 0;
+  // Host-bus transfers that failed and were repeated inside the adapter (idempotent ones only).
+  [[nodiscard]] virtual std::uint32_t glitches() const noexcept { return 0; }
+  // True when the last poll() failed because the AK8963 itself did not acknowledge (SLV4_NACK).
+  [[nodiscard]] virtual bool slave_nacked() const noexcept { return false; }
 };
 
 class MasterMagAdapter final : public MagAdapter {
@@ -45,10 +49,15 @@ class MasterMagAdapter final : public MagAdapter {
   }
   void set_master_delay(std::uint8_t dly) noexcept override { dly_ = dly; }
   [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept override { return err_; }
+  [[nodiscard]] std::uint32_t glitches() const noexcept override { return glitches_; }
+  [[nodiscard]] bool slave_nacked() const noexcept override { return slave_nacked_; }
 
  private:
   hal::Status start(std::uint8_t addr, std::uint8_t ak_reg) noexcept;
+  hal::Status write(std::uint8_t reg, std::uint8_t v) noexcept;  // with retries (idempotent)
   hal::RegisterBus& bus_;
+  std::uint32_t glitches_ = 0;
+  bool slave_nacked_ = false;
   hal::ErrorInfo err_{};
   std::uint8_t dly_ = 0;
   bool reading_ = false;

@@ -145,6 +145,7 @@ class Mpu9250 {
 
   [[nodiscard]] hal::Status step() noexcept;  // one state-machine step; NoData = wait for deadline_
   [[nodiscard]] hal::Status mag_step() noexcept;
+  [[nodiscard]] hal::Status mag_step_inner() noexcept;
   void build_table() noexcept;
   void add(mpu9250::Register r, std::uint8_t value, std::uint8_t set, std::uint8_t clear, Phase ph) noexcept;
   [[nodiscard]] hal::Status write_phase(Phase ph) noexcept;
@@ -186,6 +187,8 @@ class Mpu9250 {
   std::size_t mag_script_ = 0;
   std::uint8_t mag_phase_ = 0;  // 0 begin, 1 poll, 2 wait
   std::int64_t mag_deadline_ = 0;
+  int mag_op_retries_ = 0;
+  int mag_poll_glitches_ = 0;
   std::array<std::uint8_t, 3> asa_{};
   std::array<float, 3> asa_scale_{1.0f, 1.0f, 1.0f};
   std::array<std::uint8_t, 8> last_mag_block_{};

@@ -61,7 +61,7 @@ struct SimFaults {
   hal::Status fail_status = hal::Status::BusError;
   std::uint32_t fail_every_nth = 0;    // every Nth host transfer fails (0 = off)
   bool nack_all = false;               // the device does not answer on I2C (address NACK)
-  bool stuck_data = false;             // sensor data registers stop updating
+  bool stuck_data = false;             // sensor data registers stop updating (frozen at the last value)
   bool mag_overflow = false;           // every AK8963 measurement sets ST2.HOFL
   bool mag_nack = false;               // the AK8963 NACKs the internal master and the bypass
   bool fifo_overflow_bit_stuck = false;  // FIFO_OFLOW_INT reads 1 always (D13)
@@ -184,6 +184,7 @@ class SimMpu9250 {
 
   TruthSample cur_{};
   bool have_sample_ = false;
+  bool rendered_ = false;  // data registers written since the last reset
   bool exhausted_ = false;
   std::int64_t cur_t_ns_ = 0;
   std::int64_t time_offset_ns_ = 0;
