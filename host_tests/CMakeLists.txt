@@ -14,25 +14,39 @@ else()
 endif()
 include(GoogleTest)
 
-set(AHRS_TEST_ENV "AHRS_BROAD_DIR=${AHRS_BROAD_DIR}" "AHRS_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+# One environment entry only: gtest_discover_tests (CMake 3.25) mangles list-valued properties,
+# which would also drop the LABELS. The source dir reaches the tests as a compile definition.
+set(AHRS_TEST_ENV "AHRS_BROAD_DIR=${AHRS_BROAD_DIR}")
 
 # ahrs_add_test(NAME SOURCES src... [LIBS lib...] [LABELS label...])
 #   One GoogleTest executable; each TEST() becomes one ctest test (discovered at test time,
 #   which also works through qemu-user).
 function(ahrs_add_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  # gtest_discover_tests keeps one label only; "slow" and "interop" (filtered by scripts/test)
+  # win over the area label.
+  set(label "")
+  if(T_LABELS)
+    list(GET T_LABELS 0 label)
+  endif()
+  foreach(special interop slow)
+    if(special IN_LIST T_LABELS)
+      set(label ${special})
+    endif()
+  endforeach()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} ahrs_test_support GTest::gtest_main GTest::gmock ahrs_warnings)
   gtest_discover_tests(${name}
     DISCOVERY_MODE PRE_TEST
     DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "${AHRS_TEST_ENV}" LABELS "${T_LABELS}")
+    PROPERTIES ENVIRONMENT "${AHRS_TEST_ENV}" LABELS "${label}")
 endfunction()
 
 # Shared test helpers (allocation counter, data paths).
 add_library(ahrs_test_support STATIC support/test_support.cpp)
 target_include_directories(ahrs_test_support PUBLIC support)
 target_link_libraries(ahrs_test_support PUBLIC GTest::gtest PRIVATE ahrs_warnings)
+target_compile_definitions(ahrs_test_support PRIVATE AHRS_SOURCE_DIR_DEFAULT="${CMAKE_SOURCE_DIR}")
 
 # Layering: core/ must not reach hal/drivers/firmware headers, and core/ + drivers/ must not
 # include OS headers. The probe target links exactly what ahrs_core links; building it must fail.

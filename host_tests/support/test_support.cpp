@@ -39,7 +39,7 @@ std::size_t allocation_count() noexcept { return g_allocations.load(std::memory_
 
 std::string source_dir() {
   const char* s = std::getenv("AHRS_SOURCE_DIR");
-  return s ? s : ".";
+  return (s && *s) ? s : AHRS_SOURCE_DIR_DEFAULT;
 }
 
 std::string broad_dir() {
