@@ -271,6 +271,7 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   };
   s["estimator"] = {
       {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
+      {"mag_hold", boolean(c.mag_hold)},
       {"kind", choice(ep.kind, {{"ekf", core::EstimatorKind::Ekf}, {"ekf+comp", core::EstimatorKind::EkfComp}})},
       {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
       {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
@@ -440,8 +441,8 @@ std::string load_config_file(const std::string& path, RunConfig& cfg) {
 }
 
 std::string validate(const RunConfig& c) {
-  if (!c.protocols.any() && c.estimates.empty() && c.record.empty() && !c.latency_report)
-    return "nothing to output: no --protocol, --estimates or --record";
+  if (!c.device.simulated() && !c.protocols.any() && c.estimates.empty() && c.record.empty())
+    return "nothing to output: no --protocol, --estimates or --record (a simulated device prints its summary)";
   if (c.output_rate_hz > c.sample_rate_hz && !c.device.simulated())
     return "output rate " + fmt_num(c.output_rate_hz) + " Hz is above the sample rate " + fmt_num(c.sample_rate_hz) + " Hz";
   if (c.reopen_backoff_min_s > c.reopen_backoff_max_s) return "output.reopen_backoff_min_s is above reopen_backoff_max_s";

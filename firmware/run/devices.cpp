@@ -46,6 +46,11 @@ class DriverSource final : public ImuSource {
     return s;
   }
   bool finished() const noexcept override { return sim_ != nullptr && sim_->exhausted(); }
+  bool source_time_ns(std::int64_t& t_ns) const noexcept override {
+    if (sim_ == nullptr || strobe_) return false;  // a timer-strobed sim runs on the timer's times
+    t_ns = sim_->current().t_ns;
+    return true;
+  }
   drivers::HealthCounters health() const noexcept override { return drv_.health(); }
   const char* last_error() const noexcept override { return error_; }
 

@@ -145,10 +145,14 @@ void RunLoop::run(LoopSignals& signals) noexcept {
 void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept {
   // Duplicates and time going backwards are counted and not stepped: a repeated sample carries no
   // new information and a non-positive dt has no meaning.
-  if (have_prev_ && (s.t_ns == prev_t_ns_ || (s.flags & drivers::kSampleDuplicate) != 0)) {
+  if (have_prev_ && s.t_ns == prev_t_ns_) {
     ++stats_.duplicates;
     return;
   }
+  // Registers identical to the previous read at a new data-ready time: counted (and flagged in the
+  // recording), but stepped: it is the chip's value for this instant (identical counts happen at
+  // rest), and skipping it would stretch dt over two periods. A stuck chip shows as a run of these.
+  if (have_prev_ && (s.flags & drivers::kSampleDuplicate) != 0) ++stats_.register_duplicates;
   if (have_prev_ && s.t_ns < prev_t_ns_) {
     ++stats_.non_monotonic;
     return;
@@ -166,14 +170,23 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     }
   } else {
     stats_.first_t_ns = s.t_ns;
+    // t_s = 0 at the first sample, or the source's own time base when the source has one (a
+    // recording replayed through the simulated chip keeps the recording's t_s).
+    std::int64_t src_ns = 0;
+    origin_ns_ = imu_.source_time_ns(src_ns) ? s.t_ns - src_ns : s.t_ns;
     next_output_ns_ = s.t_ns;
     next_heartbeat_ns_ = s.t_ns;
   }
   in.gyr_rads = s.gyr_rads;
   in.acc_ms2 = s.acc_ms2;
   in.mag_uT = s.mag_uT;
-  in.mag_fresh = (s.flags & drivers::kSampleMagFresh) != 0 &&
-                 (s.flags & (drivers::kSampleMagOverflow | drivers::kSampleMagInvalid | drivers::kSampleMagStale)) == 0;
+  // The AK8963 measures at 100 Hz: between measurements the driver repeats the last value and
+  // flags it stale. mag_hold feeds that held value to the estimator on every sample (zero-order
+  // hold, as a recording at the full rate does); otherwise only fresh samples update.
+  const bool mag_valid = (s.flags & (drivers::kSampleMagOverflow | drivers::kSampleMagInvalid)) == 0;
+  in.mag_fresh = mag_valid && (opt_.mag_hold ? ((s.flags & (drivers::kSampleMagFresh | drivers::kSampleMagStale)) != 0)
+                                             : ((s.flags & drivers::kSampleMagFresh) != 0 &&
+                                                (s.flags & drivers::kSampleMagStale) == 0));
   const core::Output out = est_.step(in);
   last_out_ = out;
   prev_t_ns_ = s.t_ns;
@@ -183,7 +196,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   for (std::size_t b = 0; b < 6; ++b)
     if (out.flags & (1u << b)) ++stats_.est_flag_counts[b];
 
-  const double t_s = static_cast<double>(s.t_ns - stats_.first_t_ns) * 1e-9;
+  const double t_s = static_cast<double>(s.t_ns - origin_ns_) * 1e-9;
   if (record_ && !record_->write_row(t_s, s.gyr_rads, s.acc_ms2, s.mag_uT, s.flags)) ++stats_.record_failures;
   if (estimates_ && !estimates_->write_row(t_s, out)) ++stats_.record_failures;
   if (observer_) observer_->on_sample(s, out);
@@ -200,7 +213,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
 void RunLoop::emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, const core::Output& out) noexcept {
   ++stats_.outputs;
   const bool initialising = (out.flags & core::kFlagInitialising) != 0;
-  const std::int64_t rel_ns = s.t_ns - stats_.first_t_ns;
+  const std::int64_t rel_ns = s.t_ns - origin_ns_;
   if (opt_.protocols.mavlink && s.t_ns >= next_heartbeat_ns_) {
     const std::int64_t behind = s.t_ns - next_heartbeat_ns_;
     next_heartbeat_ns_ += (behind / opt_.heartbeat_period_ns + 1) * opt_.heartbeat_period_ns;
@@ -273,7 +286,7 @@ void RunLoop::emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, c
   }
   if (opt_.latency) {
     if (opt_.pace_clock)
-      latency_.add(opt_.pace_clock->now_ns() - (pace_start_ns_ + rel_ns));
+      latency_.add(opt_.pace_clock->now_ns() - (pace_start_ns_ + (s.t_ns - stats_.first_t_ns)));
     else
       latency_.add(clock_.now_ns() - ev.timestamp_ns);
   }

@@ -117,9 +117,10 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.events), static_cast<unsigned long long>(s.missed_events),
                static_cast<unsigned long long>(s.late_events), static_cast<unsigned long long>(s.timeouts),
                static_cast<unsigned long long>(s.drdy_failures));
-  std::fprintf(o, "  samples seen   %llu duplicates (not stepped), %llu time steps back, %llu gaps (%llu samples "
-               "missing by timestamps), %llu no-data reads, %llu read failures\n",
-               static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.non_monotonic),
+  std::fprintf(o, "  samples seen   %llu duplicates (same time, not stepped), %llu register duplicates (stepped), "
+               "%llu time steps back, %llu gaps (%llu samples missing by timestamps), %llu no-data reads, %llu read failures\n",
+               static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.register_duplicates),
+               static_cast<unsigned long long>(s.non_monotonic),
                static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.gap_samples),
                static_cast<unsigned long long>(s.no_data), static_cast<unsigned long long>(s.read_failures));
   const drivers::HealthCounters h = dev.imu->health();
@@ -208,6 +209,9 @@ int cmd_run(int argc, char** argv) {
   auto* o_sysid = app.add_option("--sysid", sysid, "MAVLink system id 1..255 (default 1)");
   auto* o_compid = app.add_option("--compid", compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
   auto* o_fifo = app.add_option("--sched-fifo", sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
+  bool no_mag_hold = false;
+  auto* o_nohold = app.add_flag("--no-mag-hold", no_mag_hold,
+      "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
   auto* o_mlock = app.add_flag("--mlockall", mlock_flag, "lock all memory (fails if not permitted)");
   auto* o_cpu = app.add_option("--cpu", cpu, "pin to this CPU (fails if not possible)");
   auto* o_synth = app.add_option("--synthetic-duration", synth_duration, "length of the synthetic motion in seconds (default 20)");
@@ -273,6 +277,7 @@ int cmd_run(int argc, char** argv) {
     cfg.sched_fifo_priority = sched_fifo;
   }
   if (*o_mlock) cfg.mlockall = true;
+  if (*o_nohold) cfg.mag_hold = false;
   if (*o_cpu) cfg.cpu = cpu;
   if (*o_synth) {
     if (!(synth_duration > 0.0)) return usage_error("--synthetic-duration: must be > 0 s");
@@ -351,6 +356,7 @@ int cmd_run(int argc, char** argv) {
   lo.reopen_backoff_max_ns = static_cast<std::int64_t>(std::llround(cfg.reopen_backoff_max_s * 1e9));
   lo.pace_clock = dev.pace_clock;
   lo.latency = cfg.latency_report;
+  lo.mag_hold = cfg.mag_hold;
   RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
   if (sink.sink) loop.set_sink(sink.sink.get());
   if (!cfg.record.empty()) loop.set_recorder(&recorder);

@@ -67,6 +67,7 @@ struct RunConfig {
   // [estimator]  (base: the built-in tuned parameters of the tools, or `params` = FILE)
   core::EstimatorParams estimator{};
   std::string params_file;
+  bool mag_hold = true;  // [estimator] mag_hold: the last valid magnetometer value on every sample
   // [realtime]
   int sched_fifo_priority = 0;  // 0 = off, 1..99
   bool mlockall = false;

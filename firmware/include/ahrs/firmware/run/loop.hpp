@@ -35,6 +35,12 @@ class ImuSource {
   // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
   [[nodiscard]] virtual bool finished() const noexcept { return false; }
   [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
+  // The time of the sample just read in the source's own time base (a recording's t_s), when
+  // the source has one: the loop then writes t_s in that base. False otherwise.
+  [[nodiscard]] virtual bool source_time_ns(std::int64_t& t_ns) const noexcept {
+    (void)t_ns;
+    return false;
+  }
   // Text of the last failure (fixed storage inside the source).
   [[nodiscard]] virtual const char* last_error() const noexcept = 0;
 };
@@ -59,7 +65,7 @@ struct LoopOptions {
   // pace_clock time start + (t_sample - t_first). Null: as fast as possible.
   hal::Clock* pace_clock = nullptr;
   bool latency = false;                    // measure data-ready -> write latency
-  bool estimates_every_sample = true;
+  bool mag_hold = true;  // feed the last valid magnetometer value on every sample (see loop.cpp)
 };
 
 // Latency histogram, 1 us buckets up to 20 ms, fixed storage.
@@ -85,7 +91,8 @@ class LatencyHistogram {
 struct LoopStats {
   std::uint64_t events = 0;            // data-ready events
   std::uint64_t samples = 0;           // samples read and stepped through the estimator
-  std::uint64_t duplicates = 0;        // same timestamp or driver-flagged duplicate: not stepped
+  std::uint64_t duplicates = 0;        // same timestamp as the previous sample: not stepped
+  std::uint64_t register_duplicates = 0;  // driver flagged identical registers at a new time: stepped
   std::uint64_t non_monotonic = 0;     // timestamp went backwards: not stepped
   std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
   std::uint64_t late_events = 0;       // data-ready delivered late
@@ -171,6 +178,7 @@ class RunLoop {
   LatencyHistogram latency_{};
   core::Output last_out_{};
   std::int64_t prev_t_ns_ = 0;
+  std::int64_t origin_ns_ = 0;
   bool have_prev_ = false;
   std::int64_t next_output_ns_ = 0;
   std::int64_t next_heartbeat_ns_ = 0;

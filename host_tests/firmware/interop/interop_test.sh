@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# Interop and end-to-end tests of `ahrs run` through ptys (host only; ctest label "interop").
+#   interop_test.sh mavlink AHRS WORKDIR   node-mavlink (npm, pinned in package.json) decodes the stream
+#   interop_test.sh gpsd    AHRS WORKDIR   gpsd 3.22 reads the NMEA stream and reports ATT objects
+#   interop_test.sh reopen  AHRS WORKDIR   the pty disappears and comes back: the loop reopens it
+# Each run: socat makes a linked pty pair A <-> B; `ahrs run` writes to A; the client reads B.
+# The decoded values are compared with the run's own estimate CSV by check_interop.py.
+# Exit 0 pass, 1 fail, 77 skip (a client that is not installed; ctest SKIP_RETURN_CODE).
+set -uo pipefail
+mode=$1 ahrs=$2 work=$3
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+mkdir -p "$work" && cd "$work" || exit 1
+rm -f A B est.csv decoded.jsonl run.log gpsd.json
+pids=()
+cleanup() {
+  local p
+  for p in "${pids[@]}"; do kill "$p" 2>/dev/null; done
+  wait 2>/dev/null
+  if [ -n "${gpsd_pid:-}" ]; then
+    # gpsd leaves SysV shared-memory segments behind: remove those its PID created.
+    ipcs -m -p 2>/dev/null | awk -v p="$gpsd_pid" '$3 == p {print $1}' | while read -r id; do ipcrm -m "$id"; done
+  fi
+}
+trap cleanup EXIT
+skip() { echo "SKIP: $*"; exit 77; }
+fail() { echo "FAIL: $*"; [ -f run.log ] && sed 's/^/  ahrs: /' run.log; exit 1; }
+command -v socat >/dev/null || skip "socat is not installed (Debian package socat)"
+
+start_ptys() {  # socat pty pair A <-> B in $work
+  rm -f A B
+  socat pty,rawer,b115200,link="$work/A" pty,rawer,b115200,link="$work/B" 2>socat.log &
+  socat_pid=$!
+  pids+=("$socat_pid")
+  for _ in $(seq 100); do [ -e A ] && [ -e B ] && return 0; sleep 0.05; done
+  fail "socat did not create the ptys: $(cat socat.log)"
+}
+
+case "$mode" in
+mavlink)
+  command -v node >/dev/null || skip "node is not installed"
+  command -v npm >/dev/null || skip "npm is not installed"
+  if [ ! -f node_modules/node-mavlink/package.json ] || ! cmp -s "$here/package.json" package.json; then
+    cp "$here/package.json" package.json
+    npm install --no-audit --no-fund --loglevel=error >npm.log 2>&1 || { cat npm.log; fail "npm install failed"; }
+  fi
+  start_ptys
+  cp "$here/decode_mavlink.mjs" .   # ESM resolves node_modules next to the script
+  node decode_mavlink.mjs "$work/B" 2500 >decoded.jsonl 2>node.log &
+  node_pid=$!
+  pids+=("$node_pid")
+  sleep 0.5
+  "$ahrs" run --device sim-spi:synthetic --protocol mavlink --serial "$work/A" --realtime --duration 6 \
+    --attitude raw --sysid 7 --compid 201 --estimates est.csv 2>run.log || fail "ahrs run exited $?"
+  wait "$node_pid" || fail "the decoder failed: $(cat node.log)"
+  grep -q "0 bytes dropped" run.log || fail "bytes were dropped on the pty"
+  python3 "$here/check_interop.py" mavlink decoded.jsonl est.csv --sysid 7 --compid 201 --min 250 || fail "mismatch"
+  ;;
+gpsd)
+  command -v gpsd >/dev/null || skip "gpsd is not installed (Debian packages gpsd gpsd-clients)"
+  command -v gpspipe >/dev/null || skip "gpspipe is not installed (Debian package gpsd-clients)"
+  start_ptys
+  port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  gpsd -N -n -b -s 115200 -f 8N1 -S "$port" -P "$work/gpsd.pid" "$work/B" 2>gpsd.log &
+  gpsd_pid=$!
+  pids+=("$gpsd_pid")
+  for _ in $(seq 100); do (echo >/dev/tcp/127.0.0.1/"$port") 2>/dev/null && break; sleep 0.05; done
+  timeout 12 gpspipe -w -n 200 127.0.0.1:"$port" >gpsd.json 2>gpspipe.log &
+  pipe_pid=$!
+  pids+=("$pipe_pid")
+  sleep 0.5
+  "$ahrs" run --device sim-spi:synthetic --protocol nmea --serial "$work/A" --realtime --duration 8 \
+    --output-rate 10 --estimates est.csv 2>run.log || fail "ahrs run exited $?"
+  wait "$pipe_pid"
+  kind=$(sed -n 's/^# estimator: //p' est.csv)
+  comp=()
+  [ "$kind" = "ekf+comp" ] && comp=(--compensated)
+  python3 "$here/check_interop.py" gpsd gpsd.json est.csv --min 40 "${comp[@]}" || fail "mismatch"
+  ;;
+reopen)
+  start_ptys
+  cat B >first.txt 2>/dev/null &
+  pids+=($!)
+  "$ahrs" run --device sim-spi:synthetic --protocol text --serial "$work/A" --realtime --duration 6 \
+    2>run.log &
+  ahrs_pid=$!
+  sleep 1.5
+  kill "$socat_pid"; wait "$socat_pid" 2>/dev/null   # the device disappears
+  sleep 1.0
+  start_ptys                                         # and comes back under the same path
+  cat B >second.txt 2>/dev/null &
+  pids+=($!)
+  wait "$ahrs_pid" || fail "ahrs run exited $? (must survive the disconnect)"
+  sleep 0.3
+  grep -E "write failures|reopens" run.log
+  grep -qE " [1-9][0-9]* write failures" run.log || fail "no write failure counted"
+  grep -qE " [1-9][0-9]* reopens" run.log || fail "the pty was not reopened"
+  [ -s first.txt ] || fail "nothing arrived before the disconnect"
+  [ -s second.txt ] || fail "nothing arrived after the reopen"
+  n2=$(grep -c '^t=' second.txt)
+  [ "$n2" -ge 50 ] || fail "only $n2 lines after the reopen"
+  grep -q "ended by duration reached" run.log || fail "the run did not end normally"
+  echo "OK: $(grep -c '^t=' first.txt) lines before, $n2 after the reopen"
+  ;;
+*) echo "usage: $0 mavlink|gpsd|reopen AHRS WORKDIR"; exit 2 ;;
+esac
+exit 0
