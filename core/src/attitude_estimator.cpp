@@ -142,7 +142,9 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   }
   st.initialised = true;
   st.q = q0;
-  st.p = coef_.p0_scale * xi_xi_t(q0);
+  // P0 = sigma0^2/4 Xi Xi^T = p0 (I - q0 q0^T): in the basis B(q0) that is p0 diag(0, 1, 1, 1).
+  st.p = M4::Zero();
+  st.p.diagonal() << 0.0f, coef_.p0_scale, coef_.p0_scale, coef_.p0_scale;
   st.psi = coef_.psi0;
   st.psi_int.setZero();
   st.have_wn_prev = false;
@@ -223,29 +225,51 @@ struct Dcm {
   }
 };
 
-// One scalar measurement: row 2 b^T, innovation y (at q^-), variance r. dq is the correction so far.
-inline void scalar_update(Cols& p, f4& dq, f4 b, float y, float r) noexcept {
-  const f4 pb = mul(p, b);
-  const float inv_s = 1.0f / (4.0f * dot4(b, pb) + r);
-  const f4 k = pb * (2.0f * inv_s);                  // Kalman gain K = P H^T / S
-  dq += k * (y - 2.0f * dot4(b, dq));               // innovation re-linearised: same as the batch update
-  const f4 k2 = k + k;                               // P -= K (H P) = K (2 pb)^T
+// One scalar measurement in the basis B(q^-) (see EstimatorKernel): the row is 2 e_I^T, y the
+// innovation at q^-, r its variance; dq the correction so far (in the same basis).
+template <int I>
+inline void axis_update(Cols& p, f4& dq, float y, float r) noexcept {
+  const f4 pb = I == 0 ? p.c0 : (I == 1 ? p.c1 : (I == 2 ? p.c2 : p.c3));  // P e_I
+  const float inv_s = 1.0f / (4.0f * pb[I] + r);
+  const f4 k = pb * (2.0f * inv_s);     // Kalman gain K = P H^T / S
+  dq += k * (y - 2.0f * dq[I]);         // innovation re-linearised at q^-: same as the batch update
+  const f4 k2 = k + k;                  // P -= K (H P) = K (2 pb)^T
   p.c0 -= k2 * pb[0];
   p.c1 -= k2 * pb[1];
   p.c2 -= k2 * pb[2];
   p.c3 -= k2 * pb[3];
 }
 
+// g (x) q for quaternions g, q.
+inline f4 left_mul(f4 g, f4 q) noexcept {
+  return q * g[0] + axis_times<0>(q) * g[1] + axis_times<1>(q) * g[2] + axis_times<2>(q) * g[3];
+}
+
 }  // namespace
 
 // The EKF's hot path, on local copies (p, q) of the state that step() keeps in registers.
+//
+// The covariance is kept in the basis B(q) = [q, e1 (x) q, e2 (x) q, e3 (x) q] (the right-
+// multiplication matrix of the current unit q, orthogonal): P~ = B(q)^T P B(q). Every step below is
+// the 4-state EKF of METHOD.md sections 3-5 rewritten through exact identities (|q| = 1, |delta| = 1):
+//  * prediction: q^- = F q^+ = q^+ (x) delta, delta = [cos(theta/2), dt/2 sinc(theta/2) w], so
+//    B(q^-)^T F = B(q^+)^T and B(q^-)^T F P^+ F^T B(q^-) = P~^+: the transition is free. Q_k =
+//    s (I - q^+ q^+^T) (s = sigma_g^2 dt^2 / 4) becomes s (I - v v^T) with v = B(q^-)^T q^+ =
+//    [cos(theta/2), -(dt/2) sinc(theta/2) C_b^n(q^+) w].
+//  * update: the rows of H in B(q^-) are 2 e_i^T (see update()), so a scalar update touches one
+//    column of P~; the correction is q^- + B(q^-) dq~ = (e0 + dq~) (x) q^-.
+//  * normalisation: with g = e0 + dq~, q^+ = g (x) q^- / |g| and B(q^+)^T J B(q^-) = D R(g*/|g|),
+//    D = diag(0, 1, 1, 1): J P J^T in the new basis is D R P~ R^T D, of which only the lower 3x3 is
+//    non-zero; it is computed as its 6 distinct entries, so the result is exactly symmetric (this is
+//    the symmetrisation P <- (P + P^T)/2).
+// host_tests/core checks the result against a plain double transcription of METHOD.md.
 struct EstimatorKernel {
   using Coef = AttitudeEstimator::Coefficients;
   static void predict(const Coef& coef, Cols& p, f4& q, const Vec3f& w, float dt) noexcept;
   template <bool Ned>
-  static void update(const Coef& coef, Cols& p, f4& q, const Vec3f& f, const Vec3f& m, bool use_mag,
+  static void update(const Coef& coef, Cols& p, f4& g, f4 q0, const Vec3f& f, const Vec3f& m, bool use_mag,
                      std::uint32_t& flags) noexcept;
-  static void normalise(Cols& p, f4& q) noexcept;
+  static void normalise(Cols& p, f4& q, f4 g) noexcept;
 };
 
 Output AttitudeEstimator::step(const Sample& s) noexcept {
@@ -269,45 +293,43 @@ Output AttitudeEstimator::step(const Sample& s) noexcept {
     Cols p = load(state_.p);
     f4 q = to_f4(state_.q);
     if (propagate) EstimatorKernel::predict(coef_, p, q, s.gyr_rads, s.dt_s);
+    f4 g{1.0f, 0.0f, 0.0f, 0.0f};
     if (acc_ok) {
       if (coef_.ned) {
-        EstimatorKernel::update<true>(coef_, p, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+        EstimatorKernel::update<true>(coef_, p, g, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
       } else {
-        EstimatorKernel::update<false>(coef_, p, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+        EstimatorKernel::update<false>(coef_, p, g, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
       }
     }
-    EstimatorKernel::normalise(p, q);
+    EstimatorKernel::normalise(p, q, g);
     store(p, state_.p);
     state_.q = to_quat(q);
   }
   return finish(flags, s.gyr_rads, s.dt_s, coef_.compensate && gyro_ok, propagate);
 }
 
-// q^- = F_k q^+, P^- = F_k P^+ F_k^T + Q_k (METHOD.md section 3).
 void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w, float dt) noexcept {
-  // F_k = cos(theta/2) I4 + (dt/2) sinc(theta/2) Omega(w), theta = |w| dt; f0..f3 are its columns.
   float c = 1.0f, sc = 1.0f;
   cos_sinc(0.5f * dt * std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]), c, sc);
   const float k = 0.5f * dt * sc;
-  const float a = k * w[0], b = k * w[1], d = k * w[2];
-  const f4 f0{c, a, b, d}, f1{-a, c, -d, b}, f2{-b, d, c, -a}, f3{-d, -b, a, c};
-  const Cols f{f0, f1, f2, f3};
-  const f4 qprev = q;
-  q = mul(f, qprev);
-  // G = F P (columns F p_j), then F P F^T = G F^T: column j = sum_i g_i F(j, i).
-  const Cols g{mul(f, p.c0), mul(f, p.c1), mul(f, p.c2), mul(f, p.c3)};
-  p.c0 = g.c0 * c + g.c1 * (-a) + g.c2 * (-b) + g.c3 * (-d);
-  p.c1 = g.c0 * a + g.c1 * c + g.c2 * d + g.c3 * (-b);
-  p.c2 = g.c0 * b + g.c1 * (-d) + g.c2 * c + g.c3 * a;
-  p.c3 = g.c0 * d + g.c1 * b + g.c2 * (-a) + g.c3 * c;
-  // Q_k = sigma_g^2 dt^2/4 Xi(q) Xi(q)^T with q = q_{k-1}^+, and Xi Xi^T = |q|^2 I4 - q q^T.
-  const float qs = coef_.q_scale * dt * dt;
-  const f4 sq = qprev * qs;
-  const float dg = qs * dot4(qprev, qprev);
-  p.c0 += f4{dg, 0.0f, 0.0f, 0.0f} - sq * qprev[0];
-  p.c1 += f4{0.0f, dg, 0.0f, 0.0f} - sq * qprev[1];
-  p.c2 += f4{0.0f, 0.0f, dg, 0.0f} - sq * qprev[2];
-  p.c3 += f4{0.0f, 0.0f, 0.0f, dg} - sq * qprev[3];
+  // w^n = C_b^n(q^+) w = w + q0 t + u x t, t = 2 u x w (u = vector part of q^+)
+  const float u0 = q[1], u1 = q[2], u2 = q[3];
+  const float t0 = 2.0f * (u1 * w[2] - u2 * w[1]), t1 = 2.0f * (u2 * w[0] - u0 * w[2]),
+              t2 = 2.0f * (u0 * w[1] - u1 * w[0]);
+  const float wn0 = w[0] + q[0] * t0 + (u1 * t2 - u2 * t1);
+  const float wn1 = w[1] + q[0] * t1 + (u2 * t0 - u0 * t2);
+  const float wn2 = w[2] + q[0] * t2 + (u0 * t1 - u1 * t0);
+  // q^- = q^+ (x) delta = F_k q^+
+  const f4 delta{c, k * w[0], k * w[1], k * w[2]};
+  q = left_mul(q, delta);
+  // P~^- = P~^+ + s (I - v v^T)
+  const float sq = coef_.q_scale * dt * dt;
+  const f4 v{c, -k * wn0, -k * wn1, -k * wn2};
+  const f4 sv = v * sq;
+  p.c0 += f4{sq, 0.0f, 0.0f, 0.0f} - sv * v[0];
+  p.c1 += f4{0.0f, sq, 0.0f, 0.0f} - sv * v[1];
+  p.c2 += f4{0.0f, 0.0f, sq, 0.0f} - sv * v[2];
+  p.c3 += f4{0.0f, 0.0f, 0.0f, sq} - sv * v[3];
 }
 
 // The 6-row update of METHOD.md section 4 (H = dh/dq at q^-, y = z - h(q^-), R = diag(U I3, c U I3),
@@ -320,16 +342,15 @@ void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w,
 //  * The accelerometer block (r = up) and the magnetometer block (r = north) share the rows q and
 //    east (x) q. Two scalar measurements of the same row with variances U and cU are exactly one
 //    measurement with variance cU/(1+c) and the innovation (c y_acc + y_mag)/(1+c).
-// So four scalar updates (rows q, east (x) q, north (x) q, up (x) q) replace six, and each row is a
-// signed permutation of q. host_tests/core compares this against the plain 6x6 Joseph-form update.
+// So four scalar updates replace six, and in the basis B(q^-) the rows q and e_i (x) q are 2 e_0^T and
+// 2 e_i^T. A row -e_i (NED up = -e3) is the row e_i with the innovation negated.
 template <bool Ned>
-void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& q, const Vec3f& f, const Vec3f& m, bool use_mag,
-                             std::uint32_t& flags) noexcept {
+void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& g, f4 q0, const Vec3f& f, const Vec3f& m,
+                             bool use_mag, std::uint32_t& flags) noexcept {
   constexpr int kNorth = Ned ? 0 : 1;  // north = +e_kNorth, east = +e_kEast, up = kUp * e_2
   constexpr int kEast = Ned ? 1 : 0;
   constexpr float kUp = Ned ? -1.0f : 1.0f;
-  const f4 q0 = q;  // q_k^-: H and y are taken here
-  const Dcm c(q0);
+  const Dcm c(q0);  // C_b^n(q^-)
   const float inv_f = 1.0f / std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
   const float s_b[3] = {f[0] * inv_f, f[1] * inv_f, f[2] * inv_f};
   float s_n[3];  // s_k in the nav frame
@@ -363,40 +384,51 @@ void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& q, const Vec3f& f, 
       const float inv_np = 1.0f / std::sqrt(np2);  // mb = mp / |mp|: measured horizontal north (nav)
       const float y_mag_q = mp[kNorth] * inv_np - 1.0f;
       const float y_mag_e = -kUp * mp[2] * inv_np;  // (north x east) = -up
-      const float y_mag_u = mp[kEast] * inv_np;     // (north x up) = east
+      const float y_mag_u = mp[kEast] * inv_np;     // (north x up) = east, row up (x) q = kUp e3 (x) q
       const float wa = coef_.w_acc, wm = coef_.w_mag;
       const float r_shared = coef_.r_shared * u;
-      scalar_update(p, dq, q0, wa * y_acc_q + wm * y_mag_q, r_shared);
-      scalar_update(p, dq, axis_times<kEast>(q0), wa * y_acc_e + wm * y_mag_e, r_shared);
-      scalar_update(p, dq, axis_times<kNorth>(q0), y_acc_n, u);
-      scalar_update(p, dq, axis_times<2>(q0) * kUp, y_mag_u, coef_.c_mag * u);
+      axis_update<0>(p, dq, wa * y_acc_q + wm * y_mag_q, r_shared);
+      axis_update<kEast + 1>(p, dq, wa * y_acc_e + wm * y_mag_e, r_shared);
+      axis_update<kNorth + 1>(p, dq, y_acc_n, u);
+      axis_update<3>(p, dq, kUp * y_mag_u, coef_.c_mag * u);
     } else {
       flags |= kFlagMagRejected;
     }
   }
   if (!mag_used) {
-    scalar_update(p, dq, q0, y_acc_q, u);
-    scalar_update(p, dq, axis_times<kEast>(q0), y_acc_e, u);
-    scalar_update(p, dq, axis_times<kNorth>(q0), y_acc_n, u);
+    axis_update<0>(p, dq, y_acc_q, u);
+    axis_update<kEast + 1>(p, dq, y_acc_e, u);
+    axis_update<kNorth + 1>(p, dq, y_acc_n, u);
   }
-  q = q0 + dq;
+  g = dq + f4{1.0f, 0.0f, 0.0f, 0.0f};
 }
 
-// METHOD.md section 5: q <- q/|q|, P <- J P J^T with J = I - q q^T, P <- (P + P^T)/2.
-void EstimatorKernel::normalise(Cols& p, f4& q) noexcept {
-  q = q * (1.0f / std::sqrt(dot4(q, q)));
-  // J P J = P - q a^T - a q^T with a = P q - (q.Pq / 2) q.
-  const f4 pq = mul(p, q);
-  const f4 a = pq - q * (0.5f * dot4(q, pq));
-  p.c0 -= q * a[0] + a * q[0];
-  p.c1 -= q * a[1] + a * q[1];
-  p.c2 -= q * a[2] + a * q[2];
-  p.c3 -= q * a[3] + a * q[3];
-  const Cols t = transpose(p);
-  p.c0 = (p.c0 + t.c0) * 0.5f;
-  p.c1 = (p.c1 + t.c1) * 0.5f;
-  p.c2 = (p.c2 + t.c2) * 0.5f;
-  p.c3 = (p.c3 + t.c3) * 0.5f;
+void EstimatorKernel::normalise(Cols& p, f4& q, f4 g) noexcept {
+  // q^+ = (g (x) q^-) / |.|
+  const f4 qu = left_mul(g, q);
+  q = qu * (1.0f / std::sqrt(dot4(qu, qu)));
+  // P~^+ = D R(g*) P~ R(g*)^T D / |g|^2: rows 1..3 of R(g*) are (e_i (x) g)^T.
+  const f4 m1 = axis_times<0>(g), m2 = axis_times<1>(g), m3 = axis_times<2>(g);
+  const f4 n1 = mul(p, m1), n2 = mul(p, m2), n3 = mul(p, m3);
+  const float s = 1.0f / dot4(g, g);
+  const float a11 = s * dot4(m1, n1), a12 = s * dot4(m1, n2), a13 = s * dot4(m1, n3);
+  const float a22 = s * dot4(m2, n2), a23 = s * dot4(m2, n3), a33 = s * dot4(m3, n3);
+  p.c0 = f4{0.0f, 0.0f, 0.0f, 0.0f};
+  p.c1 = f4{0.0f, a11, a12, a13};
+  p.c2 = f4{0.0f, a12, a22, a23};
+  p.c3 = f4{0.0f, a13, a23, a33};
+}
+
+M4 AttitudeEstimator::covariance() const noexcept {
+  const Quat4& q = state_.q;
+  M4 b;  // B(q) = [q, e1 (x) q, e2 (x) q, e3 (x) q]
+  b.col(0) = q;
+  b.col(1) = Quat4(-q[1], q[0], -q[3], q[2]);
+  b.col(2) = Quat4(-q[2], q[3], q[0], -q[1]);
+  b.col(3) = Quat4(-q[3], -q[2], q[1], q[0]);
+  const M4 p = b * state_.p * b.transpose();
+  const M4 pt = p.transpose();
+  return 0.5f * (p + pt);
 }
 
 Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt, bool compensate,

@@ -58,7 +58,7 @@ class AttitudeEstimator {
   // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
   bool initialised() const noexcept { return state_.initialised; }
   const Quat4& nav_quaternion() const noexcept { return state_.q; }
-  M4 covariance() const noexcept { return state_.p; }
+  M4 covariance() const noexcept;  // P of the 4-state EKF (the state holds it in another basis)
   // The compensator's Psi [deg] and its integral [deg s].
   const V3& psi_deg() const noexcept { return state_.psi; }
 
@@ -86,7 +86,7 @@ class AttitudeEstimator {
     V3 psi0 = V3::Zero();  // [deg]
   };
   struct State {
-    M4 p = M4::Zero();         // covariance of q
+    M4 p = M4::Zero();         // B(q)^T P B(q): the covariance of q in the basis of the .cpp
     Quat4 q = Quat4(1.0f, 0.0f, 0.0f, 0.0f);  // q_nb, a posteriori, unit (sign free)
     bool initialised = false;
     // TRIAD window accumulators
