@@ -24,7 +24,8 @@ constexpr std::int64_t kAkSelfTestTimeout_ns = 100'000'000;  // ST1.DRDY in self
 constexpr int kStartGuardSteps = 100000;                     // start(): state-machine steps at most
 constexpr double kNsPerS = 1e9;
 constexpr int kConfigRetries = 2;  // extra attempts for a failed configuration transfer
-constexpr int kMaxPollGlitches = 8;  // failed I2C_MST_STATUS polls tolerated per AK8963 operation
+constexpr int kMaxPollGlitches = 8;
+constexpr std::uint32_t kFailedCyclesBeforeVerify = 2;  // consecutive failed data cycles -> full read-back  // failed I2C_MST_STATUS polls tolerated per AK8963 operation
 bool is_bus_glitch(Status s) { return s == Status::BusError || s == Status::Nack; }
 // Bytes a bus reads when nothing drives it (pull-ups: 0xFF; a stuck line / SPI during reset: 0x00).
 constexpr std::uint8_t kBusIdleLow = 0x00;
@@ -725,7 +726,8 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(buf.data(), n), hal::Speed::SensorRead);
         s != Status::Ok) {
       ++health_.bus_errors;
-      verify_all_ = true;
+      // Two failed data cycles in a row: the chip may be resetting (it NACKs during its reset).
+      if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
       return s;
     }
     imu = buf.data() + 1;
@@ -737,7 +739,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
       if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1), hal::Speed::SensorRead);
           s != Status::Ok) {
         ++health_.bus_errors;
-        verify_all_ = true;
+        if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
         return s;
       }
     }
@@ -745,7 +747,8 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     const std::size_t frame = kImuBytes + (master ? kMagBytes : 0u);
     if (const Status s = read_fifo_frame(std::span<std::uint8_t>(buf.data(), frame), have); s != Status::Ok) {
       ++health_.bus_errors;
-      verify_all_ = true;
+      // Two failed data cycles in a row: the chip may be resetting (it NACKs during its reset).
+      if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
       return s;
     }
     if (!have) {
@@ -757,6 +760,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     const float rate = sample_rate_hz();
     t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
   }
+  failed_cycles_ = 0;
   // After failed transfers the chip may have reset meanwhile (it does not answer during its reset
   // time): check the whole configuration before delivering data again.
   if (verify_all_) {

@@ -24,7 +24,7 @@
 // read() per cycle: ONE burst INT_STATUS..GYRO_ZOUT_L (+ EXT_SENS_DATA_00..07 with the internal
 // master) at Speed::SensorRead (FIFO mode: FIFO count + one frame), a bypass ST1..ST2 read when due,
 // and one health transfer: a configuration-table entry read back (round robin) or I2C_MST_STATUS.
-// After a failed data transfer the whole table is read back before data is delivered again.
+// After two failed data cycles in a row the whole table is read back before data is delivered again.
 // Conversion: counts -> SI with the configured full scale, temperature raw/333.87 + 21, ASA, AK8963
 // axes -> accel axes (x = my, y = mx, z = -mz), calibration (sensor frame), then the mount rotation.
 #pragma once
@@ -203,10 +203,11 @@ class Mpu9250 {
   bool have_imu_ = false;
   std::uint32_t pending_flags_ = 0;
   std::uint32_t backlog_ = 0;
-  bool verify_all_ = false;
+  bool verify_all_ = false;  // set by failed data cycles: read back the whole table next time
+  std::uint32_t failed_cycles_ = 0;
   bool mag_suspended_ = false;  // the magnetometer failed during a recovery: running without it
   std::int64_t mag_retry_at_ns_ = 0;
-  std::int64_t last_read_ns_ = 0;  // set by a failed data transfer: read back the whole table next time
+  std::int64_t last_read_ns_ = 0;  // time of the previous read() (stall detection)
 };
 
 }  // namespace ahrs::drivers
