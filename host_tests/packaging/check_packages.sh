@@ -297,6 +297,20 @@ if [ -n "$inst_arch" ]; then
     diff -u "$WORK/passwd.1" "$R/etc/passwd" && diff -u "$WORK/group.1" "$R/etc/group"
   }
   check "postinst: reinstalling changes no user or group (idempotent)" idempotent
+  leftover_group() {  # a group "ahrs" without the user (e.g. removed by hand): the user joins it
+    local R2=$WORK/dpkgroot2
+    mkdir -p "$R2/var/lib/dpkg/info" "$R2/var/lib/dpkg/updates" "$R2/var/lib/dpkg/triggers" "$R2/etc"
+    touch "$R2/var/lib/dpkg/status" "$R2/var/lib/dpkg/available"
+    printf 'root:x:0:0:root:/root:/bin/sh\n' >"$R2/etc/passwd"
+    printf 'root:*:19000:0:99999:7:::\n' >"$R2/etc/shadow"
+    printf 'root:x:0:\nahrs:x:777:\n' >"$R2/etc/group"
+    printf 'root:*::\nahrs:!::\n' >"$R2/etc/gshadow"
+    dpkg --root="$R2" --add-architecture "$inst_arch" 2>/dev/null || true
+    dpkg --root="$R2" --force-not-root --force-script-chrootless --force-depends -i "${DEB[$inst_arch]}" </dev/null || return 1
+    grep '^ahrs:' "$R2/etc/passwd"
+    [ "$(awk -F: '$1 == "ahrs" {print $4}' "$R2/etc/passwd")" = 777 ]
+  }
+  check "postinst: an existing group ahrs (no user) becomes the user's group" leftover_group
   echo '# edited on the board' >>"$R/etc/ahrs/ahrs.toml"
   upgrade_keeps() {
     repack "${version%-*}-2" || return 1
@@ -331,9 +345,10 @@ if [ -n "$inst_arch" ]; then
 fi
 
 # compare_estimates HOST.csv TARGET.csv: the estimate CSVs of two builds. Header comments, t_s,
-# the quaternion and the flags must be identical (the EKF is plain float C++, -ffp-contract=off);
-# the Euler angles come from the target's libm (atan2f/asinf differ by an ulp between glibc's
-# x86-64 and ARM implementations), so they may differ by at most 1e-4 deg.
+# the quaternion and the flags must be identical (the EKF is plain float C++, -ffp-contract=off).
+# The Euler angles come through the target's libm (atan/asin differ by an ulp between glibc's
+# x86-64 and ARM code): raw angles may differ by at most 1e-4 deg; the compensated ones, whose PI
+# controller integrates the raw angles, by at most 1e-2 deg.
 compare_estimates() {
   python3 - "$1" "$2" <<'PY'
 import sys
@@ -346,19 +361,20 @@ if hc != tc: sys.exit('header comments differ')
 if len(h) != len(t) or len(h) < 2: sys.exit(f'row counts differ or empty: {len(h)} vs {len(t)}')
 names = h[0]
 if names != t[0]: sys.exit(f'columns differ: {names} vs {t[0]}')
-euler = {i for i, n in enumerate(names) if n.endswith('_deg')}
-if not euler or 'qw' not in names: sys.exit(f'unexpected columns {names}')
-worst, rows = 0.0, 0
+tol = {i: (1e-2 if '_comp_' in n else 1e-4) for i, n in enumerate(names) if n.endswith('_deg')}
+if not tol or 'qw' not in names: sys.exit(f'unexpected columns {names}')
+worst, rows = {}, 0
 for k, (a, b) in enumerate(zip(h[1:], t[1:]), start=2):
     if a == b: continue
     rows += 1
     for i, (x, y) in enumerate(zip(a, b)):
         if x == y: continue
-        if i not in euler: sys.exit(f'row {k} column {names[i]}: {x} vs {y} (must be identical)')
+        if i not in tol: sys.exit(f'row {k} column {names[i]}: {x} vs {y} (must be identical)')
         d = abs(float(x) - float(y))
-        worst = max(worst, d)
-        if not d <= 1e-4: sys.exit(f'row {k} column {names[i]}: {x} vs {y}: |diff| {d} > 1e-4 deg')
-print(f'{len(h) - 1} rows; quaternions identical; {rows} rows with Euler differences, max {worst:.2g} deg')
+        worst[names[i]] = max(worst.get(names[i], 0.0), d)
+        if not d <= tol[i]: sys.exit(f'row {k} column {names[i]}: {x} vs {y}: |diff| {d} > {tol[i]} deg')
+print(f'{len(h) - 1} rows; t, quaternion, flags identical; {rows} rows with Euler differences')
+print('max |diff| [deg]: ' + (', '.join(f'{n} {v:.2g}' for n, v in worst.items()) or 'none'))
 PY
 }
 
@@ -407,7 +423,7 @@ for arch in arm64 armhf; do
         || { cat "$WORK/$arch-replay.err"; return 1; }
       compare_estimates "$WORK/host.csv" "$WORK/$arch.csv"
     }
-    check_v "$arch: packaged binary's replay of $(basename "$broad_file") under qemu = host build's (time, quaternion, flags exact; Euler <= 1e-4 deg)" same_replay
+    check_v "$arch: packaged binary's replay of $(basename "$broad_file") under qemu = host build's (t, quaternion, flags exact; Euler <= 1e-4 deg, compensated <= 1e-2 deg)" same_replay
   fi
   packaged_config_runs() {
     "${emu[@]}" "$bin" run --config "$WORK/$arch/root/etc/ahrs/ahrs.toml" --device sim-spi:synthetic \
