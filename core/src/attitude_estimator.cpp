@@ -13,8 +13,10 @@ constexpr float kMinAccNorm = 1e-3f;
 // |m_perp| / |m| below this: the magnetometer is parallel to the vertical [-] (0.06 deg).
 constexpr float kMinMagPerpRatio = 1e-3f;
 
+// x - x is 0 for finite x and NaN for inf/NaN: one test for three values.
 bool finite3(const Vec3f& v) noexcept {
-  return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+  const float z = (v[0] - v[0]) + (v[1] - v[1]) + (v[2] - v[2]);
+  return z == 0.0f;
 }
 V3 to_v3(const Vec3f& v) noexcept { return V3(v[0], v[1], v[2]); }
 Vec3f to_arr(const V3& v) noexcept { return {v[0], v[1], v[2]}; }
@@ -193,11 +195,18 @@ inline Cols transpose(const Cols& m) noexcept {
 }
 
 // e_i (x) q for the nav axis i (0, 1, 2): the direction of a small nav-frame rotation about e_i.
+// A lane permutation and a sign pattern (multiplying by +-1 is exact).
 template <int I>
 f4 axis_times(f4 q) noexcept {
-  if constexpr (I == 0) return f4{-q[1], q[0], -q[3], q[2]};
-  if constexpr (I == 1) return f4{-q[2], q[3], q[0], -q[1]};
-  return f4{-q[3], -q[2], q[1], q[0]};
+#if defined(__clang__)
+  if constexpr (I == 0) return __builtin_shufflevector(q, q, 1, 0, 3, 2) * f4{-1.0f, 1.0f, -1.0f, 1.0f};
+  if constexpr (I == 1) return __builtin_shufflevector(q, q, 2, 3, 0, 1) * f4{-1.0f, 1.0f, 1.0f, -1.0f};
+  return __builtin_shufflevector(q, q, 3, 2, 1, 0) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
+#else
+  if constexpr (I == 0) return __builtin_shuffle(q, i4{1, 0, 3, 2}) * f4{-1.0f, 1.0f, -1.0f, 1.0f};
+  if constexpr (I == 1) return __builtin_shuffle(q, i4{2, 3, 0, 1}) * f4{-1.0f, 1.0f, 1.0f, -1.0f};
+  return __builtin_shuffle(q, i4{3, 2, 1, 0}) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
+#endif
 }
 
 // C_b^n(q) as 9 floats, row-major.
@@ -495,18 +504,19 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt
   }
   o.psi_deg = to_arr(st.psi);
   o.psi_int_degs = to_arr(st.psi_int);
-  float pk[3], eps[3];
-  for (int i = 0; i < 3; ++i) {
-    pk[i] = coef_.kp[i] * st.psi[i] + coef_.ki[i] * st.psi_int[i];
-    eps[i] = coef_.eps[i];
-  }
+  const float pk[3] = {coef_.kp[0] * st.psi[0] + coef_.ki[0] * st.psi_int[0],
+                       coef_.kp[1] * st.psi[1] + coef_.ki[1] * st.psi_int[1],
+                       coef_.kp[2] * st.psi[2] + coef_.ki[2] * st.psi_int[2]};
+  float eps[3] = {coef_.eps[0], coef_.eps[1], coef_.eps[2]};
   if (coef_.regulator == Regulator::Running) {
     ++st.p_count;
     const float inv_n = 1.0f / static_cast<float>(st.p_count);
-    for (int i = 0; i < 3; ++i) {
-      st.p_mean[i] += (pk[i] - st.p_mean[i]) * inv_n;
-      eps[i] = -st.p_mean[i];
-    }
+    st.p_mean[0] += (pk[0] - st.p_mean[0]) * inv_n;
+    st.p_mean[1] += (pk[1] - st.p_mean[1]) * inv_n;
+    st.p_mean[2] += (pk[2] - st.p_mean[2]) * inv_n;
+    eps[0] = -st.p_mean[0];
+    eps[1] = -st.p_mean[1];
+    eps[2] = -st.p_mean[2];
   }
   o.euler_comp_deg = {wrap_deg(o.euler_deg[0] - (pk[0] + eps[0])), o.euler_deg[1] - (pk[1] + eps[1]),
                       wrap_deg(o.euler_deg[2] - (pk[2] + eps[2]))};
