@@ -3,3 +3,27 @@ ahrs_add_test(firmware_run_unit_tests
   SOURCES test_telemetry.cpp test_config.cpp test_loop.cpp test_run_device.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)
+
+# The `ahrs run` binary end to end (scripts; host builds only: they run the program directly).
+if(NOT CMAKE_CROSSCOMPILING)
+  set(_fw_work ${CMAKE_CURRENT_BINARY_DIR}/work)
+  foreach(mode sigterm config rate)
+    add_test(NAME firmware.e2e.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
+    set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
+  endforeach()
+  # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
+  add_test(NAME firmware.e2e.broad_register_path
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
+            ${AHRS_BROAD_DIR})
+  set_tests_properties(firmware.e2e.broad_register_path PROPERTIES LABELS slow SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # real clients through ptys: node-mavlink (npm), gpsd 3.22; and the pty disappearing
+  foreach(mode mavlink gpsd reopen)
+    add_test(NAME firmware.interop.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interop/interop_test.sh ${mode} $<TARGET_FILE:ahrs>
+              ${_fw_work}/interop_${mode})
+    set_tests_properties(firmware.interop.${mode} PROPERTIES LABELS interop SKIP_RETURN_CODE 77 TIMEOUT 300)
+  endforeach()
+  set_tests_properties(firmware.interop.mavlink firmware.interop.gpsd firmware.interop.reopen
+    PROPERTIES RESOURCE_LOCK ahrs_pty)
+endif()

@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# End-to-end tests of the `ahrs run` binary on the simulated chip.
+#   e2e_test.sh sigterm AHRS WORKDIR   SIGTERM mid-run: exit 0, summary printed, recordings complete
+#   e2e_test.sh config  AHRS WORKDIR   config errors name file:line:column and the allowed range (exit 2)
+#   e2e_test.sh rate    AHRS WORKDIR   output count and rate (decimation), both buses
+#   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % total RMSE
+set -uo pipefail
+mode=$1 ahrs=$2 work=$3
+mkdir -p "$work" && cd "$work" || exit 1
+fail() { echo "FAIL: $*"; [ -f run.log ] && sed 's/^/  ahrs: /' run.log; exit 1; }
+count_lines() { grep -c "$1" "$2" || true; }
+
+case "$mode" in
+sigterm)
+  rm -f rec.csv est.csv out.txt run.log
+  "$ahrs" run --device sim-spi:synthetic --synthetic-duration 120 --realtime --protocol text --serial out.txt \
+    --record rec.csv --estimates est.csv 2>run.log &
+  pid=$!
+  sleep 2.5
+  kill -TERM "$pid"
+  wait "$pid"
+  rc=$?
+  [ "$rc" = 0 ] || fail "exit code $rc after SIGTERM (expected 0)"
+  grep -q "ended by signal" run.log || fail "no summary / not ended by the signal"
+  n_samples=$(sed -n 's/^  samples *\([0-9]*\) stepped.*/\1/p' run.log)
+  rows=$(sed -n 's/^  recording *\([0-9]*\) sample rows, \([0-9]*\) estimate rows.*/\1 \2/p' run.log)
+  [ -n "$n_samples" ] && [ "$n_samples" -gt 100 ] || fail "too few samples before the signal: '$n_samples'"
+  [ "$rows" = "$n_samples $n_samples" ] || fail "summary rows '$rows' != samples $n_samples"
+  for f in rec.csv est.csv; do
+    data=$(grep -vc '^#' "$f")
+    [ "$data" = $((n_samples + 1)) ] || fail "$f has $data lines incl. header, expected $((n_samples + 1)) (flushed?)"
+    [ "$(tail -c 1 "$f" | od -An -c | tr -d ' ')" = '\n' ] || fail "$f ends in a partial line"
+  done
+  echo "OK: SIGTERM after $n_samples samples; both recordings complete"
+  ;;
+config)
+  printf '[output]\nrate_hz = 10\nspeling = 1\n' >unknown.toml
+  printf '[device]\nsample_rate_hz = 5000\n' >range.toml
+  printf '[output]\nrate_hz = [1\n' >syntax.toml
+  check() {  # check FILE EXPECTED_TEXT
+    "$ahrs" run --config "$1" --duration 1 >/dev/null 2>err.txt
+    local rc=$?
+    [ "$rc" = 2 ] || fail "--config $1: exit $rc, expected 2 ($(cat err.txt))"
+    grep -qF -- "$2" err.txt || fail "--config $1: message '$(cat err.txt)' lacks '$2'"
+    echo "ok: $(cat err.txt)"
+  }
+  check unknown.toml "unknown.toml:3:1: unknown key 'output.speling'"
+  check range.toml "range.toml:2:18: device.sample_rate_hz: 5000 is out of range [4, 1000]"
+  check syntax.toml "syntax.toml:2:"
+  "$ahrs" run --config /nonexistent.toml >/dev/null 2>err.txt
+  [ $? = 2 ] && grep -q "/nonexistent.toml: cannot open" err.txt || fail "missing config file: $(cat err.txt)"
+  "$ahrs" run --device usb:x >/dev/null 2>err.txt
+  [ $? = 2 ] && grep -q "unknown kind 'usb'" err.txt || fail "bad --device: $(cat err.txt)"
+  "$ahrs" run --drdy timer:0 >/dev/null 2>err.txt
+  [ $? = 2 ] && grep -q "timer rate must be" err.txt || fail "bad --drdy: $(cat err.txt)"
+  "$ahrs" run --protocol json >/dev/null 2>err.txt
+  [ $? = 2 ] && grep -q "protocol 'json'" err.txt || fail "bad --protocol: $(cat err.txt)"
+  echo "OK"
+  ;;
+rate)
+  for bus in sim-spi sim-i2c; do
+    rm -f out.txt run.log
+    "$ahrs" run --device "$bus:synthetic" --duration 10 --output-rate 25 --protocol text --serial out.txt 2>run.log \
+      || fail "$bus: exit $?"
+    n=$(count_lines '^t=' out.txt)
+    [ "$n" = 251 ] || fail "$bus: $n text lines, expected 251 (10 s at 25 Hz, both ends)"
+    grep -q "samples        2001 stepped over 10.000 s of sample time (200.0 Hz)" run.log || fail "$bus: sample count/rate"
+    grep -q "251 output slots (25.1 Hz)" run.log || fail "$bus: output slots"
+    grep -q "0 missed, 0 late" run.log || fail "$bus: unexpected misses"
+    echo "ok: $bus 2001 samples at 200 Hz, 251 lines at 25 Hz"
+  done
+  rm -f out.txt run.log
+  "$ahrs" run --device sim-spi:synthetic --duration 10 --protocol text --serial out.txt --inject drdy-miss:20 2>run.log \
+    || fail "inject: exit $?"
+  missed=$(sed -n 's/.* events, \([0-9]*\) missed.*/\1/p' run.log)
+  samples=$(sed -n 's/^  samples *\([0-9]*\) stepped.*/\1/p' run.log)
+  [ "$missed" -ge 99 ] && [ "$missed" -le 101 ] || fail "inject drdy-miss:20: $missed missed, expected ~100"
+  [ $((samples + missed)) -ge 2000 ] && [ $((samples + missed)) -le 2002 ] || fail "samples $samples + missed $missed"
+  grep -q "data_ready_missed=$missed" run.log || fail "driver health does not show the same misses"
+  echo "OK: injected drdy misses: $missed counted, $samples stepped"
+  ;;
+broad)
+  broad=${4:?BROAD_DIR}
+  py=""
+  for p in python3 /usr/bin/python3; do "$p" -c 'import numpy' 2>/dev/null && { py=$p; break; }; done
+  [ -n "$py" ] || { echo "SKIP: no python3 with numpy (Debian python3-numpy) for broad_score.py"; exit 77; }
+  scorer="$broad/../../tools/broad_score.py"
+  [ -f "$scorer" ] || { echo "SKIP: $scorer not found"; exit 77; }
+  n=0
+  for f in "$broad"/02_*.csv.gz "$broad"/16_*.csv.gz "$broad"/31_*.csv.gz; do
+    [ -f "$f" ] || continue
+    n=$((n + 1))
+    b=$(basename "$f" .csv.gz)
+    "$ahrs" run --device "sim-spi:$f" --estimates "run_$b.csv" 2>run.log || fail "$b: ahrs run exit $?"
+    "$ahrs" replay "$f" --out "replay_$b.csv" >replay.log 2>&1 || { cat replay.log; fail "$b: ahrs replay"; }
+    r=$("$py" "$scorer" "$f" "run_$b.csv") || fail "$b: scoring the register path"
+    s=$("$py" "$scorer" "$f" "replay_$b.csv") || fail "$b: scoring the replay"
+    tr=$(printf '%s' "$r" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
+    ts=$(printf '%s' "$s" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
+    echo "$b: register path total RMSE $tr deg, sample replay $ts deg"
+    "$py" -c "import sys; sys.exit(0 if abs($tr - $ts) <= 0.05 * $ts else 1)" \
+      || fail "$b: register path $tr deg vs replay $ts deg: more than 5 % apart"
+  done
+  [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
+  echo "OK: $n files within 5 %"
+  ;;
+*) echo "usage: $0 sigterm|config|rate|broad AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
+esac
+exit 0
