@@ -72,7 +72,7 @@ int cmd_eval(int argc, char** argv) {
       argv[0]};
   std::vector<std::string> inputs;
   std::string params_path, estimator = "ekf+comp", regulator = "fixed";
-  bool json = false, markdown = false, quiet = false;
+  bool json = false, markdown = false, quiet = false, placebo = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
   app.add_option("DIR", inputs, "folder of .csv/.csv.gz recordings, or files")->required();
@@ -83,6 +83,9 @@ int cmd_eval(int argc, char** argv) {
                  "regulator of the evaluated compensator: fixed (fitted eps) | running (causal mean of p) | "
                  "offline (Eq. 28, whole-record mean of p)")
       ->capture_default_str();
+  app.add_flag("--placebo", placebo,
+               "also fit the placebo regressors [t, t^2, 1] instead of [Psi, int Psi, 1] (METHOD.md section 10), "
+               "in-sample and cross-validated (text output only)");
   app.add_flag("--markdown", markdown, "print Markdown tables (for the README) instead of the text tables");
   app.add_flag("--json", json, "print a JSON summary to stdout instead of the tables");
   app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
@@ -123,6 +126,11 @@ int cmd_eval(int argc, char** argv) {
   so.quiet = quiet;
   so.compensate = comp;
   so.regulator = base.comp.regulator;
+  so.placebo = placebo && comp;
+  if (placebo && (json || markdown || !comp)) {
+    std::fprintf(stderr, "%s: --placebo needs --estimator ekf+comp and the text output\n", argv[0]);
+    return 2;
+  }
   std::vector<FileEval> ev;
   core::CompensatorParams pooled;
   if (!evaluate_set(data, base, so, ev, pooled, error)) {
@@ -130,8 +138,12 @@ int cmd_eval(int argc, char** argv) {
     return 1;
   }
   const bool cv = comp && ev.size() >= 2;
-  Row m0{}, m1{}, m2{};
+  Row m0{}, m1{}, m2{}, m3{}, m4{};
   for (const auto& f : ev) {
+    if (so.placebo) {
+      add(m3, row(f.placebo_in.comp));
+      if (cv) add(m4, row(f.placebo_cv.comp));
+    }
     add(m0, row(f.ekf.raw));
     if (comp) add(m1, row(f.in_sample.comp));
     if (cv) add(m2, row(f.cv.comp));
@@ -140,6 +152,8 @@ int cmd_eval(int argc, char** argv) {
   m0 = scale(m0, k);
   m1 = scale(m1, k);
   m2 = scale(m2, k);
+  m3 = scale(m3, k);
+  m4 = scale(m4, k);
   const char* reg = to_string(base.comp.regulator);
 
   if (json) {
@@ -200,15 +214,24 @@ int cmd_eval(int argc, char** argv) {
     print_row("EKF", row(f.ekf.raw));
     if (comp) print_row("comp. in-sample", row(f.in_sample.comp));
     if (cv) print_row("comp. cross-validated", row(f.cv.comp));
+    if (so.placebo) print_row("placebo in-sample", row(f.placebo_in.comp));
+    if (so.placebo && cv) print_row("placebo cross-valid.", row(f.placebo_cv.comp));
   }
   std::printf("mean over %zu files\n", ev.size());
   print_row("EKF", m0);
   if (comp) print_row("comp. in-sample", m1);
   if (cv) print_row("comp. cross-validated", m2);
+  if (so.placebo) print_row("placebo in-sample", m3);
+  if (so.placebo && cv) print_row("placebo cross-valid.", m4);
   if (comp) {
     std::printf("total RMSE change vs the EKF: in-sample %s", pct(m1.b.total_deg, m0.b.total_deg).c_str());
     if (cv) std::printf(", cross-validated (files not tuned on) %s", pct(m2.b.total_deg, m0.b.total_deg).c_str());
     std::printf("\n");
+    if (so.placebo) {
+      std::printf("placebo [t, t^2, 1] total RMSE change vs the EKF: in-sample %s", pct(m3.b.total_deg, m0.b.total_deg).c_str());
+      if (cv) std::printf(", cross-validated %s", pct(m4.b.total_deg, m0.b.total_deg).c_str());
+      std::printf("\n");
+    }
   }
   return 0;
 }

@@ -45,7 +45,16 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
     if (data.has_ref && data.has_moving) {
       const bool moving = row.moving == 1;
       r.raw.add(o.q, o.euler_deg, row.ref_q, moving, frame);
-      if (comp) {
+      if (opt.placebo != nullptr) {
+        const double t = row.t_s - data.rows[0].t_s;
+        core::Vec3f e{};
+        for (std::size_t c = 0; c < 3; ++c) {
+          const auto& k = (*opt.placebo)[c];
+          e[c] = static_cast<float>(
+              core::wrap_deg(static_cast<double>(o.euler_deg[c]) - (k[0] * t + k[1] * t * t + k[2])));
+        }
+        r.comp.add(core::enu_quat_from_euler_deg(e, frame), e, row.ref_q, moving, frame);
+      } else if (comp) {
         r.comp.add(core::enu_quat_from_euler_deg(o.euler_comp_deg, frame), o.euler_comp_deg, row.ref_q, moving, frame);
       } else {
         r.comp.add(o.q, o.euler_deg, row.ref_q, moving, frame);
@@ -53,8 +62,11 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
       if (opt.collect_fit && moving && core::all_finite(row.ref_q)) {
         core::Vec3d e{};
         if (core::euler_error_deg(o.euler_deg, row.ref_q, frame, e)) {
-          for (std::size_t c = 0; c < 3; ++c)
+          const double t = row.t_s - data.rows[0].t_s;
+          for (std::size_t c = 0; c < 3; ++c) {
             r.fit[c].add({static_cast<double>(o.psi_deg[c]), static_cast<double>(o.psi_int_degs[c]), 1.0}, e[c]);
+            r.fit_time[c].add({t, t * t, 1.0}, e[c]);
+          }
         }
       }
     }
@@ -251,9 +263,12 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
       error = errs[i];
       return false;
     }
-  std::array<core::LeastSquares3, 3> all{};
+  std::array<core::LeastSquares3, 3> all{}, all_time{};
   for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t c = 0; c < 3; ++c) all[c].merge(out[i].ekf.fit[c]);
+    for (std::size_t c = 0; c < 3; ++c) {
+      all[c].merge(out[i].ekf.fit[c]);
+      all_time[c].merge(out[i].ekf.fit_time[c]);
+    }
   pooled = base.comp;
   if (!fit_compensator(all, pooled, error)) {
     error = "pooled fit over " + std::to_string(n) + " files: " + error;
@@ -292,6 +307,29 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
     if (n >= 2 && !run_estimator(data[i], pcv, ro, f.cv, errs[i])) {
       ok[i] = 0;
       return;
+    }
+    if (o.placebo) {
+      std::array<core::LeastSquares3, 3> others_t = all_time;
+      std::array<core::LeastSquares3::Vec, 3> kin{}, kcv{};
+      for (std::size_t c = 0; c < 3; ++c) {
+        others_t[c].subtract(f.ekf.fit_time[c]);
+        if (!f.ekf.fit_time[c].solve(kin[c]) || (n >= 2 && !others_t[c].solve(kcv[c]))) {
+          errs[i] = f.trial + ": placebo fit is singular";
+          ok[i] = 0;
+          return;
+        }
+      }
+      RunOptions rp = ro;
+      rp.placebo = &kin;
+      if (!run_estimator(data[i], p1, rp, f.placebo_in, errs[i])) {
+        ok[i] = 0;
+        return;
+      }
+      rp.placebo = &kcv;
+      if (n >= 2 && !run_estimator(data[i], p1, rp, f.placebo_cv, errs[i])) {
+        ok[i] = 0;
+        return;
+      }
     }
     std::lock_guard<std::mutex> lock(m);
     ++done;

@@ -21,7 +21,11 @@ struct RunOptions {
   EstimateCsvWriter* estimates = nullptr;       // optional per-row output
   std::size_t estimates_every = 1;              // write every N-th row only (row 0, N, 2N, ...)
   std::function<void(std::size_t done, std::size_t total)> progress;  // called every ~2 % of rows
-  bool collect_fit = false;                     // fill RunResult::fit
+  bool collect_fit = false;                     // fill RunResult::fit and RunResult::fit_time
+  // Placebo (METHOD.md section 10): when set, RunResult::comp scores Theta_EKF - u(t) with
+  // u_c = a t + b t^2 + c, t from the first row [s], per channel {a, b, c}, instead of the estimator's
+  // compensated output.
+  const std::array<core::LeastSquares3::Vec, 3>* placebo = nullptr;
 };
 
 struct RunResult {
@@ -30,6 +34,7 @@ struct RunResult {
   // Per channel (roll, pitch, yaw): least squares of the raw wrapped Euler error on
   // [Psi, integral Psi, 1] over the scored rows (only with RunOptions::collect_fit).
   std::array<core::LeastSquares3, 3> fit{};
+  std::array<core::LeastSquares3, 3> fit_time{};  // the same error on the placebo [t, t^2, 1]
   core::Vec3d p_mean{};           // mean of p = kp o Psi + ki o I over the initialised rows (Eq. 28)
   std::size_t samples = 0;
   std::size_t initialising = 0;   // rows with kFlagInitialising
@@ -70,6 +75,8 @@ struct FileEval {
   RunResult ekf;        // the EKF alone (base EKF parameters)
   RunResult in_sample;  // compensator fitted on this file only (what the paper does)
   RunResult cv;         // compensator fitted on all the other files (leave-one-file-out)
+  RunResult placebo_in; // placebo fit on [t, t^2, 1], same file (only with SetEvalOptions::placebo)
+  RunResult placebo_cv; // placebo fit on the other files
   core::CompensatorParams gains_in{};
   core::CompensatorParams gains_cv{};
 };
@@ -79,6 +86,7 @@ struct SetEvalOptions {
   bool quiet = false;
   std::size_t max_samples = 0;
   bool compensate = true;  // false: only the EKF pass
+  bool placebo = false;    // also the placebo fit on [t, t^2, 1] (in-sample and leave-one-out)
   // Regulator of the evaluated compensator: Fixed uses the fitted eps; Running / Offline replace it.
   core::Regulator regulator = core::Regulator::Fixed;
 };
