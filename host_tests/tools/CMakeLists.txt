@@ -5,7 +5,7 @@ ahrs_add_test(tools_io_test
   LIBS ahrs_firmware ZLIB::ZLIB
   LABELS tools)
 ahrs_add_test(tools_metrics_test
-  SOURCES metrics_test.cpp lsq_test.cpp
+  SOURCES metrics_test.cpp lsq_test.cpp evaluation_test.cpp
   LIBS ahrs_firmware
   LABELS tools)
 # Change indication: 10,000 samples of BROAD 07 against the committed golden output
