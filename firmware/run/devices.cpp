@@ -31,8 +31,11 @@ class DriverSource final : public ImuSource {
       : drv_(drv), sim_(sim), strobe_(strobe) {}
   hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override {
     if (strobe_ && sim_ != nullptr) {
+      // One chip sample per timer period: periods the loop missed are skipped in the source too,
+      // so the simulated motion stays on the timer's time line.
       std::int64_t t = 0;
-      const hal::Status st = sim_->advance(t);
+      hal::Status st = hal::Status::Ok;
+      for (std::uint32_t k = 0; k <= ev.missed && st == hal::Status::Ok; ++k) st = sim_->advance(t);
       if (st == hal::Status::NoData) return hal::Status::NoData;  // end of the source
       if (st != hal::Status::Ok) {
         std::snprintf(error_, sizeof error_, "sample source of the simulated chip failed: %.*s",

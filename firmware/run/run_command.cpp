@@ -10,6 +10,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
@@ -174,6 +175,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
 
 int cmd_run(int argc, char** argv) {
   using namespace run;
+  double loop_cpu_ns = 0.0, loop_wall_ns = 0.0;
   RunConfig cfg;
   cfg.estimator = tools::default_params();
   CLI::App app{
@@ -376,13 +378,28 @@ int cmd_run(int argc, char** argv) {
                  cfg.protocols.text ? "text " : "", cfg.output_rate_hz, cfg.protocols.any() ? cfg.serial.c_str() : "(none)");
 
   // ---- the loop (no heap from here) ---------------------------------------------------------
+  timespec cpu0{}, cpu1{}, wall0{}, wall1{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu0);
+  clock_gettime(CLOCK_MONOTONIC, &wall0);
   loop.run(g_signals);
+  clock_gettime(CLOCK_MONOTONIC, &wall1);
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu1);
+  auto ns = [](const timespec& a, const timespec& b) {
+    return static_cast<double>(b.tv_sec - a.tv_sec) * 1e9 + static_cast<double>(b.tv_nsec - a.tv_nsec);
+  };
+  loop_cpu_ns = ns(cpu0, cpu1);
+  loop_wall_ns = ns(wall0, wall1);
 
   bool write_ok = true;
   if (!cfg.record.empty() && !recorder.close()) write_ok = false;
   if (!cfg.estimates.empty() && !estimates.close()) write_ok = false;
   print_summary(cfg, dev, loop, truth.get(), cfg.record.empty() ? nullptr : &recorder,
                 cfg.estimates.empty() ? nullptr : &estimates);
+  if (loop.stats().samples > 0)
+    std::fprintf(stderr, "  loop cost      %.0f ns CPU per sample (thread CPU time of the whole loop: data-ready, "
+                 "driver, estimator, recorders, encoders, writes / %llu samples; %.3f s CPU, %.3f s wall)\n",
+                 loop_cpu_ns / static_cast<double>(loop.stats().samples),
+                 static_cast<unsigned long long>(loop.stats().samples), loop_cpu_ns * 1e-9, loop_wall_ns * 1e-9);
   if (!write_ok || loop.stats().record_failures > 0) {
     std::fprintf(stderr, "%s: writing the recording failed (%llu row failures)\n", argv[0],
                  static_cast<unsigned long long>(loop.stats().record_failures));

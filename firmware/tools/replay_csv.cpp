@@ -83,7 +83,9 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-bool read_whole_file(const std::string& path, std::string& text, std::string& error) {
+// Reads the file (all of it, or with max_data_lines != 0 only up to the end of the line that
+// completes max_data_lines non-comment, non-blank lines: header + rows).
+bool read_whole_file(const std::string& path, std::string& text, std::string& error, std::size_t max_data_lines) {
   gzFile f = gzopen(path.c_str(), "rb");
   if (f == nullptr) {
     error = path + ": cannot open: " + std::strerror(errno);
@@ -91,6 +93,8 @@ bool read_whole_file(const std::string& path, std::string& text, std::string& er
   }
   text.clear();
   std::vector<char> chunk(1u << 16);
+  bool at_line_start = true, line_is_data = false;
+  std::size_t data_lines = 0;
   for (;;) {
     const int n = gzread(f, chunk.data(), static_cast<unsigned>(chunk.size()));
     if (n < 0) {
@@ -102,7 +106,27 @@ bool read_whole_file(const std::string& path, std::string& text, std::string& er
       return false;
     }
     if (n == 0) break;
+    const std::size_t from = text.size();
     text.append(chunk.data(), static_cast<std::size_t>(n));
+    if (max_data_lines != 0) {
+      for (std::size_t i = from; i < text.size(); ++i) {
+        const char c = text[i];
+        if (at_line_start) {
+          line_is_data = c != '#' && c != '\n' && c != '\r';
+          at_line_start = false;
+        }
+        if (c == '\n') {
+          if (line_is_data) ++data_lines;
+          at_line_start = true;
+          line_is_data = false;
+          if (data_lines >= max_data_lines) {
+            text.resize(i + 1);
+            gzclose(f);
+            return true;  // enough rows: the rest of the file is not read
+          }
+        }
+      }
+    }
   }
   // A gzip stream cut short returns the data it had and then Z_BUF_ERROR at the end.
   int code = 0;
@@ -136,7 +160,8 @@ std::size_t ReplayData::scored_rows() const {
 
 bool read_replay_csv(const std::string& path, ReplayData& out, std::string& error, const ReadOptions& options) {
   std::string text;
-  if (!read_whole_file(path, text, error)) return false;
+  // With max_rows, read the header and max_rows rows (+1 so that a row cut by the limit is whole).
+  if (!read_whole_file(path, text, error, options.max_rows != 0 ? options.max_rows + 2 : 0)) return false;
   return parse_replay_csv(path, text, out, error, options);
 }
 

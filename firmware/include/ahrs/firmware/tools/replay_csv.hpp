@@ -66,7 +66,8 @@ struct ReplayData {
 };
 
 struct ReadOptions {
-  std::size_t max_rows = 0;               // 0 = all; otherwise stop after this many data rows
+  std::size_t max_rows = 0;               // 0 = all; otherwise stop after this many data rows (the
+                                          // file is then read only as far as needed)
   bool allow_truncated_last_line = false; // false: a last line without '\n' is an error;
                                           // true: it is dropped and reported as a warning
   bool require_reference = false;         // error if the header has no ref_* columns
