@@ -60,6 +60,11 @@ std::string_view validate_params(const EstimatorParams& p) noexcept {
   if (!finite3(c.ki)) return "comp.ki must be finite [deg/(deg s)]";
   if (!finite3(c.eps_deg)) return "comp.eps_deg must be finite [deg]";
   if (!finite3(c.psi0_deg)) return "comp.psi0_deg must be finite [deg]";
+  const GyroBiasParams& b = p.gyro_bias;
+  if (!std::isfinite(b.window_s) || b.window_s < 0.0f) return "gyro_bias.window_s must be a finite number >= 0 [s]";
+  if (!std::isfinite(b.min_rest_s) || b.min_rest_s < 0.0f) return "gyro_bias.min_rest_s must be a finite number >= 0 [s]";
+  if (!finite_positive(b.rest_gyr_rads)) return "gyro_bias.rest_gyr_rads must be a finite number > 0 [rad/s]";
+  if (!finite_positive(b.rest_acc_ms2)) return "gyro_bias.rest_acc_ms2 must be a finite number > 0 [m/s^2]";
   return "";
 }
 
@@ -119,7 +124,10 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
   reset();
 }
 
-void AttitudeEstimator::reset() noexcept { state_ = State{}; }
+void AttitudeEstimator::reset() noexcept {
+  state_ = State{};
+  gyro_bias_.configure(params_.gyro_bias);
+}
 
 Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept {
   State& st = state_;
@@ -281,7 +289,7 @@ struct EstimatorKernel {
   static void normalise(Cols& p, f4& q, f4 g) noexcept;
 };
 
-Output AttitudeEstimator::step(const Sample& s) noexcept {
+Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   const bool acc_ok = finite3(s.acc_ms2) && (s.acc_ms2[0] * s.acc_ms2[0] + s.acc_ms2[1] * s.acc_ms2[1] +
                                              s.acc_ms2[2] * s.acc_ms2[2]) > kMinAccNorm * kMinAccNorm;
   const bool mag_ok = s.mag_fresh && finite3(s.mag_uT) &&

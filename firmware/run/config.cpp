@@ -287,6 +287,10 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"eps_deg", vec3(ep.comp.eps_deg, -180.0, 180.0)},
       {"psi0_deg", vec3(ep.comp.psi0_deg, -180.0, 180.0)},
       {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
+      {"gyro_bias_window_s", number_f(ep.gyro_bias.window_s, 0.0, 600.0)},
+      {"gyro_bias_min_rest_s", number_f(ep.gyro_bias.min_rest_s, 0.0, 600.0)},
+      {"gyro_bias_rest_gyr_rads", number_f(ep.gyro_bias.rest_gyr_rads, 0.0, 10.0, true)},
+      {"gyro_bias_rest_acc_ms2", number_f(ep.gyro_bias.rest_acc_ms2, 0.0, 100.0, true)},
   };
   return s;
 }

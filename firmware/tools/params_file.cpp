@@ -102,7 +102,7 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
                 ", found '" + s + "'";
         return false;
       }
-    } else if (key == "ekf" || key == "compensator") {
+    } else if (key == "ekf" || key == "compensator" || key == "gyro_bias") {
       const auto* t = v.as_table();
       if (t == nullptr) {
         error = at(name, v.source()) + key + ": expected a table [" + key + "]";
@@ -141,6 +141,13 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
               }
             }
           } else known = false;
+        } else if (key == "gyro_bias") {
+          auto& b = p.gyro_bias;
+          if (key2 == "window_s") ok = get_float(name, full, v2, Rule::NonNegative, b.window_s, error);
+          else if (key2 == "min_rest_s") ok = get_float(name, full, v2, Rule::NonNegative, b.min_rest_s, error);
+          else if (key2 == "rest_gyr_rads") ok = get_float(name, full, v2, Rule::Positive, b.rest_gyr_rads, error);
+          else if (key2 == "rest_acc_ms2") ok = get_float(name, full, v2, Rule::Positive, b.rest_acc_ms2, error);
+          else known = false;
         } else {
           auto& c = p.comp;
           if (key2 == "kp") ok = get_vec3(name, full, v2, c.kp, error);
@@ -165,7 +172,7 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
       }
     } else {
       const auto src = k.source().begin.line != 0 ? k.source() : v.source();
-      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf] or [compensator])";
+      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf], [compensator] or [gyro_bias])";
       return false;
     }
   }
@@ -229,7 +236,12 @@ std::string format_params(const core::EstimatorParams& p, const std::string& com
   v3("ki", c.ki);
   v3("eps_deg", c.eps_deg);
   v3("psi0_deg", c.psi0_deg);
-  s += std::string("regulator = \"") + to_string(c.regulator) + "\"\n";
+  s += std::string("regulator = \"") + to_string(c.regulator) + "\"\n\n";
+  const auto& b = p.gyro_bias;
+  std::snprintf(buf, sizeof buf,
+                "[gyro_bias]\nwindow_s = %.9g\nmin_rest_s = %.9g\nrest_gyr_rads = %.9g\nrest_acc_ms2 = %.9g\n",
+                d(b.window_s), d(b.min_rest_s), d(b.rest_gyr_rads), d(b.rest_acc_ms2));
+  s += buf;
   return s;
 }
 

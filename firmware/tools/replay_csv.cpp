@@ -610,6 +610,10 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
                 : c.regulator == core::Regulator::Running ? "running"
                                                           : "offline");
   ok = metadata("compensator", v) && ok;
+  std::snprintf(v, sizeof v, "window_s=%.9g min_rest_s=%.9g rest_gyr_rads=%.9g rest_acc_ms2=%.9g",
+                d(p.gyro_bias.window_s), d(p.gyro_bias.min_rest_s), d(p.gyro_bias.rest_gyr_rads),
+                d(p.gyro_bias.rest_acc_ms2));
+  ok = metadata("gyro_bias", v) && ok;
   ok = metadata("source", source != nullptr ? source : "") && ok;
   ok = metadata("quaternion", "qw,qx,qy,qz: Hamilton, scalar first, sensor -> earth in ENU (x east, y north, z up), w >= 0") && ok;
   ok = metadata("euler_frame", p.ekf.frame == core::NavFrame::Ned

@@ -16,3 +16,6 @@ if(NOT CMAKE_CROSSCOMPILING)
     message(STATUS "ahrs: Google Benchmark not found (libbenchmark-dev): core_step_benchmark not built")
   endif()
 endif()
+
+# the start-up gyro bias stage (core/src/gyro_bias.cpp)
+ahrs_add_test(core_gyro_bias_test SOURCES core_gyro_bias_test.cpp LIBS ahrs_core LABELS core)

@@ -15,6 +15,7 @@
 #include <string_view>
 
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/gyro_bias.hpp"
 #include "ahrs/core/quaternion.hpp"
 
 namespace ahrs::core {
@@ -51,8 +52,10 @@ class AttitudeEstimator {
   void configure(const EstimatorParams& params) noexcept;
   // Back to "not initialised": the next sample(s) start TRIAD again. Parameters are kept.
   void reset() noexcept;
-  // One sample. Never produces NaN from bad input: see OutputFlag.
+  // One sample. Never produces NaN from bad input: see OutputFlag. With params.gyro_bias.window_s
+  // > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first (core/src/gyro_bias.cpp).
   Output step(const Sample& s) noexcept;
+  const StartupGyroBias& gyro_bias() const noexcept { return gyro_bias_; }
   const EstimatorParams& params() const noexcept { return params_; }
 
   // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
@@ -103,6 +106,7 @@ class AttitudeEstimator {
     std::uint32_t p_count = 0;
   };
 
+  Output step_ekf(const Sample& s) noexcept;  // the paper's EKF + compensator on s as given
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
   friend struct EstimatorKernel;  // predict / update / normalise, in the .cpp
   // Compensator step (when compensate), Euler angles and the Output of the current state.
@@ -111,6 +115,7 @@ class AttitudeEstimator {
   EstimatorParams params_{};
   Coefficients coef_{};
   State state_{};
+  StartupGyroBias gyro_bias_{};
 };
 
 }  // namespace ahrs::core

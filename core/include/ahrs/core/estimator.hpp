@@ -57,10 +57,20 @@ struct CompensatorParams {
   Regulator regulator = Regulator::Fixed;
 };
 
+// The gyro bias estimated over the rest at start-up (gyro_bias.hpp); not in the paper (whose EKF
+// has no bias state), so off by default here: window_s = 0 runs the paper's method exactly.
+struct GyroBiasParams {
+  float window_s = 0.0f;        // rest to average [s]; 0 = off (no bias is subtracted)
+  float min_rest_s = 1.0f;      // shorter rest before motion: no bias (stays 0) [s]
+  float rest_gyr_rads = 0.05f;  // |gyr - running mean| above this is motion [rad/s]
+  float rest_acc_ms2 = 0.5f;    // | |acc| - running mean of |acc| | above this is motion [m/s^2]
+};
+
 struct EstimatorParams {
   EstimatorKind kind = EstimatorKind::EkfComp;
   EkfParams ekf{};
   CompensatorParams comp{};
+  GyroBiasParams gyro_bias{};
 };
 
 // One input sample in SI units, sensor frame (mag already in the accel/gyro axes).
@@ -79,6 +89,7 @@ struct Output {
   Vec3f psi_deg{};                  // error prediction filter state Psi_k [deg]
   Vec3f psi_int_degs{};             // integral of Psi [deg s]
   std::uint32_t flags = 0;          // OutputFlag bits
+  Vec3f gyro_bias_rads{};           // the start-up gyro bias subtracted from this sample [rad/s]
 };
 
 }  // namespace ahrs::core
