@@ -2,6 +2,7 @@
 // measured with `ahrs eval ../shared/data/broad` (README), so that a regression fails.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <map>
 #include <string>
 #include <vector>
@@ -14,14 +15,22 @@ using namespace ahrs::firmware::tools;
 
 namespace {
 
-// Measured BROAD total RMSE [deg] of the EKF alone (METHOD.md section 4 parameters, the built-in
-// defaults), per file; METHOD.md section 10's numpy prototype: 1.85 4.59 3.92 7.44 3.85 9.65 4.04 4.89.
+// Measured BROAD total RMSE [deg] of the paper's EKF alone (METHOD.md section 4 parameters: the
+// defaults of core::EstimatorParams, no gyro bias stage), per file; METHOD.md section 10's numpy
+// prototype: 1.85 4.59 3.92 7.44 3.85 9.65 4.04 4.89.
 const std::map<std::string, double> kEkfTotal = {
     {"02", 1.851}, {"07", 4.591}, {"11", 3.920}, {"16", 7.438},
     {"25", 3.851}, {"27", 9.648}, {"31", 4.037}, {"33", 4.894},
 };
 constexpr double kMargin = 1.02;  // 2 % above measured
-constexpr double kDefaultMeanTotal = 3.614;  // measured mean total of the built-in default (in-sample)
+// The built-in default (firmware/tools/default_params.toml): the EKF with the start-up gyro bias
+// stage and the EKF parameters searched on these 8 files (so in-sample; the README has the
+// leave-one-file-out figure), per file and mean.
+const std::map<std::string, double> kDefaultTotal = {
+    {"02", 1.195}, {"07", 1.900}, {"11", 1.524}, {"16", 1.819},
+    {"25", 1.927}, {"27", 5.983}, {"31", 2.774}, {"33", 2.626},
+};
+constexpr double kDefaultMeanTotal = 2.469;
 
 const std::vector<ReplayData>& broad() {
   static std::vector<ReplayData> data;
@@ -48,7 +57,8 @@ const std::vector<ReplayData>& broad() {
 TEST(BroadAccuracy, EkfAndCompensatorOnAllDeveloperFiles) {
   const auto& data = broad();
   ASSERT_EQ(data.size(), 8u) << "BROAD files not found in " << ahrs::test::broad_dir();
-  ahrs::core::EstimatorParams base = default_params();
+  const ahrs::core::EstimatorParams base{};  // the paper's method: METHOD.md section 4, no bias stage
+  ASSERT_EQ(base.gyro_bias.window_s, 0.0f);
   SetEvalOptions so;
   so.quiet = true;
   std::vector<FileEval> ev;
@@ -75,13 +85,13 @@ TEST(BroadAccuracy, EkfAndCompensatorOnAllDeveloperFiles) {
 }
 
 TEST(BroadAccuracy, BuiltInDefaultEstimator) {
-  // The default of `ahrs replay` (built-in default_params.toml: ekf+comp with the gains pooled over
-  // these 8 files, so this is an in-sample figure; the cross-validated one is above). Measured
-  // mean total RMSE: see the README; threshold 2 % above.
+  // The default of `ahrs replay` and `ahrs run` (built-in default_params.toml). Measured per-file
+  // and mean total RMSE: see the README; thresholds 2 % above.
   const auto& data = broad();
   ASSERT_EQ(data.size(), 8u) << "BROAD files not found in " << ahrs::test::broad_dir();
   const ahrs::core::EstimatorParams p = default_params();
-  ASSERT_EQ(p.kind, ahrs::core::EstimatorKind::EkfComp);
+  ASSERT_EQ(p.kind, ahrs::core::EstimatorKind::Ekf);
+  ASSERT_GT(p.gyro_bias.window_s, 0.0f);
   std::vector<double> total(8, 0.0);
   std::vector<std::string> errs(8);
   parallel_for(8, 0, [&](std::size_t i) {
@@ -92,6 +102,8 @@ TEST(BroadAccuracy, BuiltInDefaultEstimator) {
   double m = 0.0;
   for (std::size_t i = 0; i < 8; ++i) {
     EXPECT_TRUE(errs[i].empty()) << errs[i];
+    const std::string id = std::filesystem::path(data[i].path).filename().string().substr(0, 2);
+    EXPECT_LE(total[i], kDefaultTotal.at(id) * kMargin) << data[i].path;
     m += total[i] / 8.0;
   }
   EXPECT_LE(m, kDefaultMeanTotal * kMargin);
