@@ -45,9 +45,10 @@ int cmd_replay(int argc, char** argv) {
       "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
       "moving samples with a finite reference) and the paper's roll/pitch/yaw RMSE before and after compensation.\n"
       "Without --params the built-in parameters are used: firmware/tools/default_params.toml compiled in\n"
-      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\", the EKF parameters of METHOD.md section 4 and the compensator\n"
-      "gains fitted by `ahrs tune` pooled over the 8 BROAD developer files; ekf+comp is the default because its\n"
-      "leave-one-file-out figure beats the EKF alone, see the README). Exit status: 0 ok, 1 runtime failure,\n"
+      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": the EKF with the start-up gyro bias stage and the EKF\n"
+      "parameters `ahrs tune --ekf` searched on the 8 BROAD developer files; the compensator gains in it are\n"
+      "fitted pooled over the same files. The EKF alone is the default because the compensator does not\n"
+      "improve it on files it was not tuned on; see the README). Exit status: 0 ok, 1 runtime failure,\n"
       "2 usage or input error.",
       argv[0]};
   std::string file, params_path, estimator, out_path, regulator;
