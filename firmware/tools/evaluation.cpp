@@ -145,6 +145,20 @@ bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& ou
   return true;
 }
 
+bool load_scored(const std::vector<std::string>& paths, std::vector<ReplayData>& out, std::size_t max_rows,
+                 unsigned threads, bool quiet, std::string& error) {
+  ReadOptions ro;
+  ro.max_rows = max_rows;
+  ro.require_reference = true;
+  if (!load_all(paths, out, ro, threads, quiet, error)) return false;
+  for (const auto& d : out)
+    if (!d.has_moving) {
+      error = d.path + ": no `moving` column: cannot be scored";
+      return false;
+    }
+  return true;
+}
+
 bool expand_inputs(const std::vector<std::string>& args, std::vector<std::string>& files, std::string& error) {
   namespace fs = std::filesystem;
   files.clear();

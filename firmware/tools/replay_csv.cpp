@@ -467,29 +467,47 @@ int put_float(char* p, std::size_t cap, float v) noexcept {
 
 }  // namespace
 
-ReplayCsvWriter::~ReplayCsvWriter() { (void)close(); }
-
-bool ReplayCsvWriter::open(const std::string& path, bool with_reference, std::string& error) {
+bool CsvOutput::open_path(const std::string& path, std::string& error) {
   (void)close();
   if (!open_file(path, f_, owned_, error)) return false;
-  with_ref_ = with_reference;
   header_done_ = false;
   rows_ = 0;
   return true;
 }
 
-void ReplayCsvWriter::attach(std::FILE* f, bool with_reference) noexcept {
+void CsvOutput::attach_file(std::FILE* f) noexcept {
   (void)close();
   f_ = f;
   owned_ = false;
-  with_ref_ = with_reference;
   header_done_ = false;
   rows_ = 0;
 }
 
-bool ReplayCsvWriter::metadata(const char* key, const char* value) noexcept {
+bool CsvOutput::metadata(const char* key, const char* value) noexcept {
   if (header_done_) return false;
   return write_meta(f_, key, value, buf_.data(), buf_.size());
+}
+
+bool CsvOutput::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
+
+bool CsvOutput::close() noexcept {
+  if (f_ == nullptr) return true;
+  bool ok = std::fflush(f_) == 0;
+  if (owned_) ok = std::fclose(f_) == 0 && ok;
+  f_ = nullptr;
+  owned_ = false;
+  return ok;
+}
+
+bool ReplayCsvWriter::open(const std::string& path, bool with_reference, std::string& error) {
+  if (!open_path(path, error)) return false;
+  with_ref_ = with_reference;
+  return true;
+}
+
+void ReplayCsvWriter::attach(std::FILE* f, bool with_reference) noexcept {
+  attach_file(f);
+  with_ref_ = with_reference;
 }
 
 bool ReplayCsvWriter::header() noexcept {
@@ -550,41 +568,12 @@ bool ReplayCsvWriter::write_row(const ReplayRow& row) noexcept {
   return true;
 }
 
-bool ReplayCsvWriter::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
-
-bool ReplayCsvWriter::close() noexcept {
-  if (f_ == nullptr) return true;
-  bool ok = std::fflush(f_) == 0;
-  if (owned_) ok = std::fclose(f_) == 0 && ok;
-  f_ = nullptr;
-  owned_ = false;
-  return ok;
-}
 
 // ---- estimate writer -------------------------------------------------------------------------
 
-EstimateCsvWriter::~EstimateCsvWriter() { (void)close(); }
+bool EstimateCsvWriter::open(const std::string& path, std::string& error) { return open_path(path, error); }
 
-bool EstimateCsvWriter::open(const std::string& path, std::string& error) {
-  (void)close();
-  if (!open_file(path, f_, owned_, error)) return false;
-  header_done_ = false;
-  rows_ = 0;
-  return true;
-}
-
-void EstimateCsvWriter::attach(std::FILE* f) noexcept {
-  (void)close();
-  f_ = f;
-  owned_ = false;
-  header_done_ = false;
-  rows_ = 0;
-}
-
-bool EstimateCsvWriter::metadata(const char* key, const char* value) noexcept {
-  if (header_done_) return false;
-  return write_meta(f_, key, value, buf_.data(), buf_.size());
-}
+void EstimateCsvWriter::attach(std::FILE* f) noexcept { attach_file(f); }
 
 bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const char* source) noexcept {
   char v[384];
@@ -647,17 +636,6 @@ bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
   if (std::fwrite(buf_.data(), 1, len, f_) != len) return false;
   ++rows_;
   return true;
-}
-
-bool EstimateCsvWriter::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
-
-bool EstimateCsvWriter::close() noexcept {
-  if (f_ == nullptr) return true;
-  bool ok = std::fflush(f_) == 0;
-  if (owned_) ok = std::fclose(f_) == 0 && ok;
-  f_ = nullptr;
-  owned_ = false;
-  return ok;
 }
 
 }  // namespace ahrs::firmware::tools

@@ -174,18 +174,10 @@ int cmd_tune(int argc, char** argv) {
     return 2;
   }
   std::vector<ReplayData> data;
-  ReadOptions ro;
-  ro.max_rows = max_samples;
-  ro.require_reference = true;
-  if (!load_all(files, data, ro, threads, quiet, error)) {
+  if (!load_scored(files, data, max_samples, threads, quiet, error)) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
   }
-  for (const auto& d : data)
-    if (!d.has_moving) {
-      std::fprintf(stderr, "%s: %s: no `moving` column: cannot be scored\n", argv[0], d.path.c_str());
-      return 2;
-    }
 
   std::string comment = "ahrs tune: parameters fitted on " + std::to_string(files.size()) + " file(s):\n";
   for (const auto& d : data) comment += "  " + trial_name(d) + "\n";

@@ -54,6 +54,10 @@ void parallel_for(std::size_t n, unsigned threads, const std::function<void(std:
 // Loads every file (in parallel). Returns false with the first error.
 [[nodiscard]] bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& out,
                             const ReadOptions& options, unsigned threads, bool quiet, std::string& error);
+// load_all for scoring (tune, eval): a reference and a `moving` column required in every file;
+// max_rows as ReadOptions::max_rows.
+[[nodiscard]] bool load_scored(const std::vector<std::string>& paths, std::vector<ReplayData>& out,
+                               std::size_t max_rows, unsigned threads, bool quiet, std::string& error);
 
 // The files of a folder ending in .csv or .csv.gz, sorted; or the arguments themselves when they
 // are files. Returns false with `error` when a path is missing or a folder has no such file.
