@@ -2,6 +2,7 @@
 // MPU-9250 driver and the data-ready source. Allocation happens here, once.
 #include "ahrs/firmware/run/devices.hpp"
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -23,12 +24,22 @@ namespace mpu9250 = drivers::mpu9250;
 
 namespace {
 
+// Scheduled chip faults of a simulated device (--inject reset-at:S, dead-at:S), by sample tick.
+struct ChipFaultSchedule {
+  static constexpr std::size_t kMaxResets = 8;
+  std::array<std::uint32_t, kMaxResets> reset_ticks{};  // power-on reset when the chip reaches this tick
+  std::size_t n_resets = 0;
+  std::size_t next_reset = 0;
+  std::uint32_t dead_tick = 0;  // 0 = never: the chip resets and never answers again
+  bool dead = false;
+};
+
 // The ImuSource over the driver. For a simulated chip strobed by a timer (not by its own
 // data-ready), each event first loads the chip's next sample.
 class DriverSource final : public ImuSource {
  public:
-  DriverSource(drivers::Mpu9250& drv, drivers::SimMpu9250* sim, bool strobe) noexcept
-      : drv_(drv), sim_(sim), strobe_(strobe) {}
+  DriverSource(drivers::Mpu9250& drv, drivers::SimMpu9250* sim, bool strobe, const ChipFaultSchedule& faults) noexcept
+      : drv_(drv), sim_(sim), strobe_(strobe), faults_(faults) {}
   hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override {
     if (strobe_ && sim_ != nullptr) {
       // One chip sample per timer period: periods the loop missed are skipped in the source too,
@@ -43,11 +54,22 @@ class DriverSource final : public ImuSource {
         return st;
       }
     }
+    apply_faults();
     const hal::Status s = drv_.read(ev.timestamp_ns, out, ev.missed);
     if (s != hal::Status::Ok && s != hal::Status::NoData)
       std::snprintf(error_, sizeof error_, "%s", drv_.last_error().message);
     return s;
   }
+  // A data-ready timeout: the driver's reset detection / recovery step (the chip is not strobed:
+  // no timer period, no new sample).
+  hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override {
+    apply_faults();
+    const hal::Status s = drv_.read(now_ns, out, 0);
+    if (s != hal::Status::Ok && s != hal::Status::NoData)
+      std::snprintf(error_, sizeof error_, "%s", drv_.last_error().message);
+    return s;
+  }
+  bool recovering() const noexcept override { return !drv_.running(); }
   bool finished() const noexcept override { return sim_ != nullptr && sim_->exhausted(); }
   bool source_time_ns(std::int64_t& t_ns) const noexcept override {
     if (sim_ == nullptr || strobe_) return false;  // a timer-strobed sim runs on the timer's times
@@ -58,9 +80,26 @@ class DriverSource final : public ImuSource {
   const char* last_error() const noexcept override { return error_; }
 
  private:
+  // Injected chip faults that are due at the chip's current sample tick.
+  void apply_faults() noexcept {
+    if (sim_ == nullptr) return;
+    const std::uint32_t tick = sim_->counters().samples;
+    while (faults_.next_reset < faults_.n_resets && tick >= faults_.reset_ticks[faults_.next_reset]) {
+      sim_->inject_power_on_reset(true);
+      ++faults_.next_reset;
+    }
+    if (faults_.dead_tick != 0 && !faults_.dead && tick >= faults_.dead_tick) {
+      faults_.dead = true;
+      sim_->inject_power_on_reset(true);   // INT configuration gone: no more edges
+      sim_->faults().fail_every_nth = 1;   // and no transfer succeeds any more
+      sim_->faults().fail_status = hal::Status::Nack;
+    }
+  }
+
   drivers::Mpu9250& drv_;
   drivers::SimMpu9250* sim_;
   bool strobe_;
+  ChipFaultSchedule faults_;
   char error_[200] = {};
 };
 
@@ -164,6 +203,7 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
   dev.sample_rate_hz = rate;
 
   hal::RegisterBus* bus = nullptr;
+  ChipFaultSchedule chip_faults;
   if (d.simulated()) {
     im.sim = std::make_unique<drivers::SimMpu9250>(*im.source, *clock);
     dev.sim = im.sim.get();
@@ -171,12 +211,35 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
     // fault injection (tests)
     std::string spec = cfg.inject;
     drivers::SimDataReadyFaults dfaults;
+    const std::string usage =
+        "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
     while (!spec.empty()) {
       const auto comma = spec.find(',');
       const std::string item = spec.substr(0, comma);
       spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
       const auto colon = item.find(':');
       const std::string key = item.substr(0, colon);
+      if (key == "reset-at" || key == "dead-at") {
+        // seconds of sample time since the first sample -> the chip's sample tick (tick 1 = t 0)
+        double sec = -1.0;
+        if (colon != std::string::npos) {
+          char* end = nullptr;
+          sec = std::strtod(item.c_str() + colon + 1, &end);
+          if (end == item.c_str() + colon + 1 || *end != '\0') sec = -1.0;
+        }
+        if (!(sec > 0.0 && sec < 1e6)) return "--inject " + item + ": SECONDS must be a number > 0";
+        const auto tick = static_cast<std::uint32_t>(std::llround(sec * rate)) + 1u;
+        if (key == "dead-at") {
+          chip_faults.dead_tick = tick;
+        } else {
+          if (chip_faults.n_resets == ChipFaultSchedule::kMaxResets)
+            return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) + " reset-at faults";
+          if (chip_faults.n_resets > 0 && tick <= chip_faults.reset_ticks[chip_faults.n_resets - 1])
+            return "--inject " + item + ": reset-at times must increase";
+          chip_faults.reset_ticks[chip_faults.n_resets++] = tick;
+        }
+        continue;
+      }
       long n = 0;
       if (colon != std::string::npos) {
         char* end = nullptr;
@@ -189,7 +252,7 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
       else if (key == "stuck-data" && colon == std::string::npos) im.sim->faults().stuck_data = true;
       else if (key == "mag-overflow" && colon == std::string::npos) im.sim->faults().mag_overflow = true;
       else
-        return "--inject '" + item + "': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data or mag-overflow";
+        return "--inject '" + item + "': " + usage;
     }
     if (!timer) {
       im.sim_drdy = std::make_unique<drivers::SimDataReady>(*im.sim, clock == &im.vclock ? &im.vclock : nullptr);
@@ -240,7 +303,7 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
     dev.drdy = im.gpio.get();
     dev.description += ", gpio " + cfg.drdy.chip + ":" + std::to_string(cfg.drdy.line);
   }
-  im.imu = std::make_unique<DriverSource>(*im.driver, im.sim.get(), d.simulated() && timer);
+  im.imu = std::make_unique<DriverSource>(*im.driver, im.sim.get(), d.simulated() && timer, chip_faults);
   dev.imu = im.imu.get();
   return {};
 }

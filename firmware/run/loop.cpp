@@ -61,8 +61,35 @@ void RunLoop::fail(const char* what, const char* detail) noexcept {
 void RunLoop::run(LoopSignals& signals) noexcept {
   stats_.wall_start_ns = clock_.now_ns();
   if (opt_.pace_clock) pace_start_ns_ = opt_.pace_clock->now_ns();
+  // Dead-source budget: this much waiting without a data-ready event stops the run.
+  const std::int64_t quiet_budget_ns =
+      opt_.wait_timeout_ns * static_cast<std::int64_t>(opt_.max_consecutive_timeouts > 0 ? opt_.max_consecutive_timeouts : 1);
+  std::int64_t recovery_slice_ns = opt_.recovery_wait_ns;
+  if (recovery_slice_ns <= 0) {
+    recovery_slice_ns = 2 * opt_.nominal_period_ns;
+    if (recovery_slice_ns < 1'000'000) recovery_slice_ns = 1'000'000;
+  }
+  if (recovery_slice_ns > opt_.wait_timeout_ns) recovery_slice_ns = opt_.wait_timeout_ns;
+  std::int64_t quiet_ns = 0;  // waited without an event since the last one (or the start)
+  std::int64_t quiet_slices_ns = 0;
+  std::int64_t quiet_since_ns = stats_.wall_start_ns;
   std::uint32_t consecutive_timeouts = 0;
   std::uint32_t consecutive_failures = 0;
+  std::int64_t failing_since_ns = 0;  // loop clock at the first failure of the current run of them
+  // Persistent failure: max_consecutive_failures in a row that also span failure_budget_ns (by the
+  // loop clock, or by failures x nominal period when the clock does not move). A chip in its
+  // 100 ms reset fails every read on I2C: at 1 kHz that is 100 failures, and must not end the run.
+  auto persistent_failure = [&]() noexcept {
+    const std::int64_t now = clock_.now_ns();
+    if (consecutive_failures++ == 0) failing_since_ns = now;
+    if (consecutive_failures < opt_.max_consecutive_failures) return false;
+    std::int64_t span = now - failing_since_ns;
+    const std::int64_t by_count = static_cast<std::int64_t>(consecutive_failures) * opt_.nominal_period_ns;
+    if (span < by_count) span = by_count;
+    return span >= opt_.failure_budget_ns;
+  };
+  bool was_recovering = false;
+  bool suspect = false;  // the last read or service call failed
   hal::DataReadyEvent ev{};
   drivers::ImuSample sample{};
   while (true) {
@@ -77,25 +104,64 @@ void RunLoop::run(LoopSignals& signals) noexcept {
       stats_.source_finished = true;
       break;
     }
-    const hal::Status ws = drdy_.wait(opt_.wait_timeout_ns, ev);
+    const bool recovering = imu_.recovering();
+    if (recovering && !was_recovering) ++stats_.recoveries;
+    was_recovering = recovering;
+    // Short slices while the device is recovering, or after a failed read (a chip that NACKs may
+    // be in its reset: the next call tells, and it sends no edge to wake the loop).
+    const std::int64_t slice_ns = recovering || suspect ? recovery_slice_ns : opt_.wait_timeout_ns;
+    const hal::Status ws = drdy_.wait(slice_ns, ev);
     if (ws == hal::Status::Timeout || ws == hal::Status::NoData) {
       // NoData: a signal interrupted the wait; Timeout: nothing in this slice.
       if (ws == hal::Status::Timeout) {
         ++stats_.timeouts;
-        if (++consecutive_timeouts >= opt_.max_consecutive_timeouts) {
+        ++consecutive_timeouts;
+        quiet_slices_ns += slice_ns;
+        // waited: by the clock when it moves (a slice can outlast its timeout), else by the slices
+        quiet_ns = clock_.now_ns() - quiet_since_ns;
+        if (quiet_ns < quiet_slices_ns) quiet_ns = quiet_slices_ns;
+        // No edge: a chip that reset has lost its INT configuration. The driver notices the
+        // reset and runs its recovery only when it is called, so call it now.
+        ++stats_.service_reads;
+        const hal::Status ss = imu_.service(clock_.now_ns(), sample);
+        if (ss == hal::Status::Ok) ++stats_.service_samples;
+        else if (ss != hal::Status::NoData) ++stats_.service_failures;
+        suspect = ss != hal::Status::Ok && ss != hal::Status::NoData;
+        if (imu_.recovering() && !was_recovering) {
+          ++stats_.recoveries;
+          was_recovering = true;
+        }
+        if (quiet_ns >= quiet_budget_ns) {
           if (imu_.finished()) {
             stats_.source_finished = true;
           } else {
-            char msg[120];
-            std::snprintf(msg, sizeof msg, "no data-ready event for %u waits of %lld ms", consecutive_timeouts,
-                          static_cast<long long>(opt_.wait_timeout_ns / 1'000'000));
-            fail("data-ready", msg);
+            char msg[180];
+            const int n = std::snprintf(msg, sizeof msg, "no data-ready event for %lld ms (%u waits)",
+                                        static_cast<long long>(quiet_ns / 1'000'000), consecutive_timeouts);
+            const std::size_t at = n > 0 && static_cast<std::size_t>(n) < sizeof msg ? static_cast<std::size_t>(n) : 0;
+            if (imu_.recovering())
+              std::snprintf(msg + at, sizeof msg - at, "; the device did not come back from a reset");
+            else if (ss == hal::Status::Ok)
+              std::snprintf(msg + at, sizeof msg - at, "; the device answers reads: the data-ready line gives no edges");
+            else if (ss != hal::Status::NoData)
+              std::snprintf(msg + at, sizeof msg - at, "; the device does not answer either");
+            const char* detail = imu_.last_error();
+            if (ss != hal::Status::Ok && detail != nullptr && detail[0] != '\0') {
+              char full[sizeof stats_.failure - 24];
+              std::snprintf(full, sizeof full, "%s (last device error: %s)", msg, detail);
+              fail("data-ready", full);
+            } else {
+              fail("data-ready", msg);
+            }
           }
           break;
         }
       }
       continue;
     }
+    quiet_ns = 0;
+    quiet_slices_ns = 0;
+    quiet_since_ns = clock_.now_ns();
     consecutive_timeouts = 0;
     if (ws != hal::Status::Ok) {
       if (imu_.finished()) {  // a simulated chip's data-ready ends with its source
@@ -103,7 +169,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
         break;
       }
       ++stats_.drdy_failures;
-      if (++consecutive_failures >= opt_.max_consecutive_failures) {
+      if (persistent_failure()) {
         fail("data-ready", drdy_.last_error().message);
         break;
       }
@@ -113,6 +179,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     stats_.missed_events += ev.missed;
     if (ev.late) ++stats_.late_events;
     const hal::Status rs = imu_.read(ev, sample);
+    suspect = rs != hal::Status::Ok && rs != hal::Status::NoData;
     if (rs == hal::Status::NoData) {
       ++stats_.no_data;
       if (imu_.finished()) {
@@ -123,7 +190,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     }
     if (rs != hal::Status::Ok) {
       ++stats_.read_failures;
-      if (++consecutive_failures >= opt_.max_consecutive_failures) {
+      if (persistent_failure()) {
         fail("device", imu_.last_error());
         break;
       }
@@ -153,6 +220,22 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   // recording), but stepped: it is the chip's value for this instant (identical counts happen at
   // rest), and skipping it would stretch dt over two periods. A stuck chip shows as a run of these.
   if (have_prev_ && (s.flags & drivers::kSampleDuplicate) != 0) ++stats_.register_duplicates;
+  if ((s.flags & drivers::kSampleReconfigured) != 0) {
+    ++stats_.reconfigured;
+    // The chip was found reset and configured again: the samples of the recovery (a few hundred
+    // ms) are lost, and the EKF does not predict over a gap longer than dt_max_s, so it would carry
+    // an attitude that missed that motion and converge back slowly (synthetic motion, 0.4-0.6 s
+    // gap at 4 s: 7-15 deg RMS attitude error from 6 to 10 s instead of 4.5-5). Start again from
+    // this sample (TRIAD). The start-up gyro bias is a property of the sensor, not of the chip's
+    // configuration: reset() restarts that stage too (which finds no rest while moving), so the
+    // bias found so far is carried and subtracted here.
+    if (opt_.reinit_after_reset) {
+      const core::Vec3f& b = est_.gyro_bias().bias();
+      for (std::size_t i = 0; i < 3; ++i) gyro_bias_carry_[i] += b[i];
+      est_.reset();
+      ++stats_.estimator_resets;
+    }
+  }
   if (have_prev_ && s.t_ns < prev_t_ns_) {
     ++stats_.non_monotonic;
     return;
@@ -164,6 +247,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   if (have_prev_) {
     const std::int64_t dt_ns = s.t_ns - prev_t_ns_;
     in.dt_s = static_cast<float>(static_cast<double>(dt_ns) * 1e-9);
+    if (dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = dt_ns;
     if (opt_.nominal_period_ns > 0 && dt_ns * 2 > opt_.nominal_period_ns * 3) {
       ++stats_.gaps;
       stats_.gap_samples += static_cast<std::uint64_t>((dt_ns + opt_.nominal_period_ns / 2) / opt_.nominal_period_ns - 1);
@@ -177,7 +261,8 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ = s.t_ns;
     next_heartbeat_ns_ = s.t_ns;
   }
-  in.gyr_rads = s.gyr_rads;
+  in.gyr_rads = {s.gyr_rads[0] - gyro_bias_carry_[0], s.gyr_rads[1] - gyro_bias_carry_[1],
+                 s.gyr_rads[2] - gyro_bias_carry_[2]};
   in.acc_ms2 = s.acc_ms2;
   in.mag_uT = s.mag_uT;
   // The AK8963 measures at 100 Hz: between measurements the driver repeats the last value and

@@ -110,7 +110,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
                static_cast<unsigned long long>(s.samples), span_s,
                span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
-  if (dev.pace_clock == nullptr && cfg.device.simulated() && cfg.drdy.kind != DrdyKind::Timer)
+  if (dev.pace_clock == nullptr && cfg.device.simulated() && !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime))
     std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
   else
     std::fprintf(o, ", %.2f s wall\n", wall_s);
@@ -129,6 +129,13 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u\n",
                h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
                h.resets, h.duplicates);
+  std::fprintf(o, "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
+               "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
+               "%llu failed), longest gap %.1f ms\n",
+               h.resets, static_cast<unsigned long long>(s.reconfigured),
+               static_cast<unsigned long long>(s.estimator_resets), static_cast<unsigned long long>(s.service_reads),
+               static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
+               static_cast<double>(s.max_gap_ns) * 1e-6);
   std::fprintf(o, "  estimator      initialising=%llu acc_rejected=%llu mag_rejected=%llu mag_stale=%llu "
                "gyro_invalid=%llu dt_clamped=%llu (steps with the flag)\n",
                static_cast<unsigned long long>(s.est_flag_counts[0]), static_cast<unsigned long long>(s.est_flag_counts[1]),
@@ -221,8 +228,12 @@ int cmd_run(int argc, char** argv) {
   app.add_flag("--latency-report", cfg.latency_report,
                "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
   app.add_option("--inject", inject,
-                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready lost), "
-                 "drdy-late:N (every Nth late), stuck-data, mag-overflow, fail-every:N (every Nth bus transfer fails)");
+                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
+                 "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
+                 "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
+                 "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
+                 "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
+                 "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");
   app.add_flag("--quiet,-q", cfg.quiet, "no start-up messages (the summary is still printed)");
   try {
     app.parse(argc, argv);

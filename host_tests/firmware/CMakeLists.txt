@@ -7,7 +7,7 @@ ahrs_add_test(firmware_run_unit_tests
 # The `ahrs run` binary end to end (scripts; host builds only: they run the program directly).
 if(NOT CMAKE_CROSSCOMPILING)
   set(_fw_work ${CMAKE_CURRENT_BINARY_DIR}/work)
-  foreach(mode sigterm config rate)
+  foreach(mode sigterm config rate reset)
     add_test(NAME firmware.e2e.${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
     set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -3,6 +3,9 @@
 #   e2e_test.sh sigterm AHRS WORKDIR   SIGTERM mid-run: exit 0, summary printed, recordings complete
 #   e2e_test.sh config  AHRS WORKDIR   config errors name file:line:column and the allowed range (exit 2)
 #   e2e_test.sh rate    AHRS WORKDIR   output count and rate (decimation), both buses
+#   e2e_test.sh reset   AHRS WORKDIR   chip reset mid-run (--inject reset-at:4): detected, reconfigured,
+#                                      streaming to the end of --duration, < 0.6 s of samples lost; both
+#                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
 #   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % total RMSE
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
@@ -79,6 +82,41 @@ rate)
   grep -q "data_ready_missed=$missed" run.log || fail "driver health does not show the same misses"
   echo "OK: injected drdy misses: $missed counted, $samples stepped"
   ;;
+reset)
+  # bound: one reset costs less than 0.6 s of samples (120 at 200 Hz, 600 at 1 kHz)
+  for bus in sim-spi sim-i2c; do
+    for drdy in auto timer:1000; do
+      rm -f out.txt run.log
+      rate=200; [ "$drdy" = auto ] || rate=1000
+      "$ahrs" run --device "$bus:synthetic" --drdy "$drdy" --duration 10 --output-rate 25 --protocol text \
+        --serial out.txt --inject reset-at:4 2>run.log || fail "$bus $drdy: exit $?"
+      grep -q "ended by duration reached" run.log || fail "$bus $drdy: did not run to the end of --duration"
+      grep -q " resets=1 " run.log || fail "$bus $drdy: driver health does not show one reset"
+      grep -q "^  recovery       1 chip resets found by the driver, 1 samples after a reconfiguration (estimator re-initialised 1 times)" run.log \
+        || fail "$bus $drdy: recovery line"
+      lost=$(sed -n 's/.* gaps (\([0-9]*\) samples missing by timestamps).*/\1/p' run.log)
+      samples=$(sed -n 's/^  samples *\([0-9]*\) stepped.*/\1/p' run.log)
+      bound=$((rate * 6 / 10))
+      [ -n "$lost" ] && [ "$lost" -gt 0 ] && [ "$lost" -lt "$bound" ] || fail "$bus $drdy: $lost samples lost (bound $bound)"
+      [ $((samples + lost)) = $((rate * 10 + 1)) ] || fail "$bus $drdy: $samples stepped + $lost lost != $((rate * 10 + 1))"
+      # telemetry resumed after the reset and went on to the end (25 Hz: t = 5.00 .. 10.00 is 126 lines)
+      after=$(awk -F'[= ]' '/^t=/ && $2 >= 5.0 { n++ } END { print n + 0 }' out.txt)
+      last=$(tail -n 1 out.txt | sed -n 's/^t=\([0-9.]*\) .*/\1/p')
+      [ "$after" = 126 ] || fail "$bus $drdy: $after text lines from t = 5 s on, expected 126"
+      [ "$last" = 10.0000 ] || fail "$bus $drdy: last text line at t=$last, expected 10.0000"
+      echo "ok: $bus $drdy: reset at 4 s, $lost samples lost (< $bound), $samples stepped, last line t=$last"
+    done
+    rm -f run.log
+    "$ahrs" run --device "$bus:synthetic" --duration 10 --protocol none --inject dead-at:4 2>run.log
+    rc=$?
+    [ "$rc" = 1 ] || fail "$bus dead-at:4: exit $rc, expected 1"
+    grep -q "ended by failure" run.log || fail "$bus dead-at:4: not ended by a failure"
+    grep -q "FAILED         data-ready: no data-ready event for 20[0-9][0-9] ms .*the device does not answer either" run.log \
+      || fail "$bus dead-at:4: unclear error"
+    echo "ok: $bus dead-at:4: $(grep FAILED run.log | cut -c 1-120)..."
+  done
+  echo "OK"
+  ;;
 broad)
   broad=${4:?BROAD_DIR}
   py=""
@@ -104,6 +142,6 @@ broad)
   [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
   echo "OK: $n files within 5 %"
   ;;
-*) echo "usage: $0 sigterm|config|rate|broad AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
+*) echo "usage: $0 sigterm|config|rate|reset|broad AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
 esac
 exit 0

@@ -2,6 +2,8 @@
 // decimation, serial reopen with backoff, SIGHUP, no heap inside the loop.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -284,4 +286,154 @@ TEST(RunLoop, NoHeapInsideTheLoopForALongRunWithAllProtocols) {
   loop.run(sig);
   EXPECT_EQ(guard.allocations(), 0u);
   EXPECT_EQ(loop.stats().samples, 200u * 600u - 120u);
+}
+
+// ---- data-ready timeouts: the source is serviced (chip reset recovery) -----------------------
+namespace {
+// A source that "resets" after `reset_after` samples: it then needs `service_needed` service()
+// calls (the driver's recovery steps) before it delivers samples again. While it is recovering,
+// the data-ready double has no edges (the chip lost its INT configuration).
+class ResettingImu final : public ImuSource {
+ public:
+  hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override {
+    if (recovering_) return hal::Status::NoData;
+    if (++n_ == reset_after) recovering_ = true;
+    out = {};
+    out.t_ns = ev.timestamp_ns;
+    out.gyr_rads = gyro_bias;
+    if (flag_next_) spike_left_ = spike_after_reset;
+    if (spike_left_ > 0) {  // a short motion right after the recovery
+      --spike_left_;
+      out.gyr_rads[2] += 0.5f;
+    }
+    out.acc_ms2 = {0.0f, 0.0f, 9.81f};
+    out.mag_uT = {20.0f, 0.0f, -40.0f};
+    out.flags = drivers::kSampleMagFresh | (flag_next_ ? drivers::kSampleReconfigured : 0u);
+    flag_next_ = false;
+    return hal::Status::Ok;
+  }
+  hal::Status service(std::int64_t, drivers::ImuSample&) noexcept override {
+    ++services;
+    if (!recovering_ || never_recover) return never_recover ? hal::Status::Nack : hal::Status::NoData;
+    if (++steps_ >= service_needed) {
+      recovering_ = false;
+      flag_next_ = true;
+      steps_ = 0;
+    }
+    return hal::Status::NoData;
+  }
+  bool recovering() const noexcept override { return recovering_; }
+  drivers::HealthCounters health() const noexcept override { return {}; }
+  const char* last_error() const noexcept override { return "sim: chip does not answer"; }
+  std::uint64_t reset_after = 400;
+  int service_needed = 30;
+  std::array<float, 3> gyro_bias{};
+  int spike_after_reset = 0;
+  bool never_recover = false;
+  int services = 0;
+
+ private:
+  std::uint64_t n_ = 0;
+  int steps_ = 0;
+  int spike_left_ = 0;
+  bool recovering_ = false, flag_next_ = false;
+};
+
+class QuietWhileRecoveringDrdy final : public hal::DataReady {
+ public:
+  QuietWhileRecoveringDrdy(hal::VirtualClock& c, const ResettingImu& imu) : clock_(c), imu_(imu) {}
+  hal::Status wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noexcept override {
+    if (imu_.recovering()) {  // no edge: the chip keeps sampling, the wait lasts the timeout
+      ++timeouts;
+      max_timeout = std::max(max_timeout, timeout_ns);
+      min_timeout = std::min(min_timeout, timeout_ns);
+      t_ += timeout_ns;
+      clock_.set(t_);
+      return hal::Status::Timeout;
+    }
+    t_ = (t_ / kPeriod + 1) * kPeriod;
+    clock_.set(t_);
+    ev = {};
+    ev.timestamp_ns = t_;
+    return hal::Status::Ok;
+  }
+  const hal::ErrorInfo& last_error() const noexcept override { return err_; }
+  int timeouts = 0;
+  std::int64_t max_timeout = 0, min_timeout = INT64_MAX;
+
+ private:
+  hal::VirtualClock& clock_;
+  const ResettingImu& imu_;
+  std::int64_t t_ = 1'000'000'000;
+  hal::ErrorInfo err_{};
+};
+}  // namespace
+
+TEST(RunLoop, TimeoutsServiceARecoveringSourceInShortSlicesAndTheRunGoesOn) {
+  hal::VirtualClock clock;
+  ResettingImu imu;
+  QuietWhileRecoveringDrdy drdy(clock, imu);
+  core::AttitudeEstimator est;
+  LoopOptions o = text_opts();
+  o.duration_ns = 5'000'000'000;
+  RunLoop loop(o, clock, drdy, imu, est);
+  LoopSignals sig;
+  loop.run(sig);
+  const LoopStats& s = loop.stats();
+  EXPECT_TRUE(s.duration_reached) << s.failure;
+  EXPECT_EQ(imu.services, 30) << "one service() call per timed-out wait";
+  EXPECT_EQ(s.service_reads, 30u);
+  EXPECT_EQ(s.timeouts, 30u);
+  EXPECT_EQ(s.recoveries, 1u);
+  EXPECT_EQ(s.reconfigured, 1u);
+  EXPECT_EQ(s.estimator_resets, 1u);
+  EXPECT_EQ(drdy.max_timeout, 2 * kPeriod) << "short slices (2 nominal periods) while recovering";
+  EXPECT_EQ(s.gaps, 1u);
+  EXPECT_EQ(s.max_gap_ns, 61 * kPeriod) << "30 slices of 2 periods, then the next period";
+}
+
+TEST(RunLoop, ASourceThatNeverRecoversEndsAfterTheDeadBudgetWithTheDeviceError) {
+  hal::VirtualClock clock;
+  ResettingImu imu;
+  imu.never_recover = true;
+  QuietWhileRecoveringDrdy drdy(clock, imu);
+  core::AttitudeEstimator est;
+  LoopOptions o = text_opts();  // budget: 20 waits x 100 ms = 2 s
+  RunLoop loop(o, clock, drdy, imu, est);
+  LoopSignals sig;
+  loop.run(sig);
+  const LoopStats& s = loop.stats();
+  EXPECT_TRUE(s.failed);
+  EXPECT_EQ(s.samples, 400u);
+  EXPECT_EQ(s.timeouts, 200u) << "2 s of 10 ms slices";
+  EXPECT_EQ(s.service_failures, 200u);
+  const std::string f = s.failure;
+  EXPECT_NE(f.find("no data-ready event for 2000 ms"), std::string::npos) << f;
+  EXPECT_NE(f.find("did not come back from a reset"), std::string::npos) << f;
+  EXPECT_NE(f.find("chip does not answer"), std::string::npos) << f;
+}
+
+TEST(RunLoop, TheStartUpGyroBiasIsKeptWhenTheEstimatorStartsAgainAfterAChipReset) {
+  hal::VirtualClock clock;
+  ResettingImu imu;
+  imu.reset_after = 1400;             // 7 s at rest: the 5 s bias window has closed
+  imu.gyro_bias = {0.01f, -0.02f, 0.005f};
+  imu.spike_after_reset = 3;          // moving right after the recovery: the new window finds no rest
+  QuietWhileRecoveringDrdy drdy(clock, imu);
+  core::EstimatorParams p;
+  p.gyro_bias.window_s = 5.0f;
+  core::AttitudeEstimator est(p);
+  LoopOptions o = text_opts();
+  o.duration_ns = 12'000'000'000;
+  RunLoop loop(o, clock, drdy, imu, est);
+  LoopSignals sig;
+  loop.run(sig);
+  EXPECT_TRUE(loop.stats().duration_reached) << loop.stats().failure;
+  EXPECT_EQ(loop.stats().estimator_resets, 1u);
+  EXPECT_FALSE(est.gyro_bias().window_open());
+  EXPECT_FALSE(est.gyro_bias().applied()) << "the new window saw motion at once";
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(loop.carried_gyro_bias()[i], imu.gyro_bias[i], 1e-4f) << "axis " << i;
+    EXPECT_EQ(est.gyro_bias().bias()[i], 0.0f);
+  }
 }

@@ -3,6 +3,7 @@
 // injected in the simulated chip are counted exactly.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -131,4 +132,180 @@ TEST(RunDeviceFaults, BadDeviceSpecsFailWithAMessage) {
   c3.inject = "drdy-miss:0";
   DeviceStack dev3;
   EXPECT_NE(open_device(c3, dev3).find("positive integer"), std::string::npos);
+}
+
+// ---- chip reset (brown-out) in the middle of a run ------------------------------------------
+// The chip loses its INT configuration when it resets: with its own data-ready no edge comes, and
+// only the loop's service() calls on the wait timeouts let the driver notice the reset and run its
+// recovery. With a timer the reads go on anyway. Either way the run must recover and go on to the
+// end of the duration, with the reset visible in the counters.
+namespace {
+struct ResetCase {
+  const char* device;
+  const char* drdy;  // "" = the simulated chip's own data-ready
+};
+
+// Attitude error (angle between estimate and truth, sensor -> ENU) over samples after t_from.
+class AngleError final : public SampleObserver {
+ public:
+  AngleError(const drivers::SimMpu9250& sim, std::int64_t t_from_ns) : sim_(sim), from_(t_from_ns) {}
+  void on_sample(const drivers::ImuSample& s, const core::Output& out) noexcept override {
+    if (first_ < 0) first_ = s.t_ns;
+    const drivers::TruthSample& t = sim_.current();
+    if (s.t_ns - first_ < from_ || !t.has_ref || (out.flags & core::kFlagInitialising)) return;
+    double d = 0.0;
+    for (std::size_t i = 0; i < 4; ++i) d += static_cast<double>(out.q[i]) * static_cast<double>(t.ref_q[i]);
+    d = std::fabs(d) > 1.0 ? 1.0 : std::fabs(d);
+    const double a = 2.0 * std::acos(d) * 180.0 / 3.141592653589793;
+    sum2_ += a * a;
+    ++n_;
+  }
+  double rms_deg() const { return n_ ? std::sqrt(sum2_ / static_cast<double>(n_)) : 0.0; }
+  std::size_t n() const { return n_; }
+
+ private:
+  const drivers::SimMpu9250& sim_;
+  std::int64_t from_;
+  std::int64_t first_ = -1;
+  double sum2_ = 0.0;
+  std::size_t n_ = 0;
+};
+
+struct ResetRun {
+  LoopStats stats{};
+  drivers::HealthCounters health{};
+  std::uint32_t sim_resets = 0;
+  bool int_enabled_at_end = false;
+  double rms_after_deg = 0.0;
+  std::size_t scored = 0;
+};
+
+ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double duration_s, bool reinit = true) {
+  RunConfig cfg;
+  EXPECT_EQ(parse_device(c.device, cfg.device), "");
+  if (c.drdy[0] != '\0') {
+    EXPECT_EQ(parse_drdy(c.drdy, cfg.drdy), "");
+  }
+  cfg.protocols = {true, true, true};
+  cfg.duration_s = duration_s;
+  cfg.inject = inject;
+  DeviceStack dev;
+  ResetRun r;
+  const std::string err = open_device(cfg, dev);
+  EXPECT_EQ(err, "");
+  if (!err.empty()) return r;
+  core::AttitudeEstimator estimator(cfg.estimator);
+  CountingSink sink;
+  LoopOptions lo = options_for(cfg, dev);
+  lo.reinit_after_reset = reinit;
+  RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  loop.set_sink(&sink);
+  AngleError err_after(*dev.sim, 6'000'000'000);  // from t = 6 s (a reset at 4 s is over by then)
+  loop.set_observer(&err_after);
+  LoopSignals sig;
+  {
+    test::HeapGuard guard;
+    loop.run(sig);
+    EXPECT_EQ(guard.allocations(), 0u) << "heap allocations inside RunLoop::run() during a recovery";
+  }
+  r.stats = loop.stats();
+  r.health = dev.imu->health();
+  r.sim_resets = dev.sim->counters().resets;
+  r.int_enabled_at_end =
+      (dev.sim->peek(drivers::mpu9250::Register::INT_ENABLE) & drivers::mpu9250::INT_ENABLE::RAW_RDY_EN) != 0;
+  r.rms_after_deg = err_after.rms_deg();
+  r.scored = err_after.n();
+  return r;
+}
+}  // namespace
+
+class RunDeviceReset : public ::testing::TestWithParam<ResetCase> {};
+
+TEST_P(RunDeviceReset, ChipResetMidRunIsDetectedReconfiguredAndSamplesResume) {
+  const ResetCase c = GetParam();
+  const ResetRun r = run_with_inject(c, "reset-at:4", 10.0);
+  const LoopStats& s = r.stats;
+  EXPECT_TRUE(s.duration_reached) << "the run must go on to the end of --duration; failure: " << s.failure;
+  EXPECT_FALSE(s.failed) << s.failure;
+  EXPECT_GE(s.last_t_ns - s.first_t_ns, 10'000'000'000);
+  EXPECT_GE(r.sim_resets, 1u);
+  EXPECT_EQ(r.health.resets, 1u) << "the driver detected the reset once";
+  EXPECT_EQ(s.reconfigured, 1u) << "one sample flagged kSampleReconfigured";
+  EXPECT_EQ(s.estimator_resets, 1u);
+  EXPECT_TRUE(r.int_enabled_at_end) << "INT_ENABLE.RAW_RDY_EN written again";
+  // the recovery is one gap in the timestamps, bounded: < 0.6 s of samples (120 at 200 Hz)
+  EXPECT_EQ(s.gaps, 1u);
+  EXPECT_GT(s.gap_samples, 0u);
+  EXPECT_LT(s.gap_samples, 120u);
+  EXPECT_LT(s.max_gap_ns, 600'000'000);
+  EXPECT_EQ(s.samples + s.gap_samples, 2001u) << "every chip sample is either stepped or counted as lost";
+  if (c.drdy[0] == '\0') {
+    // own data-ready: the pin went quiet, so the recovery ran from service() on timeouts
+    EXPECT_GT(s.timeouts, 0u);
+    EXPECT_EQ(s.service_reads, s.timeouts);
+    EXPECT_EQ(s.recoveries, 1u);
+  } else {
+    EXPECT_EQ(s.timeouts, 0u) << "a timer keeps ticking through the reset";
+  }
+  // the estimator started again from the first sample after the recovery: back on the truth
+  ASSERT_GT(r.scored, 500u);
+  EXPECT_LT(r.rms_after_deg, 6.0);
+}
+
+TEST_P(RunDeviceReset, ReinitialisingTheEstimatorAfterTheResetBeatsCarryingItsAttitude) {
+  const ResetCase c = GetParam();
+  const ResetRun on = run_with_inject(c, "reset-at:4", 10.0, true);
+  const ResetRun off = run_with_inject(c, "reset-at:4", 10.0, false);
+  EXPECT_EQ(off.stats.estimator_resets, 0u);
+  EXPECT_LT(on.rms_after_deg, off.rms_after_deg) << "on " << on.rms_after_deg << " deg, off " << off.rms_after_deg;
+}
+
+TEST_P(RunDeviceReset, RepeatedResetsRecoverEachTime) {
+  const ResetRun r = run_with_inject(GetParam(), "reset-at:2,reset-at:4.5,reset-at:7", 10.0);
+  EXPECT_TRUE(r.stats.duration_reached) << r.stats.failure;
+  EXPECT_EQ(r.health.resets, 3u);
+  EXPECT_EQ(r.stats.reconfigured, 3u);
+  EXPECT_EQ(r.stats.gaps, 3u);
+  EXPECT_LT(r.stats.gap_samples, 3u * 120u);
+}
+
+TEST_P(RunDeviceReset, ADeadChipEndsTheRunWithAClearError) {
+  const ResetCase c = GetParam();
+  const ResetRun r = run_with_inject(c, "dead-at:4", 10.0);
+  const LoopStats& s = r.stats;
+  EXPECT_TRUE(s.failed);
+  EXPECT_FALSE(s.duration_reached);
+  EXPECT_EQ(s.samples, 800u) << "stepped until the chip died at t = 4 s";
+  const std::string f = s.failure;
+  if (c.drdy[0] == '\0') {
+    EXPECT_NE(f.find("no data-ready event for 20"), std::string::npos) << f;
+    EXPECT_NE(f.find("does not answer"), std::string::npos) << f;
+  } else {
+    EXPECT_EQ(f.rfind("device: ", 0), 0u) << f;
+  }
+  EXPECT_NE(f.find("injected failure"), std::string::npos) << "the driver's last error is quoted: " << f;
+}
+
+INSTANTIATE_TEST_SUITE_P(BusesAndDataReady, RunDeviceReset,
+                         ::testing::Values(ResetCase{"sim-spi:synthetic", ""}, ResetCase{"sim-i2c:synthetic", ""},
+                                           ResetCase{"sim-spi:synthetic", "timer:200"},
+                                           ResetCase{"sim-i2c:synthetic", "timer:200"}),
+                         [](const ::testing::TestParamInfo<ResetCase>& i) {
+                           std::string n = std::string(i.param.device).substr(4, 3) + (i.param.drdy[0] ? "_timer" : "_drdy");
+                           return n;
+                         });
+
+TEST(RunDeviceFaults, ResetAndDeadSpecsAreChecked) {
+  for (const char* bad : {"reset-at", "reset-at:0", "reset-at:-1", "reset-at:x", "dead-at:", "reset-at:3,reset-at:2"}) {
+    RunConfig cfg;
+    cfg.inject = bad;
+    DeviceStack dev;
+    const std::string e = open_device(cfg, dev);
+    EXPECT_NE(e, "") << bad;
+    EXPECT_EQ(e.rfind("--inject ", 0), 0u) << bad << ": " << e;
+  }
+  RunConfig ok;
+  ok.inject = "reset-at:1.5,dead-at:9";
+  DeviceStack dev;
+  EXPECT_EQ(open_device(ok, dev), "");
 }

@@ -32,6 +32,20 @@ class ImuSource {
   // Reads the sample that data-ready event `ev` announced. Ok with `out` filled; NoData when
   // the source has nothing (end of a recording: see finished()); a failure status otherwise.
   [[nodiscard]] virtual hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept = 0;
+  // Called after a data-ready wait that timed out (time `now_ns` of the loop clock). A chip that
+  // reset (brown-out) has lost its INT configuration and sends no data-ready edges: only this call
+  // lets the driver notice the reset and run its non-blocking recovery (one state-machine step per
+  // call). Ok = the device answered with a sample (`out`; the loop does not step it: it has no
+  // data-ready time), NoData = nothing (e.g. recovering), a failure status otherwise.
+  [[nodiscard]] virtual hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept {
+    (void)now_ns;
+    (void)out;
+    return hal::Status::NoData;
+  }
+  // True while the source is not delivering samples because the device is being configured again
+  // (the driver found the chip reset). The loop then waits in short slices and calls service()
+  // after each one that times out, so the recovery state machine advances at its own deadlines.
+  [[nodiscard]] virtual bool recovering() const noexcept { return false; }
   // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
   [[nodiscard]] virtual bool finished() const noexcept { return false; }
   [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
@@ -56,8 +70,16 @@ struct LoopOptions {
   bool highres_imu = true;
   std::int64_t duration_ns = 0;            // 0 = no limit (sample time since the first sample)
   std::int64_t wait_timeout_ns = 100'000'000;  // data-ready wait slice (signals are seen in between)
-  std::uint32_t max_consecutive_timeouts = 20;  // then the run stops: the source is dead
-  std::uint32_t max_consecutive_failures = 50;  // read / data-ready failures in a row
+  // The run stops (the source is dead) after max_consecutive_timeouts * wait_timeout_ns without a
+  // data-ready event (slices shortened during a recovery count by their length).
+  std::uint32_t max_consecutive_timeouts = 20;
+  // Wait slice while the source is recovering (0 = 2 nominal periods, at least 1 ms, at most
+  // wait_timeout_ns): the driver's recovery deadlines are 1..100 ms apart.
+  std::int64_t recovery_wait_ns = 0;
+  // Read / data-ready failures in a row that stop the run: at least this many, lasting at least
+  // failure_budget_ns (loop clock; failures x nominal_period_ns when that is longer).
+  std::uint32_t max_consecutive_failures = 50;
+  std::int64_t failure_budget_ns = 1'000'000'000;
   std::int64_t nominal_period_ns = 5'000'000;   // sample period, for gap detection only
   std::int64_t reopen_backoff_min_ns = 100'000'000;
   std::int64_t reopen_backoff_max_ns = 2'000'000'000;
@@ -66,6 +88,9 @@ struct LoopOptions {
   hal::Clock* pace_clock = nullptr;
   bool latency = false;                    // measure data-ready -> write latency
   bool mag_hold = true;  // feed the last valid magnetometer value on every sample (see loop.cpp)
+  // Re-initialise the estimator on the first sample after the driver reconfigured a reset chip
+  // (kSampleReconfigured): the motion during the recovery was not seen (see loop.cpp).
+  bool reinit_after_reset = true;
 };
 
 // Latency histogram, 1 us buckets up to 20 ms, fixed storage.
@@ -99,6 +124,13 @@ struct LoopStats {
   std::uint64_t gaps = 0;              // timestamp gaps > 1.5 nominal periods
   std::uint64_t gap_samples = 0;       // samples missing in those gaps (estimated from dt)
   std::uint64_t timeouts = 0;          // data-ready waits that ended without an event
+  std::uint64_t service_reads = 0;     // ImuSource::service() calls after those timeouts
+  std::uint64_t service_samples = 0;   //   ... that returned a sample (device alive, no data-ready edge)
+  std::uint64_t service_failures = 0;  //   ... that returned a failure
+  std::uint64_t recoveries = 0;        // times the source entered recovery (seen by the loop)
+  std::uint64_t reconfigured = 0;      // samples flagged kSampleReconfigured (first after a recovery)
+  std::uint64_t estimator_resets = 0;  // estimator re-initialised after a reconfiguration
+  std::int64_t max_gap_ns = 0;         // largest timestamp step between stepped samples
   std::uint64_t drdy_failures = 0;
   std::uint64_t read_failures = 0;     // driver read returned a failure
   std::uint64_t no_data = 0;           // driver had no new sample for an event
@@ -121,7 +153,7 @@ struct LoopStats {
   bool source_finished = false;
   bool duration_reached = false;
   bool failed = false;                 // stopped by consecutive failures
-  char failure[200] = {};
+  char failure[320] = {};
 };
 
 // Flags the signal handlers set; run() polls them.
@@ -153,6 +185,9 @@ class RunLoop {
   [[nodiscard]] const LoopStats& stats() const noexcept { return stats_; }
   [[nodiscard]] const LatencyHistogram& latency() const noexcept { return latency_; }
   [[nodiscard]] const core::Output& last_output() const noexcept { return last_out_; }
+  // Gyro bias the loop subtracts itself: the estimator's start-up bias at each re-initialisation
+  // after a chip reset (zero until then) [rad/s].
+  [[nodiscard]] const core::Vec3f& carried_gyro_bias() const noexcept { return gyro_bias_carry_; }
 
  private:
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
@@ -183,6 +218,7 @@ class RunLoop {
   std::int64_t next_output_ns_ = 0;
   std::int64_t next_heartbeat_ns_ = 0;
   std::int64_t pace_start_ns_ = 0;
+  core::Vec3f gyro_bias_carry_{};  // start-up gyro bias kept over estimator re-initialisations
   // sink state
   bool sink_down_ = false;
   std::int64_t reopen_at_ns_ = 0;
