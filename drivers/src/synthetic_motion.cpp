@@ -48,22 +48,24 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   const double dt = 1.0 / p_.rate_hz;
   const double t = static_cast<double>(index_) * dt;
   if (t > p_.duration_s) return hal::Status::NoData;
+  const bool resting = !p_.moving || t < p_.rest_s;
+  const double tm = t - (p_.moving ? p_.rest_s : 0.0);  // time of the motion (0 when it starts)
 
   // Angular rate (sensor frame), smooth.
   std::array<double, 3> w{};
-  if (p_.moving) {
+  if (!resting) {
     const double f = p_.rot_base_freq_hz, A = p_.rot_amplitude_rads;
-    w = {A * std::sin(2 * kPi * f * t) * std::cos(2 * kPi * 0.31 * f * t),
-         A * 0.8 * std::sin(2 * kPi * 1.7 * f * t + 1.0),
-         A * 0.6 * std::sin(2 * kPi * 2.3 * f * t + 2.0)};
+    w = {A * std::sin(2 * kPi * f * tm) * std::cos(2 * kPi * 0.31 * f * tm),
+         A * 0.8 * std::sin(2 * kPi * 1.7 * f * tm + 1.0),
+         A * 0.6 * std::sin(2 * kPi * 2.3 * f * tm + 2.0)};
   }
   // Translation: p = A sin(2 pi f t + phase_i), a = -A (2 pi f)^2 sin(...), ENU.
   std::array<double, 3> acc_enu{0.0, 0.0, kG};
-  if (p_.moving) {
+  if (!resting) {
     const double om = 2 * kPi * p_.trans_freq_hz;
     for (int i = 0; i < 3; ++i)
       acc_enu[static_cast<std::size_t>(i)] -=
-          p_.trans_amplitude_m * om * om * std::sin(om * t + 0.9 * i);
+          p_.trans_amplitude_m * om * om * std::sin(om * tm + 0.9 * i);
   }
   const double dip = static_cast<double>(p_.dip_deg) * kDeg;
   const double B = static_cast<double>(p_.field_uT);
@@ -85,7 +87,7 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   out.ref_q = {static_cast<float>(q_[0]), static_cast<float>(q_[1]), static_cast<float>(q_[2]),
                static_cast<float>(q_[3])};
   out.has_ref = true;
-  out.moving = p_.moving;
+  out.moving = !resting;
 
   // Integrate the true rate over one step (exact for constant w): q <- q * exp(w dt / 2).
   const double wn = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);

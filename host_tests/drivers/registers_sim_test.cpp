@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 
 #include "rig.hpp"
 
@@ -236,6 +237,30 @@ TEST(Sim, FifoFramesOverflowModesAndReset) {
     EXPECT_EQ(s.sim.fifo_count(), 0u);
     EXPECT_EQ(s.r(b, Register::USER_CTRL), m::USER_CTRL::FIFO_EN);  // FIFO_RST self-clears
   }
+}
+
+TEST(Synthetic, RestBeforeTheMotionShowsOnlyTheBiasThenMoves) {
+  SyntheticMotionParams p;
+  p.noise = false;
+  p.rest_s = 2.0;
+  SyntheticMotion src(p);
+  TruthSample s{};
+  const float b0 = p.gyro_bias_dps[0] * 0.017453292f;
+  for (int k = 0; k < 400; ++k) {  // 2 s at 200 Hz: at rest
+    ASSERT_EQ(src.next(s), Status::Ok);
+    EXPECT_FALSE(s.moving) << k;
+    EXPECT_NEAR(s.gyr_rads[0], b0, 1e-6f) << k;
+    EXPECT_NEAR(std::sqrt(s.acc_ms2[0] * s.acc_ms2[0] + s.acc_ms2[1] * s.acc_ms2[1] + s.acc_ms2[2] * s.acc_ms2[2]),
+                9.80665f, 1e-3f);
+  }
+  const auto q_rest = s.ref_q;
+  bool turned = false;
+  for (int k = 0; k < 200; ++k) {
+    ASSERT_EQ(src.next(s), Status::Ok);
+    EXPECT_TRUE(s.moving) << k;
+    if (std::fabs(s.ref_q[0] - q_rest[0]) > 1e-3f) turned = true;
+  }
+  EXPECT_TRUE(turned) << "the motion did not start after rest_s";
 }
 
 }  // namespace

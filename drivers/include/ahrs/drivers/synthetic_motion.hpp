@@ -30,6 +30,8 @@ struct SyntheticMotionParams {
   float field_uT = 50.0f;
   float dip_deg = 60.0f;                  // field points down-north
   bool moving = true;                     // false: the sensor rests (flat, face up)
+  double rest_s = 0.0;                    // with moving: the sensor rests this long first (as
+                                          // when switched on), then the motion starts from there
   bool noise = true;
 };
 
