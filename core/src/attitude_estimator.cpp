@@ -1,7 +1,9 @@
 // The paper's EKF + error compensator, per METHOD.md. See attitude_estimator.hpp.
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/vec4.hpp"
 
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 
 namespace ahrs::core {
@@ -19,7 +21,6 @@ bool finite3(const Vec3f& v) noexcept {
   return z == 0.0f;
 }
 V3 to_v3(const Vec3f& v) noexcept { return V3(v[0], v[1], v[2]); }
-Vec3f to_arr(const V3& v) noexcept { return {v[0], v[1], v[2]}; }
 bool finite_positive(float x) noexcept { return std::isfinite(x) && x > 0.0f; }
 
 }  // namespace
@@ -119,7 +120,27 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
   c.kp = to_v3(p.comp.kp);
   c.ki = to_v3(p.comp.ki);
   c.eps = to_v3(p.comp.eps_deg);
-  c.psi0 = to_v3(p.comp.psi0_deg);
+  c.psi0 = Quat4(0.0f, p.comp.psi0_deg[0], p.comp.psi0_deg[1], p.comp.psi0_deg[2]);
+  c.kp4 = Quat4(0.0f, c.kp[0], c.kp[1], c.kp[2]);
+  c.ki4 = Quat4(0.0f, c.ki[0], c.ki[1], c.ki[2]);
+  c.eps4 = Quat4(0.0f, c.eps[0], c.eps[1], c.eps[2]);
+  // Innovation weights of the 4-row update (EstimatorKernel::update), lanes = rows:
+  //   ENU [q, east, north, up]: acc [s_z - 1, s_y, -s_x, -], mag [mb_y - 1, -mb_z, -, mb_x]
+  //   NED [q, north, east, up]: acc [-s_z - 1, -s_y, s_x, -], mag [mb_x - 1, -, mb_z, -mb_y]
+  // shared rows weighted w_acc / w_mag, with variance r_shared U; the others U (acc), c U (mag).
+  const float wa = c.w_acc, wm = c.w_mag;
+  if (c.ned) {
+    c.y_acc = Quat4(-wa, -1.0f, wa, 0.0f);
+    c.y_mag = Quat4(wm, 0.0f, wm, -1.0f);
+    c.y_acc1 = Quat4(-1.0f, -1.0f, 1.0f, 0.0f);
+    c.r_mag = Quat4(c.r_shared, 1.0f, c.r_shared, c.c_mag);
+  } else {
+    c.y_acc = Quat4(wa, wa, -1.0f, 0.0f);
+    c.y_mag = Quat4(wm, -wm, 0.0f, 1.0f);
+    c.y_acc1 = Quat4(1.0f, 1.0f, -1.0f, 0.0f);
+    c.r_mag = Quat4(c.r_shared, c.r_shared, 1.0f, c.c_mag);
+  }
+  c.y_off = Quat4(-(wa + wm), 0.0f, 0.0f, 0.0f);
   coef_ = c;
   reset();
 }
@@ -141,14 +162,14 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   st.window_started = true;
   if (acc_ok) st.acc_sum += to_v3(s.acc_ms2);
   if (mag_ok) st.mag_sum += to_v3(s.mag_uT);
-  if (st.window_s < coef_.init_window_s) return finish(flags, Vec3f{}, 0.0f, false, false);
+  if (st.window_s < coef_.init_window_s) return finish(flags, nullptr, false, false);
   Quat4 q0;
   if (!triad(st.acc_sum, st.mag_sum, coef_.up_n, coef_.north_n, q0)) {
     // Nothing usable yet (no valid accel/mag, or parallel): start the window again.
     st.acc_sum.setZero();
     st.mag_sum.setZero();
     st.window_s = 0.0f;
-    return finish(flags, Vec3f{}, 0.0f, false, false);
+    return finish(flags, nullptr, false, false);
   }
   st.initialised = true;
   st.q = q0;
@@ -157,28 +178,47 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   st.p.diagonal() << 0.0f, coef_.p0_scale, coef_.p0_scale, coef_.p0_scale;
   st.psi = coef_.psi0;
   st.psi_int.setZero();
-  st.have_wn_prev = false;
+  st.wn_prev.setZero();  // Psi_dot_0 = 0
   st.p_mean.setZero();
   st.p_count = 0;
-  return finish(flags & ~static_cast<std::uint32_t>(kFlagInitialising), Vec3f{}, 0.0f, false, false);
+  return finish(flags & ~static_cast<std::uint32_t>(kFlagInitialising), nullptr, false, false);
 }
 
 namespace {
 
 // The hot path works on 4-float vectors (GCC/Clang vector extension: SSE on x86-64, NEON on
-// aarch64, scalar code where the target has no vector unit). P is held as its four columns.
-typedef float f4 __attribute__((vector_size(16)));
-typedef int i4 __attribute__((vector_size(16)));
+// aarch64, scalar code where the target has no vector unit). P is held as its four columns;
+// nav-frame 3-vectors are held as [0, x, y, z] (a quaternion's vector part).
+using v4::bc;
+using v4::f4;
+using v4::i4;
+using v4::load4;
+using v4::shuf;
+using v4::shuf2;
 
 struct Cols {
   f4 c0, c1, c2, c3;
 };
 
-inline f4 to_f4(const Quat4& q) noexcept { return f4{q[0], q[1], q[2], q[3]}; }
-inline Quat4 to_quat(f4 v) noexcept { return Quat4(v[0], v[1], v[2], v[3]); }
-inline float dot4(f4 a, f4 b) noexcept {
-  const f4 t = a * b;
-  return (t[0] + t[1]) + (t[2] + t[3]);
+// Lane 0 := +0 by a bit mask (exact, also for NaN/inf in lane 0).
+inline f4 zero_lane0(f4 v) noexcept { return reinterpret_cast<f4>(reinterpret_cast<i4>(v) & i4{0, -1, -1, -1}); }
+inline f4 to_f4(const Quat4& q) noexcept { return load4(q.data()); }
+inline void store4(f4 v, Quat4& q) noexcept { std::memcpy(q.data(), &v, sizeof v); }
+inline float hsum(f4 v) noexcept {
+  const f4 t = v + shuf<2, 3, 0, 1>(v);
+  return t[0] + t[1];
+}
+inline float dot4(f4 a, f4 b) noexcept { return hsum(a * b); }
+// [sum a, sum b, sum a, sum b]
+inline f4 hsum2(f4 a, f4 b) noexcept {
+  const f4 t = shuf2<0, 4, 1, 5>(a, b) + shuf2<2, 6, 3, 7>(a, b);
+  return t + shuf<2, 3, 0, 1>(t);
+}
+// [sum a, sum b, sum c, sum d]
+inline f4 hsum4(f4 a, f4 b, f4 c, f4 d) noexcept {
+  const f4 ab = shuf2<0, 4, 1, 5>(a, b) + shuf2<2, 6, 3, 7>(a, b);
+  const f4 cd = shuf2<0, 4, 1, 5>(c, d) + shuf2<2, 6, 3, 7>(c, d);
+  return shuf2<0, 1, 4, 5>(ab, cd) + shuf2<2, 3, 6, 7>(ab, cd);
 }
 inline Cols load(const M4& m) noexcept {
   Cols c;
@@ -186,81 +226,53 @@ inline Cols load(const M4& m) noexcept {
   return c;
 }
 inline void store(const Cols& c, M4& m) noexcept { std::memcpy(m.data(), &c, sizeof c); }
-// M v for M given by columns.
-inline f4 mul(const Cols& m, f4 v) noexcept { return m.c0 * v[0] + m.c1 * v[1] + m.c2 * v[2] + m.c3 * v[3]; }
-inline Cols transpose(const Cols& m) noexcept {
-#if defined(__clang__)
-  const f4 t0 = __builtin_shufflevector(m.c0, m.c1, 0, 4, 1, 5), t1 = __builtin_shufflevector(m.c2, m.c3, 0, 4, 1, 5);
-  const f4 t2 = __builtin_shufflevector(m.c0, m.c1, 2, 6, 3, 7), t3 = __builtin_shufflevector(m.c2, m.c3, 2, 6, 3, 7);
-  return {__builtin_shufflevector(t0, t1, 0, 1, 4, 5), __builtin_shufflevector(t0, t1, 2, 3, 6, 7),
-          __builtin_shufflevector(t2, t3, 0, 1, 4, 5), __builtin_shufflevector(t2, t3, 2, 3, 6, 7)};
-#else
-  const f4 t0 = __builtin_shuffle(m.c0, m.c1, i4{0, 4, 1, 5}), t1 = __builtin_shuffle(m.c2, m.c3, i4{0, 4, 1, 5});
-  const f4 t2 = __builtin_shuffle(m.c0, m.c1, i4{2, 6, 3, 7}), t3 = __builtin_shuffle(m.c2, m.c3, i4{2, 6, 3, 7});
-  return {__builtin_shuffle(t0, t1, i4{0, 1, 4, 5}), __builtin_shuffle(t0, t1, i4{2, 3, 6, 7}),
-          __builtin_shuffle(t2, t3, i4{0, 1, 4, 5}), __builtin_shuffle(t2, t3, i4{2, 3, 6, 7})};
-#endif
-}
 
 // e_i (x) q for the nav axis i (0, 1, 2): the direction of a small nav-frame rotation about e_i.
 // A lane permutation and a sign pattern (multiplying by +-1 is exact).
 template <int I>
 f4 axis_times(f4 q) noexcept {
-#if defined(__clang__)
-  if constexpr (I == 0) return __builtin_shufflevector(q, q, 1, 0, 3, 2) * f4{-1.0f, 1.0f, -1.0f, 1.0f};
-  if constexpr (I == 1) return __builtin_shufflevector(q, q, 2, 3, 0, 1) * f4{-1.0f, 1.0f, 1.0f, -1.0f};
-  return __builtin_shufflevector(q, q, 3, 2, 1, 0) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
-#else
-  if constexpr (I == 0) return __builtin_shuffle(q, i4{1, 0, 3, 2}) * f4{-1.0f, 1.0f, -1.0f, 1.0f};
-  if constexpr (I == 1) return __builtin_shuffle(q, i4{2, 3, 0, 1}) * f4{-1.0f, 1.0f, 1.0f, -1.0f};
-  return __builtin_shuffle(q, i4{3, 2, 1, 0}) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
-#endif
-}
-
-// C_b^n(q) as 9 floats, row-major.
-struct Dcm {
-  float m[3][3];
-  explicit Dcm(f4 q) noexcept {
-    const float w = q[0], x = q[1], y = q[2], z = q[3];
-    const float ww = w * w, xx = x * x, yy = y * y, zz = z * z;
-    const float xy = x * y, xz = x * z, yz = y * z, wx = w * x, wy = w * y, wz = w * z;
-    m[0][0] = ww + xx - yy - zz;
-    m[0][1] = 2.0f * (xy - wz);
-    m[0][2] = 2.0f * (xz + wy);
-    m[1][0] = 2.0f * (xy + wz);
-    m[1][1] = ww - xx + yy - zz;
-    m[1][2] = 2.0f * (yz - wx);
-    m[2][0] = 2.0f * (xz - wy);
-    m[2][1] = 2.0f * (yz + wx);
-    m[2][2] = ww - xx - yy + zz;
-  }
-  void apply(const float v[3], float out[3]) const noexcept {
-    const float v0 = v[0], v1 = v[1], v2 = v[2];
-    out[0] = m[0][0] * v0 + m[0][1] * v1 + m[0][2] * v2;
-    out[1] = m[1][0] * v0 + m[1][1] * v1 + m[1][2] * v2;
-    out[2] = m[2][0] * v0 + m[2][1] * v1 + m[2][2] * v2;
-  }
-};
-
-// One scalar measurement in the basis B(q^-) (see EstimatorKernel): the row is 2 e_I^T, y the
-// innovation at q^-, r its variance; dq the correction so far (in the same basis).
-template <int I>
-inline void axis_update(Cols& p, f4& dq, float y, float r) noexcept {
-  const f4 pb = I == 0 ? p.c0 : (I == 1 ? p.c1 : (I == 2 ? p.c2 : p.c3));  // P e_I
-  const float inv_s = 1.0f / (4.0f * pb[I] + r);
-  const f4 k = pb * (2.0f * inv_s);     // Kalman gain K = P H^T / S
-  dq += k * (y - 2.0f * dq[I]);         // innovation re-linearised at q^-: same as the batch update
-  const f4 k2 = k + k;                  // P -= K (H P) = K (2 pb)^T
-  p.c0 -= k2 * pb[0];
-  p.c1 -= k2 * pb[1];
-  p.c2 -= k2 * pb[2];
-  p.c3 -= k2 * pb[3];
+  if constexpr (I == 0) return shuf<1, 0, 3, 2>(q) * f4{-1.0f, 1.0f, -1.0f, 1.0f};
+  if constexpr (I == 1) return shuf<2, 3, 0, 1>(q) * f4{-1.0f, 1.0f, 1.0f, -1.0f};
+  return shuf<3, 2, 1, 0>(q) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
 }
 
 // g (x) q for quaternions g, q.
-inline f4 left_mul(f4 g, f4 q) noexcept {
-  return q * g[0] + axis_times<0>(q) * g[1] + axis_times<1>(q) * g[2] + axis_times<2>(q) * g[3];
+inline f4 quat_mul4(f4 g, f4 q) noexcept {
+  return q * bc<0>(g) + axis_times<0>(q) * bc<1>(g) + axis_times<1>(q) * bc<2>(g) + axis_times<2>(q) * bc<3>(g);
 }
+
+// a x b of [0, a] and [0, b] (lane 0 stays 0 for finite input).
+inline f4 cross3(f4 a, f4 b) noexcept {
+  return shuf<0, 2, 3, 1>(a) * shuf<0, 3, 1, 2>(b) - shuf<0, 3, 1, 2>(a) * shuf<0, 2, 3, 1>(b);
+}
+
+// v^n = C_b^n(q) v^b for a unit q and v = [0, v^b]: v + w t + u x t with t = 2 u x v.
+struct Rotation {
+  f4 w, u_yzx, u_zxy;  // the shuffles of q used by u x (.)
+  explicit Rotation(f4 q) noexcept : w(bc<0>(q)), u_yzx(shuf<0, 2, 3, 1>(q)), u_zxy(shuf<0, 3, 1, 2>(q)) {}
+  f4 cross_u(f4 v) const noexcept { return u_yzx * shuf<0, 3, 1, 2>(v) - u_zxy * shuf<0, 2, 3, 1>(v); }
+  f4 apply(f4 v) const noexcept {
+    const f4 t = cross_u(v + v);
+    return v + w * t + cross_u(t);
+  }
+};
+
+// One scalar measurement in the basis B(q^-) (see EstimatorKernel): the row is 2 e_I^T, lane I of
+// y the innovation at q^-, lane I of r its variance; dq the correction so far (in the same basis).
+template <int I>
+inline void axis_update(Cols& p, f4& dq, f4 y, f4 r) noexcept {
+  const f4 pb = I == 0 ? p.c0 : (I == 1 ? p.c1 : (I == 2 ? p.c2 : p.c3));  // P e_I
+  const f4 k = pb * (f4{2.0f, 2.0f, 2.0f, 2.0f} / bc<I>(pb * 4.0f + r));     // K = P H^T / S, S = 4 P_II + r
+  dq += k * bc<I>(y - (dq + dq));  // innovation re-linearised at q^-: same as the batch update
+  const f4 k2 = k + k;             // P -= K (H P) = K (2 pb)^T
+  p.c0 -= k2 * bc<0>(pb);
+  p.c1 -= k2 * bc<1>(pb);
+  p.c2 -= k2 * bc<2>(pb);
+  p.c3 -= k2 * bc<3>(pb);
+}
+
+constexpr i4 kLane[4] = {{-1, 0, 0, 0}, {0, -1, 0, 0}, {0, 0, -1, 0}, {0, 0, 0, -1}};
+inline f4 only_lane(f4 v, int i) noexcept { return reinterpret_cast<f4>(reinterpret_cast<i4>(v) & kLane[i]); }
 
 }  // namespace
 
@@ -278,29 +290,42 @@ inline f4 left_mul(f4 g, f4 q) noexcept {
 //  * normalisation: with g = e0 + dq~, q^+ = g (x) q^- / |g| and B(q^+)^T J B(q^-) = D R(g*/|g|),
 //    D = diag(0, 1, 1, 1): J P J^T in the new basis is D R P~ R^T D, of which only the lower 3x3 is
 //    non-zero; it is computed as its 6 distinct entries, so the result is exactly symmetric (this is
-//    the symmetrisation P <- (P + P^T)/2).
+//    the symmetrisation P <- (P + P^T)/2). So between steps P~ has a zero row and column 0.
 // host_tests/core checks the result against a plain double transcription of METHOD.md.
 struct EstimatorKernel {
   using Coef = AttitudeEstimator::Coefficients;
-  static void predict(const Coef& coef, Cols& p, f4& q, const Vec3f& w, float dt) noexcept;
+  static void predict(const Coef& coef, Cols& p, f4& q, f4 w, float dt) noexcept;
   template <bool Ned>
-  static void update(const Coef& coef, Cols& p, f4& g, f4 q0, const Vec3f& f, const Vec3f& m, bool use_mag,
+  static void update(const Coef& coef, Cols& p, f4& dq, f4 q, f4 f, float f2, f4 m, float m2, bool use_mag,
                      std::uint32_t& flags) noexcept;
-  static void normalise(Cols& p, f4& q, f4 g) noexcept;
+  static void normalise(Cols& p, f4& q, f4 dq) noexcept;
 };
 
 Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
-  const bool acc_ok = finite3(s.acc_ms2) && (s.acc_ms2[0] * s.acc_ms2[0] + s.acc_ms2[1] * s.acc_ms2[1] +
-                                             s.acc_ms2[2] * s.acc_ms2[2]) > kMinAccNorm * kMinAccNorm;
-  const bool mag_ok = s.mag_fresh && finite3(s.mag_uT) &&
-                      (s.mag_uT[0] * s.mag_uT[0] + s.mag_uT[1] * s.mag_uT[1] + s.mag_uT[2] * s.mag_uT[2]) > 0.0f;
+  // One finiteness test for dt, gyro, accel and mag (x - x is 0 for finite x, NaN otherwise); the
+  // per-vector tests only when it fails. Sample is dt, gyr, acc, mag as 10 consecutive floats.
+  static_assert(offsetof(Sample, dt_s) == 0 && offsetof(Sample, gyr_rads) == 4 && offsetof(Sample, acc_ms2) == 16 &&
+                offsetof(Sample, mag_uT) == 28 && sizeof(Sample) >= 40);
+  const unsigned char* raw = reinterpret_cast<const unsigned char*>(&s);
+  const f4 v0 = load4(raw), v1 = load4(raw + 16), v2 = load4(raw + 24);  // [dt w], [a m0], [a2 m]
+  const f4 f = zero_lane0(load4(raw + 12));                              // [0, acc]
+  const f4 m = zero_lane0(v2);                                           // [0, mag]
+  const f4 sums = hsum4((v0 - v0) + (v1 - v1) + (v2 - v2), f * f, m * m, f4{0.0f, 0.0f, 0.0f, 0.0f});
+  const float f2 = sums[1], m2 = sums[2];
+  bool gyr_fin = true, acc_fin = true, mag_fin = true;
+  if (!(sums[0] == 0.0f)) {
+    gyr_fin = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
+    acc_fin = finite3(s.acc_ms2);
+    mag_fin = finite3(s.mag_uT);
+  }
+  const bool acc_ok = acc_fin && f2 > kMinAccNorm * kMinAccNorm;
+  const bool mag_ok = s.mag_fresh && mag_fin && m2 > 0.0f;
   if (!state_.initialised) return init_step(s, acc_ok, mag_ok);
 
   std::uint32_t flags = 0;
-  const bool gyro_ok = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
   const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= coef_.dt_max_s;
-  const bool propagate = gyro_ok && dt_ok;
-  if (!gyro_ok) flags |= kFlagGyroInvalid;
+  const bool propagate = gyr_fin && dt_ok;
+  if (!gyr_fin) flags |= kFlagGyroInvalid;
   else if (!dt_ok) flags |= kFlagDtClamped;
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
@@ -309,44 +334,43 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   if (propagate || acc_ok) {
     Cols p = load(state_.p);
     f4 q = to_f4(state_.q);
-    if (propagate) EstimatorKernel::predict(coef_, p, q, s.gyr_rads, s.dt_s);
-    f4 g{1.0f, 0.0f, 0.0f, 0.0f};
+    if (propagate) EstimatorKernel::predict(coef_, p, q, zero_lane0(v0), s.dt_s);
+    f4 dq{0.0f, 0.0f, 0.0f, 0.0f};
     if (acc_ok) {
       if (coef_.ned) {
-        EstimatorKernel::update<true>(coef_, p, g, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+        EstimatorKernel::update<true>(coef_, p, dq, q, f, f2, m, m2, mag_ok, flags);
       } else {
-        EstimatorKernel::update<false>(coef_, p, g, q, s.acc_ms2, s.mag_uT, mag_ok, flags);
+        EstimatorKernel::update<false>(coef_, p, dq, q, f, f2, m, m2, mag_ok, flags);
       }
     }
-    EstimatorKernel::normalise(p, q, g);
+    EstimatorKernel::normalise(p, q, dq);
     store(p, state_.p);
-    state_.q = to_quat(q);
+    store4(q, state_.q);
   }
-  return finish(flags, s.gyr_rads, s.dt_s, coef_.compensate && gyro_ok, propagate);
+  return finish(flags, &s, coef_.compensate && gyr_fin, propagate);
 }
 
-void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w, float dt) noexcept {
+// w = [0, omega] [rad/s].
+void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, f4 w, float dt) noexcept {
+  const float h = 0.5f * dt;
   float c = 1.0f, sc = 1.0f;
-  cos_sinc(0.5f * dt * std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]), c, sc);
-  const float k = 0.5f * dt * sc;
-  // w^n = C_b^n(q^+) w = w + q0 t + u x t, t = 2 u x w (u = vector part of q^+)
-  const float u0 = q[1], u1 = q[2], u2 = q[3];
-  const float t0 = 2.0f * (u1 * w[2] - u2 * w[1]), t1 = 2.0f * (u2 * w[0] - u0 * w[2]),
-              t2 = 2.0f * (u0 * w[1] - u1 * w[0]);
-  const float wn0 = w[0] + q[0] * t0 + (u1 * t2 - u2 * t1);
-  const float wn1 = w[1] + q[0] * t1 + (u2 * t0 - u0 * t2);
-  const float wn2 = w[2] + q[0] * t2 + (u0 * t1 - u1 * t0);
+  cos_sinc_sq(h * h * dot4(w, w), c, sc);  // of theta/2 = |w| dt / 2
+  const float k = h * sc;
+  const f4 wn = Rotation(q).apply(w);  // C_b^n(q^+) w
   // q^- = q^+ (x) delta = F_k q^+
-  const f4 delta{c, k * w[0], k * w[1], k * w[2]};
-  q = left_mul(q, delta);
-  // P~^- = P~^+ + s (I - v v^T)
+  f4 delta = w * k;
+  delta[0] = c;
+  q = quat_mul4(q, delta);
+  // P~^- = P~^+ + s (I - v v^T); P~^+ has a zero row and column 0.
   const float sq = coef_.q_scale * dt * dt;
-  const f4 v{c, -k * wn0, -k * wn1, -k * wn2};
+  f4 v = wn * -k;
+  v[0] = c;
   const f4 sv = v * sq;
-  p.c0 += f4{sq, 0.0f, 0.0f, 0.0f} - sv * v[0];
-  p.c1 += f4{0.0f, sq, 0.0f, 0.0f} - sv * v[1];
-  p.c2 += f4{0.0f, 0.0f, sq, 0.0f} - sv * v[2];
-  p.c3 += f4{0.0f, 0.0f, 0.0f, sq} - sv * v[3];
+  const f4 sqv{sq, sq, sq, sq};
+  p.c0 = only_lane(sqv, 0) - sv * bc<0>(v);
+  p.c1 += only_lane(sqv, 1) - sv * bc<1>(v);
+  p.c2 += only_lane(sqv, 2) - sv * bc<2>(v);
+  p.c3 += only_lane(sqv, 3) - sv * bc<3>(v);
 }
 
 // The 6-row update of METHOD.md section 4 (H = dh/dq at q^-, y = z - h(q^-), R = diag(U I3, c U I3),
@@ -360,80 +384,71 @@ void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, const Vec3f& w,
 //    east (x) q. Two scalar measurements of the same row with variances U and cU are exactly one
 //    measurement with variance cU/(1+c) and the innovation (c y_acc + y_mag)/(1+c).
 // So four scalar updates replace six, and in the basis B(q^-) the rows q and e_i (x) q are 2 e_0^T and
-// 2 e_i^T. A row -e_i (NED up = -e3) is the row e_i with the innovation negated.
+// 2 e_i^T. A row -e_i (NED up = -e3) is the row e_i with the innovation negated. The innovations and
+// variances of the four rows are formed lane-wise (row I in lane I) with the weights of configure();
+// the sequential order of scalar updates with H frozen at q^- does not change the result.
 template <bool Ned>
-void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& g, f4 q0, const Vec3f& f, const Vec3f& m,
+void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& dq, f4 q, f4 f, float f2, f4 m, float m2,
                              bool use_mag, std::uint32_t& flags) noexcept {
-  constexpr int kNorth = Ned ? 0 : 1;  // north = +e_kNorth, east = +e_kEast, up = kUp * e_2
-  constexpr int kEast = Ned ? 1 : 0;
-  constexpr float kUp = Ned ? -1.0f : 1.0f;
-  const Dcm c(q0);  // C_b^n(q^-)
-  const float inv_f = 1.0f / std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
-  const float s_b[3] = {f[0] * inv_f, f[1] * inv_f, f[2] * inv_f};
-  float s_n[3];  // s_k in the nav frame
-  c.apply(s_b, s_n);
-
-  // alpha = arccos(s . C_n^b u_n) = 2 asin(|s_n - u_n| / 2): the same angle, better conditioned in
-  // float near 0 and cheaper than acos. U = Kc + Kr alpha.
-  const float dz = s_n[2] - kUp;
-  float half_chord = 0.5f * std::sqrt(s_n[0] * s_n[0] + s_n[1] * s_n[1] + dz * dz);
-  half_chord = half_chord > 1.0f ? 1.0f : half_chord;
-  const float u = coef_.kc + coef_.kr * (2.0f * std::asin(half_chord));
-
-  const float y_acc_q = kUp * s_n[2] - 1.0f;  // along q
-  const float y_acc_e = s_n[kNorth];          // along east (x) q: (up x east) = north
-  const float y_acc_n = -s_n[kEast];          // along north (x) q: (up x north) = -east
-
-  f4 dq{0.0f, 0.0f, 0.0f, 0.0f};
-  bool mag_used = false;
+  constexpr float kUp = Ned ? -1.0f : 1.0f;  // up = kUp e3
+  const Rotation rot(q);                     // C_b^n(q^-)
+  const f4 s_n = rot.apply(f) * (1.0f / std::sqrt(f2));  // s_k in the nav frame
+  const float sx = s_n[1], sy = s_n[2], sz = s_n[3];
+  // alpha = arccos(s . C_n^b u_n) = atan2(|s_n x u_n|, s_n . u_n): the same angle in [0, pi] (no
+  // clamp needed), well conditioned near 0 and pi, and no libm call (atan2_fast). U = Kc + Kr alpha.
+  const float u = coef_.kc + coef_.kr * atan2_fast(std::sqrt(sx * sx + sy * sy), kUp * sz);
+  const f4 s_rev = shuf<3, 2, 1, 0>(s_n);  // [s_z, s_y, s_x, 0]
   if (use_mag) {
-    float m_n[3];
-    c.apply(m.data(), m_n);
-    const float* v = s_n;
-    const float up[3] = {0.0f, 0.0f, kUp};
-    if (coef_.predicted_vertical) v = up;  // C_n^b(q^-) u_n, seen from the nav frame
-    const float vm = v[0] * m_n[0] + v[1] * m_n[1] + v[2] * m_n[2];
-    const float mp[3] = {m_n[0] - vm * v[0], m_n[1] - vm * v[1], m_n[2] - vm * v[2]};
-    const float np2 = mp[0] * mp[0] + mp[1] * mp[1] + mp[2] * mp[2];
-    const float mn2 = m_n[0] * m_n[0] + m_n[1] * m_n[1] + m_n[2] * m_n[2];
-    if (np2 > kMinMagPerpRatio * kMinMagPerpRatio * mn2) {
-      mag_used = true;
-      const float inv_np = 1.0f / std::sqrt(np2);  // mb = mp / |mp|: measured horizontal north (nav)
-      const float y_mag_q = mp[kNorth] * inv_np - 1.0f;
-      const float y_mag_e = -kUp * mp[2] * inv_np;  // (north x east) = -up
-      const float y_mag_u = mp[kEast] * inv_np;     // (north x up) = east, row up (x) q = kUp e3 (x) q
-      const float wa = coef_.w_acc, wm = coef_.w_mag;
-      const float r_shared = coef_.r_shared * u;
-      axis_update<0>(p, dq, wa * y_acc_q + wm * y_mag_q, r_shared);
-      axis_update<kEast + 1>(p, dq, wa * y_acc_e + wm * y_mag_e, r_shared);
-      axis_update<kNorth + 1>(p, dq, y_acc_n, u);
-      axis_update<3>(p, dq, kUp * y_mag_u, coef_.c_mag * u);
-    } else {
-      flags |= kFlagMagRejected;
+    const f4 m_n = rot.apply(m);
+    // m_perp = m - (v.m) v with v = s_k (measured vertical) or C_n^b u_n (predicted: up in nav)
+    const f4 mp = coef_.predicted_vertical ? reinterpret_cast<f4>(reinterpret_cast<i4>(m_n) & i4{-1, -1, -1, 0})
+                                           : m_n - s_n * dot4(s_n, m_n);
+    const float np2 = dot4(mp, mp);
+    if (np2 > kMinMagPerpRatio * kMinMagPerpRatio * m2) {  // |C m| = |m|
+      const f4 mb = mp * (1.0f / std::sqrt(np2));  // measured horizontal north (nav)
+      // ENU rows [q, east, north, up] = lanes [0, 1, 2, 3]: mag [mb_y - 1, -mb_z, -, mb_x];
+      // NED rows [q, north, east, up]: mag [mb_x - 1, -, mb_z, -mb_y].
+      const f4 mb_sh = Ned ? shuf<1, 0, 3, 2>(mb) : shuf<2, 3, 0, 1>(mb);
+      const f4 y = s_rev * to_f4(coef_.y_acc) + mb_sh * to_f4(coef_.y_mag) + to_f4(coef_.y_off);
+      const f4 r = to_f4(coef_.r_mag) * u;
+      axis_update<0>(p, dq, y, r);
+      axis_update<1>(p, dq, y, r);
+      axis_update<2>(p, dq, y, r);
+      axis_update<3>(p, dq, y, r);
+      return;
     }
+    flags |= kFlagMagRejected;
   }
-  if (!mag_used) {
-    axis_update<0>(p, dq, y_acc_q, u);
-    axis_update<kEast + 1>(p, dq, y_acc_e, u);
-    axis_update<kNorth + 1>(p, dq, y_acc_n, u);
-  }
-  g = dq + f4{1.0f, 0.0f, 0.0f, 0.0f};
+  // accelerometer rows only: [q, 1, 2] (the rotation about up is not observed)
+  const f4 y = s_rev * to_f4(coef_.y_acc1) + f4{-1.0f, 0.0f, 0.0f, 0.0f};
+  const f4 r{u, u, u, u};
+  axis_update<0>(p, dq, y, r);
+  axis_update<1>(p, dq, y, r);
+  axis_update<2>(p, dq, y, r);
 }
 
-void EstimatorKernel::normalise(Cols& p, f4& q, f4 g) noexcept {
+void EstimatorKernel::normalise(Cols& p, f4& q, f4 dq) noexcept {
+  const f4 g = dq + f4{1.0f, 0.0f, 0.0f, 0.0f};
   // q^+ = (g (x) q^-) / |.|
-  const f4 qu = left_mul(g, q);
-  q = qu * (1.0f / std::sqrt(dot4(qu, qu)));
-  // P~^+ = D R(g*) P~ R(g*)^T D / |g|^2: rows 1..3 of R(g*) are (e_i (x) g)^T.
+  const f4 qu = quat_mul4(g, q);
+  const f4 n2s = hsum2(qu * qu, g * g);  // [|qu|^2, |g|^2, ...]
+  q = qu * (1.0f / std::sqrt(n2s[0]));
+  // P~^+ = D R(g*) P~ R(g*)^T D / |g|^2: rows 1..3 of R(g*) are m_i = (e_i (x) g)^T,
+  // m1 = [-x, w, -z, y], m2 = [-y, z, w, -x], m3 = [-z, -y, x, w]; n_j = P m_j, a_ij = m_i . n_j.
+  const f4 gw = bc<0>(g), gx = bc<1>(g), gy = bc<2>(g), gz = bc<3>(g);
+  const f4 n1 = (p.c1 * gw - p.c0 * gx) + (p.c3 * gy - p.c2 * gz);
+  const f4 n2 = (p.c2 * gw - p.c0 * gy) + (p.c1 * gz - p.c3 * gx);
+  const f4 n3 = (p.c3 * gw - p.c0 * gz) + (p.c2 * gx - p.c1 * gy);
   const f4 m1 = axis_times<0>(g), m2 = axis_times<1>(g), m3 = axis_times<2>(g);
-  const f4 n1 = mul(p, m1), n2 = mul(p, m2), n3 = mul(p, m3);
-  const float s = 1.0f / dot4(g, g);
-  const float a11 = s * dot4(m1, n1), a12 = s * dot4(m1, n2), a13 = s * dot4(m1, n3);
-  const float a22 = s * dot4(m2, n2), a23 = s * dot4(m2, n3), a33 = s * dot4(m3, n3);
+  const float s = 1.0f / n2s[1];
+  const f4 a4 = hsum4(m1 * n1, m1 * n2, m1 * n3, m2 * n2) * s;  // [a11, a12, a13, a22]
+  const f4 e = m2 * n3, f = m3 * n3;
+  const f4 ef = shuf2<0, 4, 1, 5>(e, f) + shuf2<2, 6, 3, 7>(e, f);
+  const f4 a2 = (ef + shuf<2, 3, 0, 1>(ef)) * s;  // [a23, a33, a23, a33]
   p.c0 = f4{0.0f, 0.0f, 0.0f, 0.0f};
-  p.c1 = f4{0.0f, a11, a12, a13};
-  p.c2 = f4{0.0f, a12, a22, a23};
-  p.c3 = f4{0.0f, a13, a23, a33};
+  p.c1 = zero_lane0(shuf<0, 0, 1, 2>(a4));                        // [0, a11, a12, a13]
+  p.c2 = zero_lane0(shuf2<1, 1, 3, 4>(a4, a2));                   // [0, a12, a22, a23]
+  p.c3 = zero_lane0(shuf2<2, 2, 4, 5>(a4, a2));                   // [0, a13, a23, a33]
 }
 
 M4 AttitudeEstimator::covariance() const noexcept {
@@ -448,48 +463,37 @@ M4 AttitudeEstimator::covariance() const noexcept {
   return 0.5f * (p + pt);
 }
 
-Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt, bool compensate,
-                                 bool propagate) noexcept {
+Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool compensate, bool propagate) noexcept {
   State& st = state_;
   Output o;
   o.flags = flags;
   if (!st.initialised) return o;
   const f4 q = to_f4(st.q);
-  const Dcm c(q);  // C_b^n(q_k^+)
+  f4 psi = to_f4(st.psi), psi_int = to_f4(st.psi_int);
 
   if (compensate) {
-    float wn[3];  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
-    c.apply(w_b.data(), wn);
+    const f4 wn = Rotation(q).apply(zero_lane0(load4(smp)));  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
     if (propagate) {
       // (I + [a x]) Psi_k = (I - [c x]) Psi_{k-1}, a = dt/2 w^n_k, c = dt/2 w^n_{k-1}; c = 0 on the
-      // first step (Psi_dot_0 = 0). Closed form: (I + [a x])^-1 b = (b - a x b + (a.b) a) / (1 + |a|^2).
-      const float h = 0.5f * dt;
-      const float a0 = h * wn[0], a1 = h * wn[1], a2 = h * wn[2];
-      const float p0 = st.psi[0], p1 = st.psi[1], p2 = st.psi[2];
-      float b0 = p0, b1 = p1, b2 = p2;
-      if (st.have_wn_prev) {
-        const float c0 = h * st.wn_prev[0], c1 = h * st.wn_prev[1], c2 = h * st.wn_prev[2];
-        b0 -= c1 * p2 - c2 * p1;
-        b1 -= c2 * p0 - c0 * p2;
-        b2 -= c0 * p1 - c1 * p0;
-      }
+      // first step (Psi_dot_0 = 0: wn_prev is 0 after init). Closed form:
+      // (I + [a x])^-1 b = (b - a x b + (a.b) a) / (1 + |a|^2).
+      const float h = 0.5f * smp->dt_s;
+      const f4 a = wn * h;
+      const f4 b = psi - cross3(to_f4(st.wn_prev) * h, psi);
       // x / (1 + s) is evaluated as x - x s/(1 + s): rounding 1 + s (s ~ 1e-6) to float would bias
       // |Psi| by up to 6e-8 per step, i.e. 1e-3 over 1e5 steps; this way the invariant |Psi| holds
       // to float noise.
-      const float ab = a0 * b0 + a1 * b1 + a2 * b2;
-      const float s2 = a0 * a0 + a1 * a1 + a2 * a2;
+      const f4 dots = hsum2(a * a, a * b);  // [|a|^2, a.b, ...]
+      const float s2 = dots[0];
       const float shrink = s2 / (1.0f + s2);
-      const float x0 = b0 - (a1 * b2 - a2 * b1) + ab * a0;
-      const float x1 = b1 - (a2 * b0 - a0 * b2) + ab * a1;
-      const float x2 = b2 - (a0 * b1 - a1 * b0) + ab * a2;
-      const float n0 = x0 - x0 * shrink, n1 = x1 - x1 * shrink, n2 = x2 - x2 * shrink;
-      st.psi_int[0] += h * (n0 + p0);  // trapezoid
-      st.psi_int[1] += h * (n1 + p1);
-      st.psi_int[2] += h * (n2 + p2);
-      st.psi = V3(n0, n1, n2);
+      const f4 x = (b - cross3(a, b)) + a * dots[1];
+      const f4 n = x - x * shrink;
+      psi_int += (n + psi) * h;  // trapezoid
+      psi = n;
+      store4(psi, st.psi);
+      store4(psi_int, st.psi_int);
     }
-    st.wn_prev = V3(wn[0], wn[1], wn[2]);
-    st.have_wn_prev = true;
+    store4(wn, st.wn_prev);
   }
 
   f4 qe = q;
@@ -499,35 +503,38 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Vec3f& w_b, float dt
     qe = f4{-r2 * (q[1] + q[2]), r2 * (q[0] + q[3]), r2 * (q[0] - q[3]), r2 * (q[2] - q[1])};
   }
   if (qe[0] < 0.0f) qe = -qe;
-  o.q = {qe[0], qe[1], qe[2], qe[3]};
+  std::memcpy(o.q.data(), &qe, sizeof qe);
 
-  // ZYX Euler angles from C = Rz(yaw) Ry(pitch) Rx(roll) (METHOD.md section 6).
-  const float sp = -c.m[2][0];
-  o.euler_deg = {kRadToDeg * atan2_via_atan(c.m[2][1], c.m[2][2]),
-                 kRadToDeg * std::asin(sp > 1.0f ? 1.0f : (sp < -1.0f ? -1.0f : sp)),
-                 kRadToDeg * atan2_via_atan(c.m[1][0], c.m[0][0])};
+  // ZYX Euler angles from C = C_b^n(q) = Rz(yaw) Ry(pitch) Rx(roll) (METHOD.md section 6):
+  // roll = atan2(C32, C33), pitch = asin(-C31), yaw = atan2(C21, C11), with C32 = 2(yz + wx),
+  // -C31 = 2(wy - xz), C21 = 2(xy + wz), C33 = 1 - 2(xx + yy), C11 = 1 - 2(yy + zz) (unit q). Pitch
+  // as atan2(-C31, |(C32, C33)|) (the rows of C are unit): the same angle, better conditioned near
+  // +-90 deg, no clamp; the three atan2 in one vector call (no libm call). Lane 3 is unused.
+  const f4 yv = (shuf<2, 0, 1, 3>(q) * shuf<3, 2, 2, 3>(q) + shuf<0, 1, 0, 3>(q) * shuf<1, 3, 3, 3>(q) *
+                 f4{1.0f, -1.0f, 1.0f, 1.0f}) * 2.0f;  // [C32, -C31, C21, -]
+  const f4 sq = q * q;
+  f4 xv = f4{1.0f, 1.0f, 1.0f, 1.0f} - (shuf<1, 0, 2, 0>(sq) + shuf<2, 0, 3, 0>(sq)) * 2.0f;  // [C33, -, C11, -]
+  xv[1] = std::sqrt(yv[0] * yv[0] + xv[0] * xv[0]);
+  const f4 rpy = v4::atan2_fast4(yv, xv) * kRadToDeg;
+  const float roll = rpy[0], pitch = rpy[1], yaw = rpy[2];
+  o.euler_deg = {roll, pitch, yaw};
   if (!coef_.compensate) {
     o.euler_comp_deg = o.euler_deg;
     return o;
   }
-  o.psi_deg = to_arr(st.psi);
-  o.psi_int_degs = to_arr(st.psi_int);
-  const float pk[3] = {coef_.kp[0] * st.psi[0] + coef_.ki[0] * st.psi_int[0],
-                       coef_.kp[1] * st.psi[1] + coef_.ki[1] * st.psi_int[1],
-                       coef_.kp[2] * st.psi[2] + coef_.ki[2] * st.psi_int[2]};
-  float eps[3] = {coef_.eps[0], coef_.eps[1], coef_.eps[2]};
+  std::memcpy(o.psi_deg.data(), st.psi.data() + 1, sizeof o.psi_deg);
+  std::memcpy(o.psi_int_degs.data(), st.psi_int.data() + 1, sizeof o.psi_int_degs);
+  const f4 pk = to_f4(coef_.kp4) * psi + to_f4(coef_.ki4) * psi_int;  // [0, p_k]
+  f4 eps = to_f4(coef_.eps4);
   if (coef_.regulator == Regulator::Running) {
     ++st.p_count;
     const float inv_n = 1.0f / static_cast<float>(st.p_count);
-    st.p_mean[0] += (pk[0] - st.p_mean[0]) * inv_n;
-    st.p_mean[1] += (pk[1] - st.p_mean[1]) * inv_n;
-    st.p_mean[2] += (pk[2] - st.p_mean[2]) * inv_n;
-    eps[0] = -st.p_mean[0];
-    eps[1] = -st.p_mean[1];
-    eps[2] = -st.p_mean[2];
+    const f4 mean = to_f4(st.p_mean) + (pk - to_f4(st.p_mean)) * inv_n;
+    store4(mean, st.p_mean);
+    eps = -mean;
   }
-  o.euler_comp_deg = {wrap_deg(o.euler_deg[0] - (pk[0] + eps[0])), o.euler_deg[1] - (pk[1] + eps[1]),
-                      wrap_deg(o.euler_deg[2] - (pk[2] + eps[2]))};
+  const f4 corr = pk + eps;
+  o.euler_comp_deg = {wrap_deg(roll - corr[1]), pitch - corr[2], wrap_deg(yaw - corr[3])};
   return o;
 }
 

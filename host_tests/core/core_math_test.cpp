@@ -4,9 +4,11 @@
 
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/quaternion.hpp"
+#include "ahrs/core/vec4.hpp"
 #include "reference_ekf.hpp"
 
 namespace {
@@ -189,6 +191,72 @@ TEST(CoreMath, Atan2ViaAtanMatchesAtan2) {
   EXPECT_EQ(atan2_via_atan(0.0f, 0.0f), 0.0f);
   EXPECT_FLOAT_EQ(atan2_via_atan(0.0f, -1.0f), static_cast<float>(M_PI));
   EXPECT_TRUE(std::isnan(atan2_via_atan(NAN, 1.0f)));
+}
+
+// The polynomial atan2 of the per-sample path (alpha, Euler angles) against the double atan2, over
+// the whole plane: random points (also tiny and huge magnitudes), the unit circle at every
+// 1e-6 rad, and the axes, diagonals and octant edges (tan(pi/8)) with their neighbouring floats.
+// atan2_fast4 must give bit-identical results to atan2_fast lane by lane.
+double atan2_err(float got, float y, float x) {
+  double e = std::abs(static_cast<double>(got) - std::atan2(static_cast<double>(y), static_cast<double>(x)));
+  return e > M_PI ? std::abs(e - 2 * M_PI) : e;  // +-pi on the negative x axis
+}
+TEST(CoreMath, Atan2FastMatchesAtan2OverTheWholePlane) {
+  std::vector<std::pair<float, float>> pts;  // (y, x)
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int i = 0; i < 2000000; ++i) {
+    const float scale = (i % 3 == 0) ? 1e-20f : ((i % 3 == 1) ? 1.0f : 1e20f);
+    pts.emplace_back(u(rng) * scale, u(rng) * scale);
+  }
+  for (int i = 0; i <= 6283186; ++i) {
+    const double a = -M_PI + 1e-6 * i;
+    pts.emplace_back(static_cast<float>(std::sin(a)), static_cast<float>(std::cos(a)));
+  }
+  const float t8 = 0.414213562373095f;
+  for (float base : {0.0f, 1.0f, t8, 1.0f / t8})
+    for (float sy : {1.0f, -1.0f})
+      for (float sx : {1.0f, -1.0f})
+        for (int k = -3; k <= 3; ++k) {
+          float yv = base;
+          for (int j = 0; j < std::abs(k); ++j) yv = std::nextafter(yv, k > 0 ? 2.0f : -2.0f);
+          pts.emplace_back(sy * yv, sx * 1.0f);
+          pts.emplace_back(sy * 1.0f, sx * yv);
+        }
+  for (float a : {0.0f, -0.0f, 1.0f, -1.0f, 1e-30f, -1e-30f})
+    for (float b : {0.0f, -0.0f, 1.0f, -1.0f, 1e-30f, -1e-30f}) pts.emplace_back(a, b);
+  double worst = 0, worst4 = 0;
+  std::size_t mismatch = 0;
+  for (std::size_t i = 0; i + 4 <= pts.size(); i += 4) {
+    const v4::f4 y4{pts[i].first, pts[i + 1].first, pts[i + 2].first, pts[i + 3].first};
+    const v4::f4 x4{pts[i].second, pts[i + 1].second, pts[i + 2].second, pts[i + 3].second};
+    const v4::f4 r4 = v4::atan2_fast4(y4, x4);
+    for (std::size_t j = 0; j < 4; ++j) {
+      const auto [y, x] = pts[i + j];
+      if (y == 0.0f && x == 0.0f) continue;  // checked below
+      const float r = atan2_fast(y, x);
+      worst = std::max(worst, atan2_err(r, y, x));
+      worst4 = std::max(worst4, atan2_err(r4[j], y, x));
+      if (r4[j] != r) ++mismatch;
+      ASSERT_LE(std::abs(r), static_cast<float>(M_PI)) << y << " " << x;
+    }
+  }
+  EXPECT_LT(worst, 3e-7);
+  EXPECT_LT(worst4, 3e-7);
+  EXPECT_EQ(mismatch, 0u);
+  EXPECT_EQ(atan2_fast(0.0f, 0.0f), 0.0f);
+  EXPECT_EQ(atan2_fast(-0.0f, 0.0f), 0.0f);
+  EXPECT_FLOAT_EQ(atan2_fast(0.0f, -1.0f), static_cast<float>(M_PI));
+  EXPECT_FLOAT_EQ(atan2_fast(-0.0f, -1.0f), static_cast<float>(M_PI));
+  EXPECT_FLOAT_EQ(atan2_fast(1.0f, 0.0f), static_cast<float>(M_PI / 2));
+  EXPECT_FLOAT_EQ(atan2_fast(-1.0f, -0.0f), static_cast<float>(-M_PI / 2));
+  EXPECT_TRUE(std::isnan(atan2_fast(NAN, 1.0f)));
+  EXPECT_TRUE(std::isnan(atan2_fast(1.0f, NAN)));
+  const v4::f4 z4 = v4::atan2_fast4(v4::f4{0.0f, -0.0f, 0.0f, -0.0f}, v4::f4{0.0f, 0.0f, -1.0f, -1.0f});
+  EXPECT_EQ(z4[0], 0.0f);
+  EXPECT_EQ(z4[1], 0.0f);
+  EXPECT_FLOAT_EQ(z4[2], static_cast<float>(M_PI));
+  EXPECT_FLOAT_EQ(z4[3], static_cast<float>(M_PI));
 }
 
 TEST(CoreMath, WrapDeg) {

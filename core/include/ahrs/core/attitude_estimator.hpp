@@ -62,8 +62,8 @@ class AttitudeEstimator {
   bool initialised() const noexcept { return state_.initialised; }
   const Quat4& nav_quaternion() const noexcept { return state_.q; }
   M4 covariance() const noexcept;  // P of the 4-state EKF (the state holds it in another basis)
-  // The compensator's Psi [deg] and its integral [deg s].
-  const V3& psi_deg() const noexcept { return state_.psi; }
+  // The compensator's Psi [deg].
+  V3 psi_deg() const noexcept { return state_.psi.tail<3>(); }
 
  private:
   struct Coefficients {
@@ -86,7 +86,17 @@ class AttitudeEstimator {
     V3 kp = V3::Zero();
     V3 ki = V3::Zero();
     V3 eps = V3::Zero();
-    V3 psi0 = V3::Zero();  // [deg]
+    Quat4 psi0 = Quat4::Zero();  // [0, Psi_0] [deg]
+    // The 4-row update (the .cpp) as lane-wise vectors over the basis axes [q, e1, e2, e3] (x) q:
+    // y = y_acc (.) [s_z s_y s_x 0] + y_mag (.) (shuffled m_bar) + y_off, R = U r_mag.
+    Quat4 y_acc = Quat4::Zero();    // weights of the accelerometer innovations (with magnetometer)
+    Quat4 y_mag = Quat4::Zero();    // weights of the magnetometer innovations
+    Quat4 y_off = Quat4::Zero();    // constant part (-w_acc - w_mag on the q row)
+    Quat4 y_acc1 = Quat4::Zero();   // accelerometer-only weights (magnetometer not used)
+    Quat4 r_mag = Quat4::Zero();    // R / U per row (with magnetometer)
+    Quat4 kp4 = Quat4::Zero();      // [0, kp]
+    Quat4 ki4 = Quat4::Zero();      // [0, ki]
+    Quat4 eps4 = Quat4::Zero();     // [0, eps]
   };
   struct State {
     M4 p = M4::Zero();         // B(q)^T P B(q): the covariance of q in the basis of the .cpp
@@ -97,12 +107,11 @@ class AttitudeEstimator {
     V3 mag_sum = V3::Zero();
     float window_s = 0.0f;
     bool window_started = false;
-    // compensator
-    V3 psi = V3::Zero();        // Psi_k [deg]
-    V3 psi_int = V3::Zero();    // integral of Psi [deg s]
-    V3 wn_prev = V3::Zero();   // omega^n_{k-1} [rad/s]
-    bool have_wn_prev = false;  // false on the first step after init: Psi_dot_0 = 0
-    V3 p_mean = V3::Zero();     // running mean of p (Regulator::Running)
+    // compensator, as [0, x, y, z] (the layout of a quaternion's vector part)
+    Quat4 psi = Quat4::Zero();      // Psi_k [deg]
+    Quat4 psi_int = Quat4::Zero();  // integral of Psi [deg s]
+    Quat4 wn_prev = Quat4::Zero();  // omega^n_{k-1} [rad/s]; 0 on the first step after init: Psi_dot_0 = 0
+    Quat4 p_mean = Quat4::Zero();   // running mean of p (Regulator::Running)
     std::uint32_t p_count = 0;
   };
 
@@ -110,7 +119,8 @@ class AttitudeEstimator {
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
   friend struct EstimatorKernel;  // predict / update / normalise, in the .cpp
   // Compensator step (when compensate), Euler angles and the Output of the current state.
-  Output finish(std::uint32_t flags, const Vec3f& w_b, float dt, bool compensate, bool propagate) noexcept;
+  // s: the sample (gyro and dt for the compensator), nullptr during initialisation.
+  Output finish(std::uint32_t flags, const Sample* s, bool compensate, bool propagate) noexcept;
 
   EstimatorParams params_{};
   Coefficients coef_{};

@@ -117,6 +117,18 @@ inline void cos_sinc(float a, float& c, float& s) noexcept {
   }
 }
 
+// cos(a) and sin(a)/a from a^2 (the same function as cos_sinc; the series needs no square root).
+inline void cos_sinc_sq(float a2, float& c, float& s) noexcept {
+  if (a2 < 0.0625f) {
+    c = 1.0f - a2 * (0.5f - a2 * (1.0f / 24.0f - a2 * (1.0f / 720.0f)));
+    s = 1.0f - a2 * (1.0f / 6.0f - a2 * (1.0f / 120.0f - a2 * (1.0f / 5040.0f)));
+  } else {
+    const float a = std::sqrt(a2);
+    c = std::cos(a);
+    s = std::sin(a) / a;
+  }
+}
+
 // F_k = cos(theta/2) I4 + (dt/2) sinc(theta/2) Omega(w), theta = |w| dt (METHOD.md section 3).
 // Orthogonal (norm-preserving) and exact for a rate constant over the step.
 inline M4 transition_matrix(const V3& w, float dt) noexcept {
@@ -165,6 +177,33 @@ inline float atan2_via_atan(float y, float x) noexcept {
   if (y > 0.0f) return kHalfPi;
   if (y < 0.0f) return -kHalfPi;
   return y == 0.0f ? 0.0f : y;  // y NaN stays NaN
+}
+
+// atan2(y, x) in [-pi, pi] (float pi) without a libm call (the estimator's per-sample path: alpha and the
+// Euler angles). Octant reduction to t = min/max in [0, 1], then atan(t) = pi/4 + atan((t-1)/(t+1))
+// above tan(pi/8), so the odd polynomial (Cephes atanf, degree 9) only sees |t| <= tan(pi/8).
+// One division, no table. Error against the double atan2 of the float inputs <= 3e-7 rad over the
+// whole plane (host_tests/core checks 2e7 random points and the quadrant edges), i.e. ~1.7e-5 deg,
+// about one float ulp of pi. Same edge cases as atan2_via_atan: (0, 0) -> 0, (+-0, x < 0) -> +pi,
+// NaN in -> NaN out.
+inline float atan2_fast(float y, float x) noexcept {
+  constexpr float kPi = 3.14159265358979f;
+  constexpr float kHalfPi = 1.57079632679490f;
+  constexpr float kQuarterPi = 0.785398163397448f;
+  constexpr float kTanPi8 = 0.414213562373095f;
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const bool swap = ay > ax;
+  const float n = swap ? ax : ay, d = swap ? ay : ax;  // n <= d (NaN: d or n is NaN)
+  if (!(d > 0.0f)) return d == 0.0f ? 0.0f : d;        // (0, 0) -> 0; NaN x stays NaN
+  const bool mid = n > kTanPi8 * d;
+  const float t = mid ? (n - d) / (n + d) : n / d;  // |t| <= tan(pi/8)
+  const float z = t * t;
+  float r = t + t * z * (((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z -
+                         3.33329491539e-1f);
+  if (mid) r += kQuarterPi;
+  if (swap) r = kHalfPi - r;
+  if (x < 0.0f) r = kPi - r;
+  return y < 0.0f ? -r : r;
 }
 
 // Wraps an angle in degrees to (-180, 180].

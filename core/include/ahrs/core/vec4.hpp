@@ -1,0 +1,79 @@
+// 4-float vectors for the estimator's hot path (GCC/Clang vector extension: SSE on x86-64, NEON
+// on aarch64, scalar code where the target has no vector unit), and atan2 on four lanes at once.
+//
+// Internal to core/ (attitude_estimator.cpp and its tests). Header-only, no OS, no heap.
+#pragma once
+
+#include <cstring>
+
+namespace ahrs::core::v4 {
+
+typedef float f4 __attribute__((vector_size(16)));
+typedef int i4 __attribute__((vector_size(16)));
+
+template <int A, int B, int C, int D>
+inline f4 shuf(f4 v) noexcept {
+#if defined(__clang__)
+  return __builtin_shufflevector(v, v, A, B, C, D);
+#else
+  return __builtin_shuffle(v, i4{A, B, C, D});
+#endif
+}
+// Lanes of a (0-3) and b (4-7).
+template <int A, int B, int C, int D>
+inline f4 shuf2(f4 a, f4 b) noexcept {
+#if defined(__clang__)
+  return __builtin_shufflevector(a, b, A, B, C, D);
+#else
+  return __builtin_shuffle(a, b, i4{A, B, C, D});
+#endif
+}
+template <int I>
+inline f4 bc(f4 v) noexcept {
+  return shuf<I, I, I, I>(v);
+}
+inline f4 splat(float x) noexcept { return f4{x, x, x, x}; }
+inline i4 bits(f4 v) noexcept { return reinterpret_cast<i4>(v); }
+inline f4 from_bits(i4 v) noexcept { return reinterpret_cast<f4>(v); }
+inline f4 load4(const void* p) noexcept {
+  f4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store4(f4 v, void* p) noexcept { std::memcpy(p, &v, sizeof v); }
+
+// atan2(y, x) lane by lane, in [-pi, pi]: the same algorithm and polynomial as atan2_fast
+// (quaternion.hpp), branch-free: octant reduction by min/max, tan(pi/8) reduction, odd degree-9
+// polynomial, quadrant by sign masks. Error <= 3e-7 rad against the double atan2 of the float
+// inputs (host_tests/core). (0, 0) -> 0 and (+-0, x < 0) -> +pi as atan2_fast. For finite input
+// only (the estimator calls it on the entries of a rotation matrix).
+inline f4 atan2_fast4(f4 y, f4 x) noexcept {
+  constexpr i4 kSign = {static_cast<int>(0x80000000u), static_cast<int>(0x80000000u),
+                        static_cast<int>(0x80000000u), static_cast<int>(0x80000000u)};
+  constexpr f4 kZero = {0.0f, 0.0f, 0.0f, 0.0f}, kOne = {1.0f, 1.0f, 1.0f, 1.0f};
+  constexpr f4 kTanPi8 = {0.414213562373095f, 0.414213562373095f, 0.414213562373095f, 0.414213562373095f};
+  constexpr f4 kC4 = {8.05374449538e-2f, 8.05374449538e-2f, 8.05374449538e-2f, 8.05374449538e-2f};
+  constexpr f4 kC3 = {1.38776856032e-1f, 1.38776856032e-1f, 1.38776856032e-1f, 1.38776856032e-1f};
+  constexpr f4 kC2 = {1.99777106478e-1f, 1.99777106478e-1f, 1.99777106478e-1f, 1.99777106478e-1f};
+  constexpr f4 kC1 = {3.33329491539e-1f, 3.33329491539e-1f, 3.33329491539e-1f, 3.33329491539e-1f};
+  constexpr f4 kQuarterPi = {0.785398163397448f, 0.785398163397448f, 0.785398163397448f, 0.785398163397448f};
+  constexpr f4 kHalfPi = {1.57079632679490f, 1.57079632679490f, 1.57079632679490f, 1.57079632679490f};
+  constexpr f4 kPi = {3.14159265358979f, 3.14159265358979f, 3.14159265358979f, 3.14159265358979f};
+  const f4 ax = from_bits(bits(x) & ~kSign), ay = from_bits(bits(y) & ~kSign);
+  const i4 swap = ay > ax;
+  const f4 n = from_bits((bits(ax) & swap) | (bits(ay) & ~swap));  // min
+  f4 d = from_bits((bits(ay) & swap) | (bits(ax) & ~swap));        // max
+  d = from_bits(bits(d) | ((d == kZero) & bits(kOne)));            // (0, 0): t = 0 / 1
+  const i4 mid = n > d * kTanPi8;
+  const f4 t = (n - from_bits(bits(d) & mid)) / (d + from_bits(bits(n) & mid));  // |t| <= tan(pi/8)
+  const f4 z = t * t;
+  f4 r = ((kC4 * z - kC3) * z + kC2) * z - kC1;
+  r = t + t * z * r;
+  r += from_bits(bits(kQuarterPi) & mid);
+  r = from_bits(bits(r) ^ (swap & kSign)) + from_bits(bits(kHalfPi) & swap);  // pi/2 - r
+  const i4 neg_x = x < kZero;
+  r = from_bits(bits(r) ^ (neg_x & kSign)) + from_bits(bits(kPi) & neg_x);  // pi - r
+  return from_bits(bits(r) ^ ((y < kZero) & kSign));
+}
+
+}  // namespace ahrs::core::v4
