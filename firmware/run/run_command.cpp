@@ -186,7 +186,8 @@ int cmd_run(int argc, char** argv) {
   RunConfig cfg;
   cfg.estimator = tools::default_params();
   CLI::App app{
-      "The firmware: reads the MPU-9250 (real or simulated), steps the EKF + error compensator on every sample and\n"
+      "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
+      "the EKF after the start-up gyro bias; [estimator] kind = \"ekf+comp\" adds the error compensator) and\n"
       "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
       "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
       "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
@@ -207,7 +208,7 @@ int cmd_run(int argc, char** argv) {
   auto* o_serial = app.add_option("--serial", serial, "output: tty, pty, regular file, or - for stdout (default -)");
   auto* o_baud = app.add_option("--baud", baud, "serial speed (default 115200)");
   auto* o_rate = app.add_option("--output-rate", output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
-  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated)");
+  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same for kind ekf)");
   auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
   auto* o_params = app.add_option("--params", params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
   auto* o_record = app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
