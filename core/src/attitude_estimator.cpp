@@ -271,6 +271,8 @@ inline void axis_update(Cols& p, f4& dq, f4 y, f4 r) noexcept {
   p.c3 -= k2 * bc<3>(pb);
 }
 
+constexpr i4 kSignBit = {static_cast<int>(0x80000000u), static_cast<int>(0x80000000u), static_cast<int>(0x80000000u),
+                         static_cast<int>(0x80000000u)};
 constexpr i4 kLane[4] = {{-1, 0, 0, 0}, {0, -1, 0, 0}, {0, 0, -1, 0}, {0, 0, 0, -1}};
 inline f4 only_lane(f4 v, int i) noexcept { return reinterpret_cast<f4>(reinterpret_cast<i4>(v) & kLane[i]); }
 
@@ -354,7 +356,18 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
 void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, f4 w, float dt) noexcept {
   const float h = 0.5f * dt;
   float c = 1.0f, sc = 1.0f;
-  cos_sinc_sq(h * h * dot4(w, w), c, sc);  // of theta/2 = |w| dt / 2
+  const float a2 = h * h * dot4(w, w);  // (theta/2)^2, theta = |w| dt
+  if (a2 < 0.0625f) {
+    // cos_sinc_sq's series (quaternion.hpp), cos in lane 0 and sinc in lane 1 at once
+    const f4 a2v{a2, a2, a2, a2};
+    const f4 cs = f4{1.0f, 1.0f, 1.0f, 1.0f} -
+                  a2v * (f4{0.5f, 1.0f / 6.0f, 0.0f, 0.0f} -
+                         a2v * (f4{1.0f / 24.0f, 1.0f / 120.0f, 0.0f, 0.0f} - a2v * f4{1.0f / 720.0f, 1.0f / 5040.0f, 0.0f, 0.0f}));
+    c = cs[0];
+    sc = cs[1];
+  } else {
+    cos_sinc_sq(a2, c, sc);
+  }
   const float k = h * sc;
   const f4 wn = Rotation(q).apply(w);  // C_b^n(q^+) w
   // q^- = q^+ (x) delta = F_k q^+
@@ -502,8 +515,9 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
     constexpr float r2 = 0.70710678118654752f;
     qe = f4{-r2 * (q[1] + q[2]), r2 * (q[0] + q[3]), r2 * (q[0] - q[3]), r2 * (q[2] - q[1])};
   }
-  if (qe[0] < 0.0f) qe = -qe;
-  std::memcpy(o.q.data(), &qe, sizeof qe);
+  const f4 sign_w = bc<0>(v4::from_bits(v4::bits(qe) & kSignBit));
+  qe = v4::from_bits(v4::bits(qe) ^ v4::bits(sign_w));
+  std::memcpy(o.q.data(), &qe, sizeof qe);  // w >= 0 (sign of w moved out of all four lanes)
 
   // ZYX Euler angles from C = C_b^n(q) = Rz(yaw) Ry(pitch) Rx(roll) (METHOD.md section 6):
   // roll = atan2(C32, C33), pitch = asin(-C31), yaw = atan2(C21, C11), with C32 = 2(yz + wx),
@@ -534,7 +548,12 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
     eps = -mean;
   }
   const f4 corr = pk + eps;
-  o.euler_comp_deg = {wrap_deg(roll - corr[1]), pitch - corr[2], wrap_deg(yaw - corr[3])};
+  f4 comp = rpy - shuf<1, 2, 3, 0>(corr);  // [roll, pitch, yaw, -] - (p + eps)
+  if (!(comp[0] > -180.0f && comp[0] <= 180.0f && comp[2] > -180.0f && comp[2] <= 180.0f)) {
+    comp[0] = wrap_deg(comp[0]);
+    comp[2] = wrap_deg(comp[2]);
+  }
+  std::memcpy(o.euler_comp_deg.data(), &comp, sizeof o.euler_comp_deg);
   return o;
 }
 
