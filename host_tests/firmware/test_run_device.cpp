@@ -248,8 +248,10 @@ TEST_P(RunDeviceReset, ChipResetMidRunIsDetectedReconfiguredAndSamplesResume) {
     EXPECT_EQ(s.timeouts, 0u) << "a timer keeps ticking through the reset";
   }
   // the estimator started again from the first sample after the recovery: back on the truth
+  // (4.5-5 deg RMS from 6 to 10 s with the built-in parameters; the bound leaves room for retuning,
+  // the comparison with the attitude carried over is the test below)
   ASSERT_GT(r.scored, 500u);
-  EXPECT_LT(r.rms_after_deg, 6.0);
+  EXPECT_LT(r.rms_after_deg, 8.0);
 }
 
 TEST_P(RunDeviceReset, ReinitialisingTheEstimatorAfterTheResetBeatsCarryingItsAttitude) {
