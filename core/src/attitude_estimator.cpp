@@ -2,6 +2,7 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/vec4.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstring>
@@ -128,19 +129,20 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
   //   ENU [q, east, north, up]: acc [s_z - 1, s_y, -s_x, -], mag [mb_y - 1, -mb_z, -, mb_x]
   //   NED [q, north, east, up]: acc [-s_z - 1, -s_y, s_x, -], mag [mb_x - 1, -, mb_z, -mb_y]
   // shared rows weighted w_acc / w_mag, with variance r_shared U; the others U (acc), c U (mag).
+  // Stored as y/2 and R/(4U) (axis_update; exact power-of-2 scalings).
   const float wa = c.w_acc, wm = c.w_mag;
   if (c.ned) {
-    c.y_acc = Quat4(-wa, -1.0f, wa, 0.0f);
-    c.y_mag = Quat4(wm, 0.0f, wm, -1.0f);
-    c.y_acc1 = Quat4(-1.0f, -1.0f, 1.0f, 0.0f);
-    c.r_mag = Quat4(c.r_shared, 1.0f, c.r_shared, c.c_mag);
+    c.y_acc = 0.5f * Quat4(-wa, -1.0f, wa, 0.0f);
+    c.y_mag = 0.5f * Quat4(wm, 0.0f, wm, -1.0f);
+    c.y_acc1 = 0.5f * Quat4(-1.0f, -1.0f, 1.0f, 0.0f);
+    c.r_mag = 0.25f * Quat4(c.r_shared, 1.0f, c.r_shared, c.c_mag);
   } else {
-    c.y_acc = Quat4(wa, wa, -1.0f, 0.0f);
-    c.y_mag = Quat4(wm, -wm, 0.0f, 1.0f);
-    c.y_acc1 = Quat4(1.0f, 1.0f, -1.0f, 0.0f);
-    c.r_mag = Quat4(c.r_shared, c.r_shared, 1.0f, c.c_mag);
+    c.y_acc = 0.5f * Quat4(wa, wa, -1.0f, 0.0f);
+    c.y_mag = 0.5f * Quat4(wm, -wm, 0.0f, 1.0f);
+    c.y_acc1 = 0.5f * Quat4(1.0f, 1.0f, -1.0f, 0.0f);
+    c.r_mag = 0.25f * Quat4(c.r_shared, c.r_shared, 1.0f, c.c_mag);
   }
-  c.y_off = Quat4(-(wa + wm), 0.0f, 0.0f, 0.0f);
+  c.y_off = 0.5f * Quat4(-(wa + wm), 0.0f, 0.0f, 0.0f);
   coef_ = c;
   reset();
 }
@@ -258,14 +260,15 @@ struct Rotation {
 };
 
 // One scalar measurement in the basis B(q^-) (see EstimatorKernel): the row is 2 e_I^T, lane I of
-// y the innovation at q^-, lane I of r its variance; dq the correction so far (in the same basis).
+// yh half the innovation at q^-, lane I of rq a quarter of its variance; dq the correction so far
+// (in the same basis). With S = 4 P_II + r = 4 (P_II + r/4), k2 = 2K = pb / (P_II + r/4) and
+// K (y - 2 dq_I) = k2 (y/2 - dq_I): the textbook numbers bit for bit (the factors are powers of 2).
 template <int I>
-inline void axis_update(Cols& p, f4& dq, f4 y, f4 r) noexcept {
+inline void axis_update(Cols& p, f4& dq, f4 yh, f4 rq) noexcept {
   const f4 pb = I == 0 ? p.c0 : (I == 1 ? p.c1 : (I == 2 ? p.c2 : p.c3));  // P e_I
-  const f4 k = pb * (f4{2.0f, 2.0f, 2.0f, 2.0f} / bc<I>(pb * 4.0f + r));     // K = P H^T / S, S = 4 P_II + r
-  dq += k * bc<I>(y - (dq + dq));  // innovation re-linearised at q^-: same as the batch update
-  const f4 k2 = k + k;             // P -= K (H P) = K (2 pb)^T
-  p.c0 -= k2 * bc<0>(pb);
+  const f4 k2 = pb * (f4{1.0f, 1.0f, 1.0f, 1.0f} / bc<I>(pb + rq));         // 2K = 2 P H^T / S
+  dq += k2 * bc<I>(yh - dq);  // innovation re-linearised at q^-: same as the batch update
+  p.c0 -= k2 * bc<0>(pb);     // P -= K (H P) = 2K pb^T
   p.c1 -= k2 * bc<1>(pb);
   p.c2 -= k2 * bc<2>(pb);
   p.c3 -= k2 * bc<3>(pb);
@@ -422,8 +425,8 @@ void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& dq, f4 q, f4 f, flo
       // ENU rows [q, east, north, up] = lanes [0, 1, 2, 3]: mag [mb_y - 1, -mb_z, -, mb_x];
       // NED rows [q, north, east, up]: mag [mb_x - 1, -, mb_z, -mb_y].
       const f4 mb_sh = Ned ? shuf<1, 0, 3, 2>(mb) : shuf<2, 3, 0, 1>(mb);
-      const f4 y = s_rev * to_f4(coef_.y_acc) + mb_sh * to_f4(coef_.y_mag) + to_f4(coef_.y_off);
-      const f4 r = to_f4(coef_.r_mag) * u;
+      const f4 y = s_rev * to_f4(coef_.y_acc) + mb_sh * to_f4(coef_.y_mag) + to_f4(coef_.y_off);  // y/2
+      const f4 r = to_f4(coef_.r_mag) * u;                                                          // R/4
       axis_update<0>(p, dq, y, r);
       axis_update<1>(p, dq, y, r);
       axis_update<2>(p, dq, y, r);
@@ -433,8 +436,9 @@ void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& dq, f4 q, f4 f, flo
     flags |= kFlagMagRejected;
   }
   // accelerometer rows only: [q, 1, 2] (the rotation about up is not observed)
-  const f4 y = s_rev * to_f4(coef_.y_acc1) + f4{-1.0f, 0.0f, 0.0f, 0.0f};
-  const f4 r{u, u, u, u};
+  const f4 y = s_rev * to_f4(coef_.y_acc1) + f4{-0.5f, 0.0f, 0.0f, 0.0f};  // y/2
+  const float uq = 0.25f * u;                                                // R/4
+  const f4 r{uq, uq, uq, uq};
   axis_update<0>(p, dq, y, r);
   axis_update<1>(p, dq, y, r);
   axis_update<2>(p, dq, y, r);
@@ -549,7 +553,8 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
   }
   const f4 corr = pk + eps;
   f4 comp = rpy - shuf<1, 2, 3, 0>(corr);  // [roll, pitch, yaw, -] - (p + eps)
-  if (!(comp[0] > -180.0f && comp[0] <= 180.0f && comp[2] > -180.0f && comp[2] <= 180.0f)) {
+  const f4 abs_comp = v4::from_bits(v4::bits(comp) & ~kSignBit);
+  if (!(std::max(abs_comp[0], abs_comp[2]) < 180.0f)) {  // roll or yaw outside (-180, 180)
     comp[0] = wrap_deg(comp[0]);
     comp[2] = wrap_deg(comp[2]);
   }

@@ -88,7 +88,7 @@ class AttitudeEstimator {
     V3 eps = V3::Zero();
     Quat4 psi0 = Quat4::Zero();  // [0, Psi_0] [deg]
     // The 4-row update (the .cpp) as lane-wise vectors over the basis axes [q, e1, e2, e3] (x) q:
-    // y = y_acc (.) [s_z s_y s_x 0] + y_mag (.) (shuffled m_bar) + y_off, R = U r_mag.
+    // y/2 = y_acc (.) [s_z s_y s_x 0] + y_mag (.) (shuffled m_bar) + y_off, R/4 = U r_mag.
     Quat4 y_acc = Quat4::Zero();    // weights of the accelerometer innovations (with magnetometer)
     Quat4 y_mag = Quat4::Zero();    // weights of the magnetometer innovations
     Quat4 y_off = Quat4::Zero();    // constant part (-w_acc - w_mag on the q row)
