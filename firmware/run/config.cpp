@@ -233,6 +233,7 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
       {"synthetic_duration_s", number(c.synthetic_duration_s, 0.0, 86400.0, true)},
+      {"synthetic_rest_s", number(c.synthetic_rest_s, 0.0, 86400.0)},
       {"synthetic_seed", [&c](const toml::node& n) -> std::string {
          auto i = n.value_exact<std::int64_t>();
          if (!i || *i < 0) return "expected a non-negative integer";

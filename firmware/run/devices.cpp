@@ -143,6 +143,7 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
       sp.seed = cfg.synthetic_seed;
       sp.rate_hz = rate;
       sp.duration_s = cfg.duration_s > 0.0 ? cfg.duration_s + 1.0 : cfg.synthetic_duration_s;
+      sp.rest_s = cfg.synthetic_rest_s;
       im.source = std::make_unique<drivers::SyntheticMotion>(sp);
       dev.description = std::string(d.kind == DeviceKind::SimSpi ? "sim-spi" : "sim-i2c") + ":synthetic (seed " +
                         std::to_string(cfg.synthetic_seed) + ")";

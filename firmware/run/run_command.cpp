@@ -226,6 +226,10 @@ int cmd_run(int argc, char** argv) {
   auto* o_cpu = app.add_option("--cpu", cpu, "pin to this CPU (fails if not possible)");
   auto* o_synth = app.add_option("--synthetic-duration", synth_duration, "length of the synthetic motion in seconds (default 20)");
   auto* o_seed = app.add_option("--seed", seed, "seed of the synthetic motion (default 1)");
+  double synth_rest = 0.0;
+  auto* o_rest = app.add_option("--synthetic-rest", synth_rest,
+      "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
+      "start-up gyro bias stage averages that rest)");
   app.add_flag("--latency-report", cfg.latency_report,
                "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
   app.add_option("--inject", inject,
@@ -298,6 +302,10 @@ int cmd_run(int argc, char** argv) {
     cfg.synthetic_duration_s = synth_duration;
   }
   if (*o_seed) cfg.synthetic_seed = seed;
+  if (*o_rest) {
+    if (!(synth_rest >= 0.0)) return usage_error("--synthetic-rest: must be >= 0 s");
+    cfg.synthetic_rest_s = synth_rest;
+  }
   (void)o_record;
   (void)o_est;
   cfg.inject = inject;

@@ -50,6 +50,7 @@ struct RunConfig {
   int accel_range_g = 16;             // 2 | 4 | 8 | 16
   int dlpf_hz = 92;                   // chip DLPF bandwidth (gyro)
   double synthetic_duration_s = 20.0; // length of the synthetic motion (sim-*:synthetic)
+  double synthetic_rest_s = 0.0;      // the synthetic sensor rests this long before it moves
   std::uint64_t synthetic_seed = 1;
   // [output]
   Protocols protocols{false, false, true};
