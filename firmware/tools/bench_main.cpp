@@ -15,6 +15,7 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/synthetic.hpp"
 #include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
 
@@ -33,7 +34,9 @@ int cmd_bench(int argc, char** argv) {
   std::string estimator = std::string(core::to_string(core::EstimatorKind::EkfComp));
   long long samples = 1000000;
   app.add_option("--estimator", estimator,
-                 "estimator: " + std::string(core::estimator_kind_names()) + " (default parameters)")
+                 "estimator: " + std::string(core::estimator_kind_names()) +
+                     " (the paper's parameters, core defaults), or default (the built-in default_params.toml: "
+                     "what ahrs run and ahrs replay use, with the start-up gyro bias stage)")
       ->capture_default_str();
   app.add_option("--samples", samples, "number of estimator steps (>= 0)")->capture_default_str();
   try {
@@ -42,7 +45,9 @@ int cmd_bench(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 2;
   }
   core::EstimatorParams params;
-  if (!core::parse_estimator_kind(estimator, params.kind)) {
+  if (estimator == "default") {
+    params = tools::default_params();
+  } else if (!core::parse_estimator_kind(estimator, params.kind)) {
     std::fprintf(stderr, "%s: --estimator: unknown estimator '%s' (expected one of %s)\n", argv[0],
                  estimator.c_str(), std::string(core::estimator_kind_names()).c_str());
     return 2;
