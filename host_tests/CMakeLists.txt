@@ -36,6 +36,12 @@ function(ahrs_add_test name)
   endforeach()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} ahrs_test_support GTest::gtest_main GTest::gmock ahrs_warnings)
+  if(CMAKE_CROSSCOMPILING)
+    # The test runs under qemu-user (CMAKE_CROSSCOMPILING_EMULATOR). qemu-user 7.2 (Debian 12) hangs
+    # (aarch64) or crashes (arm) in pthread_create on this workplace's kernel: multi-threaded tests
+    # skip themselves there (see README, "Known limits").
+    target_compile_definitions(${name} PRIVATE AHRS_TEST_UNDER_EMULATOR=1)
+  endif()
   gtest_discover_tests(${name}
     DISCOVERY_MODE PRE_TEST
     DISCOVERY_TIMEOUT 60

@@ -26,13 +26,16 @@ const std::vector<ReplayData>& short_set() {
     ReadOptions ro;
     ro.max_rows = 14000;
     std::string err;
-    if (!load_all(files, data, ro, 2, true, err)) data.clear();
+    if (!load_all(files, data, ro, 1, true, err)) data.clear();
   }
   return data;
 }
 }  // namespace
 
 TEST(Evaluation, SameResultsForAnyThreadCount) {
+#ifdef AHRS_TEST_UNDER_EMULATOR
+  GTEST_SKIP() << "threads under qemu-user: pthread_create hangs (qemu 7.2 aarch64) or crashes (arm) here";
+#endif
   const auto& d = short_set();
   ASSERT_EQ(d.size(), 3u) << "BROAD files not found in " << ahrs::test::broad_dir();
   SetEvalOptions a, b;
