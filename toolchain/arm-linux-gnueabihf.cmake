@@ -14,3 +14,9 @@ set(CMAKE_FIND_ROOT_PATH_MODE_LIBRARY BOTH)
 set(CMAKE_FIND_ROOT_PATH_MODE_INCLUDE BOTH)
 set(CMAKE_FIND_ROOT_PATH_MODE_PACKAGE BOTH)
 set(CMAKE_CROSSCOMPILING_EMULATOR "qemu-arm;-L;/usr/arm-linux-gnueabihf")
+# 64-bit file offsets (glibc's stat64/getdents64 behind the usual names): without them readdir()
+# fails with EOVERFLOW on ext4 directories (64-bit hash d_off), which broke reading the BROAD folder
+# under qemu-arm, and a board would fail the same way. time_t stays 32-bit: libgpiod's
+# gpiod_line_event carries a struct timespec, and Debian 12's armhf libgpiod is built with it.
+set(CMAKE_C_FLAGS_INIT "-D_FILE_OFFSET_BITS=64")
+set(CMAKE_CXX_FLAGS_INIT "-D_FILE_OFFSET_BITS=64")
