@@ -55,16 +55,18 @@ Status ErrorInfo::set(Status s, std::string_view what, std::string_view path, in
                       std::string_view detail) noexcept {
   status = s;
   errno_value = e;
+  // "what path: ..." or, without a path, "what: ..."
+  const char* sep = path.empty() ? "" : " ";
   if (e != 0) {
     char buf[96];
     // GNU strerror_r returns a pointer that may or may not be buf.
     const char* text = strerror_r(e, buf, sizeof buf);
-    std::snprintf(message, sizeof message, "%.*s %.*s: %s (errno %d)", static_cast<int>(what.size()),
-                  what.data(), static_cast<int>(path.size()), path.data(), text, e);
+    std::snprintf(message, sizeof message, "%.*s%s%.*s: %s (errno %d)", static_cast<int>(what.size()),
+                  what.data(), sep, static_cast<int>(path.size()), path.data(), text, e);
   } else {
-    std::snprintf(message, sizeof message, "%.*s %.*s: %.*s", static_cast<int>(what.size()),
-                  what.data(), static_cast<int>(path.size()), path.data(),
-                  static_cast<int>(detail.size()), detail.data());
+    std::snprintf(message, sizeof message, "%.*s%s%.*s: %.*s", static_cast<int>(what.size()), what.data(),
+                  sep, static_cast<int>(path.size()), path.data(), static_cast<int>(detail.size()),
+                  detail.data());
   }
   return s;
 }
