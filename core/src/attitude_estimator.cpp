@@ -1,5 +1,6 @@
 // The paper's EKF + error compensator, per METHOD.md. See attitude_estimator.hpp.
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/core/vec4.hpp"
 
 #include <algorithm>
@@ -26,28 +27,6 @@ bool finite_positive(float x) noexcept { return std::isfinite(x) && x > 0.0f; }
 
 }  // namespace
 
-std::string_view to_string(EstimatorKind kind) noexcept {
-  switch (kind) {
-    case EstimatorKind::Ekf:
-      return "ekf";
-    case EstimatorKind::EkfComp:
-      return "ekf+comp";
-  }
-  return "unknown";
-}
-
-bool parse_estimator_kind(std::string_view name, EstimatorKind& kind) noexcept {
-  for (EstimatorKind k : {EstimatorKind::Ekf, EstimatorKind::EkfComp}) {
-    if (name == to_string(k)) {
-      kind = k;
-      return true;
-    }
-  }
-  return false;
-}
-
-std::string_view estimator_kind_names() noexcept { return "ekf|ekf+comp"; }
-
 std::string_view validate_params(const EstimatorParams& p) noexcept {
   const EkfParams& e = p.ekf;
   if (!finite_positive(e.sigma_g_rads)) return "ekf.sigma_g_rads must be a finite number > 0 [rad/s]";
@@ -67,7 +46,7 @@ std::string_view validate_params(const EstimatorParams& p) noexcept {
   if (!std::isfinite(b.min_rest_s) || b.min_rest_s < 0.0f) return "gyro_bias.min_rest_s must be a finite number >= 0 [s]";
   if (!finite_positive(b.rest_gyr_rads)) return "gyro_bias.rest_gyr_rads must be a finite number > 0 [rad/s]";
   if (!finite_positive(b.rest_acc_ms2)) return "gyro_bias.rest_acc_ms2 must be a finite number > 0 [m/s^2]";
-  return "";
+  return validate_robust_params(p.robust);
 }
 
 bool triad(const V3& f_b, const V3& m_b, const V3& up_n, const V3& north_n, Quat4& q) noexcept {
@@ -149,6 +128,7 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
 
 void AttitudeEstimator::reset() noexcept {
   state_ = State{};
+  carry_ = {0.0f, 0.0f, 0.0f};
   gyro_bias_.configure(params_.gyro_bias);
 }
 
@@ -523,17 +503,8 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
   qe = v4::from_bits(v4::bits(qe) ^ v4::bits(sign_w));
   std::memcpy(o.q.data(), &qe, sizeof qe);  // w >= 0 (sign of w moved out of all four lanes)
 
-  // ZYX Euler angles from C = C_b^n(q) = Rz(yaw) Ry(pitch) Rx(roll) (METHOD.md section 6):
-  // roll = atan2(C32, C33), pitch = asin(-C31), yaw = atan2(C21, C11), with C32 = 2(yz + wx),
-  // -C31 = 2(wy - xz), C21 = 2(xy + wz), C33 = 1 - 2(xx + yy), C11 = 1 - 2(yy + zz) (unit q). Pitch
-  // as atan2(-C31, |(C32, C33)|) (the rows of C are unit): the same angle, better conditioned near
-  // +-90 deg, no clamp; the three atan2 in one vector call (no libm call). Lane 3 is unused.
-  const f4 yv = (shuf<2, 0, 1, 3>(q) * shuf<3, 2, 2, 3>(q) + shuf<0, 1, 0, 3>(q) * shuf<1, 3, 3, 3>(q) *
-                 f4{1.0f, -1.0f, 1.0f, 1.0f}) * 2.0f;  // [C32, -C31, C21, -]
-  const f4 sq = q * q;
-  f4 xv = f4{1.0f, 1.0f, 1.0f, 1.0f} - (shuf<1, 0, 2, 0>(sq) + shuf<2, 0, 3, 0>(sq)) * 2.0f;  // [C33, -, C11, -]
-  xv[1] = std::sqrt(yv[0] * yv[0] + xv[0] * xv[0]);
-  const f4 rpy = v4::atan2_fast4(yv, xv) * kRadToDeg;
+  // ZYX Euler angles (vec4.hpp), of the nav-frame q.
+  const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;
   const float roll = rpy[0], pitch = rpy[1], yaw = rpy[2];
   o.euler_deg = {roll, pitch, yaw};
   if (!coef_.compensate) {

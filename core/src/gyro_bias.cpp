@@ -58,16 +58,32 @@ const Vec3f& StartupGyroBias::update(const Vec3f& gyr_rads, const Vec3f& acc_ms2
 // flags them); the current bias is still subtracted.
 
 Output AttitudeEstimator::step(const Sample& s) noexcept {
-  if (params_.gyro_bias.window_s <= 0.0f) return step_ekf(s);
-  const bool finite = std::isfinite(s.gyr_rads[0] + s.gyr_rads[1] + s.gyr_rads[2] + s.acc_ms2[0] + s.acc_ms2[1] +
-                                    s.acc_ms2[2]) &&
-                      std::isfinite(s.dt_s);
-  const Vec3f b = finite ? gyro_bias_.update(s.gyr_rads, s.acc_ms2, s.dt_s) : gyro_bias_.bias();
+  const bool carried = (carry_[0] != 0.0f) | (carry_[1] != 0.0f) | (carry_[2] != 0.0f);
+  if (params_.gyro_bias.window_s <= 0.0f && !carried) return step_ekf(s);
   Sample c = s;
-  c.gyr_rads = {s.gyr_rads[0] - b[0], s.gyr_rads[1] - b[1], s.gyr_rads[2] - b[2]};
+  c.gyr_rads = {s.gyr_rads[0] - carry_[0], s.gyr_rads[1] - carry_[1], s.gyr_rads[2] - carry_[2]};
+  Vec3f b{};
+  if (params_.gyro_bias.window_s > 0.0f) {
+    const bool finite = std::isfinite(c.gyr_rads[0] + c.gyr_rads[1] + c.gyr_rads[2] + s.acc_ms2[0] + s.acc_ms2[1] +
+                                      s.acc_ms2[2]) &&
+                        std::isfinite(s.dt_s);
+    b = finite ? gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s) : gyro_bias_.bias();
+    c.gyr_rads = {c.gyr_rads[0] - b[0], c.gyr_rads[1] - b[1], c.gyr_rads[2] - b[2]};
+  }
   Output o = step_ekf(c);
-  o.gyro_bias_rads = b;
+  o.gyro_bias_rads = {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
   return o;
+}
+
+Vec3f AttitudeEstimator::gyro_bias() const noexcept {
+  const Vec3f& b = gyro_bias_.bias();
+  return {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
+}
+
+void AttitudeEstimator::reinitialise() noexcept {
+  const Vec3f b = gyro_bias();
+  reset();
+  carry_ = b;
 }
 
 }  // namespace ahrs::core

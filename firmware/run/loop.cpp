@@ -48,7 +48,7 @@ std::int64_t LatencyHistogram::quantile_ns(double q) const noexcept {
 // ---- loop -----------------------------------------------------------------------------------
 
 RunLoop::RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy, ImuSource& imu,
-                 core::AttitudeEstimator& estimator) noexcept
+                 core::Estimator& estimator) noexcept
     : opt_(opt), clock_(clock), drdy_(drdy), imu_(imu), est_(estimator), mavlink_(opt.sysid, opt.compid) {
   backoff_ns_ = opt_.reopen_backoff_min_ns;
 }
@@ -226,13 +226,10 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     // ms) are lost, and the EKF does not predict over a gap longer than dt_max_s, so it would carry
     // an attitude that missed that motion and converge back slowly (synthetic motion, 0.4-0.6 s
     // gap at 4 s: 7-15 deg RMS attitude error from 6 to 10 s instead of 4.5-5). Start again from
-    // this sample (TRIAD). The start-up gyro bias is a property of the sensor, not of the chip's
-    // configuration: reset() restarts that stage too (which finds no rest while moving), so the
-    // bias found so far is carried and subtracted here.
+    // this sample. The gyro bias is a property of the sensor, not of the chip's configuration:
+    // reinitialise() keeps what the estimator learned of it.
     if (opt_.reinit_after_reset) {
-      const core::Vec3f& b = est_.gyro_bias().bias();
-      for (std::size_t i = 0; i < 3; ++i) gyro_bias_carry_[i] += b[i];
-      est_.reset();
+      est_.reinitialise();
       ++stats_.estimator_resets;
     }
   }
@@ -261,8 +258,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ = s.t_ns;
     next_heartbeat_ns_ = s.t_ns;
   }
-  in.gyr_rads = {s.gyr_rads[0] - gyro_bias_carry_[0], s.gyr_rads[1] - gyro_bias_carry_[1],
-                 s.gyr_rads[2] - gyro_bias_carry_[2]};
+  in.gyr_rads = s.gyr_rads;
   in.acc_ms2 = s.acc_ms2;
   in.mag_uT = s.mag_uT;
   // The AK8963 measures at 100 Hz: between measurements the driver repeats the last value and
@@ -278,7 +274,8 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   have_prev_ = true;
   ++stats_.samples;
   stats_.last_t_ns = s.t_ns;
-  for (std::size_t b = 0; b < 6; ++b)
+  stats_.gyro_bias_rads = out.gyro_bias_rads;
+  for (std::size_t b = 0; b < core::kOutputFlagCount; ++b)
     if (out.flags & (1u << b)) ++stats_.est_flag_counts[b];
 
   const double t_s = static_cast<double>(s.t_ns - origin_ns_) * 1e-9;

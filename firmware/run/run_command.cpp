@@ -14,6 +14,8 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/commands.hpp"
@@ -137,10 +139,15 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
                static_cast<double>(s.max_gap_ns) * 1e-6);
   std::fprintf(o, "  estimator      initialising=%llu acc_rejected=%llu mag_rejected=%llu mag_stale=%llu "
-               "gyro_invalid=%llu dt_clamped=%llu (steps with the flag)\n",
+               "gyro_invalid=%llu dt_clamped=%llu rest=%llu mag_disturbed=%llu mag_offset=%llu (steps with the "
+               "flag); gyro bias now %.4f %.4f %.4f deg/s\n",
                static_cast<unsigned long long>(s.est_flag_counts[0]), static_cast<unsigned long long>(s.est_flag_counts[1]),
                static_cast<unsigned long long>(s.est_flag_counts[2]), static_cast<unsigned long long>(s.est_flag_counts[3]),
-               static_cast<unsigned long long>(s.est_flag_counts[4]), static_cast<unsigned long long>(s.est_flag_counts[5]));
+               static_cast<unsigned long long>(s.est_flag_counts[4]), static_cast<unsigned long long>(s.est_flag_counts[5]),
+               static_cast<unsigned long long>(s.est_flag_counts[6]), static_cast<unsigned long long>(s.est_flag_counts[7]),
+               static_cast<unsigned long long>(s.est_flag_counts[8]), static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
+               static_cast<double>(s.gyro_bias_rads[1]) * 57.29577951308232,
+               static_cast<double>(s.gyro_bias_rads[2]) * 57.29577951308232);
   std::fprintf(o, "  telemetry      %llu output slots (%.1f Hz), %llu messages, %llu bytes written, %llu bytes "
                "dropped, %llu short writes, %llu write failures, %llu reopens (%llu attempts), %llu SIGHUP reopens\n",
                static_cast<unsigned long long>(s.outputs),
@@ -361,7 +368,7 @@ int cmd_run(int argc, char** argv) {
       return 1;
     }
   }
-  core::AttitudeEstimator estimator(cfg.estimator);
+  core::AnyEstimator estimator(cfg.estimator);
 
   LoopOptions lo;
   lo.protocols = cfg.protocols;

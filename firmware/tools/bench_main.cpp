@@ -13,6 +13,7 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/synthetic.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/report.hpp"
@@ -60,7 +61,7 @@ int cmd_bench(int argc, char** argv) {
   core::SyntheticImu imu;
   for (core::Sample& s : g_buffer) s = imu.next();
 
-  core::AttitudeEstimator est(params);
+  core::AnyEstimator est(params);
   // Initialise on the first sample outside the timed loop, so every timed call is a full step.
   (void)est.step(g_buffer[0]);
   g_buffer[0].dt_s = 1.0f / 400.0f;  // the wrap-around step from the last sample is a normal step

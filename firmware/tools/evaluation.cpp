@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 
 namespace ahrs::firmware::tools {
 namespace {
@@ -17,7 +18,7 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
               std::string& error) {
   r = RunResult{};
   r.params = params;
-  core::AttitudeEstimator est(params);
+  core::AnyEstimator est(params);
   const core::NavFrame frame = params.ekf.frame;
   const bool comp = params.kind == core::EstimatorKind::EkfComp;
   const std::size_t n = opt.max_samples != 0 ? std::min(opt.max_samples, data.rows.size()) : data.rows.size();
@@ -239,6 +240,7 @@ namespace ahrs::firmware::tools {
 namespace {
 core::EstimatorParams ekf_pass_params(const core::EstimatorParams& base) {
   core::EstimatorParams p = base;
+  if (base.kind == core::EstimatorKind::Robust) return p;  // no compensator on top of it
   p.kind = core::EstimatorKind::EkfComp;  // Psi and its integral are needed for the fit
   p.comp.kp = {0.0f, 0.0f, 0.0f};
   p.comp.ki = {0.0f, 0.0f, 0.0f};
@@ -284,6 +286,7 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
       all_time[c].merge(out[i].ekf.fit_time[c]);
     }
   pooled = base.comp;
+  if (base.kind == core::EstimatorKind::Robust) return true;  // no Psi: nothing to fit
   if (!fit_compensator(all, pooled, error)) {
     error = "pooled fit over " + std::to_string(n) + " files: " + error;
     return false;
@@ -364,7 +367,7 @@ bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::Est
   std::vector<std::string> errs(n);
   std::vector<char> ok(n, 1);
   core::EstimatorParams p = base;
-  p.kind = core::EstimatorKind::Ekf;
+  if (p.kind == core::EstimatorKind::EkfComp) p.kind = core::EstimatorKind::Ekf;  // the EKF's own error
   parallel_for(n, threads, [&](std::size_t i) {
     RunOptions ro;
     ro.max_samples = max_samples;

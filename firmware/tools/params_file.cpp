@@ -9,6 +9,7 @@
 #include <toml++/toml.h>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/robust_estimator.hpp"
 
 namespace ahrs::firmware::tools {
 
@@ -102,6 +103,41 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
                 ", found '" + s + "'";
         return false;
       }
+    } else if (key == "robust") {
+      const auto* t = v.as_table();
+      if (t == nullptr) {
+        error = at(name, v.source()) + key + ": expected a table [" + key + "]";
+        return false;
+      }
+      for (auto&& [k2, v2] : *t) {
+        const std::string key2(k2.str());
+        const std::string full = key + "." + key2;
+        bool found = false;
+        for (const auto& f : core::kRobustFloatFields) {
+          if (key2 != f.key) continue;
+          found = true;
+          if (!get_float(name, full, v2, Rule::NonNegative, p.robust.*f.member, error)) return false;
+        }
+        for (const auto& f : core::kRobustBoolFields) {
+          if (key2 != f.key) continue;
+          found = true;
+          const auto* b = v2.as_boolean();
+          if (b == nullptr) {
+            error = at(name, v2.source()) + full + ": expected true or false";
+            return false;
+          }
+          p.robust.*f.member = b->get();
+        }
+        if (key2 == "bias_seed_rads") {
+          found = true;
+          if (!get_vec3(name, full, v2, p.robust.bias_seed_rads, error)) return false;
+        }
+        if (!found) {
+          const auto src = k2.source().begin.line != 0 ? k2.source() : v2.source();
+          error = at(name, src) + "unknown key '" + full + "'";
+          return false;
+        }
+      }
     } else if (key == "ekf" || key == "compensator" || key == "gyro_bias") {
       const auto* t = v.as_table();
       if (t == nullptr) {
@@ -172,7 +208,7 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
       }
     } else {
       const auto src = k.source().begin.line != 0 ? k.source() : v.source();
-      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf], [compensator] or [gyro_bias])";
+      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf], [compensator], [gyro_bias] or [robust])";
       return false;
     }
   }
@@ -242,6 +278,13 @@ std::string format_params(const core::EstimatorParams& p, const std::string& com
                 "[gyro_bias]\nwindow_s = %.9g\nmin_rest_s = %.9g\nrest_gyr_rads = %.9g\nrest_acc_ms2 = %.9g\n",
                 d(b.window_s), d(b.min_rest_s), d(b.rest_gyr_rads), d(b.rest_acc_ms2));
   s += buf;
+  s += "\n[robust]\n";
+  for (const auto& f : core::kRobustFloatFields) {
+    std::snprintf(buf, sizeof buf, "%s = %.9g\n", f.key, d(p.robust.*f.member));
+    s += buf;
+  }
+  for (const auto& f : core::kRobustBoolFields) s += std::string(f.key) + (p.robust.*f.member ? " = true\n" : " = false\n");
+  v3("bias_seed_rads", p.robust.bias_seed_rads);
   return s;
 }
 

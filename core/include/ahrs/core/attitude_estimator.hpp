@@ -15,6 +15,7 @@
 #include <string_view>
 
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/estimator_iface.hpp"
 #include "ahrs/core/gyro_bias.hpp"
 #include "ahrs/core/quaternion.hpp"
 
@@ -43,20 +44,27 @@ Vec3f compensator_p(const CompensatorParams& comp, const Vec3f& psi_deg, const V
 // pass with eps = -mean(p) over the record.
 Vec3f compensate_euler(const Vec3f& euler_deg, const Vec3f& p_deg, const Vec3f& eps_deg) noexcept;
 
-class AttitudeEstimator {
+class AttitudeEstimator final : public Estimator {
  public:
   AttitudeEstimator() noexcept { configure(EstimatorParams{}); }
   explicit AttitudeEstimator(const EstimatorParams& p) noexcept { configure(p); }
 
   // Sets the parameters, derives the coefficients and resets the state.
-  void configure(const EstimatorParams& params) noexcept;
-  // Back to "not initialised": the next sample(s) start TRIAD again. Parameters are kept.
-  void reset() noexcept;
+  void configure(const EstimatorParams& params) noexcept override;
+  // Back to "not initialised": the next sample(s) start TRIAD again, the start-up gyro bias stage
+  // too, and no bias is carried. Parameters are kept.
+  void reset() noexcept override;
+  // As reset(), but the bias found so far (start-up stage + seed) is carried and subtracted.
+  void reinitialise() noexcept override;
   // One sample. Never produces NaN from bad input: see OutputFlag. With params.gyro_bias.window_s
   // > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first (core/src/gyro_bias.cpp).
-  Output step(const Sample& s) noexcept;
-  const StartupGyroBias& gyro_bias() const noexcept { return gyro_bias_; }
-  const EstimatorParams& params() const noexcept { return params_; }
+  Output step(const Sample& s) noexcept override;
+  const EstimatorParams& params() const noexcept override { return params_; }
+  // The carried bias plus the start-up stage's.
+  Vec3f gyro_bias() const noexcept override;
+  void seed_gyro_bias(const Vec3f& b) noexcept override { carry_ = b; }
+  const StartupGyroBias& startup_bias() const noexcept { return gyro_bias_; }
+  const Vec3f& carried_bias() const noexcept { return carry_; }
 
   // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
   bool initialised() const noexcept { return state_.initialised; }
@@ -126,6 +134,7 @@ class AttitudeEstimator {
   Coefficients coef_{};
   State state_{};
   StartupGyroBias gyro_bias_{};
+  Vec3f carry_{};  // subtracted before everything (seed, or carried over reinitialise())
 };
 
 }  // namespace ahrs::core

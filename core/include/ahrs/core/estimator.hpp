@@ -20,6 +20,7 @@ enum class Vertical : std::uint8_t { Measured, Predicted };  // METHOD.md A4
 enum class EstimatorKind : std::uint8_t {
   Ekf,      // the paper's 4-state EKF alone
   EkfComp,  // EKF + error prediction filter + PI + regulator
+  Robust,   // RobustEstimator: tilt/heading split, gyro bias tracking, disturbance rejection
 };
 enum class Regulator : std::uint8_t {
   Fixed,    // eps taken from the parameters (e.g. fitted by `ahrs tune`)
@@ -35,7 +36,12 @@ enum OutputFlag : std::uint32_t {
   kFlagMagStale = 1u << 3,      // no fresh magnetometer sample this step (input said so)
   kFlagGyroInvalid = 1u << 4,   // non-finite gyro or dt: prediction skipped
   kFlagDtClamped = 1u << 5,     // dt outside (0, dt_max_s]: step treated as a gap
+  kFlagRest = 1u << 6,          // robust: the rest detector says the sensor is still
+  kFlagMagDisturbed = 1u << 7,  // robust: a fresh field outside the reference norm/dip: not used
+  kFlagMagOffset = 1u << 8,     // robust: the heading was corrected from the offset-corrected field
 };
+// Number of OutputFlag bits (for per-bit counters).
+inline constexpr unsigned kOutputFlagCount = 9;
 
 struct EkfParams {
   float sigma_g_rads = 0.005f;    // per-sample gyro noise std incl. unmodelled bias [rad/s]
@@ -66,11 +72,51 @@ struct GyroBiasParams {
   float rest_acc_ms2 = 0.5f;    // | |acc| - running mean of |acc| | above this is motion [m/s^2]
 };
 
+// RobustEstimator (robust_estimator.hpp). Defaults: the values `ahrs tune --robust` found on the 13
+// BROAD developer files (firmware/tools/default_params.toml holds the shipped set).
+struct RobustParams {
+  float tau_acc_s = 3.0f;   // each of the two low-pass stages of the specific force in I [s]
+  float tau_mag_s = 9.0f;   // heading correction time constant [s]
+  float dt_max_s = 0.1f;    // a larger dt is a gap: no prediction, flag set [s]
+  // rest detector: low-passed gyro and accelerometer, deviations below the thresholds for rest_min_s
+  float rest_tau_s = 0.5f;
+  float rest_gyr_rads = 0.035f;  // |gyr - lp| and |lp - bias| limit [rad/s] (2 deg/s)
+  float rest_acc_ms2 = 0.5f;     // |acc - lp| limit [m/s^2]
+  float rest_min_s = 1.5f;
+  // gyro bias (one variance shared by the three axes)
+  float bias_sigma0_rads = 0.0087f;      // initial std [rad/s] (0.5 deg/s)
+  float bias_sigma_rest_rads = 0.0005f;  // rest measurement std, per rest_tau_s [rad/s]
+  float bias_sigma_motion_rads = 0.002f; // motion measurement std, per tau_acc_s [rad/s]
+  float bias_forget_s = 100.0f;          // time for the variance to grow back to sigma0^2 [s]
+  float bias_limit_rads = 0.035f;        // |bias| per axis is clipped here [rad/s] (2 deg/s)
+  Vec3f bias_seed_rads{};                // start value of the bias (e.g. from a calibration) [rad/s]
+  // magnetometer
+  float mag_norm_th = 0.1f;        // accepted |B| within +-th * reference [-]
+  float mag_dip_th_deg = 10.0f;    // accepted dip within +-th of the reference [deg]
+  float mag_ref_tau_s = 20.0f;     // reference norm/dip learning [s]
+  float mag_undisturbed_s = 0.5f;  // time inside the gate before samples are used again [s]
+  float mag_reject_max_s = 60.0f;  // gyro-only at most this long [s] ...
+  float mag_reject_gain = 0.5f;    // ... then the heading gain is scaled by this [-]
+  float mag_new_field_s = 20.0f;   // a steady new field (with rotation) is accepted after [s]
+  float mag_new_field_first_s = 5.0f;  // the same before any field was confirmed [s]
+  float mag_new_field_rate_rads = 0.35f;  // rotation needed for that time to count [rad/s]
+  float mag_offset_tau_s = 2.0f;   // sensor-frame offset estimate low-pass [s]
+  float mag_offset_min_uT = 5.0f;  // smaller offsets are not used [uT]
+  // mechanisms (off = the ablation of the README)
+  bool bias_rest = true;       // bias from rest phases
+  bool bias_motion = true;     // bias from the tilt correction in motion
+  bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
+  bool mag_gating = true;      // false: every fresh field sample is used
+  bool mag_offset = true;      // sensor-frame offset tracking
+  bool acc_lowpass = true;     // false: one stage with the gain of tau_acc_s (a complementary filter)
+};
+
 struct EstimatorParams {
   EstimatorKind kind = EstimatorKind::EkfComp;
   EkfParams ekf{};
   CompensatorParams comp{};
   GyroBiasParams gyro_bias{};
+  RobustParams robust{};
 };
 
 // One input sample in SI units, sensor frame (mag already in the accel/gyro axes).
@@ -89,7 +135,8 @@ struct Output {
   Vec3f psi_deg{};                  // error prediction filter state Psi_k [deg]
   Vec3f psi_int_degs{};             // integral of Psi [deg s]
   std::uint32_t flags = 0;          // OutputFlag bits
-  Vec3f gyro_bias_rads{};           // the start-up gyro bias subtracted from this sample [rad/s]
+  Vec3f gyro_bias_rads{};           // the gyro bias subtracted from this sample [rad/s]
+  float mag_age_s = 0.0f;           // robust: time since the last accepted magnetometer update [s]
 };
 
 }  // namespace ahrs::core

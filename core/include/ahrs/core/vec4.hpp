@@ -4,6 +4,7 @@
 // Internal to core/ (attitude_estimator.cpp and its tests). Header-only, no OS, no heap.
 #pragma once
 
+#include <cmath>
 #include <cstring>
 
 namespace ahrs::core::v4 {
@@ -74,6 +75,21 @@ inline f4 atan2_fast4(f4 y, f4 x) noexcept {
   const i4 neg_x = x < kZero;
   r = from_bits(bits(r) ^ (neg_x & kSign)) + from_bits(bits(kPi) & neg_x);  // pi - r
   return from_bits(bits(r) ^ ((y < kZero) & kSign));
+}
+
+// ZYX Euler angles [roll, pitch, yaw, -] in radians of the unit quaternion q = [w, x, y, z] (C = C_b^n
+// = Rz(yaw) Ry(pitch) Rx(roll), METHOD.md section 6): roll = atan2(C32, C33), pitch = asin(-C31),
+// yaw = atan2(C21, C11), with C32 = 2(yz + wx), -C31 = 2(wy - xz), C21 = 2(xy + wz),
+// C33 = 1 - 2(xx + yy), C11 = 1 - 2(yy + zz). Pitch as atan2(-C31, |(C32, C33)|) (the rows of C
+// are unit): the same angle, better conditioned near +-90 deg, no clamp; the three atan2 in one
+// vector call (no libm call). Lane 3 is unused.
+inline f4 euler_zyx_rad(f4 q) noexcept {
+  const f4 yv = (shuf<2, 0, 1, 3>(q) * shuf<3, 2, 2, 3>(q) + shuf<0, 1, 0, 3>(q) * shuf<1, 3, 3, 3>(q) *
+                 f4{1.0f, -1.0f, 1.0f, 1.0f}) * 2.0f;  // [C32, -C31, C21, -]
+  const f4 sq = q * q;
+  f4 xv = f4{1.0f, 1.0f, 1.0f, 1.0f} - (shuf<1, 0, 2, 0>(sq) + shuf<2, 0, 3, 0>(sq)) * 2.0f;  // [C33, -, C11, -]
+  xv[1] = std::sqrt(yv[0] * yv[0] + xv[0] * xv[0]);
+  return atan2_fast4(yv, xv);
 }
 
 }  // namespace ahrs::core::v4

@@ -9,7 +9,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
@@ -144,7 +145,8 @@ struct LoopStats {
   std::uint64_t reopens = 0;           // successful reopen after a failure
   std::uint64_t hup_reopens = 0;       // SIGHUP-requested reopens
   std::uint64_t record_failures = 0;   // recorder / estimate writer failures
-  std::uint64_t est_flag_counts[6] = {};  // per OutputFlag bit: steps with it set
+  std::uint64_t est_flag_counts[core::kOutputFlagCount] = {};  // per OutputFlag bit: steps with it set
+  core::Vec3f gyro_bias_rads{};  // the estimator's gyro bias at the last sample [rad/s]
   std::int64_t first_t_ns = 0;
   std::int64_t last_t_ns = 0;
   std::int64_t wall_start_ns = 0;      // loop clock at start and end
@@ -172,7 +174,7 @@ class SampleObserver {
 class RunLoop {
  public:
   RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy, ImuSource& imu,
-          core::AttitudeEstimator& estimator) noexcept;
+          core::Estimator& estimator) noexcept;
 
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
   void set_recorder(tools::ReplayCsvWriter* w) noexcept { record_ = w; }
@@ -187,7 +189,6 @@ class RunLoop {
   [[nodiscard]] const core::Output& last_output() const noexcept { return last_out_; }
   // Gyro bias the loop subtracts itself: the estimator's start-up bias at each re-initialisation
   // after a chip reset (zero until then) [rad/s].
-  [[nodiscard]] const core::Vec3f& carried_gyro_bias() const noexcept { return gyro_bias_carry_; }
 
  private:
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
@@ -200,7 +201,7 @@ class RunLoop {
   hal::Clock& clock_;
   hal::DataReady& drdy_;
   ImuSource& imu_;
-  core::AttitudeEstimator& est_;
+  core::Estimator& est_;
   hal::ByteSink* sink_ = nullptr;
   tools::ReplayCsvWriter* record_ = nullptr;
   tools::EstimateCsvWriter* estimates_ = nullptr;
@@ -218,7 +219,6 @@ class RunLoop {
   std::int64_t next_output_ns_ = 0;
   std::int64_t next_heartbeat_ns_ = 0;
   std::int64_t pace_start_ns_ = 0;
-  core::Vec3f gyro_bias_carry_{};  // start-up gyro bias kept over estimator re-initialisations
   // sink state
   bool sink_down_ = false;
   std::int64_t reopen_at_ns_ = 0;

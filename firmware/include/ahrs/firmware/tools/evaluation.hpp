@@ -38,7 +38,7 @@ struct RunResult {
   core::Vec3d p_mean{};           // mean of p = kp o Psi + ki o I over the initialised rows (Eq. 28)
   std::size_t samples = 0;
   std::size_t initialising = 0;   // rows with kFlagInitialising
-  std::array<std::size_t, 6> flag_counts{};  // rows with OutputFlag bit i set
+  std::array<std::size_t, core::kOutputFlagCount> flag_counts{};  // rows with OutputFlag bit i set
   core::EstimatorParams params{}; // what was actually run (after the offline regulator's pass)
 };
 

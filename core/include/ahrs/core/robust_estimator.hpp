@@ -1,0 +1,160 @@
+// ahrs::core::RobustEstimator (`--estimator robust`): attitude + gyro bias with the inclination and
+// the heading kept apart, for recordings with bias drift, fast translation and magnetic disturbances.
+//
+// Not the paper's method (that stays AttitudeEstimator). The design, argued with measurements in
+// the README ("Estimator: robust"):
+//
+//   q = q_head (x) q_tilt (x) q_gyr
+//
+//   q_gyr   strapdown of the bias-corrected gyro only: an almost inertial frame I.
+//   q_tilt  inclination correction. The specific force is rotated into I and low-passed there
+//           (two first-order stages, tau_acc_s): translation averages out (its integral is a
+//           velocity, which stays bounded), gravity does not. q_tilt makes the filtered vector
+//           vertical, rotating about horizontal earth axes only.
+//   q_head  a rotation about the earth's vertical only: the magnetometer's horizontal direction in
+//           the earth frame corrects it with a first-order gain (tau_mag_s). The magnetometer can
+//           therefore turn the attitude but never tilt it.
+//
+// Gyro bias: one shared variance P, three means. At rest (low-passed gyro and accelerometer steady
+// for rest_min_s) the low-passed gyro is measured directly; in motion the tilt correction rate,
+// mapped back into the sensor frame through the equally low-passed rotation, measures the bias
+// (horizontal earth axes only). P grows with bias_forget_s, the estimate is clipped to
+// +-bias_limit_rads, and it survives reinitialise() and can be seeded (seed_gyro_bias).
+//
+// Magnetic disturbance: a reference field norm and dip learned while the field is undisturbed; a
+// sample outside +-mag_norm_th or +-mag_dip_th_deg of it is not used; after mag_reject_max_s
+// without an accepted sample the gain comes back at mag_reject_gain; a new field that stays steady
+// while the sensor rotates is accepted after mag_new_field_s. A field offset that moves with the
+// sensor (a magnet on the board) is estimated while the field is disturbed and, once it explains
+// the field (norm and dip back at the reference), the offset-corrected field steers the heading.
+//
+// Fixed-size float, allocation-free, OS-free, exception-free.
+#pragma once
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/core/estimator_iface.hpp"
+
+#include <string_view>
+
+namespace ahrs::core {
+
+// Why p cannot be used (a static message naming the field and the rule), or "".
+std::string_view validate_robust_params(const RobustParams& p) noexcept;
+
+// The parameters by name, for params files, the run config and `ahrs tune` (one table, here).
+struct RobustFloatField {
+  const char* key;
+  float RobustParams::*member;
+  const char* unit;
+};
+struct RobustBoolField {
+  const char* key;
+  bool RobustParams::*member;
+  const char* what;  // the mechanism it switches
+};
+inline constexpr RobustFloatField kRobustFloatFields[] = {
+    {"tau_acc_s", &RobustParams::tau_acc_s, "s"},
+    {"tau_mag_s", &RobustParams::tau_mag_s, "s"},
+    {"dt_max_s", &RobustParams::dt_max_s, "s"},
+    {"rest_tau_s", &RobustParams::rest_tau_s, "s"},
+    {"rest_gyr_rads", &RobustParams::rest_gyr_rads, "rad/s"},
+    {"rest_acc_ms2", &RobustParams::rest_acc_ms2, "m/s^2"},
+    {"rest_min_s", &RobustParams::rest_min_s, "s"},
+    {"bias_sigma0_rads", &RobustParams::bias_sigma0_rads, "rad/s"},
+    {"bias_sigma_rest_rads", &RobustParams::bias_sigma_rest_rads, "rad/s"},
+    {"bias_sigma_motion_rads", &RobustParams::bias_sigma_motion_rads, "rad/s"},
+    {"bias_forget_s", &RobustParams::bias_forget_s, "s"},
+    {"bias_limit_rads", &RobustParams::bias_limit_rads, "rad/s"},
+    {"mag_norm_th", &RobustParams::mag_norm_th, "-"},
+    {"mag_dip_th_deg", &RobustParams::mag_dip_th_deg, "deg"},
+    {"mag_ref_tau_s", &RobustParams::mag_ref_tau_s, "s"},
+    {"mag_undisturbed_s", &RobustParams::mag_undisturbed_s, "s"},
+    {"mag_reject_max_s", &RobustParams::mag_reject_max_s, "s"},
+    {"mag_reject_gain", &RobustParams::mag_reject_gain, "-"},
+    {"mag_new_field_s", &RobustParams::mag_new_field_s, "s"},
+    {"mag_new_field_first_s", &RobustParams::mag_new_field_first_s, "s"},
+    {"mag_new_field_rate_rads", &RobustParams::mag_new_field_rate_rads, "rad/s"},
+    {"mag_offset_tau_s", &RobustParams::mag_offset_tau_s, "s"},
+    {"mag_offset_min_uT", &RobustParams::mag_offset_min_uT, "uT"},
+};
+inline constexpr RobustBoolField kRobustBoolFields[] = {
+    {"bias_rest", &RobustParams::bias_rest, "gyro bias from rest phases"},
+    {"bias_motion", &RobustParams::bias_motion, "gyro bias from the tilt correction in motion"},
+    {"heading_only", &RobustParams::heading_only, "the magnetometer turns the heading only"},
+    {"mag_gating", &RobustParams::mag_gating, "magnetic disturbance gating against the learned norm and dip"},
+    {"mag_offset", &RobustParams::mag_offset, "sensor-frame field offset tracking"},
+    {"acc_lowpass", &RobustParams::acc_lowpass, "second low-pass stage of the specific force in the gyro frame"},
+};
+
+class RobustEstimator final : public Estimator {
+ public:
+  RobustEstimator() noexcept { configure(EstimatorParams{}); }
+  explicit RobustEstimator(const EstimatorParams& p) noexcept { configure(p); }
+
+  void configure(const EstimatorParams& params) noexcept override;
+  void reset() noexcept override;         // everything, the bias estimate included
+  void reinitialise() noexcept override;  // attitude only: the bias and the field reference stay
+  Output step(const Sample& s) noexcept override;
+  const EstimatorParams& params() const noexcept override { return params_; }
+  Vec3f gyro_bias() const noexcept override { return {st_.bias[0], st_.bias[1], st_.bias[2]}; }
+  void seed_gyro_bias(const Vec3f& b) noexcept override;
+
+  // Diagnostics.
+  bool initialised() const noexcept { return st_.initialised; }
+  float bias_sigma_rads() const noexcept;
+  bool resting() const noexcept { return st_.rest_s >= params_.robust.rest_min_s; }
+  Vec3f mag_offset_uT() const noexcept { return {st_.off[0], st_.off[1], st_.off[2]}; }
+  float mag_ref_norm_uT() const noexcept { return st_.ref_norm; }
+  float mag_ref_dip_deg() const noexcept;
+
+ private:
+  struct Coefficients {  // derived from params and the sample period (configure / on a rate change)
+    float dt = 0.0f;        // period the gains below are for [s]
+    float k_acc = 0.0f;     // one low-pass stage of the specific force
+    float k_mag = 0.0f;     // heading gain
+    float k_rest = 0.0f;    // rest detector low-pass
+    float k_ref = 0.0f;     // field reference low-pass
+    float k_cand = 0.0f;    // candidate-field low-pass
+    float k_off = 0.0f;     // sensor-frame offset low-pass
+    float p_walk = 0.0f;    // bias variance growth per step [rad^2/s^2]
+    float r_rest = 0.0f;    // rest measurement variance per step
+    float r_motion = 0.0f;  // motion measurement variance per step
+  };
+  struct State {
+    bool initialised = false;
+    float qg[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
+    float qt[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
+    float qh[2] = {1.0f, 0.0f};              // q_head = (w, 0, 0, z)
+    float s1[3] = {}, s2[3] = {};            // low-pass stages of the specific force in I
+    float r1[6] = {}, r2[6] = {};            // low-pass stages of rows x, y of R(q_tilt q_gyr)
+    // gyro bias
+    float bias[3] = {};
+    float p_bias = 0.0f;
+    // rest detector
+    float gyr_lp[3] = {}, acc_lp[3] = {};
+    float rest_s = 0.0f;
+    bool rest_lp_started = false;
+    // magnetometer
+    std::uint32_t mag_n = 0;     // accepted updates since initialisation (start-up 1/n gain)
+    float ref_norm = 0.0f, ref_dip = 0.0f;  // reference |B| [uT] and dip [rad]
+    bool ref_valid = false;
+    bool ref_confirmed = false;  // a reference was accepted as undisturbed at least once
+    float undisturbed_s = 0.0f;  // continuous time inside the reference gate
+    float mag_age_s = 0.0f;      // since the last accepted update
+    float cand_norm = 0.0f, cand_dip = 0.0f, cand_s = 0.0f;  // a new field: norm, dip, steady time
+    float mag_dt_s = 0.0f;  // since the previous fresh field sample [s]
+    bool cand_valid = false;
+    float off[3] = {};            // sensor-frame offset estimate [uT]
+    float off_var = 0.0f;         // low-passed |residual - off|^2 [uT^2]
+    bool off_started = false;
+  };
+
+  void set_rate(float dt) noexcept;
+  void init_from(const float a[3], const float m[3], bool mag_ok) noexcept;
+
+  EstimatorParams params_{};
+  Coefficients c_{};
+  State st_{};
+};
+
+}  // namespace ahrs::core
