@@ -18,7 +18,66 @@ std::array<double, 3> rotate_inverse(const std::array<double, 4>& q, const std::
   return {v[0] + w * tx + (y * tz - z * ty), v[1] + w * ty + (z * tx - x * tz),
           v[2] + w * tz + (x * ty - y * tx)};
 }
+
+bool any_nonzero(const std::array<double, 3>& v) { return v[0] != 0.0 || v[1] != 0.0 || v[2] != 0.0; }
+
+// 0 -> 1 smoothly for x in [0, 1] (smootherstep, C2), clipped outside; f = S, d = S', dd = S''.
+struct Smooth {
+  double f, d, dd;
+};
+Smooth smootherstep(double x) {
+  if (x <= 0.0) return {0.0, 0.0, 0.0};
+  if (x >= 1.0) return {1.0, 0.0, 0.0};
+  return {x * x * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x * x * (1.0 - x) * (1.0 - x),
+          60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)};
+}
 }  // namespace
+
+std::array<double, 3> SyntheticMotion::gyro_bias_rads_at(double t) const noexcept {
+  std::array<double, 3> b{};
+  for (std::size_t i = 0; i < 3; ++i) b[i] = static_cast<double>(p_.gyro_bias_dps[i]) * kDeg;
+  if (any_nonzero(p_.bias_step_rads) && t >= p_.bias_step_at_s)
+    for (std::size_t i = 0; i < 3; ++i) b[i] += p_.bias_step_rads[i];
+  return b;
+}
+
+bool SyntheticMotion::magnet_on_at(double t) const noexcept {
+  return any_nonzero(p_.magnet_offset_uT) && t >= p_.magnet_on_s && t < p_.magnet_off_s;
+}
+
+bool SyntheticMotion::ext_field_on_at(double t) const noexcept {
+  return any_nonzero(p_.ext_field_uT) && t >= p_.ext_field_on_s && t < p_.ext_field_off_s;
+}
+
+bool SyntheticMotion::lin_acc_on_at(double t) const noexcept {
+  return p_.lin_acc_ms2 != 0.0 && t >= p_.lin_acc_on_s && t < p_.lin_acc_off_s;
+}
+
+std::array<double, 3> SyntheticMotion::lin_acc_enu_at(double t) const noexcept {
+  if (!lin_acc_on_at(t)) return {0.0, 0.0, 0.0};
+  // Position p = r e(t) u(t) about the start point, r = A / om^2: u = (cos, sin, 0) on the circle,
+  // (sin, 0, 0) for the oscillation; e the envelope, smootherstep ramps at both ends, so position
+  // and velocity start and end at 0. a = p'' = r (e'' u + 2 e' u' + e u''); |a| = A between the ramps.
+  const double om = 2.0 * kPi * p_.lin_acc_freq_hz;
+  const double tl = t - p_.lin_acc_on_s;
+  double e = 1.0, de = 0.0, dde = 0.0;
+  const double T = p_.lin_acc_ramp_s;
+  if (T > 0.0) {
+    const Smooth up = smootherstep(tl / T), down = smootherstep((p_.lin_acc_off_s - t) / T);
+    e = up.f * down.f;
+    de = (up.d * down.f - up.f * down.d) / T;
+    dde = (up.dd * down.f - 2.0 * up.d * down.d + up.f * down.dd) / (T * T);
+  }
+  const double r = om > 0.0 ? p_.lin_acc_ms2 / (om * om) : 0.0;
+  const double c = std::cos(om * tl), sn = std::sin(om * tl);
+  if (p_.lin_acc_circular) {
+    // u = (c, s), u' = om (-s, c), u'' = -om^2 (c, s)
+    return {r * (dde * c - 2.0 * de * om * sn - e * om * om * c), r * (dde * sn + 2.0 * de * om * c - e * om * om * sn),
+            0.0};
+  }
+  // u = (s, 0), u' = om (c, 0), u'' = -om^2 (s, 0)
+  return {r * (dde * sn + 2.0 * de * om * c - e * om * om * sn), 0.0, 0.0};
+}
 
 SyntheticMotion::SyntheticMotion(const SyntheticMotionParams& p) noexcept : p_(p) { restart(); }
 
@@ -67,12 +126,22 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
       acc_enu[static_cast<std::size_t>(i)] -=
           p_.trans_amplitude_m * om * om * std::sin(om * tm + 0.9 * i);
   }
+  const bool lin_acc = lin_acc_on_at(t);
+  if (lin_acc) {
+    const std::array<double, 3> al = lin_acc_enu_at(t);
+    for (std::size_t i = 0; i < 3; ++i) acc_enu[i] += al[i];
+  }
   const double dip = static_cast<double>(p_.dip_deg) * kDeg;
   const double B = static_cast<double>(p_.field_uT);
-  const std::array<double, 3> mag_enu{0.0, B * std::cos(dip), -B * std::sin(dip)};
+  std::array<double, 3> mag_enu{0.0, B * std::cos(dip), -B * std::sin(dip)};
+  if (ext_field_on_at(t))
+    for (std::size_t i = 0; i < 3; ++i) mag_enu[i] += p_.ext_field_uT[i];
 
   const std::array<double, 3> f_s = rotate_inverse(q_, acc_enu);
-  const std::array<double, 3> m_s = rotate_inverse(q_, mag_enu);
+  std::array<double, 3> m_s = rotate_inverse(q_, mag_enu);
+  if (magnet_on_at(t))
+    for (std::size_t i = 0; i < 3; ++i) m_s[i] += p_.magnet_offset_uT[i];
+  const std::array<double, 3> bias = gyro_bias_rads_at(t);
 
   const double sg = p_.noise ? static_cast<double>(p_.gyro_noise_dps_rtHz) * kDeg * std::sqrt(p_.rate_hz / 2) : 0.0;
   const double sa = p_.noise ? static_cast<double>(p_.accel_noise_ug_rtHz) * 1e-6 * kG * std::sqrt(p_.rate_hz / 2) : 0.0;
@@ -80,14 +149,14 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
 
   out.t_ns = static_cast<std::int64_t>(std::llround(t * 1e9));
   for (std::size_t i = 0; i < 3; ++i) {
-    out.gyr_rads[i] = static_cast<float>(w[i] + static_cast<double>(p_.gyro_bias_dps[i]) * kDeg + sg * gauss());
+    out.gyr_rads[i] = static_cast<float>(w[i] + bias[i] + sg * gauss());
     out.acc_ms2[i] = static_cast<float>(f_s[i] + sa * gauss());
     out.mag_uT[i] = static_cast<float>(m_s[i] + sm * gauss());
   }
   out.ref_q = {static_cast<float>(q_[0]), static_cast<float>(q_[1]), static_cast<float>(q_[2]),
                static_cast<float>(q_[3])};
   out.has_ref = true;
-  out.moving = !resting;
+  out.moving = !resting || lin_acc;  // translated: not at rest either
 
   // Integrate the true rate over one step (exact for constant w): q <- q * exp(w dt / 2).
   const double wn = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);

@@ -6,6 +6,23 @@
 // 300 ug/sqrt(Hz), a constant gyro bias, magnetometer white noise; the earth field has a
 // configurable magnitude (~50 uT) and dip. Discrete noise sigma = density * sqrt(rate/2).
 // Same seed -> same samples on every platform (own splitmix64 + Box-Muller, no <random>).
+//
+// Stress cases with known truth (all off by default; off, the output is bit-for-bit what it was
+// without them). Times are source times t (from the first sample, the rest included):
+//   - gyro bias step: from bias_step_at_s on, the gyro bias is gyro_bias_dps + bias_step_rads;
+//   - a magnet on the board: magnet_offset_uT is added to the measured field in the sensor frame
+//     for magnet_on_s <= t < magnet_off_s (it turns with the sensor: a hard-iron offset);
+//   - an external field disturbance: ext_field_uT (ENU) is added to the earth field for
+//     ext_field_on_s <= t < ext_field_off_s (it stays in the earth frame: a magnet next to the
+//     sensor's path, a steel structure);
+//   - sustained linear acceleration: an earth-frame, horizontal acceleration a_lin between
+//     lin_acc_on_s and lin_acc_off_s at lin_acc_freq_hz, |a_lin| = lin_acc_ms2: circular (a
+//     translation on a circle of radius lin_acc_ms2 / om^2 without rotation, the direction of a_lin
+//     turning) or an oscillation along east. It is the second derivative of a position whose
+//     envelope ramps up and down smoothly over lin_acc_ramp_s (C2), so the velocity is 0 before and
+//     after and bounded in between (during the ramps |a_lin| differs from lin_acc_ms2). The specific
+//     force is R^T (a_base + a_lin + g_up), consistent with the truth orientation.
+// The truth orientation (TruthSample::ref_q) does not depend on any of them.
 #pragma once
 
 #include <array>
@@ -33,6 +50,22 @@ struct SyntheticMotionParams {
   double rest_s = 0.0;                    // with moving: the sensor rests this long first (as
                                           // when switched on), then the motion starts from there
   bool noise = true;
+
+  // Stress cases (see the top of this file); the defaults switch them off.
+  double bias_step_at_s = 0.0;                  // the step happens here [s]
+  std::array<double, 3> bias_step_rads{};       // added to the gyro bias from then on [rad/s]
+  std::array<double, 3> magnet_offset_uT{};     // sensor-frame field offset of the magnet [uT]
+  double magnet_on_s = 0.0;                     // present for magnet_on_s <= t < magnet_off_s
+  double magnet_off_s = 0.0;
+  std::array<double, 3> ext_field_uT{};         // earth-frame (ENU) field added [uT]
+  double ext_field_on_s = 0.0;                  // present for ext_field_on_s <= t < ext_field_off_s
+  double ext_field_off_s = 0.0;
+  double lin_acc_ms2 = 0.0;                     // |a_lin| between the ramps [m/s^2]
+  double lin_acc_on_s = 0.0;                    // present for lin_acc_on_s <= t < lin_acc_off_s
+  double lin_acc_off_s = 0.0;
+  double lin_acc_freq_hz = 0.5;                 // turn / oscillation frequency [Hz]
+  double lin_acc_ramp_s = 2.0;                  // smooth ramp of the envelope at both ends [s]
+  bool lin_acc_circular = true;                 // false: oscillation along east
 };
 
 class SyntheticMotion final : public SampleSource {
@@ -42,6 +75,13 @@ class SyntheticMotion final : public SampleSource {
   [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept override { return err_; }
   void restart() noexcept;
   [[nodiscard]] const SyntheticMotionParams& params() const noexcept { return p_; }
+
+  // Truth of the stress cases at source time t [s] (the sample with t_ns = t * 1e9 has these).
+  [[nodiscard]] std::array<double, 3> gyro_bias_rads_at(double t) const noexcept;  // the total bias
+  [[nodiscard]] bool magnet_on_at(double t) const noexcept;
+  [[nodiscard]] bool ext_field_on_at(double t) const noexcept;
+  [[nodiscard]] bool lin_acc_on_at(double t) const noexcept;
+  [[nodiscard]] std::array<double, 3> lin_acc_enu_at(double t) const noexcept;  // a_lin, ENU [m/s^2]
 
  private:
   [[nodiscard]] double gauss() noexcept;
