@@ -72,6 +72,7 @@ bool nonneg(float x) noexcept { return std::isfinite(x) && x >= 0.0f; }
 
 std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!pos(p.tau_acc_s)) return "robust.tau_acc_s must be a finite number > 0 [s]";
+  if (!pos(p.acc_lp_zeta) || p.acc_lp_zeta > 10.0f) return "robust.acc_lp_zeta must be in (0, 10] [-]";
   if (!pos(p.tau_mag_s)) return "robust.tau_mag_s must be a finite number > 0 [s]";
   if (!pos(p.dt_max_s)) return "robust.dt_max_s must be a finite number > 0 [s]";
   if (!pos(p.rest_tau_s)) return "robust.rest_tau_s must be a finite number > 0 [s]";
@@ -110,6 +111,9 @@ void RobustEstimator::set_rate(float dt) noexcept {
   const RobustParams& p = params_.robust;
   c_.dt = dt;
   c_.k_acc = gain_of(dt, p.tau_acc_s);
+  const float wdt = dt / p.tau_acc_s;  // natural frequency 1 / tau_acc_s
+  c_.lp_a = wdt * wdt;
+  c_.lp_b = 2.0f * p.acc_lp_zeta * wdt;
   c_.k_rest = gain_of(dt, p.rest_tau_s);
   c_.p_walk = p.bias_sigma0_rads * p.bias_sigma0_rads * dt / p.bias_forget_s;
   c_.r_rest = p.bias_sigma_rest_rads * p.bias_sigma_rest_rads * (p.rest_tau_s / dt);
@@ -160,7 +164,10 @@ void RobustEstimator::init_from(const float a[3], const float m[3], bool mag_ok)
     st.qt[2] = 0.0f;
     st.qt[3] = 0.0f;
   }
-  for (int i = 0; i < 3; ++i) st.s1[i] = st.s2[i] = a[i];
+  for (int i = 0; i < 3; ++i) {
+    st.s1[i] = a[i];
+    st.s2[i] = 0.0f;
+  }
   float r[9];
   const float* q = st.qt;
   // rows x, y of R(q_tilt) for the bias regressor's low-pass
@@ -170,7 +177,10 @@ void RobustEstimator::init_from(const float a[3], const float m[3], bool mag_ok)
   r[3] = 2.0f * (q[1] * q[2] + q[0] * q[3]);
   r[4] = 1.0f - 2.0f * (q[1] * q[1] + q[3] * q[3]);
   r[5] = 2.0f * (q[2] * q[3] - q[0] * q[1]);
-  for (int i = 0; i < 6; ++i) st.r1[i] = st.r2[i] = r[i];
+  for (int i = 0; i < 6; ++i) {
+    st.r1[i] = r[i];
+    st.r2[i] = 0.0f;
+  }
   st.qh[0] = 1.0f;
   st.qh[1] = 0.0f;
   st.mag_n = 0;
@@ -269,17 +279,21 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     std::memcpy(st.qg, qg, sizeof qg);
 
     // ---- inclination: the specific force low-passed in I, made vertical by q_tilt
+    const float lp_a = c_.lp_a, lp_b = c_.lp_b;
     float cx = 0.0f, cy = 0.0f;  // the tilt correction of this step (rotation vector, earth x, y)
     if (acc_ok) {
       float ai[3];
       rotate(st.qg, a, ai);
-      const float k = c_.k_acc;
-      const float* f = st.s1;
-      for (int i = 0; i < 3; ++i) st.s1[i] += k * (ai[i] - st.s1[i]);
+      // Second order (u = dt y'): u += (w dt)^2 (x - y) - 2 zeta w dt u, y += u; or first order.
       if (p.acc_lowpass) {
-        for (int i = 0; i < 3; ++i) st.s2[i] += k * (st.s1[i] - st.s2[i]);
-        f = st.s2;
+        for (int i = 0; i < 3; ++i) {
+          st.s2[i] += lp_a * (ai[i] - st.s1[i]) - lp_b * st.s2[i];
+          st.s1[i] += st.s2[i];
+        }
+      } else {
+        for (int i = 0; i < 3; ++i) st.s1[i] += c_.k_acc * (ai[i] - st.s1[i]);
       }
+      const float* f = st.s1;
       float ae[3];
       rotate(st.qt, f, ae);
       const float n2 = ae[0] * ae[0] + ae[1] * ae[1] + ae[2] * ae[2];
@@ -313,13 +327,17 @@ Output RobustEstimator::step(const Sample& s) noexcept {
 
     // ---- gyro bias in motion: the tilt correction rate c = -LP(R)_xy b_err, so b_err ~ -LP(R)_xy^T c
     if (p.bias_motion) {
-      const float k = c_.k_acc;
-      for (int i = 0; i < 6; ++i) {
-        st.r1[i] += k * (r[i] - st.r1[i]);
-        st.r2[i] += k * (st.r1[i] - st.r2[i]);
+      // The regressor through the same low-pass as the specific force.
+      if (p.acc_lowpass) {
+        for (int i = 0; i < 6; ++i) {
+          st.r2[i] += lp_a * (r[i] - st.r1[i]) - lp_b * st.r2[i];
+          st.r1[i] += st.r2[i];
+        }
+      } else {
+        for (int i = 0; i < 6; ++i) st.r1[i] += c_.k_acc * (r[i] - st.r1[i]);
       }
       if (acc_ok && !rest) {
-        const float* h = p.acc_lowpass ? st.r2 : st.r1;
+        const float* h = st.r1;
         const float inv_dt = 1.0f / dt;
         const float zx = -(h[0] * cx + h[3] * cy) * inv_dt;
         const float zy = -(h[1] * cx + h[4] * cy) * inv_dt;
@@ -335,6 +353,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
 
     // ---- magnetometer: heading only, gated against the learned reference field
     st.mag_age_s += dt;
+    st.good_age_s += dt;
     st.mag_dt_s += dt;
     if (mag_ok) {
       const float me[3] = {r[0] * m[0] + r[1] * m[1] + r[2] * m[2], r[3] * m[0] + r[4] * m[1] + r[5] * m[2],
@@ -356,6 +375,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
                             std::fabs(dip - st.ref_dip) < dip_th);
       st.undisturbed_s = in_gate ? st.undisturbed_s + dtm : 0.0f;
       bool use = in_gate && (st.undisturbed_s >= p.mag_undisturbed_s || st.mag_n == 0 || !p.mag_gating);
+      bool fallback = false;
       float k = dtm / p.tau_mag_s;
       const float hxm[2] = {me[0], me[1]};
       float fx = hxm[0], fy = hxm[1];
@@ -403,7 +423,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
           const float ko = dtm / p.mag_offset_tau_s;
           if (!st.off_started) {
             std::memcpy(st.off, res, sizeof st.off);
-            st.off_var = st.ref_norm * st.ref_norm;
+            st.off_var = 4.0f * p.mag_norm_th * p.mag_norm_th * st.ref_norm * st.ref_norm;  // (2 x the gate)^2
             st.off_started = true;
           } else {
             float d2 = 0.0f;
@@ -431,9 +451,10 @@ Output RobustEstimator::step(const Sample& s) noexcept {
             }
           }
         }
-        if (!use && st.mag_age_s > p.mag_reject_max_s) {
+        if (!use && st.good_age_s > p.mag_reject_max_s) {
           use = true;  // gyro-only for too long: trust the field again, at a lower gain
           k *= p.mag_reject_gain;
+          fallback = true;
         }
       }
       if (use) {
@@ -448,24 +469,30 @@ Output RobustEstimator::step(const Sample& s) noexcept {
           turn_heading(st.qh, k * err);
           if (!p.heading_only) {
             // Ablation: the field's whole direction corrects the attitude (tilt too), as the
-            // paper's EKF does: the xy part of (m x m_ref) turns q_tilt.
+            // paper's EKF does. In the heading-aligned frame the measured direction is about
+            // (0, mh, mz), the reference (0, rh, rz): their cross product is about east. The turn
+            // is applied to the whole attitude before the heading, i.e. to q_gyr (as a gyro error
+            // would be), so the low-passed specific force takes tau_acc_s to undo it.
             const float inv = 1.0f / norm;
             const float mz = me[2] * inv, mh = hn * inv;
             const float rz = -std::sin(st.ref_dip);
             const float rh = std::cos(st.ref_dip);
-            // in the heading-aligned frame the measured direction is (0, mh, mz) after the turn,
-            // the reference (0, rh, rz): their cross product is about the rotated east axis.
-            const float ang = k * (mh * rz - mz * rh);  // about east (x after the heading turn)
+            const float ang = k * (mh * rz - mz * rh);  // about east
             const float c2 = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], s2 = 2.0f * st.qh[0] * st.qh[1];
             // east of the final frame in the pre-heading frame: R_z(-psi) e_x = (cos psi, -sin psi, 0)
-            const float corr[4] = {1.0f, 0.5f * ang * c2, -0.5f * ang * s2, 0.0f};
-            float qt[4];
-            qmul(corr, st.qt, qt);
-            normalise4(qt);
-            std::memcpy(st.qt, qt, sizeof qt);
+            const float d_e[4] = {1.0f, 0.5f * ang * c2, -0.5f * ang * s2, 0.0f};
+            // d_I = q_tilt* (x) d_E (x) q_tilt, then q_gyr <- d_I (x) q_gyr
+            const float qtc[4] = {st.qt[0], -st.qt[1], -st.qt[2], -st.qt[3]};
+            float t1[4], d_i[4], qg2[4];
+            qmul(qtc, d_e, t1);
+            qmul(t1, st.qt, d_i);
+            qmul(d_i, st.qg, qg2);
+            normalise4(qg2);
+            std::memcpy(st.qg, qg2, sizeof qg2);
           }
         }
         st.mag_age_s = 0.0f;
+        if (!fallback) st.good_age_s = 0.0f;
       }
     }
   }

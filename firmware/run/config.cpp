@@ -1,6 +1,9 @@
 // `ahrs run` configuration: TOML file parsing with file:line:column errors, device/drdy specs.
 #include "ahrs/firmware/run/config.hpp"
 
+#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/robust_estimator.hpp"
+
 #include "ahrs/firmware/tools/params_file.hpp"
 
 #include <toml++/toml.h>
@@ -273,7 +276,10 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   s["estimator"] = {
       {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
       {"mag_hold", boolean(c.mag_hold)},
-      {"kind", choice(ep.kind, {{"ekf", core::EstimatorKind::Ekf}, {"ekf+comp", core::EstimatorKind::EkfComp}})},
+      {"kind", string_with([&ep](const std::string& v) -> std::string {
+         if (core::parse_estimator_kind(v, ep.kind)) return {};
+         return "\"" + v + "\" is not one of " + std::string(core::estimator_kind_names());
+       })},
       {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
       {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
       {"sigma_g_rads", number_f(ep.ekf.sigma_g_rads, 0.0, 10.0, true)},
@@ -293,6 +299,12 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"gyro_bias_rest_gyr_rads", number_f(ep.gyro_bias.rest_gyr_rads, 0.0, 10.0, true)},
       {"gyro_bias_rest_acc_ms2", number_f(ep.gyro_bias.rest_acc_ms2, 0.0, 100.0, true)},
   };
+  // The robust estimator's parameters as robust_<name> (core::kRobustFloatFields / kRobustBoolFields);
+  // their ranges are checked by core::validate_params after the file is read.
+  for (const auto& f : core::kRobustFloatFields)
+    s["estimator"][std::string("robust_") + f.key] = number_f(ep.robust.*f.member, 0.0, 1e9);
+  for (const auto& f : core::kRobustBoolFields) s["estimator"][std::string("robust_") + f.key] = boolean(ep.robust.*f.member);
+  s["estimator"]["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, -1.0, 1.0);
   return s;
 }
 

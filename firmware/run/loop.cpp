@@ -364,6 +364,8 @@ void RunLoop::emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, c
     r.euler_comp_deg = out.euler_comp_deg;
     r.est_flags = out.flags;
     r.sample_flags = s.flags;
+    r.gyro_bias_rads = out.gyro_bias_rads;
+    r.mag_age_s = out.mag_age_s;
     write_bytes(reinterpret_cast<const std::uint8_t*>(text_buf_.data()), text_line(text_buf_, r));
   }
   if (opt_.latency) {

@@ -15,7 +15,6 @@
 
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/commands.hpp"
@@ -165,7 +164,8 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
     const core::BroadRmse c = truth->comp().broad();
     if (r.n > 0) {
       std::fprintf(o, "  accuracy       vs known truth over %zu moving samples (BROAD RMSE, deg): total %.3f, "
-                   "heading %.3f, inclination %.3f (EKF)\n", r.n, r.total_deg, r.heading_deg, r.inclination_deg);
+                   "heading %.3f, inclination %.3f (%s)\n", r.n, r.total_deg, r.heading_deg, r.inclination_deg,
+                   std::string(core::to_string(cfg.estimator.kind)).c_str());
       if (cfg.estimator.kind == core::EstimatorKind::EkfComp)
         std::fprintf(o, "                 compensated: total %.3f, heading %.3f, inclination %.3f\n", c.total_deg,
                      c.heading_deg, c.inclination_deg);
@@ -194,13 +194,14 @@ int cmd_run(int argc, char** argv) {
   cfg.estimator = tools::default_params();
   CLI::App app{
       "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
-      "the EKF after the start-up gyro bias; [estimator] kind = \"ekf+comp\" adds the error compensator) and\n"
+      "\"robust\": gyro bias tracking, heading-only magnetometer, disturbance rejection; --estimator ekf or\n"
+      "ekf+comp selects the paper's EKF, alone or with its error compensator) and\n"
       "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
       "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
       "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
       "Exit codes: 0 ok, 1 runtime failure (device, real-time option refused), 2 usage or configuration error.",
       argv[0]};
-  std::string config_path, device, drdy, protocol, serial, attitude, params_path, inject;
+  std::string config_path, device, drdy, protocol, serial, attitude, params_path, inject, estimator_name;
   double output_rate = 0, duration = 0, sample_rate = 0, synth_duration = 0;
   int baud = 0, sysid = 0, compid = 0, sched_fifo = 0, cpu = -1;
   std::uint64_t seed = 0;
@@ -217,6 +218,9 @@ int cmd_run(int argc, char** argv) {
   auto* o_rate = app.add_option("--output-rate", output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same for kind ekf)");
   auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
+  auto* o_estimator = app.add_option("--estimator", estimator_name,
+      std::string(core::estimator_kind_names()) + ": the estimator (default: the params file's `estimator`; built-in: " +
+          std::string(core::to_string(tools::default_params().kind)) + ")");
   auto* o_params = app.add_option("--params", params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
   auto* o_record = app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
   auto* o_est = app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
@@ -266,6 +270,9 @@ int cmd_run(int argc, char** argv) {
     cfg.estimator = tools::default_params();
     if (!tools::load_params_file(params_path, cfg.estimator, err)) return usage_error(err);
   }
+  if (*o_estimator && !core::parse_estimator_kind(estimator_name, cfg.estimator.kind))
+    return usage_error("--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+                       estimator_name + "'");
   if (*o_device && !(err = parse_device(device, cfg.device)).empty()) return usage_error("--device: " + err);
   if (*o_drdy && !(err = parse_drdy(drdy, cfg.drdy)).empty()) return usage_error("--drdy: " + err);
   if (*o_proto && !(err = parse_protocols(protocol, cfg.protocols)).empty()) return usage_error("--protocol: " + err);

@@ -1,6 +1,8 @@
 // Telemetry encoders: MAVLink v2, NMEA 0183, text. Fixed buffers, no heap, no exceptions.
 #include "ahrs/firmware/run/telemetry.hpp"
 
+#include "ahrs/core/estimator.hpp"
+
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -363,6 +365,21 @@ std::size_t text_line(std::span<char> out, const TextRecord& r) noexcept {
   w.hex(r.est_flags);
   w.put(" imu=0x");
   w.hex(r.sample_flags);
+  w.put(" bias=");
+  for (std::size_t i = 0; i < 3; ++i) {
+    if (i) w.put(',');
+    w.fixed(r.gyro_bias_rads[i] * 57.2957795f, 4);
+  }
+  w.put((r.est_flags & core::kFlagRest) != 0 ? " rest=1" : " rest=0");
+  const std::uint32_t f = r.est_flags;
+  w.put((f & core::kFlagMagRejected) != 0    ? " mag=rejected"
+        : (f & core::kFlagMagDisturbed) != 0 ? " mag=disturbed"
+        : (f & core::kFlagMagOffset) != 0    ? " mag=offset"
+        : (f & core::kFlagMagStale) != 0     ? " mag=stale"
+                                             : " mag=ok");
+  w.put(" mag_age=");
+  w.fixed(r.mag_age_s, 2);
+  w.put((f & core::kFlagAccRejected) != 0 ? " acc=rejected" : " acc=ok");
   w.put('\n');
   return w.size();
 }

@@ -1,6 +1,9 @@
 // Replay CSV reader and writers. See replay_csv.hpp and ../shared/design/REPLAY_FORMAT.md.
 #include "ahrs/firmware/tools/replay_csv.hpp"
 
+#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/robust_estimator.hpp"
+
 #include <zlib.h>
 
 #include <algorithm>
@@ -578,7 +581,7 @@ void EstimateCsvWriter::attach(std::FILE* f) noexcept { attach_file(f); }
 bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const char* source) noexcept {
   char v[384];
   bool ok = metadata("program", "ahrs " AHRS_VERSION);
-  ok = metadata("estimator", p.kind == core::EstimatorKind::Ekf ? "ekf" : "ekf+comp") && ok;
+  ok = metadata("estimator", std::string(core::to_string(p.kind)).c_str()) && ok;
   std::snprintf(v, sizeof v,
                 "sigma_g_rads=%.9g kc=%.9g kr_per_rad=%.9g c_mag=%.9g sigma0_rad=%.9g init_window_s=%.9g "
                 "dt_max_s=%.9g frame=%s vertical=%s",
@@ -603,6 +606,15 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
                 d(p.gyro_bias.window_s), d(p.gyro_bias.min_rest_s), d(p.gyro_bias.rest_gyr_rads),
                 d(p.gyro_bias.rest_acc_ms2));
   ok = metadata("gyro_bias", v) && ok;
+  if (p.kind == core::EstimatorKind::Robust) {
+    std::string r;
+    for (const auto& f : core::kRobustFloatFields) {
+      std::snprintf(v, sizeof v, "%s%s=%.9g", r.empty() ? "" : " ", f.key, d(p.robust.*f.member));
+      r += v;
+    }
+    for (const auto& f : core::kRobustBoolFields) r += std::string(" ") + f.key + (p.robust.*f.member ? "=true" : "=false");
+    ok = metadata("robust", r.c_str()) && ok;
+  }
   ok = metadata("source", source != nullptr ? source : "") && ok;
   ok = metadata("quaternion", "qw,qx,qy,qz: Hamilton, scalar first, sensor -> earth in ENU (x east, y north, z up), w >= 0") && ok;
   ok = metadata("euler_frame", p.ekf.frame == core::NavFrame::Ned
@@ -610,7 +622,11 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
                                    : "ENU (roll/pitch/yaw ZYX of sensor -> ENU, degrees; yaw counter-clockwise from east)") &&
        ok;
   ok = metadata("flags", "bit0 initialising, bit1 accel rejected, bit2 mag rejected, bit3 mag stale, bit4 gyro invalid, "
-                         "bit5 dt out of range") &&
+                         "bit5 dt out of range, bit6 at rest, bit7 mag disturbed (not used), bit8 heading from the "
+                         "offset-corrected field") &&
+       ok;
+  ok = metadata("health", "bias_*_rads: gyro bias subtracted from the sample [rad/s]; mag_age_s: time since the last "
+                          "accepted magnetometer update [s] (robust; 0 for the EKF)") &&
        ok;
   return ok;
 }
@@ -619,7 +635,9 @@ bool EstimateCsvWriter::header() noexcept {
   if (f_ == nullptr) return false;
   if (header_done_) return true;
   header_done_ = true;
-  return std::fputs("t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags\n", f_) >= 0;
+  return std::fputs("t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags,"
+                    "bias_x_rads,bias_y_rads,bias_z_rads,mag_age_s\n",
+                    f_) >= 0;
 }
 
 bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
@@ -627,10 +645,11 @@ bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
   if (!header_done_ && !header()) return false;
   auto d = [](float x) { return static_cast<double>(x); };
   const int n = std::snprintf(buf_.data(), buf_.size(),
-                              "%.9f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u\n", t_s, d(o.q[0]), d(o.q[1]),
-                              d(o.q[2]), d(o.q[3]), d(o.euler_deg[0]), d(o.euler_deg[1]), d(o.euler_deg[2]),
-                              d(o.euler_comp_deg[0]), d(o.euler_comp_deg[1]), d(o.euler_comp_deg[2]),
-                              static_cast<unsigned>(o.flags));
+                              "%.9f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u,%.6g,%.6g,%.6g,%.4f\n", t_s,
+                              d(o.q[0]), d(o.q[1]), d(o.q[2]), d(o.q[3]), d(o.euler_deg[0]), d(o.euler_deg[1]),
+                              d(o.euler_deg[2]), d(o.euler_comp_deg[0]), d(o.euler_comp_deg[1]),
+                              d(o.euler_comp_deg[2]), static_cast<unsigned>(o.flags), d(o.gyro_bias_rads[0]),
+                              d(o.gyro_bias_rads[1]), d(o.gyro_bias_rads[2]), d(o.mag_age_s));
   if (n < 0 || static_cast<std::size_t>(n) >= buf_.size()) return false;
   const auto len = static_cast<std::size_t>(n);
   if (std::fwrite(buf_.data(), 1, len, f_) != len) return false;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/tools/params_file.hpp"
@@ -119,6 +120,95 @@ bool ekf_search(const std::vector<const ReplayData*>& files, const core::Estimat
   return true;
 }
 
+// ---- robust estimator: coordinate search over kRobustSearch (log space), cost = mean over the
+// files of (total + inclination) RMSE, so that neither the heading nor the tilt is traded away.
+const char* const kRobustSearch[] = {"tau_acc_s", "acc_lp_zeta", "tau_mag_s",        "rest_gyr_rads",
+                                     "rest_acc_ms2",       "bias_sigma_rest_rads", "bias_sigma_motion_rads",
+                                     "bias_forget_s",      "mag_norm_th",      "mag_dip_th_deg",
+                                     "mag_ref_tau_s",      "mag_reject_max_s", "mag_new_field_s", "mag_offset_tau_s"};
+constexpr std::size_t kNumRobust = sizeof kRobustSearch / sizeof kRobustSearch[0];
+
+float& robust_param(core::RobustParams& r, std::size_t j) {
+  for (const auto& f : core::kRobustFloatFields)
+    if (std::string_view(f.key) == kRobustSearch[j]) return r.*f.member;
+  return r.tau_acc_s;  // unreachable: every name of kRobustSearch is a field
+}
+
+bool robust_cost(const std::vector<const ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
+                 std::size_t max_samples, double& cost, double& total, double& incl, std::string& error) {
+  const std::size_t n = files.size();
+  std::vector<double> t(n, 0.0), in(n, 0.0);
+  std::vector<std::string> errs(n);
+  std::vector<char> ok(n, 1);
+  parallel_for(n, threads, [&](std::size_t i) {
+    RunOptions ro;
+    ro.max_samples = max_samples;
+    RunResult r;
+    ok[i] = run_estimator(*files[i], p, ro, r, errs[i]) ? 1 : 0;
+    t[i] = r.raw.broad().total_deg;
+    in[i] = r.raw.broad().inclination_deg;
+  });
+  total = incl = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!ok[i]) {
+      error = errs[i];
+      return false;
+    }
+    total += t[i];
+    incl += in[i];
+  }
+  total /= static_cast<double>(n);
+  incl /= static_cast<double>(n);
+  cost = total + incl;
+  return true;
+}
+
+bool robust_search(const std::vector<const ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
+                   std::size_t max_samples, bool quiet, std::initializer_list<double> factors,
+                   core::RobustParams& best, std::string& report, std::string& error) {
+  core::EstimatorParams p = base;
+  best = base.robust;
+  double best_c = 0.0, tot = 0.0, inc = 0.0;
+  if (!robust_cost(files, p, threads, max_samples, best_c, tot, inc, error)) return false;
+  const double start_c = best_c, start_t = tot, start_i = inc;
+  std::size_t evals = 1;
+  for (const double f : factors) {
+    for (int sweep = 0; sweep < 8; ++sweep) {
+      bool improved = false;
+      for (std::size_t j = 0; j < kNumRobust; ++j) {
+        for (const double m : {f, 1.0 / f}) {
+          p.robust = best;
+          float& v = robust_param(p.robust, j);
+          v = static_cast<float>(static_cast<double>(v) * m);
+          if (!core::validate_params(p).empty()) continue;
+          double c = 0.0, t = 0.0, i = 0.0;
+          if (!robust_cost(files, p, threads, max_samples, c, t, i, error)) return false;
+          ++evals;
+          if (!quiet)
+            std::fprintf(stderr, "[robust search %3zu] %s x %.3g -> total %.4f incl %.4f (best %.4f)\n", evals,
+                         kRobustSearch[j], m, t, i, best_c);
+          if (c < best_c - 1e-5) {
+            best = p.robust;
+            best_c = c;
+            tot = t;
+            inc = i;
+            improved = true;
+            break;
+          }
+        }
+      }
+      if (!improved) break;
+    }
+  }
+  char line[256];
+  std::snprintf(line, sizeof line,
+                "robust search over %zu files (%zu evaluations): mean total / inclination RMSE %.4f / %.4f -> "
+                "%.4f / %.4f deg\n", files.size(), evals, start_t, start_i, tot, inc);
+  report = line;
+  (void)start_c;
+  return true;
+}
+
 }  // namespace
 }  // namespace tools
 
@@ -135,7 +225,7 @@ int cmd_tune(int argc, char** argv) {
       argv[0]};
   std::vector<std::string> inputs;
   std::string out_path = "-", params_path, estimator = "ekf+comp";
-  bool cross = false, ekf = false, quiet = false;
+  bool cross = false, ekf = false, robust = false, quiet = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
   app.add_option("FILES", inputs, "recordings with a reference, or folders of them")->required();
@@ -144,6 +234,7 @@ int cmd_tune(int argc, char** argv) {
   app.add_option("--estimator", estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
   app.add_flag("--cross-validate", cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
   app.add_flag("--ekf", ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
+  app.add_flag("--robust", robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
   app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
   app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
   app.add_flag("--quiet,-q", quiet, "no progress on stderr");
@@ -151,6 +242,10 @@ int cmd_tune(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
+  }
+  if (robust && ekf) {
+    std::fprintf(stderr, "%s: --robust and --ekf search different estimators: give one\n", argv[0]);
+    return 2;
   }
   core::EstimatorParams base;
   std::string source, error;
@@ -184,6 +279,72 @@ int cmd_tune(int argc, char** argv) {
   comment += "EKF parameters from: " + source + (ekf ? " then searched (--ekf)" : "") + "\n";
   comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
              "gains are specific to psi0_deg.\n";
+
+  if (robust) {
+    base.kind = core::EstimatorKind::Robust;
+    std::vector<const ReplayData*> all;
+    for (const auto& d : data) all.push_back(&d);
+    core::RobustParams best;
+    std::string rep;
+    if (!robust_search(all, base, threads, max_samples, quiet, {2.0, std::sqrt(2.0)}, best, rep, error)) {
+      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+      return 1;
+    }
+    std::fputs(rep.c_str(), stderr);
+    comment = "ahrs tune --robust: parameters searched on " + std::to_string(files.size()) + " file(s):\n";
+    for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
+    comment += "starting from: " + source + "\n" + rep;
+    if (cross) {
+      // Leave one file out: the search runs again on the others (from the same start), and the
+      // left-out file is scored with what it found: the figure for recordings not tuned on.
+      std::string table = "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
+      double st = 0.0, si = 0.0, it = 0.0, ii = 0.0;
+      for (std::size_t i = 0; i < data.size(); ++i) {
+        std::vector<const ReplayData*> others;
+        for (std::size_t j = 0; j < data.size(); ++j)
+          if (j != i) others.push_back(&data[j]);
+        core::RobustParams b;
+        std::string r2;
+        if (!robust_search(others, base, threads, max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error)) {
+          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+          return 1;
+        }
+        core::EstimatorParams pin = base, pcv = base;
+        pin.robust = best;
+        pcv.robust = b;
+        double c = 0.0, t0 = 0.0, i0 = 0.0, t1 = 0.0, i1 = 0.0;
+        if (!robust_cost({&data[i]}, pin, 1, max_samples, c, t0, i0, error) ||
+            !robust_cost({&data[i]}, pcv, 1, max_samples, c, t1, i1, error)) {
+          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+          return 1;
+        }
+        char line[256];
+        std::snprintf(line, sizeof line, "  %-44s in-sample %6.3f / %5.3f   left out %6.3f / %5.3f\n",
+                      trial_name(data[i]).c_str(), t0, i0, t1, i1);
+        table += line;
+        if (!quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, data.size(), line);
+        it += t0;
+        ii += i0;
+        st += t1;
+        si += i1;
+      }
+      const double k = 1.0 / static_cast<double>(data.size());
+      char line[200];
+      std::snprintf(line, sizeof line, "  mean: in-sample %.3f / %.3f, leave-one-file-out %.3f / %.3f\n", it * k, ii * k,
+                    st * k, si * k);
+      table += line;
+      std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
+      comment += table;
+    }
+    core::EstimatorParams outp = base;
+    outp.robust = best;
+    if (!save_params_file(out_path, outp, comment, error)) {
+      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+      return 1;
+    }
+    if (!quiet && out_path != "-") std::fprintf(stderr, "wrote %s\n", out_path.c_str());
+    return 0;
+  }
 
   // (c) EKF search (and, with --cross-validate, its leave-one-file-out check).
   if (ekf) {

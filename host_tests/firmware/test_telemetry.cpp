@@ -138,7 +138,7 @@ TEST(Text, LineFormat) {
   const std::size_t n = text_line(buf, r);
   EXPECT_EQ(std::string(buf.data(), n),
             "t=1.5000 q=1.00000,0.00000,0.00000,0.00000 rpy=1.00,-2.00,90.00 rpy_comp=1.50,-2.50,89.00 "
-            "est=0x8 imu=0x101\n");
+            "est=0x8 imu=0x101 bias=0.0000,0.0000,0.0000 rest=0 mag=stale mag_age=0.00 acc=ok\n");
 }
 
 TEST(Frames, FlatSensorFacingNorthIsLevelAtHeadingZero) {

@@ -16,17 +16,11 @@
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/estimator_registry.hpp"  // to_string / parse_estimator_kind
 #include "ahrs/core/gyro_bias.hpp"
 #include "ahrs/core/quaternion.hpp"
 
 namespace ahrs::core {
-
-// The name strings used by every command line (--estimator): "ekf", "ekf+comp".
-std::string_view to_string(EstimatorKind kind) noexcept;
-// true and kind set when name is one of the strings of to_string(); false otherwise.
-bool parse_estimator_kind(std::string_view name, EstimatorKind& kind) noexcept;
-// The accepted names, for help texts: "ekf|ekf+comp".
-std::string_view estimator_kind_names() noexcept;
 
 // Why params cannot be used (a static message naming the field and the rule), or "" when they can.
 // configure() does not check: callers that take parameters from users call this first.

@@ -75,12 +75,13 @@ struct GyroBiasParams {
 // RobustEstimator (robust_estimator.hpp). Defaults: the values `ahrs tune --robust` found on the 13
 // BROAD developer files (firmware/tools/default_params.toml holds the shipped set).
 struct RobustParams {
-  float tau_acc_s = 3.0f;   // each of the two low-pass stages of the specific force in I [s]
+  float tau_acc_s = 3.0f;   // low-pass of the specific force in I: 1 / natural frequency [s]
+  float acc_lp_zeta = 0.7071f;  // its damping (1: two equal first-order stages; 0.707: Butterworth) [-]
   float tau_mag_s = 9.0f;   // heading correction time constant [s]
   float dt_max_s = 0.1f;    // a larger dt is a gap: no prediction, flag set [s]
   // rest detector: low-passed gyro and accelerometer, deviations below the thresholds for rest_min_s
   float rest_tau_s = 0.5f;
-  float rest_gyr_rads = 0.035f;  // |gyr - lp| and |lp - bias| limit [rad/s] (2 deg/s)
+  float rest_gyr_rads = 0.035f;  // |gyr - lp| and |lp| limit [rad/s] (2 deg/s)
   float rest_acc_ms2 = 0.5f;     // |acc - lp| limit [m/s^2]
   float rest_min_s = 1.5f;
   // gyro bias (one variance shared by the three axes)
@@ -100,7 +101,7 @@ struct RobustParams {
   float mag_new_field_s = 20.0f;   // a steady new field (with rotation) is accepted after [s]
   float mag_new_field_first_s = 5.0f;  // the same before any field was confirmed [s]
   float mag_new_field_rate_rads = 0.35f;  // rotation needed for that time to count [rad/s]
-  float mag_offset_tau_s = 2.0f;   // sensor-frame offset estimate low-pass [s]
+  float mag_offset_tau_s = 5.0f;   // sensor-frame offset estimate low-pass [s]
   float mag_offset_min_uT = 5.0f;  // smaller offsets are not used [uT]
   // mechanisms (off = the ablation of the README)
   bool bias_rest = true;       // bias from rest phases
@@ -108,7 +109,7 @@ struct RobustParams {
   bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
   bool mag_gating = true;      // false: every fresh field sample is used
   bool mag_offset = true;      // sensor-frame offset tracking
-  bool acc_lowpass = true;     // false: one stage with the gain of tau_acc_s (a complementary filter)
+  bool acc_lowpass = true;     // false: first order with tau_acc_s (a complementary filter)
 };
 
 struct EstimatorParams {

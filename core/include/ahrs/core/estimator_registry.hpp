@@ -34,6 +34,13 @@ constexpr EstimatorEntry estimator_entry(EstimatorKind kind, std::string_view na
           [](Estimator* e) noexcept { static_cast<T*>(e)->~T(); }, sizeof(T)};
 }
 
+// The names of the registry ("ekf", "ekf+comp", "robust") as every command line uses them.
+std::string_view to_string(EstimatorKind kind) noexcept;
+// true and kind set when name is a registered name; false otherwise.
+bool parse_estimator_kind(std::string_view name, EstimatorKind& kind) noexcept;
+// The accepted names, for help texts: "ekf|ekf+comp|robust".
+std::string_view estimator_kind_names() noexcept;
+
 // Every registered estimator, in the order help texts list them.
 std::span<const EstimatorEntry> estimators() noexcept;
 // The entry of kind, or nullptr.

@@ -8,7 +8,7 @@
 //
 //   q_gyr   strapdown of the bias-corrected gyro only: an almost inertial frame I.
 //   q_tilt  inclination correction. The specific force is rotated into I and low-passed there
-//           (two first-order stages, tau_acc_s): translation averages out (its integral is a
+//           (second order, 1/tau_acc_s rad/s, damping acc_lp_zeta): translation averages out (its integral is a
 //           velocity, which stays bounded), gravity does not. q_tilt makes the filtered vector
 //           vertical, rotating about horizontal earth axes only.
 //   q_head  a rotation about the earth's vertical only: the magnetometer's horizontal direction in
@@ -54,6 +54,7 @@ struct RobustBoolField {
 };
 inline constexpr RobustFloatField kRobustFloatFields[] = {
     {"tau_acc_s", &RobustParams::tau_acc_s, "s"},
+    {"acc_lp_zeta", &RobustParams::acc_lp_zeta, "-"},
     {"tau_mag_s", &RobustParams::tau_mag_s, "s"},
     {"dt_max_s", &RobustParams::dt_max_s, "s"},
     {"rest_tau_s", &RobustParams::rest_tau_s, "s"},
@@ -83,7 +84,7 @@ inline constexpr RobustBoolField kRobustBoolFields[] = {
     {"heading_only", &RobustParams::heading_only, "the magnetometer turns the heading only"},
     {"mag_gating", &RobustParams::mag_gating, "magnetic disturbance gating against the learned norm and dip"},
     {"mag_offset", &RobustParams::mag_offset, "sensor-frame field offset tracking"},
-    {"acc_lowpass", &RobustParams::acc_lowpass, "second low-pass stage of the specific force in the gyro frame"},
+    {"acc_lowpass", &RobustParams::acc_lowpass, "second-order low-pass of the specific force in the gyro frame (off: first order, a complementary filter)"},
 };
 
 class RobustEstimator final : public Estimator {
@@ -110,7 +111,9 @@ class RobustEstimator final : public Estimator {
  private:
   struct Coefficients {  // derived from params and the sample period (configure / on a rate change)
     float dt = 0.0f;        // period the gains below are for [s]
-    float k_acc = 0.0f;     // one low-pass stage of the specific force
+    float k_acc = 0.0f;     // first-order low-pass of the specific force (acc_lowpass off)
+    float lp_a = 0.0f;      // second order: (w dt)^2
+    float lp_b = 0.0f;      // second order: 2 zeta w dt
     float k_mag = 0.0f;     // heading gain
     float k_rest = 0.0f;    // rest detector low-pass
     float k_ref = 0.0f;     // field reference low-pass
@@ -125,8 +128,8 @@ class RobustEstimator final : public Estimator {
     float qg[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
     float qt[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
     float qh[2] = {1.0f, 0.0f};              // q_head = (w, 0, 0, z)
-    float s1[3] = {}, s2[3] = {};            // low-pass stages of the specific force in I
-    float r1[6] = {}, r2[6] = {};            // low-pass stages of rows x, y of R(q_tilt q_gyr)
+    float s1[3] = {}, s2[3] = {};            // low-passed specific force in I and dt times its rate
+    float r1[6] = {}, r2[6] = {};            // the same for rows x, y of R(q_tilt q_gyr)
     // gyro bias
     float bias[3] = {};
     float p_bias = 0.0f;
@@ -141,6 +144,7 @@ class RobustEstimator final : public Estimator {
     bool ref_confirmed = false;  // a reference was accepted as undisturbed at least once
     float undisturbed_s = 0.0f;  // continuous time inside the reference gate
     float mag_age_s = 0.0f;      // since the last accepted update
+    float good_age_s = 0.0f;     // since the last update from an undisturbed (or offset-corrected) field
     float cand_norm = 0.0f, cand_dip = 0.0f, cand_s = 0.0f;  // a new field: norm, dip, steady time
     float mag_dt_s = 0.0f;  // since the previous fresh field sample [s]
     bool cand_valid = false;

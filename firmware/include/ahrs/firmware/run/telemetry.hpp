@@ -119,9 +119,13 @@ struct TextRecord {
   Vec3f euler_comp_deg{};  // compensated
   std::uint32_t est_flags = 0;
   std::uint32_t sample_flags = 0;
+  Vec3f gyro_bias_rads{};  // the estimator's gyro bias
+  float mag_age_s = 0.0f;  // since the last accepted magnetometer update
 };
-inline constexpr std::size_t kTextMaxLine = 256;
-// "t=<s> q=<w>,<x>,<y>,<z> rpy=<r>,<p>,<y> rpy_comp=<r>,<p>,<y> est=0x<hex> imu=0x<hex>\n"
+inline constexpr std::size_t kTextMaxLine = 320;
+// "t=<s> q=<w>,<x>,<y>,<z> rpy=<r>,<p>,<y> rpy_comp=<r>,<p>,<y> est=0x<hex> imu=0x<hex>
+//  bias=<x>,<y>,<z> rest=<0|1> mag=<ok|disturbed|offset|stale|rejected> mag_age=<s> acc=<ok|rejected>\n"
+// (one line; bias in deg/s, 4 decimals; mag_age in s, 2 decimals)
 std::size_t text_line(std::span<char> out, const TextRecord& r) noexcept;
 
 }  // namespace ahrs::firmware::run
