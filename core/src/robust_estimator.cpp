@@ -1,6 +1,7 @@
 // RobustEstimator: see robust_estimator.hpp for the design.
 #include "ahrs/core/robust_estimator.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -11,6 +12,90 @@ namespace ahrs::core {
 
 namespace {
 
+using v4::bc;
+using v4::f4;
+using v4::shuf;
+
+constexpr f4 kZero4 = {0.0f, 0.0f, 0.0f, 0.0f};
+
+// Lanes 0-2 of a vector (lane 3 is 0 or ignored).
+inline float dot3(f4 a, f4 b) noexcept {
+  const f4 t = a * b;
+  return t[0] + t[1] + t[2];
+}
+inline f4 cross3(f4 a, f4 b) noexcept {
+  return shuf<1, 2, 0, 3>(a) * shuf<2, 0, 1, 3>(b) - shuf<2, 0, 1, 3>(a) * shuf<1, 2, 0, 3>(b);
+}
+inline f4 vec3(const Vec3f& v) noexcept { return f4{v[0], v[1], v[2], 0.0f}; }
+
+// a (x) b, Hamilton, on four lanes [w, x, y, z].
+inline f4 qmul(f4 a, f4 b) noexcept {
+  return bc<0>(a) * b + bc<1>(a) * shuf<1, 0, 3, 2>(b) * f4{-1.0f, 1.0f, -1.0f, 1.0f} +
+         bc<2>(a) * shuf<2, 3, 0, 1>(b) * f4{-1.0f, 1.0f, 1.0f, -1.0f} +
+         bc<3>(a) * shuf<3, 2, 1, 0>(b) * f4{-1.0f, -1.0f, 1.0f, 1.0f};
+}
+inline f4 normalised(f4 q) noexcept {
+  const f4 t = q * q;
+  return q * (1.0f / std::sqrt((t[0] + t[1]) + (t[2] + t[3])));
+}
+// First-order renormalisation (q (3 - |q|^2) / 2): exact to 1e-14 for the |q| - 1 ~ 1e-7 of one
+// product of unit quaternions in float, and no square root.
+inline f4 renormalised(f4 q) noexcept {
+  const f4 t = q * q;
+  return q * (1.5f - 0.5f * ((t[0] + t[1]) + (t[2] + t[3])));
+}
+// v' = q v q* for unit q (v in lanes 0-2): v + w t + u x t with t = 2 u x v.
+inline f4 rotate(f4 q, f4 v) noexcept {
+  const f4 u = shuf<1, 2, 3, 3>(q) * f4{1.0f, 1.0f, 1.0f, 0.0f};
+  const f4 t = 2.0f * cross3(u, v);
+  return v + bc<0>(q) * t + cross3(u, t);
+}
+// The shortest rotation taking the unit vector (ux, uy, uz) to +z: [1 + uz, uy, -ux, 0] / sqrt(2 (1 + uz)).
+inline f4 to_vertical(float ux, float uy, float uz) noexcept {
+  if (!(uz > -0.9999f)) return f4{0.0f, 1.0f, 0.0f, 0.0f};  // upside down: half a turn about x
+  const float w = std::sqrt(0.5f * (1.0f + uz));
+  const float k = 0.5f / w;
+  return f4{w, uy * k, -ux * k, 0.0f};
+}
+// Lane-wise clamp to [-lim, lim].
+inline f4 clamp4(f4 v, float lim) noexcept {
+  const f4 hi = v4::splat(lim), lo = v4::splat(-lim);
+  v = v4::from_bits((v4::bits(hi) & (v > hi)) | (v4::bits(v) & ~(v > hi)));
+  return v4::from_bits((v4::bits(lo) & (v < lo)) | (v4::bits(v) & ~(v < lo)));
+}
+// The heading quaternion (w, 0, 0, z) turned by a about the vertical: exact for large angles, the
+// second-order small-angle form (renormalised to first order) for the usual small corrections.
+inline void turn_heading(float qh[2], float a) noexcept {
+  float c, s;
+  if (std::fabs(a) < 0.01f) {
+    c = 1.0f - 0.125f * a * a;
+    s = 0.5f * a;
+  } else {
+    float sinc = 1.0f;
+    cos_sinc_sq(0.25f * a * a, c, sinc);
+    s = 0.5f * a * sinc;
+  }
+  const float w = c * qh[0] - s * qh[1];
+  const float z = c * qh[1] + s * qh[0];
+  const float f = 1.5f - 0.5f * (w * w + z * z);
+  qh[0] = w * f;
+  qh[1] = z * f;
+}
+// Rows x, y, z of R(q) (unit q = w + v) as vectors: R = (w^2 - |v|^2) I + 2 v v^T + 2 w [v]x.
+inline void rows_of(f4 q, f4& rx, f4& ry, f4& rz) noexcept {
+  const f4 v = shuf<1, 2, 3, 0>(q) * f4{1.0f, 1.0f, 1.0f, 0.0f};  // [x, y, z, 0]
+  const f4 v2 = v + v;
+  const f4 sw = v4::splat(q[0] * q[0] - dot3(v, v));
+  const f4 tw = v4::splat(2.0f * q[0]);
+  rx = bc<0>(v) * v2 + tw * (shuf<3, 2, 1, 3>(v) * f4{0.0f, -1.0f, 1.0f, 0.0f}) + sw * f4{1.0f, 0.0f, 0.0f, 0.0f};
+  ry = bc<1>(v) * v2 + tw * (shuf<2, 3, 0, 3>(v) * f4{1.0f, 0.0f, -1.0f, 0.0f}) + sw * f4{0.0f, 1.0f, 0.0f, 0.0f};
+  rz = bc<2>(v) * v2 + tw * (shuf<1, 0, 3, 3>(v) * f4{-1.0f, 1.0f, 0.0f, 0.0f}) + sw * f4{0.0f, 0.0f, 1.0f, 0.0f};
+}
+// sin of the angle between the dips (s, c) and (rs, rc), and whether it is under 90 degrees.
+inline bool dip_within(float s, float c, float rs, float rc, float sin_th) noexcept {
+  return std::fabs(s * rc - c * rs) < sin_th && c * rc + s * rs > 0.0f;
+}
+
 constexpr float kMinAccNorm2 = 1e-6f;  // |f|^2 below this: no direction [m^2/s^4]
 constexpr float kMinMagNorm2 = 1e-6f;  // |m|^2 below this: no field [uT^2]
 
@@ -19,51 +104,8 @@ bool finite3(const Vec3f& v) noexcept {
   return z == 0.0f;
 }
 
-// v' = q v q* for unit q = [w, x, y, z]: v + w t + u x t with t = 2 u x v.
-inline void rotate(const float q[4], const float v[3], float out[3]) noexcept {
-  const float tx = 2.0f * (q[2] * v[2] - q[3] * v[1]);
-  const float ty = 2.0f * (q[3] * v[0] - q[1] * v[2]);
-  const float tz = 2.0f * (q[1] * v[1] - q[2] * v[0]);
-  out[0] = v[0] + q[0] * tx + (q[2] * tz - q[3] * ty);
-  out[1] = v[1] + q[0] * ty + (q[3] * tx - q[1] * tz);
-  out[2] = v[2] + q[0] * tz + (q[1] * ty - q[2] * tx);
-}
-
-// a (x) b, Hamilton.
-inline void qmul(const float a[4], const float b[4], float out[4]) noexcept {
-  const float w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
-  const float x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
-  const float y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
-  const float z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
-  out[0] = w;
-  out[1] = x;
-  out[2] = y;
-  out[3] = z;
-}
-
-inline void normalise4(float q[4]) noexcept {
-  const float inv = 1.0f / std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  q[0] *= inv;
-  q[1] *= inv;
-  q[2] *= inv;
-  q[3] *= inv;
-}
-
-// The quaternion about the vertical (w, z) turned by angle a (rad): (w, z) <- R_z(a) (w, z).
-inline void turn_heading(float qh[2], float a) noexcept {
-  float c = 1.0f, sinc = 1.0f;
-  cos_sinc_sq(0.25f * a * a, c, sinc);
-  const float s = 0.5f * a * sinc;
-  const float w = c * qh[0] - s * qh[1];
-  const float z = c * qh[1] + s * qh[0];
-  const float inv = 1.0f / std::sqrt(w * w + z * z);
-  qh[0] = w * inv;
-  qh[1] = z * inv;
-}
-
 inline float gain_of(float dt, float tau) noexcept { return 1.0f - std::exp(-dt / tau); }
 
-inline float clampf(float x, float lim) noexcept { return x > lim ? lim : (x < -lim ? -lim : x); }
 
 bool pos(float x) noexcept { return std::isfinite(x) && x > 0.0f; }
 bool nonneg(float x) noexcept { return std::isfinite(x) && x >= 0.0f; }
@@ -96,6 +138,7 @@ std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!nonneg(p.mag_new_field_s)) return "robust.mag_new_field_s must be a finite number >= 0 [s]";
   if (!nonneg(p.mag_new_field_first_s)) return "robust.mag_new_field_first_s must be a finite number >= 0 [s]";
   if (!nonneg(p.mag_new_field_rate_rads)) return "robust.mag_new_field_rate_rads must be a finite number >= 0 [rad/s]";
+  if (!nonneg(p.mag_rate_max_hz)) return "robust.mag_rate_max_hz must be a finite number >= 0 [Hz] (0 = every fresh sample)";
   if (!pos(p.mag_offset_tau_s)) return "robust.mag_offset_tau_s must be a finite number > 0 [s]";
   if (!nonneg(p.mag_offset_min_uT)) return "robust.mag_offset_min_uT must be a finite number >= 0 [uT]";
   return "";
@@ -104,6 +147,9 @@ std::string_view validate_robust_params(const RobustParams& p) noexcept {
 void RobustEstimator::configure(const EstimatorParams& params) noexcept {
   params_ = params;
   c_ = Coefficients{};
+  c_.sin_dip_th = std::sin(params.robust.mag_dip_th_deg * kDegToRad);
+  // 0.9: a field sample that arrives a little early (timing jitter) is not skipped
+  c_.mag_min_dt = params.robust.mag_rate_max_hz > 0.0f ? 0.9f / params.robust.mag_rate_max_hz : 0.0f;
   reset();
 }
 
@@ -128,73 +174,49 @@ void RobustEstimator::reset() noexcept {
 }
 
 void RobustEstimator::reinitialise() noexcept {
-  State keep = st_;
+  const State keep = st_;
   st_ = State{};
-  std::memcpy(st_.bias, keep.bias, sizeof st_.bias);
+  st_.bias = keep.bias;
   st_.p_bias = keep.p_bias;
   st_.ref_norm = keep.ref_norm;
-  st_.ref_dip = keep.ref_dip;
+  st_.ref_sdip = keep.ref_sdip;
+  st_.ref_cdip = keep.ref_cdip;
   st_.ref_valid = keep.ref_valid;
   st_.ref_confirmed = keep.ref_confirmed;
 }
 
 void RobustEstimator::seed_gyro_bias(const Vec3f& b) noexcept {
-  const float lim = params_.robust.bias_limit_rads;
-  for (int i = 0; i < 3; ++i) st_.bias[i] = finite3(b) ? clampf(b[static_cast<std::size_t>(i)], lim) : 0.0f;
+  st_.bias = finite3(b) ? clamp4(vec3(b), params_.robust.bias_limit_rads) : kZero4;
 }
 
 float RobustEstimator::bias_sigma_rads() const noexcept { return std::sqrt(st_.p_bias); }
-float RobustEstimator::mag_ref_dip_deg() const noexcept { return st_.ref_dip * kRadToDeg; }
+float RobustEstimator::mag_ref_dip_deg() const noexcept { return atan2_fast(st_.ref_sdip, st_.ref_cdip) * kRadToDeg; }
 
-void RobustEstimator::init_from(const float a[3], const float m[3], bool mag_ok) noexcept {
+void RobustEstimator::init_from(f4 a, f4 m, bool mag_ok) noexcept {
   State& st = st_;
   // q_gyr = identity, so I = the sensor frame now; q_tilt makes a vertical.
-  const float inv = 1.0f / std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
-  const float ax = a[0] * inv, ay = a[1] * inv, az = a[2] * inv;
-  if (az > -0.9999f) {
-    const float w = std::sqrt(0.5f * (1.0f + az));
-    const float k = 0.5f / w;
-    st.qt[0] = w;
-    st.qt[1] = ay * k;
-    st.qt[2] = -ax * k;
-    st.qt[3] = 0.0f;
-  } else {  // upside down: half a turn about x
-    st.qt[0] = 0.0f;
-    st.qt[1] = 1.0f;
-    st.qt[2] = 0.0f;
-    st.qt[3] = 0.0f;
-  }
-  for (int i = 0; i < 3; ++i) {
-    st.s1[i] = a[i];
-    st.s2[i] = 0.0f;
-  }
-  float r[9];
-  const float* q = st.qt;
-  // rows x, y of R(q_tilt) for the bias regressor's low-pass
-  r[0] = 1.0f - 2.0f * (q[2] * q[2] + q[3] * q[3]);
-  r[1] = 2.0f * (q[1] * q[2] - q[0] * q[3]);
-  r[2] = 2.0f * (q[1] * q[3] + q[0] * q[2]);
-  r[3] = 2.0f * (q[1] * q[2] + q[0] * q[3]);
-  r[4] = 1.0f - 2.0f * (q[1] * q[1] + q[3] * q[3]);
-  r[5] = 2.0f * (q[2] * q[3] - q[0] * q[1]);
-  for (int i = 0; i < 6; ++i) {
-    st.r1[i] = r[i];
-    st.r2[i] = 0.0f;
-  }
+  const float inv = 1.0f / std::sqrt(dot3(a, a));
+  st.qg = f4{1.0f, 0.0f, 0.0f, 0.0f};
+  st.qt = to_vertical(a[0] * inv, a[1] * inv, a[2] * inv);
+  st.s1 = f4{0.0f, 0.0f, 1.0f / inv, 0.0f};  // the first sample in E': vertical
+  st.s2 = kZero4;
+  f4 rz;
+  rows_of(st.qt, st.r1x, st.r1y, rz);
+  st.r2x = st.r2y = kZero4;
   st.qh[0] = 1.0f;
   st.qh[1] = 0.0f;
   st.mag_n = 0;
   if (mag_ok) {
-    float me[3];
-    rotate(st.qt, m, me);
+    const f4 me = rotate(st.qt, m);
     const float h = std::sqrt(me[0] * me[0] + me[1] * me[1]);
     if (h > 0.0f) {
       turn_heading(st.qh, atan2_fast(me[0], me[1]));
       st.mag_n = 1;
-      const float n = std::sqrt(h * h + me[2] * me[2]);
       if (!st.ref_valid) {
+        const float n = std::sqrt(h * h + me[2] * me[2]);
         st.ref_norm = n;
-        st.ref_dip = atan2_fast(-me[2], h);
+        st.ref_sdip = -me[2] / n;
+        st.ref_cdip = h / n;
         st.ref_valid = true;
       }
     }
@@ -206,26 +228,24 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   const RobustParams& p = params_.robust;
   State& st = st_;
   std::uint32_t flags = 0;
-  const float* g = s.gyr_rads.data();
-  const float* a = s.acc_ms2.data();
-  const float* m = s.mag_uT.data();
-  const bool gyr_ok = finite3(s.gyr_rads);
-  const float a2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
-  const bool acc_ok = finite3(s.acc_ms2) && a2 > kMinAccNorm2;
-  const float m2 = m[0] * m[0] + m[1] * m[1] + m[2] * m[2];
-  const bool mag_ok = s.mag_fresh && finite3(s.mag_uT) && m2 > kMinMagNorm2;
+  const f4 g = vec3(s.gyr_rads), a = vec3(s.acc_ms2), m = vec3(s.mag_uT);
+  const f4 z = (g - g) + (a - a) + (m - m);  // 0 in every lane when all nine values are finite
+  const bool all_finite = (z[0] + z[1] + z[2]) == 0.0f;
+  const bool gyr_ok = all_finite || finite3(s.gyr_rads);
+  const bool acc_ok = (all_finite || finite3(s.acc_ms2)) && dot3(a, a) > kMinAccNorm2;
+  const bool mag_ok = s.mag_fresh && (all_finite || finite3(s.mag_uT)) && dot3(m, m) > kMinMagNorm2;
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
   if (!acc_ok) flags |= kFlagAccRejected;
   if (!gyr_ok) flags |= kFlagGyroInvalid;
-  const float bias_used[3] = {st.bias[0], st.bias[1], st.bias[2]};
+  const f4 bias_used = st.bias;
 
   float dt = 0.0f;
   if (!st.initialised) {
     if (acc_ok) init_from(a, m, mag_ok);
     if (!st.initialised) flags |= kFlagInitialising;
   } else {
-    const bool dt_ok = std::isfinite(s.dt_s) && s.dt_s > 0.0f && s.dt_s <= p.dt_max_s;
+    const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= p.dt_max_s;  // false for NaN
     if (!dt_ok) flags |= kFlagDtClamped;
     if (dt_ok && gyr_ok) dt = s.dt_s;
   }
@@ -233,179 +253,159 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   if (dt > 0.0f) {
     if (std::fabs(dt - c_.dt) > 0.01f * c_.dt) set_rate(dt);
 
-    // ---- rest detector and the bias at rest
+    // ---- rest detector (low-passed gyro and accelerometer steady, the gyro slow) and the bias at rest
     if (!st.rest_lp_started) {
-      std::memcpy(st.gyr_lp, g, sizeof st.gyr_lp);
-      if (acc_ok) std::memcpy(st.acc_lp, a, sizeof st.acc_lp);
+      st.gyr_lp = g;
+      if (acc_ok) st.acc_lp = a;
       st.rest_lp_started = true;
     }
-    float dg = 0.0f, da = 0.0f, lg = 0.0f;
-    for (int i = 0; i < 3; ++i) {
-      st.gyr_lp[i] += c_.k_rest * (g[i] - st.gyr_lp[i]);
-      const float e = g[i] - st.gyr_lp[i];
-      dg += e * e;
-      lg += st.gyr_lp[i] * st.gyr_lp[i];
-    }
+    st.gyr_lp += c_.k_rest * (g - st.gyr_lp);
+    const f4 eg = g - st.gyr_lp;
+    float da = 0.0f;
     if (acc_ok) {
-      for (int i = 0; i < 3; ++i) {
-        st.acc_lp[i] += c_.k_rest * (a[i] - st.acc_lp[i]);
-        const float e = a[i] - st.acc_lp[i];
-        da += e * e;
-      }
+      st.acc_lp += c_.k_rest * (a - st.acc_lp);
+      const f4 ea = a - st.acc_lp;
+      da = dot3(ea, ea);
     }
     const float tg2 = p.rest_gyr_rads * p.rest_gyr_rads;
-    const bool still = acc_ok && dg < tg2 && lg < tg2 && da < p.rest_acc_ms2 * p.rest_acc_ms2;
+    const bool still = acc_ok && dot3(eg, eg) < tg2 && dot3(st.gyr_lp, st.gyr_lp) < tg2 &&
+                       da < p.rest_acc_ms2 * p.rest_acc_ms2;
     st.rest_s = still ? st.rest_s + dt : 0.0f;
     const bool rest = st.rest_s >= p.rest_min_s;
     if (rest) flags |= kFlagRest;
-    st.p_bias += c_.p_walk;
-    if (st.p_bias > p.bias_sigma0_rads * p.bias_sigma0_rads) st.p_bias = p.bias_sigma0_rads * p.bias_sigma0_rads;
+    const float p0 = p.bias_sigma0_rads * p.bias_sigma0_rads;
+    st.p_bias = std::min(st.p_bias + c_.p_walk, p0);
     if (rest && p.bias_rest) {
       const float k = st.p_bias / (st.p_bias + c_.r_rest);
-      for (int i = 0; i < 3; ++i) st.bias[i] += k * (st.gyr_lp[i] - st.bias[i]);
+      st.bias += k * (st.gyr_lp - st.bias);
       st.p_bias -= k * st.p_bias;
     }
 
     // ---- strapdown of the bias-corrected gyro: q_gyr <- q_gyr (x) exp(w dt / 2)
-    const float hx = 0.5f * dt * (g[0] - bias_used[0]);
-    const float hy = 0.5f * dt * (g[1] - bias_used[1]);
-    const float hz = 0.5f * dt * (g[2] - bias_used[2]);
-    float cw = 1.0f, sinc = 1.0f;
-    cos_sinc_sq(hx * hx + hy * hy + hz * hz, cw, sinc);
-    const float dq[4] = {cw, hx * sinc, hy * sinc, hz * sinc};
-    float qg[4];
-    qmul(st.qg, dq, qg);
-    normalise4(qg);
-    std::memcpy(st.qg, qg, sizeof qg);
+    const f4 h = (0.5f * dt) * (g - bias_used);
+    const float hh = dot3(h, h);
+    float cw, sinc;
+    if (hh < 1e-3f) {  // |w| dt < 0.063 rad: the first omitted terms are below 3e-13
+      cw = 1.0f - hh * (0.5f - hh * (1.0f / 24.0f));
+      sinc = 1.0f - hh * (1.0f / 6.0f - hh * (1.0f / 120.0f));
+    } else {
+      cos_sinc_sq(hh, cw, sinc);
+    }
+    f4 dq = shuf<3, 0, 1, 2>(h * sinc);
+    dq[0] = cw;
+    st.qg = renormalised(qmul(st.qg, dq));
 
-    // ---- inclination: the specific force low-passed in I, made vertical by q_tilt
-    const float lp_a = c_.lp_a, lp_b = c_.lp_b;
+    // ---- R(q_tilt q_gyr): the attitude before the heading correction (rows)
+    f4 rx, ry, rz;
+    rows_of(qmul(st.qt, st.qg), rx, ry, rz);
+
+    // ---- inclination: the specific force low-passed in the gyro frame I, made vertical by q_tilt.
+    // The filter state is kept in the pre-heading earth frame E' = R(q_tilt) I, which is the same
+    // filter (q_tilt is constant during one low-pass step), and turned with q_tilt's correction.
     float cx = 0.0f, cy = 0.0f;  // the tilt correction of this step (rotation vector, earth x, y)
     if (acc_ok) {
-      float ai[3];
-      rotate(st.qg, a, ai);
+      const f4 ae = f4{dot3(rx, a), dot3(ry, a), dot3(rz, a), 0.0f};
       // Second order (u = dt y'): u += (w dt)^2 (x - y) - 2 zeta w dt u, y += u; or first order.
       if (p.acc_lowpass) {
-        for (int i = 0; i < 3; ++i) {
-          st.s2[i] += lp_a * (ai[i] - st.s1[i]) - lp_b * st.s2[i];
-          st.s1[i] += st.s2[i];
-        }
+        st.s2 += c_.lp_a * (ae - st.s1) - c_.lp_b * st.s2;
+        st.s1 += st.s2;
       } else {
-        for (int i = 0; i < 3; ++i) st.s1[i] += c_.k_acc * (ai[i] - st.s1[i]);
+        st.s1 += c_.k_acc * (ae - st.s1);
       }
-      const float* f = st.s1;
-      float ae[3];
-      rotate(st.qt, f, ae);
-      const float n2 = ae[0] * ae[0] + ae[1] * ae[1] + ae[2] * ae[2];
+      const float n2 = dot3(st.s1, st.s1);
       if (n2 > kMinAccNorm2) {
-        const float inv = 1.0f / std::sqrt(n2);
-        const float ux = ae[0] * inv, uy = ae[1] * inv, uz = ae[2] * inv;
-        if (uz > -0.9999f) {
-          // the shortest rotation taking u to +z: [1 + uz, uy, -ux, 0] / sqrt(2 (1 + uz))
-          const float w = std::sqrt(0.5f * (1.0f + uz));
-          const float kk = 0.5f / w;
-          const float corr[4] = {w, uy * kk, -ux * kk, 0.0f};
-          float qt[4];
-          qmul(corr, st.qt, qt);
-          normalise4(qt);
-          std::memcpy(st.qt, qt, sizeof qt);
-          cx = 2.0f * corr[1];
-          cy = 2.0f * corr[2];
-        }
+        const float n = std::sqrt(n2), inv = 1.0f / n;
+        const f4 corr = to_vertical(st.s1[0] * inv, st.s1[1] * inv, st.s1[2] * inv);
+        st.qt = renormalised(qmul(corr, st.qt));
+        cx = 2.0f * corr[1];
+        cy = 2.0f * corr[2];
+        // The state turns with the frame: s1 is now vertical. s2 (dt times the rate of s1, itself
+        // small) would turn by the correction too (~1e-5 rad per step): a second-order term, left out.
+        st.s1 = f4{0.0f, 0.0f, n, 0.0f};
       }
     }
-
-    // ---- R(q_tilt q_gyr): the attitude before the heading correction
-    float qa[4];
-    qmul(st.qt, st.qg, qa);
-    const float ww = qa[0] * qa[0], xx = qa[1] * qa[1], yy = qa[2] * qa[2], zz = qa[3] * qa[3];
-    const float xy = qa[1] * qa[2], xz = qa[1] * qa[3], yz = qa[2] * qa[3];
-    const float wx = qa[0] * qa[1], wy = qa[0] * qa[2], wz = qa[0] * qa[3];
-    const float r[9] = {ww + xx - yy - zz, 2.0f * (xy - wz),  2.0f * (xz + wy),
-                        2.0f * (xy + wz),  ww - xx + yy - zz, 2.0f * (yz - wx),
-                        2.0f * (xz - wy),  2.0f * (yz + wx),  ww - xx - yy + zz};
 
     // ---- gyro bias in motion: the tilt correction rate c = -LP(R)_xy b_err, so b_err ~ -LP(R)_xy^T c
     if (p.bias_motion) {
       // The regressor through the same low-pass as the specific force.
       if (p.acc_lowpass) {
-        for (int i = 0; i < 6; ++i) {
-          st.r2[i] += lp_a * (r[i] - st.r1[i]) - lp_b * st.r2[i];
-          st.r1[i] += st.r2[i];
-        }
+        st.r2x += c_.lp_a * (rx - st.r1x) - c_.lp_b * st.r2x;
+        st.r2y += c_.lp_a * (ry - st.r1y) - c_.lp_b * st.r2y;
+        st.r1x += st.r2x;
+        st.r1y += st.r2y;
       } else {
-        for (int i = 0; i < 6; ++i) st.r1[i] += c_.k_acc * (r[i] - st.r1[i]);
+        st.r1x += c_.k_acc * (rx - st.r1x);
+        st.r1y += c_.k_acc * (ry - st.r1y);
       }
       if (acc_ok && !rest) {
-        const float* h = st.r1;
-        const float inv_dt = 1.0f / dt;
-        const float zx = -(h[0] * cx + h[3] * cy) * inv_dt;
-        const float zy = -(h[1] * cx + h[4] * cy) * inv_dt;
-        const float zz2 = -(h[2] * cx + h[5] * cy) * inv_dt;
         const float kb = st.p_bias / (st.p_bias + c_.r_motion);
-        st.bias[0] += kb * zx;
-        st.bias[1] += kb * zy;
-        st.bias[2] += kb * zz2;
+        st.bias -= (kb / dt) * (st.r1x * cx + st.r1y * cy);
         st.p_bias -= (2.0f / 3.0f) * kb * st.p_bias;
       }
     }
-    for (int i = 0; i < 3; ++i) st.bias[i] = clampf(st.bias[i], p.bias_limit_rads);
+    st.bias = clamp4(st.bias, p.bias_limit_rads);
 
     // ---- magnetometer: heading only, gated against the learned reference field
     st.mag_age_s += dt;
     st.good_age_s += dt;
     st.mag_dt_s += dt;
-    if (mag_ok) {
-      const float me[3] = {r[0] * m[0] + r[1] * m[1] + r[2] * m[2], r[3] * m[0] + r[4] * m[1] + r[5] * m[2],
-                           r[6] * m[0] + r[7] * m[1] + r[8] * m[2]};
+    // The field is used at most at mag_rate_max_hz (150 Hz: every new value of the AK8963, which
+    // measures at 100 Hz; a faster stream of held values is thinned; the heading gain is per
+    // second). On BROAD (286 Hz) every second sample is used, with the same results as all.
+    if (mag_ok && st.mag_dt_s >= c_.mag_min_dt) {
+      const f4 me = f4{dot3(rx, m), dot3(ry, m), dot3(rz, m), 0.0f};  // the field in the pre-heading frame
       const float h2 = me[0] * me[0] + me[1] * me[1];
       const float hn = std::sqrt(h2);
       const float norm = std::sqrt(h2 + me[2] * me[2]);
-      const float dip = atan2_fast(-me[2], hn);
-      const float dip_th = p.mag_dip_th_deg * kDegToRad;
+      const float inv_norm = 1.0f / norm;
+      const float sdip = -me[2] * inv_norm, cdip = hn * inv_norm;  // dip below the horizontal
       if (!st.ref_valid) {
         st.ref_norm = norm;
-        st.ref_dip = dip;
+        st.ref_sdip = sdip;
+        st.ref_cdip = cdip;
         st.ref_valid = true;
       }
       const float dtm = st.mag_dt_s;  // the time this field sample stands for
       st.mag_dt_s = 0.0f;
-      const bool in_gate = !p.mag_gating ||
-                           (std::fabs(norm - st.ref_norm) < p.mag_norm_th * st.ref_norm &&
-                            std::fabs(dip - st.ref_dip) < dip_th);
+      const bool in_gate = !p.mag_gating || (std::fabs(norm - st.ref_norm) < p.mag_norm_th * st.ref_norm &&
+                                             dip_within(sdip, cdip, st.ref_sdip, st.ref_cdip, c_.sin_dip_th));
       st.undisturbed_s = in_gate ? st.undisturbed_s + dtm : 0.0f;
       bool use = in_gate && (st.undisturbed_s >= p.mag_undisturbed_s || st.mag_n == 0 || !p.mag_gating);
       bool fallback = false;
       float k = dtm / p.tau_mag_s;
-      const float hxm[2] = {me[0], me[1]};
-      float fx = hxm[0], fy = hxm[1];
+      float fx = me[0], fy = me[1];
+      const float kr = dtm / p.mag_ref_tau_s;
       if (use) {
-        st.ref_norm += (dtm / p.mag_ref_tau_s) * (norm - st.ref_norm);
-        st.ref_dip += (dtm / p.mag_ref_tau_s) * (dip - st.ref_dip);
+        st.ref_norm += kr * (norm - st.ref_norm);
+        st.ref_sdip += kr * (sdip - st.ref_sdip);
+        st.ref_cdip += kr * (cdip - st.ref_cdip);  // (|(s, c)| stays 1 to the square of the dip's spread)
         if (st.undisturbed_s >= p.mag_new_field_first_s) st.ref_confirmed = true;
         st.cand_valid = false;
         st.off_started = false;
       } else {
-        if (!in_gate) flags |= kFlagMagDisturbed;
-        // A new field: steady norm and dip while the sensor turns (a field fixed to the sensor
-        // would change them), for long enough.
         if (!in_gate) {
+          flags |= kFlagMagDisturbed;
+          // A new field: steady norm and dip while the sensor turns (a field fixed to the sensor
+          // would change them), for long enough.
           const bool steady = st.cand_valid && std::fabs(norm - st.cand_norm) < p.mag_norm_th * st.cand_norm &&
-                              std::fabs(dip - st.cand_dip) < dip_th;
+                              dip_within(sdip, cdip, st.cand_sdip, st.cand_cdip, c_.sin_dip_th);
           if (!steady) {
             st.cand_norm = norm;
-            st.cand_dip = dip;
+            st.cand_sdip = sdip;
+            st.cand_cdip = cdip;
             st.cand_s = 0.0f;
             st.cand_valid = true;
           } else {
-            st.cand_norm += (dtm / p.mag_ref_tau_s) * (norm - st.cand_norm);
-            st.cand_dip += (dtm / p.mag_ref_tau_s) * (dip - st.cand_dip);
-            const float w2 = (g[0] - st.bias[0]) * (g[0] - st.bias[0]) + (g[1] - st.bias[1]) * (g[1] - st.bias[1]) +
-                             (g[2] - st.bias[2]) * (g[2] - st.bias[2]);
-            if (w2 > p.mag_new_field_rate_rads * p.mag_new_field_rate_rads) st.cand_s += dtm;
+            st.cand_norm += kr * (norm - st.cand_norm);
+            st.cand_sdip += kr * (sdip - st.cand_sdip);
+            st.cand_cdip += kr * (cdip - st.cand_cdip);
+            const f4 w = g - st.bias;
+            if (dot3(w, w) > p.mag_new_field_rate_rads * p.mag_new_field_rate_rads) st.cand_s += dtm;
             if (st.cand_s >= (st.ref_confirmed ? p.mag_new_field_s : p.mag_new_field_first_s)) {
+              const float rn = 1.0f / std::sqrt(st.cand_sdip * st.cand_sdip + st.cand_cdip * st.cand_cdip);
               st.ref_norm = st.cand_norm;
-              st.ref_dip = st.cand_dip;
+              st.ref_sdip = st.cand_sdip * rn;
+              st.ref_cdip = st.cand_cdip * rn;
               st.ref_confirmed = true;
               st.cand_valid = false;
               st.undisturbed_s = p.mag_undisturbed_s;
@@ -414,38 +414,31 @@ Output RobustEstimator::step(const Sample& s) noexcept {
           }
         }
         // A sensor-frame offset (a magnet on the board): residual = m - R^T m_ref, low-passed.
-        if (!use && p.mag_offset && st.ref_valid) {
+        if (!use && p.mag_offset) {
           const float c = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], sn = 2.0f * st.qh[0] * st.qh[1];
-          const float cd = std::cos(st.ref_dip) * st.ref_norm, sd = std::sin(st.ref_dip) * st.ref_norm;
-          const float ref[3] = {sn * cd, c * cd, -sd};  // the reference field in the pre-heading frame
-          float res[3];
-          for (int i = 0; i < 3; ++i) res[i] = m[i] - (r[i] * ref[0] + r[3 + i] * ref[1] + r[6 + i] * ref[2]);
+          const float hr = st.ref_cdip * st.ref_norm;
+          // the reference field in the pre-heading frame: R_z(-psi) (0, hr, -vr)
+          const f4 res = m - (rx * (sn * hr) + ry * (c * hr) - rz * (st.ref_sdip * st.ref_norm));
           const float ko = dtm / p.mag_offset_tau_s;
+          const float lim = p.mag_norm_th * st.ref_norm;
           if (!st.off_started) {
-            std::memcpy(st.off, res, sizeof st.off);
-            st.off_var = 4.0f * p.mag_norm_th * p.mag_norm_th * st.ref_norm * st.ref_norm;  // (2 x the gate)^2
+            st.off = res;
+            st.off_var = 4.0f * lim * lim;  // (twice the gate)^2
             st.off_started = true;
           } else {
-            float d2 = 0.0f;
-            for (int i = 0; i < 3; ++i) {
-              const float d = res[i] - st.off[i];
-              st.off[i] += ko * d;
-              d2 += d * d;
-            }
-            st.off_var += ko * (d2 - st.off_var);
+            const f4 d = res - st.off;
+            st.off += ko * d;
+            st.off_var += ko * (dot3(d, d) - st.off_var);
           }
-          const float o2 = st.off[0] * st.off[0] + st.off[1] * st.off[1] + st.off[2] * st.off[2];
-          const float lim = p.mag_norm_th * st.ref_norm;
-          if (o2 > p.mag_offset_min_uT * p.mag_offset_min_uT && st.off_var < lim * lim) {
-            const float mc[3] = {m[0] - st.off[0], m[1] - st.off[1], m[2] - st.off[2]};
-            const float mce[3] = {r[0] * mc[0] + r[1] * mc[1] + r[2] * mc[2], r[3] * mc[0] + r[4] * mc[1] + r[5] * mc[2],
-                                  r[6] * mc[0] + r[7] * mc[1] + r[8] * mc[2]};
-            const float ch2 = mce[0] * mce[0] + mce[1] * mce[1];
-            const float cn = std::sqrt(ch2 + mce[2] * mce[2]);
-            const float cdip = atan2_fast(-mce[2], std::sqrt(ch2));
-            if (std::fabs(cn - st.ref_norm) < lim && std::fabs(cdip - st.ref_dip) < dip_th) {
-              fx = mce[0];
-              fy = mce[1];
+          if (dot3(st.off, st.off) > p.mag_offset_min_uT * p.mag_offset_min_uT && st.off_var < lim * lim) {
+            const f4 mc = m - st.off;
+            const float ex = dot3(rx, mc), ey = dot3(ry, mc), ez = dot3(rz, mc);
+            const float ch = std::sqrt(ex * ex + ey * ey);
+            const float cn = std::sqrt(ch * ch + ez * ez);
+            if (std::fabs(cn - st.ref_norm) < lim &&
+                dip_within(-ez / cn, ch / cn, st.ref_sdip, st.ref_cdip, c_.sin_dip_th)) {
+              fx = ex;
+              fy = ey;
               use = true;
               flags |= kFlagMagOffset;
             }
@@ -460,35 +453,23 @@ Output RobustEstimator::step(const Sample& s) noexcept {
       if (use) {
         ++st.mag_n;
         const float k0 = 1.0f / static_cast<float>(st.mag_n);
-        if (k0 > k) k = k0;
-        if (k > 1.0f) k = 1.0f;
+        k = std::min(std::max(k, k0), 1.0f);
         const float c = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], sn = 2.0f * st.qh[0] * st.qh[1];
         const float nx = c * fx - sn * fy, ny = sn * fx + c * fy;
         if (nx * nx + ny * ny > 0.0f) {
-          const float err = atan2_fast(nx, ny);
-          turn_heading(st.qh, k * err);
+          turn_heading(st.qh, k * atan2_fast(nx, ny));
           if (!p.heading_only) {
             // Ablation: the field's whole direction corrects the attitude (tilt too), as the
             // paper's EKF does. In the heading-aligned frame the measured direction is about
-            // (0, mh, mz), the reference (0, rh, rz): their cross product is about east. The turn
-            // is applied to the whole attitude before the heading, i.e. to q_gyr (as a gyro error
-            // would be), so the low-passed specific force takes tau_acc_s to undo it.
-            const float inv = 1.0f / norm;
-            const float mz = me[2] * inv, mh = hn * inv;
-            const float rz = -std::sin(st.ref_dip);
-            const float rh = std::cos(st.ref_dip);
-            const float ang = k * (mh * rz - mz * rh);  // about east
+            // (0, cdip, -sdip), the reference (0, rc, -rs): their cross product is about east. The
+            // turn goes to the whole attitude before the heading, i.e. to q_gyr (as a gyro error
+            // would), so the low-passed specific force takes tau_acc_s to undo it.
+            const float ang = k * (cdip * -st.ref_sdip + sdip * st.ref_cdip);  // about east
             const float c2 = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], s2 = 2.0f * st.qh[0] * st.qh[1];
             // east of the final frame in the pre-heading frame: R_z(-psi) e_x = (cos psi, -sin psi, 0)
-            const float d_e[4] = {1.0f, 0.5f * ang * c2, -0.5f * ang * s2, 0.0f};
-            // d_I = q_tilt* (x) d_E (x) q_tilt, then q_gyr <- d_I (x) q_gyr
-            const float qtc[4] = {st.qt[0], -st.qt[1], -st.qt[2], -st.qt[3]};
-            float t1[4], d_i[4], qg2[4];
-            qmul(qtc, d_e, t1);
-            qmul(t1, st.qt, d_i);
-            qmul(d_i, st.qg, qg2);
-            normalise4(qg2);
-            std::memcpy(st.qg, qg2, sizeof qg2);
+            const f4 d_e = {1.0f, 0.5f * ang * c2, -0.5f * ang * s2, 0.0f};
+            const f4 qtc = st.qt * f4{1.0f, -1.0f, -1.0f, -1.0f};
+            st.qg = normalised(qmul(qmul(qmul(qtc, d_e), st.qt), st.qg));  // q_tilt* d_E q_tilt q_gyr
           }
         }
         st.mag_age_s = 0.0f;
@@ -498,14 +479,12 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   }
 
   Output o;
-  // q = q_head (x) q_tilt (x) q_gyr
-  float qa[4];
-  qmul(st.qt, st.qg, qa);
-  const float w = st.qh[0], z = st.qh[1];
-  v4::f4 q = {w * qa[0] - z * qa[3], w * qa[1] - z * qa[2], w * qa[2] + z * qa[1], w * qa[3] + z * qa[0]};
+  // q = q_head (x) q_tilt (x) q_gyr, with q_head = w + z k: w qa + z (k (x) qa)
+  const f4 qa = qmul(st.qt, st.qg);
+  f4 q = st.qh[0] * qa + st.qh[1] * (shuf<3, 2, 1, 0>(qa) * f4{-1.0f, -1.0f, 1.0f, 1.0f});
   if (q[0] < 0.0f) q = -q;
-  std::memcpy(o.q.data(), &q, sizeof q);
-  const v4::f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;
+  std::memcpy(o.q.data(), &q, sizeof o.q);
+  const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;
   o.euler_deg = {rpy[0], rpy[1], rpy[2]};
   o.euler_comp_deg = o.euler_deg;
   o.flags = flags;

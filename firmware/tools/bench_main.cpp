@@ -1,7 +1,11 @@
 // `ahrs bench`: the cost of one estimator step.
 //
 // A fixed in-memory buffer of synthetic 400 Hz samples (its size does not depend on --samples) is
-// built first; then AttitudeEstimator::step is called --samples times, cycling through the buffer.
+// built first; then the estimator's step is called --samples times, cycling through the buffer. The
+// buffer is 5 s of motion and the same 5 s played backwards (gyro mirrored about the synthetic bias),
+// so the motion is continuous where it wraps: an estimator never sees the attitude jump there (a
+// jump would make the robust estimator reject the field and re-converge, which is not a normal
+// step to measure).
 // Nothing but the steps scales with --samples, so under callgrind
 //   instructions/sample = (Ir(N2) - Ir(N1)) / (N2 - N1)
 // (scripts/callgrind-step does exactly that).
@@ -21,13 +25,14 @@
 namespace ahrs::firmware {
 
 namespace {
-constexpr std::size_t kBufferSamples = 4000;  // 10 s at 400 Hz
+constexpr std::size_t kBufferSamples = 4000;  // 10 s at 400 Hz: 5 s forward, 5 s backward
 std::array<core::Sample, kBufferSamples> g_buffer;
 }  // namespace
 
 int cmd_bench(int argc, char** argv) {
   CLI::App app{
-      "Time the estimator step over a fixed in-memory buffer of 4000 synthetic 400 Hz samples, cycled.\n"
+      "Time the estimator step over a fixed in-memory buffer of 4000 synthetic 400 Hz samples (5 s of motion\n"
+      "and the same played backwards, so that the motion is continuous where the buffer wraps), cycled.\n"
       "Prints the estimator, the number of steps, the wall time and ns per step. Only the steps scale\n"
       "with --samples, so instructions per step = (Ir(N2) - Ir(N1)) / (N2 - N1) under callgrind\n"
       "(see scripts/callgrind-step).",
@@ -59,7 +64,15 @@ int cmd_bench(int argc, char** argv) {
   }
 
   core::SyntheticImu imu;
-  for (core::Sample& s : g_buffer) s = imu.next();
+  constexpr std::size_t half = kBufferSamples / 2;
+  for (std::size_t i = 0; i < half; ++i) g_buffer[i] = imu.next();
+  const float b = core::SyntheticParams{}.gyro_bias_rads;
+  for (std::size_t i = 0; i < half; ++i) {
+    core::Sample s = g_buffer[half - 1 - i];
+    for (float& w : s.gyr_rads) w = 2.0f * b - w;  // -(w - b) + b: the rate reversed, the bias kept
+    s.dt_s = 1.0f / 400.0f;
+    g_buffer[half + i] = s;
+  }
 
   core::AnyEstimator est(params);
   // Initialise on the first sample outside the timed loop, so every timed call is a full step.

@@ -103,6 +103,7 @@ struct RobustParams {
   float mag_new_field_rate_rads = 0.35f;  // rotation needed for that time to count [rad/s]
   float mag_offset_tau_s = 5.0f;   // sensor-frame offset estimate low-pass [s]
   float mag_offset_min_uT = 5.0f;  // smaller offsets are not used [uT]
+  float mag_rate_max_hz = 150.0f;  // fresh field samples are used at most this often (0: all) [Hz]
   // mechanisms (off = the ablation of the README)
   bool bias_rest = true;       // bias from rest phases
   bool bias_motion = true;     // bias from the tilt correction in motion

@@ -33,6 +33,7 @@
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/vec4.hpp"
 
 #include <string_view>
 
@@ -76,6 +77,7 @@ inline constexpr RobustFloatField kRobustFloatFields[] = {
     {"mag_new_field_first_s", &RobustParams::mag_new_field_first_s, "s"},
     {"mag_new_field_rate_rads", &RobustParams::mag_new_field_rate_rads, "rad/s"},
     {"mag_offset_tau_s", &RobustParams::mag_offset_tau_s, "s"},
+    {"mag_rate_max_hz", &RobustParams::mag_rate_max_hz, "Hz"},
     {"mag_offset_min_uT", &RobustParams::mag_offset_min_uT, "uT"},
 };
 inline constexpr RobustBoolField kRobustBoolFields[] = {
@@ -110,51 +112,50 @@ class RobustEstimator final : public Estimator {
 
  private:
   struct Coefficients {  // derived from params and the sample period (configure / on a rate change)
-    float dt = 0.0f;        // period the gains below are for [s]
-    float k_acc = 0.0f;     // first-order low-pass of the specific force (acc_lowpass off)
-    float lp_a = 0.0f;      // second order: (w dt)^2
-    float lp_b = 0.0f;      // second order: 2 zeta w dt
-    float k_mag = 0.0f;     // heading gain
-    float k_rest = 0.0f;    // rest detector low-pass
-    float k_ref = 0.0f;     // field reference low-pass
-    float k_cand = 0.0f;    // candidate-field low-pass
-    float k_off = 0.0f;     // sensor-frame offset low-pass
-    float p_walk = 0.0f;    // bias variance growth per step [rad^2/s^2]
-    float r_rest = 0.0f;    // rest measurement variance per step
-    float r_motion = 0.0f;  // motion measurement variance per step
+    float dt = 0.0f;          // period the gains below are for [s]
+    float k_acc = 0.0f;       // first-order low-pass of the specific force (acc_lowpass off)
+    float lp_a = 0.0f;        // second order: (w dt)^2
+    float lp_b = 0.0f;        // second order: 2 zeta w dt
+    float k_rest = 0.0f;      // rest detector low-pass
+    float p_walk = 0.0f;      // bias variance growth per step [rad^2/s^2]
+    float r_rest = 0.0f;      // rest measurement variance per step
+    float r_motion = 0.0f;    // motion measurement variance per step
+    float sin_dip_th = 0.0f;  // sin(mag_dip_th_deg)
+    float mag_min_dt = 0.0f;  // field samples closer than this are not used [s]
   };
+  // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
     bool initialised = false;
-    float qg[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
-    float qt[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
-    float qh[2] = {1.0f, 0.0f};              // q_head = (w, 0, 0, z)
-    float s1[3] = {}, s2[3] = {};            // low-passed specific force in I and dt times its rate
-    float r1[6] = {}, r2[6] = {};            // the same for rows x, y of R(q_tilt q_gyr)
+    v4::f4 qg = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
+    v4::f4 qt = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
+    float qh[2] = {1.0f, 0.0f};             // q_head = (w, 0, 0, z)
+    v4::f4 s1{}, s2{};                      // low-passed specific force in I and dt times its rate
+    v4::f4 r1x{}, r2x{}, r1y{}, r2y{};      // the same for rows x, y of R(q_tilt q_gyr)
     // gyro bias
-    float bias[3] = {};
+    v4::f4 bias{};
     float p_bias = 0.0f;
     // rest detector
-    float gyr_lp[3] = {}, acc_lp[3] = {};
+    v4::f4 gyr_lp{}, acc_lp{};
     float rest_s = 0.0f;
     bool rest_lp_started = false;
     // magnetometer
-    std::uint32_t mag_n = 0;     // accepted updates since initialisation (start-up 1/n gain)
-    float ref_norm = 0.0f, ref_dip = 0.0f;  // reference |B| [uT] and dip [rad]
+    std::uint32_t mag_n = 0;  // accepted updates since initialisation (start-up 1/n gain)
+    float ref_norm = 0.0f, ref_sdip = 0.0f, ref_cdip = 1.0f;  // reference |B| [uT], sin and cos of its dip
     bool ref_valid = false;
     bool ref_confirmed = false;  // a reference was accepted as undisturbed at least once
     float undisturbed_s = 0.0f;  // continuous time inside the reference gate
     float mag_age_s = 0.0f;      // since the last accepted update
     float good_age_s = 0.0f;     // since the last update from an undisturbed (or offset-corrected) field
-    float cand_norm = 0.0f, cand_dip = 0.0f, cand_s = 0.0f;  // a new field: norm, dip, steady time
-    float mag_dt_s = 0.0f;  // since the previous fresh field sample [s]
+    float mag_dt_s = 0.0f;       // since the previous fresh field sample [s]
+    float cand_norm = 0.0f, cand_sdip = 0.0f, cand_cdip = 1.0f, cand_s = 0.0f;  // a new field, steady time
     bool cand_valid = false;
-    float off[3] = {};            // sensor-frame offset estimate [uT]
-    float off_var = 0.0f;         // low-passed |residual - off|^2 [uT^2]
+    v4::f4 off{};                // sensor-frame offset estimate [uT]
+    float off_var = 0.0f;        // low-passed |residual - off|^2 [uT^2]
     bool off_started = false;
   };
 
   void set_rate(float dt) noexcept;
-  void init_from(const float a[3], const float m[3], bool mag_ok) noexcept;
+  void init_from(v4::f4 a, v4::f4 m, bool mag_ok) noexcept;
 
   EstimatorParams params_{};
   Coefficients c_{};
