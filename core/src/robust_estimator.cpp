@@ -228,7 +228,8 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   const RobustParams& p = params_.robust;
   State& st = st_;
   std::uint32_t flags = 0;
-  const f4 g = vec3(s.gyr_rads), a = vec3(s.acc_ms2), m = vec3(s.mag_uT);
+  const f4 a = vec3(s.acc_ms2), m = vec3(s.mag_uT);
+  f4 g = vec3(s.gyr_rads);
   const f4 z = (g - g) + (a - a) + (m - m);  // 0 in every lane when all nine values are finite
   const bool all_finite = (z[0] + z[1] + z[2]) == 0.0f;
   const bool gyr_ok = all_finite || finite3(s.gyr_rads);
@@ -238,6 +239,14 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   else if (!mag_ok) flags |= kFlagMagRejected;
   if (!acc_ok) flags |= kFlagAccRejected;
   if (!gyr_ok) flags |= kFlagGyroInvalid;
+  // A non-finite gyro sample: the rotation of that step is not skipped but taken from the last
+  // valid rate (zero-order hold; the bias is not updated on it).
+  if (gyr_ok) {
+    st.g_last = g;
+    st.g_last_valid = true;
+  } else {
+    g = st.g_last;
+  }
   const f4 bias_used = st.bias;
 
   float dt = 0.0f;
@@ -247,7 +256,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   } else {
     const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= p.dt_max_s;  // false for NaN
     if (!dt_ok) flags |= kFlagDtClamped;
-    if (dt_ok && gyr_ok) dt = s.dt_s;
+    if (dt_ok && (gyr_ok || st.g_last_valid)) dt = s.dt_s;
   }
 
   if (dt > 0.0f) {
@@ -275,7 +284,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     if (rest) flags |= kFlagRest;
     const float p0 = p.bias_sigma0_rads * p.bias_sigma0_rads;
     st.p_bias = std::min(st.p_bias + c_.p_walk, p0);
-    if (rest && p.bias_rest) {
+    if (rest && p.bias_rest && gyr_ok) {
       const float k = st.p_bias / (st.p_bias + c_.r_rest);
       st.bias += k * (st.gyr_lp - st.bias);
       st.p_bias -= k * st.p_bias;
@@ -337,7 +346,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
         st.r1x += c_.k_acc * (rx - st.r1x);
         st.r1y += c_.k_acc * (ry - st.r1y);
       }
-      if (acc_ok && !rest) {
+      if (acc_ok && !rest && gyr_ok) {
         const float kb = st.p_bias / (st.p_bias + c_.r_motion);
         st.bias -= (kb / dt) * (st.r1x * cx + st.r1y * cy);
         st.p_bias -= (2.0f / 3.0f) * kb * st.p_bias;

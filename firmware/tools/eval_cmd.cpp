@@ -1,10 +1,12 @@
 // ahrs eval DIR|FILES... [--estimator ekf|ekf+comp] [--params FILE] [--regulator R] [--markdown] [--json]
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/tools/params_file.hpp"
@@ -65,19 +67,23 @@ int cmd_eval(int argc, char** argv) {
   CLI::App app{
       "Evaluates every recording of a folder (or the given files): per file and as the mean over files, BROAD's\n"
       "metrics (total / heading / inclination RMSE, degrees, moving samples) and the paper's roll / pitch / yaw\n"
-      "RMSE (Tables 3 and 6), for the EKF alone and, with --estimator ekf+comp, the compensator with gains fitted\n"
-      "in-sample (on the same file, as the paper does) and cross-validated (fitted on all the other files,\n"
-      "leave-one-file-out). EKF parameters: --params, else the built-in firmware/tools/default_params.toml;\n"
-      "the compensator gains of the params file are not used here (they are fitted).",
+      "RMSE (Tables 3 and 6), for the estimator (built-in default: robust) and, with --estimator ekf+comp, the\n"
+      "paper's compensator with gains fitted in-sample (on the same file, as the paper does) and cross-validated\n"
+      "(fitted on all the other files, leave-one-file-out). Parameters: --params, else the built-in\n"
+      "firmware/tools/default_params.toml; the compensator gains of the params file are not used here (they\n"
+      "are fitted). The robust estimator's leave-one-file-out figure needs a parameter search per left-out\n"
+      "file: `ahrs tune --robust --cross-validate` (README).",
       argv[0]};
   std::vector<std::string> inputs;
-  std::string params_path, estimator = "ekf+comp", regulator = "fixed";
-  bool json = false, markdown = false, quiet = false, placebo = false;
+  std::string params_path, estimator, regulator = "fixed";
+  bool json = false, markdown = false, quiet = false, placebo = false, ablation = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
   app.add_option("DIR", inputs, "folder of .csv/.csv.gz recordings, or files")->required();
-  app.add_option("--estimator", estimator, "ekf (EKF table only) | ekf+comp (EKF, in-sample and cross-validated)")
-      ->capture_default_str();
+  app.add_option("--estimator", estimator,
+                 "robust | ekf (EKF table only) | ekf+comp (EKF, and the compensator fitted in-sample and "
+                 "cross-validated); default: the params file's `estimator` (built-in: " +
+                     std::string(core::to_string(default_params().kind)) + ")");
   app.add_option("--params", params_path, "EKF parameters (TOML) instead of the built-in ones");
   app.add_option("--regulator", regulator,
                  "regulator of the evaluated compensator: fixed (fitted eps) | running (causal mean of p) | "
@@ -86,6 +92,10 @@ int cmd_eval(int argc, char** argv) {
   app.add_flag("--placebo", placebo,
                "also fit the placebo regressors [t, t^2, 1] instead of [Psi, int Psi, 1] (METHOD.md section 10), "
                "in-sample and cross-validated (text output only)");
+  app.add_flag("--ablation", ablation,
+               "robust estimator: the mean total / inclination RMSE with each mechanism switched off alone "
+               "(the [robust] switches: bias_rest, bias_motion, heading_only, mag_gating, mag_offset, "
+               "acc_lowpass), as a Markdown table, beside all on");
   app.add_flag("--markdown", markdown, "print Markdown tables (for the README) instead of the text tables");
   app.add_flag("--json", json, "print a JSON summary to stdout instead of the tables");
   app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
@@ -112,7 +122,64 @@ int cmd_eval(int argc, char** argv) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
   }
+  if (ablation) {
+    if (base.kind != core::EstimatorKind::Robust) {
+      std::fprintf(stderr, "%s: --ablation switches the robust estimator's mechanisms: use --estimator robust\n", argv[0]);
+      return 2;
+    }
+    auto mean_of = [&](const core::EstimatorParams& p, double& t, double& in, std::vector<double>& per) {
+      const std::size_t n = data.size();
+      std::vector<double> tt(n, 0.0), ii(n, 0.0);
+      std::vector<std::string> errs(n);
+      parallel_for(n, threads, [&](std::size_t i) {
+        RunOptions ro;
+        ro.max_samples = max_samples;
+        RunResult r;
+        if (run_estimator(data[i], p, ro, r, errs[i])) {
+          tt[i] = r.raw.broad().total_deg;
+          ii[i] = r.raw.broad().inclination_deg;
+        }
+      });
+      t = in = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!errs[i].empty()) {
+          error = errs[i];
+          return false;
+        }
+        t += tt[i] / static_cast<double>(n);
+        in += ii[i] / static_cast<double>(n);
+      }
+      per = tt;
+      return true;
+    };
+    double t0 = 0.0, i0 = 0.0;
+    std::vector<double> per0;
+    if (!mean_of(base, t0, i0, per0)) {
+      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+      return 1;
+    }
+    std::printf("Robust estimator, parameters: %s; mean over %zu files, BROAD RMSE [deg]\n\n", source.c_str(),
+                data.size());
+    std::printf("| mechanism switched off | total | inclination | change of the total | worst file (total) |\n");
+    std::printf("|---|---|---|---|---|\n");
+    std::printf("| (none: all on) | %.2f | %.2f | – | %.2f |\n", t0, i0, *std::max_element(per0.begin(), per0.end()));
+    for (const auto& f : core::kRobustBoolFields) {
+      core::EstimatorParams p = base;
+      if (!(p.robust.*f.member)) continue;
+      p.robust.*f.member = false;
+      double t = 0.0, in = 0.0;
+      std::vector<double> per;
+      if (!mean_of(p, t, in, per)) {
+        std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+        return 1;
+      }
+      std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.what, t, in, 100.0 * (t - t0) / t0,
+                  *std::max_element(per.begin(), per.end()));
+    }
+    return 0;
+  }
   const bool comp = base.kind == core::EstimatorKind::EkfComp;
+  const std::string label = base.kind == core::EstimatorKind::Robust ? "robust" : "EKF";
   SetEvalOptions so;
   so.threads = threads;
   so.quiet = quiet;
@@ -169,7 +236,7 @@ int cmd_eval(int argc, char** argv) {
   if (markdown) {
     std::printf("BROAD metric, total / heading / inclination RMSE [deg] over moving samples%s\n\n",
                 comp ? (std::string("; compensator regulator: ") + reg).c_str() : "");
-    std::printf("| trial | EKF |%s\n", comp ? (cv ? " comp. in-sample | comp. cross-validated |" : " comp. in-sample |") : "");
+    std::printf("| trial | %s |%s\n", label.c_str(), comp ? (cv ? " comp. in-sample | comp. cross-validated |" : " comp. in-sample |") : "");
     std::printf("|---|---|%s\n", comp ? (cv ? "---|---|" : "---|") : "");
     for (const auto& f : ev) {
       std::printf("| %s | %s |", f.trial.c_str(), cell(row(f.ekf.raw)).c_str());
@@ -182,7 +249,7 @@ int cmd_eval(int argc, char** argv) {
     if (cv) std::printf(" **%s** |", cell(m2).c_str());
     std::printf("\n\nPaper's metric, roll / pitch / yaw RMSE [deg] (Euler ZYX in %s, differences wrapped)\n\n",
                 to_string(base.ekf.frame));
-    std::printf("| trial | EKF (before) |%s\n", comp ? (cv ? " after, in-sample | after, cross-validated |" : " after, in-sample |") : "");
+    std::printf("| trial | %s (before) |%s\n", label.c_str(), comp ? (cv ? " after, in-sample | after, cross-validated |" : " after, in-sample |") : "");
     std::printf("|---|---|%s\n", comp ? (cv ? "---|---|" : "---|") : "");
     for (const auto& f : ev) {
       std::printf("| %s | %s |", f.trial.c_str(), cell_euler(row(f.ekf.raw)).c_str());
@@ -203,14 +270,14 @@ int cmd_eval(int argc, char** argv) {
   std::printf("  %-22s %7s %7s %7s   %7s %7s %7s\n", "RMSE [deg]", "total", "heading", "incl.", "roll", "pitch", "yaw");
   for (const auto& f : ev) {
     std::printf("%s (%zu scored samples)\n", f.trial.c_str(), f.ekf.raw.broad().n);
-    print_row("EKF", row(f.ekf.raw));
+    print_row(label.c_str(), row(f.ekf.raw));
     if (comp) print_row("comp. in-sample", row(f.in_sample.comp));
     if (cv) print_row("comp. cross-validated", row(f.cv.comp));
     if (so.placebo) print_row("placebo in-sample", row(f.placebo_in.comp));
     if (so.placebo && cv) print_row("placebo cross-valid.", row(f.placebo_cv.comp));
   }
   std::printf("mean over %zu files\n", ev.size());
-  print_row("EKF", m0);
+  print_row(label.c_str(), m0);
   if (comp) print_row("comp. in-sample", m1);
   if (cv) print_row("comp. cross-validated", m2);
   if (so.placebo) print_row("placebo in-sample", m3);

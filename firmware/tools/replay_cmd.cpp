@@ -45,18 +45,18 @@ int cmd_replay(int argc, char** argv) {
       "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
       "moving samples with a finite reference) and the paper's roll/pitch/yaw RMSE before and after compensation.\n"
       "Without --params the built-in parameters are used: firmware/tools/default_params.toml compiled in\n"
-      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": the EKF with the start-up gyro bias stage and the EKF\n"
-      "parameters `ahrs tune --ekf` searched on the 8 BROAD developer files; the compensator gains in it are\n"
-      "fitted pooled over the same files. The EKF alone is the default because the compensator does not\n"
-      "improve it on files it was not tuned on; see the README). Exit status: 0 ok, 1 runtime failure,\n"
-      "2 usage or input error.",
+      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": gyro bias tracking, heading-only magnetometer,\n"
+      "magnetic and acceleration disturbance rejection, parameters `ahrs tune --robust` searched on the 13 BROAD\n"
+      "developer files; --estimator ekf runs the paper's EKF with the start-up gyro bias stage and its\n"
+      "searched parameters, ekf+comp adds the compensator; see the README for the figures on files not tuned\n"
+      "on). Exit status: 0 ok, 1 runtime failure, 2 usage or input error.",
       argv[0]};
   std::string file, params_path, estimator, out_path, regulator;
   bool json = false, quiet = false, allow_truncated = false;
   std::size_t max_samples = 0, out_every = 1;
   app.add_option("FILE", file, "recording (replay CSV, .csv or .csv.gz)")->required();
   app.add_option("--estimator", estimator,
-                 "ekf | ekf+comp (default: the params file's `estimator`; built-in: " +
+                 std::string(core::estimator_kind_names()) + " (default: the params file's `estimator`; built-in: " +
                      std::string(core::to_string(defaults.kind)) + ")");
   app.add_option("--params", params_path, "parameter file (TOML, as written by `ahrs tune`) instead of the built-in one");
   app.add_option("--out", out_path, "write the estimate CSV here ('-' = stdout, not with --json)");
@@ -160,8 +160,8 @@ int cmd_replay(int argc, char** argv) {
   const auto e0 = r.raw.euler(), e1 = r.comp.euler();
   std::fprintf(o, "scored:     %zu samples (moving = 1, finite reference)\n", b0.n);
   std::fprintf(o, "BROAD RMSE [deg]     total  heading  inclination\n");
-  std::fprintf(o, "  EKF              %7s  %7s  %7s\n", fmt(b0.total_deg).c_str(), fmt(b0.heading_deg).c_str(),
-               fmt(b0.inclination_deg).c_str());
+  std::fprintf(o, "  %-16s %7s  %7s  %7s\n", r.params.kind == core::EstimatorKind::Robust ? "robust" : "EKF",
+               fmt(b0.total_deg).c_str(), fmt(b0.heading_deg).c_str(), fmt(b0.inclination_deg).c_str());
   if (comp)
     std::fprintf(o, "  compensated      %7s  %7s  %7s\n", fmt(b1.total_deg).c_str(), fmt(b1.heading_deg).c_str(),
                  fmt(b1.inclination_deg).c_str());

@@ -23,3 +23,6 @@ ahrs_add_test(core_gyro_bias_test SOURCES core_gyro_bias_test.cpp LIBS ahrs_core
 # RobustEstimator on the simulated chip's synthetic stress cases with known truth (the motion
 # generator lives in drivers/, hence ahrs_drivers; core/ itself still links nothing)
 ahrs_add_test(core_robust_test SOURCES core_robust_test.cpp LIBS ahrs_core ahrs_drivers LABELS core)
+
+# the estimator registry, AnyEstimator, the Estimator interface's bias contract, robust step heap
+ahrs_add_test(core_registry_test SOURCES core_registry_test.cpp LIBS ahrs_core LABELS core)

@@ -6,7 +6,7 @@
 #   e2e_test.sh reset   AHRS WORKDIR   chip reset mid-run (--inject reset-at:4): detected, reconfigured,
 #                                      streaming to the end of --duration, < 0.6 s of samples lost; both
 #                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
-#   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % total RMSE
+#   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % (ekf) / 8 % (robust) total RMSE
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -125,22 +125,30 @@ broad)
   scorer="$broad/../../tools/broad_score.py"
   [ -f "$scorer" ] || { echo "SKIP: $scorer not found"; exit 77; }
   n=0
-  for f in "$broad"/02_*.csv.gz "$broad"/16_*.csv.gz "$broad"/31_*.csv.gz; do
-    [ -f "$f" ] || continue
-    n=$((n + 1))
-    b=$(basename "$f" .csv.gz)
-    "$ahrs" run --device "sim-spi:$f" --estimates "run_$b.csv" 2>run.log || fail "$b: ahrs run exit $?"
-    "$ahrs" replay "$f" --out "replay_$b.csv" >replay.log 2>&1 || { cat replay.log; fail "$b: ahrs replay"; }
-    r=$("$py" "$scorer" "$f" "run_$b.csv") || fail "$b: scoring the register path"
-    s=$("$py" "$scorer" "$f" "replay_$b.csv") || fail "$b: scoring the replay"
-    tr=$(printf '%s' "$r" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
-    ts=$(printf '%s' "$s" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
-    echo "$b: register path total RMSE $tr deg, sample replay $ts deg"
-    "$py" -c "import sys; sys.exit(0 if abs($tr - $ts) <= 0.05 * $ts else 1)" \
-      || fail "$b: register path $tr deg vs replay $ts deg: more than 5 % apart"
+  # The paper's EKF within 5 %: the driver's conversions and timing (a wrong scale, axis or dt shows
+  # as a much larger difference). The robust estimator within 8 %: its heading follows the field
+  # closely, and the simulated AK8963 measures at 100 Hz (held in between) where the recording has
+  # the field at the full rate, so the two inputs differ a little more for it (02: 5.4 %).
+  for spec in "ekf 5" "robust 8"; do
+    set -- $spec
+    est=$1 tol=$2
+    for f in "$broad"/02_*.csv.gz "$broad"/16_*.csv.gz "$broad"/31_*.csv.gz; do
+      [ -f "$f" ] || continue
+      n=$((n + 1))
+      b=$(basename "$f" .csv.gz)
+      "$ahrs" run --device "sim-spi:$f" --estimator "$est" --estimates "run_$b.csv" 2>run.log || fail "$b: ahrs run exit $?"
+      "$ahrs" replay "$f" --estimator "$est" --out "replay_$b.csv" >replay.log 2>&1 || { cat replay.log; fail "$b: ahrs replay"; }
+      r=$("$py" "$scorer" "$f" "run_$b.csv") || fail "$b: scoring the register path"
+      s=$("$py" "$scorer" "$f" "replay_$b.csv") || fail "$b: scoring the replay"
+      tr=$(printf '%s' "$r" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
+      ts=$(printf '%s' "$s" | "$py" -c 'import json,sys; print(json.load(sys.stdin)["total_rmse_deg"])')
+      echo "$b ($est): register path total RMSE $tr deg, sample replay $ts deg"
+      "$py" -c "import sys; sys.exit(0 if abs($tr - $ts) <= 0.01 * $tol * $ts else 1)" \
+        || fail "$b ($est): register path $tr deg vs replay $ts deg: more than $tol % apart"
+    done
   done
   [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
-  echo "OK: $n files within 5 %"
+  echo "OK: $n runs within their tolerance"
   ;;
 *) echo "usage: $0 sigterm|config|rate|reset|broad AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
 esac

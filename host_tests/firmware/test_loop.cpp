@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs;
@@ -430,10 +432,53 @@ TEST(RunLoop, TheStartUpGyroBiasIsKeptWhenTheEstimatorStartsAgainAfterAChipReset
   loop.run(sig);
   EXPECT_TRUE(loop.stats().duration_reached) << loop.stats().failure;
   EXPECT_EQ(loop.stats().estimator_resets, 1u);
-  EXPECT_FALSE(est.gyro_bias().window_open());
-  EXPECT_FALSE(est.gyro_bias().applied()) << "the new window saw motion at once";
+  EXPECT_FALSE(est.startup_bias().window_open());
+  EXPECT_FALSE(est.startup_bias().applied()) << "the new window saw motion at once";
   for (std::size_t i = 0; i < 3; ++i) {
-    EXPECT_NEAR(loop.carried_gyro_bias()[i], imu.gyro_bias[i], 1e-4f) << "axis " << i;
-    EXPECT_EQ(est.gyro_bias().bias()[i], 0.0f);
+    EXPECT_NEAR(est.carried_bias()[i], imu.gyro_bias[i], 1e-4f) << "axis " << i;
+    EXPECT_NEAR(est.gyro_bias()[i], imu.gyro_bias[i], 1e-4f) << "axis " << i;
+    EXPECT_EQ(est.startup_bias().bias()[i], 0.0f);
   }
+}
+
+// The same with the robust estimator (through the interface, as `ahrs run` holds it): its bias,
+// learned at rest, survives the re-initialisation after the chip reset.
+TEST(RunLoop, TheRobustEstimatorKeepsItsGyroBiasOverAChipReset) {
+  hal::VirtualClock clock;
+  ResettingImu imu;
+  imu.reset_after = 1400;
+  imu.gyro_bias = {0.01f, -0.02f, 0.005f};
+  imu.spike_after_reset = 3;
+  QuietWhileRecoveringDrdy drdy(clock, imu);
+  core::EstimatorParams p;
+  p.kind = core::EstimatorKind::Robust;
+  core::AnyEstimator est(p);
+  LoopOptions o = text_opts();
+  o.duration_ns = 12'000'000'000;
+  RunLoop loop(o, clock, drdy, imu, est);
+  LoopSignals sig;
+  loop.run(sig);
+  EXPECT_TRUE(loop.stats().duration_reached) << loop.stats().failure;
+  EXPECT_EQ(loop.stats().estimator_resets, 1u);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(est.gyro_bias()[i], imu.gyro_bias[i], 1e-3f) << "axis " << i;
+}
+
+TEST(RunLoop, NoHeapInsideTheLoopWithTheRobustEstimator) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  drdy.miss_every = 97;
+  ScriptImu imu(200 * 120);
+  core::EstimatorParams p;
+  p.kind = core::EstimatorKind::Robust;
+  core::AnyEstimator est(p);
+  MemSink sink;
+  LoopOptions o = text_opts();
+  o.protocols = {true, true, true};
+  RunLoop loop(o, clock, drdy, imu, est);
+  loop.set_sink(&sink);
+  LoopSignals sig;
+  test::HeapGuard guard;
+  loop.run(sig);
+  EXPECT_EQ(guard.allocations(), 0u);
+  EXPECT_GT(loop.stats().samples, 20000u);
 }

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <string>
 
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
@@ -59,7 +60,7 @@ TEST_P(RunDevice, LongSimulatedRunAllocatesNothingInTheLoop) {
   ASSERT_TRUE(rec.open(rec_path, false, err)) << err;
   ASSERT_TRUE(est.header());
   ASSERT_TRUE(rec.header());
-  core::AttitudeEstimator estimator(cfg.estimator);
+  core::AnyEstimator estimator(cfg.estimator);
   CountingSink sink;
   LoopOptions lo = options_for(cfg, dev);
   lo.latency = true;
@@ -100,7 +101,7 @@ TEST(RunDeviceFaults, InjectedDataReadyMissesAndLateEventsAreCountedExactly) {
   DeviceStack dev;
   ASSERT_EQ(open_device(cfg, dev), "");
   ASSERT_NE(dev.sim_drdy, nullptr);
-  core::AttitudeEstimator estimator(cfg.estimator);
+  core::AnyEstimator estimator(cfg.estimator);
   LoopOptions lo = options_for(cfg, dev);
   RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
   LoopSignals sig;
@@ -194,7 +195,7 @@ ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double d
   const std::string err = open_device(cfg, dev);
   EXPECT_EQ(err, "");
   if (!err.empty()) return r;
-  core::AttitudeEstimator estimator(cfg.estimator);
+  core::AnyEstimator estimator(cfg.estimator);
   CountingSink sink;
   LoopOptions lo = options_for(cfg, dev);
   lo.reinit_after_reset = reinit;

@@ -1,5 +1,7 @@
-// Accuracy on the 8 BROAD developer files (label "slow"): thresholds slightly above the figures
-// measured with `ahrs eval ../shared/data/broad` (README), so that a regression fails.
+// Accuracy on the BROAD developer files (label "slow"): thresholds slightly above the figures
+// measured with `ahrs eval ../shared/data/broad` (README), so that a regression fails. The paper's
+// method and the previous default are guarded on the 8 files they were measured on; the default
+// (robust) estimator on all 13.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -31,6 +33,14 @@ const std::map<std::string, double> kDefaultTotal = {
     {"25", 1.927}, {"27", 5.983}, {"31", 2.774}, {"33", 2.626},
 };
 constexpr double kDefaultMeanTotal = 2.469;
+// The built-in default since issue 9: the robust estimator with the parameters `ahrs tune --robust`
+// searched on all 13 files (in-sample; the README leads with the leave-one-file-out figure).
+const std::map<std::string, double> kRobustTotal = {
+    {"02", 1.264}, {"04", 0.864}, {"07", 1.536}, {"08", 2.927}, {"11", 0.838}, {"15", 1.880}, {"16", 0.671},
+    {"25", 1.615}, {"27", 6.805}, {"28", 2.106}, {"31", 1.635}, {"33", 1.355}, {"34", 1.145},
+};
+constexpr double kRobustMeanTotal = 1.895;
+constexpr double kRobustMeanInclination = 0.699;
 
 const std::vector<ReplayData>& broad() {
   static std::vector<ReplayData> data;
@@ -84,13 +94,51 @@ TEST(BroadAccuracy, EkfAndCompensatorOnAllDeveloperFiles) {
   EXPECT_LE(m2, 4.153 * kMargin);
 }
 
-TEST(BroadAccuracy, BuiltInDefaultEstimator) {
-  // The default of `ahrs replay` and `ahrs run` (built-in default_params.toml). Measured per-file
-  // and mean total RMSE: see the README; thresholds 2 % above.
+TEST(BroadAccuracy, BuiltInDefaultIsTheRobustEstimatorOnAll13Files) {
+  std::vector<std::string> files;
+  for (const auto& [k, v] : kRobustTotal) {
+    (void)v;
+    const std::string f = ahrs::test::broad_file(k);
+    ASSERT_FALSE(f.empty()) << "BROAD file " << k << " not found in " << ahrs::test::broad_dir();
+    files.push_back(f);
+  }
+  std::vector<ReplayData> data;
+  std::string err;
+  ReadOptions ro;
+  ro.require_reference = true;
+  ASSERT_TRUE(load_all(files, data, ro, 0, true, err)) << err;
+  const ahrs::core::EstimatorParams p = default_params();
+  ASSERT_EQ(p.kind, ahrs::core::EstimatorKind::Robust);
+  const std::size_t n = data.size();
+  std::vector<double> total(n, 0.0), incl(n, 0.0);
+  std::vector<std::string> errs(n);
+  parallel_for(n, 0, [&](std::size_t i) {
+    RunResult r;
+    RunOptions o;
+    if (run_estimator(data[i], p, o, r, errs[i])) {
+      total[i] = r.raw.broad().total_deg;
+      incl[i] = r.raw.broad().inclination_deg;
+    }
+  });
+  double mt = 0.0, mi = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    EXPECT_TRUE(errs[i].empty()) << errs[i];
+    const std::string id = std::filesystem::path(data[i].path).filename().string().substr(0, 2);
+    EXPECT_LE(total[i], kRobustTotal.at(id) * kMargin) << data[i].path;
+    mt += total[i] / static_cast<double>(n);
+    mi += incl[i] / static_cast<double>(n);
+  }
+  EXPECT_LE(mt, kRobustMeanTotal * kMargin);
+  EXPECT_LE(mi, kRobustMeanInclination * kMargin);
+}
+
+TEST(BroadAccuracy, PreviousDefaultEkfWithStartUpBias) {
+  // `--estimator ekf` with the built-in parameters: the paper's EKF with the start-up gyro bias
+  // stage and the EKF parameters searched on the first 8 files. Thresholds 2 % above.
   const auto& data = broad();
   ASSERT_EQ(data.size(), 8u) << "BROAD files not found in " << ahrs::test::broad_dir();
-  const ahrs::core::EstimatorParams p = default_params();
-  ASSERT_EQ(p.kind, ahrs::core::EstimatorKind::Ekf);
+  ahrs::core::EstimatorParams p = default_params();
+  p.kind = ahrs::core::EstimatorKind::Ekf;
   ASSERT_GT(p.gyro_bias.window_s, 0.0f);
   std::vector<double> total(8, 0.0);
   std::vector<std::string> errs(8);

@@ -46,7 +46,8 @@ TEST(Evaluation, SameResultsForAnyThreadCount) {
   std::vector<FileEval> ea, eb;
   ahrs::core::CompensatorParams pa, pb;
   std::string err;
-  const auto base = default_params();
+  auto base = default_params();
+  base.kind = ahrs::core::EstimatorKind::Ekf;  // the EKF with the start-up bias stage: the compensator path
   ASSERT_TRUE(evaluate_set(d, base, a, ea, pa, err)) << err;
   ASSERT_TRUE(evaluate_set(d, base, b, eb, pb, err)) << err;
   EXPECT_EQ(pa.kp, pb.kp);

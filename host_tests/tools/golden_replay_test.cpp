@@ -60,19 +60,18 @@ double json_number(const std::string& js, const std::string& object, const std::
   return std::strtod(js.c_str() + k + key.size() + 3, nullptr);
 }
 
-}  // namespace
-
-TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
+void check_golden(const std::string& params_file, const std::string& golden, std::size_t max_rows,
+                  std::size_t every) {
   const std::string src = ahrs::test::broad_file("07");
   ASSERT_FALSE(src.empty()) << "BROAD file 07 not found in " << ahrs::test::broad_dir();
   ahrs::core::EstimatorParams p;
   std::string err;
-  ASSERT_TRUE(load_params_file(golden_dir() + "/params.toml", p, err)) << err;
+  ASSERT_TRUE(load_params_file(golden_dir() + "/" + params_file, p, err)) << err;
   ReplayData d;
   ReadOptions ro;
-  ro.max_rows = 10000;
+  ro.max_rows = max_rows;
   ASSERT_TRUE(read_replay_csv(src, d, err, ro)) << err;
-  ASSERT_EQ(d.rows.size(), 10000u);
+  ASSERT_EQ(d.rows.size(), max_rows);
 
   const std::string out = (std::filesystem::temp_directory_path() /
                            ("ahrs_golden_" + std::to_string(::getpid()) + ".csv"))
@@ -81,17 +80,18 @@ TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
   ASSERT_TRUE(w.open(out, err)) << err;
   RunOptions opt;
   opt.estimates = &w;
-  opt.estimates_every = 10;
+  opt.estimates_every = every;
   RunResult r;
   ASSERT_TRUE(run_estimator(d, p, opt, r, err)) << err;
   ASSERT_TRUE(w.close());
 
   Table got, want;
   ASSERT_TRUE(read_table(out, got, err)) << err;
-  ASSERT_TRUE(read_table(golden_dir() + "/replay_07_10000.csv", want, err)) << err;
+  ASSERT_TRUE(read_table(golden_dir() + "/" + golden + ".csv", want, err)) << err;
   ASSERT_EQ(got.header, want.header);
   ASSERT_EQ(got.rows.size(), want.rows.size());
-  ASSERT_EQ(got.rows.size(), 1000u);
+  ASSERT_EQ(got.rows.size(), max_rows / every);
+  ASSERT_EQ(got.header.size(), 16u);
   std::size_t bad = 0;
   for (std::size_t i = 0; i < got.rows.size() && bad < 10; ++i) {
     const auto& g = got.rows[i];
@@ -112,10 +112,13 @@ TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
                       << e[c];
       }
     EXPECT_EQ(g[11], e[11]) << "flags, row " << i;
+    // gyro bias [rad/s]: 1e-6 rad/s ~ 6e-5 deg/s; time since the last accepted field sample
+    for (std::size_t c = 12; c <= 14; ++c) EXPECT_NEAR(g[c], e[c], 1e-6) << want.header[c] << ", row " << i;
+    EXPECT_NEAR(g[15], e[15], 1e-3) << "mag_age_s, row " << i;
   }
   std::filesystem::remove(out);
 
-  std::ifstream js_in(golden_dir() + "/replay_07_10000.json");
+  std::ifstream js_in(golden_dir() + "/" + golden + ".json");
   ASSERT_TRUE(js_in.good());
   std::stringstream js;
   js << js_in.rdbuf();
@@ -128,4 +131,17 @@ TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
   EXPECT_NEAR(e0.rpy_deg[2], json_number(js.str(), "euler_ekf", "yaw_deg"), 1e-4);
   EXPECT_NEAR(e1.rpy_deg[0], json_number(js.str(), "euler_comp", "roll_deg"), 1e-4);
   EXPECT_EQ(static_cast<double>(b0.n), json_number(js.str(), "broad_ekf", "n"));
+}
+
+}  // namespace
+
+// The paper's EKF + compensator (fixed parameters of golden/params.toml).
+TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
+  check_golden("params.toml", "replay_07_10000", 10000, 10);
+}
+
+// The robust estimator (its core defaults): the same on every architecture the suite runs on
+// (x86-64, and aarch64 / armhf under qemu-user in CI) to the tolerances above.
+TEST(GoldenReplay, RobustBroad07First30000SamplesMatchCommittedOutput) {
+  check_golden("params_robust.toml", "replay_07_robust_30000", 30000, 30);
 }

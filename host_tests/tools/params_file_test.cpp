@@ -60,6 +60,30 @@ TEST(ParamsFile, AbsentKeysKeepDefaultsIntegersAccepted) {
   EXPECT_EQ(q.ekf.kc, EstimatorParams{}.ekf.kc);
 }
 
+TEST(ParamsFile, RobustSectionRoundTripsAndErrorsNameTheKey) {
+  EstimatorParams p;
+  p.kind = ahrs::core::EstimatorKind::Robust;
+  p.robust.tau_acc_s = 2.25f;
+  p.robust.mag_dip_th_deg = 7.5f;
+  p.robust.heading_only = false;
+  p.robust.bias_seed_rads = {0.001f, -0.002f, 0.003f};
+  EstimatorParams q;
+  std::string err;
+  ASSERT_TRUE(parse_params_text("r.toml", format_params(p, "test"), q, err)) << err;
+  EXPECT_EQ(q.kind, p.kind);
+  EXPECT_EQ(q.robust.tau_acc_s, 2.25f);
+  EXPECT_EQ(q.robust.mag_dip_th_deg, 7.5f);
+  EXPECT_FALSE(q.robust.heading_only);
+  EXPECT_TRUE(q.robust.mag_gating);
+  EXPECT_EQ(q.robust.bias_seed_rads, p.robust.bias_seed_rads);
+  std::string e = error_of("estimator = \"robust\"\n[robust]\ntau_acc = 1\n");
+  EXPECT_NE(e.find("p.toml:3:1: unknown key 'robust.tau_acc'"), std::string::npos) << e;
+  e = error_of("[robust]\nmag_gating = 1\n");
+  EXPECT_NE(e.find("p.toml:2:14: robust.mag_gating: expected true or false"), std::string::npos) << e;
+  e = error_of("[robust]\nmag_norm_th = 2\n");
+  EXPECT_NE(e.find("robust.mag_norm_th must be in (0, 1)"), std::string::npos) << e;
+}
+
 TEST(ParamsFile, BuiltInDefaultsParse) {
   EstimatorParams d = default_params();
   EXPECT_TRUE(ahrs::core::validate_params(d).empty());
@@ -86,7 +110,7 @@ TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
             std::string::npos)
       << e;
   e = error_of("estimator = \"kalman\"\n");
-  EXPECT_NE(e.find("p.toml:1:13: estimator: expected one of ekf|ekf+comp, found 'kalman'"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:1:13: estimator: expected one of ekf|ekf+comp|robust, found 'kalman'"), std::string::npos) << e;
   e = error_of("[ekf\nkc = 1\n");  // TOML syntax error
   EXPECT_EQ(e.rfind("p.toml:1:", 0), 0u) << e;
   e = error_of("[ekf]\nc_mag = 1e300\n");

@@ -355,7 +355,8 @@ TEST(EstimateCsvWriter, HeaderMetadataAndNoHeapPerRow) {
     else if (header.empty()) header = line;
     else ++rows;
   }
-  EXPECT_EQ(header, "t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags");
+  EXPECT_EQ(header, "t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags,bias_x_rads,"
+            "bias_y_rads,bias_z_rads,mag_age_s");
   EXPECT_EQ(rows, 500);
   for (const char* k : {"# program: ahrs ", "# estimator: ekf+comp", "# ekf: sigma_g_rads=", "# compensator: kp=",
                         "# source: some/file.csv.gz", "# euler_frame: NED"})

@@ -13,4 +13,9 @@ in="$broad/07_undisturbed_fast_rotation_B.csv.gz"
 "$ahrs" replay "$in" --params "$here/params.toml" --max-samples 10000 --out-every 10 \
   --out "$here/replay_07_10000.csv" --quiet
 "$ahrs" replay "$in" --params "$here/params.toml" --max-samples 10000 --json --quiet > "$here/replay_07_10000.json"
-echo "regenerated $here/replay_07_10000.csv and .json; review the diff before committing"
+# the robust estimator (its core defaults): 30,000 samples (105 s: rest, motion, the field gate)
+"$ahrs" replay "$in" --params "$here/params_robust.toml" --max-samples 30000 --out-every 30 \
+  --out "$here/replay_07_robust_30000.csv" --quiet
+"$ahrs" replay "$in" --params "$here/params_robust.toml" --max-samples 30000 --json --quiet \
+  > "$here/replay_07_robust_30000.json"
+echo "regenerated $here/replay_07_10000.{csv,json} and replay_07_robust_30000.{csv,json}; review the diff before committing"

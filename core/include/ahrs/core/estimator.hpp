@@ -34,7 +34,7 @@ enum OutputFlag : std::uint32_t {
   kFlagAccRejected = 1u << 1,   // accelerometer unusable (|f| ~ 0 or non-finite): no update
   kFlagMagRejected = 1u << 2,   // magnetometer unusable (parallel to f, zero, non-finite)
   kFlagMagStale = 1u << 3,      // no fresh magnetometer sample this step (input said so)
-  kFlagGyroInvalid = 1u << 4,   // non-finite gyro or dt: prediction skipped
+  kFlagGyroInvalid = 1u << 4,   // non-finite gyro: the EKF skips the prediction, robust holds the last rate
   kFlagDtClamped = 1u << 5,     // dt outside (0, dt_max_s]: step treated as a gap
   kFlagRest = 1u << 6,          // robust: the rest detector says the sensor is still
   kFlagMagDisturbed = 1u << 7,  // robust: a fresh field outside the reference norm/dip: not used

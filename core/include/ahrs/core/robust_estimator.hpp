@@ -126,6 +126,8 @@ class RobustEstimator final : public Estimator {
   // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
     bool initialised = false;
+    v4::f4 g_last{};            // the last finite gyro sample (held over a non-finite one)
+    bool g_last_valid = false;
     v4::f4 qg = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
     v4::f4 qt = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
     float qh[2] = {1.0f, 0.0f};             // q_head = (w, 0, 0, z)
