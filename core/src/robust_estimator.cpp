@@ -115,6 +115,9 @@ bool nonneg(float x) noexcept { return std::isfinite(x) && x >= 0.0f; }
 std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!pos(p.tau_acc_s)) return "robust.tau_acc_s must be a finite number > 0 [s]";
   if (!pos(p.acc_lp_zeta) || p.acc_lp_zeta > 10.0f) return "robust.acc_lp_zeta must be in (0, 10] [-]";
+  if (!pos(p.gyr_max_rads) || p.gyr_max_rads > 1000.0f) return "robust.gyr_max_rads must be in (0, 1000] [rad/s]";
+  if (!pos(p.acc_max_ms2) || p.acc_max_ms2 > 10000.0f) return "robust.acc_max_ms2 must be in (0, 10000] [m/s^2]";
+  if (!pos(p.mag_max_uT) || p.mag_max_uT > 1e5f) return "robust.mag_max_uT must be in (0, 1e5] [uT]";
   if (!pos(p.tau_mag_s)) return "robust.tau_mag_s must be a finite number > 0 [s]";
   if (!pos(p.dt_max_s)) return "robust.dt_max_s must be a finite number > 0 [s]";
   if (!pos(p.rest_tau_s)) return "robust.rest_tau_s must be a finite number > 0 [s]";
@@ -150,12 +153,20 @@ void RobustEstimator::configure(const EstimatorParams& params) noexcept {
   c_.sin_dip_th = std::sin(params.robust.mag_dip_th_deg * kDegToRad);
   // 0.9: a field sample that arrives a little early (timing jitter) is not skipped
   c_.mag_min_dt = params.robust.mag_rate_max_hz > 0.0f ? 0.9f / params.robust.mag_rate_max_hz : 0.0f;
+  c_.gyr_max2 = params.robust.gyr_max_rads * params.robust.gyr_max_rads;
+  c_.rest_g2 = params.robust.rest_gyr_rads * params.robust.rest_gyr_rads;
+  c_.rest_a2 = params.robust.rest_acc_ms2 * params.robust.rest_acc_ms2;
+  c_.p0 = params.robust.bias_sigma0_rads * params.robust.bias_sigma0_rads;
+  c_.acc_max2 = params.robust.acc_max_ms2 * params.robust.acc_max_ms2;
+  c_.mag_max2 = params.robust.mag_max_uT * params.robust.mag_max_uT;
+  state_resets_ = 0;
   reset();
 }
 
 void RobustEstimator::set_rate(float dt) noexcept {
   const RobustParams& p = params_.robust;
   c_.dt = dt;
+  c_.dt_tol = 0.01f * dt;
   c_.k_acc = gain_of(dt, p.tau_acc_s);
   const float wdt = dt / p.tau_acc_s;  // natural frequency 1 / tau_acc_s
   c_.lp_a = wdt * wdt;
@@ -230,11 +241,13 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   std::uint32_t flags = 0;
   const f4 a = vec3(s.acc_ms2), m = vec3(s.mag_uT);
   f4 g = vec3(s.gyr_rads);
-  const f4 z = (g - g) + (a - a) + (m - m);  // 0 in every lane when all nine values are finite
-  const bool all_finite = (z[0] + z[1] + z[2]) == 0.0f;
-  const bool gyr_ok = all_finite || finite3(s.gyr_rads);
-  const bool acc_ok = (all_finite || finite3(s.acc_ms2)) && dot3(a, a) > kMinAccNorm2;
-  const bool mag_ok = s.mag_fresh && (all_finite || finite3(s.mag_uT)) && dot3(m, m) > kMinMagNorm2;
+  // Range checks against what the chip can report (its largest full scales + 15 %): a non-finite
+  // value fails them too (a NaN or infinite square sum compares false), and so does a finite but
+  // absurd one, which would otherwise overflow the strapdown or the filters.
+  const float a2 = dot3(a, a), m2 = dot3(m, m);
+  const bool gyr_ok = dot3(g, g) <= c_.gyr_max2;
+  const bool acc_ok = a2 > kMinAccNorm2 && a2 <= c_.acc_max2;
+  const bool mag_ok = s.mag_fresh && m2 > kMinMagNorm2 && m2 <= c_.mag_max2;
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
   if (!acc_ok) flags |= kFlagAccRejected;
@@ -260,7 +273,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   }
 
   if (dt > 0.0f) {
-    if (std::fabs(dt - c_.dt) > 0.01f * c_.dt) set_rate(dt);
+    if (std::fabs(dt - c_.dt) > c_.dt_tol) set_rate(dt);
 
     // ---- rest detector (low-passed gyro and accelerometer steady, the gyro slow) and the bias at rest
     if (!st.rest_lp_started) {
@@ -276,14 +289,12 @@ Output RobustEstimator::step(const Sample& s) noexcept {
       const f4 ea = a - st.acc_lp;
       da = dot3(ea, ea);
     }
-    const float tg2 = p.rest_gyr_rads * p.rest_gyr_rads;
-    const bool still = acc_ok && dot3(eg, eg) < tg2 && dot3(st.gyr_lp, st.gyr_lp) < tg2 &&
-                       da < p.rest_acc_ms2 * p.rest_acc_ms2;
+    const bool still = acc_ok && dot3(eg, eg) < c_.rest_g2 && dot3(st.gyr_lp, st.gyr_lp) < c_.rest_g2 &&
+                       da < c_.rest_a2;
     st.rest_s = still ? st.rest_s + dt : 0.0f;
     const bool rest = st.rest_s >= p.rest_min_s;
     if (rest) flags |= kFlagRest;
-    const float p0 = p.bias_sigma0_rads * p.bias_sigma0_rads;
-    st.p_bias = std::min(st.p_bias + c_.p_walk, p0);
+    st.p_bias = std::min(st.p_bias + c_.p_walk, c_.p0);
     if (rest && p.bias_rest && gyr_ok) {
       const float k = st.p_bias / (st.p_bias + c_.r_rest);
       st.bias += k * (st.gyr_lp - st.bias);
@@ -491,6 +502,16 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   // q = q_head (x) q_tilt (x) q_gyr, with q_head = w + z k: w qa + z (k (x) qa)
   const f4 qa = qmul(st.qt, st.qg);
   f4 q = st.qh[0] * qa + st.qh[1] * (shuf<3, 2, 1, 0>(qa) * f4{-1.0f, -1.0f, 1.0f, 1.0f});
+  const float qs = (q[0] + q[1]) + (q[2] + q[3]);
+  if (!(qs - qs == 0.0f)) {
+    // Not finite (nothing above should let it happen): start again from the next sample, bias
+    // included, count it and say so; never hand a NaN on.
+    const std::uint32_t n = state_resets_ + 1;
+    reset();
+    state_resets_ = n;
+    flags |= kFlagStateReset | kFlagInitialising;
+    q = f4{1.0f, 0.0f, 0.0f, 0.0f};
+  }
   if (q[0] < 0.0f) q = -q;
   std::memcpy(o.q.data(), &q, sizeof o.q);
   const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;

@@ -138,13 +138,14 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
                static_cast<double>(s.max_gap_ns) * 1e-6);
   std::fprintf(o, "  estimator      initialising=%llu acc_rejected=%llu mag_rejected=%llu mag_stale=%llu "
-               "gyro_invalid=%llu dt_clamped=%llu rest=%llu mag_disturbed=%llu mag_offset=%llu (steps with the "
-               "flag); gyro bias now %.4f %.4f %.4f deg/s\n",
+               "gyro_invalid=%llu dt_clamped=%llu rest=%llu mag_disturbed=%llu mag_offset=%llu state_reset=%llu (steps "
+               "with the flag); gyro bias now %.4f %.4f %.4f deg/s\n",
                static_cast<unsigned long long>(s.est_flag_counts[0]), static_cast<unsigned long long>(s.est_flag_counts[1]),
                static_cast<unsigned long long>(s.est_flag_counts[2]), static_cast<unsigned long long>(s.est_flag_counts[3]),
                static_cast<unsigned long long>(s.est_flag_counts[4]), static_cast<unsigned long long>(s.est_flag_counts[5]),
                static_cast<unsigned long long>(s.est_flag_counts[6]), static_cast<unsigned long long>(s.est_flag_counts[7]),
-               static_cast<unsigned long long>(s.est_flag_counts[8]), static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
+               static_cast<unsigned long long>(s.est_flag_counts[8]), static_cast<unsigned long long>(s.est_flag_counts[9]),
+               static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[1]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[2]) * 57.29577951308232);
   std::fprintf(o, "  telemetry      %llu output slots (%.1f Hz), %llu messages, %llu bytes written, %llu bytes "

@@ -2,6 +2,7 @@
 // the Estimator interface's bias contract for both estimators, and no heap in the robust step.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -118,4 +119,47 @@ TEST(RobustEstimator, ValidateNamesTheField) {
   p = EstimatorParams{};
   p.robust.bias_seed_rads = {0.1f, 0.0f, 0.0f};  // beyond bias_limit_rads
   EXPECT_NE(validate_params(p).find("robust.bias_seed_rads"), std::string_view::npos);
+}
+
+// Finite but absurd samples (issue 11's 1e20 rad/s gyro row) are rejected like non-finite ones:
+// flagged, the rate held, and no NaN ever leaves the estimator.
+TEST(RobustEstimator, AbsurdSamplesAreRejectedAndNeverMakeANaN) {
+  EstimatorParams p;
+  p.kind = EstimatorKind::Robust;
+  RobustEstimator est(p), clean(p);
+  SyntheticImu a, b;
+  std::uint32_t flags_at_bad = 0;
+  double max_diff = 0.0;
+  for (int i = 0; i < 8000; ++i) {
+    Sample s = a.next();
+    const Sample c = b.next();
+    if (i == 3000) s.gyr_rads = {1e20f, -1e30f, 3e38f};
+    if (i == 3100) s.acc_ms2 = {1e30f, 0.0f, 0.0f};
+    if (i == 3200) s.mag_uT = {1e25f, 0.0f, 0.0f};
+    const Output o = est.step(s), r = clean.step(c);
+    for (float x : o.q) ASSERT_TRUE(std::isfinite(x)) << "step " << i;
+    for (float x : o.euler_deg) ASSERT_TRUE(std::isfinite(x)) << "step " << i;
+    if (i == 3000) flags_at_bad |= o.flags & kFlagGyroInvalid;
+    if (i == 3100) flags_at_bad |= o.flags & kFlagAccRejected;
+    if (i == 3200) flags_at_bad |= o.flags & kFlagMagRejected;
+    EXPECT_EQ(o.flags & kFlagStateReset, 0u) << "step " << i;
+    if (i > 3000) {
+      const double d = std::fabs(static_cast<double>(o.q[0] * r.q[0] + o.q[1] * r.q[1] + o.q[2] * r.q[2] + o.q[3] * r.q[3]));
+      max_diff = std::max(max_diff, 2.0 * std::acos(std::min(1.0, d)) * 57.29577951308232);
+    }
+  }
+  EXPECT_EQ(flags_at_bad, kFlagGyroInvalid | kFlagAccRejected | kFlagMagRejected);
+  EXPECT_EQ(est.state_resets(), 0u);
+  EXPECT_LT(max_diff, 1.0) << "one held gyro sample and two rejected ones barely change the attitude";
+  // A limit below the data: everything is rejected, flagged, still no NaN.
+  p.robust.gyr_max_rads = 1e-3f;
+  RobustEstimator tight(p);
+  SyntheticImu c;
+  for (int i = 0; i < 500; ++i) {
+    const Output o = tight.step(c.next());
+    for (float x : o.q) ASSERT_TRUE(std::isfinite(x));
+    if (i > 0) {
+      EXPECT_NE(o.flags & kFlagGyroInvalid, 0u);
+    }
+  }
 }

@@ -39,9 +39,10 @@ enum OutputFlag : std::uint32_t {
   kFlagRest = 1u << 6,          // robust: the rest detector says the sensor is still
   kFlagMagDisturbed = 1u << 7,  // robust: a fresh field outside the reference norm/dip: not used
   kFlagMagOffset = 1u << 8,     // robust: the heading was corrected from the offset-corrected field
+  kFlagStateReset = 1u << 9,    // robust: the state was found non-finite and started again
 };
 // Number of OutputFlag bits (for per-bit counters).
-inline constexpr unsigned kOutputFlagCount = 9;
+inline constexpr unsigned kOutputFlagCount = 10;
 
 struct EkfParams {
   float sigma_g_rads = 0.005f;    // per-sample gyro noise std incl. unmodelled bias [rad/s]
@@ -79,6 +80,11 @@ struct RobustParams {
   float acc_lp_zeta = 0.7071f;  // its damping (1: two equal first-order stages; 0.707: Butterworth) [-]
   float tau_mag_s = 9.0f;   // heading correction time constant [s]
   float dt_max_s = 0.1f;    // a larger dt is a gap: no prediction, flag set [s]
+  // Samples beyond these are rejected (flagged), like non-finite ones: the MPU-9250's largest full
+  // scales (2000 deg/s, 16 g) and the AK8963's (4912 uT), each + 15 %.
+  float gyr_max_rads = 40.0f;
+  float acc_max_ms2 = 180.0f;
+  float mag_max_uT = 5650.0f;
   // rest detector: low-passed gyro and accelerometer, deviations below the thresholds for rest_min_s
   float rest_tau_s = 0.5f;
   float rest_gyr_rads = 0.035f;  // |gyr - lp| and |lp| limit [rad/s] (2 deg/s)

@@ -58,6 +58,9 @@ inline constexpr RobustFloatField kRobustFloatFields[] = {
     {"acc_lp_zeta", &RobustParams::acc_lp_zeta, "-"},
     {"tau_mag_s", &RobustParams::tau_mag_s, "s"},
     {"dt_max_s", &RobustParams::dt_max_s, "s"},
+    {"gyr_max_rads", &RobustParams::gyr_max_rads, "rad/s"},
+    {"acc_max_ms2", &RobustParams::acc_max_ms2, "m/s^2"},
+    {"mag_max_uT", &RobustParams::mag_max_uT, "uT"},
     {"rest_tau_s", &RobustParams::rest_tau_s, "s"},
     {"rest_gyr_rads", &RobustParams::rest_gyr_rads, "rad/s"},
     {"rest_acc_ms2", &RobustParams::rest_acc_ms2, "m/s^2"},
@@ -109,6 +112,8 @@ class RobustEstimator final : public Estimator {
   Vec3f mag_offset_uT() const noexcept { return {st_.off[0], st_.off[1], st_.off[2]}; }
   float mag_ref_norm_uT() const noexcept { return st_.ref_norm; }
   float mag_ref_dip_deg() const noexcept;
+  // Times the state was found non-finite and started again (kFlagStateReset) since configure().
+  std::uint32_t state_resets() const noexcept { return state_resets_; }
 
  private:
   struct Coefficients {  // derived from params and the sample period (configure / on a rate change)
@@ -122,6 +127,10 @@ class RobustEstimator final : public Estimator {
     float r_motion = 0.0f;    // motion measurement variance per step
     float sin_dip_th = 0.0f;  // sin(mag_dip_th_deg)
     float mag_min_dt = 0.0f;  // field samples closer than this are not used [s]
+    float gyr_max2 = 0.0f, acc_max2 = 0.0f, mag_max2 = 0.0f;  // squared range limits
+    float rest_g2 = 0.0f, rest_a2 = 0.0f;  // squared rest thresholds
+    float p0 = 0.0f;                       // bias_sigma0^2
+    float dt_tol = 0.0f;                   // a dt further than this from dt recomputes the gains
   };
   // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
@@ -162,6 +171,7 @@ class RobustEstimator final : public Estimator {
   EstimatorParams params_{};
   Coefficients c_{};
   State st_{};
+  std::uint32_t state_resets_ = 0;
 };
 
 }  // namespace ahrs::core
