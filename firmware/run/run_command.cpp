@@ -217,7 +217,7 @@ int cmd_run(int argc, char** argv) {
   auto* o_serial = app.add_option("--serial", serial, "output: tty, pty, regular file, or - for stdout (default -)");
   auto* o_baud = app.add_option("--baud", baud, "serial speed (default 115200)");
   auto* o_rate = app.add_option("--output-rate", output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
-  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same for kind ekf)");
+  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
   auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
   auto* o_estimator = app.add_option("--estimator", estimator_name,
       std::string(core::estimator_kind_names()) + ": the estimator (default: the params file's `estimator`; built-in: " +
@@ -241,7 +241,7 @@ int cmd_run(int argc, char** argv) {
   double synth_rest = 0.0;
   auto* o_rest = app.add_option("--synthetic-rest", synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
-      "start-up gyro bias stage averages that rest)");
+      "estimator learns the gyro bias in that rest)");
   app.add_flag("--latency-report", cfg.latency_report,
                "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
   app.add_option("--inject", inject,

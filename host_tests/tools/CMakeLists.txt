@@ -14,7 +14,7 @@ ahrs_add_test(tools_golden_test
   SOURCES golden_replay_test.cpp
   LIBS ahrs_firmware
   LABELS tools)
-# Whole-file accuracy on the 8 BROAD files (thresholds slightly above the measured figures).
+# Whole-file accuracy on the BROAD files (thresholds slightly above the measured figures).
 ahrs_add_test(tools_accuracy_test
   SOURCES broad_accuracy_test.cpp
   LIBS ahrs_firmware
