@@ -118,6 +118,7 @@ std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!pos(p.gyr_max_rads) || p.gyr_max_rads > 1000.0f) return "robust.gyr_max_rads must be in (0, 1000] [rad/s]";
   if (!pos(p.acc_max_ms2) || p.acc_max_ms2 > 10000.0f) return "robust.acc_max_ms2 must be in (0, 10000] [m/s^2]";
   if (!pos(p.mag_max_uT) || p.mag_max_uT > 1e5f) return "robust.mag_max_uT must be in (0, 1e5] [uT]";
+  if (!nonneg(p.output_lead_s) || p.output_lead_s > 0.1f) return "robust.output_lead_s must be in [0, 0.1] [s]";
   if (!pos(p.tau_mag_s)) return "robust.tau_mag_s must be a finite number > 0 [s]";
   if (!pos(p.dt_max_s)) return "robust.dt_max_s must be a finite number > 0 [s]";
   if (!pos(p.rest_tau_s)) return "robust.rest_tau_s must be a finite number > 0 [s]";
@@ -167,6 +168,7 @@ void RobustEstimator::set_rate(float dt) noexcept {
   const RobustParams& p = params_.robust;
   c_.dt = dt;
   c_.dt_tol = 0.01f * dt;
+  c_.lead_k = p.output_lead_s / dt;
   c_.k_acc = gain_of(dt, p.tau_acc_s);
   const float wdt = dt / p.tau_acc_s;  // natural frequency 1 / tau_acc_s
   c_.lp_a = wdt * wdt;
@@ -277,6 +279,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
 
     // ---- rest detector (low-passed gyro and accelerometer steady, the gyro slow) and the bias at rest
     if (!st.rest_lp_started) {
+      st.g_prev = g;
       st.gyr_lp = g;
       if (acc_ok) st.acc_lp = a;
       st.rest_lp_started = true;
@@ -302,8 +305,14 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     }
 
     // ---- strapdown of the bias-corrected gyro: q_gyr <- q_gyr (x) exp(w dt / 2)
-    const f4 h = (0.5f * dt) * (g - bias_used);
+    // The strapdown integrates w_k + (w_k - w_{k-1}) output_lead_s / dt: the sum telescopes, so
+    // q_gyr runs output_lead_s ahead at the current rate (to first order). That makes up for the
+    // sensor's own delay (the MPU-9250's gyro DLPF: 2.9 ms at 184 Hz, 5.9 ms at 41 Hz), which
+    // would otherwise be a lag of the output; it costs a subtraction, not a product per sample.
+    const f4 h = (0.5f * dt) * ((g - bias_used) + c_.lead_k * (g - st.g_prev));
+    st.g_prev = g;
     const float hh = dot3(h, h);
+
     float cw, sinc;
     if (hh < 1e-3f) {  // |w| dt < 0.063 rad: the first omitted terms are below 3e-13
       cw = 1.0f - hh * (0.5f - hh * (1.0f / 24.0f));
@@ -313,7 +322,11 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     }
     f4 dq = shuf<3, 0, 1, 2>(h * sinc);
     dq[0] = cw;
-    st.qg = renormalised(qmul(st.qg, dq));
+    // Products of unit quaternions stay unit to float rounding (1e-7 per step): renormalised every
+    // 16th step (q_gyr and q_tilt), which keeps |q| - 1 under 2e-6.
+    const bool renorm = (++st.steps & 15u) == 0;
+    st.qg = qmul(st.qg, dq);
+    if (renorm) st.qg = renormalised(st.qg);
 
     // ---- R(q_tilt q_gyr): the attitude before the heading correction (rows)
     f4 rx, ry, rz;
@@ -336,7 +349,8 @@ Output RobustEstimator::step(const Sample& s) noexcept {
       if (n2 > kMinAccNorm2) {
         const float n = std::sqrt(n2), inv = 1.0f / n;
         const f4 corr = to_vertical(st.s1[0] * inv, st.s1[1] * inv, st.s1[2] * inv);
-        st.qt = renormalised(qmul(corr, st.qt));
+        st.qt = qmul(corr, st.qt);
+        if (renorm) st.qt = renormalised(st.qt);
         cx = 2.0f * corr[1];
         cy = 2.0f * corr[2];
         // The state turns with the frame: s1 is now vertical. s2 (dt times the rate of s1, itself

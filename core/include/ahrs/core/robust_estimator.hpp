@@ -58,6 +58,7 @@ inline constexpr RobustFloatField kRobustFloatFields[] = {
     {"acc_lp_zeta", &RobustParams::acc_lp_zeta, "-"},
     {"tau_mag_s", &RobustParams::tau_mag_s, "s"},
     {"dt_max_s", &RobustParams::dt_max_s, "s"},
+    {"output_lead_s", &RobustParams::output_lead_s, "s"},
     {"gyr_max_rads", &RobustParams::gyr_max_rads, "rad/s"},
     {"acc_max_ms2", &RobustParams::acc_max_ms2, "m/s^2"},
     {"mag_max_uT", &RobustParams::mag_max_uT, "uT"},
@@ -131,11 +132,14 @@ class RobustEstimator final : public Estimator {
     float rest_g2 = 0.0f, rest_a2 = 0.0f;  // squared rest thresholds
     float p0 = 0.0f;                       // bias_sigma0^2
     float dt_tol = 0.0f;                   // a dt further than this from dt recomputes the gains
+    float lead_k = 0.0f;                   // output_lead_s / dt
   };
   // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
     bool initialised = false;
     v4::f4 g_last{};            // the last finite gyro sample (held over a non-finite one)
+    v4::f4 g_prev{};            // the gyro sample of the previous step (the output lead)
+    std::uint32_t steps = 0;    // steps with a prediction (renormalisation every 16th)
     bool g_last_valid = false;
     v4::f4 qg = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
     v4::f4 qt = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
