@@ -38,8 +38,8 @@ inline f4 normalised(f4 q) noexcept {
   const f4 t = q * q;
   return q * (1.0f / std::sqrt((t[0] + t[1]) + (t[2] + t[3])));
 }
-// First-order renormalisation (q (3 - |q|^2) / 2): exact to 1e-14 for the |q| - 1 ~ 1e-7 of one
-// product of unit quaternions in float, and no square root.
+// First-order renormalisation (q (3 - |q|^2) / 2): its error is (|q| - 1)^2, below 1e-11 for the
+// |q| - 1 of 16 products of unit quaternions in float (about 2e-6), and no square root.
 inline f4 renormalised(f4 q) noexcept {
   const f4 t = q * q;
   return q * (1.5f - 0.5f * ((t[0] + t[1]) + (t[2] + t[3])));

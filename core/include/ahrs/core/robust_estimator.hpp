@@ -7,8 +7,9 @@
 //   q = q_head (x) q_tilt (x) q_gyr
 //
 //   q_gyr   strapdown of the bias-corrected gyro only: an almost inertial frame I.
-//   q_tilt  inclination correction. The specific force is rotated into I and low-passed there
-//           (second order, 1/tau_acc_s rad/s, damping acc_lp_zeta): translation averages out (its integral is a
+//   q_tilt  inclination correction. The specific force is low-passed as seen from I (second
+//           order, 1/tau_acc_s rad/s, damping acc_lp_zeta; the state is kept in the pre-heading
+//           earth frame, which is the same filter): translation averages out (its integral is a
 //           velocity, which stays bounded), gravity does not. q_tilt makes the filtered vector
 //           vertical, rotating about horizontal earth axes only.
 //   q_head  a rotation about the earth's vertical only: the magnetometer's horizontal direction in
@@ -27,6 +28,10 @@
 // while the sensor rotates is accepted after mag_new_field_s. A field offset that moves with the
 // sensor (a magnet on the board) is estimated while the field is disturbed and, once it explains
 // the field (norm and dip back at the reference), the offset-corrected field steers the heading.
+//
+// Inputs beyond the chip's largest full scales (+15 %) are rejected like non-finite ones; a state
+// found non-finite starts again (kFlagStateReset, state_resets()). output_lead_s (off by default)
+// lets q_gyr run ahead by that time at the current rate (the sensor's delay).
 //
 // Fixed-size float, allocation-free, OS-free, exception-free.
 #pragma once
