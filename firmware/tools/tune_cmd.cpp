@@ -1,6 +1,8 @@
 // ahrs tune FILES...|DIR [--out PARAMS.toml] [--cross-validate] [--ekf] ...
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <cstdio>
 #include <map>
 #include <string>
@@ -126,12 +128,13 @@ const char* const kRobustSearch[] = {"tau_acc_s", "acc_lp_zeta", "tau_mag_s",   
                                      "rest_acc_ms2",       "bias_sigma_rest_rads", "bias_sigma_motion_rads",
                                      "bias_forget_s",      "mag_norm_th",      "mag_dip_th_deg",
                                      "mag_ref_tau_s",      "mag_reject_max_s", "mag_new_field_s", "mag_offset_tau_s"};
-constexpr std::size_t kNumRobust = sizeof kRobustSearch / sizeof kRobustSearch[0];
+// The parameters searched: kRobustSearch, or the list of `--robust-search`.
+std::vector<std::string> g_robust_search(std::begin(kRobustSearch), std::end(kRobustSearch));
 
 float& robust_param(core::RobustParams& r, std::size_t j) {
   for (const auto& f : core::kRobustFloatFields)
-    if (std::string_view(f.key) == kRobustSearch[j]) return r.*f.member;
-  return r.tau_acc_s;  // unreachable: every name of kRobustSearch is a field
+    if (g_robust_search[j] == f.key) return r.*f.member;
+  return r.tau_acc_s;  // unreachable: every name was checked against the field table
 }
 
 bool robust_cost(const std::vector<const ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
@@ -175,7 +178,7 @@ bool robust_search(const std::vector<const ReplayData*>& files, const core::Esti
   for (const double f : factors) {
     for (int sweep = 0; sweep < 8; ++sweep) {
       bool improved = false;
-      for (std::size_t j = 0; j < kNumRobust; ++j) {
+      for (std::size_t j = 0; j < g_robust_search.size(); ++j) {
         for (const double m : {f, 1.0 / f}) {
           p.robust = best;
           float& v = robust_param(p.robust, j);
@@ -186,7 +189,7 @@ bool robust_search(const std::vector<const ReplayData*>& files, const core::Esti
           ++evals;
           if (!quiet)
             std::fprintf(stderr, "[robust search %3zu] %s x %.3g -> total %.4f incl %.4f (best %.4f)\n", evals,
-                         kRobustSearch[j], m, t, i, best_c);
+                         g_robust_search[j].c_str(), m, t, i, best_c);
           if (c < best_c - 1e-5) {
             best = p.robust;
             best_c = c;
@@ -235,6 +238,10 @@ int cmd_tune(int argc, char** argv) {
   app.add_flag("--cross-validate", cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
   app.add_flag("--ekf", ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
   app.add_flag("--robust", robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
+  std::string search_list;
+  app.add_option("--robust-search", search_list,
+                 "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list "
+                 "(each must be > 0 at the start: the search is multiplicative)");
   app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
   app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
   app.add_flag("--quiet,-q", quiet, "no progress on stderr");
@@ -242,6 +249,26 @@ int cmd_tune(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
+  }
+  if (!search_list.empty()) {
+    if (!robust) {
+      std::fprintf(stderr, "%s: --robust-search needs --robust\n", argv[0]);
+      return 2;
+    }
+    tools::g_robust_search.clear();
+    std::size_t a = 0;
+    while (a <= search_list.size()) {
+      const std::size_t b = std::min(search_list.find(',', a), search_list.size());
+      const std::string k = search_list.substr(a, b - a);
+      bool known = false;
+      for (const auto& f : core::kRobustFloatFields) known = known || k == f.key;
+      if (!known) {
+        std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", argv[0], k.c_str());
+        return 2;
+      }
+      tools::g_robust_search.push_back(k);
+      a = b + 1;
+    }
   }
   if (robust && ekf) {
     std::fprintf(stderr, "%s: --robust and --ekf search different estimators: give one\n", argv[0]);
