@@ -127,29 +127,14 @@ int cmd_eval(int argc, char** argv) {
       std::fprintf(stderr, "%s: --ablation switches the robust estimator's mechanisms: use --estimator robust\n", argv[0]);
       return 2;
     }
+    std::vector<const ReplayData*> scored;
+    for (const auto& d : data) scored.push_back(&d);
     auto mean_of = [&](const core::EstimatorParams& p, double& t, double& in, std::vector<double>& per) {
-      const std::size_t n = data.size();
-      std::vector<double> tt(n, 0.0), ii(n, 0.0);
-      std::vector<std::string> errs(n);
-      parallel_for(n, threads, [&](std::size_t i) {
-        RunOptions ro;
-        ro.max_samples = max_samples;
-        RunResult r;
-        if (run_estimator(data[i], p, ro, r, errs[i])) {
-          tt[i] = r.raw.broad().total_deg;
-          ii[i] = r.raw.broad().inclination_deg;
-        }
-      });
-      t = in = 0.0;
-      for (std::size_t i = 0; i < n; ++i) {
-        if (!errs[i].empty()) {
-          error = errs[i];
-          return false;
-        }
-        t += tt[i] / static_cast<double>(n);
-        in += ii[i] / static_cast<double>(n);
-      }
-      per = tt;
+      MeanRmse m;
+      if (!mean_rmse(scored, p, threads, max_samples, m, error)) return false;
+      t = m.total_deg;
+      in = m.inclination_deg;
+      per = m.per_file_total_deg;
       return true;
     };
     double t0 = 0.0, i0 = 0.0;

@@ -360,10 +360,10 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
   return true;
 }
 
-bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
-                     std::size_t max_samples, double& cost, std::string& error) {
+bool mean_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
+               std::size_t max_samples, MeanRmse& out, std::string& error) {
   const std::size_t n = data.size();
-  std::vector<double> t(n, 0.0);
+  std::vector<double> t(n, 0.0), in(n, 0.0);
   std::vector<std::string> errs(n);
   std::vector<char> ok(n, 1);
   core::EstimatorParams p = base;
@@ -374,16 +374,29 @@ bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::Est
     RunResult r;
     ok[i] = run_estimator(*data[i], p, ro, r, errs[i]) ? 1 : 0;
     t[i] = r.raw.broad().total_deg;
+    in[i] = r.raw.broad().inclination_deg;
   });
-  double s = 0.0;
+  out = MeanRmse{};
+  double st = 0.0, si = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     if (!ok[i]) {
       error = errs[i];
       return false;
     }
-    s += t[i];
+    st += t[i];
+    si += in[i];
   }
-  cost = n != 0 ? s / static_cast<double>(n) : 0.0;
+  out.total_deg = n != 0 ? st / static_cast<double>(n) : 0.0;
+  out.inclination_deg = n != 0 ? si / static_cast<double>(n) : 0.0;
+  out.per_file_total_deg = t;
+  return true;
+}
+
+bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
+                     std::size_t max_samples, double& cost, std::string& error) {
+  MeanRmse m;
+  if (!mean_rmse(data, base, threads, max_samples, m, error)) return false;
+  cost = m.total_deg;
   return true;
 }
 

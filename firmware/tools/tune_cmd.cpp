@@ -139,29 +139,10 @@ float& robust_param(core::RobustParams& r, std::size_t j) {
 
 bool robust_cost(const std::vector<const ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
                  std::size_t max_samples, double& cost, double& total, double& incl, std::string& error) {
-  const std::size_t n = files.size();
-  std::vector<double> t(n, 0.0), in(n, 0.0);
-  std::vector<std::string> errs(n);
-  std::vector<char> ok(n, 1);
-  parallel_for(n, threads, [&](std::size_t i) {
-    RunOptions ro;
-    ro.max_samples = max_samples;
-    RunResult r;
-    ok[i] = run_estimator(*files[i], p, ro, r, errs[i]) ? 1 : 0;
-    t[i] = r.raw.broad().total_deg;
-    in[i] = r.raw.broad().inclination_deg;
-  });
-  total = incl = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!ok[i]) {
-      error = errs[i];
-      return false;
-    }
-    total += t[i];
-    incl += in[i];
-  }
-  total /= static_cast<double>(n);
-  incl /= static_cast<double>(n);
+  MeanRmse m;
+  if (!mean_rmse(files, p, threads, max_samples, m, error)) return false;
+  total = m.total_deg;
+  incl = m.inclination_deg;
   cost = total + incl;
   return true;
 }

@@ -103,7 +103,17 @@ struct SetEvalOptions {
                                 const SetEvalOptions& options, std::vector<FileEval>& out,
                                 core::CompensatorParams& pooled, std::string& error);
 
-// Mean over files of the EKF's BROAD total RMSE for `ekf` (the cost of the EKF search).
+// Means over files of the raw estimate's BROAD total and inclination RMSE (ekf+comp runs as ekf:
+// the EKF's own error), and the per-file totals, in file order. The cost of the parameter searches
+// and the rows of `ahrs eval --ablation`.
+struct MeanRmse {
+  double total_deg = 0.0;
+  double inclination_deg = 0.0;
+  std::vector<double> per_file_total_deg;
+};
+[[nodiscard]] bool mean_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base,
+                             unsigned threads, std::size_t max_samples, MeanRmse& out, std::string& error);
+// mean_rmse's total only (the cost of the EKF search).
 [[nodiscard]] bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base,
                                    unsigned threads, std::size_t max_samples, double& cost, std::string& error);
 
