@@ -1,4 +1,4 @@
-# metrics sources (TOOLS engineer): BROAD / paper metrics and least squares.
+# metrics sources: BROAD / paper metrics and least squares.
 list(APPEND AHRS_CORE_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/metrics.cpp
   ${CMAKE_CURRENT_LIST_DIR}/lsq.cpp

@@ -4,7 +4,7 @@
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 
-#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 
 #include <toml++/toml.h>
 
@@ -433,7 +433,7 @@ std::string load_config_string(const std::string& toml_text, const std::string& 
       if (slash != std::string::npos) path = source_name.substr(0, slash + 1) + path;
     }
     std::string perr;
-    if (!path.empty() && !tools::load_params_file(path, work.estimator, perr))
+    if (!path.empty() && !io::load_params_file(path, work.estimator, perr))
       return where(source_name, pn->source()) + ": estimator.params: " + perr;
     work.params_file = path;
   }

@@ -11,7 +11,7 @@
 #include "ahrs/drivers/mpu9250.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/drivers/synthetic_motion.hpp"
-#include "ahrs/firmware/run/recording_source.hpp"
+#include "ahrs/firmware/io/recording_source.hpp"
 #include "ahrs/hal/linux/gpio_data_ready.hpp"
 #include "ahrs/hal/linux/i2c_bus.hpp"
 #include "ahrs/hal/linux/linux_clock.hpp"
@@ -149,11 +149,11 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
                         std::to_string(cfg.synthetic_seed) + ")";
     } else {
       std::string err;
-      tools::ReadOptions ro;
-      if (!tools::read_replay_csv(d.path, dev.recording, err, ro)) return "--device " + d.path + ": " + err;
+      io::ReadOptions ro;
+      if (!io::read_replay_csv(d.path, dev.recording, err, ro)) return "--device " + d.path + ": " + err;
       if (dev.recording.rows.empty()) return "--device " + d.path + ": no samples";
       if (!timer) rate = dev.recording.rate_hz;
-      im.source = std::make_unique<RecordingSource>(dev.recording);
+      im.source = std::make_unique<io::RecordingSource>(dev.recording);
       dev.description = std::string(d.kind == DeviceKind::SimSpi ? "sim-spi:" : "sim-i2c:") + d.path;
     }
   }

@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 
 namespace ahrs::firmware::run {
 

@@ -21,9 +21,8 @@
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
-#include "ahrs/firmware/tools/report.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
 
 namespace ahrs::firmware {
@@ -100,7 +99,7 @@ class TruthObserver final : public SampleObserver {
 };
 
 void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
-                   const tools::ReplayCsvWriter* rec, const tools::EstimateCsvWriter* est) {
+                   const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
   const LoopStats& s = loop.stats();
   const double span_s = static_cast<double>(s.last_t_ns - s.first_t_ns) * 1e-9;
   const double wall_s = static_cast<double>(s.wall_end_ns - s.wall_start_ns) * 1e-9;
@@ -192,7 +191,7 @@ int cmd_run(int argc, char** argv) {
   using namespace run;
   double loop_cpu_ns = 0.0, loop_wall_ns = 0.0;
   RunConfig cfg;
-  cfg.estimator = tools::default_params();
+  cfg.estimator = io::default_params();
   CLI::App app{
       "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
       "\"robust\": gyro bias tracking, heading-only magnetometer, disturbance rejection; --estimator ekf or\n"
@@ -221,7 +220,7 @@ int cmd_run(int argc, char** argv) {
   auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
   auto* o_estimator = app.add_option("--estimator", estimator_name,
       std::string(core::estimator_kind_names()) + ": the estimator (default: the params file's `estimator`; built-in: " +
-          std::string(core::to_string(tools::default_params().kind)) + ")");
+          std::string(core::to_string(io::default_params().kind)) + ")");
   auto* o_params = app.add_option("--params", params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
   auto* o_record = app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
   auto* o_est = app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
@@ -268,8 +267,8 @@ int cmd_run(int argc, char** argv) {
   // command-line overrides
   std::string err;
   if (!params_path.empty() && *o_params) {
-    cfg.estimator = tools::default_params();
-    if (!tools::load_params_file(params_path, cfg.estimator, err)) return usage_error(err);
+    cfg.estimator = io::default_params();
+    if (!io::load_params_file(params_path, cfg.estimator, err)) return usage_error(err);
   }
   if (*o_estimator && !core::parse_estimator_kind(estimator_name, cfg.estimator.kind))
     return usage_error("--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
@@ -349,8 +348,8 @@ int cmd_run(int argc, char** argv) {
       return 1;
     }
   }
-  tools::ReplayCsvWriter recorder;
-  tools::EstimateCsvWriter estimates;
+  io::ReplayCsvWriter recorder;
+  io::EstimateCsvWriter estimates;
   if (!cfg.record.empty()) {
     if (!recorder.open(cfg.record, false, err)) {
       std::fprintf(stderr, "%s: --record: %s\n", argv[0], err.c_str());

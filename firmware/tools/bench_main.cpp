@@ -20,7 +20,7 @@
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/synthetic.hpp"
 #include "ahrs/firmware/commands.hpp"
-#include "ahrs/firmware/tools/report.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 
 namespace ahrs::firmware {
 
@@ -52,7 +52,7 @@ int cmd_bench(int argc, char** argv) {
   }
   core::EstimatorParams params;
   if (estimator == "default") {
-    params = tools::default_params();
+    params = io::default_params();
   } else if (!core::parse_estimator_kind(estimator, params.kind)) {
     std::fprintf(stderr, "%s: --estimator: unknown estimator '%s' (expected one of %s or default)\n", argv[0],
                  estimator.c_str(), std::string(core::estimator_kind_names()).c_str());

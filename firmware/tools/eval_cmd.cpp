@@ -9,7 +9,7 @@
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
@@ -83,7 +83,7 @@ int cmd_eval(int argc, char** argv) {
   app.add_option("--estimator", estimator,
                  "robust | ekf (EKF table only) | ekf+comp (EKF, and the compensator fitted in-sample and "
                  "cross-validated); default: the params file's `estimator` (built-in: " +
-                     std::string(core::to_string(default_params().kind)) + ")");
+                     std::string(core::to_string(io::default_params().kind)) + ")");
   app.add_option("--params", params_path, "EKF parameters (TOML) instead of the built-in ones");
   app.add_option("--regulator", regulator,
                  "regulator of the evaluated compensator: fixed (fitted eps) | running (causal mean of p) | "
@@ -117,7 +117,7 @@ int cmd_eval(int argc, char** argv) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
   }
-  std::vector<ReplayData> data;
+  std::vector<io::ReplayData> data;
   if (!load_scored(files, data, max_samples, threads, quiet, error)) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
@@ -127,7 +127,7 @@ int cmd_eval(int argc, char** argv) {
       std::fprintf(stderr, "%s: --ablation switches the robust estimator's mechanisms: use --estimator robust\n", argv[0]);
       return 2;
     }
-    std::vector<const ReplayData*> scored;
+    std::vector<const io::ReplayData*> scored;
     for (const auto& d : data) scored.push_back(&d);
     auto mean_of = [&](const core::EstimatorParams& p, double& t, double& in, std::vector<double>& per) {
       MeanRmse m;
@@ -198,7 +198,7 @@ int cmd_eval(int argc, char** argv) {
   m2 = scale(m2, k);
   m3 = scale(m3, k);
   m4 = scale(m4, k);
-  const char* reg = to_string(base.comp.regulator);
+  const char* reg = io::to_string(base.comp.regulator);
 
   if (json) {
     std::string s = "{\"params\":" + json_string(source) + ",\"estimator\":" + json_string(estimator) +
@@ -233,7 +233,7 @@ int cmd_eval(int argc, char** argv) {
     if (comp) std::printf(" **%s** |", cell(m1).c_str());
     if (cv) std::printf(" **%s** |", cell(m2).c_str());
     std::printf("\n\nPaper's metric, roll / pitch / yaw RMSE [deg] (Euler ZYX in %s, differences wrapped)\n\n",
-                to_string(base.ekf.frame));
+                io::to_string(base.ekf.frame));
     std::printf("| trial | %s (before) |%s\n", label.c_str(), comp ? (cv ? " after, in-sample | after, cross-validated |" : " after, in-sample |") : "");
     std::printf("|---|---|%s\n", comp ? (cv ? "---|---|" : "---|") : "");
     for (const auto& f : ev) {

@@ -14,7 +14,7 @@
 namespace ahrs::firmware::tools {
 namespace {
 
-bool run_once(const ReplayData& data, const core::EstimatorParams& params, const RunOptions& opt, RunResult& r,
+bool run_once(const io::ReplayData& data, const core::EstimatorParams& params, const RunOptions& opt, RunResult& r,
               std::string& error) {
   r = RunResult{};
   r.params = params;
@@ -26,8 +26,8 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
   core::Vec3d p_sum{};
   std::size_t p_n = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    const ReplayRow& row = data.rows[i];
-    const core::Sample s = to_sample(row, i == 0 ? 0.0 : data.rows[i - 1].t_s, i == 0);
+    const io::ReplayRow& row = data.rows[i];
+    const core::Sample s = io::to_sample(row, i == 0 ? 0.0 : data.rows[i - 1].t_s, i == 0);
     const core::Output o = est.step(s);
     for (std::size_t b = 0; b < r.flag_counts.size(); ++b)
       if ((o.flags & (1u << b)) != 0) ++r.flag_counts[b];
@@ -86,7 +86,7 @@ bool run_once(const ReplayData& data, const core::EstimatorParams& params, const
 
 }  // namespace
 
-bool run_estimator(const ReplayData& data, const core::EstimatorParams& params, const RunOptions& options,
+bool run_estimator(const io::ReplayData& data, const core::EstimatorParams& params, const RunOptions& options,
                    RunResult& result, std::string& error) {
   if (params.kind == core::EstimatorKind::EkfComp && params.comp.regulator == core::Regulator::Offline) {
     // Eq. 28: eps = -(1/N) sum p over the whole record, then the same record again with it.
@@ -122,15 +122,15 @@ void parallel_for(std::size_t n, unsigned threads, const std::function<void(std:
   for (auto& th : pool) th.join();
 }
 
-bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& out, const ReadOptions& options,
+bool load_all(const std::vector<std::string>& paths, std::vector<io::ReplayData>& out, const io::ReadOptions& options,
               unsigned threads, bool quiet, std::string& error) {
-  out.assign(paths.size(), ReplayData{});
+  out.assign(paths.size(), io::ReplayData{});
   std::vector<std::string> errors(paths.size());
   std::vector<char> ok(paths.size(), 0);
   std::mutex m;
   std::size_t done = 0;
   parallel_for(paths.size(), threads, [&](std::size_t i) {
-    ok[i] = read_replay_csv(paths[i], out[i], errors[i], options) ? 1 : 0;
+    ok[i] = io::read_replay_csv(paths[i], out[i], errors[i], options) ? 1 : 0;
     std::lock_guard<std::mutex> lock(m);
     ++done;
     if (!quiet) std::fprintf(stderr, "[load %zu/%zu] %s: %zu rows\n", done, paths.size(), paths[i].c_str(), out[i].rows.size());
@@ -146,9 +146,9 @@ bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& ou
   return true;
 }
 
-bool load_scored(const std::vector<std::string>& paths, std::vector<ReplayData>& out, std::size_t max_rows,
+bool load_scored(const std::vector<std::string>& paths, std::vector<io::ReplayData>& out, std::size_t max_rows,
                  unsigned threads, bool quiet, std::string& error) {
-  ReadOptions ro;
+  io::ReadOptions ro;
   ro.max_rows = max_rows;
   ro.require_reference = true;
   if (!load_all(paths, out, ro, threads, quiet, error)) return false;
@@ -216,7 +216,7 @@ bool fit_compensator(const std::array<core::LeastSquares3, 3>& fit, core::Compen
   return true;
 }
 
-std::string trial_name(const ReplayData& d) {
+std::string trial_name(const io::ReplayData& d) {
   if (const std::string* s = d.meta("source")) {
     std::string v = *s;
     if (v.rfind("BROAD ", 0) == 0) v = v.substr(6);
@@ -250,7 +250,7 @@ core::EstimatorParams ekf_pass_params(const core::EstimatorParams& base) {
 }
 }  // namespace
 
-bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorParams& base, const SetEvalOptions& o,
+bool evaluate_set(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base, const SetEvalOptions& o,
                   std::vector<FileEval>& out, core::CompensatorParams& pooled, std::string& error) {
   const std::size_t n = data.size();
   out.assign(n, FileEval{});
@@ -360,7 +360,7 @@ bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorPara
   return true;
 }
 
-bool mean_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
+bool mean_rmse(const std::vector<const io::ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
                std::size_t max_samples, MeanRmse& out, std::string& error) {
   const std::size_t n = data.size();
   std::vector<double> t(n, 0.0), in(n, 0.0);
@@ -392,7 +392,7 @@ bool mean_rmse(const std::vector<const ReplayData*>& data, const core::Estimator
   return true;
 }
 
-bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
+bool mean_total_rmse(const std::vector<const io::ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,
                      std::size_t max_samples, double& cost, std::string& error) {
   MeanRmse m;
   if (!mean_rmse(data, base, threads, max_samples, m, error)) return false;

@@ -7,8 +7,8 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
@@ -18,18 +18,18 @@ namespace tools {
 bool resolve_params(const std::string& params_path, const std::string& estimator, const std::string& regulator,
                     core::EstimatorParams& p, std::string& source, std::string& error) {
   if (params_path.empty()) {
-    p = default_params();
+    p = io::default_params();
     source = "built-in firmware/tools/default_params.toml";
   } else {
     p = core::EstimatorParams{};
-    if (!load_params_file(params_path, p, error)) return false;
+    if (!io::load_params_file(params_path, p, error)) return false;
     source = params_path;
   }
   if (!estimator.empty() && !core::parse_estimator_kind(estimator, p.kind)) {
     error = "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + estimator + "'";
     return false;
   }
-  if (!regulator.empty() && !parse_regulator(regulator, p.comp.regulator)) {
+  if (!regulator.empty() && !io::parse_regulator(regulator, p.comp.regulator)) {
     error = "--regulator: expected fixed|running|offline, found '" + regulator + "'";
     return false;
   }
@@ -39,7 +39,7 @@ bool resolve_params(const std::string& params_path, const std::string& estimator
 
 int cmd_replay(int argc, char** argv) {
   using namespace tools;
-  const core::EstimatorParams defaults = default_params();
+  const core::EstimatorParams defaults = io::default_params();
   CLI::App app{
       "Sample replay: runs the estimator over a recording in the replay CSV format (plain or gzip) as fast as\n"
       "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
@@ -88,19 +88,19 @@ int cmd_replay(int argc, char** argv) {
     return 2;
   }
 
-  ReplayData data;
-  ReadOptions ro;
+  io::ReplayData data;
+  io::ReadOptions ro;
   ro.max_rows = max_samples;
   ro.allow_truncated_last_line = allow_truncated;
   if (!quiet) std::fprintf(stderr, "reading %s ...\n", file.c_str());
-  if (!read_replay_csv(file, data, error, ro)) {
+  if (!io::read_replay_csv(file, data, error, ro)) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
   }
   if (!quiet)
     for (const auto& w : data.warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
 
-  EstimateCsvWriter writer;
+  io::EstimateCsvWriter writer;
   RunOptions opt;
   if (!out_path.empty()) {
     if (!writer.open(out_path, error)) {
@@ -139,7 +139,7 @@ int cmd_replay(int argc, char** argv) {
   if (json) {
     std::string s = "{\"file\":" + json_string(file) + ",\"trial\":" + json_string(trial_name(data)) +
                     ",\"estimator\":\"" + std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
-                    to_string(r.params.comp.regulator) + "\",\"params\":" + json_string(source) + ",\"samples\":" +
+                    io::to_string(r.params.comp.regulator) + "\",\"params\":" + json_string(source) + ",\"samples\":" +
                     std::to_string(r.samples) + ",\"initialising\":" + std::to_string(r.initialising) +
                     ",\"gaps\":" + std::to_string(data.gap_count) + ",\"scored\":" + (scored ? "true" : "false");
     if (scored) s += ",\"metrics\":" + metrics_json(r);
@@ -151,7 +151,7 @@ int cmd_replay(int argc, char** argv) {
   std::fprintf(o, "file:       %s (%zu samples, %.3f Hz, %zu time gaps)\n", file.c_str(), r.samples, data.rate_hz,
                data.gap_count);
   std::fprintf(o, "estimator:  %s, regulator %s, params: %s\n", std::string(core::to_string(r.params.kind)).c_str(),
-               to_string(r.params.comp.regulator), source.c_str());
+               io::to_string(r.params.comp.regulator), source.c_str());
   if (!scored) {
     std::fprintf(o, "metrics:    none (the file has no ref_q*/moving columns)\n");
     return 0;
@@ -165,7 +165,7 @@ int cmd_replay(int argc, char** argv) {
   if (comp)
     std::fprintf(o, "  compensated      %7s  %7s  %7s\n", fmt(b1.total_deg).c_str(), fmt(b1.heading_deg).c_str(),
                  fmt(b1.inclination_deg).c_str());
-  std::fprintf(o, "paper RMSE [deg]      roll    pitch      yaw   (Euler ZYX in %s)\n", to_string(r.params.ekf.frame));
+  std::fprintf(o, "paper RMSE [deg]      roll    pitch      yaw   (Euler ZYX in %s)\n", io::to_string(r.params.ekf.frame));
   std::fprintf(o, "  before           %7s  %7s  %7s\n", fmt(e0.rpy_deg[0]).c_str(), fmt(e0.rpy_deg[1]).c_str(),
                fmt(e0.rpy_deg[2]).c_str());
   if (comp)

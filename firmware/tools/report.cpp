@@ -3,19 +3,8 @@
 #include <cmath>
 #include <cstdlib>
 
-#include "ahrs/firmware/tools/params_file.hpp"
 
 namespace ahrs::firmware::tools {
-
-core::EstimatorParams default_params() {
-  core::EstimatorParams p;
-  std::string error;
-  if (!parse_params_text("<built-in default_params.toml>", default_params_toml(), p, error)) {
-    std::fprintf(stderr, "ahrs: internal error: %s\n", error.c_str());
-    std::abort();
-  }
-  return p;
-}
 
 std::string json_string(const std::string& s) {
   std::string r = "\"";

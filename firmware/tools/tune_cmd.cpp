@@ -12,7 +12,7 @@
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
@@ -36,7 +36,7 @@ float& search_param(core::EkfParams& e, std::size_t j) {
 }
 
 struct Search {
-  std::vector<const ReplayData*> data;
+  std::vector<const io::ReplayData*> data;
   core::EstimatorParams base{};
   unsigned threads = 0;
   std::size_t max_samples = 0;
@@ -67,7 +67,7 @@ struct Search {
 };
 
 // Coordinate search in log space (factors 4, 2, sqrt 2) on the mean BROAD total RMSE of the EKF.
-bool ekf_search(const std::vector<const ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
+bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
                 std::size_t max_samples, bool quiet, const std::string& label, core::EkfParams& best,
                 std::string& flat, std::string& error) {
   Search s;
@@ -137,7 +137,7 @@ float& robust_param(core::RobustParams& r, std::size_t j) {
   return r.tau_acc_s;  // unreachable: every name was checked against the field table
 }
 
-bool robust_cost(const std::vector<const ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
+bool robust_cost(const std::vector<const io::ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
                  std::size_t max_samples, double& cost, double& total, double& incl, std::string& error) {
   MeanRmse m;
   if (!mean_rmse(files, p, threads, max_samples, m, error)) return false;
@@ -147,7 +147,7 @@ bool robust_cost(const std::vector<const ReplayData*>& files, const core::Estima
   return true;
 }
 
-bool robust_search(const std::vector<const ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
+bool robust_search(const std::vector<const io::ReplayData*>& files, const core::EstimatorParams& base, unsigned threads,
                    std::size_t max_samples, bool quiet, std::initializer_list<double> factors,
                    core::RobustParams& best, std::string& report, std::string& error) {
   core::EstimatorParams p = base;
@@ -276,7 +276,7 @@ int cmd_tune(int argc, char** argv) {
     std::fprintf(stderr, "%s: --cross-validate needs at least 2 files\n", argv[0]);
     return 2;
   }
-  std::vector<ReplayData> data;
+  std::vector<io::ReplayData> data;
   if (!load_scored(files, data, max_samples, threads, quiet, error)) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 2;
@@ -290,7 +290,7 @@ int cmd_tune(int argc, char** argv) {
 
   if (robust) {
     base.kind = core::EstimatorKind::Robust;
-    std::vector<const ReplayData*> all;
+    std::vector<const io::ReplayData*> all;
     for (const auto& d : data) all.push_back(&d);
     core::RobustParams best;
     std::string rep;
@@ -308,7 +308,7 @@ int cmd_tune(int argc, char** argv) {
       std::string table = "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
       double st = 0.0, si = 0.0, it = 0.0, ii = 0.0;
       for (std::size_t i = 0; i < data.size(); ++i) {
-        std::vector<const ReplayData*> others;
+        std::vector<const io::ReplayData*> others;
         for (std::size_t j = 0; j < data.size(); ++j)
           if (j != i) others.push_back(&data[j]);
         core::RobustParams b;
@@ -346,7 +346,7 @@ int cmd_tune(int argc, char** argv) {
     }
     core::EstimatorParams outp = base;
     outp.robust = best;
-    if (!save_params_file(out_path, outp, comment, error)) {
+    if (!io::save_params_file(out_path, outp, comment, error)) {
       std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
       return 1;
     }
@@ -356,7 +356,7 @@ int cmd_tune(int argc, char** argv) {
 
   // (c) EKF search (and, with --cross-validate, its leave-one-file-out check).
   if (ekf) {
-    std::vector<const ReplayData*> all;
+    std::vector<const io::ReplayData*> all;
     for (const auto& d : data) all.push_back(&d);
     core::EkfParams best;
     std::string flat;
@@ -372,7 +372,7 @@ int cmd_tune(int argc, char** argv) {
           "BROAD total RMSE [deg]: starting parameters vs searched:\n";
       double s0 = 0.0, s1 = 0.0;
       for (std::size_t i = 0; i < data.size(); ++i) {
-        std::vector<const ReplayData*> others;
+        std::vector<const io::ReplayData*> others;
         for (std::size_t j = 0; j < data.size(); ++j)
           if (j != i) others.push_back(&data[j]);
         core::EkfParams b;
@@ -463,7 +463,7 @@ int cmd_tune(int argc, char** argv) {
   core::EstimatorParams outp = base;
   outp.kind = out_kind;
   outp.comp = pooled;
-  if (!save_params_file(out_path, outp, comment, error)) {
+  if (!io::save_params_file(out_path, outp, comment, error)) {
     std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
     return 1;
   }

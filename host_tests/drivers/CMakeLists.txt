@@ -4,8 +4,8 @@ ahrs_add_test(drivers_test
   LIBS ahrs_drivers
   LABELS drivers)
 
-# A BROAD recording through the simulated chip: needs the TOOLS replay CSV reader (in ahrs_firmware).
+# A BROAD recording through the simulated chip: needs the replay CSV reader (firmware/io, ahrs_firmware_io).
 ahrs_add_test(drivers_broad_test
   SOURCES broad_register_path_test.cpp
-  LIBS ahrs_firmware ahrs_drivers
+  LIBS ahrs_firmware_io ahrs_drivers
   LABELS drivers)

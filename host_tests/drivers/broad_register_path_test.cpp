@@ -1,13 +1,13 @@
 // A BROAD recording (real IMU data) through the simulated chip and back out of the driver equals
 // the recording within the quantisation of the configured ranges, per axis (rad/s, m/s^2, uT).
-// Reads the recording with the TOOLS reader (firmware/include/ahrs/firmware/tools/replay_csv.hpp).
+// Reads the recording with the TOOLS reader (firmware/include/ahrs/firmware/io/replay_csv.hpp).
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <string>
 
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "rig.hpp"
 #include "test_support.hpp"
 
@@ -19,7 +19,7 @@ using test::Rig;
 
 class ReplaySource final : public SampleSource {
  public:
-  explicit ReplaySource(const firmware::tools::ReplayData& d) : d_(d) {}
+  explicit ReplaySource(const firmware::io::ReplayData& d) : d_(d) {}
   Status next(TruthSample& o) noexcept override {
     if (i_ >= d_.rows.size()) return Status::NoData;
     const auto& r = d_.rows[i_++];
@@ -34,7 +34,7 @@ class ReplaySource final : public SampleSource {
   const hal::ErrorInfo& last_error() const noexcept override { return e_; }
 
  private:
-  const firmware::tools::ReplayData& d_;
+  const firmware::io::ReplayData& d_;
   std::size_t i_ = 0;
   hal::ErrorInfo e_{};
 };
@@ -42,11 +42,11 @@ class ReplaySource final : public SampleSource {
 TEST(BroadRegisterPath, RecordingRoundTripsWithinQuantisation) {
   const std::string path = ahrs::test::broad_file("07");
   ASSERT_FALSE(path.empty()) << "BROAD file 07 not found under " << ahrs::test::broad_dir() << " (set AHRS_BROAD_DIR)";
-  firmware::tools::ReplayData data;
+  firmware::io::ReplayData data;
   std::string error;
-  firmware::tools::ReadOptions opt;
+  firmware::io::ReadOptions opt;
   opt.max_rows = 4000;  // ~14 s: keeps the test fast under qemu
-  ASSERT_TRUE(firmware::tools::read_replay_csv(path, data, error, opt)) << error;
+  ASSERT_TRUE(firmware::io::read_replay_csv(path, data, error, opt)) << error;
   ASSERT_GT(data.rows.size(), 1000u);
   for (Path p : {Path::SpiMaster, Path::I2cMaster}) {
     SCOPED_TRACE(test::path_name(p));

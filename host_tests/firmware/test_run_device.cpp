@@ -11,7 +11,7 @@
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs;
@@ -53,8 +53,8 @@ TEST_P(RunDevice, LongSimulatedRunAllocatesNothingInTheLoop) {
   ASSERT_EQ(open_device(cfg, dev), "");
   const std::string est_path = ::testing::TempDir() + "/fw_noheap_est.csv";
   const std::string rec_path = ::testing::TempDir() + "/fw_noheap_rec.csv";
-  firmware::tools::EstimateCsvWriter est;
-  firmware::tools::ReplayCsvWriter rec;
+  firmware::io::EstimateCsvWriter est;
+  firmware::io::ReplayCsvWriter rec;
   std::string err;
   ASSERT_TRUE(est.open(est_path, err)) << err;
   ASSERT_TRUE(rec.open(rec_path, false, err)) << err;

@@ -11,9 +11,11 @@
 
 #include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/tools/report.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 
 namespace {
 

@@ -8,9 +8,11 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/tools/report.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 
 namespace {
 // The first 14,000 samples (49 s: rest, then movement) of three BROAD files.

@@ -14,11 +14,12 @@
 
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 
 namespace {
 

@@ -11,11 +11,12 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::core;
 using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;

@@ -4,10 +4,10 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
-using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 using ahrs::core::EstimatorParams;
 
 namespace {

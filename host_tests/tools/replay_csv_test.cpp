@@ -8,10 +8,10 @@
 #include <fstream>
 #include <string>
 
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 
-using namespace ahrs::firmware::tools;
+using namespace ahrs::firmware::io;
 using ahrs::core::Output;
 
 namespace {

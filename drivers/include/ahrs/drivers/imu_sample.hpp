@@ -42,7 +42,6 @@ struct HealthCounters {
   std::uint32_t mag_stale = 0;           // reads without new magnetometer data
   std::uint32_t resets = 0;              // times the chip was reset and reconfigured
   std::uint32_t duplicates = 0;          // identical sensor registers read twice
-  // Added by DRIVERS (additive):
   std::uint32_t mag_nacks = 0;           // the AK8963 did not acknowledge (I2C_MST_STATUS.SLVn_NACK)
   std::uint32_t fifo_misaligned = 0;     // FIFO count not a whole number of frames -> FIFO reset
   std::uint32_t samples = 0;             // samples delivered by read()

@@ -8,7 +8,7 @@
 #include "ahrs/drivers/sample_source.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/loop.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/clock.hpp"
 #include "ahrs/hal/data_ready.hpp"
 
@@ -31,7 +31,7 @@ struct DeviceStack {
   ImuSource* imu = nullptr;
   drivers::SimMpu9250* sim = nullptr;         // simulated devices only
   drivers::SimDataReady* sim_drdy = nullptr;  // when the sim's own data-ready is used
-  tools::ReplayData recording;                // sim-*:FILE
+  io::ReplayData recording;                // sim-*:FILE
   double sample_rate_hz = 0.0;                // the rate the chip was configured to
   std::string description;                    // for the summary
   struct Impl;

@@ -18,10 +18,10 @@
 #include "ahrs/hal/clock.hpp"
 #include "ahrs/hal/data_ready.hpp"
 
-namespace ahrs::firmware::tools {
+namespace ahrs::firmware::io {
 class ReplayCsvWriter;
 class EstimateCsvWriter;
-}  // namespace ahrs::firmware::tools
+}  // namespace ahrs::firmware::io
 
 namespace ahrs::firmware::run {
 
@@ -177,8 +177,8 @@ class RunLoop {
           core::Estimator& estimator) noexcept;
 
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
-  void set_recorder(tools::ReplayCsvWriter* w) noexcept { record_ = w; }
-  void set_estimates(tools::EstimateCsvWriter* w) noexcept { estimates_ = w; }
+  void set_recorder(io::ReplayCsvWriter* w) noexcept { record_ = w; }
+  void set_estimates(io::EstimateCsvWriter* w) noexcept { estimates_ = w; }
   void set_observer(SampleObserver* o) noexcept { observer_ = o; }
 
   // Runs until a stop signal, the duration, the end of the source, or persistent failure.
@@ -203,8 +203,8 @@ class RunLoop {
   ImuSource& imu_;
   core::Estimator& est_;
   hal::ByteSink* sink_ = nullptr;
-  tools::ReplayCsvWriter* record_ = nullptr;
-  tools::EstimateCsvWriter* estimates_ = nullptr;
+  io::ReplayCsvWriter* record_ = nullptr;
+  io::EstimateCsvWriter* estimates_ = nullptr;
   SampleObserver* observer_ = nullptr;
 
   MavlinkEncoder mavlink_;

@@ -12,13 +12,13 @@
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/lsq.hpp"
 #include "ahrs/core/metrics.hpp"
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 
 namespace ahrs::firmware::tools {
 
 struct RunOptions {
   std::size_t max_samples = 0;                  // 0 = every row
-  EstimateCsvWriter* estimates = nullptr;       // optional per-row output
+  io::EstimateCsvWriter* estimates = nullptr;       // optional per-row output
   std::size_t estimates_every = 1;              // write every N-th row only (row 0, N, 2N, ...)
   std::function<void(std::size_t done, std::size_t total)> progress;  // called every ~2 % of rows
   bool collect_fit = false;                     // fill RunResult::fit and RunResult::fit_time
@@ -45,18 +45,18 @@ struct RunResult {
 // Runs `params` over `data`. Regulator::Offline runs two passes (the first finds -mean(p), the
 // second applies it as a fixed eps). Returns false with `error` when the output has a non-finite
 // estimate on a scored sample or the estimate file cannot be written.
-[[nodiscard]] bool run_estimator(const ReplayData& data, const core::EstimatorParams& params,
+[[nodiscard]] bool run_estimator(const io::ReplayData& data, const core::EstimatorParams& params,
                                  const RunOptions& options, RunResult& result, std::string& error);
 
 // Runs fn(i) for i in [0, n) on `threads` threads (0 = hardware concurrency, at most n).
 void parallel_for(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& fn);
 
 // Loads every file (in parallel). Returns false with the first error.
-[[nodiscard]] bool load_all(const std::vector<std::string>& paths, std::vector<ReplayData>& out,
-                            const ReadOptions& options, unsigned threads, bool quiet, std::string& error);
+[[nodiscard]] bool load_all(const std::vector<std::string>& paths, std::vector<io::ReplayData>& out,
+                            const io::ReadOptions& options, unsigned threads, bool quiet, std::string& error);
 // load_all for scoring (tune, eval): a reference and a `moving` column required in every file;
 // max_rows as ReadOptions::max_rows.
-[[nodiscard]] bool load_scored(const std::vector<std::string>& paths, std::vector<ReplayData>& out,
+[[nodiscard]] bool load_scored(const std::vector<std::string>& paths, std::vector<io::ReplayData>& out,
                                std::size_t max_rows, unsigned threads, bool quiet, std::string& error);
 
 // The files of a folder ending in .csv or .csv.gz, sorted; or the arguments themselves when they
@@ -70,7 +70,7 @@ void parallel_for(std::size_t n, unsigned threads, const std::function<void(std:
                                    std::string& error);
 
 // Short name of a recording for tables: the `source` metadata without "BROAD ", else the file name.
-[[nodiscard]] std::string trial_name(const ReplayData& d);
+[[nodiscard]] std::string trial_name(const io::ReplayData& d);
 
 // ---- the compensator's evaluation over a set of files (ahrs tune --cross-validate, ahrs eval) ----
 
@@ -99,7 +99,7 @@ struct SetEvalOptions {
 // options.compensate and there are >= 2 files): per file the in-sample and the leave-one-out fits
 // applied through the estimator. `pooled` receives the fit over all files. Deterministic for any
 // thread count (each file is independent; sums are taken in file order).
-[[nodiscard]] bool evaluate_set(const std::vector<ReplayData>& data, const core::EstimatorParams& base,
+[[nodiscard]] bool evaluate_set(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base,
                                 const SetEvalOptions& options, std::vector<FileEval>& out,
                                 core::CompensatorParams& pooled, std::string& error);
 
@@ -111,10 +111,10 @@ struct MeanRmse {
   double inclination_deg = 0.0;
   std::vector<double> per_file_total_deg;
 };
-[[nodiscard]] bool mean_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base,
+[[nodiscard]] bool mean_rmse(const std::vector<const io::ReplayData*>& data, const core::EstimatorParams& base,
                              unsigned threads, std::size_t max_samples, MeanRmse& out, std::string& error);
 // mean_rmse's total only (the cost of the EKF search).
-[[nodiscard]] bool mean_total_rmse(const std::vector<const ReplayData*>& data, const core::EstimatorParams& base,
+[[nodiscard]] bool mean_total_rmse(const std::vector<const io::ReplayData*>& data, const core::EstimatorParams& base,
                                    unsigned threads, std::size_t max_samples, double& cost, std::string& error);
 
 }  // namespace ahrs::firmware::tools

@@ -1,4 +1,4 @@
-// Shared pieces of the tools' command lines: built-in default parameters, summaries, JSON.
+// Shared pieces of the tools' command lines: summaries, JSON.
 #pragma once
 
 #include <cstdio>
@@ -8,12 +8,6 @@
 #include "ahrs/firmware/tools/evaluation.hpp"
 
 namespace ahrs::firmware::tools {
-
-// The committed firmware/tools/default_params.toml, compiled in (see sources.cmake).
-const char* default_params_toml() noexcept;
-// The built-in default parameters (default_params.toml parsed on top of estimator.hpp's defaults).
-// Aborts with a message if the compiled-in file does not parse (a build defect, tested).
-core::EstimatorParams default_params();
 
 // A JSON string literal (quoted, escaped).
 std::string json_string(const std::string& s);

@@ -1,12 +1,12 @@
-#include "ahrs/firmware/run/recording_source.hpp"
+#include "ahrs/firmware/io/recording_source.hpp"
 
 #include <cmath>
 
-namespace ahrs::firmware::run {
+namespace ahrs::firmware::io {
 
 hal::Status RecordingSource::next(drivers::TruthSample& out) noexcept {
   if (index_ >= data_.rows.size()) return hal::Status::NoData;
-  const tools::ReplayRow& r = data_.rows[index_++];
+  const io::ReplayRow& r = data_.rows[index_++];
   out.t_ns = static_cast<std::int64_t>(std::llround(r.t_s * 1e9));
   out.gyr_rads = r.gyr_rads;
   out.acc_ms2 = r.acc_ms2;
@@ -17,4 +17,4 @@ hal::Status RecordingSource::next(drivers::TruthSample& out) noexcept {
   return hal::Status::Ok;
 }
 
-}  // namespace ahrs::firmware::run
+}  // namespace ahrs::firmware::io

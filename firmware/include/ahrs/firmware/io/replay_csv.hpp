@@ -18,7 +18,7 @@
 
 #include "ahrs/core/estimator.hpp"
 
-namespace ahrs::firmware::tools {
+namespace ahrs::firmware::io {
 
 // Bits of the optional `status` column that the reader interprets itself (the column holds the
 // drivers' SampleFlag bits, drivers/include/ahrs/drivers/imu_sample.hpp, plus this one).
@@ -150,4 +150,4 @@ class EstimateCsvWriter : public CsvOutput {
   [[nodiscard]] bool write_row(double t_s, const core::Output& out) noexcept;
 };
 
-}  // namespace ahrs::firmware::tools
+}  // namespace ahrs::firmware::io

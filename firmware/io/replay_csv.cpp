@@ -1,5 +1,5 @@
 // Replay CSV reader and writers. See replay_csv.hpp and ../shared/design/REPLAY_FORMAT.md.
-#include "ahrs/firmware/tools/replay_csv.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
@@ -18,7 +18,7 @@
 #define AHRS_VERSION "unknown"
 #endif
 
-namespace ahrs::firmware::tools {
+namespace ahrs::firmware::io {
 namespace {
 
 constexpr float kNanF = std::numeric_limits<float>::quiet_NaN();
@@ -657,4 +657,4 @@ bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
   return true;
 }
 
-}  // namespace ahrs::firmware::tools
+}  // namespace ahrs::firmware::io

@@ -25,10 +25,16 @@
 
 #include "ahrs/core/estimator.hpp"
 
-namespace ahrs::firmware::tools {
+namespace ahrs::firmware::io {
 
 // Reads `path` on top of `params` (keys absent from the file keep the value in `params`).
 // Returns false with "file:line:column: ..." in `error`.
+// The committed firmware/tools/default_params.toml, compiled in (see firmware/io/sources.cmake).
+const char* default_params_toml() noexcept;
+// The built-in default parameters (default_params.toml parsed on top of estimator.hpp's defaults).
+// Aborts with a message if the compiled-in file does not parse (a build defect, tested).
+core::EstimatorParams default_params();
+
 [[nodiscard]] bool load_params_file(const std::string& path, core::EstimatorParams& params, std::string& error);
 // Same for text in memory (`name` is used in messages).
 [[nodiscard]] bool parse_params_text(const std::string& name, const std::string& text, core::EstimatorParams& params,
@@ -43,4 +49,4 @@ const char* to_string(core::NavFrame f) noexcept;
 const char* to_string(core::Vertical v) noexcept;
 [[nodiscard]] bool parse_regulator(const std::string& s, core::Regulator& r) noexcept;
 
-}  // namespace ahrs::firmware::tools
+}  // namespace ahrs::firmware::io

@@ -1,8 +1,9 @@
-#include "ahrs/firmware/tools/params_file.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
 
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -11,7 +12,17 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 
-namespace ahrs::firmware::tools {
+namespace ahrs::firmware::io {
+
+core::EstimatorParams default_params() {
+  core::EstimatorParams p;
+  std::string error;
+  if (!parse_params_text("<built-in default_params.toml>", default_params_toml(), p, error)) {
+    std::fprintf(stderr, "ahrs: internal error: %s\n", error.c_str());
+    std::abort();
+  }
+  return p;
+}
 
 const char* to_string(core::Regulator r) noexcept {
   switch (r) {
@@ -302,4 +313,4 @@ bool save_params_file(const std::string& path, const core::EstimatorParams& para
   return ok;
 }
 
-}  // namespace ahrs::firmware::tools
+}  // namespace ahrs::firmware::io
