@@ -103,6 +103,138 @@ bool get_string(const std::string& name, const std::string& key, const toml::nod
   return true;
 }
 
+// The table of section `key`, or nullptr with the error.
+const toml::table* section_table(const std::string& name, const std::string& key, const toml::node& v,
+                                 std::string& error) {
+  const auto* t = v.as_table();
+  if (t == nullptr) error = at(name, v.source()) + key + ": expected a table [" + key + "]";
+  return t;
+}
+
+// Where a key is: its own position, else its value's.
+const toml::source_region& key_source(const toml::key& k, const toml::node& v) {
+  return k.source().begin.line != 0 ? k.source() : v.source();
+}
+
+// One key of [robust]; known = false if it is none of them.
+bool set_robust(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
+                core::RobustParams& r, std::string& error, bool& known) {
+  known = false;
+  for (const auto& f : core::kRobustFloatFields) {
+    if (key2 != f.key) continue;
+    known = true;
+    if (!get_float(name, full, v2, Rule::NonNegative, r.*f.member, error)) return false;
+  }
+  for (const auto& f : core::kRobustBoolFields) {
+    if (key2 != f.key) continue;
+    known = true;
+    const auto* b = v2.as_boolean();
+    if (b == nullptr) {
+      error = at(name, v2.source()) + full + ": expected true or false";
+      return false;
+    }
+    r.*f.member = b->get();
+  }
+  if (key2 == "bias_seed_rads") {
+    known = true;
+    if (!get_vec3(name, full, v2, r.bias_seed_rads, error)) return false;
+  }
+  return true;
+}
+
+// ekf.frame and ekf.vertical.
+bool set_ekf_choice(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
+                    core::EkfParams& e, std::string& error) {
+  std::string s;
+  if (!get_string(name, full, v2, s, error)) return false;
+  if (key2 == "frame") {
+    if (s == "enu") e.frame = core::NavFrame::Enu;
+    else if (s == "ned") e.frame = core::NavFrame::Ned;
+    else {
+      error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + s + "'";
+      return false;
+    }
+  } else {
+    if (s == "measured") e.vertical = core::Vertical::Measured;
+    else if (s == "predicted") e.vertical = core::Vertical::Predicted;
+    else {
+      error = at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + s + "'";
+      return false;
+    }
+  }
+  return true;
+}
+
+// One key of [ekf]; known = false if it is none of them.
+bool set_ekf(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
+             core::EkfParams& e, std::string& error, bool& known) {
+  known = true;
+  if (key2 == "sigma_g_rads") return get_float(name, full, v2, Rule::Positive, e.sigma_g_rads, error);
+  if (key2 == "kc") return get_float(name, full, v2, Rule::NonNegative, e.kc, error);
+  if (key2 == "kr_per_rad") return get_float(name, full, v2, Rule::NonNegative, e.kr_per_rad, error);
+  if (key2 == "c_mag") return get_float(name, full, v2, Rule::Positive, e.c_mag, error);
+  if (key2 == "sigma0_rad") return get_float(name, full, v2, Rule::Positive, e.sigma0_rad, error);
+  if (key2 == "init_window_s") return get_float(name, full, v2, Rule::NonNegative, e.init_window_s, error);
+  if (key2 == "dt_max_s") return get_float(name, full, v2, Rule::Positive, e.dt_max_s, error);
+  if (key2 == "frame" || key2 == "vertical") return set_ekf_choice(name, full, key2, v2, e, error);
+  known = false;
+  return true;
+}
+
+// One key of [gyro_bias]; known = false if it is none of them.
+bool set_gyro_bias(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
+                   core::GyroBiasParams& b, std::string& error, bool& known) {
+  known = true;
+  if (key2 == "window_s") return get_float(name, full, v2, Rule::NonNegative, b.window_s, error);
+  if (key2 == "min_rest_s") return get_float(name, full, v2, Rule::NonNegative, b.min_rest_s, error);
+  if (key2 == "rest_gyr_rads") return get_float(name, full, v2, Rule::Positive, b.rest_gyr_rads, error);
+  if (key2 == "rest_acc_ms2") return get_float(name, full, v2, Rule::Positive, b.rest_acc_ms2, error);
+  known = false;
+  return true;
+}
+
+// One key of [compensator]; known = false if it is none of them.
+bool set_compensator(const std::string& name, const std::string& full, const std::string& key2,
+                     const toml::node& v2, core::CompensatorParams& c, std::string& error, bool& known) {
+  known = true;
+  if (key2 == "kp") return get_vec3(name, full, v2, c.kp, error);
+  if (key2 == "ki") return get_vec3(name, full, v2, c.ki, error);
+  if (key2 == "eps_deg") return get_vec3(name, full, v2, c.eps_deg, error);
+  if (key2 == "psi0_deg") return get_vec3(name, full, v2, c.psi0_deg, error);
+  if (key2 == "regulator") {
+    std::string s;
+    if (!get_string(name, full, v2, s, error)) return false;
+    if (!parse_regulator(s, c.regulator)) {
+      error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" + s + "'";
+      return false;
+    }
+    return true;
+  }
+  known = false;
+  return true;
+}
+
+// The keys of one section table: [robust], [ekf], [gyro_bias] or [compensator].
+bool apply_section(const std::string& name, const std::string& key, const toml::table& t, core::EstimatorParams& p,
+                   std::string& error) {
+  for (auto&& [k2, v2] : t) {
+    const std::string key2(k2.str());
+    const std::string full = key + "." + key2;
+    bool known = true;
+    bool ok = true;
+    if (key == "robust") ok = set_robust(name, full, key2, v2, p.robust, error, known);
+    else if (key == "ekf") ok = set_ekf(name, full, key2, v2, p.ekf, error, known);
+    else if (key == "gyro_bias") ok = set_gyro_bias(name, full, key2, v2, p.gyro_bias, error, known);
+    else ok = set_compensator(name, full, key2, v2, p.comp, error, known);
+    if (!ok) return false;
+    if (!known) {
+      error = at(name, key_source(k2, v2)) + "unknown key '" + full + "'";
+      return false;
+    }
+  }
+  return true;
+}
+
 bool apply(const std::string& name, const toml::table& root, core::EstimatorParams& p, std::string& error) {
   for (auto&& [k, v] : root) {
     const std::string key(k.str());
@@ -114,112 +246,12 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
                 ", found '" + s + "'";
         return false;
       }
-    } else if (key == "robust") {
-      const auto* t = v.as_table();
-      if (t == nullptr) {
-        error = at(name, v.source()) + key + ": expected a table [" + key + "]";
-        return false;
-      }
-      for (auto&& [k2, v2] : *t) {
-        const std::string key2(k2.str());
-        const std::string full = key + "." + key2;
-        bool found = false;
-        for (const auto& f : core::kRobustFloatFields) {
-          if (key2 != f.key) continue;
-          found = true;
-          if (!get_float(name, full, v2, Rule::NonNegative, p.robust.*f.member, error)) return false;
-        }
-        for (const auto& f : core::kRobustBoolFields) {
-          if (key2 != f.key) continue;
-          found = true;
-          const auto* b = v2.as_boolean();
-          if (b == nullptr) {
-            error = at(name, v2.source()) + full + ": expected true or false";
-            return false;
-          }
-          p.robust.*f.member = b->get();
-        }
-        if (key2 == "bias_seed_rads") {
-          found = true;
-          if (!get_vec3(name, full, v2, p.robust.bias_seed_rads, error)) return false;
-        }
-        if (!found) {
-          const auto src = k2.source().begin.line != 0 ? k2.source() : v2.source();
-          error = at(name, src) + "unknown key '" + full + "'";
-          return false;
-        }
-      }
-    } else if (key == "ekf" || key == "compensator" || key == "gyro_bias") {
-      const auto* t = v.as_table();
-      if (t == nullptr) {
-        error = at(name, v.source()) + key + ": expected a table [" + key + "]";
-        return false;
-      }
-      for (auto&& [k2, v2] : *t) {
-        const std::string key2(k2.str());
-        const std::string full = key + "." + key2;
-        bool ok = true;
-        bool known = true;
-        if (key == "ekf") {
-          auto& e = p.ekf;
-          if (key2 == "sigma_g_rads") ok = get_float(name, full, v2, Rule::Positive, e.sigma_g_rads, error);
-          else if (key2 == "kc") ok = get_float(name, full, v2, Rule::NonNegative, e.kc, error);
-          else if (key2 == "kr_per_rad") ok = get_float(name, full, v2, Rule::NonNegative, e.kr_per_rad, error);
-          else if (key2 == "c_mag") ok = get_float(name, full, v2, Rule::Positive, e.c_mag, error);
-          else if (key2 == "sigma0_rad") ok = get_float(name, full, v2, Rule::Positive, e.sigma0_rad, error);
-          else if (key2 == "init_window_s") ok = get_float(name, full, v2, Rule::NonNegative, e.init_window_s, error);
-          else if (key2 == "dt_max_s") ok = get_float(name, full, v2, Rule::Positive, e.dt_max_s, error);
-          else if (key2 == "frame" || key2 == "vertical") {
-            std::string s;
-            ok = get_string(name, full, v2, s, error);
-            if (ok && key2 == "frame") {
-              if (s == "enu") e.frame = core::NavFrame::Enu;
-              else if (s == "ned") e.frame = core::NavFrame::Ned;
-              else {
-                error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + s + "'";
-                ok = false;
-              }
-            } else if (ok) {
-              if (s == "measured") e.vertical = core::Vertical::Measured;
-              else if (s == "predicted") e.vertical = core::Vertical::Predicted;
-              else {
-                error = at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + s + "'";
-                ok = false;
-              }
-            }
-          } else known = false;
-        } else if (key == "gyro_bias") {
-          auto& b = p.gyro_bias;
-          if (key2 == "window_s") ok = get_float(name, full, v2, Rule::NonNegative, b.window_s, error);
-          else if (key2 == "min_rest_s") ok = get_float(name, full, v2, Rule::NonNegative, b.min_rest_s, error);
-          else if (key2 == "rest_gyr_rads") ok = get_float(name, full, v2, Rule::Positive, b.rest_gyr_rads, error);
-          else if (key2 == "rest_acc_ms2") ok = get_float(name, full, v2, Rule::Positive, b.rest_acc_ms2, error);
-          else known = false;
-        } else {
-          auto& c = p.comp;
-          if (key2 == "kp") ok = get_vec3(name, full, v2, c.kp, error);
-          else if (key2 == "ki") ok = get_vec3(name, full, v2, c.ki, error);
-          else if (key2 == "eps_deg") ok = get_vec3(name, full, v2, c.eps_deg, error);
-          else if (key2 == "psi0_deg") ok = get_vec3(name, full, v2, c.psi0_deg, error);
-          else if (key2 == "regulator") {
-            std::string s;
-            ok = get_string(name, full, v2, s, error);
-            if (ok && !parse_regulator(s, c.regulator)) {
-              error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" + s + "'";
-              ok = false;
-            }
-          } else known = false;
-        }
-        if (!known) {
-          const auto src = k2.source().begin.line != 0 ? k2.source() : v2.source();
-          error = at(name, src) + "unknown key '" + full + "'";
-          return false;
-        }
-        if (!ok) return false;
-      }
+    } else if (key == "robust" || key == "ekf" || key == "compensator" || key == "gyro_bias") {
+      const toml::table* t = section_table(name, key, v, error);
+      if (t == nullptr || !apply_section(name, key, *t, p, error)) return false;
     } else {
-      const auto src = k.source().begin.line != 0 ? k.source() : v.source();
-      error = at(name, src) + "unknown key '" + key + "' (expected estimator, [ekf], [compensator], [gyro_bias] or [robust])";
+      error = at(name, key_source(k, v)) + "unknown key '" + key +
+              "' (expected estimator, [ekf], [compensator], [gyro_bias] or [robust])";
       return false;
     }
   }

@@ -144,6 +144,331 @@ bool read_whole_file(const std::string& path, std::string& text, std::string& er
   return true;
 }
 
+// "file:line:column: " of the first NUL byte: the text is not text.
+bool check_no_nul(const std::string& path, const std::string& text, std::string& error) {
+  const std::size_t z = text.find('\0');
+  if (z == std::string::npos) return true;
+  const std::size_t l =
+      static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(z), '\n')) + 1;
+  const std::size_t ls = text.rfind('\n', z);
+  error = where(path, l, z - (ls == std::string::npos ? 0 : ls + 1) + 1) +
+          "expected text, found a NUL byte (binary or corrupt file)";
+  return false;
+}
+
+// One parse_replay_csv call: metadata lines, the header, then the data rows, line by line.
+class ReplayParser {
+ public:
+  ReplayParser(const std::string& path, const ReadOptions& options, ReplayData& out, std::string& error)
+      : path_(path), options_(options), out_(out), error_(error) {
+    idx_.fill(-1);
+  }
+  bool parse(const std::string& text);
+
+ private:
+  enum class Step { kNext, kStop, kFail };
+  Step on_line(std::string_view line, bool terminated);
+  void metadata_line(std::string_view line);
+  void split(std::string_view line);
+  bool header(std::string_view line, bool terminated);
+  bool header_names();
+  bool header_columns(bool terminated);
+  Step row(std::string_view line, bool terminated);
+  bool row_status(ReplayRow& r);
+  bool row_sensors(ReplayRow& r);
+  bool row_reference_and_moving(ReplayRow& r);
+  bool finish();
+  bool nominal_rate(double& rate);
+  void gap_warning(double rate);
+  std::pair<std::string_view, std::size_t> field(int k) const {
+    const auto i = static_cast<std::size_t>(idx_[static_cast<std::size_t>(k)]);
+    return {fields_[i], field_col_[i]};
+  }
+  bool fail(int k, const std::string& what) {
+    error_ = where(path_, line_no_, field(k).second) + kKnownNames[k] + ": " + what;
+    return false;
+  }
+
+  const std::string& path_;
+  const ReadOptions& options_;
+  ReplayData& out_;
+  std::string& error_;
+  std::array<int, kNumKnown> idx_{};
+  std::size_t ncols_ = 0;
+  bool have_header_ = false;
+  std::size_t header_line_ = 0;
+  std::vector<std::string_view> fields_;
+  std::vector<std::size_t> field_col_;  // 1-based character column of each field
+  std::size_t line_no_ = 0;
+  double prev_t_ = 0.0;
+  std::size_t prev_line_ = 0;
+};
+
+bool ReplayParser::parse(const std::string& text) {
+  const std::size_t n = text.size();
+  std::size_t pos = 0;
+  while (pos < n) {
+    ++line_no_;
+    const std::size_t nl = text.find('\n', pos);
+    const bool terminated = nl != std::string::npos;
+    const std::size_t end = terminated ? nl : n;
+    std::string_view line(text.data() + pos, end - pos);
+    pos = terminated ? nl + 1 : n;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    const Step step = on_line(line, terminated);
+    if (step == Step::kFail) return false;
+    if (step == Step::kStop) break;
+  }
+  return finish();
+}
+
+ReplayParser::Step ReplayParser::on_line(std::string_view line, bool terminated) {
+  if (trim(line).empty()) return Step::kNext;  // blank lines carry nothing
+  if (line.front() == '#') {
+    metadata_line(line);
+    return Step::kNext;
+  }
+  split(line);
+  if (!have_header_) return header(line, terminated) ? Step::kNext : Step::kFail;
+  return row(line, terminated);
+}
+
+// `# key: value`; lines without a colon are plain comments.
+void ReplayParser::metadata_line(std::string_view line) {
+  std::string_view body = line.substr(1);
+  const std::size_t colon = body.find(':');
+  if (colon == std::string_view::npos) return;
+  std::string key(trim(body.substr(0, colon)));
+  std::string value(trim(body.substr(colon + 1)));
+  if (!key.empty()) out_.metadata.emplace_back(std::move(key), std::move(value));
+}
+
+// Splits into fields with their columns.
+void ReplayParser::split(std::string_view line) {
+  fields_.clear();
+  field_col_.clear();
+  std::size_t fs = 0;
+  for (std::size_t i = 0; i <= line.size(); ++i) {
+    if (i == line.size() || line[i] == ',') {
+      fields_.push_back(line.substr(fs, i - fs));
+      field_col_.push_back(fs + 1);
+      fs = i + 1;
+    }
+  }
+}
+
+bool ReplayParser::header(std::string_view line, bool terminated) {
+  header_line_ = line_no_;
+  if (!header_names()) return false;
+  ncols_ = fields_.size();
+  if (!header_columns(terminated)) return false;
+  have_header_ = true;
+  if (!terminated) {
+    error_ = where(path_, line_no_, line.size() + 1) +
+             "expected an end of line after the header, found the end of the file (truncated?)";
+    return false;
+  }
+  return true;
+}
+
+// Column names: not empty, unique; the known ones go to idx_.
+bool ReplayParser::header_names() {
+  for (std::size_t i = 0; i < fields_.size(); ++i) {
+    const std::string name(trim(fields_[i]));
+    if (name.empty()) {
+      error_ = where(path_, line_no_, field_col_[i]) + "expected a column name in the header, found an empty field";
+      return false;
+    }
+    for (std::size_t j = 0; j < i; ++j) {
+      if (out_.columns[j] == name) {
+        error_ = where(path_, line_no_, field_col_[i]) + "expected unique column names, found '" + name +
+                 "' again (first at column " + std::to_string(field_col_[j]) + ")";
+        return false;
+      }
+    }
+    out_.columns.push_back(name);
+    for (int k = 0; k < kNumKnown; ++k)
+      if (name == kKnownNames[k]) idx_[static_cast<std::size_t>(k)] = static_cast<int>(i);
+  }
+  return true;
+}
+
+// The required columns, the reference (all four or none), the optional ones.
+bool ReplayParser::header_columns(bool terminated) {
+  std::string missing;
+  for (int k = kT; k <= kMz; ++k)
+    if (idx_[static_cast<std::size_t>(k)] < 0) missing += std::string(missing.empty() ? "" : ", ") + kKnownNames[k];
+  if (!missing.empty()) {
+    error_ = where(path_, line_no_, 1) + "expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: " +
+             missing + (terminated ? "" : " (and no data rows)");
+    return false;
+  }
+  int nref = 0;
+  for (int k = kQw; k <= kQz; ++k) nref += idx_[static_cast<std::size_t>(k)] >= 0 ? 1 : 0;
+  if (nref != 0 && nref != 4) {
+    error_ = where(path_, line_no_, 1) + "expected all four of ref_qw, ref_qx, ref_qy, ref_qz or none, found " +
+             std::to_string(nref);
+    return false;
+  }
+  out_.has_ref = nref == 4;
+  out_.has_moving = idx_[kMoving] >= 0;
+  out_.has_status = idx_[kStatus] >= 0;
+  if (options_.require_reference && !out_.has_ref) {
+    error_ = where(path_, line_no_, 1) +
+             "expected ref_qw, ref_qx, ref_qy, ref_qz columns (a reference is needed), found none";
+    return false;
+  }
+  return true;
+}
+
+ReplayParser::Step ReplayParser::row(std::string_view line, bool terminated) {
+  if (!terminated) {
+    const std::string msg = where(path_, line_no_, line.size() + 1) +
+                            "expected an end of line, found the end of the file: the last line is truncated";
+    if (!options_.allow_truncated_last_line) {
+      error_ = msg + " (pass --allow-truncated to drop it)";
+      return Step::kFail;
+    }
+    out_.warnings.push_back({msg + "; dropped"});
+    ++out_.truncated_rows_dropped;
+    return Step::kStop;
+  }
+  if (fields_.size() != ncols_) {
+    const std::size_t c = fields_.size() < ncols_ ? line.size() + 1 : field_col_[ncols_];
+    error_ = where(path_, line_no_, c) + "expected " + std::to_string(ncols_) + " fields (header line " +
+             std::to_string(header_line_) + "), found " + std::to_string(fields_.size());
+    return Step::kFail;
+  }
+  ReplayRow r;
+  r.ref_q = {kNanF, kNanF, kNanF, kNanF};
+  if (!row_status(r) || !row_sensors(r) || !row_reference_and_moving(r)) return Step::kFail;
+  r.mag_fresh = (r.status & kStatusMagNotFresh) == 0 && std::isfinite(r.mag_uT[0]) && std::isfinite(r.mag_uT[1]) &&
+                std::isfinite(r.mag_uT[2]);
+  if (!out_.rows.empty() && !(r.t_s > prev_t_)) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "expected t_s to increase strictly, found %.9g after %.9g (line %zu)", r.t_s,
+                  prev_t_, prev_line_);
+    fail(kT, buf);
+    return Step::kFail;
+  }
+  prev_t_ = r.t_s;
+  prev_line_ = line_no_;
+  out_.rows.push_back(r);
+  if (options_.max_rows != 0 && out_.rows.size() >= options_.max_rows) return Step::kStop;
+  return Step::kNext;
+}
+
+// status first: it decides where nan is allowed.
+bool ReplayParser::row_status(ReplayRow& r) {
+  if (!out_.has_status) return true;
+  const std::string_view f = field(kStatus).first;
+  std::uint32_t s = 0;
+  const char* b = f.data();
+  const char* e = b + f.size();
+  auto [ptr, ec] = std::from_chars(b, e, s);
+  if (f.empty() || ec != std::errc() || ptr != e)
+    return fail(kStatus, "expected an unsigned integer (flag bits), found " + show(f));
+  r.status = s;
+  return true;
+}
+
+// t_s, gyr_*, acc_*, mag_*.
+bool ReplayParser::row_sensors(ReplayRow& r) {
+  const bool sensor_nan_ok = (r.status & kStatusSensorDropout) != 0;
+  const bool mag_nan_ok = (r.status & kStatusMagUnusable) != 0 || sensor_nan_ok;
+  {
+    const std::string why = parse_number(field(kT).first, false, r.t_s);
+    if (!why.empty()) return fail(kT, why);
+  }
+  for (int k = kGx; k <= kMz; ++k) {
+    const bool nan_ok = k >= kMx ? mag_nan_ok : sensor_nan_ok;
+    float v = 0.0f;
+    const std::string why = parse_number(field(k).first, nan_ok, v);
+    if (!why.empty()) return fail(k, why);
+    const auto a = static_cast<std::size_t>((k - kGx) % 3);
+    if (k <= kGz) r.gyr_rads[a] = v;
+    else if (k <= kAz) r.acc_ms2[a] = v;
+    else r.mag_uT[a] = v;
+  }
+  return true;
+}
+
+bool ReplayParser::row_reference_and_moving(ReplayRow& r) {
+  if (out_.has_ref) {
+    for (int k = kQw; k <= kQz; ++k) {
+      float v = 0.0f;
+      const std::string why = parse_number(field(k).first, true, v);
+      if (!why.empty()) return fail(k, why);
+      r.ref_q[static_cast<std::size_t>(k - kQw)] = v;
+    }
+  }
+  if (out_.has_moving) {
+    const std::string_view f = field(kMoving).first;
+    if (f == "0") r.moving = 0;
+    else if (f == "1") r.moving = 1;
+    else return fail(kMoving, "expected 0 or 1, found " + show(f));
+  }
+  return true;
+}
+
+bool ReplayParser::finish() {
+  if (!have_header_) {
+    error_ = path_ + ":" + std::to_string(line_no_) +
+             ":1: expected a header line (t_s,gyr_x,...), found the end of the file";
+    return false;
+  }
+  if (out_.rows.empty()) {
+    error_ = path_ + ":" + std::to_string(line_no_ + 1) + ":1: expected data rows after the header, found none";
+    return false;
+  }
+  double rate = 0.0;
+  if (!nominal_rate(rate)) return false;
+  out_.rate_hz = rate;
+  if (rate > 0.0) gap_warning(rate);
+  return true;
+}
+
+// Nominal rate: metadata rate_hz if present and valid, else 1 / median dt.
+bool ReplayParser::nominal_rate(double& rate) {
+  if (const std::string* r = out_.meta("rate_hz")) {
+    double v = 0.0;
+    const std::string why = parse_number(std::string_view(*r), false, v);
+    if (!why.empty() || !(v > 0.0)) {
+      error_ = path_ + ": metadata rate_hz: expected a positive number, found '" + *r + "'";
+      return false;
+    }
+    rate = v;
+  } else if (out_.rows.size() >= 2) {
+    std::vector<double> dts;
+    dts.reserve(out_.rows.size() - 1);
+    for (std::size_t i = 1; i < out_.rows.size(); ++i) dts.push_back(out_.rows[i].t_s - out_.rows[i - 1].t_s);
+    std::nth_element(dts.begin(), dts.begin() + static_cast<std::ptrdiff_t>(dts.size() / 2), dts.end());
+    rate = 1.0 / dts[dts.size() / 2];
+  }
+  return true;
+}
+
+// Counts the steps longer than 3 nominal periods; one warning for all of them.
+void ReplayParser::gap_warning(double rate) {
+  const double limit = 3.0 / rate;
+  std::size_t first_gap = 0;
+  for (std::size_t i = 1; i < out_.rows.size(); ++i) {
+    const double dt = out_.rows[i].t_s - out_.rows[i - 1].t_s;
+    if (dt > limit) {
+      if (out_.gap_count == 0) first_gap = i;
+      ++out_.gap_count;
+      out_.max_gap_s = std::max(out_.max_gap_s, dt);
+    }
+  }
+  if (out_.gap_count == 0) return;
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "%s: %zu time gap(s) longer than 3 nominal periods (%.6g s at %.6g Hz); largest %.6g s; "
+                "first before t_s = %.9g (data row %zu)",
+                path_.c_str(), out_.gap_count, limit, rate, out_.max_gap_s, out_.rows[first_gap].t_s, first_gap + 1);
+  out_.warnings.push_back({buf});
+}
+
 }  // namespace
 
 const std::string* ReplayData::meta(const std::string& key) const {
@@ -172,254 +497,13 @@ bool parse_replay_csv(const std::string& path, const std::string& text, ReplayDa
                       const ReadOptions& options) {
   out = ReplayData{};
   out.path = path;
-  std::array<int, kNumKnown> idx{};
-  idx.fill(-1);
-  std::size_t ncols = 0;
-  bool have_header = false;
-  std::size_t header_line = 0;
-  std::vector<std::string_view> fields;
-  std::vector<std::size_t> field_col;  // 1-based character column of each field
-
-  std::size_t pos = 0;
-  std::size_t line_no = 0;
-  double prev_t = 0.0;
-  std::size_t prev_line = 0;
-  const std::size_t n = text.size();
-  if (n == 0) {
+  if (text.empty()) {
     error = path + ": empty file (expected metadata lines and a header)";
     return false;
   }
-  if (text.find('\0') != std::string::npos) {
-    const std::size_t z = text.find('\0');
-    const std::size_t l = static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(z), '\n')) + 1;
-    const std::size_t ls = text.rfind('\n', z);
-    error = where(path, l, z - (ls == std::string::npos ? 0 : ls + 1) + 1) +
-            "expected text, found a NUL byte (binary or corrupt file)";
-    return false;
-  }
-
-  while (pos < n) {
-    ++line_no;
-    const std::size_t nl = text.find('\n', pos);
-    const bool terminated = nl != std::string::npos;
-    const std::size_t end = terminated ? nl : n;
-    std::string_view line(text.data() + pos, end - pos);
-    pos = terminated ? nl + 1 : n;
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    if (trim(line).empty()) continue;  // blank lines carry nothing
-
-    if (line.front() == '#') {
-      // `# key: value`; lines without a colon are plain comments.
-      std::string_view body = line.substr(1);
-      const std::size_t colon = body.find(':');
-      if (colon != std::string_view::npos) {
-        std::string key(trim(body.substr(0, colon)));
-        std::string value(trim(body.substr(colon + 1)));
-        if (!key.empty()) out.metadata.emplace_back(std::move(key), std::move(value));
-      }
-      continue;
-    }
-
-    // Split into fields with their columns.
-    fields.clear();
-    field_col.clear();
-    std::size_t fs = 0;
-    for (std::size_t i = 0; i <= line.size(); ++i) {
-      if (i == line.size() || line[i] == ',') {
-        fields.push_back(line.substr(fs, i - fs));
-        field_col.push_back(fs + 1);
-        fs = i + 1;
-      }
-    }
-
-    if (!have_header) {
-      header_line = line_no;
-      for (std::size_t i = 0; i < fields.size(); ++i) {
-        const std::string name(trim(fields[i]));
-        if (name.empty()) {
-          error = where(path, line_no, field_col[i]) + "expected a column name in the header, found an empty field";
-          return false;
-        }
-        for (std::size_t j = 0; j < i; ++j) {
-          if (out.columns[j] == name) {
-            error = where(path, line_no, field_col[i]) + "expected unique column names, found '" + name +
-                    "' again (first at column " + std::to_string(field_col[j]) + ")";
-            return false;
-          }
-        }
-        out.columns.push_back(name);
-        for (int k = 0; k < kNumKnown; ++k)
-          if (name == kKnownNames[k]) idx[static_cast<std::size_t>(k)] = static_cast<int>(i);
-      }
-      ncols = fields.size();
-      std::string missing;
-      for (int k = kT; k <= kMz; ++k)
-        if (idx[static_cast<std::size_t>(k)] < 0) missing += std::string(missing.empty() ? "" : ", ") + kKnownNames[k];
-      if (!missing.empty()) {
-        error = where(path, line_no, 1) + "expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: " +
-                missing + (terminated ? "" : " (and no data rows)");
-        return false;
-      }
-      int nref = 0;
-      for (int k = kQw; k <= kQz; ++k) nref += idx[static_cast<std::size_t>(k)] >= 0 ? 1 : 0;
-      if (nref != 0 && nref != 4) {
-        error = where(path, line_no, 1) + "expected all four of ref_qw, ref_qx, ref_qy, ref_qz or none, found " +
-                std::to_string(nref);
-        return false;
-      }
-      out.has_ref = nref == 4;
-      out.has_moving = idx[kMoving] >= 0;
-      out.has_status = idx[kStatus] >= 0;
-      if (options.require_reference && !out.has_ref) {
-        error = where(path, line_no, 1) + "expected ref_qw, ref_qx, ref_qy, ref_qz columns (a reference is needed), found none";
-        return false;
-      }
-      have_header = true;
-      if (!terminated) {
-        error = where(path, line_no, line.size() + 1) + "expected an end of line after the header, found the end of the file (truncated?)";
-        return false;
-      }
-      continue;
-    }
-
-    // Data row.
-    if (!terminated) {
-      const std::string msg = where(path, line_no, line.size() + 1) +
-                              "expected an end of line, found the end of the file: the last line is truncated";
-      if (!options.allow_truncated_last_line) {
-        error = msg + " (pass --allow-truncated to drop it)";
-        return false;
-      }
-      out.warnings.push_back({msg + "; dropped"});
-      ++out.truncated_rows_dropped;
-      break;
-    }
-    if (fields.size() != ncols) {
-      const std::size_t c = fields.size() < ncols ? line.size() + 1 : field_col[ncols];
-      error = where(path, line_no, c) + "expected " + std::to_string(ncols) + " fields (header line " +
-              std::to_string(header_line) + "), found " + std::to_string(fields.size());
-      return false;
-    }
-    ReplayRow row;
-    row.ref_q = {kNanF, kNanF, kNanF, kNanF};
-    auto field = [&](int k) -> std::pair<std::string_view, std::size_t> {
-      const auto i = static_cast<std::size_t>(idx[static_cast<std::size_t>(k)]);
-      return {fields[i], field_col[i]};
-    };
-    auto fail = [&](int k, const std::string& what) {
-      const auto [f, c] = field(k);
-      (void)f;
-      error = where(path, line_no, c) + kKnownNames[k] + ": " + what;
-      return false;
-    };
-    // status first: it decides where nan is allowed.
-    if (out.has_status) {
-      const auto [f, c] = field(kStatus);
-      std::uint32_t s = 0;
-      const char* b = f.data();
-      const char* e = b + f.size();
-      auto [ptr, ec] = std::from_chars(b, e, s);
-      if (f.empty() || ec != std::errc() || ptr != e)
-        return fail(kStatus, "expected an unsigned integer (flag bits), found " + show(f));
-      row.status = s;
-    }
-    const bool sensor_nan_ok = (row.status & kStatusSensorDropout) != 0;
-    const bool mag_nan_ok = (row.status & kStatusMagUnusable) != 0 || sensor_nan_ok;
-    {
-      const auto [f, c] = field(kT);
-      (void)c;
-      const std::string why = parse_number(f, false, row.t_s);
-      if (!why.empty()) return fail(kT, why);
-    }
-    for (int k = kGx; k <= kMz; ++k) {
-      const bool nan_ok = k >= kMx ? mag_nan_ok : sensor_nan_ok;
-      float v = 0.0f;
-      const std::string why = parse_number(field(k).first, nan_ok, v);
-      if (!why.empty()) return fail(k, why);
-      const auto a = static_cast<std::size_t>((k - kGx) % 3);
-      if (k <= kGz) row.gyr_rads[a] = v;
-      else if (k <= kAz) row.acc_ms2[a] = v;
-      else row.mag_uT[a] = v;
-    }
-    if (out.has_ref) {
-      for (int k = kQw; k <= kQz; ++k) {
-        float v = 0.0f;
-        const std::string why = parse_number(field(k).first, true, v);
-        if (!why.empty()) return fail(k, why);
-        row.ref_q[static_cast<std::size_t>(k - kQw)] = v;
-      }
-    }
-    if (out.has_moving) {
-      const auto [f, c] = field(kMoving);
-      (void)c;
-      if (f == "0") row.moving = 0;
-      else if (f == "1") row.moving = 1;
-      else return fail(kMoving, "expected 0 or 1, found " + show(f));
-    }
-    row.mag_fresh = (row.status & kStatusMagNotFresh) == 0 && std::isfinite(row.mag_uT[0]) &&
-                    std::isfinite(row.mag_uT[1]) && std::isfinite(row.mag_uT[2]);
-    if (!out.rows.empty()) {
-      if (!(row.t_s > prev_t)) {
-        char buf[160];
-        std::snprintf(buf, sizeof buf, "expected t_s to increase strictly, found %.9g after %.9g (line %zu)", row.t_s,
-                      prev_t, prev_line);
-        return fail(kT, buf);
-      }
-    }
-    prev_t = row.t_s;
-    prev_line = line_no;
-    out.rows.push_back(row);
-    if (options.max_rows != 0 && out.rows.size() >= options.max_rows) break;
-  }
-
-  if (!have_header) {
-    error = path + ":" + std::to_string(line_no) + ":1: expected a header line (t_s,gyr_x,...), found the end of the file";
-    return false;
-  }
-  if (out.rows.empty()) {
-    error = path + ":" + std::to_string(line_no + 1) + ":1: expected data rows after the header, found none";
-    return false;
-  }
-
-  // Nominal rate: metadata rate_hz if present and valid, else 1 / median dt.
-  double rate = 0.0;
-  if (const std::string* r = out.meta("rate_hz")) {
-    double v = 0.0;
-    const std::string why = parse_number(std::string_view(*r), false, v);
-    if (!why.empty() || !(v > 0.0)) {
-      error = path + ": metadata rate_hz: expected a positive number, found '" + *r + "'";
-      return false;
-    }
-    rate = v;
-  } else if (out.rows.size() >= 2) {
-    std::vector<double> dts;
-    dts.reserve(out.rows.size() - 1);
-    for (std::size_t i = 1; i < out.rows.size(); ++i) dts.push_back(out.rows[i].t_s - out.rows[i - 1].t_s);
-    std::nth_element(dts.begin(), dts.begin() + static_cast<std::ptrdiff_t>(dts.size() / 2), dts.end());
-    rate = 1.0 / dts[dts.size() / 2];
-  }
-  out.rate_hz = rate;
-  if (rate > 0.0) {
-    const double limit = 3.0 / rate;
-    std::size_t first_gap = 0;
-    for (std::size_t i = 1; i < out.rows.size(); ++i) {
-      const double dt = out.rows[i].t_s - out.rows[i - 1].t_s;
-      if (dt > limit) {
-        if (out.gap_count == 0) first_gap = i;
-        ++out.gap_count;
-        out.max_gap_s = std::max(out.max_gap_s, dt);
-      }
-    }
-    if (out.gap_count != 0) {
-      char buf[256];
-      std::snprintf(buf, sizeof buf,
-                    "%s: %zu time gap(s) longer than 3 nominal periods (%.6g s at %.6g Hz); largest %.6g s; "
-                    "first before t_s = %.9g (data row %zu)",
-                    path.c_str(), out.gap_count, limit, rate, out.max_gap_s, out.rows[first_gap].t_s, first_gap + 1);
-      out.warnings.push_back({buf});
-    }
-  }
-  return true;
+  if (!check_no_nul(path, text, error)) return false;
+  ReplayParser parser(path, options, out, error);
+  return parser.parse(text);
 }
 
 core::Sample to_sample(const ReplayRow& row, double prev_t_s, bool first) noexcept {
