@@ -122,6 +122,27 @@ TEST(EulerMetric, NedEnuConversion) {
   EXPECT_NEAR(deg(be.total_rad), 0.0, 1e-3);
 }
 
+// metrics.hpp's double names are frames.hpp's templates (one code): bit for bit, and a braced list
+// still means double where metrics.hpp is included.
+TEST(EulerMetric, DoubleNamesAreTheFramesModule) {
+  const Quatd q = axis_angle(0.3, -0.4, 0.8, 123.0);
+  for (NavFrame fr : {NavFrame::Enu, NavFrame::Ned}) {
+    EXPECT_EQ(nav_to_enu(q, fr), nav_to_enu<double>(q, fr));
+    EXPECT_EQ(enu_to_nav(q, fr), enu_to_nav<double>(q, fr));
+  }
+  EXPECT_EQ(euler_zyx_deg(q), euler_zyx_deg<double>(q));
+  const Vec3d e{12.5, -33.0, 171.0};
+  EXPECT_EQ(quat_from_euler_zyx_deg(e), quat_from_euler_zyx_deg<double>(e));
+  const Quatd braced = enu_to_nav({1, 0, 0, 0}, NavFrame::Ned);
+  EXPECT_EQ(braced, ned_from_enu(Quatd{1, 0, 0, 0}));
+  // enu_quat_from_euler_deg: the double chain, w >= 0, then float
+  const Vec3f ef{10.0f, -20.0f, 130.0f};
+  const Quatf qf = enu_quat_from_euler_deg(ef, NavFrame::Ned);
+  const Quatd qd = quat_positive(enu_from_ned(quat_from_euler_zyx_deg(Vec3d{10.0, -20.0, 130.0})));
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_EQ(qf[i], static_cast<float>(qd[i]));
+  EXPECT_GE(qf[0], 0.0f);
+}
+
 TEST(BroadMetric, MatchesBroadScorePyOnSyntheticData) {
   ASSERT_TRUE(std::filesystem::exists(scorer())) << scorer();
   // Random references (some nan), random moving mask, estimates = reference rotated by up to 30 deg.

@@ -14,11 +14,9 @@
 #include <cstddef>
 
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/frames.hpp"  // Vec3d, Quatd and the templates these wrap
 
 namespace ahrs::core {
-
-using Vec3d = std::array<double, 3>;
-using Quatd = std::array<double, 4>;
 
 struct BroadError {
   double total_rad = 0.0;
@@ -33,13 +31,16 @@ struct BroadError {
 // Wraps an angle difference to (-180, 180] degrees.
 [[nodiscard]] double wrap_deg(double a) noexcept;
 
-// ZYX Euler angles [roll, pitch, yaw] in degrees of q = q_nb (body -> nav), METHOD.md section 6.
+// The double versions of frames.hpp's euler_zyx_deg, quat_from_euler_zyx_deg, nav_to_enu and
+// enu_to_nav (thin wrappers, kept so that a braced list argument, e.g. nav_to_enu({1, 0, 0, 0},
+// frame), still means double where this header is included; a Quatd / Vec3d argument gives the same
+// function through either name).
+//   euler_zyx_deg: ZYX [roll, pitch, yaw] in degrees of q = q_nb (body -> nav), METHOD.md section 6.
+//   quat_from_euler_zyx_deg: the inverse, q_nb = Rz(yaw) Ry(pitch) Rx(roll), unit, w >= 0.
+//   nav_to_enu / enu_to_nav: frame change of an orientation sensor -> nav, q_ENU = q_EN (x) q_NED
+//   with q_EN = [0, 1/sqrt2, 1/sqrt2, 0] (METHOD.md section 0), and its inverse; identity for ENU.
 [[nodiscard]] Vec3d euler_zyx_deg(const Quatd& q) noexcept;
-// The inverse: q_nb = Rz(yaw) Ry(pitch) Rx(roll), unit, w >= 0.
 [[nodiscard]] Quatd quat_from_euler_zyx_deg(const Vec3d& rpy_deg) noexcept;
-
-// Frame change of an orientation sensor -> nav: q_ENU = q_EN (x) q_NED with q_EN = [0, 1/sqrt2,
-// 1/sqrt2, 0] (METHOD.md section 0), and its inverse. Identity for NavFrame::Enu.
 [[nodiscard]] Quatd nav_to_enu(const Quatd& q_nav, NavFrame frame) noexcept;
 [[nodiscard]] Quatd enu_to_nav(const Quatd& q_enu, NavFrame frame) noexcept;
 
@@ -103,7 +104,7 @@ class AccuracyMetric {
                                    Vec3d& err_deg) noexcept;
 
 // The orientation sensor -> ENU whose ZYX Euler angles in `frame` are `euler_deg` (used to score
-// the compensated Euler output with BROAD's quaternion metric).
+// the compensated Euler output with BROAD's quaternion metric), computed in double, w >= 0.
 [[nodiscard]] Quatf enu_quat_from_euler_deg(const Vec3f& euler_deg, NavFrame frame) noexcept;
 
 }  // namespace ahrs::core
