@@ -1,5 +1,6 @@
 // The paper's EKF + error compensator, per METHOD.md. See attitude_estimator.hpp.
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/frames.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/core/vec4.hpp"
 
@@ -132,6 +133,39 @@ void AttitudeEstimator::reset() noexcept {
   gyro_bias_.configure(params_.gyro_bias);
 }
 
+// The start-up gyro bias stage (StartupGyroBias, gyro_bias.cpp) and the carried bias in front of
+// the paper's filter (step_ekf). Non-finite gyro or accel samples do not feed the window (the filter
+// flags them); the current bias is still subtracted.
+
+Output AttitudeEstimator::step(const Sample& s) noexcept {
+  const bool carried = (carry_[0] != 0.0f) | (carry_[1] != 0.0f) | (carry_[2] != 0.0f);
+  if (params_.gyro_bias.window_s <= 0.0f && !carried) return step_ekf(s);
+  Sample c = s;
+  c.gyr_rads = {s.gyr_rads[0] - carry_[0], s.gyr_rads[1] - carry_[1], s.gyr_rads[2] - carry_[2]};
+  Vec3f b{};
+  if (params_.gyro_bias.window_s > 0.0f) {
+    const bool finite = std::isfinite(c.gyr_rads[0] + c.gyr_rads[1] + c.gyr_rads[2] + s.acc_ms2[0] + s.acc_ms2[1] +
+                                      s.acc_ms2[2]) &&
+                        std::isfinite(s.dt_s);
+    b = finite ? gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s) : gyro_bias_.bias();
+    c.gyr_rads = {c.gyr_rads[0] - b[0], c.gyr_rads[1] - b[1], c.gyr_rads[2] - b[2]};
+  }
+  Output o = step_ekf(c);
+  o.gyro_bias_rads = {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
+  return o;
+}
+
+Vec3f AttitudeEstimator::gyro_bias() const noexcept {
+  const Vec3f& b = gyro_bias_.bias();
+  return {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
+}
+
+void AttitudeEstimator::reinitialise() noexcept {
+  const Vec3f b = gyro_bias();
+  reset();
+  carry_ = b;
+}
+
 Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept {
   State& st = state_;
   std::uint32_t flags = kFlagInitialising;
@@ -175,6 +209,7 @@ using v4::bc;
 using v4::f4;
 using v4::i4;
 using v4::load4;
+using v4::load_sample;
 using v4::shuf;
 using v4::shuf2;
 
@@ -288,14 +323,10 @@ struct EstimatorKernel {
 
 Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   // One finiteness test for dt, gyro, accel and mag (x - x is 0 for finite x, NaN otherwise); the
-  // per-vector tests only when it fails. Sample is dt, gyr, acc, mag as 10 consecutive floats.
-  static_assert(offsetof(Sample, dt_s) == 0 && offsetof(Sample, gyr_rads) == 4 && offsetof(Sample, acc_ms2) == 16 &&
-                offsetof(Sample, mag_uT) == 28 && sizeof(Sample) >= 40);
-  const unsigned char* raw = reinterpret_cast<const unsigned char*>(&s);
-  const f4 v0 = load4(raw), v1 = load4(raw + 16), v2 = load4(raw + 24);  // [dt w], [a m0], [a2 m]
-  const f4 f = zero_lane0(load4(raw + 12));                              // [0, acc]
-  const f4 m = zero_lane0(v2);                                           // [0, mag]
-  const f4 sums = hsum4((v0 - v0) + (v1 - v1) + (v2 - v2), f * f, m * m, f4{0.0f, 0.0f, 0.0f, 0.0f});
+  // per-vector tests only when it fails.
+  const v4::SampleVectors sv = load_sample(s);
+  const f4 dw = sv.dw, f = sv.f, m = sv.m;  // [dt, w], [0, acc], [0, mag]
+  const f4 sums = hsum4(sv.zero_if_finite, f * f, m * m, f4{0.0f, 0.0f, 0.0f, 0.0f});
   const float f2 = sums[1], m2 = sums[2];
   bool gyr_fin = true, acc_fin = true, mag_fin = true;
   if (!(sums[0] == 0.0f)) {
@@ -319,7 +350,7 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   if (propagate || acc_ok) {
     Cols p = load(state_.p);
     f4 q = to_f4(state_.q);
-    if (propagate) EstimatorKernel::predict(coef_, p, q, zero_lane0(v0), s.dt_s);
+    if (propagate) EstimatorKernel::predict(coef_, p, q, zero_lane0(dw), s.dt_s);
     f4 dq{0.0f, 0.0f, 0.0f, 0.0f};
     if (acc_ok) {
       if (coef_.ned) {
@@ -469,7 +500,7 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
   f4 psi = to_f4(st.psi), psi_int = to_f4(st.psi_int);
 
   if (compensate) {
-    const f4 wn = Rotation(q).apply(zero_lane0(load4(smp)));  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
+    const f4 wn = Rotation(q).apply(zero_lane0(load_sample(*smp).dw));  // omega^n_k = C_b^n(q_k^+) omega_k (Eq. 19)
     if (propagate) {
       // (I + [a x]) Psi_k = (I - [c x]) Psi_{k-1}, a = dt/2 w^n_k, c = dt/2 w^n_{k-1}; c = 0 on the
       // first step (Psi_dot_0 = 0: wn_prev is 0 after init). Closed form:
@@ -493,15 +524,17 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
     store4(wn, st.wn_prev);
   }
 
+  // sensor -> ENU (frames.hpp's enu_from_ned), w >= 0: quat_positive done on the lanes (the sign
+  // bit of w moved out of all four, so w = -0 becomes +0 as in quat_positive).
   f4 qe = q;
   if (coef_.ned) {
-    // q_ENU = q_EN (x) q_NED, q_EN = [0, 1/sqrt2, 1/sqrt2, 0]
-    constexpr float r2 = 0.70710678118654752f;
-    qe = f4{-r2 * (q[1] + q[2]), r2 * (q[0] + q[3]), r2 * (q[0] - q[3]), r2 * (q[2] - q[1])};
+    Quatf qn;
+    std::memcpy(qn.data(), &q, sizeof qn);
+    qe = load4(enu_from_ned(qn).data());
   }
   const f4 sign_w = bc<0>(v4::from_bits(v4::bits(qe) & kSignBit));
   qe = v4::from_bits(v4::bits(qe) ^ v4::bits(sign_w));
-  std::memcpy(o.q.data(), &qe, sizeof qe);  // w >= 0 (sign of w moved out of all four lanes)
+  std::memcpy(o.q.data(), &qe, sizeof qe);
 
   // ZYX Euler angles (vec4.hpp), of the nav-frame q.
   const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;

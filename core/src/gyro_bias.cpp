@@ -2,8 +2,6 @@
 
 #include <cmath>
 
-#include "ahrs/core/attitude_estimator.hpp"
-
 namespace ahrs::core {
 
 void StartupGyroBias::configure(const GyroBiasParams& p) noexcept {
@@ -51,39 +49,6 @@ const Vec3f& StartupGyroBias::update(const Vec3f& gyr_rads, const Vec3f& acc_ms2
   }
   if (rest_s_ >= p_.window_s) open_ = false;  // enough rest: frozen
   return bias_;
-}
-
-// AttitudeEstimator::step lives here: the bias stage in front of the paper's filter (step_ekf,
-// attitude_estimator.cpp). Non-finite gyro or accel samples do not feed the window (the filter
-// flags them); the current bias is still subtracted.
-
-Output AttitudeEstimator::step(const Sample& s) noexcept {
-  const bool carried = (carry_[0] != 0.0f) | (carry_[1] != 0.0f) | (carry_[2] != 0.0f);
-  if (params_.gyro_bias.window_s <= 0.0f && !carried) return step_ekf(s);
-  Sample c = s;
-  c.gyr_rads = {s.gyr_rads[0] - carry_[0], s.gyr_rads[1] - carry_[1], s.gyr_rads[2] - carry_[2]};
-  Vec3f b{};
-  if (params_.gyro_bias.window_s > 0.0f) {
-    const bool finite = std::isfinite(c.gyr_rads[0] + c.gyr_rads[1] + c.gyr_rads[2] + s.acc_ms2[0] + s.acc_ms2[1] +
-                                      s.acc_ms2[2]) &&
-                        std::isfinite(s.dt_s);
-    b = finite ? gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s) : gyro_bias_.bias();
-    c.gyr_rads = {c.gyr_rads[0] - b[0], c.gyr_rads[1] - b[1], c.gyr_rads[2] - b[2]};
-  }
-  Output o = step_ekf(c);
-  o.gyro_bias_rads = {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
-  return o;
-}
-
-Vec3f AttitudeEstimator::gyro_bias() const noexcept {
-  const Vec3f& b = gyro_bias_.bias();
-  return {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
-}
-
-void AttitudeEstimator::reinitialise() noexcept {
-  const Vec3f b = gyro_bias();
-  reset();
-  carry_ = b;
 }
 
 }  // namespace ahrs::core

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -283,4 +284,42 @@ TEST(CoreMath, EulerZyxMatchesDefinition) {
       }
 }
 
+}  // namespace
+
+// The EKF kernel reads Sample through v4::load_sample: the wide-load path (fields adjacent) and the
+// element-wise path (any layout) give the same vectors, so Sample's field order is no contract.
+namespace {
+TEST(Vec4, LoadSampleByNameMatchesWideLoads) {
+  using namespace ahrs::core;
+  Sample s;
+  s.dt_s = 0.0025f;
+  s.gyr_rads = {0.1f, -0.2f, 0.3f};
+  s.acc_ms2 = {1.0f, -2.0f, 9.81f};
+  s.mag_uT = {20.0f, -5.0f, -40.0f};
+  const v4::SampleVectors a = v4::load_sample(s), b = v4::load_sample_by_element(s);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(a.dw[i], b.dw[i]) << i;
+    EXPECT_EQ(a.f[i], b.f[i]) << i;
+    EXPECT_EQ(a.m[i], b.m[i]) << i;
+    EXPECT_EQ(a.zero_if_finite[i], 0.0f) << i;
+    EXPECT_EQ(b.zero_if_finite[i], 0.0f) << i;
+  }
+  EXPECT_EQ(a.dw[0], s.dt_s);
+  EXPECT_EQ(a.f[3], s.acc_ms2[2]);
+  EXPECT_EQ(a.m[0], 0.0f);
+  EXPECT_EQ(a.m[1], s.mag_uT[0]);
+  for (float* bad : {&s.dt_s, &s.gyr_rads[2], &s.acc_ms2[0], &s.mag_uT[2]}) {
+    const float keep = *bad;
+    *bad = std::numeric_limits<float>::infinity();
+    const v4::SampleVectors x = v4::load_sample(s), y = v4::load_sample_by_element(s);
+    float sx = 0.0f, sy = 0.0f;
+    for (int i = 0; i < 4; ++i) {
+      sx += x.zero_if_finite[i];
+      sy += y.zero_if_finite[i];
+    }
+    EXPECT_TRUE(std::isnan(sx));
+    EXPECT_TRUE(std::isnan(sy));
+    *bad = keep;
+  }
+}
 }  // namespace

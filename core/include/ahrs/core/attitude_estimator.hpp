@@ -51,7 +51,7 @@ class AttitudeEstimator final : public Estimator {
   // As reset(), but the bias found so far (start-up stage + seed) is carried and subtracted.
   void reinitialise() noexcept override;
   // One sample. Never produces NaN from bad input: see OutputFlag. With params.gyro_bias.window_s
-  // > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first (core/src/gyro_bias.cpp).
+  // > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first (step is in attitude_estimator.cpp).
   Output step(const Sample& s) noexcept override;
   const EstimatorParams& params() const noexcept override { return params_; }
   // The carried bias plus the start-up stage's.

@@ -5,7 +5,10 @@
 #pragma once
 
 #include <cmath>
+#include <cstddef>
 #include <cstring>
+
+#include "ahrs/core/estimator.hpp"  // Sample
 
 namespace ahrs::core::v4 {
 
@@ -82,7 +85,9 @@ inline f4 atan2_fast4(f4 y, f4 x) noexcept {
 // yaw = atan2(C21, C11), with C32 = 2(yz + wx), -C31 = 2(wy - xz), C21 = 2(xy + wz),
 // C33 = 1 - 2(xx + yy), C11 = 1 - 2(yy + zz). Pitch as atan2(-C31, |(C32, C33)|) (the rows of C
 // are unit): the same angle, better conditioned near +-90 deg, no clamp; the three atan2 in one
-// vector call (no libm call). Lane 3 is unused.
+// vector call (no libm call). Lane 3 is unused. The estimators' per-sample Euler output; it differs
+// from frames.hpp's euler_zyx_rad (std::atan2 / std::asin) by <= 3e-7 rad (atan2_fast), and its yaw
+// may be -pi where frames.hpp returns +pi.
 inline f4 euler_zyx_rad(f4 q) noexcept {
   const f4 yv = (shuf<2, 0, 1, 3>(q) * shuf<3, 2, 2, 3>(q) + shuf<0, 1, 0, 3>(q) * shuf<1, 3, 3, 3>(q) *
                  f4{1.0f, -1.0f, 1.0f, 1.0f}) * 2.0f;  // [C32, -C31, C21, -]
@@ -90,6 +95,41 @@ inline f4 euler_zyx_rad(f4 q) noexcept {
   f4 xv = f4{1.0f, 1.0f, 1.0f, 1.0f} - (shuf<1, 0, 2, 0>(sq) + shuf<2, 0, 3, 0>(sq)) * 2.0f;  // [C33, -, C11, -]
   xv[1] = std::sqrt(yv[0] * yv[0] + xv[0] * xv[0]);
   return atan2_fast4(yv, xv);
+}
+
+// A Sample as the kernel's vectors, read by field name. When the fields are adjacent floats in the
+// order dt, gyr, acc, mag (as estimator.hpp declares them today) the three vectors are 16-byte loads
+// at offsets taken from offsetof (the lane before acc and mag is then a neighbour's value, masked);
+// any other layout takes the element-wise path, with the same values (core_math_test checks both).
+// So the kernel (attitude_estimator.cpp) does not depend on Sample's field order: estimator.hpp may
+// reorder or extend Sample freely.
+struct SampleVectors {
+  f4 dw;  // [dt, w] [s, rad/s]
+  f4 f;   // [0, acc] [m/s^2]
+  f4 m;   // [0, mag] [uT]
+  f4 zero_if_finite;  // all lanes 0 when dt, gyr, acc and mag are finite, some NaN otherwise
+};
+inline constexpr bool kSampleFloatsAdjacent =
+    offsetof(Sample, gyr_rads) == offsetof(Sample, dt_s) + sizeof(float) &&
+    offsetof(Sample, acc_ms2) == offsetof(Sample, gyr_rads) + sizeof(Vec3f) &&
+    offsetof(Sample, mag_uT) == offsetof(Sample, acc_ms2) + sizeof(Vec3f) && sizeof(Vec3f) == 3 * sizeof(float);
+inline SampleVectors load_sample_by_element(const Sample& s) noexcept {
+  const f4 dw{s.dt_s, s.gyr_rads[0], s.gyr_rads[1], s.gyr_rads[2]};
+  const f4 f{0.0f, s.acc_ms2[0], s.acc_ms2[1], s.acc_ms2[2]};
+  const f4 m{0.0f, s.mag_uT[0], s.mag_uT[1], s.mag_uT[2]};
+  return {dw, f, m, (dw - dw) + (f - f) + (m - m)};
+}
+inline SampleVectors load_sample(const Sample& s) noexcept {
+  if constexpr (kSampleFloatsAdjacent) {
+    constexpr i4 kLanes123 = {0, -1, -1, -1};
+    const unsigned char* raw = reinterpret_cast<const unsigned char*>(&s);
+    const f4 acc = load4(raw + offsetof(Sample, acc_ms2) - sizeof(float));  // [gyr z, acc]
+    const f4 mag = load4(raw + offsetof(Sample, mag_uT) - sizeof(float));   // [acc z, mag]
+    const f4 dw = load4(raw + offsetof(Sample, dt_s));
+    return {dw, from_bits(bits(acc) & kLanes123), from_bits(bits(mag) & kLanes123), (dw - dw) + (acc - acc) + (mag - mag)};
+  } else {
+    return load_sample_by_element(s);
+  }
 }
 
 }  // namespace ahrs::core::v4
