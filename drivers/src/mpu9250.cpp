@@ -160,21 +160,6 @@ Status Mpu9250::validate(const Mpu9250Config& c, hal::BusKind bus, const MagAdap
     std::snprintf(d, sizeof d, "the AK8963 bypass path needs an I2C host; on SPI use the internal master");
     return bad("mag path");
   }
-  const auto& R = c.mount_rotation;
-  float max_err = 0.0f;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      float dot = 0.0f;
-      for (int k = 0; k < 3; ++k) dot += R[static_cast<std::size_t>(3 * i + k)] * R[static_cast<std::size_t>(3 * j + k)];
-      max_err = std::max(max_err, std::fabs(dot - (i == j ? 1.0f : 0.0f)));
-    }
-  const float det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) +
-                    R[2] * (R[3] * R[7] - R[4] * R[6]);
-  if (!(max_err < 1e-3f) || !(std::fabs(det - 1.0f) < 1e-3f)) {
-    std::snprintf(d, sizeof d, "not a proper rotation (|R R^T - I| = %g, det = %g); give a row-major body<-sensor rotation",
-                  static_cast<double>(max_err), static_cast<double>(det));
-    return bad("mount_rotation");
-  }
   const auto& k = c.calibration;
   auto finite = [](const auto& a) { return std::all_of(a.begin(), a.end(), [](float v) { return std::isfinite(v); }); };
   if (!finite(k.gyro_bias_rads) || !finite(k.acc_offset_ms2) || !finite(k.acc_matrix) || !finite(k.mag_offset_uT) ||
@@ -662,7 +647,7 @@ void Mpu9250::convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample&
     out.flags |= kSampleMagInvalid;
     out.mag_uT = {};
   } else {
-    out.mag_uT = mul(cfg_.mount_rotation, last_mag_uT_);
+    out.mag_uT = last_mag_uT_;
   }
 }
 
@@ -678,8 +663,8 @@ void Mpu9250::convert(const std::uint8_t* imu, const std::uint8_t* mag8, std::in
     a[i] = static_cast<float>(ra) / alsb * m::kStandardGravity_ms2 - cfg_.calibration.acc_offset_ms2[i];
     g[i] = static_cast<float>(rg) / glsb * m::kRadPerDeg - cfg_.calibration.gyro_bias_rads[i];
   }
-  out.acc_ms2 = mul(cfg_.mount_rotation, mul(cfg_.calibration.acc_matrix, a));
-  out.gyr_rads = mul(cfg_.mount_rotation, g);
+  out.acc_ms2 = mul(cfg_.calibration.acc_matrix, a);
+  out.gyr_rads = g;
   out.temp_degC = static_cast<float>(be16(imu + 6)) / m::kTempLsbPerDegC + m::kTempOffsetDegC;
   convert_mag(mag8, clock_.now_ns(), out);
 }

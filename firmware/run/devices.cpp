@@ -1,17 +1,15 @@
-// Device start-up for `ahrs run`: simulated chip (recording / synthetic) or a real bus, the
-// MPU-9250 driver and the data-ready source. Allocation happens here, once.
+// Device start-up for `ahrs run`: the production adapter over the MPU-9250 driver, the chip
+// configuration, a real bus or the simulated device (sim_device.cpp), the data-ready source.
+// Allocation happens here, once.
 #include "ahrs/firmware/run/devices.hpp"
 
-#include <array>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 
 #include "ahrs/drivers/mag_adapter.hpp"
 #include "ahrs/drivers/mpu9250.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
-#include "ahrs/drivers/synthetic_motion.hpp"
-#include "ahrs/firmware/io/recording_source.hpp"
+#include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/hal/linux/gpio_data_ready.hpp"
 #include "ahrs/hal/linux/i2c_bus.hpp"
 #include "ahrs/hal/linux/linux_clock.hpp"
@@ -22,153 +20,26 @@ namespace ahrs::firmware::run {
 
 namespace mpu9250 = drivers::mpu9250;
 
-namespace {
+// ---- DriverSource ----------------------------------------------------------------------------
 
-// Scheduled chip faults of a simulated device (--inject reset-at:S, dead-at:S), by sample tick.
-struct ChipFaultSchedule {
-  static constexpr std::size_t kMaxResets = 8;
-  std::array<std::uint32_t, kMaxResets> reset_ticks{};  // power-on reset when the chip reaches this tick
-  std::size_t n_resets = 0;
-  std::size_t next_reset = 0;
-  std::uint32_t dead_tick = 0;  // 0 = never: the chip resets and never answers again
-  bool dead = false;
-};
-
-// The ImuSource over the driver. For a simulated chip strobed by a timer (not by its own
-// data-ready), each event first loads the chip's next sample.
-class DriverSource final : public ImuSource {
- public:
-  DriverSource(drivers::Mpu9250& drv, drivers::SimMpu9250* sim, bool strobe, const ChipFaultSchedule& faults) noexcept
-      : drv_(drv), sim_(sim), strobe_(strobe), faults_(faults) {}
-  hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override {
-    if (strobe_ && sim_ != nullptr) {
-      // One chip sample per timer period: periods the loop missed are skipped in the source too,
-      // so the simulated motion stays on the timer's time line.
-      std::int64_t t = 0;
-      hal::Status st = hal::Status::Ok;
-      for (std::uint32_t k = 0; k <= ev.missed && st == hal::Status::Ok; ++k) st = sim_->advance(t);
-      if (st == hal::Status::NoData) return hal::Status::NoData;  // end of the source
-      if (st != hal::Status::Ok) {
-        std::snprintf(error_, sizeof error_, "sample source of the simulated chip failed: %.*s",
-                      static_cast<int>(hal::to_string(st).size()), hal::to_string(st).data());
-        return st;
-      }
-    }
-    apply_faults();
-    const hal::Status s = drv_.read(ev.timestamp_ns, out, ev.missed);
-    if (s != hal::Status::Ok && s != hal::Status::NoData)
-      std::snprintf(error_, sizeof error_, "%s", drv_.last_error().message);
-    return s;
-  }
-  // A data-ready timeout: the driver's reset detection / recovery step (the chip is not strobed:
-  // no timer period, no new sample).
-  hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override {
-    apply_faults();
-    const hal::Status s = drv_.read(now_ns, out, 0);
-    if (s != hal::Status::Ok && s != hal::Status::NoData)
-      std::snprintf(error_, sizeof error_, "%s", drv_.last_error().message);
-    return s;
-  }
-  bool recovering() const noexcept override { return !drv_.running(); }
-  bool finished() const noexcept override { return sim_ != nullptr && sim_->exhausted(); }
-  bool source_time_ns(std::int64_t& t_ns) const noexcept override {
-    if (sim_ == nullptr || strobe_) return false;  // a timer-strobed sim runs on the timer's times
-    t_ns = sim_->current().t_ns;
-    return true;
-  }
-  drivers::HealthCounters health() const noexcept override { return drv_.health(); }
-  const char* last_error() const noexcept override { return error_; }
-
- private:
-  // Injected chip faults that are due at the chip's current sample tick.
-  void apply_faults() noexcept {
-    if (sim_ == nullptr) return;
-    const std::uint32_t tick = sim_->counters().samples;
-    while (faults_.next_reset < faults_.n_resets && tick >= faults_.reset_ticks[faults_.next_reset]) {
-      sim_->inject_power_on_reset(true);
-      ++faults_.next_reset;
-    }
-    if (faults_.dead_tick != 0 && !faults_.dead && tick >= faults_.dead_tick) {
-      faults_.dead = true;
-      sim_->inject_power_on_reset(true);   // INT configuration gone: no more edges
-      sim_->faults().fail_every_nth = 1;   // and no transfer succeeds any more
-      sim_->faults().fail_status = hal::Status::Nack;
-    }
-  }
-
-  drivers::Mpu9250& drv_;
-  drivers::SimMpu9250* sim_;
-  bool strobe_;
-  ChipFaultSchedule faults_;
-  char error_[200] = {};
-};
-
-std::string fmt(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%g", v);
-  return b;
+hal::Status DriverSource::note(hal::Status s) noexcept {
+  if (s != hal::Status::Ok && s != hal::Status::NoData)
+    std::snprintf(error_, sizeof error_, "%s", drv_.last_error().message);
+  return s;
 }
 
-}  // namespace
+hal::Status DriverSource::read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept {
+  return note(drv_.read(ev.timestamp_ns, out, ev.missed));
+}
 
-struct DeviceStack::Impl {
-  hal::VirtualClock vclock{0};
-  hal::LinuxClock lclock;
-  std::unique_ptr<drivers::SampleSource> source;
-  std::unique_ptr<drivers::SimMpu9250> sim;
-  std::unique_ptr<drivers::SimDataReady> sim_drdy;
-  std::unique_ptr<hal::I2cBus> i2c;
-  std::unique_ptr<hal::SpiBus> spi;
-  std::unique_ptr<drivers::MagAdapter> mag;
-  std::unique_ptr<drivers::Mpu9250> driver;
-  std::unique_ptr<hal::PeriodicTimer> timer;
-  std::unique_ptr<hal::GpioDataReady> gpio;
-  std::unique_ptr<DriverSource> imu;
-};
+// A data-ready timeout: the driver's reset detection / recovery step.
+hal::Status DriverSource::service(std::int64_t now_ns, drivers::ImuSample& out) noexcept {
+  return note(drv_.read(now_ns, out, 0));
+}
 
-DeviceStack::DeviceStack() : impl(std::make_unique<Impl>()) {}
-DeviceStack::~DeviceStack() = default;
+// ---- chip configuration ----------------------------------------------------------------------
 
-std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
-  DeviceStack::Impl& im = *dev.impl;
-  const DeviceSpec& d = cfg.device;
-  const bool timer = cfg.drdy.kind == DrdyKind::Timer;
-  double rate = cfg.sample_rate_hz;
-  if (timer) rate = cfg.drdy.timer_rate_hz;
-
-  // ---- the sample source of a simulated chip ----
-  if (d.simulated()) {
-    if (d.synthetic()) {
-      drivers::SyntheticMotionParams sp;
-      sp.seed = cfg.synthetic_seed;
-      sp.rate_hz = rate;
-      sp.duration_s = cfg.duration_s > 0.0 ? cfg.duration_s + 1.0 : cfg.synthetic_duration_s;
-      sp.rest_s = cfg.synthetic_rest_s;
-      im.source = std::make_unique<drivers::SyntheticMotion>(sp);
-      dev.description = std::string(d.kind == DeviceKind::SimSpi ? "sim-spi" : "sim-i2c") + ":synthetic (seed " +
-                        std::to_string(cfg.synthetic_seed) + ")";
-    } else {
-      std::string err;
-      io::ReadOptions ro;
-      if (!io::read_replay_csv(d.path, dev.recording, err, ro)) return "--device " + d.path + ": " + err;
-      if (dev.recording.rows.empty()) return "--device " + d.path + ": no samples";
-      if (!timer) rate = dev.recording.rate_hz;
-      im.source = std::make_unique<io::RecordingSource>(dev.recording);
-      dev.description = std::string(d.kind == DeviceKind::SimSpi ? "sim-spi:" : "sim-i2c:") + d.path;
-    }
-  }
-
-  // ---- clocks ----
-  hal::Clock* clock = nullptr;
-  if (d.simulated() && !(timer && cfg.realtime)) {
-    clock = &im.vclock;  // as fast as possible (timestamps from the recording / the timer schedule)
-    if (cfg.realtime) dev.pace_clock = &im.lclock;
-  } else {
-    clock = &im.lclock;
-  }
-  dev.loop_clock = clock;
-
-  // ---- chip configuration ----
+drivers::Mpu9250Config chip_config(const RunConfig& cfg) noexcept {
   drivers::Mpu9250Config mc;
   switch (cfg.gyro_range_dps) {
     case 250: mc.gyro_range = mpu9250::GyroRange::Dps250; break;
@@ -190,93 +61,85 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
     case 184: mc.gyro_dlpf = mpu9250::GyroDlpf::Bw184Hz; mc.accel_dlpf = mpu9250::AccelDlpf::Bw218Hz; break;
     default: mc.gyro_dlpf = mpu9250::GyroDlpf::Bw92Hz; mc.accel_dlpf = mpu9250::AccelDlpf::Bw99Hz; break;
   }
-  // Internal rate 1 kHz with the DLPF on: ODR = 1000 / (1 + SMPLRT_DIV).
-  const double div_f = 1000.0 / rate - 1.0;
-  const long div = std::lround(div_f < 0.0 ? 0.0 : div_f);
-  if (div > 255) return "sample rate " + fmt(rate) + " Hz is below the chip's 1000/256 Hz";
-  const double chip_rate = 1000.0 / static_cast<double>(1 + div);
-  if (!d.simulated() || d.synthetic()) {
-    if (std::fabs(chip_rate - rate) > 1e-6 * rate)
-      return "sample rate " + fmt(rate) + " Hz is not 1000/(1+N) Hz for an integer N (nearest: " + fmt(chip_rate) +
-             " Hz with SMPLRT_DIV " + std::to_string(div) + ")";
-  }
-  mc.smplrt_div = static_cast<std::uint8_t>(div);
-  dev.sample_rate_hz = rate;
+  return mc;
+}
 
-  hal::RegisterBus* bus = nullptr;
-  ChipFaultSchedule chip_faults;
-  if (d.simulated()) {
-    im.sim = std::make_unique<drivers::SimMpu9250>(*im.source, *clock);
-    dev.sim = im.sim.get();
-    bus = d.kind == DeviceKind::SimSpi ? &im.sim->spi() : &im.sim->i2c();
-    // fault injection (tests)
-    std::string spec = cfg.inject;
-    drivers::SimDataReadyFaults dfaults;
-    const std::string usage =
-        "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
-    while (!spec.empty()) {
-      const auto comma = spec.find(',');
-      const std::string item = spec.substr(0, comma);
-      spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
-      const auto colon = item.find(':');
-      const std::string key = item.substr(0, colon);
-      if (key == "reset-at" || key == "dead-at") {
-        // seconds of sample time since the first sample -> the chip's sample tick (tick 1 = t 0)
-        double sec = -1.0;
-        if (colon != std::string::npos) {
-          char* end = nullptr;
-          sec = std::strtod(item.c_str() + colon + 1, &end);
-          if (end == item.c_str() + colon + 1 || *end != '\0') sec = -1.0;
-        }
-        if (!(sec > 0.0 && sec < 1e6)) return "--inject " + item + ": SECONDS must be a number > 0";
-        const auto tick = static_cast<std::uint32_t>(std::llround(sec * rate)) + 1u;
-        if (key == "dead-at") {
-          chip_faults.dead_tick = tick;
-        } else {
-          if (chip_faults.n_resets == ChipFaultSchedule::kMaxResets)
-            return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) + " reset-at faults";
-          if (chip_faults.n_resets > 0 && tick <= chip_faults.reset_ticks[chip_faults.n_resets - 1])
-            return "--inject " + item + ": reset-at times must increase";
-          chip_faults.reset_ticks[chip_faults.n_resets++] = tick;
-        }
-        continue;
-      }
-      long n = 0;
-      if (colon != std::string::npos) {
-        char* end = nullptr;
-        n = std::strtol(item.c_str() + colon + 1, &end, 10);
-        if (*end != '\0' || n <= 0) return "--inject " + item + ": N must be a positive integer";
-      }
-      if (key == "drdy-miss" && n > 0) dfaults.miss_every_nth = static_cast<std::uint32_t>(n);
-      else if (key == "drdy-late" && n > 0) dfaults.late_every_nth = static_cast<std::uint32_t>(n);
-      else if (key == "fail-every" && n > 0) im.sim->faults().fail_every_nth = static_cast<std::uint32_t>(n);
-      else if (key == "stuck-data" && colon == std::string::npos) im.sim->faults().stuck_data = true;
-      else if (key == "mag-overflow" && colon == std::string::npos) im.sim->faults().mag_overflow = true;
-      else
-        return "--inject '" + item + "': " + usage;
-    }
-    if (!timer) {
-      im.sim_drdy = std::make_unique<drivers::SimDataReady>(*im.sim, clock == &im.vclock ? &im.vclock : nullptr);
-      im.sim_drdy->faults() = dfaults;
-      dev.sim_drdy = im.sim_drdy.get();
-      dev.drdy = im.sim_drdy.get();
-    } else if (dfaults.miss_every_nth || dfaults.late_every_nth) {
-      return "--inject drdy-*: needs the simulated chip's own data-ready (--drdy auto)";
-    }
-  } else if (!cfg.inject.empty()) {
-    return "--inject works on simulated devices only";
-  } else if (d.kind == DeviceKind::I2c) {
+namespace {
+
+std::string fmt(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
+}  // namespace
+
+std::string set_sample_rate(double rate_hz, bool exact, drivers::Mpu9250Config& cfg) {
+  std::uint8_t div = 0;
+  if (!mpu9250::smplrt_div_for_rate(rate_hz, div)) return "sample rate " + fmt(rate_hz) + " Hz is below the chip's 1000/256 Hz";
+  const double chip_rate = mpu9250::output_rate_hz(div);
+  if (exact && std::fabs(chip_rate - rate_hz) > 1e-6 * rate_hz)
+    return "sample rate " + fmt(rate_hz) + " Hz is not 1000/(1+N) Hz for an integer N (nearest: " + fmt(chip_rate) +
+           " Hz with SMPLRT_DIV " + std::to_string(div) + ")";
+  cfg.smplrt_div = div;
+  return {};
+}
+
+// ---- the stack -------------------------------------------------------------------------------
+
+struct DeviceStack::Impl {
+  hal::VirtualClock vclock{0};
+  hal::LinuxClock lclock;
+  SimDevice sim;
+  std::unique_ptr<hal::I2cBus> i2c;
+  std::unique_ptr<hal::SpiBus> spi;
+  std::unique_ptr<drivers::MagAdapter> mag;
+  std::unique_ptr<drivers::Mpu9250> driver;
+  std::unique_ptr<hal::PeriodicTimer> timer;
+  std::unique_ptr<hal::GpioDataReady> gpio;
+  std::unique_ptr<DriverSource> imu;
+};
+
+DeviceStack::DeviceStack() : impl(std::make_unique<Impl>()) {}
+DeviceStack::~DeviceStack() = default;
+
+namespace {
+
+// The loop clock: virtual for a simulated device (as fast as possible; timestamps from the
+// recording / the timer schedule) unless a timer runs it in real time; the Linux clock otherwise.
+hal::Clock& select_clocks(const RunConfig& cfg, DeviceStack& dev) {
+  DeviceStack::Impl& im = *dev.impl;
+  if (cfg.device.simulated() && !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime)) {
+    dev.loop_clock = &im.vclock;
+    if (cfg.realtime) dev.pace_clock = &im.lclock;
+  } else {
+    dev.loop_clock = &im.lclock;
+  }
+  return *dev.loop_clock;
+}
+
+// A real bus: i2c-dev or spidev.
+std::string open_bus(const DeviceSpec& d, DeviceStack::Impl& im, hal::RegisterBus*& bus) {
+  if (d.kind == DeviceKind::I2c) {
     im.i2c = std::make_unique<hal::I2cBus>();
     if (im.i2c->open(d.path, d.i2c_address) != hal::Status::Ok)
       return "--device i2c:" + d.path + ": " + im.i2c->last_error().message;
     bus = im.i2c.get();
-  } else {
-    im.spi = std::make_unique<hal::SpiBus>();
-    if (im.spi->open(d.path) != hal::Status::Ok) return "--device spi:" + d.path + ": " + im.spi->last_error().message;
-    bus = im.spi.get();
+    return {};
   }
-  im.mag = std::make_unique<drivers::MasterMagAdapter>(*bus);
-  im.driver = std::make_unique<drivers::Mpu9250>(*bus, *clock, mc, im.mag.get());
+  im.spi = std::make_unique<hal::SpiBus>();
+  if (im.spi->open(d.path) != hal::Status::Ok) return "--device spi:" + d.path + ": " + im.spi->last_error().message;
+  bus = im.spi.get();
+  return {};
+}
+
+// The MPU-9250 driver (AK8963 through the internal master), started.
+std::string start_driver(const RunConfig& cfg, const drivers::Mpu9250Config& mc, hal::RegisterBus& bus,
+                         hal::Clock& clock, DeviceStack& dev) {
+  DeviceStack::Impl& im = *dev.impl;
+  const DeviceSpec& d = cfg.device;
+  im.mag = std::make_unique<drivers::MasterMagAdapter>(bus);
+  im.driver = std::make_unique<drivers::Mpu9250>(bus, clock, mc, im.mag.get());
   if (im.driver->start() != hal::Status::Ok)
     return "device " + dev.description + ": start-up failed: " + std::string(im.driver->last_error().message);
   if (!d.simulated()) {
@@ -285,14 +148,21 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
     std::snprintf(who, sizeof who, " (WHO_AM_I 0x%02X)", im.driver->who_am_i());
     dev.description += who;
   }
+  im.imu = std::make_unique<DriverSource>(*im.driver);
+  return {};
+}
 
-  // ---- data-ready ----
-  if (timer || (!d.simulated() && cfg.drdy.kind == DrdyKind::Auto)) {
-    const auto period = static_cast<std::int64_t>(std::llround(1e9 / rate));
-    im.timer = std::make_unique<hal::PeriodicTimer>(*clock, period);
+// The data-ready source: a periodic timer (--drdy timer, or auto on a real device), a GPIO line,
+// or (set before) the simulated chip's own.
+std::string open_data_ready(const RunConfig& cfg, double rate_hz, hal::Clock& clock, DeviceStack& dev) {
+  DeviceStack::Impl& im = *dev.impl;
+  const bool timer = cfg.drdy.kind == DrdyKind::Timer;
+  if (timer || (!cfg.device.simulated() && cfg.drdy.kind == DrdyKind::Auto)) {
+    const auto period = static_cast<std::int64_t>(std::llround(1e9 / rate_hz));
+    im.timer = std::make_unique<hal::PeriodicTimer>(clock, period);
     im.timer->start();
     dev.drdy = im.timer.get();
-    dev.description += ", timer " + fmt(rate) + " Hz";
+    dev.description += ", timer " + fmt(rate_hz) + " Hz";
   } else if (cfg.drdy.kind == DrdyKind::Gpio) {
     im.gpio = std::make_unique<hal::GpioDataReady>();
     hal::GpioConfig gc;
@@ -304,8 +174,52 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
     dev.drdy = im.gpio.get();
     dev.description += ", gpio " + cfg.drdy.chip + ":" + std::to_string(cfg.drdy.line);
   }
-  im.imu = std::make_unique<DriverSource>(*im.driver, im.sim.get(), d.simulated() && timer, chip_faults);
-  dev.imu = im.imu.get();
+  return {};
+}
+
+// The simulated chip and its data-ready, published in `dev`.
+std::string open_simulated(const RunConfig& cfg, double rate_hz, hal::Clock& clock, DeviceStack& dev,
+                           hal::RegisterBus*& bus) {
+  DeviceStack::Impl& im = *dev.impl;
+  hal::VirtualClock* vclock = &clock == &im.vclock ? &im.vclock : nullptr;
+  std::string err = open_sim_chip(cfg, rate_hz, clock, vclock, im.sim, bus);
+  dev.sim = im.sim.chip.get();
+  if (!err.empty()) return err;
+  if (im.sim.drdy) {
+    dev.sim_drdy = im.sim.drdy.get();
+    dev.drdy = im.sim.drdy.get();
+  }
+  return {};
+}
+
+}  // namespace
+
+std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
+  DeviceStack::Impl& im = *dev.impl;
+  const DeviceSpec& d = cfg.device;
+  double rate = cfg.drdy.kind == DrdyKind::Timer ? cfg.drdy.timer_rate_hz : cfg.sample_rate_hz;
+  std::string err;
+  if (d.simulated()) err = open_sim_source(cfg, rate, dev.recording, dev.description, im.sim);
+  if (!err.empty()) return err;
+  hal::Clock& clock = select_clocks(cfg, dev);
+
+  drivers::Mpu9250Config mc = chip_config(cfg);
+  // A recording keeps its own rate; the chip runs at the nearest divider.
+  err = set_sample_rate(rate, !d.simulated() || d.synthetic(), mc);
+  if (!err.empty()) return err;
+  dev.sample_rate_hz = rate;
+
+  hal::RegisterBus* bus = nullptr;
+  if (d.simulated()) err = open_simulated(cfg, rate, clock, dev, bus);
+  else if (!cfg.inject.empty()) err = "--inject works on simulated devices only";
+  else err = open_bus(d, im, bus);
+  if (!err.empty()) return err;
+
+  err = start_driver(cfg, mc, *bus, clock, dev);
+  if (!err.empty()) return err;
+  err = open_data_ready(cfg, rate, clock, dev);
+  if (!err.empty()) return err;
+  dev.imu = d.simulated() ? &attach_sim_imu(cfg, *im.imu, im.sim) : static_cast<ImuSource*>(im.imu.get());
   return {};
 }
 

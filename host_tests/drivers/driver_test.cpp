@@ -152,7 +152,6 @@ TEST(Driver, RejectsInvalidConfigurationsWithReasons) {
       {"div without DLPF", [](Mpu9250Config& c) { c.gyro_dlpf = m::GyroDlpf::Bw3600Hz; c.smplrt_div = 4; }, "DLPF_CFG 1..6"},
       {"div with FCHOICE_B", [](Mpu9250Config& c) { c.gyro_fchoice_b = 1; c.smplrt_div = 1; }, "FCHOICE_B=1"},
       {"range", [](Mpu9250Config& c) { c.gyro_range = static_cast<m::GyroRange>(7); }, "GYRO_FS_SEL"},
-      {"mount", [](Mpu9250Config& c) { c.mount_rotation[0] = 2.0f; }, "rotation"},
       {"mag rate", [](Mpu9250Config& c) { c.mag_read_rate_hz = 0.0f; }, "positive"},
   };
   for (const auto& b : bad) {
@@ -244,9 +243,33 @@ TEST(Driver, WrongMagModelIsCaught) {
   }
 }
 
-TEST(Driver, MountRotationAndCalibrationHooks) {
+// SMPLRT_DIV from a rate: 1 kHz / (1 + div), nearest divider, 1000/256 Hz the lowest rate.
+TEST(Driver, SampleRateDividerForARate) {
+  struct Case {
+    double hz;
+    std::uint8_t div;
+  };
+  for (const Case c : {Case{1000.0, 0}, Case{500.0, 1}, Case{200.0, 4}, Case{100.0, 9}, Case{1000.0 / 3.0, 2},
+                       Case{1000.0 / 256.0, 255}, Case{8000.0, 0}, Case{190.0, 4}}) {
+    std::uint8_t div = 77;
+    ASSERT_TRUE(m::smplrt_div_for_rate(c.hz, div)) << c.hz;
+    EXPECT_EQ(div, c.div) << c.hz;
+  }
+  EXPECT_DOUBLE_EQ(m::output_rate_hz(4), 200.0);
+  EXPECT_DOUBLE_EQ(m::output_rate_hz(255), 1000.0 / 256.0);
+  std::uint8_t div = 0;
+  EXPECT_FALSE(m::smplrt_div_for_rate(3.0, div));
+  EXPECT_FALSE(m::smplrt_div_for_rate(0.0, div));
+  for (std::uint8_t d : {std::uint8_t{0}, std::uint8_t{4}, std::uint8_t{9}, std::uint8_t{255}}) {
+    ASSERT_TRUE(m::smplrt_div_for_rate(m::output_rate_hz(d), div));
+    EXPECT_EQ(div, d);
+    EXPECT_FLOAT_EQ(m::sample_rate_hz(0, 3, d), static_cast<float>(m::output_rate_hz(d)));
+  }
+}
+
+// The output is in the sensor (accel) frame with the calibration applied; no mount rotation.
+TEST(Driver, CalibrationHooksInTheSensorFrame) {
   Mpu9250Config cfg;
-  cfg.mount_rotation = {0.0f, -1.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 0.0f, 1.0f};  // 90 deg about z
   cfg.calibration.gyro_bias_rads = {0.01f, 0.02f, -0.03f};
   cfg.calibration.mag_offset_uT = {5.0f, -3.0f, 1.0f};
   Rig r(Path::I2cMaster, cfg);
@@ -258,18 +281,15 @@ TEST(Driver, MountRotationAndCalibrationHooks) {
     ASSERT_EQ(r.step(s), Status::Ok);
     const auto& t = r.sim.current();
     const auto& b = cfg.calibration.gyro_bias_rads;
-    EXPECT_NEAR(s.gyr_rads[0], -(t.gyr_rads[1] - b[1]), tol.gyr_rads + 1e-6f);
-    EXPECT_NEAR(s.gyr_rads[1], t.gyr_rads[0] - b[0], tol.gyr_rads + 1e-6f);
-    EXPECT_NEAR(s.gyr_rads[2], t.gyr_rads[2] - b[2], tol.gyr_rads + 1e-6f);
-    EXPECT_NEAR(s.acc_ms2[0], -t.acc_ms2[1], tol.acc_ms2);
-    EXPECT_NEAR(s.acc_ms2[1], t.acc_ms2[0], tol.acc_ms2);
+    for (std::size_t k = 0; k < 3; ++k) {
+      EXPECT_NEAR(s.gyr_rads[k], t.gyr_rads[k] - b[k], tol.gyr_rads + 1e-6f);
+      EXPECT_NEAR(s.acc_ms2[k], t.acc_ms2[k], tol.acc_ms2);
+    }
     if (s.flags & kSampleMagFresh) {
       ++fresh;
       const auto& mt = r.sim.last_mag_truth_uT();
       const auto& o = cfg.calibration.mag_offset_uT;
-      EXPECT_NEAR(s.mag_uT[0], -(mt[1] - o[1]), tol.mag_uT + 1e-4f);
-      EXPECT_NEAR(s.mag_uT[1], mt[0] - o[0], tol.mag_uT + 1e-4f);
-      EXPECT_NEAR(s.mag_uT[2], mt[2] - o[2], tol.mag_uT + 1e-4f);
+      for (std::size_t k = 0; k < 3; ++k) EXPECT_NEAR(s.mag_uT[k], mt[k] - o[k], tol.mag_uT + 1e-4f);
     }
   }
   EXPECT_GT(fresh, 100);

@@ -26,7 +26,8 @@
 // and one health transfer: a configuration-table entry read back (round robin) or I2C_MST_STATUS.
 // After two failed data cycles in a row the whole table is read back before data is delivered again.
 // Conversion: counts -> SI with the configured full scale, temperature raw/333.87 + 21, ASA, AK8963
-// axes -> accel axes (x = my, y = mx, z = -mz), calibration (sensor frame), then the mount rotation.
+// axes -> accel axes (x = my, y = mx, z = -mz), calibration. The output is in the sensor (accel) frame;
+// the mount rotation (body <- sensor) is applied by the user of the driver.
 #pragma once
 
 #include <array>
@@ -44,7 +45,7 @@ namespace ahrs::drivers {
 
 inline constexpr std::array<float, 9> kIdentity3{1.0f, 0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 1.0f};
 
-// Calibration hooks, applied in the sensor (accel) frame before the mount rotation:
+// Calibration hooks, applied in the sensor (accel) frame:
 //   gyr = gyr_raw - gyro_bias;  acc = acc_matrix (acc_raw - acc_offset);  mag = mag_matrix (mag_raw - mag_offset)
 struct Calibration {
   std::array<float, 3> gyro_bias_rads{};
@@ -69,7 +70,6 @@ struct Mpu9250Config {
   bool data_ready_interrupt = true;  // INT_ENABLE.RAW_RDY_EN
   bool fifo = false;                 // read samples through the FIFO (stop-when-full mode)
   float mag_read_rate_hz = 200.0f;   // SLV0 read rate target (>= 2x the AK8963's 100 Hz)
-  std::array<float, 9> mount_rotation = kIdentity3;  // body <- sensor, row-major, a proper rotation
   Calibration calibration{};
   std::int64_t reset_wait_ns = mpu9250::kResetTime_ns;
   std::int64_t signal_path_reset_wait_ns = mpu9250::kSignalPathResetTime_ns;

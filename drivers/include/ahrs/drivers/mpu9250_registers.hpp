@@ -300,6 +300,20 @@ inline constexpr std::size_t kExtSensDataSize = 24;
   const float fs = internal_rate_hz(fchoice_b, dlpf_cfg);
   return smplrt_div_applies(fchoice_b, dlpf_cfg) ? fs / (1.0f + static_cast<float>(smplrt_div)) : fs;
 }
+// The output rate with the DLPF in use (FCHOICE_B = 00, DLPF_CFG 1..6): 1 kHz / (1 + SMPLRT_DIV) (§5.1).
+[[nodiscard]] constexpr double output_rate_hz(std::uint8_t smplrt_div) noexcept {
+  return static_cast<double>(kInternalRateDlpfHz) / (1.0 + static_cast<double>(smplrt_div));
+}
+// The SMPLRT_DIV whose output_rate_hz() is nearest to `hz` (0 for rates at or above 1 kHz). False
+// when `hz` is below 1 kHz / 256 (the divider would exceed 255) or not a number. Rates that are not
+// exactly 1000/(1+N) Hz get the nearest divider; compare output_rate_hz(div) to detect them.
+[[nodiscard]] constexpr bool smplrt_div_for_rate(double hz, std::uint8_t& div) noexcept {
+  double d = static_cast<double>(kInternalRateDlpfHz) / hz - 1.0;
+  if (d < 0.0) d = 0.0;
+  if (!(d < 255.5)) return false;
+  div = static_cast<std::uint8_t>(d + 0.5);
+  return true;
+}
 
 // ---- self-test (§6.7, AN-ST) ----------------------------------------------------------------
 inline constexpr float kSelfTestOtpBase_lsb = 2620.0f;  // ST_OTP = 2620/2^FS * 1.01^(c-1)

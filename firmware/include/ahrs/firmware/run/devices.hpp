@@ -1,10 +1,12 @@
 // Start-up of the device side of `ahrs run`: clocks, the simulated chip (fed by a recording or by
-// synthetic motion) or a real bus, the MPU-9250 driver, the data-ready source. Allocates once.
+// synthetic motion, see sim_device.hpp) or a real bus, the MPU-9250 driver, the data-ready source.
+// Allocates once.
 #pragma once
 
 #include <memory>
 #include <string>
 
+#include "ahrs/drivers/mpu9250.hpp"
 #include "ahrs/drivers/sample_source.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/loop.hpp"
@@ -18,6 +20,31 @@ class SimDataReady;
 }  // namespace ahrs::drivers
 
 namespace ahrs::firmware::run {
+
+// The production ImuSource: one driver read per data-ready event, the driver's recovery step on
+// a data-ready timeout. Knows nothing of simulated chips or injected faults.
+class DriverSource final : public ImuSource {
+ public:
+  explicit DriverSource(drivers::Mpu9250& drv) noexcept : drv_(drv) {}
+  [[nodiscard]] hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override;
+  [[nodiscard]] hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override;
+  [[nodiscard]] bool recovering() const noexcept override { return !drv_.running(); }
+  [[nodiscard]] drivers::HealthCounters health() const noexcept override { return drv_.health(); }
+  [[nodiscard]] const char* last_error() const noexcept override { return error_; }
+
+ private:
+  hal::Status note(hal::Status s) noexcept;  // keeps the driver's message of a failure
+
+  drivers::Mpu9250& drv_;
+  char error_[200] = {};
+};
+
+// The chip configuration that RunConfig selects: gyro/accel full scale, DLPF (SMPLRT_DIV not set).
+[[nodiscard]] drivers::Mpu9250Config chip_config(const RunConfig& cfg) noexcept;
+
+// Sets cfg.smplrt_div for `rate_hz` (1 kHz / (1 + SMPLRT_DIV)). With `exact`, a rate that is not
+// 1000/(1+N) Hz is an error; otherwise the nearest divider is used. Returns "" or the error.
+std::string set_sample_rate(double rate_hz, bool exact, drivers::Mpu9250Config& cfg);
 
 struct DeviceStack {
   DeviceStack();

@@ -1,0 +1,95 @@
+// The simulated device of `ahrs run` (sim-spi:, sim-i2c:): the sample source (synthetic motion or
+// a recording), the simulated MPU-9250, its own data-ready or the strobe by a timer, and the faults
+// that --inject asks for. Allocates at start-up only.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "ahrs/drivers/sample_source.hpp"
+#include "ahrs/drivers/sim_mpu9250.hpp"
+#include "ahrs/firmware/run/config.hpp"
+#include "ahrs/firmware/run/devices.hpp"
+#include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/hal/clock.hpp"
+#include "ahrs/hal/register_bus.hpp"
+
+namespace ahrs::firmware::run {
+
+// Scheduled chip faults (reset-at:S, dead-at:S), by the chip's sample tick (tick 1 = the first sample).
+struct ChipFaultSchedule {
+  static constexpr std::size_t kMaxResets = 8;
+  std::array<std::uint32_t, kMaxResets> reset_ticks{};  // power-on reset when the chip reaches this tick
+  std::size_t n_resets = 0;
+  std::size_t next_reset = 0;
+  std::uint32_t dead_tick = 0;  // 0 = never: the chip resets and never answers again
+  bool dead = false;
+};
+
+// What an --inject list asks for.
+struct FaultSpec {
+  drivers::SimDataReadyFaults drdy;  // drdy-miss:N, drdy-late:N
+  drivers::SimFaults chip;           // fail-every:N, stuck-data, mag-overflow
+  ChipFaultSchedule schedule;        // reset-at:SECONDS, dead-at:SECONDS
+};
+
+// Parses an --inject list such as "drdy-miss:10,reset-at:4" into `out`; `rate_hz` (the sample
+// rate) turns seconds into sample ticks. Returns "" or the error message for the user.
+std::string parse_fault_spec(const std::string& spec, double rate_hz, FaultSpec& out);
+
+// The ImuSource of a simulated device, around the production adapter: when a timer strobes the
+// chip, each event first loads the chip's next sample; the scheduled chip faults are applied when due.
+class SimImuSource final : public ImuSource {
+ public:
+  SimImuSource(DriverSource& drv, drivers::SimMpu9250& sim, bool strobe, const ChipFaultSchedule& faults) noexcept
+      : drv_(drv), sim_(sim), strobe_(strobe), faults_(faults) {}
+  [[nodiscard]] hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override;
+  // A data-ready timeout: the chip is not strobed (no timer period, no new sample).
+  [[nodiscard]] hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override;
+  [[nodiscard]] bool recovering() const noexcept override { return drv_.recovering(); }
+  [[nodiscard]] bool finished() const noexcept override { return sim_.exhausted(); }
+  // The recording's / motion's own time, unless a timer strobes the chip (then the timer's times).
+  [[nodiscard]] bool source_time_ns(std::int64_t& t_ns) const noexcept override;
+  [[nodiscard]] drivers::HealthCounters health() const noexcept override { return drv_.health(); }
+  [[nodiscard]] const char* last_error() const noexcept override { return own_error_ ? error_ : drv_.last_error(); }
+
+ private:
+  void apply_faults() noexcept;  // the scheduled faults due at the chip's current sample tick
+
+  DriverSource& drv_;
+  drivers::SimMpu9250& sim_;
+  bool strobe_;
+  ChipFaultSchedule faults_;
+  bool own_error_ = false;  // the last failure was the sample source's, not the driver's
+  char error_[200] = {};
+};
+
+// The parts of a simulated device, built in this order by the functions below.
+struct SimDevice {
+  std::unique_ptr<drivers::SampleSource> source;
+  std::unique_ptr<drivers::SimMpu9250> chip;
+  std::unique_ptr<drivers::SimDataReady> drdy;  // null when a timer strobes the chip
+  FaultSpec faults;
+  std::unique_ptr<SimImuSource> imu;
+};
+
+// The sample source of cfg.device: synthetic motion at `rate_hz`, or the recording, read into
+// `recording` (its rate replaces `rate_hz` unless a timer drives the device). Sets `description`.
+// Returns "" or the error message.
+std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayData& recording,
+                            std::string& description, SimDevice& sim);
+
+// The simulated chip over sim.source on `clock` with the faults of cfg.inject, and its own
+// data-ready unless cfg.drdy is a timer (`vclock`: the virtual clock it sets, or null). `bus` is
+// the chip's SPI or I2C side. Returns "" or the error message.
+std::string open_sim_chip(const RunConfig& cfg, double rate_hz, hal::Clock& clock, hal::VirtualClock* vclock,
+                          SimDevice& sim, hal::RegisterBus*& bus);
+
+// The ImuSource of the simulated device over the started driver's adapter.
+ImuSource& attach_sim_imu(const RunConfig& cfg, DriverSource& drv, SimDevice& sim);
+
+}  // namespace ahrs::firmware::run

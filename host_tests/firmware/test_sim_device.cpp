@@ -1,0 +1,137 @@
+// The simulated device's pieces on their own: the --inject parser (accepted and rejected lists,
+// with the messages), the SMPLRT_DIV choice for a rate, and the production adapter carrying no
+// simulation (no source time, never finished).
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "ahrs/firmware/run/devices.hpp"
+#include "ahrs/firmware/run/sim_device.hpp"
+
+using namespace ahrs;
+using namespace ahrs::firmware::run;
+
+namespace {
+const char* const kUsage =
+    "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
+}
+
+TEST(InjectSpec, EmptyListInjectsNothing) {
+  FaultSpec f;
+  EXPECT_EQ(parse_fault_spec("", 200.0, f), "");
+  EXPECT_EQ(f.drdy.miss_every_nth, 0u);
+  EXPECT_EQ(f.drdy.late_every_nth, 0u);
+  EXPECT_EQ(f.chip.fail_every_nth, 0u);
+  EXPECT_FALSE(f.chip.stuck_data);
+  EXPECT_FALSE(f.chip.mag_overflow);
+  EXPECT_EQ(f.schedule.n_resets, 0u);
+  EXPECT_EQ(f.schedule.dead_tick, 0u);
+}
+
+TEST(InjectSpec, AcceptedItemsFillTheirFields) {
+  FaultSpec f;
+  ASSERT_EQ(parse_fault_spec("drdy-miss:10,drdy-late:7,fail-every:50,stuck-data,mag-overflow", 200.0, f), "");
+  EXPECT_EQ(f.drdy.miss_every_nth, 10u);
+  EXPECT_EQ(f.drdy.late_every_nth, 7u);
+  EXPECT_EQ(f.chip.fail_every_nth, 50u);
+  EXPECT_TRUE(f.chip.stuck_data);
+  EXPECT_TRUE(f.chip.mag_overflow);
+}
+
+TEST(InjectSpec, ResetAndDeadTimesBecomeSampleTicks) {
+  FaultSpec f;
+  ASSERT_EQ(parse_fault_spec("reset-at:2,reset-at:4.5,dead-at:9", 200.0, f), "");
+  ASSERT_EQ(f.schedule.n_resets, 2u);
+  EXPECT_EQ(f.schedule.reset_ticks[0], 401u);  // tick 1 = t 0
+  EXPECT_EQ(f.schedule.reset_ticks[1], 901u);
+  EXPECT_EQ(f.schedule.dead_tick, 1801u);
+  FaultSpec g;
+  ASSERT_EQ(parse_fault_spec("reset-at:1", 100.0, g), "");
+  EXPECT_EQ(g.schedule.reset_ticks[0], 101u);
+}
+
+TEST(InjectSpec, RejectedItemsSayWhy) {
+  struct Case {
+    const char* spec;
+    std::string message;
+  };
+  const Case cases[] = {
+      {"drdy-miss:0", "--inject drdy-miss:0: N must be a positive integer"},
+      {"drdy-late:-3", "--inject drdy-late:-3: N must be a positive integer"},
+      {"fail-every:x", "--inject fail-every:x: N must be a positive integer"},
+      {"drdy-miss", std::string("--inject 'drdy-miss': ") + kUsage},
+      {"stuck-data:2", std::string("--inject 'stuck-data:2': ") + kUsage},
+      {"bogus", std::string("--inject 'bogus': ") + kUsage},
+      {"drdy-miss:3,,", std::string("--inject '': ") + kUsage},
+      {"reset-at", "--inject reset-at: SECONDS must be a number > 0"},
+      {"reset-at:0", "--inject reset-at:0: SECONDS must be a number > 0"},
+      {"dead-at:-1", "--inject dead-at:-1: SECONDS must be a number > 0"},
+      {"reset-at:2s", "--inject reset-at:2s: SECONDS must be a number > 0"},
+      {"reset-at:1e7", "--inject reset-at:1e7: SECONDS must be a number > 0"},
+      {"reset-at:4,reset-at:2", "--inject reset-at:2: reset-at times must increase"},
+      {"reset-at:1,reset-at:2,reset-at:3,reset-at:4,reset-at:5,reset-at:6,reset-at:7,reset-at:8,reset-at:9",
+       "--inject reset-at:9: at most 8 reset-at faults"},
+  };
+  for (const Case& c : cases) {
+    FaultSpec f;
+    EXPECT_EQ(parse_fault_spec(c.spec, 200.0, f), c.message) << c.spec;
+  }
+}
+
+TEST(InjectSpec, DataReadyFaultsNeedTheSimulatedDataReady) {
+  RunConfig cfg;
+  ASSERT_EQ(parse_device("sim-spi:synthetic", cfg.device), "");
+  cfg.drdy.kind = DrdyKind::Timer;
+  cfg.drdy.timer_rate_hz = 200.0;
+  cfg.inject = "drdy-late:5";
+  DeviceStack dev;
+  EXPECT_EQ(open_device(cfg, dev), "--inject drdy-*: needs the simulated chip's own data-ready (--drdy auto)");
+  RunConfig real;
+  ASSERT_EQ(parse_device("i2c:/dev/i2c-1:0x68", real.device), "");
+  real.inject = "stuck-data";
+  DeviceStack dev2;
+  EXPECT_EQ(open_device(real, dev2), "--inject works on simulated devices only");
+}
+
+TEST(DeviceSampleRate, DividerFromTheDriverHelperAndTheSameMessages) {
+  drivers::Mpu9250Config mc;
+  EXPECT_EQ(set_sample_rate(200.0, true, mc), "");
+  EXPECT_EQ(mc.smplrt_div, 4u);
+  EXPECT_EQ(set_sample_rate(1000.0, true, mc), "");
+  EXPECT_EQ(mc.smplrt_div, 0u);
+  EXPECT_EQ(set_sample_rate(1000.0 / 256.0, true, mc), "");
+  EXPECT_EQ(mc.smplrt_div, 255u);
+  EXPECT_EQ(set_sample_rate(190.0, true, mc),
+            "sample rate 190 Hz is not 1000/(1+N) Hz for an integer N (nearest: 200 Hz with SMPLRT_DIV 4)");
+  EXPECT_EQ(set_sample_rate(3.0, true, mc), "sample rate 3 Hz is below the chip's 1000/256 Hz");
+  EXPECT_EQ(set_sample_rate(3.0, false, mc), "sample rate 3 Hz is below the chip's 1000/256 Hz");
+  // A recording keeps its rate: the nearest divider, no error.
+  EXPECT_EQ(set_sample_rate(190.0, false, mc), "");
+  EXPECT_EQ(mc.smplrt_div, 4u);
+}
+
+TEST(DeviceChipConfig, RangesAndFilterFromTheRunConfig) {
+  namespace m = drivers::mpu9250;
+  RunConfig cfg;
+  cfg.gyro_range_dps = 500;
+  cfg.accel_range_g = 4;
+  cfg.dlpf_hz = 20;
+  const drivers::Mpu9250Config mc = chip_config(cfg);
+  EXPECT_EQ(mc.gyro_range, m::GyroRange::Dps500);
+  EXPECT_EQ(mc.accel_range, m::AccelRange::G4);
+  EXPECT_EQ(mc.gyro_dlpf, m::GyroDlpf::Bw20Hz);
+  EXPECT_EQ(mc.accel_dlpf, m::AccelDlpf::Bw21_2Hz);
+}
+
+TEST(DeviceSources, TheSimulatedSourceWrapsTheProductionAdapter) {
+  RunConfig cfg;
+  ASSERT_EQ(parse_device("sim-i2c:synthetic", cfg.device), "");
+  cfg.duration_s = 1.0;
+  DeviceStack dev;
+  ASSERT_EQ(open_device(cfg, dev), "");
+  ASSERT_NE(dev.sim, nullptr);
+  ASSERT_NE(dev.sim_drdy, nullptr);
+  EXPECT_EQ(dev.drdy, static_cast<hal::DataReady*>(dev.sim_drdy));
+  EXPECT_NE(dynamic_cast<SimImuSource*>(dev.imu), nullptr);
+  EXPECT_EQ(dev.sample_rate_hz, 200.0);
+}
