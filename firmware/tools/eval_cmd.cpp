@@ -59,225 +59,248 @@ std::string jrow(const Row& r) {
          n(r.b.inclination_deg) + ",\"roll_deg\":" + n(r.e.rpy_deg[0]) + ",\"pitch_deg\":" + n(r.e.rpy_deg[1]) +
          ",\"yaw_deg\":" + n(r.e.rpy_deg[2]) + "}";
 }
-}  // namespace
-}  // namespace tools
 
-int cmd_eval(int argc, char** argv) {
-  using namespace tools;
-  CLI::App app{
-      "Evaluates every recording of a folder (or the given files): per file and as the mean over files, BROAD's\n"
-      "metrics (total / heading / inclination RMSE, degrees, moving samples) and the paper's roll / pitch / yaw\n"
-      "RMSE (Tables 3 and 6), for the estimator (built-in default: robust) and, with --estimator ekf+comp, the\n"
-      "paper's compensator with gains fitted in-sample (on the same file, as the paper does) and cross-validated\n"
-      "(fitted on all the other files, leave-one-file-out). Parameters: --params, else the built-in\n"
-      "firmware/tools/default_params.toml; the compensator gains of the params file are not used here (they\n"
-      "are fitted). The robust estimator's leave-one-file-out figure needs a parameter search per left-out\n"
-      "file: `ahrs tune --robust --cross-validate` (README).",
-      argv[0]};
+struct EvalOptions {
   std::vector<std::string> inputs;
   std::string params_path, estimator, regulator = "fixed";
   bool json = false, markdown = false, quiet = false, placebo = false, ablation = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
-  app.add_option("DIR", inputs, "folder of .csv/.csv.gz recordings, or files")->required();
-  app.add_option("--estimator", estimator,
+};
+
+constexpr const char* kEvalHelp =
+    "Evaluates every recording of a folder (or the given files): per file and as the mean over files, BROAD's\n"
+    "metrics (total / heading / inclination RMSE, degrees, moving samples) and the paper's roll / pitch / yaw\n"
+    "RMSE (Tables 3 and 6), for the estimator (built-in default: robust) and, with --estimator ekf+comp, the\n"
+    "paper's compensator with gains fitted in-sample (on the same file, as the paper does) and cross-validated\n"
+    "(fitted on all the other files, leave-one-file-out). Parameters: --params, else the built-in\n"
+    "firmware/tools/default_params.toml; the compensator gains of the params file are not used here (they\n"
+    "are fitted). The robust estimator's leave-one-file-out figure needs a parameter search per left-out\n"
+    "file: `ahrs tune --robust --cross-validate` (README).";
+
+void add_eval_options(CLI::App& app, EvalOptions& o) {
+  app.add_option("DIR", o.inputs, "folder of .csv/.csv.gz recordings, or files")->required();
+  app.add_option("--estimator", o.estimator,
                  "robust | ekf (EKF table only) | ekf+comp (EKF, and the compensator fitted in-sample and "
                  "cross-validated); default: the params file's `estimator` (built-in: " +
                      std::string(core::to_string(io::default_params().kind)) + ")");
-  app.add_option("--params", params_path, "EKF parameters (TOML) instead of the built-in ones");
-  app.add_option("--regulator", regulator,
+  app.add_option("--params", o.params_path, "EKF parameters (TOML) instead of the built-in ones");
+  app.add_option("--regulator", o.regulator,
                  "regulator of the evaluated compensator: fixed (fitted eps) | running (causal mean of p) | "
                  "offline (Eq. 28, whole-record mean of p)")
       ->capture_default_str();
-  app.add_flag("--placebo", placebo,
+  app.add_flag("--placebo", o.placebo,
                "also fit the placebo regressors [t, t^2, 1] instead of [Psi, int Psi, 1] (METHOD.md section 10), "
                "in-sample and cross-validated (text output only)");
-  app.add_flag("--ablation", ablation,
+  app.add_flag("--ablation", o.ablation,
                "robust estimator: the mean total / inclination RMSE with each mechanism switched off alone "
                "(the [robust] switches: bias_rest, bias_motion, heading_only, mag_gating, mag_offset, "
                "acc_lowpass), as a Markdown table, beside all on");
-  app.add_flag("--markdown", markdown, "print Markdown tables (for the README) instead of the text tables");
-  app.add_flag("--json", json, "print a JSON summary to stdout instead of the tables");
-  app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
-  app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
-  app.add_flag("--quiet,-q", quiet, "no progress on stderr");
+  app.add_flag("--markdown", o.markdown, "print Markdown tables (for the README) instead of the text tables");
+  app.add_flag("--json", o.json, "print a JSON summary to stdout instead of the tables");
+  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)");
+  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)");
+  app.add_flag("--quiet,-q", o.quiet, "no progress on stderr");
+}
+
+int fail(const char* prog, const std::string& error, int code) {
+  std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+  return code;
+}
+
+// --ablation: the robust estimator with each of its switches off alone, as a Markdown table.
+int print_ablation(const char* prog, const EvalOptions& o, const std::vector<io::ReplayData>& data,
+                   const core::EstimatorParams& base, const std::string& source) {
+  if (base.kind != core::EstimatorKind::Robust) {
+    std::fprintf(stderr, "%s: --ablation switches the robust estimator's mechanisms: use --estimator robust\n", prog);
+    return 2;
+  }
+  std::vector<const io::ReplayData*> scored;
+  for (const auto& d : data) scored.push_back(&d);
+  std::string error;
+  MeanRmse all_on;
+  if (!mean_rmse(scored, base, o.threads, o.max_samples, all_on, error)) return fail(prog, error, 1);
+  const double t0 = all_on.total_deg;
+  std::printf("Robust estimator, parameters: %s; mean over %zu files, BROAD RMSE [deg]\n\n", source.c_str(),
+              data.size());
+  std::printf("| mechanism switched off | total | inclination | change of the total | worst file (total) |\n");
+  std::printf("|---|---|---|---|---|\n");
+  std::printf("| (none: all on) | %.2f | %.2f | – | %.2f |\n", t0, all_on.inclination_deg,
+              *std::max_element(all_on.per_file_total_deg.begin(), all_on.per_file_total_deg.end()));
+  for (const auto& f : core::kRobustBoolFields) {
+    core::EstimatorParams p = base;
+    if (!(p.robust.*f.member)) continue;
+    p.robust.*f.member = false;
+    MeanRmse m;
+    if (!mean_rmse(scored, p, o.threads, o.max_samples, m, error)) return fail(prog, error, 1);
+    const double t = m.total_deg;
+    std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.what, t, m.inclination_deg,
+                100.0 * (t - t0) / t0, *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
+  }
+  return 0;
+}
+
+// What the tables show: the files' evaluations and their means.
+struct EvalReport {
+  std::vector<FileEval> ev;
+  bool comp = false;     // the compensator, in-sample
+  bool cv = false;       // and cross-validated
+  bool placebo = false;  // the placebo regressors too
+  std::string label, source, estimator;
+  const char* reg = "";
+  core::NavFrame frame{};
+  Row m0{}, m1{}, m2{}, m3{}, m4{};  // means: estimator, in-sample, cross-validated, placebo in, placebo cv
+};
+
+void compute_means(EvalReport& r) {
+  for (const auto& f : r.ev) {
+    if (r.placebo) {
+      add(r.m3, row(f.placebo_in.comp));
+      if (r.cv) add(r.m4, row(f.placebo_cv.comp));
+    }
+    add(r.m0, row(f.ekf.raw));
+    if (r.comp) add(r.m1, row(f.in_sample.comp));
+    if (r.cv) add(r.m2, row(f.cv.comp));
+  }
+  const double k = 1.0 / static_cast<double>(r.ev.size());
+  r.m0 = scale(r.m0, k);
+  r.m1 = scale(r.m1, k);
+  r.m2 = scale(r.m2, k);
+  r.m3 = scale(r.m3, k);
+  r.m4 = scale(r.m4, k);
+}
+
+void print_json(const EvalReport& r) {
+  std::string s = "{\"params\":" + json_string(r.source) + ",\"estimator\":" + json_string(r.estimator) +
+                  ",\"regulator\":\"" + r.reg + "\",\"files\":[";
+  for (std::size_t i = 0; i < r.ev.size(); ++i) {
+    const auto& f = r.ev[i];
+    s += std::string(i ? "," : "") + "{\"trial\":" + json_string(f.trial) + ",\"n\":" + std::to_string(f.ekf.raw.broad().n) +
+         ",\"ekf\":" + jrow(row(f.ekf.raw));
+    if (r.comp) s += ",\"in_sample\":" + jrow(row(f.in_sample.comp));
+    if (r.cv) s += ",\"cross_validated\":" + jrow(row(f.cv.comp));
+    s += "}";
+  }
+  s += "],\"mean\":{\"ekf\":" + jrow(r.m0);
+  if (r.comp) s += ",\"in_sample\":" + jrow(r.m1);
+  if (r.cv) s += ",\"cross_validated\":" + jrow(r.m2);
+  s += "}}\n";
+  std::fputs(s.c_str(), stdout);
+}
+
+// One Markdown table: a row per file and the mean, cells from `cell_of`.
+void print_markdown_table(const EvalReport& r, const char* first, const char* in, const char* both,
+                          std::string (*cell_of)(const Row&)) {
+  std::printf("| trial | %s |%s\n", first, r.comp ? (r.cv ? both : in) : "");
+  std::printf("|---|---|%s\n", r.comp ? (r.cv ? "---|---|" : "---|") : "");
+  for (const auto& f : r.ev) {
+    std::printf("| %s | %s |", f.trial.c_str(), cell_of(row(f.ekf.raw)).c_str());
+    if (r.comp) std::printf(" %s |", cell_of(row(f.in_sample.comp)).c_str());
+    if (r.cv) std::printf(" %s |", cell_of(row(f.cv.comp)).c_str());
+    std::printf("\n");
+  }
+  std::printf("| **mean** | **%s** |", cell_of(r.m0).c_str());
+  if (r.comp) std::printf(" **%s** |", cell_of(r.m1).c_str());
+  if (r.cv) std::printf(" **%s** |", cell_of(r.m2).c_str());
+}
+
+void print_markdown(const EvalReport& r) {
+  std::printf("BROAD metric, total / heading / inclination RMSE [deg] over moving samples%s\n\n",
+              r.comp ? (std::string("; compensator regulator: ") + r.reg).c_str() : "");
+  print_markdown_table(r, r.label.c_str(), " comp. in-sample |", " comp. in-sample | comp. cross-validated |", cell);
+  std::printf("\n\nPaper's metric, roll / pitch / yaw RMSE [deg] (Euler ZYX in %s, differences wrapped)\n\n",
+              io::to_string(r.frame));
+  print_markdown_table(r, (r.label + " (before)").c_str(), " after, in-sample |",
+                       " after, in-sample | after, cross-validated |", cell_euler);
+  std::printf("\n");
+  if (r.comp)
+    std::printf("\nMean total RMSE change vs the EKF: in-sample %s%s\n", pct(r.m1.b.total_deg, r.m0.b.total_deg).c_str(),
+                r.cv ? (", cross-validated " + pct(r.m2.b.total_deg, r.m0.b.total_deg)).c_str() : "");
+}
+
+void print_text(const EvalReport& r) {
+  std::printf("EKF parameters: %s; compensator regulator: %s\n", r.source.c_str(), r.comp ? r.reg : "(none)");
+  std::printf("  %-22s %7s %7s %7s   %7s %7s %7s\n", "RMSE [deg]", "total", "heading", "incl.", "roll", "pitch", "yaw");
+  for (const auto& f : r.ev) {
+    std::printf("%s (%zu scored samples)\n", f.trial.c_str(), f.ekf.raw.broad().n);
+    print_row(r.label.c_str(), row(f.ekf.raw));
+    if (r.comp) print_row("comp. in-sample", row(f.in_sample.comp));
+    if (r.cv) print_row("comp. cross-validated", row(f.cv.comp));
+    if (r.placebo) print_row("placebo in-sample", row(f.placebo_in.comp));
+    if (r.placebo && r.cv) print_row("placebo cross-valid.", row(f.placebo_cv.comp));
+  }
+  std::printf("mean over %zu files\n", r.ev.size());
+  print_row(r.label.c_str(), r.m0);
+  if (r.comp) print_row("comp. in-sample", r.m1);
+  if (r.cv) print_row("comp. cross-validated", r.m2);
+  if (r.placebo) print_row("placebo in-sample", r.m3);
+  if (r.placebo && r.cv) print_row("placebo cross-valid.", r.m4);
+  if (!r.comp) return;
+  std::printf("total RMSE change vs the EKF: in-sample %s", pct(r.m1.b.total_deg, r.m0.b.total_deg).c_str());
+  if (r.cv) std::printf(", cross-validated (files not tuned on) %s", pct(r.m2.b.total_deg, r.m0.b.total_deg).c_str());
+  std::printf("\n");
+  if (r.placebo) {
+    std::printf("placebo [t, t^2, 1] total RMSE change vs the EKF: in-sample %s", pct(r.m3.b.total_deg, r.m0.b.total_deg).c_str());
+    if (r.cv) std::printf(", cross-validated %s", pct(r.m4.b.total_deg, r.m0.b.total_deg).c_str());
+    std::printf("\n");
+  }
+}
+
+// Evaluates the files (and fits the compensator) and prints the tables of the chosen output.
+int evaluate_and_print(const char* prog, const EvalOptions& o, const std::vector<io::ReplayData>& data,
+                       const core::EstimatorParams& base, const std::string& source) {
+  EvalReport r;
+  r.comp = base.kind == core::EstimatorKind::EkfComp;
+  r.label = base.kind == core::EstimatorKind::Robust ? "robust" : "EKF";
+  SetEvalOptions so;
+  so.threads = o.threads;
+  so.quiet = o.quiet;
+  so.compensate = r.comp;
+  so.regulator = base.comp.regulator;
+  so.placebo = o.placebo && r.comp;
+  if (o.placebo && (o.json || o.markdown || !r.comp)) {
+    std::fprintf(stderr, "%s: --placebo needs --estimator ekf+comp and the text output\n", prog);
+    return 2;
+  }
+  core::CompensatorParams pooled;
+  std::string error;
+  if (!evaluate_set(data, base, so, r.ev, pooled, error)) return fail(prog, error, 1);
+  r.cv = r.comp && r.ev.size() >= 2;
+  r.placebo = so.placebo;
+  r.source = source;
+  r.estimator = o.estimator;
+  r.reg = io::to_string(base.comp.regulator);
+  r.frame = base.ekf.frame;
+  compute_means(r);
+  if (o.json) print_json(r);
+  else if (o.markdown) print_markdown(r);
+  else print_text(r);
+  return 0;
+}
+
+}  // namespace
+}  // namespace tools
+
+int cmd_eval(int argc, char** argv) {
+  using namespace tools;
+  CLI::App app{kEvalHelp, argv[0]};
+  EvalOptions o;
+  add_eval_options(app, o);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }
+  const char* prog = argv[0];
   core::EstimatorParams base;
   std::string source, error;
-  if (!resolve_params(params_path, estimator, regulator, base, source, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
+  if (!resolve_params(o.params_path, o.estimator, o.regulator, base, source, error)) return fail(prog, error, 2);
   std::vector<std::string> files;
-  if (!expand_inputs(inputs, files, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
+  if (!expand_inputs(o.inputs, files, error)) return fail(prog, error, 2);
   std::vector<io::ReplayData> data;
-  if (!load_scored(files, data, max_samples, threads, quiet, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
-  if (ablation) {
-    if (base.kind != core::EstimatorKind::Robust) {
-      std::fprintf(stderr, "%s: --ablation switches the robust estimator's mechanisms: use --estimator robust\n", argv[0]);
-      return 2;
-    }
-    std::vector<const io::ReplayData*> scored;
-    for (const auto& d : data) scored.push_back(&d);
-    auto mean_of = [&](const core::EstimatorParams& p, double& t, double& in, std::vector<double>& per) {
-      MeanRmse m;
-      if (!mean_rmse(scored, p, threads, max_samples, m, error)) return false;
-      t = m.total_deg;
-      in = m.inclination_deg;
-      per = m.per_file_total_deg;
-      return true;
-    };
-    double t0 = 0.0, i0 = 0.0;
-    std::vector<double> per0;
-    if (!mean_of(base, t0, i0, per0)) {
-      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-      return 1;
-    }
-    std::printf("Robust estimator, parameters: %s; mean over %zu files, BROAD RMSE [deg]\n\n", source.c_str(),
-                data.size());
-    std::printf("| mechanism switched off | total | inclination | change of the total | worst file (total) |\n");
-    std::printf("|---|---|---|---|---|\n");
-    std::printf("| (none: all on) | %.2f | %.2f | – | %.2f |\n", t0, i0, *std::max_element(per0.begin(), per0.end()));
-    for (const auto& f : core::kRobustBoolFields) {
-      core::EstimatorParams p = base;
-      if (!(p.robust.*f.member)) continue;
-      p.robust.*f.member = false;
-      double t = 0.0, in = 0.0;
-      std::vector<double> per;
-      if (!mean_of(p, t, in, per)) {
-        std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-        return 1;
-      }
-      std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.what, t, in, 100.0 * (t - t0) / t0,
-                  *std::max_element(per.begin(), per.end()));
-    }
-    return 0;
-  }
-  const bool comp = base.kind == core::EstimatorKind::EkfComp;
-  const std::string label = base.kind == core::EstimatorKind::Robust ? "robust" : "EKF";
-  SetEvalOptions so;
-  so.threads = threads;
-  so.quiet = quiet;
-  so.compensate = comp;
-  so.regulator = base.comp.regulator;
-  so.placebo = placebo && comp;
-  if (placebo && (json || markdown || !comp)) {
-    std::fprintf(stderr, "%s: --placebo needs --estimator ekf+comp and the text output\n", argv[0]);
-    return 2;
-  }
-  std::vector<FileEval> ev;
-  core::CompensatorParams pooled;
-  if (!evaluate_set(data, base, so, ev, pooled, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 1;
-  }
-  const bool cv = comp && ev.size() >= 2;
-  Row m0{}, m1{}, m2{}, m3{}, m4{};
-  for (const auto& f : ev) {
-    if (so.placebo) {
-      add(m3, row(f.placebo_in.comp));
-      if (cv) add(m4, row(f.placebo_cv.comp));
-    }
-    add(m0, row(f.ekf.raw));
-    if (comp) add(m1, row(f.in_sample.comp));
-    if (cv) add(m2, row(f.cv.comp));
-  }
-  const double k = 1.0 / static_cast<double>(ev.size());
-  m0 = scale(m0, k);
-  m1 = scale(m1, k);
-  m2 = scale(m2, k);
-  m3 = scale(m3, k);
-  m4 = scale(m4, k);
-  const char* reg = io::to_string(base.comp.regulator);
-
-  if (json) {
-    std::string s = "{\"params\":" + json_string(source) + ",\"estimator\":" + json_string(estimator) +
-                    ",\"regulator\":\"" + reg + "\",\"files\":[";
-    for (std::size_t i = 0; i < ev.size(); ++i) {
-      const auto& f = ev[i];
-      s += std::string(i ? "," : "") + "{\"trial\":" + json_string(f.trial) + ",\"n\":" + std::to_string(f.ekf.raw.broad().n) +
-           ",\"ekf\":" + jrow(row(f.ekf.raw));
-      if (comp) s += ",\"in_sample\":" + jrow(row(f.in_sample.comp));
-      if (cv) s += ",\"cross_validated\":" + jrow(row(f.cv.comp));
-      s += "}";
-    }
-    s += "],\"mean\":{\"ekf\":" + jrow(m0);
-    if (comp) s += ",\"in_sample\":" + jrow(m1);
-    if (cv) s += ",\"cross_validated\":" + jrow(m2);
-    s += "}}\n";
-    std::fputs(s.c_str(), stdout);
-    return 0;
-  }
-  if (markdown) {
-    std::printf("BROAD metric, total / heading / inclination RMSE [deg] over moving samples%s\n\n",
-                comp ? (std::string("; compensator regulator: ") + reg).c_str() : "");
-    std::printf("| trial | %s |%s\n", label.c_str(), comp ? (cv ? " comp. in-sample | comp. cross-validated |" : " comp. in-sample |") : "");
-    std::printf("|---|---|%s\n", comp ? (cv ? "---|---|" : "---|") : "");
-    for (const auto& f : ev) {
-      std::printf("| %s | %s |", f.trial.c_str(), cell(row(f.ekf.raw)).c_str());
-      if (comp) std::printf(" %s |", cell(row(f.in_sample.comp)).c_str());
-      if (cv) std::printf(" %s |", cell(row(f.cv.comp)).c_str());
-      std::printf("\n");
-    }
-    std::printf("| **mean** | **%s** |", cell(m0).c_str());
-    if (comp) std::printf(" **%s** |", cell(m1).c_str());
-    if (cv) std::printf(" **%s** |", cell(m2).c_str());
-    std::printf("\n\nPaper's metric, roll / pitch / yaw RMSE [deg] (Euler ZYX in %s, differences wrapped)\n\n",
-                io::to_string(base.ekf.frame));
-    std::printf("| trial | %s (before) |%s\n", label.c_str(), comp ? (cv ? " after, in-sample | after, cross-validated |" : " after, in-sample |") : "");
-    std::printf("|---|---|%s\n", comp ? (cv ? "---|---|" : "---|") : "");
-    for (const auto& f : ev) {
-      std::printf("| %s | %s |", f.trial.c_str(), cell_euler(row(f.ekf.raw)).c_str());
-      if (comp) std::printf(" %s |", cell_euler(row(f.in_sample.comp)).c_str());
-      if (cv) std::printf(" %s |", cell_euler(row(f.cv.comp)).c_str());
-      std::printf("\n");
-    }
-    std::printf("| **mean** | **%s** |", cell_euler(m0).c_str());
-    if (comp) std::printf(" **%s** |", cell_euler(m1).c_str());
-    if (cv) std::printf(" **%s** |", cell_euler(m2).c_str());
-    std::printf("\n");
-    if (comp)
-      std::printf("\nMean total RMSE change vs the EKF: in-sample %s%s\n", pct(m1.b.total_deg, m0.b.total_deg).c_str(),
-                  cv ? (", cross-validated " + pct(m2.b.total_deg, m0.b.total_deg)).c_str() : "");
-    return 0;
-  }
-  std::printf("EKF parameters: %s; compensator regulator: %s\n", source.c_str(), comp ? reg : "(none)");
-  std::printf("  %-22s %7s %7s %7s   %7s %7s %7s\n", "RMSE [deg]", "total", "heading", "incl.", "roll", "pitch", "yaw");
-  for (const auto& f : ev) {
-    std::printf("%s (%zu scored samples)\n", f.trial.c_str(), f.ekf.raw.broad().n);
-    print_row(label.c_str(), row(f.ekf.raw));
-    if (comp) print_row("comp. in-sample", row(f.in_sample.comp));
-    if (cv) print_row("comp. cross-validated", row(f.cv.comp));
-    if (so.placebo) print_row("placebo in-sample", row(f.placebo_in.comp));
-    if (so.placebo && cv) print_row("placebo cross-valid.", row(f.placebo_cv.comp));
-  }
-  std::printf("mean over %zu files\n", ev.size());
-  print_row(label.c_str(), m0);
-  if (comp) print_row("comp. in-sample", m1);
-  if (cv) print_row("comp. cross-validated", m2);
-  if (so.placebo) print_row("placebo in-sample", m3);
-  if (so.placebo && cv) print_row("placebo cross-valid.", m4);
-  if (comp) {
-    std::printf("total RMSE change vs the EKF: in-sample %s", pct(m1.b.total_deg, m0.b.total_deg).c_str());
-    if (cv) std::printf(", cross-validated (files not tuned on) %s", pct(m2.b.total_deg, m0.b.total_deg).c_str());
-    std::printf("\n");
-    if (so.placebo) {
-      std::printf("placebo [t, t^2, 1] total RMSE change vs the EKF: in-sample %s", pct(m3.b.total_deg, m0.b.total_deg).c_str());
-      if (cv) std::printf(", cross-validated %s", pct(m4.b.total_deg, m0.b.total_deg).c_str());
-      std::printf("\n");
-    }
-  }
-  return 0;
+  if (!load_scored(files, data, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
+  if (o.ablation) return print_ablation(prog, o, data, base, source);
+  return evaluate_and_print(prog, o, data, base, source);
 }
 
 }  // namespace ahrs::firmware

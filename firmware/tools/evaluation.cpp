@@ -250,15 +250,27 @@ core::EstimatorParams ekf_pass_params(const core::EstimatorParams& base) {
 }
 }  // namespace
 
-bool evaluate_set(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base, const SetEvalOptions& o,
-                  std::vector<FileEval>& out, core::CompensatorParams& pooled, std::string& error) {
+namespace {
+using Fits = std::array<core::LeastSquares3, 3>;
+
+// The first failure of a parallel pass into error.
+bool all_ok(const std::vector<char>& ok, const std::vector<std::string>& errs, std::string& error) {
+  for (std::size_t i = 0; i < ok.size(); ++i)
+    if (!ok[i]) {
+      error = errs[i];
+      return false;
+    }
+  return true;
+}
+
+// The first pass: the estimator over every file, collecting the fit sums.
+bool ekf_pass(const std::vector<io::ReplayData>& data, const core::EstimatorParams& p1, const SetEvalOptions& o,
+              std::vector<FileEval>& out, std::string& error) {
   const std::size_t n = data.size();
-  out.assign(n, FileEval{});
   std::vector<std::string> errs(n);
   std::vector<char> ok(n, 1);
   std::mutex m;
   std::size_t done = 0;
-  const core::EstimatorParams p1 = ekf_pass_params(base);
   parallel_for(n, o.threads, [&](std::size_t i) {
     RunOptions ro;
     ro.max_samples = o.max_samples;
@@ -274,12 +286,65 @@ bool evaluate_set(const std::vector<io::ReplayData>& data, const core::Estimator
     ++done;
     if (!o.quiet) std::fprintf(stderr, "[ekf %zu/%zu] %s\n", done, n, out[i].trial.c_str());
   });
-  for (std::size_t i = 0; i < n; ++i)
-    if (!ok[i]) {
-      error = errs[i];
+  return all_ok(ok, errs, error);
+}
+
+// The placebo regressors [t, t^2, 1] of one file, fitted in-sample and on the other files.
+bool placebo_runs(const io::ReplayData& d, const core::EstimatorParams& p1, const RunOptions& ro,
+                  const Fits& all_time, std::size_t n, FileEval& f, std::string& err) {
+  Fits others_t = all_time;
+  std::array<core::LeastSquares3::Vec, 3> kin{}, kcv{};
+  for (std::size_t c = 0; c < 3; ++c) {
+    others_t[c].subtract(f.ekf.fit_time[c]);
+    if (!f.ekf.fit_time[c].solve(kin[c]) || (n >= 2 && !others_t[c].solve(kcv[c]))) {
+      err = f.trial + ": placebo fit is singular";
       return false;
     }
-  std::array<core::LeastSquares3, 3> all{}, all_time{};
+  }
+  RunOptions rp = ro;
+  rp.placebo = &kin;
+  if (!run_estimator(d, p1, rp, f.placebo_in, err)) return false;
+  rp.placebo = &kcv;
+  return !(n >= 2 && !run_estimator(d, p1, rp, f.placebo_cv, err));
+}
+
+// One file with the compensator: gains fitted in-sample and on the other files (n >= 2), run.
+bool compensate_file(const io::ReplayData& d, const core::EstimatorParams& base, const core::EstimatorParams& p1,
+                     const SetEvalOptions& o, const Fits& all, const Fits& all_time, std::size_t n, FileEval& f,
+                     std::string& err) {
+  RunOptions ro;
+  ro.max_samples = o.max_samples;
+  Fits others = all;
+  for (std::size_t c = 0; c < 3; ++c) others[c].subtract(f.ekf.fit[c]);
+  f.gains_in = base.comp;
+  f.gains_cv = base.comp;
+  std::string e;
+  if (!fit_compensator(f.ekf.fit, f.gains_in, e)) {
+    err = f.trial + ": in-sample fit: " + e;
+    return false;
+  }
+  if (n >= 2 && !fit_compensator(others, f.gains_cv, e)) {
+    err = f.trial + ": leave-one-out fit: " + e;
+    return false;
+  }
+  core::EstimatorParams pin = base, pcv = base;
+  pin.kind = pcv.kind = core::EstimatorKind::EkfComp;
+  pin.comp = f.gains_in;
+  pcv.comp = f.gains_cv;
+  pin.comp.regulator = pcv.comp.regulator = o.regulator;
+  if (!run_estimator(d, pin, ro, f.in_sample, err)) return false;
+  if (n >= 2 && !run_estimator(d, pcv, ro, f.cv, err)) return false;
+  return !o.placebo || placebo_runs(d, p1, ro, all_time, n, f, err);
+}
+}  // namespace
+
+bool evaluate_set(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base, const SetEvalOptions& o,
+                  std::vector<FileEval>& out, core::CompensatorParams& pooled, std::string& error) {
+  const std::size_t n = data.size();
+  out.assign(n, FileEval{});
+  const core::EstimatorParams p1 = ekf_pass_params(base);
+  if (!ekf_pass(data, p1, o, out, error)) return false;
+  Fits all{}, all_time{};
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t c = 0; c < 3; ++c) {
       all[c].merge(out[i].ekf.fit[c]);
@@ -292,72 +357,20 @@ bool evaluate_set(const std::vector<io::ReplayData>& data, const core::Estimator
     return false;
   }
   if (!o.compensate) return true;
-  done = 0;
+  std::vector<std::string> errs(n);
+  std::vector<char> ok(n, 1);
+  std::mutex m;
+  std::size_t done = 0;
   parallel_for(n, o.threads, [&](std::size_t i) {
-    RunOptions ro;
-    ro.max_samples = o.max_samples;
-    std::array<core::LeastSquares3, 3> others = all;
-    for (std::size_t c = 0; c < 3; ++c) others[c].subtract(out[i].ekf.fit[c]);
-    FileEval& f = out[i];
-    f.gains_in = base.comp;
-    f.gains_cv = base.comp;
-    std::string e;
-    if (!fit_compensator(out[i].ekf.fit, f.gains_in, e)) {
-      errs[i] = f.trial + ": in-sample fit: " + e;
+    if (!compensate_file(data[i], base, p1, o, all, all_time, n, out[i], errs[i])) {
       ok[i] = 0;
       return;
-    }
-    if (n >= 2 && !fit_compensator(others, f.gains_cv, e)) {
-      errs[i] = f.trial + ": leave-one-out fit: " + e;
-      ok[i] = 0;
-      return;
-    }
-    core::EstimatorParams pin = base, pcv = base;
-    pin.kind = pcv.kind = core::EstimatorKind::EkfComp;
-    pin.comp = f.gains_in;
-    pcv.comp = f.gains_cv;
-    pin.comp.regulator = pcv.comp.regulator = o.regulator;
-    if (!run_estimator(data[i], pin, ro, f.in_sample, errs[i])) {
-      ok[i] = 0;
-      return;
-    }
-    if (n >= 2 && !run_estimator(data[i], pcv, ro, f.cv, errs[i])) {
-      ok[i] = 0;
-      return;
-    }
-    if (o.placebo) {
-      std::array<core::LeastSquares3, 3> others_t = all_time;
-      std::array<core::LeastSquares3::Vec, 3> kin{}, kcv{};
-      for (std::size_t c = 0; c < 3; ++c) {
-        others_t[c].subtract(f.ekf.fit_time[c]);
-        if (!f.ekf.fit_time[c].solve(kin[c]) || (n >= 2 && !others_t[c].solve(kcv[c]))) {
-          errs[i] = f.trial + ": placebo fit is singular";
-          ok[i] = 0;
-          return;
-        }
-      }
-      RunOptions rp = ro;
-      rp.placebo = &kin;
-      if (!run_estimator(data[i], p1, rp, f.placebo_in, errs[i])) {
-        ok[i] = 0;
-        return;
-      }
-      rp.placebo = &kcv;
-      if (n >= 2 && !run_estimator(data[i], p1, rp, f.placebo_cv, errs[i])) {
-        ok[i] = 0;
-        return;
-      }
     }
     std::lock_guard<std::mutex> lock(m);
     ++done;
-    if (!o.quiet) std::fprintf(stderr, "[compensator %zu/%zu] %s\n", done, n, f.trial.c_str());
+    if (!o.quiet) std::fprintf(stderr, "[compensator %zu/%zu] %s\n", done, n, out[i].trial.c_str());
   });
-  for (std::size_t i = 0; i < n; ++i)
-    if (!ok[i]) {
-      error = errs[i];
-      return false;
-    }
-  return true;
+  return all_ok(ok, errs, error);
 }
 
 bool mean_rmse(const std::vector<const io::ReplayData*>& data, const core::EstimatorParams& base, unsigned threads,

@@ -37,140 +37,178 @@ bool resolve_params(const std::string& params_path, const std::string& estimator
 }
 }  // namespace tools
 
-int cmd_replay(int argc, char** argv) {
-  using namespace tools;
-  const core::EstimatorParams defaults = io::default_params();
-  CLI::App app{
-      "Sample replay: runs the estimator over a recording in the replay CSV format (plain or gzip) as fast as\n"
-      "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
-      "moving samples with a finite reference) and the paper's roll/pitch/yaw RMSE before and after compensation.\n"
-      "Without --params the built-in parameters are used: firmware/tools/default_params.toml compiled in\n"
-      "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": gyro bias tracking, heading-only magnetometer,\n"
-      "magnetic and acceleration disturbance rejection, parameters `ahrs tune --robust` searched on the 13 BROAD\n"
-      "developer files; --estimator ekf runs the paper's EKF with the start-up gyro bias stage and its\n"
-      "searched parameters, ekf+comp adds the compensator; see the README for the figures on files not tuned\n"
-      "on). Exit status: 0 ok, 1 runtime failure, 2 usage or input error.",
-      argv[0]};
+namespace {
+
+struct ReplayOptions {
   std::string file, params_path, estimator, out_path, regulator;
   bool json = false, quiet = false, allow_truncated = false;
   std::size_t max_samples = 0, out_every = 1;
-  app.add_option("FILE", file, "recording (replay CSV, .csv or .csv.gz)")->required();
-  app.add_option("--estimator", estimator,
+};
+
+std::string replay_help(const core::EstimatorParams& defaults) {
+  return "Sample replay: runs the estimator over a recording in the replay CSV format (plain or gzip) as fast as\n"
+         "possible, writes the estimates (--out) and prints BROAD's metrics (total, heading, inclination RMSE over\n"
+         "moving samples with a finite reference) and the paper's roll/pitch/yaw RMSE before and after compensation.\n"
+         "Without --params the built-in parameters are used: firmware/tools/default_params.toml compiled in\n"
+         "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": gyro bias tracking, heading-only magnetometer,\n"
+         "magnetic and acceleration disturbance rejection, parameters `ahrs tune --robust` searched on the 13 BROAD\n"
+         "developer files; --estimator ekf runs the paper's EKF with the start-up gyro bias stage and its\n"
+         "searched parameters, ekf+comp adds the compensator; see the README for the figures on files not tuned\n"
+         "on). Exit status: 0 ok, 1 runtime failure, 2 usage or input error.";
+}
+
+void add_replay_options(CLI::App& app, ReplayOptions& o, const core::EstimatorParams& defaults) {
+  app.add_option("FILE", o.file, "recording (replay CSV, .csv or .csv.gz)")->required();
+  app.add_option("--estimator", o.estimator,
                  std::string(core::estimator_kind_names()) + " (default: the params file's `estimator`; built-in: " +
                      std::string(core::to_string(defaults.kind)) + ")");
-  app.add_option("--params", params_path, "parameter file (TOML, as written by `ahrs tune`) instead of the built-in one");
-  app.add_option("--out", out_path, "write the estimate CSV here ('-' = stdout, not with --json)");
-  app.add_option("--out-every", out_every, "write only every N-th estimate row (rows 0, N, 2N, ...)")
+  app.add_option("--params", o.params_path, "parameter file (TOML, as written by `ahrs tune`) instead of the built-in one");
+  app.add_option("--out", o.out_path, "write the estimate CSV here ('-' = stdout, not with --json)");
+  app.add_option("--out-every", o.out_every, "write only every N-th estimate row (rows 0, N, 2N, ...)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_flag("--json", json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
-  app.add_option("--max-samples", max_samples, "replay only the first N rows (0 = all)");
-  app.add_option("--regulator", regulator,
+  app.add_flag("--json", o.json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
+  app.add_option("--max-samples", o.max_samples, "replay only the first N rows (0 = all)");
+  app.add_option("--regulator", o.regulator,
                  "override the compensator regulator: fixed (eps from the params) | running (causal mean) | "
                  "offline (Eq. 28 whole-record mean, two passes)");
-  app.add_flag("--quiet,-q", quiet, "no progress or warnings on stderr");
-  app.add_flag("--allow-truncated", allow_truncated, "drop a truncated last line (with a warning) instead of failing");
+  app.add_flag("--quiet,-q", o.quiet, "no progress or warnings on stderr");
+  app.add_flag("--allow-truncated", o.allow_truncated, "drop a truncated last line (with a warning) instead of failing");
+}
+
+// Reads the recording and prints its warnings; 0, else the exit status.
+int read_recording(const char* prog, const ReplayOptions& o, io::ReplayData& data) {
+  io::ReadOptions ro;
+  ro.max_rows = o.max_samples;
+  ro.allow_truncated_last_line = o.allow_truncated;
+  if (!o.quiet) std::fprintf(stderr, "reading %s ...\n", o.file.c_str());
+  std::string error;
+  if (!io::read_replay_csv(o.file, data, error, ro)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    return 2;
+  }
+  if (!o.quiet)
+    for (const auto& w : data.warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
+  return 0;
+}
+
+// --out: opens the estimate CSV with its metadata; 0, else the exit status.
+int open_estimates(const char* prog, const ReplayOptions& o, const core::EstimatorParams& p,
+                   const std::string& source, io::EstimateCsvWriter& writer, tools::RunOptions& opt) {
+  if (o.out_path.empty()) return 0;
+  std::string error;
+  if (!writer.open(o.out_path, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    return 1;
+  }
+  if (!writer.standard_metadata(p, o.file.c_str()) || !writer.metadata("params", source.c_str())) {
+    std::fprintf(stderr, "%s: %s: write failed\n", prog, o.out_path.c_str());
+    return 1;
+  }
+  opt.estimates = &writer;
+  opt.estimates_every = o.out_every;
+  return 0;
+}
+
+// Progress on stderr for long recordings: a line updated in place on a terminal, every 10 % in logs.
+void set_progress(const ReplayOptions& o, const io::ReplayData& data, tools::RunOptions& opt) {
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  if (o.quiet || data.rows.size() <= 20000) return;
+  opt.progress = [tty, last = std::size_t{0}](std::size_t done, std::size_t total) mutable {
+    const std::size_t decile = done * 10 / total;
+    if (!tty && decile == last && done != total) return;  // logs: every 10 %
+    last = decile;
+    std::fprintf(stderr, tty ? "\rreplay: %zu / %zu samples (%3.0f %%)" : "replay: %zu / %zu samples (%3.0f %%)\n",
+                 done, total, 100.0 * static_cast<double>(done) / static_cast<double>(total));
+    if (tty && done == total) std::fputc('\n', stderr);
+  };
+}
+
+void print_json(const ReplayOptions& o, const io::ReplayData& data, const tools::RunResult& r,
+                const std::string& source) {
+  using tools::json_string;
+  const bool scored = data.has_ref && data.has_moving;
+  std::string s = "{\"file\":" + json_string(o.file) + ",\"trial\":" + json_string(tools::trial_name(data)) +
+                  ",\"estimator\":\"" + std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
+                  io::to_string(r.params.comp.regulator) + "\",\"params\":" + json_string(source) + ",\"samples\":" +
+                  std::to_string(r.samples) + ",\"initialising\":" + std::to_string(r.initialising) +
+                  ",\"gaps\":" + std::to_string(data.gap_count) + ",\"scored\":" + (scored ? "true" : "false");
+  if (scored) s += ",\"metrics\":" + tools::metrics_json(r);
+  s += "}\n";
+  std::fputs(s.c_str(), stdout);
+}
+
+void print_text(const ReplayOptions& o, const io::ReplayData& data, const tools::RunResult& r,
+                const std::string& source) {
+  using tools::fmt;
+  const bool comp = r.params.kind == core::EstimatorKind::EkfComp;
+  std::FILE* f = o.out_path == "-" ? stderr : stdout;
+  std::fprintf(f, "file:       %s (%zu samples, %.3f Hz, %zu time gaps)\n", o.file.c_str(), r.samples, data.rate_hz,
+               data.gap_count);
+  std::fprintf(f, "estimator:  %s, regulator %s, params: %s\n", std::string(core::to_string(r.params.kind)).c_str(),
+               io::to_string(r.params.comp.regulator), source.c_str());
+  if (!(data.has_ref && data.has_moving)) {
+    std::fprintf(f, "metrics:    none (the file has no ref_q*/moving columns)\n");
+    return;
+  }
+  const auto b0 = r.raw.broad(), b1 = r.comp.broad();
+  const auto e0 = r.raw.euler(), e1 = r.comp.euler();
+  std::fprintf(f, "scored:     %zu samples (moving = 1, finite reference)\n", b0.n);
+  std::fprintf(f, "BROAD RMSE [deg]     total  heading  inclination\n");
+  std::fprintf(f, "  %-16s %7s  %7s  %7s\n", r.params.kind == core::EstimatorKind::Robust ? "robust" : "EKF",
+               fmt(b0.total_deg).c_str(), fmt(b0.heading_deg).c_str(), fmt(b0.inclination_deg).c_str());
+  if (comp)
+    std::fprintf(f, "  compensated      %7s  %7s  %7s\n", fmt(b1.total_deg).c_str(), fmt(b1.heading_deg).c_str(),
+                 fmt(b1.inclination_deg).c_str());
+  std::fprintf(f, "paper RMSE [deg]      roll    pitch      yaw   (Euler ZYX in %s)\n", io::to_string(r.params.ekf.frame));
+  std::fprintf(f, "  before           %7s  %7s  %7s\n", fmt(e0.rpy_deg[0]).c_str(), fmt(e0.rpy_deg[1]).c_str(),
+               fmt(e0.rpy_deg[2]).c_str());
+  if (comp)
+    std::fprintf(f, "  after            %7s  %7s  %7s\n", fmt(e1.rpy_deg[0]).c_str(), fmt(e1.rpy_deg[1]).c_str(),
+                 fmt(e1.rpy_deg[2]).c_str());
+}
+
+}  // namespace
+
+int cmd_replay(int argc, char** argv) {
+  const core::EstimatorParams defaults = io::default_params();
+  CLI::App app{replay_help(defaults), argv[0]};
+  ReplayOptions o;
+  add_replay_options(app, o, defaults);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     const int rc = app.exit(e);
     return rc == 0 ? 0 : 2;
   }
-  if (json && out_path == "-") {
-    std::fprintf(stderr, "%s: --json and --out - both write to stdout; choose one\n", argv[0]);
+  const char* prog = argv[0];
+  if (o.json && o.out_path == "-") {
+    std::fprintf(stderr, "%s: --json and --out - both write to stdout; choose one\n", prog);
     return 2;
   }
-
   core::EstimatorParams p;
   std::string source, error;
-  if (!resolve_params(params_path, estimator, regulator, p, source, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+  if (!tools::resolve_params(o.params_path, o.estimator, o.regulator, p, source, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
     return 2;
   }
-
   io::ReplayData data;
-  io::ReadOptions ro;
-  ro.max_rows = max_samples;
-  ro.allow_truncated_last_line = allow_truncated;
-  if (!quiet) std::fprintf(stderr, "reading %s ...\n", file.c_str());
-  if (!io::read_replay_csv(file, data, error, ro)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
-  if (!quiet)
-    for (const auto& w : data.warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
-
+  if (const int rc = read_recording(prog, o, data); rc != 0) return rc;
   io::EstimateCsvWriter writer;
-  RunOptions opt;
-  if (!out_path.empty()) {
-    if (!writer.open(out_path, error)) {
-      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-      return 1;
-    }
-    if (!writer.standard_metadata(p, file.c_str()) || !writer.metadata("params", source.c_str())) {
-      std::fprintf(stderr, "%s: %s: write failed\n", argv[0], out_path.c_str());
-      return 1;
-    }
-    opt.estimates = &writer;
-    opt.estimates_every = out_every;
-  }
-  const bool tty = isatty(STDERR_FILENO) != 0;
-  if (!quiet && data.rows.size() > 20000) {
-    opt.progress = [tty, last = std::size_t{0}](std::size_t done, std::size_t total) mutable {
-      const std::size_t decile = done * 10 / total;
-      if (!tty && decile == last && done != total) return;  // logs: every 10 %
-      last = decile;
-      std::fprintf(stderr, tty ? "\rreplay: %zu / %zu samples (%3.0f %%)" : "replay: %zu / %zu samples (%3.0f %%)\n",
-                   done, total, 100.0 * static_cast<double>(done) / static_cast<double>(total));
-      if (tty && done == total) std::fputc('\n', stderr);
-    };
-  }
-  RunResult r;
-  if (!run_estimator(data, p, opt, r, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
+  tools::RunOptions opt;
+  if (const int rc = open_estimates(prog, o, p, source, writer, opt); rc != 0) return rc;
+  set_progress(o, data, opt);
+  tools::RunResult r;
+  if (!tools::run_estimator(data, p, opt, r, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
     return 1;
   }
   if (!writer.close()) {
-    std::fprintf(stderr, "%s: %s: write failed\n", argv[0], out_path.c_str());
+    std::fprintf(stderr, "%s: %s: write failed\n", prog, o.out_path.c_str());
     return 1;
   }
-  const bool scored = data.has_ref && data.has_moving;
-  const bool comp = r.params.kind == core::EstimatorKind::EkfComp;
-  if (json) {
-    std::string s = "{\"file\":" + json_string(file) + ",\"trial\":" + json_string(trial_name(data)) +
-                    ",\"estimator\":\"" + std::string(core::to_string(r.params.kind)) + "\",\"regulator\":\"" +
-                    io::to_string(r.params.comp.regulator) + "\",\"params\":" + json_string(source) + ",\"samples\":" +
-                    std::to_string(r.samples) + ",\"initialising\":" + std::to_string(r.initialising) +
-                    ",\"gaps\":" + std::to_string(data.gap_count) + ",\"scored\":" + (scored ? "true" : "false");
-    if (scored) s += ",\"metrics\":" + metrics_json(r);
-    s += "}\n";
-    std::fputs(s.c_str(), stdout);
-    return 0;
-  }
-  std::FILE* o = out_path == "-" ? stderr : stdout;
-  std::fprintf(o, "file:       %s (%zu samples, %.3f Hz, %zu time gaps)\n", file.c_str(), r.samples, data.rate_hz,
-               data.gap_count);
-  std::fprintf(o, "estimator:  %s, regulator %s, params: %s\n", std::string(core::to_string(r.params.kind)).c_str(),
-               io::to_string(r.params.comp.regulator), source.c_str());
-  if (!scored) {
-    std::fprintf(o, "metrics:    none (the file has no ref_q*/moving columns)\n");
-    return 0;
-  }
-  const auto b0 = r.raw.broad(), b1 = r.comp.broad();
-  const auto e0 = r.raw.euler(), e1 = r.comp.euler();
-  std::fprintf(o, "scored:     %zu samples (moving = 1, finite reference)\n", b0.n);
-  std::fprintf(o, "BROAD RMSE [deg]     total  heading  inclination\n");
-  std::fprintf(o, "  %-16s %7s  %7s  %7s\n", r.params.kind == core::EstimatorKind::Robust ? "robust" : "EKF",
-               fmt(b0.total_deg).c_str(), fmt(b0.heading_deg).c_str(), fmt(b0.inclination_deg).c_str());
-  if (comp)
-    std::fprintf(o, "  compensated      %7s  %7s  %7s\n", fmt(b1.total_deg).c_str(), fmt(b1.heading_deg).c_str(),
-                 fmt(b1.inclination_deg).c_str());
-  std::fprintf(o, "paper RMSE [deg]      roll    pitch      yaw   (Euler ZYX in %s)\n", io::to_string(r.params.ekf.frame));
-  std::fprintf(o, "  before           %7s  %7s  %7s\n", fmt(e0.rpy_deg[0]).c_str(), fmt(e0.rpy_deg[1]).c_str(),
-               fmt(e0.rpy_deg[2]).c_str());
-  if (comp)
-    std::fprintf(o, "  after            %7s  %7s  %7s\n", fmt(e1.rpy_deg[0]).c_str(), fmt(e1.rpy_deg[1]).c_str(),
-                 fmt(e1.rpy_deg[2]).c_str());
+  if (o.json) print_json(o, data, r, source);
+  else print_text(o, data, r, source);
   return 0;
 }
 

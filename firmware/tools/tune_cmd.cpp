@@ -193,282 +193,329 @@ bool robust_search(const std::vector<const io::ReplayData*>& files, const core::
   return true;
 }
 
-}  // namespace
-}  // namespace tools
+// ---- the command ------------------------------------------------------------------------------
 
-int cmd_tune(int argc, char** argv) {
-  using namespace tools;
-  CLI::App app{
-      "Fits the compensator gains the paper's way, made reproducible: the predicted error u = Kp Psi + Ki int(Psi)\n"
-      "+ eps is linear in (Kp, Ki, eps), so per channel (roll, pitch, yaw) a least-squares fit of the EKF's wrapped\n"
-      "Euler error (estimate - reference, moving samples with a finite reference) on [Psi, int Psi, 1], pooled over\n"
-      "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and the\n"
-      "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first searches\n"
-      "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the EKF).\n"
-      "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.",
-      argv[0]};
+struct TuneOptions {
   std::vector<std::string> inputs;
-  std::string out_path = "-", params_path, estimator = "ekf+comp";
+  std::string out_path = "-", params_path, estimator = "ekf+comp", search_list;
   bool cross = false, ekf = false, robust = false, quiet = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
-  app.add_option("FILES", inputs, "recordings with a reference, or folders of them")->required();
-  app.add_option("--out", out_path, "params file to write ('-' = stdout)")->capture_default_str();
-  app.add_option("--params", params_path, "starting parameters (TOML) instead of the built-in ones");
-  app.add_option("--estimator", estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
-  app.add_flag("--cross-validate", cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
-  app.add_flag("--ekf", ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
-  app.add_flag("--robust", robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
-  std::string search_list;
-  app.add_option("--robust-search", search_list,
+};
+
+constexpr const char* kTuneHelp =
+    "Fits the compensator gains the paper's way, made reproducible: the predicted error u = Kp Psi + Ki int(Psi)\n"
+    "+ eps is linear in (Kp, Ki, eps), so per channel (roll, pitch, yaw) a least-squares fit of the EKF's wrapped\n"
+    "Euler error (estimate - reference, moving samples with a finite reference) on [Psi, int Psi, 1], pooled over\n"
+    "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and the\n"
+    "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first searches\n"
+    "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the EKF).\n"
+    "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.";
+
+void add_tune_options(CLI::App& app, TuneOptions& o) {
+  app.add_option("FILES", o.inputs, "recordings with a reference, or folders of them")->required();
+  app.add_option("--out", o.out_path, "params file to write ('-' = stdout)")->capture_default_str();
+  app.add_option("--params", o.params_path, "starting parameters (TOML) instead of the built-in ones");
+  app.add_option("--estimator", o.estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
+  app.add_flag("--cross-validate", o.cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
+  app.add_flag("--ekf", o.ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
+  app.add_flag("--robust", o.robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
+  app.add_option("--robust-search", o.search_list,
                  "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list "
                  "(each must be > 0 at the start: the search is multiplicative)");
-  app.add_option("--threads", threads, "worker threads over files (0 = all cores)");
-  app.add_option("--max-samples", max_samples, "use only the first N rows of each file (0 = all)");
-  app.add_flag("--quiet,-q", quiet, "no progress on stderr");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
-  }
-  if (!search_list.empty()) {
-    if (!robust) {
-      std::fprintf(stderr, "%s: --robust-search needs --robust\n", argv[0]);
+  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)");
+  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)");
+  app.add_flag("--quiet,-q", o.quiet, "no progress on stderr");
+}
+
+int fail(const char* prog, const std::string& error, int code) {
+  std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+  return code;
+}
+
+// --robust-search LIST into g_robust_search and the search flags; 0, else the exit status.
+int check_search_options(const char* prog, const TuneOptions& o) {
+  if (!o.search_list.empty()) {
+    if (!o.robust) {
+      std::fprintf(stderr, "%s: --robust-search needs --robust\n", prog);
       return 2;
     }
-    tools::g_robust_search.clear();
+    const std::string& list = o.search_list;
+    g_robust_search.clear();
     std::size_t a = 0;
-    while (a <= search_list.size()) {
-      const std::size_t b = std::min(search_list.find(',', a), search_list.size());
-      const std::string k = search_list.substr(a, b - a);
+    while (a <= list.size()) {
+      const std::size_t b = std::min(list.find(',', a), list.size());
+      const std::string k = list.substr(a, b - a);
       bool known = false;
       for (const auto& f : core::kRobustFloatFields) known = known || k == f.key;
       if (!known) {
-        std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", argv[0], k.c_str());
+        std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", prog, k.c_str());
         return 2;
       }
-      tools::g_robust_search.push_back(k);
+      g_robust_search.push_back(k);
       a = b + 1;
     }
   }
-  if (robust && ekf) {
-    std::fprintf(stderr, "%s: --robust and --ekf search different estimators: give one\n", argv[0]);
+  if (o.robust && o.ekf) {
+    std::fprintf(stderr, "%s: --robust and --ekf search different estimators: give one\n", prog);
     return 2;
   }
-  core::EstimatorParams base;
-  std::string source, error;
-  if (!resolve_params(params_path, "", "", base, source, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
-  core::EstimatorKind out_kind{};
-  if (!core::parse_estimator_kind(estimator, out_kind)) {
-    std::fprintf(stderr, "%s: --estimator: expected %s, found '%s'\n", argv[0],
-                 std::string(core::estimator_kind_names()).c_str(), estimator.c_str());
-    return 2;
-  }
-  std::vector<std::string> files;
-  if (!expand_inputs(inputs, files, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
-  if (cross && files.size() < 2) {
-    std::fprintf(stderr, "%s: --cross-validate needs at least 2 files\n", argv[0]);
-    return 2;
-  }
-  std::vector<io::ReplayData> data;
-  if (!load_scored(files, data, max_samples, threads, quiet, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 2;
-  }
+  return 0;
+}
 
-  std::string comment = "ahrs tune: parameters fitted on " + std::to_string(files.size()) + " file(s):\n";
+// The starting parameters, the estimator to write and the recordings; 0, else the exit status.
+int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorParams& base, std::string& source,
+                     core::EstimatorKind& out_kind, std::vector<std::string>& files,
+                     std::vector<io::ReplayData>& data) {
+  std::string error;
+  if (!resolve_params(o.params_path, "", "", base, source, error)) return fail(prog, error, 2);
+  if (!core::parse_estimator_kind(o.estimator, out_kind)) {
+    std::fprintf(stderr, "%s: --estimator: expected %s, found '%s'\n", prog,
+                 std::string(core::estimator_kind_names()).c_str(), o.estimator.c_str());
+    return 2;
+  }
+  if (!expand_inputs(o.inputs, files, error)) return fail(prog, error, 2);
+  if (o.cross && files.size() < 2) {
+    std::fprintf(stderr, "%s: --cross-validate needs at least 2 files\n", prog);
+    return 2;
+  }
+  if (!load_scored(files, data, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
+  return 0;
+}
+
+// All the files but `skip` (none with the default).
+std::vector<const io::ReplayData*> pointers(const std::vector<io::ReplayData>& data,
+                                            std::size_t skip = static_cast<std::size_t>(-1)) {
+  std::vector<const io::ReplayData*> r;
+  for (std::size_t j = 0; j < data.size(); ++j)
+    if (j != skip) r.push_back(&data[j]);
+  return r;
+}
+
+// Writes the params file (0), else prints the error (1).
+int write_params(const char* prog, const TuneOptions& o, const core::EstimatorParams& p, const std::string& comment) {
+  std::string error;
+  if (!io::save_params_file(o.out_path, p, comment, error)) return fail(prog, error, 1);
+  if (!o.quiet && o.out_path != "-") std::fprintf(stderr, "wrote %s\n", o.out_path.c_str());
+  return 0;
+}
+
+// A cross-validation table: on stderr when the params file goes to stdout, else on stdout.
+void print_table(const TuneOptions& o, const std::string& table) {
+  std::fputs(table.c_str(), o.out_path == "-" ? stderr : stdout);
+}
+
+// Leave one file out: the search runs again on the others (from the same start), and the
+// left-out file is scored with what it found: the figure for recordings not tuned on.
+bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base,
+                           const core::RobustParams& best, const TuneOptions& o, std::string& table,
+                           std::string& error) {
+  table = "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
+  double st = 0.0, si = 0.0, it = 0.0, ii = 0.0;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    core::RobustParams b;
+    std::string r2;
+    if (!robust_search(pointers(data, i), base, o.threads, o.max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error))
+      return false;
+    core::EstimatorParams pin = base, pcv = base;
+    pin.robust = best;
+    pcv.robust = b;
+    double c = 0.0, t0 = 0.0, i0 = 0.0, t1 = 0.0, i1 = 0.0;
+    if (!robust_cost({&data[i]}, pin, 1, o.max_samples, c, t0, i0, error) ||
+        !robust_cost({&data[i]}, pcv, 1, o.max_samples, c, t1, i1, error))
+      return false;
+    char line[256];
+    std::snprintf(line, sizeof line, "  %-44s in-sample %6.3f / %5.3f   left out %6.3f / %5.3f\n",
+                  trial_name(data[i]).c_str(), t0, i0, t1, i1);
+    table += line;
+    if (!o.quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, data.size(), line);
+    it += t0;
+    ii += i0;
+    st += t1;
+    si += i1;
+  }
+  const double k = 1.0 / static_cast<double>(data.size());
+  char line[200];
+  std::snprintf(line, sizeof line, "  mean: in-sample %.3f / %.3f, leave-one-file-out %.3f / %.3f\n", it * k, ii * k,
+                st * k, si * k);
+  table += line;
+  return true;
+}
+
+// --robust: searches the robust estimator's parameters and writes them.
+int tune_robust(const char* prog, const TuneOptions& o, std::size_t nfiles, const std::vector<io::ReplayData>& data,
+                core::EstimatorParams base, const std::string& source) {
+  base.kind = core::EstimatorKind::Robust;
+  core::RobustParams best;
+  std::string rep, error;
+  if (!robust_search(pointers(data), base, o.threads, o.max_samples, o.quiet, {2.0, std::sqrt(2.0)}, best, rep, error))
+    return fail(prog, error, 1);
+  std::fputs(rep.c_str(), stderr);
+  std::string comment = "ahrs tune --robust: parameters searched on " + std::to_string(nfiles) + " file(s):\n";
   for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
-  comment += "EKF parameters from: " + source + (ekf ? " then searched (--ekf)" : "") + "\n";
-  comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
-             "gains are specific to psi0_deg.\n";
-
-  if (robust) {
-    base.kind = core::EstimatorKind::Robust;
-    std::vector<const io::ReplayData*> all;
-    for (const auto& d : data) all.push_back(&d);
-    core::RobustParams best;
-    std::string rep;
-    if (!robust_search(all, base, threads, max_samples, quiet, {2.0, std::sqrt(2.0)}, best, rep, error)) {
-      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-      return 1;
-    }
-    std::fputs(rep.c_str(), stderr);
-    comment = "ahrs tune --robust: parameters searched on " + std::to_string(files.size()) + " file(s):\n";
-    for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
-    comment += "starting from: " + source + "\n" + rep;
-    if (cross) {
-      // Leave one file out: the search runs again on the others (from the same start), and the
-      // left-out file is scored with what it found: the figure for recordings not tuned on.
-      std::string table = "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
-      double st = 0.0, si = 0.0, it = 0.0, ii = 0.0;
-      for (std::size_t i = 0; i < data.size(); ++i) {
-        std::vector<const io::ReplayData*> others;
-        for (std::size_t j = 0; j < data.size(); ++j)
-          if (j != i) others.push_back(&data[j]);
-        core::RobustParams b;
-        std::string r2;
-        if (!robust_search(others, base, threads, max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error)) {
-          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-          return 1;
-        }
-        core::EstimatorParams pin = base, pcv = base;
-        pin.robust = best;
-        pcv.robust = b;
-        double c = 0.0, t0 = 0.0, i0 = 0.0, t1 = 0.0, i1 = 0.0;
-        if (!robust_cost({&data[i]}, pin, 1, max_samples, c, t0, i0, error) ||
-            !robust_cost({&data[i]}, pcv, 1, max_samples, c, t1, i1, error)) {
-          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-          return 1;
-        }
-        char line[256];
-        std::snprintf(line, sizeof line, "  %-44s in-sample %6.3f / %5.3f   left out %6.3f / %5.3f\n",
-                      trial_name(data[i]).c_str(), t0, i0, t1, i1);
-        table += line;
-        if (!quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, data.size(), line);
-        it += t0;
-        ii += i0;
-        st += t1;
-        si += i1;
-      }
-      const double k = 1.0 / static_cast<double>(data.size());
-      char line[200];
-      std::snprintf(line, sizeof line, "  mean: in-sample %.3f / %.3f, leave-one-file-out %.3f / %.3f\n", it * k, ii * k,
-                    st * k, si * k);
-      table += line;
-      std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
-      comment += table;
-    }
-    core::EstimatorParams outp = base;
-    outp.robust = best;
-    if (!io::save_params_file(out_path, outp, comment, error)) {
-      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-      return 1;
-    }
-    if (!quiet && out_path != "-") std::fprintf(stderr, "wrote %s\n", out_path.c_str());
-    return 0;
+  comment += "starting from: " + source + "\n" + rep;
+  if (o.cross) {
+    std::string table;
+    if (!robust_cross_validate(data, base, best, o, table, error)) return fail(prog, error, 1);
+    print_table(o, table);
+    comment += table;
   }
+  core::EstimatorParams outp = base;
+  outp.robust = best;
+  return write_params(prog, o, outp, comment);
+}
 
-  // (c) EKF search (and, with --cross-validate, its leave-one-file-out check).
-  if (ekf) {
-    std::vector<const io::ReplayData*> all;
-    for (const auto& d : data) all.push_back(&d);
-    core::EkfParams best;
-    std::string flat;
-    if (!ekf_search(all, base, threads, max_samples, quiet, "", best, flat, error)) {
-      std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-      return 1;
-    }
-    std::fputs(flat.c_str(), stderr);
-    comment += flat;
-    if (cross) {
-      std::string table =
-          "EKF search, leave-one-file-out (parameters searched on the other files, applied to the left-out one),\n"
-          "BROAD total RMSE [deg]: starting parameters vs searched:\n";
-      double s0 = 0.0, s1 = 0.0;
-      for (std::size_t i = 0; i < data.size(); ++i) {
-        std::vector<const io::ReplayData*> others;
-        for (std::size_t j = 0; j < data.size(); ++j)
-          if (j != i) others.push_back(&data[j]);
-        core::EkfParams b;
-        std::string f;
-        if (!ekf_search(others, base, threads, max_samples, true, trial_name(data[i]), b, f, error)) {
-          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-          return 1;
-        }
-        core::EstimatorParams p0 = base, p1 = base;
-        p1.ekf = b;
-        double c0 = 0.0, c1 = 0.0;
-        if (!mean_total_rmse({&data[i]}, p0, 1, max_samples, c0, error) ||
-            !mean_total_rmse({&data[i]}, p1, 1, max_samples, c1, error)) {
-          std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-          return 1;
-        }
-        char line[320];
-        std::snprintf(line, sizeof line,
-                      "  %-36s %6.3f -> %6.3f (%+5.1f %%)  [sigma_g=%.3g kc=%.3g kr=%.3g c=%.3g sigma0=%.3g]\n",
-                      trial_name(data[i]).c_str(), c0, c1, 100.0 * (c1 - c0) / c0, static_cast<double>(b.sigma_g_rads),
-                      static_cast<double>(b.kc), static_cast<double>(b.kr_per_rad), static_cast<double>(b.c_mag),
-                      static_cast<double>(b.sigma0_rad));
-        table += line;
-        if (!quiet) std::fprintf(stderr, "[ekf search cross-validation %zu/%zu] %s", i + 1, data.size(), line);
-        s0 += c0;
-        s1 += c1;
-      }
-      const double k = 1.0 / static_cast<double>(data.size());
-      char line[200];
-      std::snprintf(line, sizeof line, "  mean total: starting %.3f, searched on the other files %.3f (%+.1f %%)\n",
-                    s0 * k, s1 * k, 100.0 * (s1 - s0) / s0);
-      table += line;
-      std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
-      comment += table;
-    }
-    base.ekf = best;
+// The EKF search again on all files but each one, applied to the left-out file.
+bool ekf_cross_validate(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base,
+                        const TuneOptions& o, std::string& table, std::string& error) {
+  table =
+      "EKF search, leave-one-file-out (parameters searched on the other files, applied to the left-out one),\n"
+      "BROAD total RMSE [deg]: starting parameters vs searched:\n";
+  double s0 = 0.0, s1 = 0.0;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    core::EkfParams b;
+    std::string f;
+    if (!ekf_search(pointers(data, i), base, o.threads, o.max_samples, true, trial_name(data[i]), b, f, error))
+      return false;
+    core::EstimatorParams p0 = base, p1 = base;
+    p1.ekf = b;
+    double c0 = 0.0, c1 = 0.0;
+    if (!mean_total_rmse({&data[i]}, p0, 1, o.max_samples, c0, error) ||
+        !mean_total_rmse({&data[i]}, p1, 1, o.max_samples, c1, error))
+      return false;
+    char line[320];
+    std::snprintf(line, sizeof line,
+                  "  %-36s %6.3f -> %6.3f (%+5.1f %%)  [sigma_g=%.3g kc=%.3g kr=%.3g c=%.3g sigma0=%.3g]\n",
+                  trial_name(data[i]).c_str(), c0, c1, 100.0 * (c1 - c0) / c0, static_cast<double>(b.sigma_g_rads),
+                  static_cast<double>(b.kc), static_cast<double>(b.kr_per_rad), static_cast<double>(b.c_mag),
+                  static_cast<double>(b.sigma0_rad));
+    table += line;
+    if (!o.quiet) std::fprintf(stderr, "[ekf search cross-validation %zu/%zu] %s", i + 1, data.size(), line);
+    s0 += c0;
+    s1 += c1;
   }
+  const double k = 1.0 / static_cast<double>(data.size());
+  char line[200];
+  std::snprintf(line, sizeof line, "  mean total: starting %.3f, searched on the other files %.3f (%+.1f %%)\n",
+                s0 * k, s1 * k, 100.0 * (s1 - s0) / s0);
+  table += line;
+  return true;
+}
 
-  // (a) + (b) compensator fit (and leave-one-out).
+// --ekf: the EKF search (and, with --cross-validate, its leave-one-file-out check) into base.ekf.
+bool search_ekf(const std::vector<io::ReplayData>& data, const TuneOptions& o, core::EstimatorParams& base,
+                std::string& comment, std::string& error) {
+  core::EkfParams best;
+  std::string flat;
+  if (!ekf_search(pointers(data), base, o.threads, o.max_samples, o.quiet, "", best, flat, error)) return false;
+  std::fputs(flat.c_str(), stderr);
+  comment += flat;
+  if (o.cross) {
+    std::string table;
+    if (!ekf_cross_validate(data, base, o, table, error)) return false;
+    print_table(o, table);
+    comment += table;
+  }
+  base.ekf = best;
+  return true;
+}
+
+// The pooled fit per channel: samples, RMS error before -> after.
+void append_fit_summary(const std::vector<FileEval>& ev, const core::CompensatorParams& pooled, std::string& comment) {
+  std::array<core::LeastSquares3, 3> all{};
+  for (const auto& f : ev)
+    for (std::size_t c = 0; c < 3; ++c) all[c].merge(f.ekf.fit[c]);
+  const char* ch[3] = {"roll", "pitch", "yaw"};
+  comment += "fit (pooled): channel, samples, RMS error before -> after the fit [deg]:\n";
+  for (std::size_t c = 0; c < 3; ++c) {
+    const core::LeastSquares3::Vec b{static_cast<double>(pooled.kp[c]), static_cast<double>(pooled.ki[c]),
+                                     static_cast<double>(pooled.eps_deg[c])};
+    const double n = static_cast<double>(all[c].count());
+    char line[160];
+    std::snprintf(line, sizeof line, "  %-5s %zu  %.3f -> %.3f\n", ch[c], all[c].count(), std::sqrt(all[c].sum_y2() / n),
+                  std::sqrt(std::max(0.0, all[c].residual(b)) / n));
+    comment += line;
+  }
+}
+
+// The compensator's leave-one-file-out table (gains fitted on the other files).
+std::string compensator_cross_table(const std::vector<FileEval>& ev) {
+  std::string table = "leave-one-file-out (gains fitted on the other files), BROAD total / heading / inclination RMSE [deg]:\n";
+  double s0 = 0.0, s1 = 0.0;
+  for (const auto& f : ev) {
+    const auto a = f.ekf.raw.broad(), b = f.cv.comp.broad();
+    char line[256];
+    std::snprintf(line, sizeof line, "  %-36s EKF %6.3f %6.3f %6.3f   comp %6.3f %6.3f %6.3f   %+6.1f %%\n",
+                  f.trial.c_str(), a.total_deg, a.heading_deg, a.inclination_deg, b.total_deg, b.heading_deg,
+                  b.inclination_deg, 100.0 * (b.total_deg - a.total_deg) / a.total_deg);
+    table += line;
+    s0 += a.total_deg;
+    s1 += b.total_deg;
+  }
+  const double k = 1.0 / static_cast<double>(ev.size());
+  char line[200];
+  std::snprintf(line, sizeof line, "  mean total: EKF %.3f, compensated (cross-validated) %.3f (%+.1f %%)\n", s0 * k,
+                s1 * k, 100.0 * (s1 - s0) / s0);
+  table += line;
+  return table;
+}
+
+// The compensator fit (and leave-one-out); writes the params file.
+int fit_and_write_compensator(const char* prog, const TuneOptions& o, const std::vector<io::ReplayData>& data,
+                              const core::EstimatorParams& base, core::EstimatorKind out_kind,
+                              std::string& comment) {
   SetEvalOptions so;
-  so.threads = threads;
-  so.quiet = quiet;
-  so.compensate = cross;
+  so.threads = o.threads;
+  so.quiet = o.quiet;
+  so.compensate = o.cross;
   so.regulator = core::Regulator::Fixed;
   std::vector<FileEval> ev;
   core::CompensatorParams pooled;
-  if (!evaluate_set(data, base, so, ev, pooled, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 1;
-  }
-  {
-    std::array<core::LeastSquares3, 3> all{};
-    for (const auto& f : ev)
-      for (std::size_t c = 0; c < 3; ++c) all[c].merge(f.ekf.fit[c]);
-    const char* ch[3] = {"roll", "pitch", "yaw"};
-    comment += "fit (pooled): channel, samples, RMS error before -> after the fit [deg]:\n";
-    for (std::size_t c = 0; c < 3; ++c) {
-      const core::LeastSquares3::Vec b{static_cast<double>(pooled.kp[c]), static_cast<double>(pooled.ki[c]),
-                                       static_cast<double>(pooled.eps_deg[c])};
-      const double n = static_cast<double>(all[c].count());
-      char line[160];
-      std::snprintf(line, sizeof line, "  %-5s %zu  %.3f -> %.3f\n", ch[c], all[c].count(), std::sqrt(all[c].sum_y2() / n),
-                    std::sqrt(std::max(0.0, all[c].residual(b)) / n));
-      comment += line;
-    }
-  }
-  if (cross) {
-    std::string table = "leave-one-file-out (gains fitted on the other files), BROAD total / heading / inclination RMSE [deg]:\n";
-    double s0 = 0.0, s1 = 0.0;
-    for (const auto& f : ev) {
-      const auto a = f.ekf.raw.broad(), b = f.cv.comp.broad();
-      char line[256];
-      std::snprintf(line, sizeof line, "  %-36s EKF %6.3f %6.3f %6.3f   comp %6.3f %6.3f %6.3f   %+6.1f %%\n",
-                    f.trial.c_str(), a.total_deg, a.heading_deg, a.inclination_deg, b.total_deg, b.heading_deg,
-                    b.inclination_deg, 100.0 * (b.total_deg - a.total_deg) / a.total_deg);
-      table += line;
-      s0 += a.total_deg;
-      s1 += b.total_deg;
-    }
-    const double k = 1.0 / static_cast<double>(ev.size());
-    char line[200];
-    std::snprintf(line, sizeof line, "  mean total: EKF %.3f, compensated (cross-validated) %.3f (%+.1f %%)\n", s0 * k,
-                  s1 * k, 100.0 * (s1 - s0) / s0);
-    table += line;
-    std::fputs(table.c_str(), out_path == "-" ? stderr : stdout);
+  std::string error;
+  if (!evaluate_set(data, base, so, ev, pooled, error)) return fail(prog, error, 1);
+  append_fit_summary(ev, pooled, comment);
+  if (o.cross) {
+    const std::string table = compensator_cross_table(ev);
+    print_table(o, table);
     comment += table;
   }
   core::EstimatorParams outp = base;
   outp.kind = out_kind;
   outp.comp = pooled;
-  if (!io::save_params_file(out_path, outp, comment, error)) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], error.c_str());
-    return 1;
+  return write_params(prog, o, outp, comment);
+}
+
+}  // namespace
+}  // namespace tools
+
+int cmd_tune(int argc, char** argv) {
+  using namespace tools;
+  CLI::App app{kTuneHelp, argv[0]};
+  TuneOptions o;
+  add_tune_options(app, o);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
   }
-  if (!quiet && out_path != "-") std::fprintf(stderr, "wrote %s\n", out_path.c_str());
-  return 0;
+  const char* prog = argv[0];
+  if (const int rc = check_search_options(prog, o); rc != 0) return rc;
+  core::EstimatorParams base;
+  core::EstimatorKind out_kind{};
+  std::string source;
+  std::vector<std::string> files;
+  std::vector<io::ReplayData> data;
+  if (const int rc = load_tune_inputs(prog, o, base, source, out_kind, files, data); rc != 0) return rc;
+  if (o.robust) return tune_robust(prog, o, files.size(), data, base, source);
+
+  std::string comment = "ahrs tune: parameters fitted on " + std::to_string(files.size()) + " file(s):\n";
+  for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
+  comment += "EKF parameters from: " + source + (o.ekf ? " then searched (--ekf)" : "") + "\n";
+  comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
+             "gains are specific to psi0_deg.\n";
+  std::string error;
+  if (o.ekf && !search_ekf(data, o, base, comment, error)) return fail(prog, error, 1);
+  return fit_and_write_compensator(prog, o, data, base, out_kind, comment);
 }
 
 }  // namespace ahrs::firmware
