@@ -65,11 +65,21 @@ Handler number(double& dst, double lo, double hi, bool lo_open = false) {
       v = *f;
     else
       return "expected a number";
-    const bool below = lo_open ? !(v > lo) : !(v >= lo);
-    if (!std::isfinite(v) || below || v > hi)
-      return fmt_num(v) + " is out of range " + (lo_open ? "(" : "[") + fmt_num(lo) + ", " + fmt_num(hi) + "]";
-    dst = v;
-    return {};
+    std::string e = check_range(v, Range{lo, hi, lo_open});
+    if (e.empty()) dst = v;
+    return e;
+  };
+}
+
+Handler number(double& dst, const Range& r) { return number(dst, r.lo, r.hi, r.lo_open); }
+
+Handler integer(int& dst, const Range& r) {
+  return [&dst, r](const toml::node& n) -> std::string {
+    auto i = n.value_exact<std::int64_t>();
+    if (!i) return "expected an integer";
+    std::string e = check_range(static_cast<double>(*i), r);
+    if (e.empty()) dst = static_cast<int>(*i);
+    return e;
   };
 }
 
@@ -80,17 +90,6 @@ Handler number_f(float& dst, double lo, double hi, bool lo_open = false) {
     std::string e = h(n);
     if (e.empty()) dst = static_cast<float>(v);
     return e;
-  };
-}
-
-Handler integer(int& dst, std::int64_t lo, std::int64_t hi) {
-  return [&dst, lo, hi](const toml::node& n) -> std::string {
-    auto i = n.value_exact<std::int64_t>();
-    if (!i) return "expected an integer";
-    if (*i < lo || *i > hi)
-      return std::to_string(*i) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
-    dst = static_cast<int>(*i);
-    return {};
   };
 }
 
@@ -231,12 +230,12 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   s["device"] = {
       {"device", string_with([&c](const std::string& v) { return parse_device(v, c.device); })},
       {"drdy", string_with([&c](const std::string& v) { return parse_drdy(v, c.drdy); })},
-      {"sample_rate_hz", number(c.sample_rate_hz, 4.0, 1000.0)},
+      {"sample_rate_hz", number(c.sample_rate_hz, ranges::kSampleRateHz)},
       {"gyro_range_dps", one_of(c.gyro_range_dps, {250, 500, 1000, 2000})},
       {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
-      {"synthetic_duration_s", number(c.synthetic_duration_s, 0.0, 86400.0, true)},
-      {"synthetic_rest_s", number(c.synthetic_rest_s, 0.0, 86400.0)},
+      {"synthetic_duration_s", number(c.synthetic_duration_s, ranges::kSyntheticDurationS)},
+      {"synthetic_rest_s", number(c.synthetic_rest_s, ranges::kSyntheticRestS)},
       {"synthetic_seed", [&c](const toml::node& n) -> std::string {
          auto i = n.value_exact<std::int64_t>();
          if (!i || *i < 0) return "expected a non-negative integer";
@@ -248,29 +247,29 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"protocol", string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); })},
       {"serial", string(c.serial)},
       {"baud", one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600})},
-      {"rate_hz", number(c.output_rate_hz, 0.0, 1000.0, true)},
+      {"rate_hz", number(c.output_rate_hz, ranges::kOutputRateHz)},
       {"attitude", choice(c.attitude, {{"compensated", AttitudeSource::Compensated}, {"raw", AttitudeSource::Raw}})},
-      {"reopen_backoff_min_s", number(c.reopen_backoff_min_s, 0.001, 60.0)},
-      {"reopen_backoff_max_s", number(c.reopen_backoff_max_s, 0.001, 600.0)},
+      {"reopen_backoff_min_s", number(c.reopen_backoff_min_s, ranges::kBackoffMinS)},
+      {"reopen_backoff_max_s", number(c.reopen_backoff_max_s, ranges::kBackoffMaxS)},
   };
   s["mavlink"] = {
-      {"sysid", integer(c.mavlink_sysid, 1, 255)},
-      {"compid", integer(c.mavlink_compid, 1, 255)},
-      {"heartbeat_hz", number(c.heartbeat_hz, 0.0, 10.0, true)},
+      {"sysid", integer(c.mavlink_sysid, ranges::kMavlinkId)},
+      {"compid", integer(c.mavlink_compid, ranges::kMavlinkId)},
+      {"heartbeat_hz", number(c.heartbeat_hz, ranges::kHeartbeatHz)},
       {"highres_imu", boolean(c.mavlink_highres_imu)},
   };
   s["mount"] = {{"matrix", mat3(c.mount)}};
   s["realtime"] = {
-      {"sched_fifo_priority", integer(c.sched_fifo_priority, 0, 99)},
+      {"sched_fifo_priority", integer(c.sched_fifo_priority, ranges::kSchedFifo)},
       {"mlockall", boolean(c.mlockall)},
-      {"cpu", integer(c.cpu, -1, 1023)},
+      {"cpu", integer(c.cpu, ranges::kCpu)},
   };
   s["recording"] = {
       {"record", string(c.record)},
       {"estimates", string(c.estimates)},
   };
   s["run"] = {
-      {"duration_s", number(c.duration_s, 0.0, 1e9)},
+      {"duration_s", number(c.duration_s, ranges::kDurationS)},
       {"realtime", boolean(c.realtime)},
   };
   s["estimator"] = {
@@ -390,7 +389,7 @@ std::string parse_drdy(const std::string& text, DrdySpec& out) {
 }
 
 std::string parse_protocols(const std::string& text, Protocols& out) {
-  Protocols p{false, false, false};
+  Protocols p;
   std::string cur;
   std::vector<std::string> items;
   for (char ch : text + ",") {
@@ -402,11 +401,10 @@ std::string parse_protocols(const std::string& text, Protocols& out) {
     }
   }
   for (const std::string& it : items) {
-    if (it == "mavlink") p.mavlink = true;
-    else if (it == "nmea") p.nmea = true;
-    else if (it == "text") p.text = true;
-    else if (it == "none" && items.size() == 1) return out = p, std::string();
-    else return "protocol '" + it + "' is not one of mavlink, nmea, text (comma-separated), or none";
+    if (it == "none" && items.size() == 1) return out = p, std::string();
+    if (find_encoder(it) == nullptr)
+      return "protocol '" + it + "' is not one of " + encoder_names() + " (comma-separated), or none";
+    if (!p.has(it)) p.names.push_back(it);
   }
   out = p;
   return {};
@@ -455,6 +453,13 @@ std::string load_config_file(const std::string& path, RunConfig& cfg) {
   std::fclose(f);
   if (bad) return "config " + path + ": read error";
   return load_config_string(text, path, cfg);
+}
+
+std::string check_range(double v, const Range& r) {
+  const bool below = r.lo_open ? !(v > r.lo) : !(v >= r.lo);
+  if (!std::isfinite(v) || below || v > r.hi)
+    return fmt_num(v) + " is out of range " + (r.lo_open ? "(" : "[") + fmt_num(r.lo) + ", " + fmt_num(r.hi) + "]";
+  return {};
 }
 
 std::string validate(const RunConfig& c) {

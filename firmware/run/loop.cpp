@@ -9,11 +9,23 @@
 
 namespace ahrs::firmware::run {
 
-namespace {
-constexpr float kPiF = 3.14159265358979f;
-constexpr float kRadToDegF = 180.0f / kPiF;
-constexpr std::int64_t kNsPerS = 1'000'000'000;
-}  // namespace
+core::MagState mag_state(std::uint32_t f) noexcept {
+  if ((f & (drivers::kSampleMagOverflow | drivers::kSampleMagInvalid)) != 0) return core::MagState::Invalid;
+  if ((f & drivers::kSampleMagStale) != 0) return core::MagState::Held;
+  if ((f & drivers::kSampleMagFresh) != 0) return core::MagState::Fresh;
+  return core::MagState::Invalid;
+}
+
+core::SensorSample sensor_sample(const drivers::ImuSample& s) noexcept {
+  core::SensorSample c;
+  c.t_ns = s.t_ns;
+  c.gyr_rads = s.gyr_rads;
+  c.acc_ms2 = s.acc_ms2;
+  c.mag_uT = s.mag_uT;
+  c.temp_degC = s.temp_degC;
+  c.mag = mag_state(s.flags);
+  return c;
+}
 
 // ---- latency histogram ----------------------------------------------------------------------
 
@@ -49,8 +61,16 @@ std::int64_t LatencyHistogram::quantile_ns(double q) const noexcept {
 
 RunLoop::RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy, ImuSource& imu,
                  core::Estimator& estimator) noexcept
-    : opt_(opt), clock_(clock), drdy_(drdy), imu_(imu), est_(estimator), mavlink_(opt.sysid, opt.compid) {
+    : opt_(opt), clock_(clock), drdy_(drdy), imu_(imu), est_(estimator) {
   backoff_ns_ = opt_.reopen_backoff_min_ns;
+  const char* err = conditioner_.configure(opt_.conditioner);
+  if (err[0] != '\0') std::snprintf(config_error_, sizeof config_error_, "%s", err);
+}
+
+void RunLoop::set_encoders(std::span<Encoder* const> encoders) noexcept {
+  n_encoders_ = 0;
+  for (Encoder* e : encoders)
+    if (e != nullptr && n_encoders_ < encoders_.size()) encoders_[n_encoders_++] = e;
 }
 
 void RunLoop::fail(const char* what, const char* detail) noexcept {
@@ -210,9 +230,11 @@ void RunLoop::run(LoopSignals& signals) noexcept {
 }
 
 void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept {
-  // Duplicates and time going backwards are counted and not stepped: a repeated sample carries no
-  // new information and a non-positive dt has no meaning.
-  if (have_prev_ && s.t_ns == prev_t_ns_) {
+  // Duplicates and time going backwards are counted and not stepped (the conditioner says which):
+  // a repeated sample carries no new information and a non-positive dt has no meaning.
+  core::ConditionedSample c;
+  const core::Conditioned verdict = conditioner_.condition(sensor_sample(s), c);
+  if (verdict == core::Conditioned::Duplicate) {
     ++stats_.duplicates;
     return;
   }
@@ -233,21 +255,18 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
       ++stats_.estimator_resets;
     }
   }
-  if (have_prev_ && s.t_ns < prev_t_ns_) {
+  if (verdict == core::Conditioned::Backwards) {
     ++stats_.non_monotonic;
     return;
   }
   if (opt_.pace_clock && have_prev_) {
     (void)opt_.pace_clock->sleep_until(pace_start_ns_ + (s.t_ns - stats_.first_t_ns));
   }
-  core::Sample in{};
   if (have_prev_) {
-    const std::int64_t dt_ns = s.t_ns - prev_t_ns_;
-    in.dt_s = static_cast<float>(static_cast<double>(dt_ns) * 1e-9);
-    if (dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = dt_ns;
-    if (opt_.nominal_period_ns > 0 && dt_ns * 2 > opt_.nominal_period_ns * 3) {
+    if (c.dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = c.dt_ns;
+    if (opt_.nominal_period_ns > 0 && c.dt_ns * 2 > opt_.nominal_period_ns * 3) {
       ++stats_.gaps;
-      stats_.gap_samples += static_cast<std::uint64_t>((dt_ns + opt_.nominal_period_ns / 2) / opt_.nominal_period_ns - 1);
+      stats_.gap_samples += static_cast<std::uint64_t>((c.dt_ns + opt_.nominal_period_ns / 2) / opt_.nominal_period_ns - 1);
     }
   } else {
     stats_.first_t_ns = s.t_ns;
@@ -256,21 +275,9 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     std::int64_t src_ns = 0;
     origin_ns_ = imu_.source_time_ns(src_ns) ? s.t_ns - src_ns : s.t_ns;
     next_output_ns_ = s.t_ns;
-    next_heartbeat_ns_ = s.t_ns;
   }
-  in.gyr_rads = s.gyr_rads;
-  in.acc_ms2 = s.acc_ms2;
-  in.mag_uT = s.mag_uT;
-  // The AK8963 measures at 100 Hz: between measurements the driver repeats the last value and
-  // flags it stale. mag_hold feeds that held value to the estimator on every sample (zero-order
-  // hold, as a recording at the full rate does); otherwise only fresh samples update.
-  const bool mag_valid = (s.flags & (drivers::kSampleMagOverflow | drivers::kSampleMagInvalid)) == 0;
-  in.mag_fresh = mag_valid && (opt_.mag_hold ? ((s.flags & (drivers::kSampleMagFresh | drivers::kSampleMagStale)) != 0)
-                                             : ((s.flags & drivers::kSampleMagFresh) != 0 &&
-                                                (s.flags & drivers::kSampleMagStale) == 0));
-  const core::Output out = est_.step(in);
+  const core::Output out = est_.step(c.in);
   last_out_ = out;
-  prev_t_ns_ = s.t_ns;
   have_prev_ = true;
   ++stats_.samples;
   stats_.last_t_ns = s.t_ns;
@@ -279,104 +286,37 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     if (out.flags & (1u << b)) ++stats_.est_flag_counts[b];
 
   const double t_s = static_cast<double>(s.t_ns - origin_ns_) * 1e-9;
+  // The recording keeps what the chip delivered (sensor frame, before calibration), so that it
+  // replays like the chip.
   if (record_ && !record_->write_row(t_s, s.gyr_rads, s.acc_ms2, s.mag_uT, s.flags)) ++stats_.record_failures;
   if (estimates_ && !estimates_->write_row(t_s, out)) ++stats_.record_failures;
-  if (observer_) observer_->on_sample(s, out);
+  if (observer_) observer_->on_sample(c, out);
 
   if (s.t_ns >= next_output_ns_) {
     // Absolute schedule on sample time: next slot = first slot after this sample (no drift,
     // no burst after a gap).
     const std::int64_t behind = s.t_ns - next_output_ns_;
     next_output_ns_ += (behind / opt_.output_period_ns + 1) * opt_.output_period_ns;
-    emit(ev, s, out);
+    last_report_ = core::make_attitude_report(out, c, s.flags, origin_ns_, opt_.report);
+    emit(ev, last_report_);
   }
 }
 
-void RunLoop::emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, const core::Output& out) noexcept {
+void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept {
   ++stats_.outputs;
-  const bool initialising = (out.flags & core::kFlagInitialising) != 0;
-  const std::int64_t rel_ns = s.t_ns - origin_ns_;
-  if (opt_.protocols.mavlink && s.t_ns >= next_heartbeat_ns_) {
-    const std::int64_t behind = s.t_ns - next_heartbeat_ns_;
-    next_heartbeat_ns_ += (behind / opt_.heartbeat_period_ns + 1) * opt_.heartbeat_period_ns;
-    const bool healthy = (out.flags & (core::kFlagGyroInvalid | core::kFlagAccRejected)) == 0;
-    write_bytes(mav_buf_.data(), mavlink_.heartbeat(mav_buf_, healthy));
-  }
-  if (!initialising && (opt_.protocols.mavlink || opt_.protocols.nmea)) {
-    Quatf q = out.q;
-    if (opt_.attitude == AttitudeSource::Compensated && est_.params().kind == core::EstimatorKind::EkfComp) {
-      // The compensator corrects Euler angles in the estimator's nav frame: rebuild the
-      // quaternion from them (sensor -> nav), then express it in ENU.
-      const Quatf qn = quat_from_euler_deg(out.euler_comp_deg);
-      if (est_.params().ekf.frame == core::NavFrame::Ned) {
-        // ENU <- NED is the rotation (x,y,z) -> (y,x,-z): quaternion (0, s, s, 0) with s = 1/sqrt2.
-        constexpr float h = 0.70710678f;
-        const Quatf e{0.0f, h, h, 0.0f};
-        q = {e[0] * qn[0] - e[1] * qn[1] - e[2] * qn[2] - e[3] * qn[3],
-             e[0] * qn[1] + e[1] * qn[0] + e[2] * qn[3] - e[3] * qn[2],
-             e[0] * qn[2] - e[1] * qn[3] + e[2] * qn[0] + e[3] * qn[1],
-             e[0] * qn[3] + e[1] * qn[2] - e[2] * qn[1] + e[3] * qn[0]};
-      } else {
-        q = qn;
-      }
-    }
-    const BodyAttitude a = body_attitude(q, opt_.mount, s.gyr_rads);
-    if (opt_.protocols.mavlink) {
-      const auto ms = static_cast<std::uint32_t>(rel_ns / 1'000'000);
-      write_bytes(mav_buf_.data(), mavlink_.attitude(mav_buf_, ms, a));
-      write_bytes(mav_buf_.data(), mavlink_.attitude_quaternion(mav_buf_, ms, a));
-      if (opt_.highres_imu) {
-        ImuReport r;
-        r.time_us = static_cast<std::uint64_t>(rel_ns / 1000);
-        const Mat3f& m = opt_.mount;
-        for (std::size_t i = 0; i < 3; ++i) {
-          r.acc_ms2[i] = m[i][0] * s.acc_ms2[0] + m[i][1] * s.acc_ms2[1] + m[i][2] * s.acc_ms2[2];
-          r.gyr_rads[i] = a.rate_rads[i];
-          r.mag_uT[i] = m[i][0] * s.mag_uT[0] + m[i][1] * s.mag_uT[1] + m[i][2] * s.mag_uT[2];
-        }
-        // specific force in FRD: level reads (0, 0, -9.81), as flight controllers report it.
-        r.temp_degC = s.temp_degC;
-        write_bytes(mav_buf_.data(), mavlink_.highres_imu(mav_buf_, r));
-      }
-    }
-    if (opt_.protocols.nmea) {
-      const float hdg = heading_deg(a.yaw_rad);
-      write_bytes(reinterpret_cast<const std::uint8_t*>(text_buf_.data()), nmea_hchdt(text_buf_, hdg));
-      // dip: inclination of the field below the horizontal, mag_len: |B| (body frame, uT).
-      const float mx = s.mag_uT[0], my = s.mag_uT[1], mz = s.mag_uT[2];
-      const float mlen = std::sqrt(mx * mx + my * my + mz * mz);
-      float dip = 0.0f;
-      if (mlen > 0.0f) {
-        // the field in ENU: R(q) * m; dip = asin(-m_up / |m|)
-        const Mat3f r = matrix_from_quat(q);
-        const float up = r[2][0] * mx + r[2][1] * my + r[2][2] * mz;
-        dip = std::asin(-up / mlen) * kRadToDegF;
-      }
-      write_bytes(reinterpret_cast<const std::uint8_t*>(text_buf_.data()),
-                  nmea_ptnthtm(text_buf_, hdg, a.pitch_rad * kRadToDegF, a.roll_rad * kRadToDegF, dip, mlen));
-    }
-  }
-  if (opt_.protocols.text) {
-    TextRecord r;
-    r.t_s = static_cast<double>(rel_ns) * 1e-9;
-    r.q_enu = out.q;
-    r.euler_deg = out.euler_deg;
-    r.euler_comp_deg = out.euler_comp_deg;
-    r.est_flags = out.flags;
-    r.sample_flags = s.flags;
-    r.gyro_bias_rads = out.gyro_bias_rads;
-    r.mag_age_s = out.mag_age_s;
-    write_bytes(reinterpret_cast<const std::uint8_t*>(text_buf_.data()), text_line(text_buf_, r));
-  }
+  for (std::size_t i = 0; i < n_encoders_; ++i) encoders_[i]->encode(r, *this);
   if (opt_.latency) {
+    const std::int64_t t_ns = r.t_ns + origin_ns_;
     if (opt_.pace_clock)
-      latency_.add(opt_.pace_clock->now_ns() - (pace_start_ns_ + (s.t_ns - stats_.first_t_ns)));
+      latency_.add(opt_.pace_clock->now_ns() - (pace_start_ns_ + (t_ns - stats_.first_t_ns)));
     else
       latency_.add(clock_.now_ns() - ev.timestamp_ns);
   }
 }
 
-void RunLoop::write_bytes(const std::uint8_t* data, std::size_t n) noexcept {
+void RunLoop::message(std::span<const std::uint8_t> bytes) noexcept {
+  const std::uint8_t* data = bytes.data();
+  const std::size_t n = bytes.size();
   if (n == 0) return;
   ++stats_.messages;
   if (!sink_) return;

@@ -15,12 +15,15 @@
 
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/attitude_report.hpp"
+#include "ahrs/core/frames.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
@@ -73,26 +76,27 @@ std::string apply_realtime(const RunConfig& c) {
 }
 
 // Accuracy against the known truth of a simulated device (synthetic motion or a recording with
-// a reference), with the BROAD metric functions of core/metrics.hpp. No heap.
+// a reference), with the BROAD metric functions of core/metrics.hpp. The estimator runs in the body
+// frame (after the mount rotation): the reference is turned into it. No heap.
 class TruthObserver final : public SampleObserver {
  public:
-  TruthObserver(const drivers::SimMpu9250& sim, core::NavFrame frame) : sim_(sim), frame_(frame) {}
-  void on_sample(const drivers::ImuSample&, const core::Output& out) noexcept override {
+  TruthObserver(const drivers::SimMpu9250& sim, const core::Mat3f& mount, core::NavFrame frame)
+      : sim_(sim), sensor_from_body_(core::quat_conj(core::quat_from_matrix(mount))), frame_(frame) {}
+  void on_sample(const core::ConditionedSample&, const core::Output& out) noexcept override {
     const drivers::TruthSample& t = sim_.current();
     if (!t.has_ref || (out.flags & core::kFlagInitialising)) return;
-    metric_.add(out.q, out.euler_deg, t.ref_q, t.moving, frame_);
+    const core::Quatf ref_body = core::quat_mul(t.ref_q, sensor_from_body_);
+    metric_.add(out.q, out.euler_deg, ref_body, t.moving, frame_);
     // the compensated attitude, scored the same way
-    const core::Quatd qc = core::nav_to_enu(core::quat_from_euler_zyx_deg(
-        {out.euler_comp_deg[0], out.euler_comp_deg[1], out.euler_comp_deg[2]}), frame_);
-    const core::Quatf qcf{static_cast<float>(qc[0]), static_cast<float>(qc[1]), static_cast<float>(qc[2]),
-                          static_cast<float>(qc[3])};
-    metric_comp_.add(qcf, out.euler_comp_deg, t.ref_q, t.moving, frame_);
+    const core::Quatf qc = core::nav_to_enu(core::quat_from_euler_zyx_deg(out.euler_comp_deg), frame_);
+    metric_comp_.add(qc, out.euler_comp_deg, ref_body, t.moving, frame_);
   }
   const core::AccuracyMetric& raw() const { return metric_; }
   const core::AccuracyMetric& comp() const { return metric_comp_; }
 
  private:
   const drivers::SimMpu9250& sim_;
+  core::Quatf sensor_from_body_;
   core::NavFrame frame_;
   core::AccuracyMetric metric_{};
   core::AccuracyMetric metric_comp_{};
@@ -136,14 +140,11 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.estimator_resets), static_cast<unsigned long long>(s.service_reads),
                static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
                static_cast<double>(s.max_gap_ns) * 1e-6);
-  std::fprintf(o, "  estimator      initialising=%llu acc_rejected=%llu mag_rejected=%llu mag_stale=%llu "
-               "gyro_invalid=%llu dt_clamped=%llu rest=%llu mag_disturbed=%llu mag_offset=%llu state_reset=%llu (steps "
-               "with the flag); gyro bias now %.4f %.4f %.4f deg/s\n",
-               static_cast<unsigned long long>(s.est_flag_counts[0]), static_cast<unsigned long long>(s.est_flag_counts[1]),
-               static_cast<unsigned long long>(s.est_flag_counts[2]), static_cast<unsigned long long>(s.est_flag_counts[3]),
-               static_cast<unsigned long long>(s.est_flag_counts[4]), static_cast<unsigned long long>(s.est_flag_counts[5]),
-               static_cast<unsigned long long>(s.est_flag_counts[6]), static_cast<unsigned long long>(s.est_flag_counts[7]),
-               static_cast<unsigned long long>(s.est_flag_counts[8]), static_cast<unsigned long long>(s.est_flag_counts[9]),
+  std::fprintf(o, "  estimator     ");
+  for (std::size_t b = 0; b < core::kOutputFlagCount; ++b)
+    std::fprintf(o, " %.*s=%llu", static_cast<int>(core::kOutputFlagNames[b].size()), core::kOutputFlagNames[b].data(),
+                 static_cast<unsigned long long>(s.est_flag_counts[b]));
+  std::fprintf(o, " (steps with the flag); gyro bias now %.4f %.4f %.4f deg/s\n",
                static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[1]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[2]) * 57.29577951308232);
@@ -184,262 +185,263 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   if (s.failed) std::fprintf(o, "  FAILED         %s\n", s.failure);
 }
 
-}  // namespace
-}  // namespace run
-
-int cmd_run(int argc, char** argv) {
-  using namespace run;
-  double loop_cpu_ns = 0.0, loop_wall_ns = 0.0;
-  RunConfig cfg;
-  cfg.estimator = io::default_params();
-  CLI::App app{
-      "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
-      "\"robust\": gyro bias tracking, heading-only magnetometer, disturbance rejection; --estimator ekf or\n"
-      "ekf+comp selects the paper's EKF, alone or with its error compensator) and\n"
-      "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
-      "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
-      "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
-      "Exit codes: 0 ok, 1 runtime failure (device, real-time option refused), 2 usage or configuration error.",
-      argv[0]};
+// The command line: every option, and which of them were given.
+struct Cli {
   std::string config_path, device, drdy, protocol, serial, attitude, params_path, inject, estimator_name;
-  double output_rate = 0, duration = 0, sample_rate = 0, synth_duration = 0;
+  double output_rate = 0, duration = 0, sample_rate = 0, synth_duration = 0, synth_rest = 0;
   int baud = 0, sysid = 0, compid = 0, sched_fifo = 0, cpu = -1;
   std::uint64_t seed = 0;
-  app.add_option("--config", config_path, "TOML configuration file (e.g. /etc/ahrs/ahrs.toml)");
-  auto* o_device = app.add_option("--device", device,
+  bool realtime = false, mlock = false, no_mag_hold = false;
+  CLI::Option *o_device{}, *o_drdy{}, *o_proto{}, *o_serial{}, *o_baud{}, *o_rate{}, *o_att{}, *o_sample_rate{},
+      *o_estimator{}, *o_params{}, *o_duration{}, *o_realtime{}, *o_sysid{}, *o_compid{}, *o_fifo{}, *o_nohold{},
+      *o_mlock{}, *o_cpu{}, *o_synth{}, *o_seed{}, *o_rest{};
+};
+
+constexpr const char* kRunHelp =
+    "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
+    "\"robust\": gyro bias tracking, heading-only magnetometer, disturbance rejection; --estimator ekf or\n"
+    "ekf+comp selects the paper's EKF, alone or with its error compensator) and\n"
+    "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
+    "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
+    "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
+    "Exit codes: 0 ok, 1 runtime failure (device, real-time option refused), 2 usage or configuration error.";
+
+void add_device_options(CLI::App& app, Cli& c) {
+  c.o_device = app.add_option("--device", c.device,
       "sim-spi:REC.csv[.gz] | sim-i2c:REC.csv[.gz] | sim-spi:synthetic | sim-i2c:synthetic | i2c:/dev/i2c-N:0x68 | "
       "spi:/dev/spidevB.C (default sim-spi:synthetic)");
-  auto* o_drdy = app.add_option("--drdy", drdy,
+  c.o_drdy = app.add_option("--drdy", c.drdy,
       "data-ready: gpio:CHIP:LINE[:falling|:rising] | timer:RATE_HZ | auto (auto: the simulated chip's INT for sim-*, "
       "a timer at the sample rate otherwise)");
-  auto* o_proto = app.add_option("--protocol", protocol, "mavlink | nmea | text, comma-separated to combine, or none (default text)");
-  auto* o_serial = app.add_option("--serial", serial, "output: tty, pty, regular file, or - for stdout (default -)");
-  auto* o_baud = app.add_option("--baud", baud, "serial speed (default 115200)");
-  auto* o_rate = app.add_option("--output-rate", output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
-  auto* o_att = app.add_option("--attitude", attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
-  auto* o_sample_rate = app.add_option("--sample-rate", sample_rate, "chip output data rate in Hz (default 200)");
-  auto* o_estimator = app.add_option("--estimator", estimator_name,
-      std::string(core::estimator_kind_names()) + ": the estimator (default: the params file's `estimator`; built-in: " +
-          std::string(core::to_string(io::default_params().kind)) + ")");
-  auto* o_params = app.add_option("--params", params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
-  auto* o_record = app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
-  auto* o_est = app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
-  auto* o_duration = app.add_option("--duration", duration, "stop after this many seconds of sample time (0 = no limit)");
-  bool realtime_flag = false, mlock_flag = false;
-  auto* o_realtime = app.add_flag("--realtime", realtime_flag, "simulated devices: pace by the sample timestamps instead of as fast as possible");
-  auto* o_sysid = app.add_option("--sysid", sysid, "MAVLink system id 1..255 (default 1)");
-  auto* o_compid = app.add_option("--compid", compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
-  auto* o_fifo = app.add_option("--sched-fifo", sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
-  bool no_mag_hold = false;
-  auto* o_nohold = app.add_flag("--no-mag-hold", no_mag_hold,
-      "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
-  auto* o_mlock = app.add_flag("--mlockall", mlock_flag, "lock all memory (fails if not permitted)");
-  auto* o_cpu = app.add_option("--cpu", cpu, "pin to this CPU (fails if not possible)");
-  auto* o_synth = app.add_option("--synthetic-duration", synth_duration, "length of the synthetic motion in seconds (default 20)");
-  auto* o_seed = app.add_option("--seed", seed, "seed of the synthetic motion (default 1)");
-  double synth_rest = 0.0;
-  auto* o_rest = app.add_option("--synthetic-rest", synth_rest,
+  c.o_sample_rate = app.add_option("--sample-rate", c.sample_rate, "chip output data rate in Hz (default 200)");
+  c.o_synth = app.add_option("--synthetic-duration", c.synth_duration, "length of the synthetic motion in seconds (default 20)");
+  c.o_seed = app.add_option("--seed", c.seed, "seed of the synthetic motion (default 1)");
+  c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
-  app.add_flag("--latency-report", cfg.latency_report,
-               "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
-  app.add_option("--inject", inject,
+  app.add_option("--inject", c.inject,
                  "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
                  "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
                  "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
                  "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
                  "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
                  "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");
-  app.add_flag("--quiet,-q", cfg.quiet, "no start-up messages (the summary is still printed)");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
-  }
-  auto usage_error = [&](const std::string& m) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], m.c_str());
-    return 2;
-  };
-  if (!config_path.empty()) {
-    const std::string err = load_config_file(config_path, cfg);
-    if (!err.empty()) return usage_error(err);
-  }
-  // command-line overrides
-  std::string err;
-  if (!params_path.empty() && *o_params) {
-    cfg.estimator = io::default_params();
-    if (!io::load_params_file(params_path, cfg.estimator, err)) return usage_error(err);
-  }
-  if (*o_estimator && !core::parse_estimator_kind(estimator_name, cfg.estimator.kind))
-    return usage_error("--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
-                       estimator_name + "'");
-  if (*o_device && !(err = parse_device(device, cfg.device)).empty()) return usage_error("--device: " + err);
-  if (*o_drdy && !(err = parse_drdy(drdy, cfg.drdy)).empty()) return usage_error("--drdy: " + err);
-  if (*o_proto && !(err = parse_protocols(protocol, cfg.protocols)).empty()) return usage_error("--protocol: " + err);
-  if (*o_serial) cfg.serial = serial;
-  if (*o_baud) cfg.baud = baud;
-  if (*o_rate) {
-    if (!(output_rate > 0.0 && output_rate <= 1000.0)) return usage_error("--output-rate: must be in (0, 1000] Hz");
-    cfg.output_rate_hz = output_rate;
-  }
-  if (*o_att) {
-    if (attitude == "compensated") cfg.attitude = AttitudeSource::Compensated;
-    else if (attitude == "raw") cfg.attitude = AttitudeSource::Raw;
-    else return usage_error("--attitude: expected compensated or raw, found '" + attitude + "'");
-  }
-  if (*o_sample_rate) {
-    if (!(sample_rate >= 4.0 && sample_rate <= 1000.0)) return usage_error("--sample-rate: must be in [4, 1000] Hz");
-    cfg.sample_rate_hz = sample_rate;
-  }
-  if (*o_duration) {
-    if (!(duration >= 0.0)) return usage_error("--duration: must be >= 0 s");
-    cfg.duration_s = duration;
-  }
-  if (*o_realtime) cfg.realtime = true;
-  if (*o_sysid) {
-    if (sysid < 1 || sysid > 255) return usage_error("--sysid: must be in [1, 255]");
-    cfg.mavlink_sysid = sysid;
-  }
-  if (*o_compid) {
-    if (compid < 1 || compid > 255) return usage_error("--compid: must be in [1, 255]");
-    cfg.mavlink_compid = compid;
-  }
-  if (*o_fifo) {
-    if (sched_fifo < 0 || sched_fifo > 99) return usage_error("--sched-fifo: must be in [0, 99]");
-    cfg.sched_fifo_priority = sched_fifo;
-  }
-  if (*o_mlock) cfg.mlockall = true;
-  if (*o_nohold) cfg.mag_hold = false;
-  if (*o_cpu) cfg.cpu = cpu;
-  if (*o_synth) {
-    if (!(synth_duration > 0.0)) return usage_error("--synthetic-duration: must be > 0 s");
-    cfg.synthetic_duration_s = synth_duration;
-  }
-  if (*o_seed) cfg.synthetic_seed = seed;
-  if (*o_rest) {
-    if (!(synth_rest >= 0.0)) return usage_error("--synthetic-rest: must be >= 0 s");
-    cfg.synthetic_rest_s = synth_rest;
-  }
-  (void)o_record;
-  (void)o_est;
-  cfg.inject = inject;
-  if (!(err = validate(cfg)).empty()) return usage_error(err);
-  const std::string_view perr = core::validate_params(cfg.estimator);
-  if (!perr.empty()) return usage_error("estimator parameters: " + std::string(perr));
+}
 
-  // ---- start-up (may allocate) -------------------------------------------------------------
-  if (!(err = install_signals()).empty()) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
+  c.o_proto = app.add_option("--protocol", c.protocol,
+      encoder_names() + ", comma-separated to combine, or none (default text)");
+  c.o_serial = app.add_option("--serial", c.serial, "output: tty, pty, regular file, or - for stdout (default -)");
+  c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
+  c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
+  c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
+  c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
+  c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
+  app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
+  app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+}
+
+void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
+  app.add_option("--config", c.config_path, "TOML configuration file (e.g. /etc/ahrs/ahrs.toml)");
+  c.o_estimator = app.add_option("--estimator", c.estimator_name,
+      std::string(core::estimator_kind_names()) + ": the estimator (default: the params file's `estimator`; built-in: " +
+          std::string(core::to_string(io::default_params().kind)) + ")");
+  c.o_params = app.add_option("--params", c.params_path, "estimator parameter file (as written by `ahrs tune`) instead of the built-in one");
+  c.o_duration = app.add_option("--duration", c.duration, "stop after this many seconds of sample time (0 = no limit)");
+  c.o_realtime = app.add_flag("--realtime", c.realtime, "simulated devices: pace by the sample timestamps instead of as fast as possible");
+  c.o_fifo = app.add_option("--sched-fifo", c.sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
+  c.o_nohold = app.add_flag("--no-mag-hold", c.no_mag_hold,
+      "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
+  c.o_mlock = app.add_flag("--mlockall", c.mlock, "lock all memory (fails if not permitted)");
+  c.o_cpu = app.add_option("--cpu", c.cpu, "pin to this CPU (fails if not possible)");
+  app.add_flag("--latency-report", cfg.latency_report,
+               "measure data-ready timestamp -> bytes handed to the sink per output; p50/p99/max in the summary");
+  app.add_flag("--quiet,-q", cfg.quiet, "no start-up messages (the summary is still printed)");
+}
+
+// A numeric option given on the command line, checked against the same range as the config key.
+template <class T>
+std::string set_checked(const CLI::Option* given, const char* name, T value, const Range& r, T& dst) {
+  if (!*given) return {};
+  const std::string e = check_range(static_cast<double>(value), r);
+  if (!e.empty()) return std::string(name) + ": " + e;
+  dst = value;
+  return {};
+}
+
+// Command-line values on top of the config file. "" or the usage error.
+std::string apply_numbers(const Cli& c, RunConfig& cfg) {
+  std::string e;
+  if (!(e = set_checked(c.o_rate, "--output-rate", c.output_rate, ranges::kOutputRateHz, cfg.output_rate_hz)).empty() ||
+      !(e = set_checked(c.o_sample_rate, "--sample-rate", c.sample_rate, ranges::kSampleRateHz, cfg.sample_rate_hz)).empty() ||
+      !(e = set_checked(c.o_duration, "--duration", c.duration, ranges::kDurationS, cfg.duration_s)).empty() ||
+      !(e = set_checked(c.o_sysid, "--sysid", c.sysid, ranges::kMavlinkId, cfg.mavlink_sysid)).empty() ||
+      !(e = set_checked(c.o_compid, "--compid", c.compid, ranges::kMavlinkId, cfg.mavlink_compid)).empty() ||
+      !(e = set_checked(c.o_fifo, "--sched-fifo", c.sched_fifo, ranges::kSchedFifo, cfg.sched_fifo_priority)).empty() ||
+      !(e = set_checked(c.o_cpu, "--cpu", c.cpu, ranges::kCpu, cfg.cpu)).empty() ||
+      !(e = set_checked(c.o_synth, "--synthetic-duration", c.synth_duration, ranges::kSyntheticDurationS,
+                        cfg.synthetic_duration_s)).empty() ||
+      !(e = set_checked(c.o_rest, "--synthetic-rest", c.synth_rest, ranges::kSyntheticRestS, cfg.synthetic_rest_s)).empty())
+    return e;
+  return {};
+}
+
+std::string apply_overrides(const Cli& c, RunConfig& cfg) {
+  std::string err;
+  if (!c.params_path.empty() && *c.o_params) {
+    cfg.estimator = io::default_params();
+    if (!io::load_params_file(c.params_path, cfg.estimator, err)) return err;
+  }
+  if (*c.o_estimator && !core::parse_estimator_kind(c.estimator_name, cfg.estimator.kind))
+    return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + c.estimator_name + "'";
+  if (*c.o_device && !(err = parse_device(c.device, cfg.device)).empty()) return "--device: " + err;
+  if (*c.o_drdy && !(err = parse_drdy(c.drdy, cfg.drdy)).empty()) return "--drdy: " + err;
+  if (*c.o_proto && !(err = parse_protocols(c.protocol, cfg.protocols)).empty()) return "--protocol: " + err;
+  if (*c.o_serial) cfg.serial = c.serial;
+  if (*c.o_baud) cfg.baud = c.baud;
+  if (*c.o_att) {
+    if (c.attitude == "compensated") cfg.attitude = AttitudeSource::Compensated;
+    else if (c.attitude == "raw") cfg.attitude = AttitudeSource::Raw;
+    else return "--attitude: expected compensated or raw, found '" + c.attitude + "'";
+  }
+  if (!(err = apply_numbers(c, cfg)).empty()) return err;
+  if (*c.o_realtime) cfg.realtime = true;
+  if (*c.o_mlock) cfg.mlockall = true;
+  if (*c.o_nohold) cfg.mag_hold = false;
+  if (*c.o_seed) cfg.synthetic_seed = c.seed;
+  cfg.inject = c.inject;
+  if (!(err = validate(cfg)).empty()) return err;
+  const std::string_view perr = core::validate_params(cfg.estimator);
+  if (!perr.empty()) return "estimator parameters: " + std::string(perr);
+  return {};
+}
+
+// The recorders of --record / --estimates, with their metadata. "" or the error.
+std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::ReplayCsvWriter& recorder,
+                           io::EstimateCsvWriter& estimates) {
+  std::string err;
+  if (!cfg.record.empty()) {
+    if (!recorder.open(cfg.record, false, err)) return "--record: " + err;
+    char rate[32];
+    std::snprintf(rate, sizeof rate, "%g", dev.sample_rate_hz);
+    if (!recorder.metadata("source", ("ahrs run " AHRS_VERSION " --device " + dev.description).c_str()) ||
+        !recorder.metadata("rate_hz", rate) || !recorder.metadata("frame", "sensor (accel/gyro axes)") ||
+        !recorder.metadata("units", "t_s s, gyr rad/s, acc m/s^2, mag uT, status = SampleFlag bits") ||
+        !recorder.header())
+      return "--record " + cfg.record + ": write failed";
+  }
+  if (!cfg.estimates.empty()) {
+    if (!estimates.open(cfg.estimates, err)) return "--estimates: " + err;
+    if (!estimates.standard_metadata(cfg.estimator, dev.description.c_str()) ||
+        !estimates.metadata("frame", "body (the sensor axes turned by the [mount] matrix) -> ENU, magnetic north") ||
+        !estimates.header())
+      return "--estimates " + cfg.estimates + ": write failed";
+  }
+  return {};
+}
+
+// Runs the loop and prints the summary; the exit code.
+int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& dev, RunLoop& loop,
+                   const TruthObserver* truth, io::ReplayCsvWriter& recorder, io::EstimateCsvWriter& estimates) {
+  timespec cpu0{}, cpu1{}, wall0{}, wall1{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu0);
+  clock_gettime(CLOCK_MONOTONIC, &wall0);
+  loop.run(g_signals);  // no heap from here to its end
+  clock_gettime(CLOCK_MONOTONIC, &wall1);
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu1);
+  auto ns = [](const timespec& a, const timespec& b) {
+    return static_cast<double>(b.tv_sec - a.tv_sec) * 1e9 + static_cast<double>(b.tv_nsec - a.tv_nsec);
+  };
+  const double loop_cpu_ns = ns(cpu0, cpu1), loop_wall_ns = ns(wall0, wall1);
+  bool write_ok = true;
+  if (!cfg.record.empty() && !recorder.close()) write_ok = false;
+  if (!cfg.estimates.empty() && !estimates.close()) write_ok = false;
+  print_summary(cfg, dev, loop, truth, cfg.record.empty() ? nullptr : &recorder,
+                cfg.estimates.empty() ? nullptr : &estimates);
+  const LoopStats& st = loop.stats();
+  if (st.samples > 0)
+    std::fprintf(stderr, "  loop cost      %.0f ns CPU per sample (thread CPU time of the whole loop: data-ready, "
+                 "driver, estimator, recorders, encoders, writes / %llu samples; %.3f s CPU, %.3f s wall)\n",
+                 loop_cpu_ns / static_cast<double>(st.samples), static_cast<unsigned long long>(st.samples),
+                 loop_cpu_ns * 1e-9, loop_wall_ns * 1e-9);
+  if (!write_ok || st.record_failures > 0) {
+    std::fprintf(stderr, "%s: writing the recording failed (%llu row failures)\n", prog,
+                 static_cast<unsigned long long>(st.record_failures));
     return 1;
   }
+  return st.failed ? 1 : 0;
+}
+
+void print_start(const RunConfig& cfg, const DeviceStack& dev) {
+  std::string protocols;
+  for (const std::string& n : cfg.protocols.names) protocols += n + " ";
+  std::fprintf(stderr, "ahrs run: %s, %.1f Hz, output %sat %.1f Hz to %s\n", dev.description.c_str(),
+               dev.sample_rate_hz, protocols.c_str(), cfg.output_rate_hz,
+               cfg.protocols.any() ? cfg.serial.c_str() : "(none)");
+}
+
+// Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
+int start_and_run(const char* prog, const RunConfig& cfg) {
+  auto fail = [prog](const std::string& m) {
+    std::fprintf(stderr, "%s: %s\n", prog, m.c_str());
+    return 1;
+  };
+  std::string err;
+  if (!(err = install_signals()).empty()) return fail(err);
   DeviceStack dev;
-  if (!(err = open_device(cfg, dev)).empty()) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
-    return 1;
-  }
+  if (!(err = open_device(cfg, dev)).empty()) return fail(err);
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {
     hal::SinkOptions so;
     so.baud = static_cast<std::uint32_t>(cfg.baud);
     so.file_mode = hal::FileMode::Truncate;
     sink = hal::open_sink(cfg.serial, so);
-    if (!sink.sink) {
-      std::fprintf(stderr, "%s: --serial %s: %s\n", argv[0], cfg.serial.c_str(), sink.error.message);
-      return 1;
-    }
+    if (!sink.sink) return fail("--serial " + cfg.serial + ": " + sink.error.message);
   }
   io::ReplayCsvWriter recorder;
   io::EstimateCsvWriter estimates;
-  if (!cfg.record.empty()) {
-    if (!recorder.open(cfg.record, false, err)) {
-      std::fprintf(stderr, "%s: --record: %s\n", argv[0], err.c_str());
-      return 1;
-    }
-    char rate[32];
-    std::snprintf(rate, sizeof rate, "%g", dev.sample_rate_hz);
-    if (!recorder.metadata("source", ("ahrs run " AHRS_VERSION " --device " + device).c_str()) ||
-        !recorder.metadata("rate_hz", rate) || !recorder.metadata("frame", "sensor (accel/gyro axes)") ||
-        !recorder.metadata("units", "t_s s, gyr rad/s, acc m/s^2, mag uT, status = SampleFlag bits") ||
-        !recorder.header()) {
-      std::fprintf(stderr, "%s: --record %s: write failed\n", argv[0], cfg.record.c_str());
-      return 1;
-    }
-  }
-  if (!cfg.estimates.empty()) {
-    if (!estimates.open(cfg.estimates, err)) {
-      std::fprintf(stderr, "%s: --estimates: %s\n", argv[0], err.c_str());
-      return 1;
-    }
-    if (!estimates.standard_metadata(cfg.estimator, dev.description.c_str()) || !estimates.header()) {
-      std::fprintf(stderr, "%s: --estimates %s: write failed\n", argv[0], cfg.estimates.c_str());
-      return 1;
-    }
-  }
-  core::AnyEstimator estimator(cfg.estimator);
-
-  LoopOptions lo;
-  lo.protocols = cfg.protocols;
-  lo.output_period_ns = static_cast<std::int64_t>(std::llround(1e9 / cfg.output_rate_hz));
-  lo.heartbeat_period_ns = static_cast<std::int64_t>(std::llround(1e9 / cfg.heartbeat_hz));
-  lo.attitude = cfg.attitude;
-  lo.mount = cfg.mount;
-  lo.sysid = static_cast<std::uint8_t>(cfg.mavlink_sysid);
-  lo.compid = static_cast<std::uint8_t>(cfg.mavlink_compid);
-  lo.highres_imu = cfg.mavlink_highres_imu;
-  lo.duration_ns = static_cast<std::int64_t>(std::llround(cfg.duration_s * 1e9));
-  lo.nominal_period_ns = static_cast<std::int64_t>(std::llround(1e9 / dev.sample_rate_hz));
-  lo.reopen_backoff_min_ns = static_cast<std::int64_t>(std::llround(cfg.reopen_backoff_min_s * 1e9));
-  lo.reopen_backoff_max_ns = static_cast<std::int64_t>(std::llround(cfg.reopen_backoff_max_s * 1e9));
-  lo.pace_clock = dev.pace_clock;
-  lo.latency = cfg.latency_report;
-  lo.mag_hold = cfg.mag_hold;
-  RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  if (!(err = open_recorders(cfg, dev, recorder, estimates)).empty()) return fail(err);
+  Pipeline p(cfg.estimator);
+  if (!(err = build_pipeline(cfg, dev, p)).empty()) return fail(err);
+  RunLoop& loop = *p.loop;
   if (sink.sink) loop.set_sink(sink.sink.get());
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   std::unique_ptr<TruthObserver> truth;
   if (dev.sim) {
-    truth = std::make_unique<TruthObserver>(*dev.sim, cfg.estimator.ekf.frame);
+    truth = std::make_unique<TruthObserver>(*dev.sim, cfg.mount, p.loop->options().report.frame);
     loop.set_observer(truth.get());
   }
-  if (!(err = apply_realtime(cfg)).empty()) {
+  if (!(err = apply_realtime(cfg)).empty()) return fail(err);
+  if (!cfg.quiet) print_start(cfg, dev);
+  return run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates);
+}
+
+}  // namespace
+}  // namespace run
+
+int cmd_run(int argc, char** argv) {
+  using namespace run;
+  RunConfig cfg;
+  cfg.estimator = io::default_params();
+  CLI::App app{kRunHelp, argv[0]};
+  Cli cli;
+  add_run_options(app, cli, cfg);
+  add_device_options(app, cli);
+  add_output_options(app, cli, cfg);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  std::string err;
+  if (!cli.config_path.empty()) err = load_config_file(cli.config_path, cfg);
+  if (err.empty()) err = apply_overrides(cli, cfg);
+  if (!err.empty()) {
     std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
-    return 1;
+    return 2;
   }
-  if (!cfg.quiet)
-    std::fprintf(stderr, "ahrs run: %s, %.1f Hz, output %s%s%s at %.1f Hz to %s\n", dev.description.c_str(),
-                 dev.sample_rate_hz, cfg.protocols.mavlink ? "mavlink " : "", cfg.protocols.nmea ? "nmea " : "",
-                 cfg.protocols.text ? "text " : "", cfg.output_rate_hz, cfg.protocols.any() ? cfg.serial.c_str() : "(none)");
-
-  // ---- the loop (no heap from here) ---------------------------------------------------------
-  timespec cpu0{}, cpu1{}, wall0{}, wall1{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu0);
-  clock_gettime(CLOCK_MONOTONIC, &wall0);
-  loop.run(g_signals);
-  clock_gettime(CLOCK_MONOTONIC, &wall1);
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu1);
-  auto ns = [](const timespec& a, const timespec& b) {
-    return static_cast<double>(b.tv_sec - a.tv_sec) * 1e9 + static_cast<double>(b.tv_nsec - a.tv_nsec);
-  };
-  loop_cpu_ns = ns(cpu0, cpu1);
-  loop_wall_ns = ns(wall0, wall1);
-
-  bool write_ok = true;
-  if (!cfg.record.empty() && !recorder.close()) write_ok = false;
-  if (!cfg.estimates.empty() && !estimates.close()) write_ok = false;
-  print_summary(cfg, dev, loop, truth.get(), cfg.record.empty() ? nullptr : &recorder,
-                cfg.estimates.empty() ? nullptr : &estimates);
-  if (loop.stats().samples > 0)
-    std::fprintf(stderr, "  loop cost      %.0f ns CPU per sample (thread CPU time of the whole loop: data-ready, "
-                 "driver, estimator, recorders, encoders, writes / %llu samples; %.3f s CPU, %.3f s wall)\n",
-                 loop_cpu_ns / static_cast<double>(loop.stats().samples),
-                 static_cast<unsigned long long>(loop.stats().samples), loop_cpu_ns * 1e-9, loop_wall_ns * 1e-9);
-  if (!write_ok || loop.stats().record_failures > 0) {
-    std::fprintf(stderr, "%s: writing the recording failed (%llu row failures)\n", argv[0],
-                 static_cast<unsigned long long>(loop.stats().record_failures));
-    return 1;
-  }
-  return loop.stats().failed ? 1 : 0;
+  return start_and_run(argv[0], cfg);
 }
 
 }  // namespace ahrs::firmware

@@ -13,28 +13,6 @@ namespace {
 
 constexpr float kPi = 3.14159265358979f;
 constexpr float kRadToDeg = 180.0f / kPi;
-constexpr float kDegToRad = kPi / 180.0f;
-
-// NED <- ENU (its own inverse).
-constexpr Mat3f kNedFromEnu{{{0.0f, 1.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
-
-Mat3f mul(const Mat3f& a, const Mat3f& b) noexcept {
-  Mat3f c{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      float s = 0.0f;
-      for (int k = 0; k < 3; ++k) s += a[i][k] * b[k][j];
-      c[i][j] = s;
-    }
-  return c;
-}
-
-Mat3f transpose(const Mat3f& a) noexcept {
-  Mat3f t{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) t[i][j] = a[j][i];
-  return t;
-}
 
 // A tiny append-only writer into a char span: no heap, no locale.
 class Writer {
@@ -129,77 +107,6 @@ class Packer {
 
 }  // namespace
 
-// ---- frames ---------------------------------------------------------------------------------
-
-Mat3f matrix_from_quat(const Quatf& q) noexcept {
-  const float w = q[0], x = q[1], y = q[2], z = q[3];
-  Mat3f r{};
-  r[0] = {1.0f - 2.0f * (y * y + z * z), 2.0f * (x * y - w * z), 2.0f * (x * z + w * y)};
-  r[1] = {2.0f * (x * y + w * z), 1.0f - 2.0f * (x * x + z * z), 2.0f * (y * z - w * x)};
-  r[2] = {2.0f * (x * z - w * y), 2.0f * (y * z + w * x), 1.0f - 2.0f * (x * x + y * y)};
-  return r;
-}
-
-Quatf quat_from_matrix(const Mat3f& r) noexcept {
-  // Shepperd's method: pick the largest of w, x, y, z for accuracy.
-  const float tr = r[0][0] + r[1][1] + r[2][2];
-  Quatf q{};
-  if (tr >= r[0][0] && tr >= r[1][1] && tr >= r[2][2]) {
-    const float s = 2.0f * std::sqrt(1.0f + tr);
-    q = {0.25f * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s};
-  } else if (r[0][0] >= r[1][1] && r[0][0] >= r[2][2]) {
-    const float s = 2.0f * std::sqrt(1.0f + r[0][0] - r[1][1] - r[2][2]);
-    q = {(r[2][1] - r[1][2]) / s, 0.25f * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s};
-  } else if (r[1][1] >= r[2][2]) {
-    const float s = 2.0f * std::sqrt(1.0f + r[1][1] - r[0][0] - r[2][2]);
-    q = {(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25f * s, (r[1][2] + r[2][1]) / s};
-  } else {
-    const float s = 2.0f * std::sqrt(1.0f + r[2][2] - r[0][0] - r[1][1]);
-    q = {(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25f * s};
-  }
-  const float n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  const float sign = q[0] < 0.0f ? -1.0f : 1.0f;
-  for (float& c : q) c = sign * c / n;
-  return q;
-}
-
-Quatf quat_from_euler_deg(const Vec3f& rpy_deg) noexcept {
-  const float hr = 0.5f * rpy_deg[0] * kDegToRad;
-  const float hp = 0.5f * rpy_deg[1] * kDegToRad;
-  const float hy = 0.5f * rpy_deg[2] * kDegToRad;
-  const float cr = std::cos(hr), sr = std::sin(hr);
-  const float cp = std::cos(hp), sp = std::sin(hp);
-  const float cy = std::cos(hy), sy = std::sin(hy);
-  Quatf q{cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
-          sy * cp * cr - cy * sp * sr};
-  if (q[0] < 0.0f)
-    for (float& c : q) c = -c;
-  return q;
-}
-
-BodyAttitude body_attitude(const Quatf& q_sensor_enu, const Mat3f& mount,
-                           const Vec3f& gyr_sensor_rads) noexcept {
-  const Mat3f r_nb = mul(mul(kNedFromEnu, matrix_from_quat(q_sensor_enu)), transpose(mount));
-  BodyAttitude a;
-  a.q_ned = quat_from_matrix(r_nb);
-  a.roll_rad = std::atan2(r_nb[2][1], r_nb[2][2]);
-  const float s = -r_nb[2][0];
-  a.pitch_rad = std::asin(s > 1.0f ? 1.0f : (s < -1.0f ? -1.0f : s));
-  a.yaw_rad = std::atan2(r_nb[1][0], r_nb[0][0]);
-  for (int i = 0; i < 3; ++i)
-    a.rate_rads[static_cast<std::size_t>(i)] = mount[static_cast<std::size_t>(i)][0] * gyr_sensor_rads[0] +
-                                               mount[static_cast<std::size_t>(i)][1] * gyr_sensor_rads[1] +
-                                               mount[static_cast<std::size_t>(i)][2] * gyr_sensor_rads[2];
-  return a;
-}
-
-float heading_deg(float yaw_rad) noexcept {
-  float h = yaw_rad * kRadToDeg;
-  if (h < 0.0f) h += 360.0f;
-  if (h >= 360.0f) h -= 360.0f;
-  return h;
-}
-
 // ---- MAVLink --------------------------------------------------------------------------------
 
 std::uint16_t crc_mcrf4xx_accumulate(std::uint8_t byte, std::uint16_t crc) noexcept {
@@ -253,45 +160,39 @@ std::size_t MavlinkEncoder::heartbeat(std::span<std::uint8_t> out, bool healthy)
 }
 
 std::size_t MavlinkEncoder::attitude(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
-                                     const BodyAttitude& a) noexcept {
+                                     const core::AttitudeReport& r) noexcept {
   std::array<std::uint8_t, mavlink::kAttitude.payload_len> pl{};
   Packer pk(pl.data());
   pk.u32(time_boot_ms);
-  pk.f32(a.roll_rad);
-  pk.f32(a.pitch_rad);
-  pk.f32(a.yaw_rad);
-  pk.f32(a.rate_rads[0]);
-  pk.f32(a.rate_rads[1]);
-  pk.f32(a.rate_rads[2]);
+  for (float v : r.rpy_rad) pk.f32(v);
+  for (float v : r.rate_rads) pk.f32(v);
   return frame(out, mavlink::kAttitude, pl);
 }
 
 std::size_t MavlinkEncoder::attitude_quaternion(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
-                                                const BodyAttitude& a) noexcept {
+                                                const core::AttitudeReport& r) noexcept {
   std::array<std::uint8_t, mavlink::kAttitudeQuaternion.payload_len> pl{};
   Packer pk(pl.data());
   pk.u32(time_boot_ms);
-  for (float c : a.q_ned) pk.f32(c);  // q1..q4 = w, x, y, z
-  pk.f32(a.rate_rads[0]);
-  pk.f32(a.rate_rads[1]);
-  pk.f32(a.rate_rads[2]);
+  for (float c : r.q_ned) pk.f32(c);  // q1..q4 = w, x, y, z
+  for (float v : r.rate_rads) pk.f32(v);
   // extension repr_offset_q[4] omitted (all zero = no offset; v2 truncation allows it)
   return frame(out, mavlink::kAttitudeQuaternion, pl);
 }
 
-std::size_t MavlinkEncoder::highres_imu(std::span<std::uint8_t> out, const ImuReport& imu) noexcept {
+std::size_t MavlinkEncoder::highres_imu(std::span<std::uint8_t> out, const core::AttitudeReport& r) noexcept {
   constexpr float kUtToGauss = 0.01f;
   constexpr std::uint16_t kUpdatedAccGyrMagTemp = 0x01FF | 0x1000;
   std::array<std::uint8_t, mavlink::kHighresImu.payload_len> pl{};
   Packer pk(pl.data());
-  pk.u64(imu.time_us);
-  for (float v : imu.acc_ms2) pk.f32(v);
-  for (float v : imu.gyr_rads) pk.f32(v);
-  for (float v : imu.mag_uT) pk.f32(v * kUtToGauss);
+  pk.u64(static_cast<std::uint64_t>(r.t_ns / 1000));
+  for (float v : r.acc_ms2) pk.f32(v);  // specific force in FRD: level reads (0, 0, -9.81)
+  for (float v : r.rate_rads) pk.f32(v);
+  for (float v : r.mag_uT) pk.f32(v * kUtToGauss);
   pk.f32(0.0f);  // abs_pressure (no sensor)
   pk.f32(0.0f);  // diff_pressure
   pk.f32(0.0f);  // pressure_alt
-  pk.f32(imu.temp_degC);
+  pk.f32(r.temp_degC);
   pk.u16(kUpdatedAccGyrMagTemp);
   return frame(out, mavlink::kHighresImu, pl);
 }
@@ -342,24 +243,24 @@ std::size_t nmea_ptnthtm(std::span<char> out, float heading, float pitch, float 
 
 // ---- text -----------------------------------------------------------------------------------
 
-std::size_t text_line(std::span<char> out, const TextRecord& r) noexcept {
+std::size_t text_line(std::span<char> out, const core::AttitudeReport& r) noexcept {
   Writer w(out);
   w.put("t=");
-  w.fixed(r.t_s, 4);
+  w.fixed(static_cast<double>(r.t_ns) * 1e-9, 4);
   w.put(" q=");
   for (std::size_t i = 0; i < 4; ++i) {
     if (i) w.put(',');
-    w.fixed(r.q_enu[i], 5);
+    w.fixed(r.q_enu_raw[i], 5);
   }
   w.put(" rpy=");
   for (std::size_t i = 0; i < 3; ++i) {
     if (i) w.put(',');
-    w.fixed(r.euler_deg[i], 2);
+    w.fixed(r.rpy_raw_rad[i] * kRadToDeg, 2);
   }
   w.put(" rpy_comp=");
   for (std::size_t i = 0; i < 3; ++i) {
     if (i) w.put(',');
-    w.fixed(r.euler_comp_deg[i], 2);
+    w.fixed(r.rpy_rad[i] * kRadToDeg, 2);
   }
   w.put(" est=0x");
   w.hex(r.est_flags);

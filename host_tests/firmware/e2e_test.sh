@@ -129,6 +129,9 @@ broad)
   # as a much larger difference). The robust estimator within 8 %: its heading follows the field
   # closely, and the simulated AK8963 measures at 100 Hz (held in between) where the recording has
   # the field at the full rate, so the two inputs differ a little more for it (02: 5.4 %).
+  # The estimates of `ahrs run` are of the body frame (the sensor axes turned by [mount]); BROAD's
+  # reference is of the sensor: score with the identity mount.
+  printf '[mount]\nmatrix = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n' >identity_mount.toml
   for spec in "ekf 5" "robust 8"; do
     set -- $spec
     est=$1 tol=$2
@@ -136,7 +139,7 @@ broad)
       [ -f "$f" ] || continue
       n=$((n + 1))
       b=$(basename "$f" .csv.gz)
-      "$ahrs" run --device "sim-spi:$f" --estimator "$est" --estimates "run_$b.csv" 2>run.log || fail "$b: ahrs run exit $?"
+      "$ahrs" run --config identity_mount.toml --device "sim-spi:$f" --estimator "$est" --estimates "run_$b.csv" 2>run.log || fail "$b: ahrs run exit $?"
       "$ahrs" replay "$f" --estimator "$est" --out "replay_$b.csv" >replay.log 2>&1 || { cat replay.log; fail "$b: ahrs replay"; }
       r=$("$py" "$scorer" "$f" "run_$b.csv") || fail "$b: scoring the register path"
       s=$("$py" "$scorer" "$f" "replay_$b.csv") || fail "$b: scoring the replay"

@@ -15,7 +15,7 @@ TEST(Config, ShippedDefaultConfigParses) {
   EXPECT_EQ(err, "");
   EXPECT_EQ(validate(c), "");
   EXPECT_EQ(c.device.kind, DeviceKind::Spi);
-  EXPECT_TRUE(c.protocols.mavlink);
+  EXPECT_TRUE(c.protocols.has("mavlink"));
 }
 
 TEST(Config, ValuesAreApplied) {
@@ -45,7 +45,7 @@ sched_fifo_priority = 50
   EXPECT_TRUE(c.device.synthetic());
   EXPECT_EQ(c.drdy.kind, DrdyKind::Timer);
   EXPECT_DOUBLE_EQ(c.drdy.timer_rate_hz, 500.0);
-  EXPECT_TRUE(c.protocols.mavlink && c.protocols.nmea && !c.protocols.text);
+  EXPECT_TRUE(c.protocols.has("mavlink") && c.protocols.has("nmea") && !c.protocols.has("text"));
   EXPECT_DOUBLE_EQ(c.output_rate_hz, 25.5);
   EXPECT_EQ(c.attitude, AttitudeSource::Raw);
   EXPECT_EQ(c.mavlink_sysid, 7);
@@ -141,9 +141,9 @@ TEST(DrdySpec, Forms) {
 TEST(Protocols, Combinations) {
   Protocols p;
   EXPECT_EQ(parse_protocols("mavlink,nmea", p), "");
-  EXPECT_TRUE(p.mavlink && p.nmea && !p.text);
+  EXPECT_TRUE(p.has("mavlink") && p.has("nmea") && !p.has("text"));
   EXPECT_EQ(parse_protocols("text", p), "");
-  EXPECT_TRUE(!p.mavlink && !p.nmea && p.text);
+  EXPECT_TRUE(!p.has("mavlink") && !p.has("nmea") && p.has("text"));
   EXPECT_NE(parse_protocols("mavlink,json", p), "");
   EXPECT_NE(parse_protocols("", p), "");
 }

@@ -6,6 +6,7 @@
 #include <climits>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -104,9 +105,16 @@ class MemSink final : public hal::ByteSink {
   hal::ErrorInfo err{};
 };
 
+// The loop's encoders for a test (kept alive to the end of the test program).
+void use_protocols(RunLoop& loop, const std::vector<std::string>& names) {
+  static std::vector<std::unique_ptr<EncoderSet>> keep;
+  keep.push_back(std::make_unique<EncoderSet>());
+  ASSERT_EQ(keep.back()->create(names, EncoderSettings{}), "");
+  loop.set_encoders(keep.back()->list());
+}
+
 LoopOptions text_opts() {
   LoopOptions o;
-  o.protocols = {false, false, true};
   o.output_period_ns = 20'000'000;  // 50 Hz
   o.nominal_period_ns = kPeriod;
   return o;
@@ -127,6 +135,7 @@ TEST(RunLoop, CountsAndDecimatesByTimestamps) {
   core::AttitudeEstimator est;
   MemSink sink;
   RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   loop.set_sink(&sink);
   LoopSignals sig;
   loop.run(sig);
@@ -152,6 +161,7 @@ TEST(RunLoop, DurationStopsOnSampleTime) {
   LoopOptions o = text_opts();
   o.duration_ns = 2'000'000'000;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   EXPECT_TRUE(loop.stats().duration_reached);
@@ -166,6 +176,7 @@ TEST(RunLoop, MissedAndLateEventsAreCountedNotAbsorbed) {
   ScriptImu imu(1000);
   core::AttitudeEstimator est;
   RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   const LoopStats& s = loop.stats();
@@ -185,6 +196,7 @@ TEST(RunLoop, DuplicateTimestampsAreCountedAndNotStepped) {
   imu.dup_every = 50;
   core::AttitudeEstimator est;
   RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   const LoopStats& s = loop.stats();
@@ -209,6 +221,7 @@ TEST(RunLoop, SerialDisappearsIsReopenedWithBackoffWithoutStopping) {
   o.reopen_backoff_min_ns = 100'000'000;
   o.reopen_backoff_max_ns = 400'000'000;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   loop.set_sink(&sink);
   LoopSignals sig;
   loop.run(sig);
@@ -232,6 +245,7 @@ TEST(RunLoop, ShortWriteCountedAndBytesAccounted) {
   MemSink sink;
   sink.short_next = true;
   RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   loop.set_sink(&sink);
   LoopSignals sig;
   loop.run(sig);
@@ -255,12 +269,13 @@ TEST(RunLoop, StopSignalEndsAtOnceAndHupReopens) {
   struct Stopper : SampleObserver {
     LoopSignals* s;
     int n = 0;
-    void on_sample(const drivers::ImuSample&, const core::Output&) noexcept override {
+    void on_sample(const core::ConditionedSample&, const core::Output&) noexcept override {
       if (++n == 123) s->stop = 1;
     }
   } stopper;
   stopper.s = &sig;
   RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   loop.set_sink(&sink);
   loop.set_observer(&stopper);
   loop.run(sig);
@@ -279,9 +294,9 @@ TEST(RunLoop, NoHeapInsideTheLoopForALongRunWithAllProtocols) {
   core::AttitudeEstimator est;
   MemSink sink;
   LoopOptions o = text_opts();
-  o.protocols = {true, true, true};
   o.latency = true;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"mavlink", "nmea", "text"});
   loop.set_sink(&sink);
   LoopSignals sig;
   test::HeapGuard guard;
@@ -379,6 +394,7 @@ TEST(RunLoop, TimeoutsServiceARecoveringSourceInShortSlicesAndTheRunGoesOn) {
   LoopOptions o = text_opts();
   o.duration_ns = 5'000'000'000;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   const LoopStats& s = loop.stats();
@@ -402,6 +418,7 @@ TEST(RunLoop, ASourceThatNeverRecoversEndsAfterTheDeadBudgetWithTheDeviceError) 
   core::AttitudeEstimator est;
   LoopOptions o = text_opts();  // budget: 20 waits x 100 ms = 2 s
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   const LoopStats& s = loop.stats();
@@ -428,6 +445,7 @@ TEST(RunLoop, TheStartUpGyroBiasIsKeptWhenTheEstimatorStartsAgainAfterAChipReset
   LoopOptions o = text_opts();
   o.duration_ns = 12'000'000'000;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   EXPECT_TRUE(loop.stats().duration_reached) << loop.stats().failure;
@@ -456,6 +474,7 @@ TEST(RunLoop, TheRobustEstimatorKeepsItsGyroBiasOverAChipReset) {
   LoopOptions o = text_opts();
   o.duration_ns = 12'000'000'000;
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
   LoopSignals sig;
   loop.run(sig);
   EXPECT_TRUE(loop.stats().duration_reached) << loop.stats().failure;
@@ -473,8 +492,8 @@ TEST(RunLoop, NoHeapInsideTheLoopWithTheRobustEstimator) {
   core::AnyEstimator est(p);
   MemSink sink;
   LoopOptions o = text_opts();
-  o.protocols = {true, true, true};
   RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"mavlink", "nmea", "text"});
   loop.set_sink(&sink);
   LoopSignals sig;
   test::HeapGuard guard;

@@ -6,6 +6,9 @@
 #include <string>
 #include <string_view>
 
+#include "ahrs/core/attitude_report.hpp"
+#include "ahrs/core/frames.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
 #include "test_support.hpp"
 
@@ -69,10 +72,8 @@ TEST(MavlinkFrame, ZeroTruncationKeepsFirstByte) {
 TEST(MavlinkFrame, AttitudePayloadLayout) {
   MavlinkEncoder enc;
   std::array<std::uint8_t, mavlink::kMaxFrame> buf{};
-  BodyAttitude a;
-  a.roll_rad = 0.1f;
-  a.pitch_rad = -0.2f;
-  a.yaw_rad = 3.0f;
+  ahrs::core::AttitudeReport a;
+  a.rpy_rad = {0.1f, -0.2f, 3.0f};
   a.rate_rads = {0.01f, 0.02f, 0.03f};
   const std::size_t n = enc.attitude(buf, 123456u, a);
   ASSERT_EQ(n, 12u + 28u);
@@ -128,11 +129,12 @@ TEST(Nmea, RefusesWhatDoesNotFit) {
 
 TEST(Text, LineFormat) {
   std::array<char, kTextMaxLine> buf{};
-  TextRecord r;
-  r.t_s = 1.5;
-  r.q_enu = {1.0f, 0.0f, 0.0f, 0.0f};
-  r.euler_deg = {1.0f, -2.0f, 90.0f};
-  r.euler_comp_deg = {1.5f, -2.5f, 89.0f};
+  ahrs::core::AttitudeReport r;
+  r.t_ns = 1'500'000'000;
+  r.q_enu_raw = {1.0f, 0.0f, 0.0f, 0.0f};
+  constexpr float d = 3.14159265358979f / 180.0f;
+  r.rpy_raw_rad = {1.0f * d, -2.0f * d, 90.0f * d};
+  r.rpy_rad = {1.5f * d, -2.5f * d, 89.0f * d};
   r.est_flags = 0x8;
   r.sample_flags = 0x101;
   const std::size_t n = text_line(buf, r);
@@ -141,44 +143,80 @@ TEST(Text, LineFormat) {
             "est=0x8 imu=0x101 bias=0.0000,0.0000,0.0000 rest=0 mag=stale mag_age=0.00 acc=ok\n");
 }
 
+namespace {
+// The outputs' frames through the program's path: the conditioner turns the sensor axes into the
+// body frame (mount), the estimator's body -> ENU attitude is the sensor's turned the same way, and
+// make_attitude_report derives NED, Euler angles and the heading.
+ahrs::core::AttitudeReport report_for(const ahrs::core::Quatf& q_sensor_enu, const ahrs::core::Mat3f& mount,
+                                      const ahrs::core::Vec3f& gyr_sensor) {
+  namespace core = ahrs::core;
+  core::SampleConditioner c;
+  core::ConditionerConfig cc;
+  cc.mount = mount;
+  EXPECT_STREQ(c.configure(cc), "");
+  core::SensorSample s;
+  s.gyr_rads = gyr_sensor;
+  s.acc_ms2 = {0.0f, 0.0f, 9.81f};
+  core::ConditionedSample cs;
+  EXPECT_EQ(c.condition(s, cs), core::Conditioned::Step);
+  core::Output out;
+  out.q = core::quat_positive(core::quat_mul(q_sensor_enu, core::quat_conj(core::quat_from_matrix(mount))));
+  out.flags = 0;
+  return core::make_attitude_report(out, cs, 0, 0, core::ReportConfig{});
+}
+
+constexpr ahrs::core::Mat3f kFrd{{{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}};  // sensor FLU -> body FRD
+}  // namespace
+
 TEST(Frames, FlatSensorFacingNorthIsLevelAtHeadingZero) {
   // Sensor x -> north, y -> west, z -> up: sensor->ENU rotation is a +90 deg yaw.
   const float h = std::sqrt(0.5f);
-  const Quatf q{h, 0.0f, 0.0f, h};
-  const Mat3f mount{{{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}};  // sensor FLU -> body FRD
-  const BodyAttitude a = body_attitude(q, mount, {0.1f, 0.2f, 0.3f});
-  EXPECT_NEAR(a.roll_rad, 0.0f, 1e-5f);
-  EXPECT_NEAR(a.pitch_rad, 0.0f, 1e-5f);
-  EXPECT_NEAR(heading_deg(a.yaw_rad), 0.0f, 1e-3f);
+  const auto a = report_for({h, 0.0f, 0.0f, h}, kFrd, {0.1f, 0.2f, 0.3f});
+  EXPECT_NEAR(a.rpy_rad[0], 0.0f, 1e-5f);
+  EXPECT_NEAR(a.rpy_rad[1], 0.0f, 1e-5f);
+  EXPECT_NEAR(a.heading_deg, 0.0f, 1e-3f);
   EXPECT_NEAR(a.q_ned[0], 1.0f, 1e-5f);
   EXPECT_FLOAT_EQ(a.rate_rads[0], 0.1f);
   EXPECT_FLOAT_EQ(a.rate_rads[1], -0.2f);
   EXPECT_FLOAT_EQ(a.rate_rads[2], -0.3f);
+  EXPECT_FLOAT_EQ(a.acc_ms2[2], -9.81f) << "specific force in FRD: level reads (0, 0, -g)";
 }
 
 TEST(Frames, IdentitySensorIsHeadingEastAndNoseUpIsPositivePitch) {
-  const Mat3f mount{{{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}};
   // identity: sensor x -> east
-  BodyAttitude a = body_attitude({1, 0, 0, 0}, mount, {});
-  EXPECT_NEAR(heading_deg(a.yaw_rad), 90.0f, 1e-3f);
+  auto a = report_for({1, 0, 0, 0}, kFrd, {});
+  EXPECT_NEAR(a.heading_deg, 90.0f, 1e-3f);
   // rotate sensor about its y axis by -20 deg (x tips up towards +z in ENU): nose up.
   const float t = -20.0f * 3.14159265f / 180.0f;
-  a = body_attitude({std::cos(t / 2), 0, std::sin(t / 2), 0}, mount, {});
-  EXPECT_NEAR(a.pitch_rad * 180.0f / 3.14159265f, 20.0f, 1e-3f);
+  a = report_for({std::cos(t / 2), 0, std::sin(t / 2), 0}, kFrd, {});
+  EXPECT_NEAR(a.rpy_rad[1] * 180.0f / 3.14159265f, 20.0f, 1e-3f);
   // rotate about x (forward) by +30 deg: the sensor's y (left) goes up -> right wing down -> roll +30.
   const float r = 30.0f * 3.14159265f / 180.0f;
-  a = body_attitude({std::cos(r / 2), std::sin(r / 2), 0, 0}, mount, {});
-  EXPECT_NEAR(a.roll_rad * 180.0f / 3.14159265f, 30.0f, 1e-3f);
+  a = report_for({std::cos(r / 2), std::sin(r / 2), 0, 0}, kFrd, {});
+  EXPECT_NEAR(a.rpy_rad[0] * 180.0f / 3.14159265f, 30.0f, 1e-3f);
 }
 
-TEST(Frames, QuaternionMatrixRoundTripAndEuler) {
-  const Quatf q = quat_from_euler_deg({10.0f, -20.0f, 130.0f});
-  const Quatf back = quat_from_matrix(matrix_from_quat(q));
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_NEAR(q[i], back[i], 1e-6f);
-  const Mat3f r = matrix_from_quat(q);
-  EXPECT_NEAR(std::atan2(r[2][1], r[2][2]) * 180.0f / 3.14159265f, 10.0f, 1e-3f);
-  EXPECT_NEAR(-std::asin(r[2][0]) * 180.0f / 3.14159265f, -20.0f, 1e-3f);
-  EXPECT_NEAR(std::atan2(r[1][0], r[0][0]) * 180.0f / 3.14159265f, 130.0f, 1e-3f);
+TEST(Frames, TheCompensatedAttitudeIsRebuiltFromTheCompensatorsNedEulerAngles) {
+  namespace core = ahrs::core;
+  core::Output out;
+  out.flags = 0;
+  out.q = {1, 0, 0, 0};
+  out.euler_comp_deg = {10.0f, -20.0f, 130.0f};  // NED roll, pitch, yaw of the body
+  core::ReportConfig rc;
+  rc.frame = core::NavFrame::Ned;
+  rc.carry_compensated = true;
+  const auto r = core::make_attitude_report(out, core::ConditionedSample{}, 0, 0, rc);
+  EXPECT_NEAR(r.rpy_rad[0] * 180.0f / 3.14159265f, 10.0f, 1e-3f);
+  EXPECT_NEAR(r.rpy_rad[1] * 180.0f / 3.14159265f, -20.0f, 1e-3f);
+  EXPECT_NEAR(r.heading_deg, 130.0f, 1e-3f);
+  EXPECT_NEAR(r.rpy_raw_rad[2] * 180.0f / 3.14159265f, 90.0f, 1e-3f) << "identity body->ENU faces east";
+}
+
+TEST(Frames, AMountThatIsNotARotationIsRefused) {
+  ahrs::core::SampleConditioner c;
+  ahrs::core::ConditionerConfig cc;
+  cc.mount = {{{1, 0, 0}, {0, 1, 0}, {0, 0, -1}}};  // a reflection
+  EXPECT_STRNE(c.configure(cc), "");
 }
 
 TEST(Encoders, NoHeap) {
@@ -188,9 +226,10 @@ TEST(Encoders, NoHeap) {
   ahrs::test::HeapGuard g;
   std::size_t total = 0;
   for (int i = 0; i < 1000; ++i) {
-    BodyAttitude a = body_attitude({1, 0, 0, 0}, {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}}, {});
-    total += enc.attitude(mb, 1, a) + enc.attitude_quaternion(mb, 1, a) + enc.highres_imu(mb, {});
-    total += nmea_hchdt(tb, 1.0f) + nmea_ptnthtm(tb, 1, 2, 3, 4, 5) + text_line(tb, {});
+    const ahrs::core::AttitudeReport a = ahrs::core::make_attitude_report(
+        ahrs::core::Output{}, ahrs::core::ConditionedSample{}, 0, 0, ahrs::core::ReportConfig{});
+    total += enc.attitude(mb, 1, a) + enc.attitude_quaternion(mb, 1, a) + enc.highres_imu(mb, a);
+    total += nmea_hchdt(tb, 1.0f) + nmea_ptnthtm(tb, 1, 2, 3, 4, 5) + text_line(tb, a);
   }
   EXPECT_EQ(g.allocations(), 0u);
   EXPECT_GT(total, 0u);

@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Compares what independent clients decoded (node-mavlink, gpsd) with the estimate CSV of the same run.
 
-The expected attitude is computed here from the estimate CSV (sensor -> ENU quaternion, or the
-compensated ZYX Euler angles in ENU) in plain Python, independently of the firmware's C++ code:
-  R_nb = R_NED<-ENU * R(q_sensor_enu) * M^T   (M = mount: v_body = M v_sensor, body FRD)
+The expected attitude is computed here from the estimate CSV of `ahrs run` (body -> ENU quaternion,
+or the compensated ZYX Euler angles in ENU; the body frame is the sensor's turned by the mount, FRD
+with the default config) in plain Python, independently of the firmware's C++ code:
+  R_nb = R_NED<-ENU * R(q_body_enu)
   roll = atan2(R21, R22), pitch = -asin(R20), yaw = atan2(R10, R00).
 
   check_interop.py mavlink DECODED.jsonl EST.csv [--min N]
@@ -16,15 +17,10 @@ import sys
 
 
 NED_FROM_ENU = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
-MOUNT = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]  # the default config
 
 
 def mul(a, b):
     return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-
-
-def tr(a):
-    return [[a[j][i] for j in range(3)] for i in range(3)]
 
 
 def quat_to_matrix(q):
@@ -44,7 +40,7 @@ def euler_to_matrix(rpy_deg):
 
 
 def body_ned(r_enu):
-    r = mul(mul(NED_FROM_ENU, r_enu), tr(MOUNT))
+    r = mul(NED_FROM_ENU, r_enu)
     roll = math.atan2(r[2][1], r[2][2])
     pitch = -math.asin(max(-1.0, min(1.0, r[2][0])))
     yaw = math.atan2(r[1][0], r[0][0])

@@ -5,10 +5,12 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "ahrs/core/estimator.hpp"
-#include "ahrs/firmware/run/telemetry.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
+#include "ahrs/firmware/run/encoder.hpp"
 
 namespace ahrs::firmware::run {
 
@@ -34,12 +36,40 @@ struct DrdySpec {
   double timer_rate_hz = 0.0;  // timer: rate
 };
 
+using core::Mat3f;
+
+// The telemetry protocols of a run: names of encoder_registry() entries, in the order given.
 struct Protocols {
-  bool mavlink = false;
-  bool nmea = false;
-  bool text = false;
-  [[nodiscard]] bool any() const noexcept { return mavlink || nmea || text; }
+  std::vector<std::string> names;
+  [[nodiscard]] bool any() const noexcept { return !names.empty(); }
+  [[nodiscard]] bool has(std::string_view name) const noexcept {
+    for (const std::string& n : names)
+      if (n == name) return true;
+    return false;
+  }
 };
+
+// The allowed range of a numeric setting: one table for the config file and the command line.
+struct Range {
+  double lo;
+  double hi;
+  bool lo_open = false;  // (lo, hi] instead of [lo, hi]
+};
+namespace ranges {
+inline constexpr Range kSampleRateHz{4.0, 1000.0};
+inline constexpr Range kOutputRateHz{0.0, 1000.0, true};
+inline constexpr Range kHeartbeatHz{0.0, 10.0, true};
+inline constexpr Range kDurationS{0.0, 1e9};
+inline constexpr Range kSyntheticDurationS{0.0, 86400.0, true};
+inline constexpr Range kSyntheticRestS{0.0, 86400.0};
+inline constexpr Range kMavlinkId{1.0, 255.0};
+inline constexpr Range kSchedFifo{0.0, 99.0};
+inline constexpr Range kCpu{-1.0, 1023.0};
+inline constexpr Range kBackoffMinS{0.001, 60.0};
+inline constexpr Range kBackoffMaxS{0.001, 600.0};
+}  // namespace ranges
+// "" when v is finite and inside r, otherwise "<v> is out of range [lo, hi]".
+[[nodiscard]] std::string check_range(double v, const Range& r);
 
 struct RunConfig {
   // [device]
@@ -53,7 +83,7 @@ struct RunConfig {
   double synthetic_rest_s = 0.0;      // the synthetic sensor rests this long before it moves
   std::uint64_t synthetic_seed = 1;
   // [output]
-  Protocols protocols{false, false, true};
+  Protocols protocols{{"text"}};
   std::string serial = "-";
   int baud = 115200;
   double output_rate_hz = 50.0;   // decimated from the loop rate
@@ -92,7 +122,7 @@ struct RunConfig {
 std::string parse_device(const std::string& text, DeviceSpec& out);
 // Parses "gpio:CHIP:LINE[:falling|:rising]" or "timer:RATE_HZ" (or "auto").
 std::string parse_drdy(const std::string& text, DrdySpec& out);
-// Parses "mavlink,nmea,text" (any non-empty subset).
+// Parses "mavlink,nmea,text" (any non-empty subset of encoder_registry(), or "none").
 std::string parse_protocols(const std::string& text, Protocols& out);
 
 // Loads `path` into `cfg` (only the keys present change). Errors name "path:line:column",

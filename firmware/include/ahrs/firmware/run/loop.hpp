@@ -1,6 +1,9 @@
-// The timed loop of `ahrs run`: data-ready -> driver read -> estimator (EKF + compensator) ->
-// recorders -> encoders -> serial. Everything it touches is allocated before run() starts; run()
-// itself never allocates, never throws, and reports every anomaly in LoopStats.
+// The timed loop of `ahrs run`, one typed product per hand-off:
+//   hal::DataReady -> ImuSource (drivers::ImuSample) -> core::SampleConditioner (core::ConditionedSample)
+//   -> core::Estimator (core::Output) -> core::make_attitude_report (core::AttitudeReport)
+//   -> Encoder[] (messages) -> hal::ByteSink;  recorders and observers read the same products.
+// Everything it touches is allocated before run() starts; run() itself never allocates, never
+// throws, and reports every anomaly in LoopStats.
 #pragma once
 
 #include <array>
@@ -9,11 +12,11 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
-#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
-#include "ahrs/firmware/run/config.hpp"
-#include "ahrs/firmware/run/telemetry.hpp"
+#include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/hal/byte_sink.hpp"
 #include "ahrs/hal/clock.hpp"
 #include "ahrs/hal/data_ready.hpp"
@@ -60,15 +63,17 @@ class ImuSource {
   [[nodiscard]] virtual const char* last_error() const noexcept = 0;
 };
 
+// The magnetometer state of a driver sample (its SampleFlag bits) for the conditioner.
+[[nodiscard]] core::MagState mag_state(std::uint32_t sample_flags) noexcept;
+// The driver's sample as the conditioner takes it.
+[[nodiscard]] core::SensorSample sensor_sample(const drivers::ImuSample& s) noexcept;
+
 struct LoopOptions {
-  Protocols protocols{false, false, true};
   std::int64_t output_period_ns = 20'000'000;     // telemetry decimation (by sample timestamps)
-  std::int64_t heartbeat_period_ns = 1'000'000'000;
-  AttitudeSource attitude = AttitudeSource::Compensated;
-  Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, -1.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
-  std::uint8_t sysid = 1;
-  std::uint8_t compid = 200;
-  bool highres_imu = true;
+  // Mount rotation, calibration, magnetometer hold (SampleConditioner).
+  core::ConditionerConfig conditioner{};
+  // Which attitude the outputs carry (core::report_config of the estimator's parameters).
+  core::ReportConfig report{};
   std::int64_t duration_ns = 0;            // 0 = no limit (sample time since the first sample)
   std::int64_t wait_timeout_ns = 100'000'000;  // data-ready wait slice (signals are seen in between)
   // The run stops (the source is dead) after max_consecutive_timeouts * wait_timeout_ns without a
@@ -88,7 +93,6 @@ struct LoopOptions {
   // pace_clock time start + (t_sample - t_first). Null: as fast as possible.
   hal::Clock* pace_clock = nullptr;
   bool latency = false;                    // measure data-ready -> write latency
-  bool mag_hold = true;  // feed the last valid magnetometer value on every sample (see loop.cpp)
   // Re-initialise the estimator on the first sample after the driver reconfigured a reset chip
   // (kSampleReconfigured): the motion during the recovery was not seen (see loop.cpp).
   bool reinit_after_reset = true;
@@ -168,14 +172,20 @@ struct LoopSignals {
 class SampleObserver {
  public:
   virtual ~SampleObserver() = default;
-  virtual void on_sample(const drivers::ImuSample& s, const core::Output& out) noexcept = 0;
+  // `s`: the estimator's input (body frame), `out`: what it made of it.
+  virtual void on_sample(const core::ConditionedSample& s, const core::Output& out) noexcept = 0;
 };
 
-class RunLoop {
+class RunLoop final : private MessageOut {
  public:
+  // Fails (ok() false, error() says why) when opt.conditioner is not usable.
   RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy, ImuSource& imu,
           core::Estimator& estimator) noexcept;
+  [[nodiscard]] bool ok() const noexcept { return config_error_[0] == '\0'; }
+  [[nodiscard]] const char* error() const noexcept { return config_error_; }
 
+  // The encoders of each output slot, in order (at most kMaxEncoders; they must outlive run()).
+  void set_encoders(std::span<Encoder* const> encoders) noexcept;
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
   void set_recorder(io::ReplayCsvWriter* w) noexcept { record_ = w; }
   void set_estimates(io::EstimateCsvWriter* w) noexcept { estimates_ = w; }
@@ -185,15 +195,15 @@ class RunLoop {
   void run(LoopSignals& signals) noexcept;
 
   [[nodiscard]] const LoopStats& stats() const noexcept { return stats_; }
+  [[nodiscard]] const LoopOptions& options() const noexcept { return opt_; }
   [[nodiscard]] const LatencyHistogram& latency() const noexcept { return latency_; }
   [[nodiscard]] const core::Output& last_output() const noexcept { return last_out_; }
-  // Gyro bias the loop subtracts itself: the estimator's start-up bias at each re-initialisation
-  // after a chip reset (zero until then) [rad/s].
+  [[nodiscard]] const core::AttitudeReport& last_report() const noexcept { return last_report_; }
 
  private:
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
-  void emit(const hal::DataReadyEvent& ev, const drivers::ImuSample& s, const core::Output& out) noexcept;
-  void write_bytes(const std::uint8_t* data, std::size_t n) noexcept;
+  void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
+  void message(std::span<const std::uint8_t> bytes) noexcept override;
   void service_sink(bool hup) noexcept;
   void fail(const char* what, const char* detail) noexcept;
 
@@ -202,22 +212,22 @@ class RunLoop {
   hal::DataReady& drdy_;
   ImuSource& imu_;
   core::Estimator& est_;
+  core::SampleConditioner conditioner_{};
+  std::array<Encoder*, kMaxEncoders> encoders_{};
+  std::size_t n_encoders_ = 0;
+  char config_error_[160] = {};
   hal::ByteSink* sink_ = nullptr;
   io::ReplayCsvWriter* record_ = nullptr;
   io::EstimateCsvWriter* estimates_ = nullptr;
   SampleObserver* observer_ = nullptr;
 
-  MavlinkEncoder mavlink_;
-  std::array<std::uint8_t, mavlink::kMaxFrame> mav_buf_{};
-  std::array<char, kTextMaxLine> text_buf_{};
   LoopStats stats_{};
   LatencyHistogram latency_{};
   core::Output last_out_{};
-  std::int64_t prev_t_ns_ = 0;
+  core::AttitudeReport last_report_{};
   std::int64_t origin_ns_ = 0;
   bool have_prev_ = false;
   std::int64_t next_output_ns_ = 0;
-  std::int64_t next_heartbeat_ns_ = 0;
   std::int64_t pace_start_ns_ = 0;
   // sink state
   bool sink_down_ = false;

@@ -1,5 +1,6 @@
-// Telemetry encoders for `ahrs run`: MAVLink v2, NMEA 0183 and a text line, each writing into a
-// caller-owned fixed buffer (no heap, no exceptions). See README "Telemetry".
+// Message formats of `ahrs run`'s telemetry: MAVLink v2 frames, NMEA 0183 sentences and a text line,
+// each written into a caller-owned fixed buffer (no heap, no exceptions) from a core::AttitudeReport.
+// The protocols that send them are Encoders (encoder.hpp). See README "Telemetry".
 #pragma once
 
 #include <array>
@@ -8,31 +9,9 @@
 #include <span>
 #include <string_view>
 
+#include "ahrs/core/attitude_report.hpp"
+
 namespace ahrs::firmware::run {
-
-using Vec3f = std::array<float, 3>;
-using Quatf = std::array<float, 4>;  // Hamilton, scalar first {w, x, y, z}
-using Mat3f = std::array<std::array<float, 3>, 3>;
-
-// ---- frames ---------------------------------------------------------------------------------
-// Attitude of the vehicle body (x forward, y right, z down) in NED, as MAVLink and NMEA want it,
-// from the estimator's sensor -> ENU quaternion and the mount rotation (v_body = mount * v_sensor).
-struct BodyAttitude {
-  Quatf q_ned{1.0f, 0.0f, 0.0f, 0.0f};  // body -> NED, w >= 0
-  float roll_rad = 0.0f;                 // ZYX Euler of q_ned: right wing down positive
-  float pitch_rad = 0.0f;                // nose up positive
-  float yaw_rad = 0.0f;                  // (-pi, pi], clockwise from north seen from above
-  Vec3f rate_rads{};                     // body-frame angular rate (mount * gyro)
-};
-
-[[nodiscard]] Quatf quat_from_matrix(const Mat3f& r) noexcept;
-[[nodiscard]] Mat3f matrix_from_quat(const Quatf& q) noexcept;
-// ZYX Euler angles (roll, pitch, yaw) [deg] -> quaternion (frame -> nav of that convention).
-[[nodiscard]] Quatf quat_from_euler_deg(const Vec3f& rpy_deg) noexcept;
-[[nodiscard]] BodyAttitude body_attitude(const Quatf& q_sensor_enu, const Mat3f& mount,
-                                         const Vec3f& gyr_sensor_rads) noexcept;
-// Heading in [0, 360) degrees from a yaw in radians.
-[[nodiscard]] float heading_deg(float yaw_rad) noexcept;
 
 // ---- MAVLink v2 -----------------------------------------------------------------------------
 // CRC-16/MCRF4XX (X.25 polynomial, init 0xFFFF, reflected, no final xor), as MAVLink uses.
@@ -65,14 +44,6 @@ inline constexpr std::uint8_t kMavStateCritical = 5;
 inline constexpr std::uint8_t kMavlinkVersion = 3;
 }  // namespace mavlink
 
-struct ImuReport {
-  std::uint64_t time_us = 0;
-  Vec3f acc_ms2{};   // body frame
-  Vec3f gyr_rads{};  // body frame
-  Vec3f mag_uT{};    // body frame
-  float temp_degC = 0.0f;
-};
-
 class MavlinkEncoder {
  public:
   MavlinkEncoder(std::uint8_t sysid = 1, std::uint8_t compid = 200) noexcept
@@ -83,11 +54,13 @@ class MavlinkEncoder {
   }
   // Each returns the frame length written into `out` (0 if `out` is smaller than kMaxFrame).
   std::size_t heartbeat(std::span<std::uint8_t> out, bool healthy) noexcept;
+  // ATTITUDE (rpy_rad, rate_rads), ATTITUDE_QUATERNION (q_ned, rate_rads), HIGHRES_IMU (body-frame
+  // acc, rate, mag, temperature at t_ns) of the report.
   std::size_t attitude(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
-                       const BodyAttitude& a) noexcept;
+                       const core::AttitudeReport& r) noexcept;
   std::size_t attitude_quaternion(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
-                                  const BodyAttitude& a) noexcept;
-  std::size_t highres_imu(std::span<std::uint8_t> out, const ImuReport& imu) noexcept;
+                                  const core::AttitudeReport& r) noexcept;
+  std::size_t highres_imu(std::span<std::uint8_t> out, const core::AttitudeReport& r) noexcept;
   // Frames any payload (zero-truncated per MAVLink v2); exposed for tests.
   std::size_t frame(std::span<std::uint8_t> out, const mavlink::MessageInfo& msg,
                     std::span<const std::uint8_t> payload) noexcept;
@@ -112,20 +85,12 @@ std::size_t nmea_ptnthtm(std::span<char> out, float heading_deg, float pitch_deg
                          float dip_deg, float mag_len_uT) noexcept;
 
 // ---- text line ------------------------------------------------------------------------------
-struct TextRecord {
-  double t_s = 0.0;
-  Quatf q_enu{};     // sensor -> ENU
-  Vec3f euler_deg{};       // raw EKF roll, pitch, yaw (estimator nav frame)
-  Vec3f euler_comp_deg{};  // compensated
-  std::uint32_t est_flags = 0;
-  std::uint32_t sample_flags = 0;
-  Vec3f gyro_bias_rads{};  // the estimator's gyro bias
-  float mag_age_s = 0.0f;  // since the last accepted magnetometer update
-};
 inline constexpr std::size_t kTextMaxLine = 320;
 // "t=<s> q=<w>,<x>,<y>,<z> rpy=<r>,<p>,<y> rpy_comp=<r>,<p>,<y> est=0x<hex> imu=0x<hex>
 //  bias=<x>,<y>,<z> rest=<0|1> mag=<ok|disturbed|offset|stale|rejected> mag_age=<s> acc=<ok|rejected>\n"
-// (one line; bias in deg/s, 4 decimals; mag_age in s, 2 decimals)
-std::size_t text_line(std::span<char> out, const TextRecord& r) noexcept;
+// (one line) with q = q_enu_raw (body -> ENU), rpy = rpy_raw_rad and rpy_comp = rpy_rad in degrees
+// (roll, pitch, yaw of the body in NED, as MAVLink's ATTITUDE), bias in deg/s (4 decimals), mag_age
+// in s (2 decimals).
+std::size_t text_line(std::span<char> out, const core::AttitudeReport& r) noexcept;
 
 }  // namespace ahrs::firmware::run

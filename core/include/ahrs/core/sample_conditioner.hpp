@@ -1,0 +1,99 @@
+// ahrs::core::SampleConditioner: the one place where a sensor sample becomes an estimator input.
+//
+//   SensorSample (sensor frame, timestamp, magnetometer state)
+//     -> calibration (gyro bias, accelerometer and magnetometer corrections; identity until a
+//        calibration is loaded)
+//     -> mount rotation (v_body = mount * v_sensor), once
+//     -> dt from the timestamps, duplicate / backwards detection
+//     -> magnetometer hold (the AK8963 measures at 100 Hz; in between the last value is held)
+//   = ConditionedSample { core::Sample (what Estimator::step takes), body-frame values for reports }
+//
+// What the estimator learns itself (its gyro bias, kept over Estimator::reinitialise()) stays in
+// the estimator; the conditioner's gyro bias is the calibration's, a fixed offset.
+//
+// Fixed-size float, allocation-free, OS-free, exception-free.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "ahrs/core/estimator.hpp"
+#include "ahrs/core/frames.hpp"
+
+namespace ahrs::core {
+
+// The magnetometer value of a sensor sample.
+enum class MagState : std::uint8_t {
+  Fresh,    // a new measurement
+  Held,     // the sensor repeats its last measurement (no new one since)
+  Invalid,  // no usable value (overflow, not measured yet, failed)
+};
+
+// One sample as the sensor delivered it (SI units, sensor frame).
+struct SensorSample {
+  std::int64_t t_ns = 0;
+  Vec3f gyr_rads{};
+  Vec3f acc_ms2{};
+  Vec3f mag_uT{};
+  float temp_degC = 0.0f;
+  MagState mag = MagState::Fresh;
+};
+
+// Sensor corrections, applied in the sensor frame before the mount rotation:
+//   gyr = gyr_raw - gyro_bias;  acc = acc_matrix * (acc_raw - acc_offset);
+//   mag = mag_matrix * (mag_raw - mag_offset)  (hard iron, then soft iron).
+struct Calibration {
+  Vec3f gyro_bias_rads{};
+  Vec3f acc_offset_ms2{};
+  Mat3f acc_matrix{{{1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}, {0.0f, 0.0f, 1.0f}}};
+  Vec3f mag_offset_uT{};
+  Mat3f mag_matrix{{{1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}, {0.0f, 0.0f, 1.0f}}};
+};
+
+struct ConditionerConfig {
+  // v_body = mount * v_sensor; a proper rotation (validated by configure()).
+  Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}, {0.0f, 0.0f, 1.0f}}};
+  Calibration calibration{};
+  // true: feed the held magnetometer value on every sample (zero-order hold, as a recording at the
+  // full rate does); false: only fresh measurements update the estimator.
+  bool mag_hold = true;
+};
+
+// What the conditioner made of one sample.
+enum class Conditioned : std::uint8_t {
+  Step,       // `out` is ready for Estimator::step
+  Duplicate,  // same timestamp as the previous stepped sample: no new information, not stepped
+  Backwards,  // timestamp before the previous one: dt has no meaning, not stepped
+};
+
+struct ConditionedSample {
+  Sample in{};                 // the estimator input (body frame)
+  std::int64_t t_ns = 0;       // the sample's timestamp
+  std::int64_t dt_ns = 0;      // since the previous stepped sample (0 on the first)
+  float temp_degC = 0.0f;
+  bool first = true;           // the first stepped sample (since reset())
+};
+
+class SampleConditioner {
+ public:
+  // Empty on success, otherwise what is wrong (mount or a calibration matrix not usable).
+  [[nodiscard]] const char* configure(const ConditionerConfig& cfg) noexcept;
+  void reset() noexcept { have_prev_ = false; }
+  [[nodiscard]] Conditioned condition(const SensorSample& s, ConditionedSample& out) noexcept;
+  [[nodiscard]] const ConditionerConfig& config() const noexcept { return cfg_; }
+  // v_body = mount * v_sensor for any sensor-frame vector (e.g. for a reference attitude).
+  [[nodiscard]] Vec3f to_body(const Vec3f& v_sensor) const noexcept;
+
+ private:
+  ConditionerConfig cfg_{};
+  // The mount as a signed axis permutation when it is one (the common case: a board mounted
+  // along the vehicle's axes): body[i] = sign[i] * sensor[axis[i]]. Otherwise the full product.
+  bool permutation_ = true;
+  std::array<std::uint8_t, 3> axis_{0, 1, 2};
+  Vec3f sign_{1.0f, 1.0f, 1.0f};
+  bool calibrated_ = false;  // a calibration other than the identity is configured
+  bool have_prev_ = false;
+  std::int64_t prev_t_ns_ = 0;
+};
+
+}  // namespace ahrs::core

@@ -1,0 +1,6 @@
+# sample pipeline sources: the sample conditioner (calibration, mount, dt, magnetometer hold) and
+# the attitude report (every output frame, built once).
+list(APPEND AHRS_CORE_SOURCES
+  ${CMAKE_CURRENT_LIST_DIR}/sample_conditioner.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/attitude_report.cpp
+)

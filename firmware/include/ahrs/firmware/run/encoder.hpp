@@ -1,0 +1,76 @@
+// Telemetry protocols of `ahrs run` behind one interface. The loop hands every output slot's
+// core::AttitudeReport to each selected encoder; an encoder formats its messages into its own fixed
+// buffers and passes each to a MessageOut (the loop, which counts and writes them).
+//
+// A new protocol is one class implementing Encoder plus one line in kEncoders (encoders.cpp).
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "ahrs/core/attitude_report.hpp"
+
+namespace ahrs::firmware::run {
+
+// Receives encoded messages (one call per message). Must not allocate or block.
+class MessageOut {
+ public:
+  virtual void message(std::span<const std::uint8_t> bytes) noexcept = 0;
+
+ protected:
+  ~MessageOut() = default;
+};
+
+class Encoder {
+ public:
+  virtual ~Encoder() = default;
+  // One output slot. No heap, no exceptions; decides itself what to send (e.g. nothing but a
+  // heartbeat while the estimator initialises).
+  virtual void encode(const core::AttitudeReport& r, MessageOut& out) noexcept = 0;
+};
+
+// Start-up settings an encoder may use (from the run config).
+struct EncoderSettings {
+  std::uint8_t mavlink_sysid = 1;
+  std::uint8_t mavlink_compid = 200;
+  std::int64_t heartbeat_period_ns = 1'000'000'000;
+  bool mavlink_highres_imu = true;
+};
+
+struct EncoderEntry {
+  std::string_view name;  // as in --protocol and [output] protocol
+  std::string_view what;  // one line for --help
+  std::unique_ptr<Encoder> (*make)(const EncoderSettings&);
+};
+
+// Every protocol the program knows, in --protocol order of listing.
+[[nodiscard]] std::span<const EncoderEntry> encoder_registry() noexcept;
+// "mavlink | nmea | text" (for messages and --help).
+[[nodiscard]] std::string encoder_names();
+// The entry called `name`, or nullptr.
+[[nodiscard]] const EncoderEntry* find_encoder(std::string_view name) noexcept;
+
+// The most encoders one run may combine (the loop holds them in a fixed array).
+inline constexpr std::size_t kMaxEncoders = 8;
+
+// The encoders of one run, built at start-up (the only allocation) and owned here.
+class EncoderSet {
+ public:
+  // Builds one encoder per name (registry names, e.g. from --protocol). "" or the error text.
+  [[nodiscard]] std::string create(std::span<const std::string> names, const EncoderSettings& settings);
+  // Adds an encoder of the caller's (a test, a custom protocol). False when the set is full.
+  bool add(std::unique_ptr<Encoder> e);
+  [[nodiscard]] std::span<Encoder* const> list() const noexcept { return {ptrs_.data(), n_}; }
+
+ private:
+  std::array<std::unique_ptr<Encoder>, kMaxEncoders> owned_{};
+  std::array<Encoder*, kMaxEncoders> ptrs_{};
+  std::size_t n_ = 0;
+};
+
+}  // namespace ahrs::firmware::run

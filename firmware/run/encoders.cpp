@@ -1,0 +1,131 @@
+// The telemetry protocols (MAVLink v2, NMEA 0183, text) as Encoders, and their registry. The
+// message formats themselves are in telemetry.cpp.
+#include <array>
+#include <string>
+#include <utility>
+
+#include "ahrs/firmware/run/encoder.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
+
+namespace ahrs::firmware::run {
+
+namespace {
+
+constexpr float kRadToDeg = 57.29577951308232f;
+
+std::span<const std::uint8_t> bytes(const char* p, std::size_t n) noexcept {
+  return {reinterpret_cast<const std::uint8_t*>(p), n};
+}
+
+void send(MessageOut& out, const std::uint8_t* p, std::size_t n) noexcept {
+  if (n > 0) out.message({p, n});
+}
+
+// HEARTBEAT at its own period (by sample time), ATTITUDE + ATTITUDE_QUATERNION (+ HIGHRES_IMU)
+// per slot once the estimator has an attitude. Attitude relative to magnetic north (NED, FRD body).
+class MavlinkProtocol final : public Encoder {
+ public:
+  explicit MavlinkProtocol(const EncoderSettings& s) noexcept
+      : mav_(s.mavlink_sysid, s.mavlink_compid), period_ns_(s.heartbeat_period_ns), highres_(s.mavlink_highres_imu) {}
+  void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    if (!started_ || r.t_ns >= next_heartbeat_ns_) {
+      if (!started_) next_heartbeat_ns_ = r.t_ns;
+      started_ = true;
+      const std::int64_t behind = r.t_ns - next_heartbeat_ns_;
+      next_heartbeat_ns_ += (behind / period_ns_ + 1) * period_ns_;
+      const bool healthy = (r.est_flags & (core::kFlagGyroInvalid | core::kFlagAccRejected)) == 0;
+      send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
+    }
+    if (r.initialising) return;
+    const auto ms = static_cast<std::uint32_t>(r.t_ns / 1'000'000);
+    send(out, buf_.data(), mav_.attitude(buf_, ms, r));
+    send(out, buf_.data(), mav_.attitude_quaternion(buf_, ms, r));
+    if (highres_) send(out, buf_.data(), mav_.highres_imu(buf_, r));
+  }
+
+ private:
+  MavlinkEncoder mav_;
+  std::int64_t period_ns_;
+  bool highres_;
+  bool started_ = false;
+  std::int64_t next_heartbeat_ns_ = 0;
+  std::array<std::uint8_t, mavlink::kMaxFrame> buf_{};
+};
+
+// $HCHDT (heading) and $PTNTHTM (heading, pitch, roll, dip, |B|) once the estimator has an attitude.
+class NmeaProtocol final : public Encoder {
+ public:
+  explicit NmeaProtocol(const EncoderSettings&) noexcept {}
+  void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    if (r.initialising) return;
+    std::size_t n = nmea_hchdt(buf_, r.heading_deg);
+    if (n > 0) out.message(bytes(buf_.data(), n));
+    n = nmea_ptnthtm(buf_, r.heading_deg, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg, r.mag_dip_deg,
+                     r.mag_norm_uT);
+    if (n > 0) out.message(bytes(buf_.data(), n));
+  }
+
+ private:
+  std::array<char, kNmeaMaxSentence + 1> buf_{};
+};
+
+// One line per slot, from the first sample on (see text_line()).
+class TextProtocol final : public Encoder {
+ public:
+  explicit TextProtocol(const EncoderSettings&) noexcept {}
+  void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    const std::size_t n = text_line(buf_, r);
+    if (n > 0) out.message(bytes(buf_.data(), n));
+  }
+
+ private:
+  std::array<char, kTextMaxLine> buf_{};
+};
+
+template <class T>
+std::unique_ptr<Encoder> make(const EncoderSettings& s) {
+  return std::make_unique<T>(s);
+}
+
+constexpr EncoderEntry kEncoders[] = {
+    {"mavlink", "MAVLink v2: HEARTBEAT, ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU", &make<MavlinkProtocol>},
+    {"nmea", "NMEA 0183: $HCHDT, $PTNTHTM", &make<NmeaProtocol>},
+    {"text", "one text line per output: time, quaternion, angles, flags, health", &make<TextProtocol>},
+};
+
+}  // namespace
+
+std::span<const EncoderEntry> encoder_registry() noexcept { return kEncoders; }
+
+std::string encoder_names() {
+  std::string s;
+  for (const EncoderEntry& e : kEncoders) {
+    if (!s.empty()) s += " | ";
+    s += e.name;
+  }
+  return s;
+}
+
+std::string EncoderSet::create(std::span<const std::string> names, const EncoderSettings& settings) {
+  for (const std::string& n : names) {
+    const EncoderEntry* e = find_encoder(n);
+    if (e == nullptr) return "protocol '" + n + "' is not one of " + encoder_names();
+    if (!add(e->make(settings))) return "at most " + std::to_string(kMaxEncoders) + " protocols at once";
+  }
+  return {};
+}
+
+bool EncoderSet::add(std::unique_ptr<Encoder> e) {
+  if (!e || n_ == kMaxEncoders) return false;
+  ptrs_[n_] = e.get();
+  owned_[n_++] = std::move(e);
+  return true;
+}
+
+const EncoderEntry* find_encoder(std::string_view name) noexcept {
+  for (const EncoderEntry& e : kEncoders)
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+}  // namespace ahrs::firmware::run

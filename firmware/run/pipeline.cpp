@@ -1,0 +1,45 @@
+// build_pipeline: the estimator, the encoders and the loop of `ahrs run` from its configuration.
+#include "ahrs/firmware/run/pipeline.hpp"
+
+#include <cmath>
+
+namespace ahrs::firmware::run {
+
+namespace {
+std::int64_t ns_of(double seconds) { return static_cast<std::int64_t>(std::llround(seconds * 1e9)); }
+}  // namespace
+
+LoopOptions loop_options(const RunConfig& cfg, const DeviceStack& dev) {
+  LoopOptions lo;
+  lo.output_period_ns = ns_of(1.0 / cfg.output_rate_hz);
+  lo.conditioner.mount = cfg.mount;
+  lo.conditioner.mag_hold = cfg.mag_hold;
+  lo.report = core::report_config(cfg.estimator, cfg.attitude == AttitudeSource::Compensated);
+  lo.duration_ns = ns_of(cfg.duration_s);
+  lo.nominal_period_ns = ns_of(1.0 / dev.sample_rate_hz);
+  lo.reopen_backoff_min_ns = ns_of(cfg.reopen_backoff_min_s);
+  lo.reopen_backoff_max_ns = ns_of(cfg.reopen_backoff_max_s);
+  lo.pace_clock = dev.pace_clock;
+  lo.latency = cfg.latency_report;
+  return lo;
+}
+
+EncoderSettings encoder_settings(const RunConfig& cfg) noexcept {
+  EncoderSettings s;
+  s.mavlink_sysid = static_cast<std::uint8_t>(cfg.mavlink_sysid);
+  s.mavlink_compid = static_cast<std::uint8_t>(cfg.mavlink_compid);
+  s.heartbeat_period_ns = ns_of(1.0 / cfg.heartbeat_hz);
+  s.mavlink_highres_imu = cfg.mavlink_highres_imu;
+  return s;
+}
+
+std::string build_pipeline(const RunConfig& cfg, DeviceStack& dev, Pipeline& p) {
+  std::string err = p.encoders.create(cfg.protocols.names, encoder_settings(cfg));
+  if (!err.empty()) return err;
+  p.loop = std::make_unique<RunLoop>(loop_options(cfg, dev), *dev.loop_clock, *dev.drdy, *dev.imu, p.estimator);
+  if (!p.loop->ok()) return p.loop->error();
+  p.loop->set_encoders(p.encoders.list());
+  return {};
+}
+
+}  // namespace ahrs::firmware::run
