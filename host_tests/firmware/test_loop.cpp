@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <climits>
+#include <cstdio>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -500,4 +502,98 @@ TEST(RunLoop, NoHeapInsideTheLoopWithTheRobustEstimator) {
   loop.run(sig);
   EXPECT_EQ(guard.allocations(), 0u);
   EXPECT_GT(loop.stats().samples, 20000u);
+}
+
+// ---- extension points: a new protocol and a new estimator are one class each -----------------
+// (README "Layout": the files a new protocol or estimator touches.)
+
+namespace {
+
+// A protocol the program does not have: "t_s,roll_deg,pitch_deg,heading_deg" per output slot.
+class CsvEncoder final : public Encoder {
+ public:
+  void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    if (r.initialising) return;
+    const int n = std::snprintf(buf_.data(), buf_.size(), "%.3f,%.2f,%.2f,%.2f\n", static_cast<double>(r.t_ns) * 1e-9,
+                                static_cast<double>(r.rpy_rad[0]) * 57.29578, static_cast<double>(r.rpy_rad[1]) * 57.29578,
+                                static_cast<double>(r.heading_deg));
+    if (n > 0 && static_cast<std::size_t>(n) < buf_.size())
+      out.message({reinterpret_cast<const std::uint8_t*>(buf_.data()), static_cast<std::size_t>(n)});
+  }
+
+ private:
+  std::array<char, 64> buf_{};
+};
+
+// An estimator the program does not have: the attitude held at "level, facing north" (body -> ENU
+// of a sensor whose x points north), whatever the samples say.
+class FixedEstimator final : public core::Estimator {
+ public:
+  void configure(const core::EstimatorParams& p) noexcept override { p_ = p; }
+  void reset() noexcept override { steps = 0; }
+  void reinitialise() noexcept override {}
+  core::Output step(const core::Sample&) noexcept override {
+    ++steps;
+    core::Output o;
+    const float h = 0.70710678f;
+    o.q = {h, 0.0f, 0.0f, h};
+    o.flags = 0;
+    return o;
+  }
+  const core::EstimatorParams& params() const noexcept override { return p_; }
+  core::Vec3f gyro_bias() const noexcept override { return {}; }
+  void seed_gyro_bias(const core::Vec3f&) noexcept override {}
+  std::uint64_t steps = 0;
+
+ private:
+  core::EstimatorParams p_{};
+};
+
+}  // namespace
+
+TEST(Extension, ANewProtocolIsOneEncoderClassBesideTheRegisteredOnes) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(400);  // 2 s
+  core::AnyEstimator est(core::EstimatorParams{});
+  MemSink sink;
+  LoopOptions o = text_opts();
+  o.conditioner.mount = {{{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}};  // sensor FLU -> body FRD
+  RunLoop loop(o, clock, drdy, imu, est);
+  ASSERT_TRUE(loop.ok()) << loop.error();
+  EncoderSet set;
+  ASSERT_TRUE(set.add(std::make_unique<CsvEncoder>()));
+  loop.set_encoders(set.list());
+  loop.set_sink(&sink);
+  LoopSignals sig;
+  loop.run(sig);
+  const std::string text(sink.data.begin(), sink.data.end());
+  ASSERT_GT(loop.stats().outputs, 90u);
+  std::size_t lines = 0;
+  for (std::size_t at = 0; (at = text.find('\n', at)) != std::string::npos; ++at) ++lines;
+  EXPECT_GE(lines + 5, loop.stats().outputs) << "one line per slot once the estimator has an attitude";
+  // the last line: a level sensor facing north, through the FRD mount: roll = pitch = 0, heading 0
+  const std::size_t last = text.rfind('\n', text.size() - 2);
+  double t = 0, roll = 0, pitch = 0, heading = 0;
+  ASSERT_EQ(std::sscanf(text.c_str() + last + 1, "%lf,%lf,%lf,%lf", &t, &roll, &pitch, &heading), 4) << text;
+  EXPECT_NEAR(roll, 0.0, 0.5);
+  EXPECT_NEAR(pitch, 0.0, 0.5);
+  EXPECT_TRUE(heading < 0.5 || heading > 359.5) << heading;
+}
+
+TEST(Extension, ANewEstimatorIsOneClassTheLoopStepsThroughTheInterface) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(200);
+  FixedEstimator est;
+  MemSink sink;
+  RunLoop loop(text_opts(), clock, drdy, imu, est);  // identity mount: body = sensor
+  use_protocols(loop, {"nmea"});
+  loop.set_sink(&sink);
+  LoopSignals sig;
+  loop.run(sig);
+  EXPECT_EQ(est.steps, 200u);
+  const std::string text(sink.data.begin(), sink.data.end());
+  // body -> ENU = +90 deg about up: x north; as NED with the body's z up that is roll 180, heading 0.
+  EXPECT_NE(text.find("$HCHDT,0.0,T*"), std::string::npos) << text.substr(0, 200);
 }
