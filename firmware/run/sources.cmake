@@ -2,6 +2,8 @@
 # telemetry encoders. Depends on core, drivers, hal and firmware/io, never on firmware/tools.
 list(APPEND AHRS_FIRMWARE_RUN_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/telemetry.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/encoders.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/pipeline.cpp
   ${CMAKE_CURRENT_LIST_DIR}/config.cpp
   ${CMAKE_CURRENT_LIST_DIR}/loop.cpp
   ${CMAKE_CURRENT_LIST_DIR}/devices.cpp

@@ -5,12 +5,16 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/run/devices.hpp"
+#include "ahrs/core/frames.hpp"
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 
@@ -32,13 +36,14 @@ class CountingSink final : public hal::ByteSink {
   hal::ErrorInfo err{};
 };
 
-LoopOptions options_for(const RunConfig& cfg, const DeviceStack& dev) {
-  LoopOptions lo;
-  lo.protocols = cfg.protocols;
-  lo.output_period_ns = static_cast<std::int64_t>(1e9 / cfg.output_rate_hz);
-  lo.nominal_period_ns = static_cast<std::int64_t>(1e9 / dev.sample_rate_hz);
-  lo.duration_ns = static_cast<std::int64_t>(cfg.duration_s * 1e9);
-  return lo;
+// The program's loop options for cfg (pipeline.hpp), and its encoders (kept to the end of the test program).
+LoopOptions options_for(const RunConfig& cfg, const DeviceStack& dev) { return loop_options(cfg, dev); }
+
+void use_protocols(RunLoop& loop, const RunConfig& cfg) {
+  static std::vector<std::unique_ptr<EncoderSet>> keep;
+  keep.push_back(std::make_unique<EncoderSet>());
+  ASSERT_EQ(keep.back()->create(cfg.protocols.names, encoder_settings(cfg)), "");
+  loop.set_encoders(keep.back()->list());
 }
 }  // namespace
 
@@ -65,6 +70,7 @@ TEST_P(RunDevice, LongSimulatedRunAllocatesNothingInTheLoop) {
   LoopOptions lo = options_for(cfg, dev);
   lo.latency = true;
   RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  use_protocols(loop, cfg);
   loop.set_sink(&sink);
   loop.set_estimates(&est);
   loop.set_recorder(&rec);
@@ -95,7 +101,7 @@ INSTANTIATE_TEST_SUITE_P(Buses, RunDevice, ::testing::Values("sim-spi:synthetic"
 TEST(RunDeviceFaults, InjectedDataReadyMissesAndLateEventsAreCountedExactly) {
   RunConfig cfg;
   ASSERT_EQ(parse_device("sim-spi:synthetic", cfg.device), "");
-  cfg.protocols = {false, false, true};
+  cfg.protocols.names = {"text"};
   cfg.duration_s = 10.0;
   cfg.inject = "drdy-miss:10,drdy-late:7";
   DeviceStack dev;
@@ -104,6 +110,7 @@ TEST(RunDeviceFaults, InjectedDataReadyMissesAndLateEventsAreCountedExactly) {
   core::AnyEstimator estimator(cfg.estimator);
   LoopOptions lo = options_for(cfg, dev);
   RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  use_protocols(loop, cfg);
   LoopSignals sig;
   loop.run(sig);
   const LoopStats& s = loop.stats();
@@ -146,16 +153,19 @@ struct ResetCase {
   const char* drdy;  // "" = the simulated chip's own data-ready
 };
 
-// Attitude error (angle between estimate and truth, sensor -> ENU) over samples after t_from.
+// Attitude error (angle between estimate and truth, body -> ENU: the truth is turned by the mount
+// like the samples) over samples after t_from.
 class AngleError final : public SampleObserver {
  public:
-  AngleError(const drivers::SimMpu9250& sim, std::int64_t t_from_ns) : sim_(sim), from_(t_from_ns) {}
-  void on_sample(const drivers::ImuSample& s, const core::Output& out) noexcept override {
+  AngleError(const drivers::SimMpu9250& sim, std::int64_t t_from_ns, const core::Mat3f& mount)
+      : sim_(sim), from_(t_from_ns), sensor_from_body_(core::quat_conj(core::quat_from_matrix(mount))) {}
+  void on_sample(const core::ConditionedSample& s, const core::Output& out) noexcept override {
     if (first_ < 0) first_ = s.t_ns;
     const drivers::TruthSample& t = sim_.current();
     if (s.t_ns - first_ < from_ || !t.has_ref || (out.flags & core::kFlagInitialising)) return;
+    const core::Quatf ref = core::quat_mul(t.ref_q, sensor_from_body_);
     double d = 0.0;
-    for (std::size_t i = 0; i < 4; ++i) d += static_cast<double>(out.q[i]) * static_cast<double>(t.ref_q[i]);
+    for (std::size_t i = 0; i < 4; ++i) d += static_cast<double>(out.q[i]) * static_cast<double>(ref[i]);
     d = std::fabs(d) > 1.0 ? 1.0 : std::fabs(d);
     const double a = 2.0 * std::acos(d) * 180.0 / 3.141592653589793;
     sum2_ += a * a;
@@ -167,6 +177,7 @@ class AngleError final : public SampleObserver {
  private:
   const drivers::SimMpu9250& sim_;
   std::int64_t from_;
+  core::Quatf sensor_from_body_;
   std::int64_t first_ = -1;
   double sum2_ = 0.0;
   std::size_t n_ = 0;
@@ -187,7 +198,7 @@ ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double d
   if (c.drdy[0] != '\0') {
     EXPECT_EQ(parse_drdy(c.drdy, cfg.drdy), "");
   }
-  cfg.protocols = {true, true, true};
+  cfg.protocols.names = {"mavlink", "nmea", "text"};
   cfg.duration_s = duration_s;
   cfg.inject = inject;
   DeviceStack dev;
@@ -200,8 +211,9 @@ ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double d
   LoopOptions lo = options_for(cfg, dev);
   lo.reinit_after_reset = reinit;
   RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  use_protocols(loop, cfg);
   loop.set_sink(&sink);
-  AngleError err_after(*dev.sim, 6'000'000'000);  // from t = 6 s (a reset at 4 s is over by then)
+  AngleError err_after(*dev.sim, 6'000'000'000, cfg.mount);  // from t = 6 s (a reset at 4 s is over by then)
   loop.set_observer(&err_after);
   LoopSignals sig;
   {
