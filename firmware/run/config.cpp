@@ -224,8 +224,45 @@ std::string apply(const toml::table& root, const std::string& file, std::map<std
   return {};
 }
 
-std::map<std::string, Section> make_schema(RunConfig& c) {
+// [estimator]: the estimator kind and every parameter of core::EstimatorParams.
+Section estimator_section(RunConfig& c) {
   core::EstimatorParams& ep = c.estimator;
+  Section e = {
+      {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
+      {"mag_hold", boolean(c.mag_hold)},
+      {"kind", string_with([&ep](const std::string& v) -> std::string {
+         if (core::parse_estimator_kind(v, ep.kind)) return {};
+         return "\"" + v + "\" is not one of " + std::string(core::estimator_kind_names());
+       })},
+      {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
+      {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
+      {"sigma_g_rads", number_f(ep.ekf.sigma_g_rads, 0.0, 10.0, true)},
+      {"kc", number_f(ep.ekf.kc, 0.0, 1.0)},
+      {"kr_per_rad", number_f(ep.ekf.kr_per_rad, 0.0, 10.0)},
+      {"c_mag", number_f(ep.ekf.c_mag, 0.0, 1e6, true)},
+      {"sigma0_rad", number_f(ep.ekf.sigma0_rad, 0.0, 3.2, true)},
+      {"init_window_s", number_f(ep.ekf.init_window_s, 0.0, 60.0)},
+      {"dt_max_s", number_f(ep.ekf.dt_max_s, 0.0, 10.0, true)},
+      {"kp", vec3(ep.comp.kp, -100.0, 100.0)},
+      {"ki", vec3(ep.comp.ki, -100.0, 100.0)},
+      {"eps_deg", vec3(ep.comp.eps_deg, -180.0, 180.0)},
+      {"psi0_deg", vec3(ep.comp.psi0_deg, -180.0, 180.0)},
+      {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
+      {"gyro_bias_window_s", number_f(ep.gyro_bias.window_s, 0.0, 600.0)},
+      {"gyro_bias_min_rest_s", number_f(ep.gyro_bias.min_rest_s, 0.0, 600.0)},
+      {"gyro_bias_rest_gyr_rads", number_f(ep.gyro_bias.rest_gyr_rads, 0.0, 10.0, true)},
+      {"gyro_bias_rest_acc_ms2", number_f(ep.gyro_bias.rest_acc_ms2, 0.0, 100.0, true)},
+  };
+  // The robust estimator's parameters as robust_<name> (core::kRobustFloatFields / kRobustBoolFields);
+  // their ranges are checked by core::validate_params after the file is read.
+  for (const auto& f : core::kRobustFloatFields)
+    e[std::string("robust_") + f.key] = number_f(ep.robust.*f.member, 0.0, 1e9);
+  for (const auto& f : core::kRobustBoolFields) e[std::string("robust_") + f.key] = boolean(ep.robust.*f.member);
+  e["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, -1.0, 1.0);
+  return e;
+}
+
+std::map<std::string, Section> make_schema(RunConfig& c) {
   std::map<std::string, Section> s;
   s["device"] = {
       {"device", string_with([&c](const std::string& v) { return parse_device(v, c.device); })},
@@ -272,38 +309,7 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"duration_s", number(c.duration_s, ranges::kDurationS)},
       {"realtime", boolean(c.realtime)},
   };
-  s["estimator"] = {
-      {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
-      {"mag_hold", boolean(c.mag_hold)},
-      {"kind", string_with([&ep](const std::string& v) -> std::string {
-         if (core::parse_estimator_kind(v, ep.kind)) return {};
-         return "\"" + v + "\" is not one of " + std::string(core::estimator_kind_names());
-       })},
-      {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
-      {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
-      {"sigma_g_rads", number_f(ep.ekf.sigma_g_rads, 0.0, 10.0, true)},
-      {"kc", number_f(ep.ekf.kc, 0.0, 1.0)},
-      {"kr_per_rad", number_f(ep.ekf.kr_per_rad, 0.0, 10.0)},
-      {"c_mag", number_f(ep.ekf.c_mag, 0.0, 1e6, true)},
-      {"sigma0_rad", number_f(ep.ekf.sigma0_rad, 0.0, 3.2, true)},
-      {"init_window_s", number_f(ep.ekf.init_window_s, 0.0, 60.0)},
-      {"dt_max_s", number_f(ep.ekf.dt_max_s, 0.0, 10.0, true)},
-      {"kp", vec3(ep.comp.kp, -100.0, 100.0)},
-      {"ki", vec3(ep.comp.ki, -100.0, 100.0)},
-      {"eps_deg", vec3(ep.comp.eps_deg, -180.0, 180.0)},
-      {"psi0_deg", vec3(ep.comp.psi0_deg, -180.0, 180.0)},
-      {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
-      {"gyro_bias_window_s", number_f(ep.gyro_bias.window_s, 0.0, 600.0)},
-      {"gyro_bias_min_rest_s", number_f(ep.gyro_bias.min_rest_s, 0.0, 600.0)},
-      {"gyro_bias_rest_gyr_rads", number_f(ep.gyro_bias.rest_gyr_rads, 0.0, 10.0, true)},
-      {"gyro_bias_rest_acc_ms2", number_f(ep.gyro_bias.rest_acc_ms2, 0.0, 100.0, true)},
-  };
-  // The robust estimator's parameters as robust_<name> (core::kRobustFloatFields / kRobustBoolFields);
-  // their ranges are checked by core::validate_params after the file is read.
-  for (const auto& f : core::kRobustFloatFields)
-    s["estimator"][std::string("robust_") + f.key] = number_f(ep.robust.*f.member, 0.0, 1e9);
-  for (const auto& f : core::kRobustBoolFields) s["estimator"][std::string("robust_") + f.key] = boolean(ep.robust.*f.member);
-  s["estimator"]["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, -1.0, 1.0);
+  s["estimator"] = estimator_section(c);
   return s;
 }
 

@@ -78,11 +78,114 @@ void RunLoop::fail(const char* what, const char* detail) noexcept {
   std::snprintf(stats_.failure, sizeof stats_.failure, "%s: %s", what, detail);
 }
 
+// Persistent failure: max_consecutive_failures in a row that also span failure_budget_ns (by the
+// loop clock, or by failures x nominal period when the clock does not move). A chip in its
+// 100 ms reset fails every read on I2C: at 1 kHz that is 100 failures, and must not end the run.
+bool RunLoop::persistent_failure(RunState& st) noexcept {
+  const std::int64_t now = clock_.now_ns();
+  if (st.consecutive_failures++ == 0) st.failing_since_ns = now;
+  if (st.consecutive_failures < opt_.max_consecutive_failures) return false;
+  std::int64_t span = now - st.failing_since_ns;
+  const std::int64_t by_count = static_cast<std::int64_t>(st.consecutive_failures) * opt_.nominal_period_ns;
+  if (span < by_count) span = by_count;
+  return span >= opt_.failure_budget_ns;
+}
+
+// The source stayed quiet for the whole budget: say why, as far as the last service call tells.
+void RunLoop::fail_quiet(const RunState& st, hal::Status service_status) noexcept {
+  char msg[180];
+  const int n = std::snprintf(msg, sizeof msg, "no data-ready event for %lld ms (%u waits)",
+                              static_cast<long long>(st.quiet_ns / 1'000'000), st.consecutive_timeouts);
+  const std::size_t at = n > 0 && static_cast<std::size_t>(n) < sizeof msg ? static_cast<std::size_t>(n) : 0;
+  if (imu_.recovering())
+    std::snprintf(msg + at, sizeof msg - at, "; the device did not come back from a reset");
+  else if (service_status == hal::Status::Ok)
+    std::snprintf(msg + at, sizeof msg - at, "; the device answers reads: the data-ready line gives no edges");
+  else if (service_status != hal::Status::NoData)
+    std::snprintf(msg + at, sizeof msg - at, "; the device does not answer either");
+  const char* detail = imu_.last_error();
+  if (service_status != hal::Status::Ok && detail != nullptr && detail[0] != '\0') {
+    char full[sizeof stats_.failure - 24];
+    std::snprintf(full, sizeof full, "%s (last device error: %s)", msg, detail);
+    fail("data-ready", full);
+  } else {
+    fail("data-ready", msg);
+  }
+}
+
+// A data-ready wait of `slice_ns` timed out. False: the run ends (the source is dead or finished).
+bool RunLoop::on_timeout(RunState& st, std::int64_t slice_ns, drivers::ImuSample& sample) noexcept {
+  ++stats_.timeouts;
+  ++st.consecutive_timeouts;
+  st.quiet_slices_ns += slice_ns;
+  // waited: by the clock when it moves (a slice can outlast its timeout), else by the slices
+  st.quiet_ns = clock_.now_ns() - st.quiet_since_ns;
+  if (st.quiet_ns < st.quiet_slices_ns) st.quiet_ns = st.quiet_slices_ns;
+  // No edge: a chip that reset has lost its INT configuration. The driver notices the
+  // reset and runs its recovery only when it is called, so call it now.
+  ++stats_.service_reads;
+  const hal::Status ss = imu_.service(clock_.now_ns(), sample);
+  if (ss == hal::Status::Ok) ++stats_.service_samples;
+  else if (ss != hal::Status::NoData) ++stats_.service_failures;
+  st.suspect = ss != hal::Status::Ok && ss != hal::Status::NoData;
+  if (imu_.recovering() && !st.was_recovering) {
+    ++stats_.recoveries;
+    st.was_recovering = true;
+  }
+  if (st.quiet_ns < st.quiet_budget_ns) return true;
+  if (imu_.finished()) stats_.source_finished = true;
+  else fail_quiet(st, ss);
+  return false;
+}
+
+// A data-ready event (or a failed wait, `ws`). False: the run ends.
+bool RunLoop::on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& ev, drivers::ImuSample& sample) noexcept {
+  st.quiet_ns = 0;
+  st.quiet_slices_ns = 0;
+  st.quiet_since_ns = clock_.now_ns();
+  st.consecutive_timeouts = 0;
+  if (ws != hal::Status::Ok) {
+    if (imu_.finished()) {  // a simulated chip's data-ready ends with its source
+      stats_.source_finished = true;
+      return false;
+    }
+    ++stats_.drdy_failures;
+    if (!persistent_failure(st)) return true;
+    fail("data-ready", drdy_.last_error().message);
+    return false;
+  }
+  ++stats_.events;
+  stats_.missed_events += ev.missed;
+  if (ev.late) ++stats_.late_events;
+  const hal::Status rs = imu_.read(ev, sample);
+  st.suspect = rs != hal::Status::Ok && rs != hal::Status::NoData;
+  if (rs == hal::Status::NoData) {
+    ++stats_.no_data;
+    if (!imu_.finished()) return true;
+    stats_.source_finished = true;
+    return false;
+  }
+  if (rs != hal::Status::Ok) {
+    ++stats_.read_failures;
+    if (!persistent_failure(st)) return true;
+    fail("device", imu_.last_error());
+    return false;
+  }
+  st.consecutive_failures = 0;
+  process(ev, sample);
+  if (opt_.duration_ns > 0 && stats_.samples > 0 && stats_.last_t_ns - stats_.first_t_ns >= opt_.duration_ns) {
+    stats_.duration_reached = true;
+    return false;
+  }
+  return true;
+}
+
 void RunLoop::run(LoopSignals& signals) noexcept {
   stats_.wall_start_ns = clock_.now_ns();
   if (opt_.pace_clock) pace_start_ns_ = opt_.pace_clock->now_ns();
+  RunState st;
   // Dead-source budget: this much waiting without a data-ready event stops the run.
-  const std::int64_t quiet_budget_ns =
+  st.quiet_budget_ns =
       opt_.wait_timeout_ns * static_cast<std::int64_t>(opt_.max_consecutive_timeouts > 0 ? opt_.max_consecutive_timeouts : 1);
   std::int64_t recovery_slice_ns = opt_.recovery_wait_ns;
   if (recovery_slice_ns <= 0) {
@@ -90,26 +193,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     if (recovery_slice_ns < 1'000'000) recovery_slice_ns = 1'000'000;
   }
   if (recovery_slice_ns > opt_.wait_timeout_ns) recovery_slice_ns = opt_.wait_timeout_ns;
-  std::int64_t quiet_ns = 0;  // waited without an event since the last one (or the start)
-  std::int64_t quiet_slices_ns = 0;
-  std::int64_t quiet_since_ns = stats_.wall_start_ns;
-  std::uint32_t consecutive_timeouts = 0;
-  std::uint32_t consecutive_failures = 0;
-  std::int64_t failing_since_ns = 0;  // loop clock at the first failure of the current run of them
-  // Persistent failure: max_consecutive_failures in a row that also span failure_budget_ns (by the
-  // loop clock, or by failures x nominal period when the clock does not move). A chip in its
-  // 100 ms reset fails every read on I2C: at 1 kHz that is 100 failures, and must not end the run.
-  auto persistent_failure = [&]() noexcept {
-    const std::int64_t now = clock_.now_ns();
-    if (consecutive_failures++ == 0) failing_since_ns = now;
-    if (consecutive_failures < opt_.max_consecutive_failures) return false;
-    std::int64_t span = now - failing_since_ns;
-    const std::int64_t by_count = static_cast<std::int64_t>(consecutive_failures) * opt_.nominal_period_ns;
-    if (span < by_count) span = by_count;
-    return span >= opt_.failure_budget_ns;
-  };
-  bool was_recovering = false;
-  bool suspect = false;  // the last read or service call failed
+  st.quiet_since_ns = stats_.wall_start_ns;
   hal::DataReadyEvent ev{};
   drivers::ImuSample sample{};
   while (true) {
@@ -125,103 +209,15 @@ void RunLoop::run(LoopSignals& signals) noexcept {
       break;
     }
     const bool recovering = imu_.recovering();
-    if (recovering && !was_recovering) ++stats_.recoveries;
-    was_recovering = recovering;
+    if (recovering && !st.was_recovering) ++stats_.recoveries;
+    st.was_recovering = recovering;
     // Short slices while the device is recovering, or after a failed read (a chip that NACKs may
     // be in its reset: the next call tells, and it sends no edge to wake the loop).
-    const std::int64_t slice_ns = recovering || suspect ? recovery_slice_ns : opt_.wait_timeout_ns;
+    const std::int64_t slice_ns = recovering || st.suspect ? recovery_slice_ns : opt_.wait_timeout_ns;
     const hal::Status ws = drdy_.wait(slice_ns, ev);
-    if (ws == hal::Status::Timeout || ws == hal::Status::NoData) {
-      // NoData: a signal interrupted the wait; Timeout: nothing in this slice.
-      if (ws == hal::Status::Timeout) {
-        ++stats_.timeouts;
-        ++consecutive_timeouts;
-        quiet_slices_ns += slice_ns;
-        // waited: by the clock when it moves (a slice can outlast its timeout), else by the slices
-        quiet_ns = clock_.now_ns() - quiet_since_ns;
-        if (quiet_ns < quiet_slices_ns) quiet_ns = quiet_slices_ns;
-        // No edge: a chip that reset has lost its INT configuration. The driver notices the
-        // reset and runs its recovery only when it is called, so call it now.
-        ++stats_.service_reads;
-        const hal::Status ss = imu_.service(clock_.now_ns(), sample);
-        if (ss == hal::Status::Ok) ++stats_.service_samples;
-        else if (ss != hal::Status::NoData) ++stats_.service_failures;
-        suspect = ss != hal::Status::Ok && ss != hal::Status::NoData;
-        if (imu_.recovering() && !was_recovering) {
-          ++stats_.recoveries;
-          was_recovering = true;
-        }
-        if (quiet_ns >= quiet_budget_ns) {
-          if (imu_.finished()) {
-            stats_.source_finished = true;
-          } else {
-            char msg[180];
-            const int n = std::snprintf(msg, sizeof msg, "no data-ready event for %lld ms (%u waits)",
-                                        static_cast<long long>(quiet_ns / 1'000'000), consecutive_timeouts);
-            const std::size_t at = n > 0 && static_cast<std::size_t>(n) < sizeof msg ? static_cast<std::size_t>(n) : 0;
-            if (imu_.recovering())
-              std::snprintf(msg + at, sizeof msg - at, "; the device did not come back from a reset");
-            else if (ss == hal::Status::Ok)
-              std::snprintf(msg + at, sizeof msg - at, "; the device answers reads: the data-ready line gives no edges");
-            else if (ss != hal::Status::NoData)
-              std::snprintf(msg + at, sizeof msg - at, "; the device does not answer either");
-            const char* detail = imu_.last_error();
-            if (ss != hal::Status::Ok && detail != nullptr && detail[0] != '\0') {
-              char full[sizeof stats_.failure - 24];
-              std::snprintf(full, sizeof full, "%s (last device error: %s)", msg, detail);
-              fail("data-ready", full);
-            } else {
-              fail("data-ready", msg);
-            }
-          }
-          break;
-        }
-      }
-      continue;
-    }
-    quiet_ns = 0;
-    quiet_slices_ns = 0;
-    quiet_since_ns = clock_.now_ns();
-    consecutive_timeouts = 0;
-    if (ws != hal::Status::Ok) {
-      if (imu_.finished()) {  // a simulated chip's data-ready ends with its source
-        stats_.source_finished = true;
-        break;
-      }
-      ++stats_.drdy_failures;
-      if (persistent_failure()) {
-        fail("data-ready", drdy_.last_error().message);
-        break;
-      }
-      continue;
-    }
-    ++stats_.events;
-    stats_.missed_events += ev.missed;
-    if (ev.late) ++stats_.late_events;
-    const hal::Status rs = imu_.read(ev, sample);
-    suspect = rs != hal::Status::Ok && rs != hal::Status::NoData;
-    if (rs == hal::Status::NoData) {
-      ++stats_.no_data;
-      if (imu_.finished()) {
-        stats_.source_finished = true;
-        break;
-      }
-      continue;
-    }
-    if (rs != hal::Status::Ok) {
-      ++stats_.read_failures;
-      if (persistent_failure()) {
-        fail("device", imu_.last_error());
-        break;
-      }
-      continue;
-    }
-    consecutive_failures = 0;
-    process(ev, sample);
-    if (opt_.duration_ns > 0 && stats_.samples > 0 && stats_.last_t_ns - stats_.first_t_ns >= opt_.duration_ns) {
-      stats_.duration_reached = true;
-      break;
-    }
+    // NoData: a signal interrupted the wait; Timeout: nothing in this slice.
+    if (ws == hal::Status::NoData) continue;
+    if (!(ws == hal::Status::Timeout ? on_timeout(st, slice_ns, sample) : on_event(st, ws, ev, sample))) break;
   }
   if (record_ && !record_->flush()) ++stats_.record_failures;
   if (estimates_ && !estimates_->flush()) ++stats_.record_failures;

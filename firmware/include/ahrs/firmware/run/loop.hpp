@@ -201,6 +201,22 @@ class RunLoop final : private MessageOut {
   [[nodiscard]] const core::AttitudeReport& last_report() const noexcept { return last_report_; }
 
  private:
+  // State of run() between events (waits, failures in a row, recovery).
+  struct RunState {
+    std::int64_t quiet_budget_ns = 0;
+    std::int64_t quiet_ns = 0;  // waited without an event since the last one (or the start)
+    std::int64_t quiet_slices_ns = 0;
+    std::int64_t quiet_since_ns = 0;
+    std::uint32_t consecutive_timeouts = 0;
+    std::uint32_t consecutive_failures = 0;
+    std::int64_t failing_since_ns = 0;  // loop clock at the first failure of the current run of them
+    bool was_recovering = false;
+    bool suspect = false;  // the last read or service call failed
+  };
+  bool persistent_failure(RunState& st) noexcept;
+  void fail_quiet(const RunState& st, hal::Status service_status) noexcept;
+  bool on_timeout(RunState& st, std::int64_t slice_ns, drivers::ImuSample& sample) noexcept;
+  bool on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& ev, drivers::ImuSample& sample) noexcept;
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
   void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
   void message(std::span<const std::uint8_t> bytes) noexcept override;
