@@ -37,10 +37,6 @@ std::int16_t be16(const std::uint8_t* p) {
 std::int16_t le16(const std::uint8_t* p) {
   return static_cast<std::int16_t>(static_cast<std::uint16_t>((p[1] << 8) | p[0]));
 }
-std::array<float, 3> mul(const std::array<float, 9>& M, const std::array<float, 3>& v) {
-  return {M[0] * v[0] + M[1] * v[1] + M[2] * v[2], M[3] * v[0] + M[4] * v[1] + M[5] * v[2],
-          M[6] * v[0] + M[7] * v[1] + M[8] * v[2]};
-}
 const char* who_am_i_meaning(std::uint8_t v) {
   switch (v) {
     case m::kWhoAmIMpu6500: return "MPU-6500 (accel+gyro only, no AK8963 magnetometer)";
@@ -159,13 +155,6 @@ Status Mpu9250::validate(const Mpu9250Config& c, hal::BusKind bus, const MagAdap
   if (mag != nullptr && mag->path() == MagPath::Bypass && bus == hal::BusKind::Spi) {
     std::snprintf(d, sizeof d, "the AK8963 bypass path needs an I2C host; on SPI use the internal master");
     return bad("mag path");
-  }
-  const auto& k = c.calibration;
-  auto finite = [](const auto& a) { return std::all_of(a.begin(), a.end(), [](float v) { return std::isfinite(v); }); };
-  if (!finite(k.gyro_bias_rads) || !finite(k.acc_offset_ms2) || !finite(k.acc_matrix) || !finite(k.mag_offset_uT) ||
-      !finite(k.mag_matrix)) {
-    std::snprintf(d, sizeof d, "a calibration value is not finite");
-    return bad("calibration");
   }
   if (c.reset_wait_ns <= 0 || c.signal_path_reset_wait_ns < 0 || c.wake_wait_ns < 0 || c.probe_timeout_ns <= 0 ||
       c.mag_op_timeout_ns <= 0 || c.mag_silence_timeout_ns <= 0) {
@@ -629,9 +618,7 @@ void Mpu9250::convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample&
         for (std::size_t i = 0; i < 3; ++i)
           h[i] = static_cast<float>(le16(mag8 + 1 + 2 * i)) * asa_scale_[i] * ak::kUtPerLsb16;
         // AK8963 axes -> accel axes: x = my, y = mx, z = -mz (reference §4)
-        std::array<float, 3> ma{h[1], h[0], -h[2]};
-        for (std::size_t i = 0; i < 3; ++i) ma[i] -= cfg_.calibration.mag_offset_uT[i];
-        last_mag_uT_ = mul(cfg_.calibration.mag_matrix, ma);
+        last_mag_uT_ = {h[1], h[0], -h[2]};
         have_mag_value_ = true;
         fresh = true;
       }
@@ -660,10 +647,10 @@ void Mpu9250::convert(const std::uint8_t* imu, const std::uint8_t* mag8, std::in
     const std::int16_t ra = be16(imu + 2 * i), rg = be16(imu + 8 + 2 * i);
     if (ra == m::kRawMax || ra == m::kRawMin) out.flags |= kSampleAccSaturated;
     if (rg == m::kRawMax || rg == m::kRawMin) out.flags |= kSampleGyrSaturated;
-    a[i] = static_cast<float>(ra) / alsb * m::kStandardGravity_ms2 - cfg_.calibration.acc_offset_ms2[i];
-    g[i] = static_cast<float>(rg) / glsb * m::kRadPerDeg - cfg_.calibration.gyro_bias_rads[i];
+    a[i] = static_cast<float>(ra) / alsb * m::kStandardGravity_ms2;
+    g[i] = static_cast<float>(rg) / glsb * m::kRadPerDeg;
   }
-  out.acc_ms2 = mul(cfg_.calibration.acc_matrix, a);
+  out.acc_ms2 = a;
   out.gyr_rads = g;
   out.temp_degC = static_cast<float>(be16(imu + 6)) / m::kTempLsbPerDegC + m::kTempOffsetDegC;
   convert_mag(mag8, clock_.now_ns(), out);

@@ -506,13 +506,13 @@ bool parse_replay_csv(const std::string& path, const std::string& text, ReplayDa
   return parser.parse(text);
 }
 
-core::Sample to_sample(const ReplayRow& row, double prev_t_s, bool first) noexcept {
-  core::Sample s;
-  s.dt_s = first ? 0.0f : static_cast<float>(row.t_s - prev_t_s);
+core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
+  core::SensorSample s;
+  s.t_ns = std::llround(row.t_s * 1e9);
   s.gyr_rads = row.gyr_rads;
   s.acc_ms2 = row.acc_ms2;
   s.mag_uT = row.mag_uT;
-  s.mag_fresh = row.mag_fresh;
+  s.mag = row.mag_fresh ? core::MagState::Fresh : core::MagState::Held;
   return s;
 }
 

@@ -25,10 +25,20 @@ bool run_once(const io::ReplayData& data, const core::EstimatorParams& params, c
   const std::size_t step = std::max<std::size_t>(1, n / 50);
   core::Vec3d p_sum{};
   std::size_t p_n = 0;
+  // The recording's own frame (identity mount); the magnetometer only where the row has a fresh value.
+  core::SampleConditioner conditioner;
+  core::ConditionerConfig cc;
+  cc.mag_hold = false;
+  (void)conditioner.configure(cc);
+  core::ConditionedSample cs;
   for (std::size_t i = 0; i < n; ++i) {
     const io::ReplayRow& row = data.rows[i];
-    const core::Sample s = io::to_sample(row, i == 0 ? 0.0 : data.rows[i - 1].t_s, i == 0);
-    const core::Output o = est.step(s);
+    if (conditioner.condition(io::sensor_sample(row), cs) != core::Conditioned::Step) {
+      error = "row " + std::to_string(i + 1) + ": t_s " + std::to_string(row.t_s) +
+              " s is within 1 ns of the previous row's";
+      return false;
+    }
+    const core::Output o = est.step(cs.in);
     for (std::size_t b = 0; b < r.flag_counts.size(); ++b)
       if ((o.flags & (1u << b)) != 0) ++r.flag_counts[b];
     const bool init = (o.flags & core::kFlagInitialising) != 0;

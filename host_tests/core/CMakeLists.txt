@@ -29,3 +29,6 @@ ahrs_add_test(core_registry_test SOURCES core_registry_test.cpp LIBS ahrs_core L
 
 # the frame / rotation module (frames.hpp): quaternion, matrix, Euler, ENU/NED, mount, heading
 ahrs_add_test(core_frames_test SOURCES core_frames_test.cpp LIBS ahrs_core LABELS core)
+
+# the sample conditioner (calibration, mount, dt, magnetometer hold) and the attitude report
+ahrs_add_test(core_pipeline_test SOURCES core_pipeline_test.cpp LIBS ahrs_core LABELS core)

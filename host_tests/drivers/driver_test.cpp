@@ -267,34 +267,6 @@ TEST(Driver, SampleRateDividerForARate) {
   }
 }
 
-// The output is in the sensor (accel) frame with the calibration applied; no mount rotation.
-TEST(Driver, CalibrationHooksInTheSensorFrame) {
-  Mpu9250Config cfg;
-  cfg.calibration.gyro_bias_rads = {0.01f, 0.02f, -0.03f};
-  cfg.calibration.mag_offset_uT = {5.0f, -3.0f, 1.0f};
-  Rig r(Path::I2cMaster, cfg);
-  ASSERT_EQ(r.drv.start(), Status::Ok);
-  const auto tol = test::tolerance(cfg, r.sim.config());
-  int fresh = 0;
-  for (int i = 0; i < 300; ++i) {
-    ImuSample s;
-    ASSERT_EQ(r.step(s), Status::Ok);
-    const auto& t = r.sim.current();
-    const auto& b = cfg.calibration.gyro_bias_rads;
-    for (std::size_t k = 0; k < 3; ++k) {
-      EXPECT_NEAR(s.gyr_rads[k], t.gyr_rads[k] - b[k], tol.gyr_rads + 1e-6f);
-      EXPECT_NEAR(s.acc_ms2[k], t.acc_ms2[k], tol.acc_ms2);
-    }
-    if (s.flags & kSampleMagFresh) {
-      ++fresh;
-      const auto& mt = r.sim.last_mag_truth_uT();
-      const auto& o = cfg.calibration.mag_offset_uT;
-      for (std::size_t k = 0; k < 3; ++k) EXPECT_NEAR(s.mag_uT[k], mt[k] - o[k], tol.mag_uT + 1e-4f);
-    }
-  }
-  EXPECT_GT(fresh, 100);
-}
-
 TEST(Driver, FifoModeRoundTrips) {
   for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass}) {
     SCOPED_TRACE(test::path_name(p));

@@ -26,8 +26,9 @@
 // and one health transfer: a configuration-table entry read back (round robin) or I2C_MST_STATUS.
 // After two failed data cycles in a row the whole table is read back before data is delivered again.
 // Conversion: counts -> SI with the configured full scale, temperature raw/333.87 + 21, ASA, AK8963
-// axes -> accel axes (x = my, y = mx, z = -mz), calibration. The output is in the sensor (accel) frame;
-// the mount rotation (body <- sensor) is applied by the user of the driver.
+// axes -> accel axes (x = my, y = mx, z = -mz). The output is in the sensor (accel) frame, as the chip
+// measures it: calibration and the mount rotation (body <- sensor) are the SampleConditioner's
+// (core/include/ahrs/core/sample_conditioner.hpp), applied by the user of the driver.
 #pragma once
 
 #include <array>
@@ -42,18 +43,6 @@
 #include "ahrs/hal/status.hpp"
 
 namespace ahrs::drivers {
-
-inline constexpr std::array<float, 9> kIdentity3{1.0f, 0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 1.0f};
-
-// Calibration hooks, applied in the sensor (accel) frame:
-//   gyr = gyr_raw - gyro_bias;  acc = acc_matrix (acc_raw - acc_offset);  mag = mag_matrix (mag_raw - mag_offset)
-struct Calibration {
-  std::array<float, 3> gyro_bias_rads{};
-  std::array<float, 3> acc_offset_ms2{};
-  std::array<float, 9> acc_matrix = kIdentity3;  // row-major
-  std::array<float, 3> mag_offset_uT{};           // hard iron
-  std::array<float, 9> mag_matrix = kIdentity3;   // soft iron, row-major
-};
 
 struct Mpu9250Config {
   mpu9250::GyroRange gyro_range = mpu9250::GyroRange::Dps2000;
@@ -70,7 +59,6 @@ struct Mpu9250Config {
   bool data_ready_interrupt = true;  // INT_ENABLE.RAW_RDY_EN
   bool fifo = false;                 // read samples through the FIFO (stop-when-full mode)
   float mag_read_rate_hz = 200.0f;   // SLV0 read rate target (>= 2x the AK8963's 100 Hz)
-  Calibration calibration{};
   std::int64_t reset_wait_ns = mpu9250::kResetTime_ns;
   std::int64_t signal_path_reset_wait_ns = mpu9250::kSignalPathResetTime_ns;
   std::int64_t wake_wait_ns = mpu9250::kWakeTime_ns;
@@ -111,7 +99,6 @@ class Mpu9250 {
   [[nodiscard]] const HealthCounters& health() const noexcept { return health_; }
   [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept { return err_; }
   [[nodiscard]] const Mpu9250Config& config() const noexcept { return cfg_; }
-  void set_calibration(const Calibration& c) noexcept { cfg_.calibration = c; }
   [[nodiscard]] bool running() const noexcept { return state_ == State::Running; }
   [[nodiscard]] std::uint8_t who_am_i() const noexcept { return who_am_i_; }
   [[nodiscard]] const std::array<std::uint8_t, 3>& asa() const noexcept { return asa_; }

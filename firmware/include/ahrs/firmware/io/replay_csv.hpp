@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 
 namespace ahrs::firmware::io {
 
@@ -83,8 +84,10 @@ struct ReadOptions {
 [[nodiscard]] bool parse_replay_csv(const std::string& path, const std::string& text, ReplayData& out,
                                     std::string& error, const ReadOptions& options = {});
 
-// Conversion of a row to the estimator's input (dt from the previous row's time; 0 for the first).
-[[nodiscard]] core::Sample to_sample(const ReplayRow& row, double prev_t_s, bool first) noexcept;
+// A row as the sample conditioner takes it (core::SampleConditioner builds the estimator input:
+// dt, calibration, mount, magnetometer policy). The magnetometer is Fresh when the row says so,
+// otherwise Held.
+[[nodiscard]] core::SensorSample sensor_sample(const ReplayRow& row) noexcept;
 
 // ---- writers ---------------------------------------------------------------------------------
 
