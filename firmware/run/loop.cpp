@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 
 namespace ahrs::firmware::run {
 

@@ -25,6 +25,7 @@
 #include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
 

@@ -8,6 +8,7 @@
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 

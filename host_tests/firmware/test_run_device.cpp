@@ -15,6 +15,7 @@
 #include "ahrs/core/frames.hpp"
 #include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 

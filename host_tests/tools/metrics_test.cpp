@@ -11,6 +11,7 @@
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 

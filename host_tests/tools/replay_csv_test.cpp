@@ -8,6 +8,7 @@
 #include <fstream>
 #include <string>
 
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "test_support.hpp"
 

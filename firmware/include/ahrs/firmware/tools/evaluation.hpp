@@ -12,6 +12,7 @@
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/lsq.hpp"
 #include "ahrs/core/metrics.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 
 namespace ahrs::firmware::tools {
