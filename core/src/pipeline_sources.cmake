@@ -1,6 +1,8 @@
 # sample pipeline sources: the sample conditioner (calibration, mount, dt, magnetometer hold) and
-# the attitude report (every output frame, built once).
+# the attitude report (every output frame, built once); the calibration fits whose result the
+# conditioner applies.
 list(APPEND AHRS_CORE_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/sample_conditioner.cpp
   ${CMAKE_CURRENT_LIST_DIR}/attitude_report.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/calibration_fit.cpp
 )
