@@ -23,3 +23,8 @@ ahrs_add_test(tools_accuracy_test
 target_compile_definitions(tools_golden_test PRIVATE AHRS_TOOLS_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
 target_compile_definitions(tools_metrics_test PRIVATE
   AHRS_TOOLS_BROAD_SCORE="${CMAKE_SOURCE_DIR}/../shared/tools/broad_score.py")
+# calibration files: round trip, every refusal with file:line:column and the key
+ahrs_add_test(tools_calibration_file_test
+  SOURCES calibration_file_test.cpp
+  LIBS ahrs_firmware_io
+  LABELS tools)

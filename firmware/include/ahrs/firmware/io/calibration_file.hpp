@@ -1,0 +1,51 @@
+// Calibration files (TOML, read with toml++): what `ahrs calibrate` writes and what run, replay and
+// eval apply through core::SampleConditioner. Every section is optional:
+//
+//   format_version = 1
+//   [device]                      # where the fits came from (informative)
+//   who_am_i = "0x71"  bus = "spi:/dev/spidev0.0"  date = "2026-12-16T22:41:00Z"  temperature_degC = 31.2
+//   [gyro]    bias_rads = [x, y, z]   std_rads = 0.003   samples = 2000
+//   [accel]   offset_ms2 = [x, y, z]  matrix = [[..], [..], [..]]  residual_ms2 = 0.004  poses = 6
+//   [mag]     offset_uT = [x, y, z]   matrix = [[..], [..], [..]]  field_uT = 48.1  residual_uT = 0.3
+//             coverage = 0.97  samples = 3000
+//
+// Applied as  gyr = gyr_raw - bias;  acc = matrix (acc_raw - offset);  mag = matrix (mag_raw - offset).
+// A file of another format_version, a non-finite value, a singular matrix or an unknown key is an
+// error naming file:line:column and the key.
+#pragma once
+
+#include <string>
+
+#include "ahrs/core/sample_conditioner.hpp"
+
+namespace ahrs::firmware::io {
+
+inline constexpr int kCalibrationFormatVersion = 1;
+
+struct CalibrationFile {
+  // [device]
+  std::string who_am_i, bus, date;
+  double temperature_degC = 0.0;
+  bool has_temperature = false;
+  // the corrections (identity where a section is absent)
+  core::Calibration cal{};
+  bool has_gyro = false, has_accel = false, has_mag = false;
+  // fit quality, as written by `ahrs calibrate`
+  double gyro_std_rads = 0.0;
+  long gyro_samples = 0;
+  double accel_residual_ms2 = 0.0;
+  long accel_poses = 0;
+  double mag_field_uT = 0.0, mag_residual_uT = 0.0, mag_coverage = 0.0;
+  long mag_samples = 0;
+};
+
+// Reads `path` into `out` (a fresh CalibrationFile). False with `error` ("file:line:col: key: what").
+[[nodiscard]] bool load_calibration_file(const std::string& path, CalibrationFile& out, std::string& error);
+[[nodiscard]] bool parse_calibration_text(const std::string& name, const std::string& text, CalibrationFile& out,
+                                          std::string& error);
+// The TOML text of `c` (the sections it has).
+[[nodiscard]] std::string format_calibration(const CalibrationFile& c);
+// Writes `c` to `path` (via a temporary file renamed over it). False with `error`.
+[[nodiscard]] bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error);
+
+}  // namespace ahrs::firmware::io

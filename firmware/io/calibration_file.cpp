@@ -1,0 +1,285 @@
+// Calibration files: reader (toml++, every error with file:line:column) and writer.
+#include "ahrs/firmware/io/calibration_file.hpp"
+
+#include <toml++/toml.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+namespace ahrs::firmware::io {
+
+namespace {
+
+std::string at(const std::string& name, const toml::source_region& src) {
+  return name + ":" + std::to_string(src.begin.line) + ":" + std::to_string(src.begin.column) + ": ";
+}
+
+// One key: reads the node into the file struct; "" or what is wrong.
+using KeyReader = std::function<std::string(const toml::node&, CalibrationFile&)>;
+
+std::string read_number(const toml::node& n, double& out) {
+  if (auto i = n.value_exact<std::int64_t>()) out = static_cast<double>(*i);
+  else if (auto f = n.value_exact<double>()) out = *f;
+  else return "expected a number";
+  if (!std::isfinite(out)) return "the value is not finite";
+  return {};
+}
+
+KeyReader number(double CalibrationFile::*m, double lo, double hi) {
+  return [m, lo, hi](const toml::node& n, CalibrationFile& c) -> std::string {
+    double v = 0.0;
+    std::string e = read_number(n, v);
+    if (e.empty() && (v < lo || v > hi)) {
+      char b[96];
+      std::snprintf(b, sizeof b, "%g is out of range [%g, %g]", v, lo, hi);
+      e = b;
+    }
+    if (e.empty()) c.*m = v;
+    return e;
+  };
+}
+
+KeyReader count(long CalibrationFile::*m) {
+  return [m](const toml::node& n, CalibrationFile& c) -> std::string {
+    auto i = n.value_exact<std::int64_t>();
+    if (!i || *i < 0) return "expected a non-negative integer";
+    c.*m = static_cast<long>(*i);
+    return {};
+  };
+}
+
+KeyReader text(std::string CalibrationFile::*m) {
+  return [m](const toml::node& n, CalibrationFile& c) -> std::string {
+    auto s = n.value_exact<std::string>();
+    if (!s) return "expected a string";
+    c.*m = *s;
+    return {};
+  };
+}
+
+std::string read_vec3(const toml::node& n, core::Vec3f& out, double limit) {
+  const toml::array* a = n.as_array();
+  if (a == nullptr || a->size() != 3) return "expected an array of 3 numbers";
+  for (std::size_t i = 0; i < 3; ++i) {
+    double v = 0.0;
+    std::string e = read_number((*a)[i], v);
+    if (e.empty() && std::fabs(v) > limit) e = "magnitude above " + std::to_string(static_cast<int>(limit));
+    if (!e.empty()) return "element " + std::to_string(i) + ": " + e;
+    out[i] = static_cast<float>(v);
+  }
+  return {};
+}
+
+KeyReader vec3(core::Vec3f core::Calibration::*m, double limit) {
+  return [m, limit](const toml::node& n, CalibrationFile& c) { return read_vec3(n, c.cal.*m, limit); };
+}
+
+KeyReader mat3(core::Mat3f core::Calibration::*m) {
+  return [m](const toml::node& n, CalibrationFile& c) -> std::string {
+    const toml::array* a = n.as_array();
+    if (a == nullptr || a->size() != 3) return "expected 3 rows of 3 numbers";
+    core::Mat3f r{};
+    for (std::size_t i = 0; i < 3; ++i) {
+      const toml::node* row = a->get(i);
+      std::string e = row == nullptr ? "missing" : read_vec3(*row, r[i], 100.0);
+      if (!e.empty()) return "row " + std::to_string(i) + ": " + e;
+    }
+    const double det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0]) +
+                       r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    if (!(std::fabs(det) > 1e-6)) return "the matrix is singular (determinant " + std::to_string(det) + ")";
+    c.cal.*m = r;
+    return {};
+  };
+}
+
+using Schema = std::map<std::string, std::map<std::string, KeyReader>>;
+
+const Schema& schema() {
+  static const Schema s = {
+      {"device",
+       {{"who_am_i", text(&CalibrationFile::who_am_i)},
+        {"bus", text(&CalibrationFile::bus)},
+        {"date", text(&CalibrationFile::date)},
+        {"temperature_degC", [](const toml::node& n, CalibrationFile& c) {
+           std::string e = number(&CalibrationFile::temperature_degC, -60.0, 150.0)(n, c);
+           c.has_temperature = e.empty();
+           return e;
+         }}}},
+      {"gyro",
+       {{"bias_rads", vec3(&core::Calibration::gyro_bias_rads, 1.0)},
+        {"std_rads", number(&CalibrationFile::gyro_std_rads, 0.0, 10.0)},
+        {"samples", count(&CalibrationFile::gyro_samples)}}},
+      {"accel",
+       {{"offset_ms2", vec3(&core::Calibration::acc_offset_ms2, 20.0)},
+        {"matrix", mat3(&core::Calibration::acc_matrix)},
+        {"residual_ms2", number(&CalibrationFile::accel_residual_ms2, 0.0, 100.0)},
+        {"poses", count(&CalibrationFile::accel_poses)}}},
+      {"mag",
+       {{"offset_uT", vec3(&core::Calibration::mag_offset_uT, 5000.0)},
+        {"matrix", mat3(&core::Calibration::mag_matrix)},
+        {"field_uT", number(&CalibrationFile::mag_field_uT, 0.0, 5000.0)},
+        {"residual_uT", number(&CalibrationFile::mag_residual_uT, 0.0, 5000.0)},
+        {"coverage", number(&CalibrationFile::mag_coverage, 0.0, 1.0)},
+        {"samples", count(&CalibrationFile::mag_samples)}}},
+  };
+  return s;
+}
+
+template <class Map>
+std::string known(const Map& m) {
+  std::string s;
+  for (const auto& [k, _] : m) s += (s.empty() ? "" : ", ") + k;
+  return s;
+}
+
+bool apply_section(const std::string& name, const std::string& sec, const toml::table& t, CalibrationFile& c,
+                   std::string& error) {
+  const auto& keys = schema().at(sec);
+  for (auto&& [k, v] : t) {
+    const std::string key(k.str());
+    auto it = keys.find(key);
+    if (it == keys.end()) {
+      error = at(name, k.source()) + "unknown key '" + sec + "." + key + "' (known in [" + sec + "]: " + known(keys) + ")";
+      return false;
+    }
+    const std::string e = it->second(v, c);
+    if (!e.empty()) {
+      error = at(name, v.source()) + sec + "." + key + ": " + e;
+      return false;
+    }
+  }
+  if (sec == "gyro") c.has_gyro = true;
+  if (sec == "accel") c.has_accel = true;
+  if (sec == "mag") c.has_mag = true;
+  return true;
+}
+
+bool apply(const std::string& name, const toml::table& root, CalibrationFile& c, std::string& error) {
+  const toml::node* ver = root.get("format_version");
+  if (ver == nullptr) {
+    error = name + ": format_version is missing (expected format_version = " + std::to_string(kCalibrationFormatVersion) + ")";
+    return false;
+  }
+  auto v = ver->value_exact<std::int64_t>();
+  if (!v || *v != kCalibrationFormatVersion) {
+    error = at(name, ver->source()) + "format_version: expected " + std::to_string(kCalibrationFormatVersion) +
+            " (this program's calibration format), found " + (v ? std::to_string(*v) : std::string("a non-integer"));
+    return false;
+  }
+  for (auto&& [k, node] : root) {
+    const std::string key(k.str());
+    if (key == "format_version") continue;
+    if (schema().count(key) == 0) {
+      error = at(name, k.source()) + "unknown key '" + key + "' (known: format_version, " + known(schema()) + ")";
+      return false;
+    }
+    const toml::table* t = node.as_table();
+    if (t == nullptr) {
+      error = at(name, k.source()) + "'" + key + "' must be a table [" + key + "]";
+      return false;
+    }
+    if (!apply_section(name, key, *t, c, error)) return false;
+  }
+  return true;
+}
+
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.9g", v);
+  return b;
+}
+
+std::string vec(const core::Vec3f& v) {
+  return "[" + num(static_cast<double>(v[0])) + ", " + num(static_cast<double>(v[1])) + ", " +
+         num(static_cast<double>(v[2])) + "]";
+}
+
+std::string mat(const core::Mat3f& m) { return "[" + vec(m[0]) + ", " + vec(m[1]) + ", " + vec(m[2]) + "]"; }
+
+std::string quoted(const std::string& s) {
+  std::string r = "\"";
+  for (const char ch : s) {
+    if (ch == '"' || ch == '\\') r += '\\';
+    r += ch;
+  }
+  return r + "\"";
+}
+
+}  // namespace
+
+bool parse_calibration_text(const std::string& name, const std::string& text, CalibrationFile& out,
+                            std::string& error) {
+  CalibrationFile c;
+  try {
+    const toml::table root = toml::parse(text, name);
+    if (!apply(name, root, c, error)) return false;
+  } catch (const toml::parse_error& e) {
+    error = at(name, e.source()) + std::string(e.description());
+    return false;
+  }
+  out = c;
+  return true;
+}
+
+bool load_calibration_file(const std::string& path, CalibrationFile& out, std::string& error) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    error = path + ": cannot open: " + std::strerror(errno);
+    return false;
+  }
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return parse_calibration_text(path, ss.str(), out, error);
+}
+
+std::string format_calibration(const CalibrationFile& c) {
+  std::string s = "# ahrs calibration file (written by `ahrs calibrate`)\nformat_version = " +
+                  std::to_string(kCalibrationFormatVersion) + "\n";
+  s += "\n[device]\n";
+  if (!c.who_am_i.empty()) s += "who_am_i = " + quoted(c.who_am_i) + "\n";
+  if (!c.bus.empty()) s += "bus = " + quoted(c.bus) + "\n";
+  if (!c.date.empty()) s += "date = " + quoted(c.date) + "\n";
+  if (c.has_temperature) s += "temperature_degC = " + num(c.temperature_degC) + "\n";
+  if (c.has_gyro)
+    s += "\n[gyro]\nbias_rads = " + vec(c.cal.gyro_bias_rads) + "\nstd_rads = " + num(c.gyro_std_rads) +
+         "\nsamples = " + std::to_string(c.gyro_samples) + "\n";
+  if (c.has_accel)
+    s += "\n[accel]\noffset_ms2 = " + vec(c.cal.acc_offset_ms2) + "\nmatrix = " + mat(c.cal.acc_matrix) +
+         "\nresidual_ms2 = " + num(c.accel_residual_ms2) + "\nposes = " + std::to_string(c.accel_poses) + "\n";
+  if (c.has_mag)
+    s += "\n[mag]\noffset_uT = " + vec(c.cal.mag_offset_uT) + "\nmatrix = " + mat(c.cal.mag_matrix) +
+         "\nfield_uT = " + num(c.mag_field_uT) + "\nresidual_uT = " + num(c.mag_residual_uT) +
+         "\ncoverage = " + num(c.mag_coverage) + "\nsamples = " + std::to_string(c.mag_samples) + "\n";
+  return s;
+}
+
+bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error) {
+  const std::string tmp = path + ".tmp";
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  if (f == nullptr) {
+    error = tmp + ": cannot open for writing: " + std::strerror(errno);
+    return false;
+  }
+  const std::string text = format_calibration(c);
+  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  const int saved = errno;
+  if (std::fclose(f) != 0 || !ok) {
+    error = tmp + ": write failed: " + std::strerror(ok ? errno : saved);
+    std::remove(tmp.c_str());
+    return false;
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    error = path + ": cannot replace: " + std::strerror(errno);
+    std::remove(tmp.c_str());
+    return false;
+  }
+  return true;
+}
+
+}  // namespace ahrs::firmware::io
