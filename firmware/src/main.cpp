@@ -26,6 +26,7 @@ constexpr Command kCommands[] = {
      "fit compensator gains (least squares, cross-validated) or search EKF parameters"},
     {"eval", ahrs::firmware::cmd_eval, "evaluate every recording of a folder; per-file tables and means"},
     {"bench", ahrs::firmware::cmd_bench, "time the estimator step over an in-memory buffer"},
+    {"calibrate", ahrs::firmware::cmd_calibrate, "fit gyro bias, accelerometer or magnetometer calibration from a recording"},
 };
 
 void usage(std::FILE* out) {
@@ -34,7 +35,7 @@ void usage(std::FILE* out) {
                "usage: ahrs <command> [options]   (ahrs <command> --help for its options)\n\n"
                "commands:\n",
                AHRS_VERSION);
-  for (const Command& c : kCommands) std::fprintf(out, "  %-8s %s\n", c.name, c.summary);
+  for (const Command& c : kCommands) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
   std::fprintf(out, "\n  --help     this text\n  --version  print the version\n");
 }
 

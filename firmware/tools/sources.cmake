@@ -6,4 +6,5 @@ list(APPEND AHRS_FIRMWARE_TOOLS_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/tune_cmd.cpp
   ${CMAKE_CURRENT_LIST_DIR}/eval_cmd.cpp
   ${CMAKE_CURRENT_LIST_DIR}/bench_main.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/calibrate_cmd.cpp
 )

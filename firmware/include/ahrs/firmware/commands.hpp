@@ -10,5 +10,6 @@ int cmd_replay(int argc, char** argv);  // firmware/tools: sample replay + metri
 int cmd_tune(int argc, char** argv);    // firmware/tools: compensator / EKF parameter fitting
 int cmd_eval(int argc, char** argv);    // firmware/tools: tables over a folder of recordings
 int cmd_bench(int argc, char** argv);   // firmware/tools: estimator step cost
+int cmd_calibrate(int argc, char** argv);  // firmware/tools: calibration fits from a recording
 
 }  // namespace ahrs::firmware
