@@ -137,10 +137,17 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   if (ext_field_on_at(t))
     for (std::size_t i = 0; i < 3; ++i) mag_enu[i] += p_.ext_field_uT[i];
 
-  const std::array<double, 3> f_s = rotate_inverse(q_, acc_enu);
+  std::array<double, 3> f_s = rotate_inverse(q_, acc_enu);
   std::array<double, 3> m_s = rotate_inverse(q_, mag_enu);
   if (magnet_on_at(t))
     for (std::size_t i = 0; i < 3; ++i) m_s[i] += p_.magnet_offset_uT[i];
+  // sensor errors (identity by default)
+  const std::array<double, 3> m_true = m_s;
+  for (std::size_t i = 0; i < 3; ++i) {
+    m_s[i] = p_.soft_iron[3 * i] * m_true[0] + p_.soft_iron[3 * i + 1] * m_true[1] + p_.soft_iron[3 * i + 2] * m_true[2] +
+             p_.hard_iron_uT[i];
+    f_s[i] = p_.acc_scale[i] * f_s[i] + p_.acc_offset_ms2[i];
+  }
   const std::array<double, 3> bias = gyro_bias_rads_at(t);
 
   const double sg = p_.noise ? static_cast<double>(p_.gyro_noise_dps_rtHz) * kDeg * std::sqrt(p_.rate_hz / 2) : 0.0;

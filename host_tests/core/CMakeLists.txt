@@ -34,4 +34,4 @@ ahrs_add_test(core_frames_test SOURCES core_frames_test.cpp LIBS ahrs_core LABEL
 ahrs_add_test(core_pipeline_test SOURCES core_pipeline_test.cpp LIBS ahrs_core LABELS core)
 
 # calibration fits (gyro bias at rest, magnetometer ellipsoid, accelerometer poses)
-ahrs_add_test(core_calibration_test SOURCES core_calibration_test.cpp LIBS ahrs_core LABELS core)
+ahrs_add_test(core_calibration_test SOURCES core_calibration_test.cpp LIBS ahrs_core ahrs_drivers LABELS core)

@@ -9,6 +9,7 @@
 #include <Eigen/Dense>
 
 #include "ahrs/core/calibration_fit.hpp"
+#include "ahrs/drivers/synthetic_motion.hpp"
 
 using namespace ahrs::core;
 
@@ -173,4 +174,29 @@ TEST(PoseCollector, FindsEachStillPoseOnceBetweenMotions) {
   EXPECT_EQ(made, 6);
   ASSERT_EQ(c.poses().size(), 6u);
   EXPECT_NEAR(c.poses()[3][1], -9.8, 1e-4);
+}
+
+// The simulated sensor learns the same distortions (drivers::SyntheticMotionParams), and a free
+// synthetic rotation of 60 s calibrates them back.
+TEST(MagnetometerFit, RecoversTheSyntheticSensorsInjectedHardAndSoftIron) {
+  ahrs::drivers::SyntheticMotionParams p;
+  p.duration_s = 60.0;
+  p.hard_iron_uT = {30.0, -20.0, 15.0};
+  p.soft_iron = {1.10, 0.05, -0.02, 0.05, 0.92, 0.04, -0.02, 0.04, 1.05};
+  ahrs::drivers::SyntheticMotion m(p);
+  ahrs::drivers::TruthSample t;
+  std::vector<Vec3d> pts;
+  while (m.next(t) == ahrs::hal::Status::Ok)
+    pts.push_back({static_cast<double>(t.mag_uT[0]), static_cast<double>(t.mag_uT[1]), static_cast<double>(t.mag_uT[2])});
+  const EllipsoidFit f = fit_magnetometer(pts);
+  ASSERT_TRUE(f.ok) << f.reason;
+  Eigen::Matrix3d a;
+  a << 1.10, 0.05, -0.02, 0.05, 0.92, 0.04, -0.02, 0.04, 1.05;
+  const Eigen::Matrix3d expect = a.inverse() * std::cbrt(a.determinant());
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(f.offset[static_cast<std::size_t>(i)], p.hard_iron_uT[static_cast<std::size_t>(i)], 0.5) << i;
+    for (int j = 0; j < 3; ++j)
+      EXPECT_NEAR(f.matrix[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)], expect(i, j), 0.01) << i << j;
+  }
+  EXPECT_NEAR(f.radius, 50.0 * std::cbrt(a.determinant()), 0.5);
 }

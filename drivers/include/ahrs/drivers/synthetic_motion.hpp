@@ -66,6 +66,14 @@ struct SyntheticMotionParams {
   double lin_acc_freq_hz = 0.5;                 // turn / oscillation frequency [Hz]
   double lin_acc_ramp_s = 2.0;                  // smooth ramp of the envelope at both ends [s]
   bool lin_acc_circular = true;                 // false: oscillation along east
+
+  // Sensor errors a calibration removes (the defaults: none; the gyro bias is gyro_bias_dps above),
+  // applied in the sensor frame to the true values:
+  //   mag_measured = soft_iron * mag_true + hard_iron     acc_measured = acc_scale .* acc_true + acc_offset
+  std::array<double, 3> hard_iron_uT{};
+  std::array<double, 9> soft_iron{1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major
+  std::array<double, 3> acc_offset_ms2{};
+  std::array<double, 3> acc_scale{1, 1, 1};
 };
 
 class SyntheticMotion final : public SampleSource {
