@@ -110,6 +110,21 @@ float Mpu9250::sample_rate_hz() const noexcept {
   return m::sample_rate_hz(cfg_.gyro_fchoice_b, static_cast<std::uint8_t>(cfg_.gyro_dlpf), cfg_.smplrt_div);
 }
 
+std::int64_t Mpu9250::sample_period_ns() const noexcept {
+  return static_cast<std::int64_t>(std::llround(kNsPerS / static_cast<double>(sample_rate_hz())));
+}
+
+std::int64_t Mpu9250::mag_op_timeout_ns() const noexcept {
+  return std::max(cfg_.mag_op_timeout_ns, kSlv4TimeoutPeriods * sample_period_ns());
+}
+
+std::int64_t Mpu9250::mag_silence_timeout_ns() const noexcept {
+  // SLV0 (or the bypass read) runs every 1 + I2C_MST_DLY samples, at most at mag_read_rate_hz.
+  const std::int64_t read_period = std::max(static_cast<std::int64_t>(1 + mag_dly_) * sample_period_ns(),
+      static_cast<std::int64_t>(std::llround(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz))));
+  return std::max(cfg_.mag_silence_timeout_ns, kMagSilencePeriods * read_period);
+}
+
 std::size_t Mpu9250::burst_bytes() const noexcept {
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   return (cfg_.fifo ? 0u : 1u) + kImuBytes + (master ? kMagBytes : 0u);
@@ -406,6 +421,10 @@ Status Mpu9250::step() noexcept {
     case State::Configure: {
       build_table();
       if (const Status w = write_phase(Phase::Base); w != Status::Ok) return w;
+      // SLV4 runs once per sample tick: the AK8963 set-up runs at 1 kHz (SMPLRT_DIV 0), not at a
+      // low configured rate (4 Hz: 9 operations x 250 ms); MagStream restores the divider.
+      if (mag_ != nullptr && !mag_suspended_ && mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
+        if (const Status w = wr(Register::SMPLRT_DIV, 0); w != Status::Ok) return w;
       if (mag_ != nullptr && !mag_suspended_) {
         mag_->set_master_delay(0);
         mag_script_ = 0;
@@ -436,6 +455,8 @@ Status Mpu9250::step() noexcept {
       return Status::NoData;
     }
     case State::MagStream:
+      if (mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
+        if (const Status w = wr(Register::SMPLRT_DIV, cfg_.smplrt_div); w != Status::Ok) return w;
       if (const Status w = write_phase(Phase::MagStream); w != Status::Ok) return w;
       mag_->set_master_delay(mag_dly_);
       mag_ok_ = true;
@@ -495,7 +516,7 @@ Status Mpu9250::mag_step_inner() noexcept {
     const Status s = op.write ? mag_->begin_write(ak::addr(op.reg), op.value) : mag_->begin_read(ak::addr(op.reg));
     if (s != Status::Ok && glitch(s)) return Status::NoData;
     if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
-    mag_deadline_ = now + cfg_.mag_op_timeout_ns;
+    mag_deadline_ = now + mag_op_timeout_ns();
     mag_phase_ = 1;
   }
   if (mag_phase_ == 1) {
@@ -505,9 +526,11 @@ Status Mpu9250::mag_step_inner() noexcept {
       if (now >= mag_deadline_ && mag_poll_glitches_ > 0 && glitch(Status::BusError))
         return Status::NoData;  // a failed poll may have cleared DONE: repeat the op
       if (now >= mag_deadline_) {
-        char d[120];
-        std::snprintf(d, sizeof d, "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set)",
-                      ak::addr(op.reg), static_cast<long long>(cfg_.mag_op_timeout_ns / m::kNsPerMs));
+        char d[150];
+        std::snprintf(d, sizeof d,
+                      "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set; sample rate %g Hz)",
+                      ak::addr(op.reg), static_cast<long long>(mag_op_timeout_ns() / m::kNsPerMs),
+                      static_cast<double>(sample_rate_hz()));
         return err_.set(Status::Timeout, "mpu9250", "AK8963", 0, d);
       }
       deadline_ = now + kPollPeriod_ns;
@@ -682,7 +705,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
 
   // A caller that stalled (no read for half the silence timeout) gives no evidence about the
   // AK8963: restart its watchdog instead of reconfiguring a healthy chip.
-  if (now - last_read_ns_ > cfg_.mag_silence_timeout_ns / 2) last_mag_activity_ns_ = now;
+  if (now - last_read_ns_ > mag_silence_timeout_ns() / 2) last_mag_activity_ns_ = now;
   last_read_ns_ = now;
   if (mag_suspended_ && now >= mag_retry_at_ns_) {
     begin_recovery();
@@ -773,7 +796,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
   pending_flags_ = 0;
   health_step(now);
   if (state_ != State::Running) return Status::NoData;  // the read-back found a reset chip
-  if (mag_ok_ && now - last_mag_activity_ns_ > cfg_.mag_silence_timeout_ns) {
+  if (mag_ok_ && now - last_mag_activity_ns_ > mag_silence_timeout_ns()) {
     // The AK8963 stopped measuring (own reset, lost mode): configure everything again.
     ++health_.bad_register;
     err_.set(Status::IoError, "mpu9250", "AK8963", 0, "no new measurement within the silence timeout; reconfiguring");
@@ -827,7 +850,7 @@ Status Mpu9250::average(int n, std::array<float, 3>& g, std::array<float, 3>& a)
 
 Status Mpu9250::mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept {
   Status s = write ? mag_->begin_write(reg, value) : mag_->begin_read(reg);
-  const std::int64_t end = clock_.now_ns() + cfg_.mag_op_timeout_ns;
+  const std::int64_t end = clock_.now_ns() + mag_op_timeout_ns();
   while (s == Status::Ok) {
     s = mag_->poll(out);
     if (s != Status::NoData) break;

@@ -350,9 +350,13 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
     case Register::I2C_SLV4_CTRL:
       regs_[a] = v;
       if (v & m::I2C_SLV4_CTRL::I2C_SLV4_EN) {
+        // At the next sample tick (worst case: one period from now), or every 1 + I2C_MST_DLY
+        // ticks with I2C_SLV4_DLY_EN (reference §6.5).
         slv4_pending_ = true;
         const float rate = configured_rate_hz();
-        slv4_due_ns_ = now_ns() + static_cast<std::int64_t>(kNsPerS / rate);
+        const bool delayed = regs_[A(Register::I2C_MST_DELAY_CTRL)] & m::I2C_MST_DELAY_CTRL::I2C_SLV4_DLY_EN;
+        const float ticks = delayed ? 1.0f + static_cast<float>(m::I2C_SLV4_CTRL::I2C_MST_DLY.get(v)) : 1.0f;
+        slv4_due_ns_ = now_ns() + static_cast<std::int64_t>(ticks * kNsPerS / rate);
       }
       return;
     case Register::FIFO_R_W:

@@ -2,6 +2,7 @@
 #include "ahrs/firmware/run/config.hpp"
 
 #include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/drivers/mpu9250_registers.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 
 #include "ahrs/firmware/io/params_file.hpp"
@@ -267,7 +268,13 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   s["device"] = {
       {"device", string_with([&c](const std::string& v) { return parse_device(v, c.device); })},
       {"drdy", string_with([&c](const std::string& v) { return parse_drdy(v, c.drdy); })},
-      {"sample_rate_hz", number(c.sample_rate_hz, ranges::kSampleRateHz)},
+      {"sample_rate_hz", [&c](const toml::node& n) -> std::string {
+         double v = 0.0;
+         std::string e = number(v, ranges::kSampleRateHz)(n);
+         if (e.empty()) e = check_chip_rate(v);
+         if (e.empty()) c.sample_rate_hz = v;
+         return e;
+       }},
       {"gyro_range_dps", one_of(c.gyro_range_dps, {250, 500, 1000, 2000})},
       {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
@@ -304,6 +311,7 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   s["recording"] = {
       {"record", string(c.record)},
       {"estimates", string(c.estimates)},
+      {"on_error", choice(c.stop_on_record_error, {{"continue", false}, {"stop", true}})},
   };
   s["run"] = {
       {"duration_s", number(c.duration_s, ranges::kDurationS)},
@@ -465,6 +473,17 @@ std::string check_range(double v, const Range& r) {
   const bool below = r.lo_open ? !(v > r.lo) : !(v >= r.lo);
   if (!std::isfinite(v) || below || v > r.hi)
     return fmt_num(v) + " is out of range " + (r.lo_open ? "(" : "[") + fmt_num(r.lo) + ", " + fmt_num(r.hi) + "]";
+  return {};
+}
+
+std::string check_chip_rate(double hz) {
+  std::uint8_t div = 0;
+  if (!drivers::mpu9250::smplrt_div_for_rate(hz, div))
+    return fmt_num(hz) + " Hz is below the chip's lowest rate 1000/256 Hz";
+  const double chip = drivers::mpu9250::output_rate_hz(div);
+  if (std::fabs(chip - hz) > 1e-5 * hz)
+    return fmt_num(hz) + " Hz is not 1000/(1+N) Hz for an integer N (nearest: " + fmt_num(chip) +
+           " Hz with SMPLRT_DIV " + std::to_string(div) + ")";
   return {};
 }
 

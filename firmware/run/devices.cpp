@@ -77,10 +77,10 @@ std::string fmt(double v) {
 std::string set_sample_rate(double rate_hz, bool exact, drivers::Mpu9250Config& cfg) {
   std::uint8_t div = 0;
   if (!mpu9250::smplrt_div_for_rate(rate_hz, div)) return "sample rate " + fmt(rate_hz) + " Hz is below the chip's 1000/256 Hz";
-  const double chip_rate = mpu9250::output_rate_hz(div);
-  if (exact && std::fabs(chip_rate - rate_hz) > 1e-6 * rate_hz)
-    return "sample rate " + fmt(rate_hz) + " Hz is not 1000/(1+N) Hz for an integer N (nearest: " + fmt(chip_rate) +
-           " Hz with SMPLRT_DIV " + std::to_string(div) + ")";
+  if (exact) {
+    const std::string e = check_chip_rate(rate_hz);
+    if (!e.empty()) return "sample rate " + e;
+  }
   cfg.smplrt_div = div;
   return {};
 }

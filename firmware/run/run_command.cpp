@@ -284,6 +284,7 @@ std::string apply_numbers(const Cli& c, RunConfig& cfg) {
                         cfg.synthetic_duration_s)).empty() ||
       !(e = set_checked(c.o_rest, "--synthetic-rest", c.synth_rest, ranges::kSyntheticRestS, cfg.synthetic_rest_s)).empty())
     return e;
+  if (*c.o_sample_rate && !(e = check_chip_rate(cfg.sample_rate_hz)).empty()) return "--sample-rate: " + e;
   return {};
 }
 

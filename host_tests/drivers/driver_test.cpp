@@ -267,6 +267,66 @@ TEST(Driver, SampleRateDividerForARate) {
   }
 }
 
+// Rates 4..16.7 Hz: a SLV4 transfer takes up to one sample period (reference §6.5), more than the
+// 50 ms default timeout; the driver's timeouts follow the rate. Start-up and streaming on every path.
+TEST(Driver, StartsAndStreamsAtLowSampleRates) {
+  for (const std::uint8_t div : {std::uint8_t{249}, std::uint8_t{99}, std::uint8_t{59}}) {  // 4, 10, 16.67 Hz
+    for (Path p : {Path::SpiMaster, Path::I2cMaster, Path::I2cBypass}) {
+      const double rate = m::output_rate_hz(div);
+      SCOPED_TRACE(std::string(test::path_name(p)) + " at " + std::to_string(rate) + " Hz");
+      Mpu9250Config cfg;
+      cfg.smplrt_div = div;
+      SyntheticMotionParams sp;
+      sp.rate_hz = rate;
+      sp.duration_s = 20.0;
+      Rig r(p, cfg, sp);
+      const std::int64_t t0 = r.clock.now_ns();
+      ASSERT_EQ(r.drv.start(), Status::Ok) << r.drv.last_error().message;
+      // The AK8963 set-up ran at 1 kHz: start-up takes the reset waits plus a few ms (virtual clock),
+      // not 9 SLV4 transfers of up to one period each; the divider is restored.
+      EXPECT_LT(r.clock.now_ns() - t0, 400'000'000);
+      EXPECT_EQ(r.sim.peek(Register::SMPLRT_DIV), div);
+      EXPECT_FLOAT_EQ(r.drv.sample_rate_hz(), static_cast<float>(rate));
+      EXPECT_GE(r.drv.mag_op_timeout_ns(), Mpu9250::kSlv4TimeoutPeriods * r.drv.sample_period_ns());
+      const int n = static_cast<int>(rate * 15.0);
+      const auto tol = test::tolerance(cfg, r.sim.config());
+      const auto e = run(r, n, cfg);
+      EXPECT_EQ(e.samples, n);
+      EXPECT_LE(e.gyr, tol.gyr_rads);
+      EXPECT_LE(e.mag, tol.mag_uT);
+      // The AK8963 measures at 100 Hz, faster than the samples: every read after the first finds a new one.
+      EXPECT_GE(e.fresh, e.samples - 2);
+      EXPECT_EQ(r.drv.health().bad_register, 0u);  // the silence watchdog did not fire
+      EXPECT_EQ(r.drv.health().resets, 0u);
+      EXPECT_EQ(r.drv.health().bus_errors, 0u);
+      EXPECT_EQ(r.sim.counters().ak_mode_violations, 0u);
+    }
+  }
+}
+
+// At 4 Hz a read comes every 250 ms: an AK8963 that stops answering is still found (the silence
+// timeout is a few read periods, not the 200 ms default that every read would exceed).
+TEST(Driver, SilentMagnetometerIsFoundAtFourHertz) {
+  Mpu9250Config cfg;
+  cfg.smplrt_div = 249;
+  SyntheticMotionParams sp;
+  sp.rate_hz = 4.0;
+  sp.duration_s = 60.0;
+  Rig r(Path::SpiMaster, cfg, sp);
+  ASSERT_EQ(r.drv.start(), Status::Ok) << r.drv.last_error().message;
+  EXPECT_EQ(r.drv.mag_silence_timeout_ns(), Mpu9250::kMagSilencePeriods * 250'000'000);
+  for (int i = 0; i < 8; ++i) {
+    ImuSample s;
+    ASSERT_EQ(r.step(s), Status::Ok) << r.drv.last_error().message;
+  }
+  r.sim.faults().mag_nack = true;  // SLV0 NACKs: EXT_SENS_DATA keeps the old bytes, no new measurement
+  for (int i = 0; i < 12; ++i) {   // 3 s
+    ImuSample s;
+    (void)r.step(s);
+  }
+  EXPECT_GE(r.drv.health().bad_register, 1u) << "no reconfiguration after 3 s without a measurement";
+}
+
 TEST(Driver, FifoModeRoundTrips) {
   for (Path p : {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass}) {
     SCOPED_TRACE(test::path_name(p));

@@ -212,6 +212,36 @@ TEST(Sim, InternalMasterSlv0CopiesWithDelayAndSlv4) {
   EXPECT_TRUE(s.r(b, Register::I2C_MST_STATUS) & m::I2C_MST_STATUS::I2C_SLV0_NACK);
 }
 
+// Reference §6.5: SLV4 runs at the next sample tick, and with I2C_SLV4_DLY_EN only every
+// 1 + I2C_MST_DLY ticks. At 10 Hz (SMPLRT_DIV 99) a transfer may take up to 100 ms (300 ms delayed).
+TEST(Sim, Slv4TransferFollowsTheSampleRateAndItsDelay) {
+  SimOnly s;
+  auto& b = s.sim.i2c();
+  s.w(b, Register::CONFIG, m::CONFIG::DLPF_CFG.put(3));
+  s.w(b, Register::SMPLRT_DIV, 99);
+  ASSERT_FLOAT_EQ(s.sim.configured_rate_hz(), 10.0f);
+  s.w(b, Register::USER_CTRL, m::USER_CTRL::I2C_MST_EN);
+  s.w(b, Register::I2C_SLV4_ADDR, m::I2C_SLV_ADDR::RNW | ak::kI2cAddress);
+  s.w(b, Register::I2C_SLV4_REG, ak::addr(ak::Register::WIA));
+  auto done_after = [&](std::uint8_t ctrl) {
+    s.w(b, Register::I2C_SLV4_CTRL, ctrl);
+    std::int64_t waited = 0;
+    while (!(s.r(b, Register::I2C_MST_STATUS) & m::I2C_MST_STATUS::I2C_SLV4_DONE) && waited < 2'000'000'000) {
+      s.clock.advance(1'000'000);
+      waited += 1'000'000;
+    }
+    return waited;
+  };
+  EXPECT_EQ(done_after(m::I2C_SLV4_CTRL::I2C_SLV4_EN), 100'000'000);
+  EXPECT_EQ(s.r(b, Register::I2C_SLV4_DI), ak::kWia);
+  // Delayed: DLY 2 with SLV4_DLY_EN -> every third tick.
+  s.w(b, Register::I2C_MST_DELAY_CTRL, m::I2C_MST_DELAY_CTRL::I2C_SLV4_DLY_EN);
+  EXPECT_EQ(done_after(m::I2C_SLV4_CTRL::I2C_SLV4_EN | m::I2C_SLV4_CTRL::I2C_MST_DLY.put(2)), 300'000'000);
+  // The DLY field without SLV4_DLY_EN does not delay SLV4.
+  s.w(b, Register::I2C_MST_DELAY_CTRL, 0);
+  EXPECT_EQ(done_after(m::I2C_SLV4_CTRL::I2C_SLV4_EN | m::I2C_SLV4_CTRL::I2C_MST_DLY.put(2)), 100'000'000);
+}
+
 TEST(Sim, FifoFramesOverflowModesAndReset) {
   for (bool stop_mode : {true, false}) {
     SimOnly s;

@@ -89,6 +89,23 @@ TEST(Config, OutOfRangeShowsAllowedRange) {
   EXPECT_NE(err.find("not a rotation"), std::string::npos) << err;
 }
 
+// A rate in [4, 1000] the chip cannot run (not 1000/(1+N)) is a configuration error with its location.
+TEST(Config, SampleRateNotAChipRateHasLocation) {
+  RunConfig c;
+  std::string err = load_config_string("[device]\nsample_rate_hz = 300\n", "q.toml", c);
+  EXPECT_NE(err.find("q.toml:2:18: device.sample_rate_hz: 300 Hz is not 1000/(1+N) Hz"), std::string::npos) << err;
+  EXPECT_NE(err.find("nearest: 333.333 Hz with SMPLRT_DIV 2"), std::string::npos) << err;
+  EXPECT_DOUBLE_EQ(c.sample_rate_hz, 200.0);
+  for (const char* ok : {"4", "10", "16.6667", "1000"}) {
+    RunConfig d;
+    EXPECT_EQ(load_config_string(std::string("[device]\nsample_rate_hz = ") + ok + "\n", "q.toml", d), "") << ok;
+  }
+  EXPECT_EQ(check_chip_rate(1000.0 / 60.0), "");
+  EXPECT_EQ(check_chip_rate(16.6667), "") << "the nearest rate as printed is accepted";
+  EXPECT_NE(check_chip_rate(16.7), "");
+  EXPECT_NE(check_chip_rate(3.9), "");
+}
+
 TEST(Config, SyntaxErrorHasLocation) {
   RunConfig c;
   const std::string err = load_config_string("[output]\nrate_hz = = 3\n", "s.toml", c);

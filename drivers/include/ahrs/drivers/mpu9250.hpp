@@ -14,8 +14,9 @@
 // start() runs the start-up state machine to completion (sleeping on hal::Clock until each
 // deadline): H_RESET (100 ms) -> WHO_AM_I probe (retries until probe_timeout) -> I2C_IF_DIS on SPI
 // -> SIGNAL_PATH_RESET (100 ms) -> wake (10 ms) -> configuration table written and read back ->
-// AK8963: SRST, WIA = 0x48, power-down, fuse ROM, ASA x3, power-down, continuous mode 2 16-bit
-// (>= 1 ms in power-down between modes) -> SLV0 streaming of ST1..ST2 (8 bytes, read rate
+// AK8963 (through SLV4 at 1 kHz, SMPLRT_DIV 0 meanwhile): SRST, WIA = 0x48, power-down, fuse ROM,
+// ASA x3, power-down, continuous mode 2 16-bit (>= 1 ms in power-down between modes) -> SMPLRT_DIV
+// restored -> SLV0 streaming of ST1..ST2 (8 bytes, read rate
 // mag_read_rate_hz via I2C_MST_DLY) -> optional FIFO reset/enable. The same machine runs without
 // blocking inside read() when a reset chip is detected (one step per call, deadlines from the clock).
 // If the AK8963 fails during such a recovery, the IMU is configured without it (samples flagged
@@ -63,8 +64,10 @@ struct Mpu9250Config {
   std::int64_t signal_path_reset_wait_ns = mpu9250::kSignalPathResetTime_ns;
   std::int64_t wake_wait_ns = mpu9250::kWakeTime_ns;
   std::int64_t probe_timeout_ns = 1'000'000'000;  // keep retrying WHO_AM_I this long after reset
-  std::int64_t mag_op_timeout_ns = 50'000'000;    // one SLV4 transfer
-  std::int64_t mag_silence_timeout_ns = 200'000'000;  // no AK8963 measurement this long -> reconfigure
+  // One SLV4 transfer; at least kSlv4TimeoutPeriods sample periods (it runs at the next sample tick).
+  std::int64_t mag_op_timeout_ns = 50'000'000;
+  // No AK8963 measurement this long -> reconfigure; at least kMagSilencePeriods SLV0 read periods.
+  std::int64_t mag_silence_timeout_ns = 200'000'000;
   std::int64_t mag_retry_ns = 5'000'000'000;  // magnetometer lost in a recovery: retry after this
 };
 
@@ -106,6 +109,14 @@ class Mpu9250 {
   // True while running without the magnetometer after it failed during a recovery.
   [[nodiscard]] bool mag_suspended() const noexcept { return mag_suspended_; }
   [[nodiscard]] float sample_rate_hz() const noexcept;
+  [[nodiscard]] std::int64_t sample_period_ns() const noexcept;
+  // The timeouts in use: the configured ones, raised to follow the sample rate.
+  [[nodiscard]] std::int64_t mag_op_timeout_ns() const noexcept;
+  [[nodiscard]] std::int64_t mag_silence_timeout_ns() const noexcept;
+  // The internal master runs SLV4 at the next sample tick (reference §6.5): up to one period.
+  static constexpr std::int64_t kSlv4TimeoutPeriods = 3;
+  // SLV0 reads ST1..ST2 every 1 + I2C_MST_DLY samples; the silence watchdog allows this many.
+  static constexpr std::int64_t kMagSilencePeriods = 4;
   [[nodiscard]] std::uint8_t mag_slave_delay() const noexcept { return mag_dly_; }
   [[nodiscard]] std::uint32_t backlog() const noexcept { return backlog_; }
   [[nodiscard]] std::size_t config_entries() const noexcept { return n_entries_; }

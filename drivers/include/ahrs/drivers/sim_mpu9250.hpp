@@ -12,7 +12,8 @@
 // (additive, D3), accel factory trim (D4), self-test responses from OTP codes (§6.7), temperature
 // (§4), INT_STATUS read-clear and INT_ANYRD_2CLEAR (§6.2), I2C_MST_STATUS read-clear, the internal
 // I2C master (SLV0..3 periodic with I2C_MST_DLY / DLY_EN, windows in slave order, BYTE_SW/GRP,
-// RNW=0 writes repeating every tick, SLV4 single transfers completing at the next sample tick,
+// RNW=0 writes repeating every tick, SLV4 single transfers completing at the next sample tick (every
+// 1 + I2C_MST_DLY ticks with I2C_SLV4_DLY_EN),
 // NACK bits) (§6.5), the FIFO (512 B, frame order, FIFO_MODE stop/overwrite, overflow flag,
 // count latch, FIFO_RST, read-when-empty repeats the last byte) (§6.4), SIG_COND_RST, the AK8963
 // (WIA, modes incl. fuse ROM, 100 Hz continuous 2, DRDY/DOR, read lock released by ST2, HOFL,

@@ -70,6 +70,9 @@ inline constexpr Range kBackoffMaxS{0.001, 600.0};
 }  // namespace ranges
 // "" when v is finite and inside r, otherwise "<v> is out of range [lo, hi]".
 [[nodiscard]] std::string check_range(double v, const Range& r);
+// "" when the chip runs at `hz`: 1000/(1+N) Hz for N = SMPLRT_DIV 0..255, within a relative 1e-5
+// (so the nearest rate as printed, e.g. 16.6667, is accepted); otherwise the error naming the nearest.
+[[nodiscard]] std::string check_chip_rate(double hz);
 
 struct RunConfig {
   // [device]
@@ -108,6 +111,7 @@ struct RunConfig {
   bool realtime = false;        // simulated devices: pace by timestamps
   std::string record;           // replay CSV of the samples
   std::string estimates;        // estimate CSV
+  bool stop_on_record_error = false;  // [recording] on_error = "stop": a lost row ends the run
   double reopen_backoff_min_s = 0.1;
   double reopen_backoff_max_s = 2.0;
   // test / measurement hooks (command line only)
