@@ -24,29 +24,34 @@ bool finite3(const Vec3f& v) noexcept {
   return z == 0.0f;
 }
 V3 to_v3(const Vec3f& v) noexcept { return V3(v[0], v[1], v[2]); }
-bool finite_positive(float x) noexcept { return std::isfinite(x) && x > 0.0f; }
 
+}  // namespace
+
+namespace {
+namespace R = param_range;
+bool in(float v, const ParamRange& r) noexcept { return in_range(static_cast<double>(v), r); }
+bool in3(const Vec3f& v, const ParamRange& r) noexcept { return in(v[0], r) && in(v[1], r) && in(v[2], r); }
 }  // namespace
 
 std::string_view validate_params(const EstimatorParams& p) noexcept {
   const EkfParams& e = p.ekf;
-  if (!finite_positive(e.sigma_g_rads)) return "ekf.sigma_g_rads must be a finite number > 0 [rad/s]";
-  if (!finite_positive(e.kc)) return "ekf.kc must be a finite number > 0 (U = kc + kr*alpha must stay > 0)";
-  if (!std::isfinite(e.kr_per_rad) || e.kr_per_rad < 0.0f) return "ekf.kr_per_rad must be a finite number >= 0 [1/rad]";
-  if (!finite_positive(e.c_mag)) return "ekf.c_mag must be a finite number > 0";
-  if (!finite_positive(e.sigma0_rad)) return "ekf.sigma0_rad must be a finite number > 0 [rad]";
-  if (!std::isfinite(e.init_window_s) || e.init_window_s < 0.0f) return "ekf.init_window_s must be a finite number >= 0 [s]";
-  if (!finite_positive(e.dt_max_s)) return "ekf.dt_max_s must be a finite number > 0 [s]";
+  if (!in(e.sigma_g_rads, R::kSigmaGRads)) return "ekf.sigma_g_rads must be in (0, 10] [rad/s]";
+  if (!in(e.kc, R::kKc)) return "ekf.kc must be in (0, 1] (U = kc + kr*alpha must stay > 0)";
+  if (!in(e.kr_per_rad, R::kKrPerRad)) return "ekf.kr_per_rad must be in [0, 10] [1/rad]";
+  if (!in(e.c_mag, R::kCMag)) return "ekf.c_mag must be in (0, 1e6]";
+  if (!in(e.sigma0_rad, R::kSigma0Rad)) return "ekf.sigma0_rad must be in (0, 3.2] [rad]";
+  if (!in(e.init_window_s, R::kInitWindowS)) return "ekf.init_window_s must be in [0, 60] [s]";
+  if (!in(e.dt_max_s, R::kDtMaxS)) return "ekf.dt_max_s must be in (0, 10] [s]";
   const CompensatorParams& c = p.comp;
-  if (!finite3(c.kp)) return "comp.kp must be finite [deg/deg]";
-  if (!finite3(c.ki)) return "comp.ki must be finite [deg/(deg s)]";
-  if (!finite3(c.eps_deg)) return "comp.eps_deg must be finite [deg]";
-  if (!finite3(c.psi0_deg)) return "comp.psi0_deg must be finite [deg]";
+  if (!in3(c.kp, R::kCompGain)) return "comp.kp must be in [-100, 100] each [deg/deg]";
+  if (!in3(c.ki, R::kCompGain)) return "comp.ki must be in [-100, 100] each [deg/(deg s)]";
+  if (!in3(c.eps_deg, R::kCompDeg)) return "comp.eps_deg must be in [-180, 180] each [deg]";
+  if (!in3(c.psi0_deg, R::kCompDeg)) return "comp.psi0_deg must be in [-180, 180] each [deg]";
   const GyroBiasParams& b = p.gyro_bias;
-  if (!std::isfinite(b.window_s) || b.window_s < 0.0f) return "gyro_bias.window_s must be a finite number >= 0 [s]";
-  if (!std::isfinite(b.min_rest_s) || b.min_rest_s < 0.0f) return "gyro_bias.min_rest_s must be a finite number >= 0 [s]";
-  if (!finite_positive(b.rest_gyr_rads)) return "gyro_bias.rest_gyr_rads must be a finite number > 0 [rad/s]";
-  if (!finite_positive(b.rest_acc_ms2)) return "gyro_bias.rest_acc_ms2 must be a finite number > 0 [m/s^2]";
+  if (!in(b.window_s, R::kBiasWindowS)) return "gyro_bias.window_s must be in [0, 600] [s]";
+  if (!in(b.min_rest_s, R::kBiasWindowS)) return "gyro_bias.min_rest_s must be in [0, 600] [s]";
+  if (!in(b.rest_gyr_rads, R::kBiasRestGyrRads)) return "gyro_bias.rest_gyr_rads must be in (0, 10] [rad/s]";
+  if (!in(b.rest_acc_ms2, R::kBiasRestAccMs2)) return "gyro_bias.rest_acc_ms2 must be in (0, 100] [m/s^2]";
   return validate_robust_params(p.robust);
 }
 
@@ -94,6 +99,9 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
   c.w_mag = 1.0f / (1.0f + p.ekf.c_mag);
   c.r_shared = p.ekf.c_mag / (1.0f + p.ekf.c_mag);
   c.dt_max_s = p.ekf.dt_max_s;
+  c.gyr_max2 = p.robust.gyr_max_rads * p.robust.gyr_max_rads;
+  c.acc_max2 = p.robust.acc_max_ms2 * p.robust.acc_max_ms2;
+  c.mag_max2 = p.robust.mag_max_uT * p.robust.mag_max_uT;
   c.init_window_s = p.ekf.init_window_s;
   c.predicted_vertical = p.ekf.vertical == Vertical::Predicted;
   c.compensate = p.kind == EstimatorKind::EkfComp;
@@ -131,25 +139,28 @@ void AttitudeEstimator::reset() noexcept {
   state_ = State{};
   carry_ = {0.0f, 0.0f, 0.0f};
   gyro_bias_.configure(params_.gyro_bias);
+  state_resets_ = 0;
 }
 
 // The start-up gyro bias stage (StartupGyroBias, gyro_bias.cpp) and the carried bias in front of
-// the paper's filter (step_ekf). Non-finite gyro or accel samples do not feed the window (the filter
-// flags them); the current bias is still subtracted.
+// the paper's filter (step_ekf). Gyro or accel samples outside the chip's range (or non-finite) do
+// not feed the window (the filter flags them); the current bias is still subtracted.
 
 Output AttitudeEstimator::step(const Sample& s) noexcept {
   const bool carried = (carry_[0] != 0.0f) | (carry_[1] != 0.0f) | (carry_[2] != 0.0f);
   if (params_.gyro_bias.window_s <= 0.0f && !carried) return step_ekf(s);
   Sample c = s;
   c.gyr_rads = {s.gyr_rads[0] - carry_[0], s.gyr_rads[1] - carry_[1], s.gyr_rads[2] - carry_[2]};
-  Vec3f b{};
-  if (params_.gyro_bias.window_s > 0.0f) {
-    const bool finite = std::isfinite(c.gyr_rads[0] + c.gyr_rads[1] + c.gyr_rads[2] + s.acc_ms2[0] + s.acc_ms2[1] +
-                                      s.acc_ms2[2]) &&
-                        std::isfinite(s.dt_s);
-    b = finite ? gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s) : gyro_bias_.bias();
-    c.gyr_rads = {c.gyr_rads[0] - b[0], c.gyr_rads[1] - b[1], c.gyr_rads[2] - b[2]};
+  Vec3f b = gyro_bias_.bias();
+  if (gyro_bias_.window_open()) {
+    // Only samples the filter accepts feed the window (range checks as in step_ekf; false for NaN).
+    const Vec3f& w = c.gyr_rads;
+    const Vec3f& a = s.acc_ms2;
+    const bool usable = w[0] * w[0] + w[1] * w[1] + w[2] * w[2] <= coef_.gyr_max2 &&
+                        a[0] * a[0] + a[1] * a[1] + a[2] * a[2] <= coef_.acc_max2 && std::isfinite(s.dt_s);
+    if (usable) b = gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s);
   }
+  c.gyr_rads = {c.gyr_rads[0] - b[0], c.gyr_rads[1] - b[1], c.gyr_rads[2] - b[2]};
   Output o = step_ekf(c);
   o.gyro_bias_rads = {carry_[0] + b[0], carry_[1] + b[1], carry_[2] + b[2]};
   return o;
@@ -162,8 +173,10 @@ Vec3f AttitudeEstimator::gyro_bias() const noexcept {
 
 void AttitudeEstimator::reinitialise() noexcept {
   const Vec3f b = gyro_bias();
+  const std::uint32_t n = state_resets_;
   reset();
   carry_ = b;
+  state_resets_ = n;
 }
 
 Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept {
@@ -318,30 +331,32 @@ struct EstimatorKernel {
   template <bool Ned>
   static void update(const Coef& coef, Cols& p, f4& dq, f4 q, f4 f, float f2, f4 m, float m2, bool use_mag,
                      std::uint32_t& flags) noexcept;
-  static void normalise(Cols& p, f4& q, f4 dq) noexcept;
+  // Returns false when the result is broken (see the .cpp).
+  static bool normalise(Cols& p, f4& q, f4 dq) noexcept;
 };
 
 Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
-  // One finiteness test for dt, gyro, accel and mag (x - x is 0 for finite x, NaN otherwise); the
-  // per-vector tests only when it fails.
+  // Range checks against what the chip can report (RobustParams' limits: its largest full scales
+  // + 15 %). A NaN or infinite square sum compares false, so they reject non-finite values too;
+  // a finite but absurd value would otherwise overflow the prediction or the update. One
+  // finiteness test for dt and gyro (x - x is 0 for finite x, NaN otherwise), per vector only
+  // when it fails.
   const v4::SampleVectors sv = load_sample(s);
   const f4 dw = sv.dw, f = sv.f, m = sv.m;  // [dt, w], [0, acc], [0, mag]
-  const f4 sums = hsum4(sv.zero_if_finite, f * f, m * m, f4{0.0f, 0.0f, 0.0f, 0.0f});
+  const f4 w = zero_lane0(dw);
+  const f4 sums = hsum4(sv.zero_if_finite, f * f, m * m, w * w);
   const float f2 = sums[1], m2 = sums[2];
-  bool gyr_fin = true, acc_fin = true, mag_fin = true;
-  if (!(sums[0] == 0.0f)) {
-    gyr_fin = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
-    acc_fin = finite3(s.acc_ms2);
-    mag_fin = finite3(s.mag_uT);
-  }
-  const bool acc_ok = acc_fin && f2 > kMinAccNorm * kMinAccNorm;
-  const bool mag_ok = s.mag_fresh && mag_fin && m2 > 0.0f;
+  bool gyr_fin = true;
+  if (!(sums[0] == 0.0f)) gyr_fin = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
+  const bool gyr_ok = gyr_fin && sums[3] <= coef_.gyr_max2;
+  const bool acc_ok = f2 > kMinAccNorm * kMinAccNorm && f2 <= coef_.acc_max2;
+  const bool mag_ok = s.mag_fresh && m2 > 0.0f && m2 <= coef_.mag_max2;
   if (!state_.initialised) return init_step(s, acc_ok, mag_ok);
 
   std::uint32_t flags = 0;
   const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= coef_.dt_max_s;
-  const bool propagate = gyr_fin && dt_ok;
-  if (!gyr_fin) flags |= kFlagGyroInvalid;
+  const bool propagate = gyr_ok && dt_ok;
+  if (!gyr_ok) flags |= kFlagGyroInvalid;
   else if (!dt_ok) flags |= kFlagDtClamped;
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
@@ -350,7 +365,7 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   if (propagate || acc_ok) {
     Cols p = load(state_.p);
     f4 q = to_f4(state_.q);
-    if (propagate) EstimatorKernel::predict(coef_, p, q, zero_lane0(dw), s.dt_s);
+    if (propagate) EstimatorKernel::predict(coef_, p, q, w, s.dt_s);
     f4 dq{0.0f, 0.0f, 0.0f, 0.0f};
     if (acc_ok) {
       if (coef_.ned) {
@@ -359,11 +374,22 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
         EstimatorKernel::update<false>(coef_, p, dq, q, f, f2, m, m2, mag_ok, flags);
       }
     }
-    EstimatorKernel::normalise(p, q, dq);
+    if (!EstimatorKernel::normalise(p, q, dq)) [[unlikely]]
+      return state_reset(flags);
     store(p, state_.p);
     store4(q, state_.q);
   }
-  return finish(flags, &s, coef_.compensate && gyr_fin, propagate);
+  return finish(flags, &s, coef_.compensate && gyr_ok, propagate);
+}
+
+Output AttitudeEstimator::state_reset(std::uint32_t flags) noexcept {
+  // Back to TRIAD from the next sample; the gyro bias (start-up stage, carried) is kept.
+  state_ = State{};
+  ++state_resets_;
+  Output o;  // identity, as while initialising
+  o.flags = flags | kFlagStateReset | kFlagInitialising;
+  o.gyro_bias_rads = gyro_bias();
+  return o;
 }
 
 // w = [0, omega] [rad/s].
@@ -455,7 +481,10 @@ void EstimatorKernel::update(const Coef& coef_, Cols& p, f4& dq, f4 q, f4 f, flo
   axis_update<2>(p, dq, y, r);
 }
 
-void EstimatorKernel::normalise(Cols& p, f4& q, f4 dq) noexcept {
+// The state check of every step, from the numbers normalise() has at hand: |qu|^2 a positive
+// normal number (then q = qu / |qu| is finite and unit to rounding), the 6 distinct entries of P~
+// finite (P~ is symmetric by construction: it is written from them) and its diagonal positive.
+bool EstimatorKernel::normalise(Cols& p, f4& q, f4 dq) noexcept {
   const f4 g = dq + f4{1.0f, 0.0f, 0.0f, 0.0f};
   // q^+ = (g (x) q^-) / |.|
   const f4 qu = quat_mul4(g, q);
@@ -477,6 +506,10 @@ void EstimatorKernel::normalise(Cols& p, f4& q, f4 dq) noexcept {
   p.c1 = zero_lane0(shuf<0, 0, 1, 2>(a4));                        // [0, a11, a12, a13]
   p.c2 = zero_lane0(shuf2<1, 1, 3, 4>(a4, a2));                   // [0, a12, a22, a23]
   p.c3 = zero_lane0(shuf2<2, 2, 4, 5>(a4, a2));                   // [0, a13, a23, a33]
+  const f4 all = a4 + a2;
+  const float qn2 = n2s[0];
+  const float diag_min = std::min(std::min(a4[0], a4[3]), a2[1]);  // a11, a22, a33
+  return hsum(all - all) == 0.0f && diag_min > 0.0f && qn2 > 1e-30f && qn2 < 1e30f;
 }
 
 M4 AttitudeEstimator::covariance() const noexcept {

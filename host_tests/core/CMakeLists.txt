@@ -35,3 +35,6 @@ ahrs_add_test(core_pipeline_test SOURCES core_pipeline_test.cpp LIBS ahrs_core L
 
 # calibration fits (gyro bias at rest, magnetometer ellipsoid, accelerometer poses)
 ahrs_add_test(core_calibration_test SOURCES core_calibration_test.cpp LIBS ahrs_core ahrs_drivers LABELS core)
+
+# estimator properties under adversarial and random inputs (ekf, ekf+comp, robust)
+ahrs_add_test(core_property_test SOURCES core_property_test.cpp LIBS ahrs_core LABELS core)

@@ -50,8 +50,12 @@ class AttitudeEstimator final : public Estimator {
   void reset() noexcept override;
   // As reset(), but the bias found so far (start-up stage + seed) is carried and subtracted.
   void reinitialise() noexcept override;
-  // One sample. Never produces NaN from bad input: see OutputFlag. With params.gyro_bias.window_s
-  // > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first (step is in attitude_estimator.cpp).
+  // One sample. Never produces NaN from bad input: see OutputFlag. Gyro, accel and magnetometer
+  // beyond RobustParams' gyr_max_rads / acc_max_ms2 / mag_max_uT (or non-finite) are rejected and
+  // flagged (gyro: no prediction). The state is checked after every update (q finite and unit,
+  // P finite, symmetric, positive diagonal); when it is not, the filter starts again from TRIAD on
+  // the next sample (kFlagStateReset | kFlagInitialising, state_resets()). With
+  // params.gyro_bias.window_s > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first.
   Output step(const Sample& s) noexcept override;
   const EstimatorParams& params() const noexcept override { return params_; }
   // The carried bias plus the start-up stage's.
@@ -59,6 +63,8 @@ class AttitudeEstimator final : public Estimator {
   void seed_gyro_bias(const Vec3f& b) noexcept override { carry_ = b; }
   const StartupGyroBias& startup_bias() const noexcept { return gyro_bias_; }
   const Vec3f& carried_bias() const noexcept { return carry_; }
+  // Times the state was found broken and started again (reset() and configure() zero it).
+  std::uint32_t state_resets() const noexcept { return state_resets_; }
 
   // Introspection for tests and diagnostics (nav-frame quaternion and covariance, a posteriori).
   bool initialised() const noexcept { return state_.initialised; }
@@ -80,6 +86,9 @@ class AttitudeEstimator final : public Estimator {
     float w_mag = 0.0f;                 // 1 / (1 + c): weight of the mag innovation on shared rows
     float r_shared = 0.0f;              // c / (1 + c): variance of a shared row / U
     float dt_max_s = 0.0f;
+    float gyr_max2 = 0.0f;  // input limits, squared (RobustParams' gyr/acc/mag_max)
+    float acc_max2 = 0.0f;
+    float mag_max2 = 0.0f;
     float init_window_s = 0.0f;
     bool ned = false;
     bool predicted_vertical = false;
@@ -119,6 +128,7 @@ class AttitudeEstimator final : public Estimator {
 
   Output step_ekf(const Sample& s) noexcept;  // the paper's EKF + compensator on s as given
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
+  Output state_reset(std::uint32_t flags) noexcept;  // the state is broken: start again, say so
   friend struct EstimatorKernel;  // predict / update / normalise, in the .cpp
   // Compensator step (when compensate), Euler angles and the Output of the current state.
   // s: the sample (gyro and dt for the compensator), nullptr during initialisation.
@@ -129,6 +139,7 @@ class AttitudeEstimator final : public Estimator {
   State state_{};
   StartupGyroBias gyro_bias_{};
   Vec3f carry_{};  // subtracted before everything (seed, or carried over reinitialise())
+  std::uint32_t state_resets_ = 0;
 };
 
 }  // namespace ahrs::core

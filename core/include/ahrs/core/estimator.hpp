@@ -39,10 +39,38 @@ enum OutputFlag : std::uint32_t {
   kFlagRest = 1u << 6,          // robust: the rest detector says the sensor is still
   kFlagMagDisturbed = 1u << 7,  // robust: a fresh field outside the reference norm/dip: not used
   kFlagMagOffset = 1u << 8,     // robust: the heading was corrected from the offset-corrected field
-  kFlagStateReset = 1u << 9,    // robust: the state was found non-finite and started again
+  kFlagStateReset = 1u << 9,    // the state was found broken (non-finite, ...) and started again
 };
 // Number of OutputFlag bits (for per-bit counters).
 inline constexpr unsigned kOutputFlagCount = 10;
+
+// The accepted range of a parameter: [lo, hi], or (lo, hi] when lo_open. One table read by
+// validate_params, the run config's [estimator] section and the params files (firmware/io).
+struct ParamRange {
+  double lo;
+  double hi;
+  bool lo_open;
+};
+namespace param_range {
+inline constexpr ParamRange kSigmaGRads{0.0, 10.0, true};       // ekf.sigma_g_rads
+inline constexpr ParamRange kKc{0.0, 1.0, true};                // ekf.kc (U = kc + kr alpha > 0)
+inline constexpr ParamRange kKrPerRad{0.0, 10.0, false};        // ekf.kr_per_rad
+inline constexpr ParamRange kCMag{0.0, 1e6, true};              // ekf.c_mag
+inline constexpr ParamRange kSigma0Rad{0.0, 3.2, true};         // ekf.sigma0_rad
+inline constexpr ParamRange kInitWindowS{0.0, 60.0, false};     // ekf.init_window_s
+inline constexpr ParamRange kDtMaxS{0.0, 10.0, true};           // ekf.dt_max_s
+inline constexpr ParamRange kCompGain{-100.0, 100.0, false};    // compensator.kp, compensator.ki (each)
+inline constexpr ParamRange kCompDeg{-180.0, 180.0, false};     // compensator.eps_deg, psi0_deg (each)
+inline constexpr ParamRange kBiasWindowS{0.0, 600.0, false};    // gyro_bias.window_s, min_rest_s
+inline constexpr ParamRange kBiasRestGyrRads{0.0, 10.0, true};  // gyro_bias.rest_gyr_rads
+inline constexpr ParamRange kBiasRestAccMs2{0.0, 100.0, true};  // gyro_bias.rest_acc_ms2
+inline constexpr ParamRange kRobustFloat{0.0, 1e9, false};      // every robust float (narrower: validate_params)
+inline constexpr ParamRange kRobustBiasSeed{-1.0, 1.0, false};  // robust.bias_seed_rads (each) [rad/s]
+}  // namespace param_range
+// v inside r (false for NaN and inf).
+inline bool in_range(double v, const ParamRange& r) noexcept {
+  return (r.lo_open ? v > r.lo : v >= r.lo) && v <= r.hi;
+}
 
 struct EkfParams {
   float sigma_g_rads = 0.005f;    // per-sample gyro noise std incl. unmodelled bias [rad/s]
@@ -86,6 +114,7 @@ struct RobustParams {
   float output_lead_s = 0.0f;
   // Samples beyond these are rejected (flagged), like non-finite ones: the MPU-9250's largest full
   // scales (2000 deg/s, 16 g) and the AK8963's (4912 uT), each + 15 %.
+  // The EKF (AttitudeEstimator) applies the same three limits.
   float gyr_max_rads = 40.0f;
   float acc_max_ms2 = 180.0f;
   float mag_max_uT = 5650.0f;
