@@ -49,10 +49,22 @@ std::string at(const std::string& name, const toml::source_region& src) {
   return name + ":" + std::to_string(src.begin.line) + ":" + std::to_string(src.begin.column) + ": ";
 }
 
-enum class Rule { Positive, NonNegative, Any };
+namespace R = core::param_range;
 
-bool get_float(const std::string& name, const std::string& key, const toml::node& n, Rule rule, float& out,
-               std::string& error) {
+std::string fmt_num(double v) {
+  std::ostringstream o;
+  o << v;
+  return o.str();
+}
+
+// "[lo, hi]" or "(lo, hi]"
+std::string range_text(const core::ParamRange& r) {
+  return (r.lo_open ? "(" : "[") + fmt_num(r.lo) + ", " + fmt_num(r.hi) + "]";
+}
+
+// A number inside `r` (the same ranges as the run config's [estimator] section).
+bool get_float(const std::string& name, const std::string& key, const toml::node& n, const core::ParamRange& r,
+               float& out, std::string& error) {
   double v = 0.0;
   if (const auto* f = n.as_floating_point()) v = f->get();
   else if (const auto* i = n.as_integer()) v = static_cast<double>(i->get());
@@ -60,35 +72,23 @@ bool get_float(const std::string& name, const std::string& key, const toml::node
     error = at(name, n.source()) + key + ": expected a number";
     return false;
   }
-  if (!std::isfinite(v)) {
-    error = at(name, n.source()) + key + ": expected a finite number";
-    return false;
-  }
-  if (rule == Rule::Positive && !(v > 0.0)) {
-    error = at(name, n.source()) + key + ": expected a number > 0, found " + std::to_string(v);
-    return false;
-  }
-  if (rule == Rule::NonNegative && !(v >= 0.0)) {
-    error = at(name, n.source()) + key + ": expected a number >= 0, found " + std::to_string(v);
-    return false;
-  }
-  if (std::fabs(v) > 3.0e38) {
-    error = at(name, n.source()) + key + ": expected a number that fits a float, found " + std::to_string(v);
+  if (!core::in_range(v, r)) {
+    error = at(name, n.source()) + key + ": " + fmt_num(v) + " is out of range " + range_text(r);
     return false;
   }
   out = static_cast<float>(v);
   return true;
 }
 
-bool get_vec3(const std::string& name, const std::string& key, const toml::node& n, core::Vec3f& out,
-              std::string& error) {
+bool get_vec3(const std::string& name, const std::string& key, const toml::node& n, const core::ParamRange& r,
+              core::Vec3f& out, std::string& error) {
   const auto* a = n.as_array();
   if (a == nullptr || a->size() != 3) {
     error = at(name, n.source()) + key + ": expected an array of 3 numbers [roll, pitch, yaw]";
     return false;
   }
   for (std::size_t i = 0; i < 3; ++i)
-    if (!get_float(name, key + "[" + std::to_string(i) + "]", *a->get(i), Rule::Any, out[i], error)) return false;
+    if (!get_float(name, key + "[" + std::to_string(i) + "]", *a->get(i), r, out[i], error)) return false;
   return true;
 }
 
@@ -123,7 +123,7 @@ bool set_robust(const std::string& name, const std::string& full, const std::str
   for (const auto& f : core::kRobustFloatFields) {
     if (key2 != f.key) continue;
     known = true;
-    if (!get_float(name, full, v2, Rule::NonNegative, r.*f.member, error)) return false;
+    if (!get_float(name, full, v2, R::kRobustFloat, r.*f.member, error)) return false;
   }
   for (const auto& f : core::kRobustBoolFields) {
     if (key2 != f.key) continue;
@@ -137,7 +137,7 @@ bool set_robust(const std::string& name, const std::string& full, const std::str
   }
   if (key2 == "bias_seed_rads") {
     known = true;
-    if (!get_vec3(name, full, v2, r.bias_seed_rads, error)) return false;
+    if (!get_vec3(name, full, v2, R::kRobustBiasSeed, r.bias_seed_rads, error)) return false;
   }
   return true;
 }
@@ -169,13 +169,13 @@ bool set_ekf_choice(const std::string& name, const std::string& full, const std:
 bool set_ekf(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
              core::EkfParams& e, std::string& error, bool& known) {
   known = true;
-  if (key2 == "sigma_g_rads") return get_float(name, full, v2, Rule::Positive, e.sigma_g_rads, error);
-  if (key2 == "kc") return get_float(name, full, v2, Rule::NonNegative, e.kc, error);
-  if (key2 == "kr_per_rad") return get_float(name, full, v2, Rule::NonNegative, e.kr_per_rad, error);
-  if (key2 == "c_mag") return get_float(name, full, v2, Rule::Positive, e.c_mag, error);
-  if (key2 == "sigma0_rad") return get_float(name, full, v2, Rule::Positive, e.sigma0_rad, error);
-  if (key2 == "init_window_s") return get_float(name, full, v2, Rule::NonNegative, e.init_window_s, error);
-  if (key2 == "dt_max_s") return get_float(name, full, v2, Rule::Positive, e.dt_max_s, error);
+  if (key2 == "sigma_g_rads") return get_float(name, full, v2, R::kSigmaGRads, e.sigma_g_rads, error);
+  if (key2 == "kc") return get_float(name, full, v2, R::kKc, e.kc, error);
+  if (key2 == "kr_per_rad") return get_float(name, full, v2, R::kKrPerRad, e.kr_per_rad, error);
+  if (key2 == "c_mag") return get_float(name, full, v2, R::kCMag, e.c_mag, error);
+  if (key2 == "sigma0_rad") return get_float(name, full, v2, R::kSigma0Rad, e.sigma0_rad, error);
+  if (key2 == "init_window_s") return get_float(name, full, v2, R::kInitWindowS, e.init_window_s, error);
+  if (key2 == "dt_max_s") return get_float(name, full, v2, R::kDtMaxS, e.dt_max_s, error);
   if (key2 == "frame" || key2 == "vertical") return set_ekf_choice(name, full, key2, v2, e, error);
   known = false;
   return true;
@@ -185,10 +185,10 @@ bool set_ekf(const std::string& name, const std::string& full, const std::string
 bool set_gyro_bias(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
                    core::GyroBiasParams& b, std::string& error, bool& known) {
   known = true;
-  if (key2 == "window_s") return get_float(name, full, v2, Rule::NonNegative, b.window_s, error);
-  if (key2 == "min_rest_s") return get_float(name, full, v2, Rule::NonNegative, b.min_rest_s, error);
-  if (key2 == "rest_gyr_rads") return get_float(name, full, v2, Rule::Positive, b.rest_gyr_rads, error);
-  if (key2 == "rest_acc_ms2") return get_float(name, full, v2, Rule::Positive, b.rest_acc_ms2, error);
+  if (key2 == "window_s") return get_float(name, full, v2, R::kBiasWindowS, b.window_s, error);
+  if (key2 == "min_rest_s") return get_float(name, full, v2, R::kBiasWindowS, b.min_rest_s, error);
+  if (key2 == "rest_gyr_rads") return get_float(name, full, v2, R::kBiasRestGyrRads, b.rest_gyr_rads, error);
+  if (key2 == "rest_acc_ms2") return get_float(name, full, v2, R::kBiasRestAccMs2, b.rest_acc_ms2, error);
   known = false;
   return true;
 }
@@ -197,10 +197,10 @@ bool set_gyro_bias(const std::string& name, const std::string& full, const std::
 bool set_compensator(const std::string& name, const std::string& full, const std::string& key2,
                      const toml::node& v2, core::CompensatorParams& c, std::string& error, bool& known) {
   known = true;
-  if (key2 == "kp") return get_vec3(name, full, v2, c.kp, error);
-  if (key2 == "ki") return get_vec3(name, full, v2, c.ki, error);
-  if (key2 == "eps_deg") return get_vec3(name, full, v2, c.eps_deg, error);
-  if (key2 == "psi0_deg") return get_vec3(name, full, v2, c.psi0_deg, error);
+  if (key2 == "kp") return get_vec3(name, full, v2, R::kCompGain, c.kp, error);
+  if (key2 == "ki") return get_vec3(name, full, v2, R::kCompGain, c.ki, error);
+  if (key2 == "eps_deg") return get_vec3(name, full, v2, R::kCompDeg, c.eps_deg, error);
+  if (key2 == "psi0_deg") return get_vec3(name, full, v2, R::kCompDeg, c.psi0_deg, error);
   if (key2 == "regulator") {
     std::string s;
     if (!get_string(name, full, v2, s, error)) return false;
@@ -329,6 +329,25 @@ std::string format_params(const core::EstimatorParams& p, const std::string& com
   for (const auto& f : core::kRobustBoolFields) s += std::string(f.key) + (p.robust.*f.member ? " = true\n" : " = false\n");
   v3("bias_seed_rads", p.robust.bias_seed_rads);
   return s;
+}
+
+void compare_params(const core::EstimatorParams& params, const core::EstimatorParams& base, std::string& differing,
+                    std::string& same) {
+  differing.clear();
+  same.clear();
+  // format_params writes the same keys in the same order for any parameters: compare line by line.
+  std::istringstream a(format_params(params, "")), b(format_params(base, ""));
+  std::string section, la, lb;
+  while (std::getline(a, la) && std::getline(b, lb)) {
+    if (!la.empty() && la[0] == '[') {
+      section = la.substr(1, la.find(']') - 1) + ".";
+      continue;
+    }
+    const auto eq = la.find(" = ");
+    if (eq == std::string::npos) continue;
+    std::string& list = la == lb ? same : differing;
+    list += (list.empty() ? "" : " ") + section + la.substr(0, eq);
+  }
 }
 
 bool save_params_file(const std::string& path, const core::EstimatorParams& params, const std::string& comment,

@@ -29,8 +29,8 @@ class Writer {
   void put(char c) noexcept { put(std::string_view(&c, 1)); }
   void fixed(float v, int decimals) noexcept {
     if (!ok_) return;
-    if (!std::isfinite(v)) {
-      put("nan");
+    if (!std::isfinite(v)) {  // no encoder writes a non-finite number: the whole message is dropped
+      ok_ = false;
       return;
     }
     if (v == 0.0f) v = 0.0f;  // no "-0.000"
@@ -94,15 +94,19 @@ class Packer {
     for (int i = 0; i < 8; ++i) u8(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
   }
   void f32(float v) noexcept {
+    finite_ = finite_ && std::isfinite(v);
     std::uint32_t bits = 0;
     std::memcpy(&bits, &v, sizeof bits);
     u32(bits);
   }
   [[nodiscard]] std::size_t size() const noexcept { return n_; }
+  // false once a non-finite float was packed: the message is then not sent.
+  [[nodiscard]] bool finite() const noexcept { return finite_; }
 
  private:
   std::uint8_t* p_;
   std::size_t n_ = 0;
+  bool finite_ = true;
 };
 
 }  // namespace
@@ -166,7 +170,7 @@ std::size_t MavlinkEncoder::attitude(std::span<std::uint8_t> out, std::uint32_t 
   pk.u32(time_boot_ms);
   for (float v : r.rpy_rad) pk.f32(v);
   for (float v : r.rate_rads) pk.f32(v);
-  return frame(out, mavlink::kAttitude, pl);
+  return pk.finite() ? frame(out, mavlink::kAttitude, pl) : 0;  // 0: not sent
 }
 
 std::size_t MavlinkEncoder::attitude_quaternion(std::span<std::uint8_t> out, std::uint32_t time_boot_ms,
@@ -177,7 +181,7 @@ std::size_t MavlinkEncoder::attitude_quaternion(std::span<std::uint8_t> out, std
   for (float c : r.q_ned) pk.f32(c);  // q1..q4 = w, x, y, z
   for (float v : r.rate_rads) pk.f32(v);
   // extension repr_offset_q[4] omitted (all zero = no offset; v2 truncation allows it)
-  return frame(out, mavlink::kAttitudeQuaternion, pl);
+  return pk.finite() ? frame(out, mavlink::kAttitudeQuaternion, pl) : 0;  // 0: not sent
 }
 
 std::size_t MavlinkEncoder::highres_imu(std::span<std::uint8_t> out, const core::AttitudeReport& r) noexcept {
@@ -194,7 +198,7 @@ std::size_t MavlinkEncoder::highres_imu(std::span<std::uint8_t> out, const core:
   pk.f32(0.0f);  // pressure_alt
   pk.f32(r.temp_degC);
   pk.u16(kUpdatedAccGyrMagTemp);
-  return frame(out, mavlink::kHighresImu, pl);
+  return pk.finite() ? frame(out, mavlink::kHighresImu, pl) : 0;  // 0: not sent
 }
 
 // ---- NMEA -----------------------------------------------------------------------------------

@@ -96,9 +96,17 @@ TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
   e = error_of("bogus = 1\n");
   EXPECT_NE(e.find("p.toml:1:1: unknown key 'bogus'"), std::string::npos) << e;
   e = error_of("[ekf]\nkc = -1e-6\n");
-  EXPECT_NE(e.find("p.toml:2:6: ekf.kc: expected a number >= 0"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:2:6: ekf.kc: -1e-06 is out of range (0, 1]"), std::string::npos) << e;
   e = error_of("[ekf]\nsigma_g_rads = 0\n");
-  EXPECT_NE(e.find("p.toml:2:16: ekf.sigma_g_rads: expected a number > 0"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:2:16: ekf.sigma_g_rads: 0 is out of range (0, 10]"), std::string::npos) << e;
+  e = error_of("[ekf]\nsigma_g_rads = 1e30\n");
+  EXPECT_NE(e.find("p.toml:2:16: ekf.sigma_g_rads: 1e+30 is out of range (0, 10]"), std::string::npos) << e;
+  e = error_of("[ekf]\nsigma0_rad = 1e30\n");
+  EXPECT_NE(e.find("p.toml:2:14: ekf.sigma0_rad: 1e+30 is out of range (0, 3.2]"), std::string::npos) << e;
+  e = error_of("[compensator]\nkp = [0, 1000, 0]\n");
+  EXPECT_NE(e.find("compensator.kp[1]: 1000 is out of range [-100, 100]"), std::string::npos) << e;
+  e = error_of("[robust]\ntau_acc_s = 1e10\n");
+  EXPECT_NE(e.find("p.toml:2:13: robust.tau_acc_s: 1e+10 is out of range [0, 1e+09]"), std::string::npos) << e;
   e = error_of("[ekf]\nframe = \"nwu\"\n");
   EXPECT_NE(e.find("p.toml:2:9: ekf.frame: expected \"enu\" or \"ned\", found 'nwu'"), std::string::npos) << e;
   e = error_of("[compensator]\nkp = [1, 2]\n");
@@ -114,7 +122,7 @@ TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
   e = error_of("[ekf\nkc = 1\n");  // TOML syntax error
   EXPECT_EQ(e.rfind("p.toml:1:", 0), 0u) << e;
   e = error_of("[ekf]\nc_mag = 1e300\n");
-  EXPECT_NE(e.find("fits a float"), std::string::npos) << e;
+  EXPECT_NE(e.find("ekf.c_mag: 1e+300 is out of range (0, 1e+06]"), std::string::npos) << e;
 }
 
 TEST(ParamsFile, MissingFileNamesIt) {
@@ -122,4 +130,23 @@ TEST(ParamsFile, MissingFileNamesIt) {
   std::string err;
   EXPECT_FALSE(load_params_file("/nonexistent/p.toml", p, err));
   EXPECT_NE(err.find("/nonexistent/p.toml: cannot open"), std::string::npos) << err;
+}
+
+// An empty or partial file read on top of default_params() (as run/replay/eval/tune do) keeps the
+// built-in values for the absent keys; compare_params names the keys that differ.
+TEST(ParamsFile, PartialFileOnTheBuiltInDefaultsKeepsThemAndSaysWhichKeysDiffer) {
+  const EstimatorParams d = default_params();
+  EstimatorParams p = d;
+  std::string err;
+  ASSERT_TRUE(parse_params_text("e.toml", "", p, err)) << err;
+  std::string differing, same;
+  compare_params(p, d, differing, same);
+  EXPECT_EQ(differing, "");
+  EXPECT_EQ(p.kind, d.kind);
+  ASSERT_TRUE(parse_params_text("p.toml", "estimator = \"ekf\"\n[ekf]\nkc = 2e-5\n", p, err)) << err;
+  EXPECT_EQ(p.ekf.sigma_g_rads, d.ekf.sigma_g_rads);
+  EXPECT_EQ(p.gyro_bias.window_s, d.gyro_bias.window_s);
+  compare_params(p, d, differing, same);
+  EXPECT_EQ(differing, "estimator ekf.kc");
+  EXPECT_NE(same.find("ekf.sigma_g_rads"), std::string::npos) << same;
 }
