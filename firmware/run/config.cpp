@@ -228,6 +228,8 @@ std::string apply(const toml::table& root, const std::string& file, std::map<std
 // [estimator]: the estimator kind and every parameter of core::EstimatorParams.
 Section estimator_section(RunConfig& c) {
   core::EstimatorParams& ep = c.estimator;
+  namespace R = core::param_range;  // the ranges the params files use too (estimator.hpp)
+  const auto num = [](float& dst, const core::ParamRange& r) { return number_f(dst, r.lo, r.hi, r.lo_open); };
   Section e = {
       {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
       {"mag_hold", boolean(c.mag_hold)},
@@ -237,29 +239,29 @@ Section estimator_section(RunConfig& c) {
        })},
       {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
       {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
-      {"sigma_g_rads", number_f(ep.ekf.sigma_g_rads, 0.0, 10.0, true)},
-      {"kc", number_f(ep.ekf.kc, 0.0, 1.0)},
-      {"kr_per_rad", number_f(ep.ekf.kr_per_rad, 0.0, 10.0)},
-      {"c_mag", number_f(ep.ekf.c_mag, 0.0, 1e6, true)},
-      {"sigma0_rad", number_f(ep.ekf.sigma0_rad, 0.0, 3.2, true)},
-      {"init_window_s", number_f(ep.ekf.init_window_s, 0.0, 60.0)},
-      {"dt_max_s", number_f(ep.ekf.dt_max_s, 0.0, 10.0, true)},
-      {"kp", vec3(ep.comp.kp, -100.0, 100.0)},
-      {"ki", vec3(ep.comp.ki, -100.0, 100.0)},
-      {"eps_deg", vec3(ep.comp.eps_deg, -180.0, 180.0)},
-      {"psi0_deg", vec3(ep.comp.psi0_deg, -180.0, 180.0)},
+      {"sigma_g_rads", num(ep.ekf.sigma_g_rads, R::kSigmaGRads)},
+      {"kc", num(ep.ekf.kc, R::kKc)},
+      {"kr_per_rad", num(ep.ekf.kr_per_rad, R::kKrPerRad)},
+      {"c_mag", num(ep.ekf.c_mag, R::kCMag)},
+      {"sigma0_rad", num(ep.ekf.sigma0_rad, R::kSigma0Rad)},
+      {"init_window_s", num(ep.ekf.init_window_s, R::kInitWindowS)},
+      {"dt_max_s", num(ep.ekf.dt_max_s, R::kDtMaxS)},
+      {"kp", vec3(ep.comp.kp, R::kCompGain.lo, R::kCompGain.hi)},
+      {"ki", vec3(ep.comp.ki, R::kCompGain.lo, R::kCompGain.hi)},
+      {"eps_deg", vec3(ep.comp.eps_deg, R::kCompDeg.lo, R::kCompDeg.hi)},
+      {"psi0_deg", vec3(ep.comp.psi0_deg, R::kCompDeg.lo, R::kCompDeg.hi)},
       {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
-      {"gyro_bias_window_s", number_f(ep.gyro_bias.window_s, 0.0, 600.0)},
-      {"gyro_bias_min_rest_s", number_f(ep.gyro_bias.min_rest_s, 0.0, 600.0)},
-      {"gyro_bias_rest_gyr_rads", number_f(ep.gyro_bias.rest_gyr_rads, 0.0, 10.0, true)},
-      {"gyro_bias_rest_acc_ms2", number_f(ep.gyro_bias.rest_acc_ms2, 0.0, 100.0, true)},
+      {"gyro_bias_window_s", num(ep.gyro_bias.window_s, R::kBiasWindowS)},
+      {"gyro_bias_min_rest_s", num(ep.gyro_bias.min_rest_s, R::kBiasWindowS)},
+      {"gyro_bias_rest_gyr_rads", num(ep.gyro_bias.rest_gyr_rads, R::kBiasRestGyrRads)},
+      {"gyro_bias_rest_acc_ms2", num(ep.gyro_bias.rest_acc_ms2, R::kBiasRestAccMs2)},
   };
   // The robust estimator's parameters as robust_<name> (core::kRobustFloatFields / kRobustBoolFields);
   // their ranges are checked by core::validate_params after the file is read.
   for (const auto& f : core::kRobustFloatFields)
-    e[std::string("robust_") + f.key] = number_f(ep.robust.*f.member, 0.0, 1e9);
+    e[std::string("robust_") + f.key] = num(ep.robust.*f.member, R::kRobustFloat);
   for (const auto& f : core::kRobustBoolFields) e[std::string("robust_") + f.key] = boolean(ep.robust.*f.member);
-  e["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, -1.0, 1.0);
+  e["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, R::kRobustBiasSeed.lo, R::kRobustBiasSeed.hi);
   return e;
 }
 

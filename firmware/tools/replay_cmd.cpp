@@ -22,7 +22,7 @@ bool resolve_params(const std::string& params_path, const std::string& estimator
     p = io::default_params();
     source = "built-in firmware/tools/default_params.toml";
   } else {
-    p = core::EstimatorParams{};
+    p = io::default_params();  // keys absent from the file keep the built-in values
     if (!io::load_params_file(params_path, p, error)) return false;
     source = params_path;
   }
