@@ -28,3 +28,8 @@ ahrs_add_test(tools_calibration_file_test
   SOURCES calibration_file_test.cpp
   LIBS ahrs_firmware_io
   LABELS tools)
+# calibration fits on BROAD 02 with injected magnetometer and gyro errors
+ahrs_add_test(tools_calibration_broad_test
+  SOURCES calibration_broad_test.cpp
+  LIBS ahrs_firmware_io
+  LABELS tools)
