@@ -86,63 +86,105 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-// Reads the file (all of it, or with max_data_lines != 0 only up to the end of the line that
-// completes max_data_lines non-comment, non-blank lines: header + rows).
-bool read_whole_file(const std::string& path, std::string& text, std::string& error, std::size_t max_data_lines) {
-  gzFile f = gzopen(path.c_str(), "rb");
-  if (f == nullptr) {
-    error = path + ": cannot open: " + std::strerror(errno);
-    return false;
-  }
-  text.clear();
-  std::vector<char> chunk(1u << 16);
-  bool at_line_start = true, line_is_data = false;
-  std::size_t data_lines = 0;
-  for (;;) {
-    const int n = gzread(f, chunk.data(), static_cast<unsigned>(chunk.size()));
-    if (n < 0) {
-      int code = 0;
-      const char* msg = gzerror(f, &code);
-      error = path + ": read error after " + std::to_string(text.size()) + " bytes: " + (msg ? msg : "?") +
-              " (corrupt or truncated gzip file?)";
-      gzclose(f);
+// Lines of a plain or gzip file through one fixed buffer (kMaxLineBytes + one read chunk).
+class LineReader {
+ public:
+  LineReader() = default;
+  ~LineReader() { close(); }
+  LineReader(const LineReader&) = delete;
+  LineReader& operator=(const LineReader&) = delete;
+
+  bool open(const std::string& path, std::string& error) {
+    path_ = &path;
+    f_ = gzopen(path.c_str(), "rb");
+    if (f_ == nullptr) {
+      error = path + ": cannot open: " + std::strerror(errno);
       return false;
     }
-    if (n == 0) break;
-    const std::size_t from = text.size();
-    text.append(chunk.data(), static_cast<std::size_t>(n));
-    if (max_data_lines != 0) {
-      for (std::size_t i = from; i < text.size(); ++i) {
-        const char c = text[i];
-        if (at_line_start) {
-          line_is_data = c != '#' && c != '\n' && c != '\r';
-          at_line_start = false;
-        }
-        if (c == '\n') {
-          if (line_is_data) ++data_lines;
-          at_line_start = true;
-          line_is_data = false;
-          if (data_lines >= max_data_lines) {
-            text.resize(i + 1);
-            gzclose(f);
-            return true;  // enough rows: the rest of the file is not read
-          }
-        }
+    (void)gzbuffer(f_, kChunk);
+    buf_.assign(ReplayStream::kMaxLineBytes + kChunk, '\0');
+    return true;
+  }
+  void close() {
+    if (f_ != nullptr) gzclose(f_);
+    f_ = nullptr;
+  }
+  // 1: a line (without '\n'; `terminated` false for a last line without one); 0: end of file;
+  // -1: error (read error, a line longer than kMaxLineBytes).
+  int next(std::string_view& line, bool& terminated, std::size_t line_no, std::string& error) {
+    for (;;) {
+      const char* b = buf_.data() + begin_;
+      const void* nl = std::memchr(b, '\n', end_ - begin_);
+      if (nl != nullptr) {
+        const auto len = static_cast<std::size_t>(static_cast<const char*>(nl) - b);
+        line = std::string_view(b, len);
+        terminated = true;
+        begin_ += len + 1;
+        return 1;
       }
+      if (eof_) {
+        if (begin_ == end_) return 0;
+        line = std::string_view(b, end_ - begin_);
+        terminated = false;
+        begin_ = end_;
+        return 1;
+      }
+      if (end_ - begin_ >= ReplayStream::kMaxLineBytes) {
+        error = where(*path_, line_no, 1) + "expected a line of at most " +
+                std::to_string(ReplayStream::kMaxLineBytes) + " bytes, found a longer one";
+        return -1;
+      }
+      if (!fill(error)) return -1;
     }
   }
-  // A gzip stream cut short returns the data it had and then Z_BUF_ERROR at the end.
-  int code = 0;
-  const char* msg = gzerror(f, &code);
-  if (code != Z_OK && code != Z_STREAM_END) {
-    error = path + ": " + (msg ? msg : "read error") + " after " + std::to_string(text.size()) +
-            " bytes (truncated gzip file?)";
-    gzclose(f);
-    return false;
+  [[nodiscard]] std::uint64_t total() const noexcept { return total_; }
+  [[nodiscard]] std::uint64_t compressed_offset() const noexcept {
+    const long o = f_ != nullptr ? gzoffset(f_) : -1;
+    return o > 0 ? static_cast<std::uint64_t>(o) : 0;
   }
-  gzclose(f);
-  return true;
-}
+
+ private:
+  static constexpr unsigned kChunk = 1u << 16;
+
+  bool fill(std::string& error) {
+    if (begin_ != 0) {
+      std::memmove(buf_.data(), buf_.data() + begin_, end_ - begin_);
+      end_ -= begin_;
+      begin_ = 0;
+    }
+    const std::size_t room = std::min<std::size_t>(buf_.size() - end_, kChunk);
+    const int n = gzread(f_, buf_.data() + end_, static_cast<unsigned>(room));
+    if (n < 0) {
+      int code = 0;
+      const char* msg = gzerror(f_, &code);
+      error = *path_ + ": read error after " + std::to_string(total_) + " bytes: " + (msg ? msg : "?") +
+              " (corrupt or truncated gzip file?)";
+      return false;
+    }
+    if (n == 0) {
+      // A gzip stream cut short returns the data it had and then Z_BUF_ERROR at the end.
+      int code = 0;
+      const char* msg = gzerror(f_, &code);
+      if (code != Z_OK && code != Z_STREAM_END) {
+        error = *path_ + ": " + (msg ? msg : "read error") + " after " + std::to_string(total_) +
+                " bytes (truncated gzip file?)";
+        return false;
+      }
+      eof_ = true;
+      return true;
+    }
+    end_ += static_cast<std::size_t>(n);
+    total_ += static_cast<std::uint64_t>(n);
+    return true;
+  }
+
+  const std::string* path_ = nullptr;
+  gzFile f_ = nullptr;
+  std::string buf_;
+  std::size_t begin_ = 0, end_ = 0;
+  std::uint64_t total_ = 0;
+  bool eof_ = false;
+};
 
 // "file:line:column: " of the first NUL byte: the text is not text.
 bool check_no_nul(const std::string& path, const std::string& text, std::string& error) {
@@ -156,30 +198,67 @@ bool check_no_nul(const std::string& path, const std::string& text, std::string&
   return false;
 }
 
-// One parse_replay_csv call: metadata lines, the header, then the data rows, line by line.
-class ReplayParser {
+// Counts the steps longer than 3 nominal periods (one warning for all of them, at the end).
+class GapCounter {
  public:
-  ReplayParser(const std::string& path, const ReadOptions& options, ReplayData& out, std::string& error)
-      : path_(path), options_(options), out_(out), error_(error) {
-    idx_.fill(-1);
+  void start(double rate) { limit_ = rate > 0.0 ? 3.0 / rate : 0.0; rate_ = rate; }
+  // Row `index` (0-based) at t_s after the previous row at prev_t.
+  void add(std::size_t index, double t_s, double prev_t, ReplayInfo& info) {
+    const double dt = t_s - prev_t;
+    if (!(limit_ > 0.0) || !(dt > limit_)) return;
+    if (info.gap_count == 0) {
+      first_index_ = index;
+      first_t_ = t_s;
+    }
+    ++info.gap_count;
+    info.max_gap_s = std::max(info.max_gap_s, dt);
   }
-  bool parse(const std::string& text);
+  void warn(ReplayInfo& info) const {
+    if (info.gap_count == 0) return;
+    char buf[256];
+    std::snprintf(buf, sizeof buf,
+                  "%s: %zu time gap(s) longer than 3 nominal periods (%.6g s at %.6g Hz); largest %.6g s; "
+                  "first before t_s = %.9g (data row %zu)",
+                  info.path.c_str(), info.gap_count, limit_, rate_, info.max_gap_s, first_t_, first_index_ + 1);
+    info.warnings.push_back({buf});
+  }
 
  private:
-  enum class Step { kNext, kStop, kFail };
+  double limit_ = 0.0, rate_ = 0.0, first_t_ = 0.0;
+  std::size_t first_index_ = 0;
+};
+
+// The line parser of both readers: metadata lines, the header, then the data rows, line by line.
+class ReplayParser {
+ public:
+  enum class Step { kNext, kRow, kStop, kFail };
+  ReplayParser(const std::string& path, const ReadOptions& options, ReplayInfo& out, std::string& error)
+      : path_(path), options_(options), out_(out), error_(error) {
+    idx_.fill(-1);
+    fields_.reserve(64);
+    field_col_.reserve(64);
+  }
+  // One line (line numbers count from 1 per call); kRow: row() holds the parsed row.
   Step on_line(std::string_view line, bool terminated);
+  [[nodiscard]] const ReplayRow& row() const noexcept { return row_; }
+  [[nodiscard]] std::size_t line_no() const noexcept { return line_no_; }
+  [[nodiscard]] std::size_t rows() const noexcept { return rows_; }
+  [[nodiscard]] bool have_header() const noexcept { return have_header_; }
+  // At the end of the file: the header and at least one row seen; else false with the error.
+  bool check_complete();
+  // The nominal rate: metadata rate_hz if present and valid, else 1 / median dt of `t`.
+  bool nominal_rate(const std::vector<double>& t, double& rate);
+
+ private:
   void metadata_line(std::string_view line);
   void split(std::string_view line);
   bool header(std::string_view line, bool terminated);
   bool header_names();
   bool header_columns(bool terminated);
-  Step row(std::string_view line, bool terminated);
+  Step parse_row(std::string_view line, bool terminated);
   bool row_status(ReplayRow& r);
   bool row_sensors(ReplayRow& r);
   bool row_reference_and_moving(ReplayRow& r);
-  bool finish();
-  bool nominal_rate(double& rate);
-  void gap_warning(double rate);
   std::pair<std::string_view, std::size_t> field(int k) const {
     const auto i = static_cast<std::size_t>(idx_[static_cast<std::size_t>(k)]);
     return {fields_[i], field_col_[i]};
@@ -191,7 +270,7 @@ class ReplayParser {
 
   const std::string& path_;
   const ReadOptions& options_;
-  ReplayData& out_;
+  ReplayInfo& out_;
   std::string& error_;
   std::array<int, kNumKnown> idx_{};
   std::size_t ncols_ = 0;
@@ -202,27 +281,18 @@ class ReplayParser {
   std::size_t line_no_ = 0;
   double prev_t_ = 0.0;
   std::size_t prev_line_ = 0;
+  std::size_t rows_ = 0;
+  ReplayRow row_{};
 };
 
-bool ReplayParser::parse(const std::string& text) {
-  const std::size_t n = text.size();
-  std::size_t pos = 0;
-  while (pos < n) {
-    ++line_no_;
-    const std::size_t nl = text.find('\n', pos);
-    const bool terminated = nl != std::string::npos;
-    const std::size_t end = terminated ? nl : n;
-    std::string_view line(text.data() + pos, end - pos);
-    pos = terminated ? nl + 1 : n;
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    const Step step = on_line(line, terminated);
-    if (step == Step::kFail) return false;
-    if (step == Step::kStop) break;
-  }
-  return finish();
-}
-
 ReplayParser::Step ReplayParser::on_line(std::string_view line, bool terminated) {
+  ++line_no_;
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  if (const void* z = std::memchr(line.data(), '\0', line.size())) {
+    error_ = where(path_, line_no_, static_cast<std::size_t>(static_cast<const char*>(z) - line.data()) + 1) +
+             "expected text, found a NUL byte (binary or corrupt file)";
+    return Step::kFail;
+  }
   if (trim(line).empty()) return Step::kNext;  // blank lines carry nothing
   if (line.front() == '#') {
     metadata_line(line);
@@ -230,7 +300,7 @@ ReplayParser::Step ReplayParser::on_line(std::string_view line, bool terminated)
   }
   split(line);
   if (!have_header_) return header(line, terminated) ? Step::kNext : Step::kFail;
-  return row(line, terminated);
+  return parse_row(line, terminated);
 }
 
 // `# key: value`; lines without a colon are plain comments.
@@ -321,7 +391,7 @@ bool ReplayParser::header_columns(bool terminated) {
   return true;
 }
 
-ReplayParser::Step ReplayParser::row(std::string_view line, bool terminated) {
+ReplayParser::Step ReplayParser::parse_row(std::string_view line, bool terminated) {
   if (!terminated) {
     const std::string msg = where(path_, line_no_, line.size() + 1) +
                             "expected an end of line, found the end of the file: the last line is truncated";
@@ -339,12 +409,13 @@ ReplayParser::Step ReplayParser::row(std::string_view line, bool terminated) {
              std::to_string(header_line_) + "), found " + std::to_string(fields_.size());
     return Step::kFail;
   }
-  ReplayRow r;
+  ReplayRow& r = row_;
+  r = ReplayRow{};
   r.ref_q = {kNanF, kNanF, kNanF, kNanF};
   if (!row_status(r) || !row_sensors(r) || !row_reference_and_moving(r)) return Step::kFail;
   r.mag_fresh = (r.status & kStatusMagNotFresh) == 0 && std::isfinite(r.mag_uT[0]) && std::isfinite(r.mag_uT[1]) &&
                 std::isfinite(r.mag_uT[2]);
-  if (!out_.rows.empty() && !(r.t_s > prev_t_)) {
+  if (rows_ != 0 && !(r.t_s > prev_t_)) {
     char buf[160];
     std::snprintf(buf, sizeof buf, "expected t_s to increase strictly, found %.9g after %.9g (line %zu)", r.t_s,
                   prev_t_, prev_line_);
@@ -353,9 +424,8 @@ ReplayParser::Step ReplayParser::row(std::string_view line, bool terminated) {
   }
   prev_t_ = r.t_s;
   prev_line_ = line_no_;
-  out_.rows.push_back(r);
-  if (options_.max_rows != 0 && out_.rows.size() >= options_.max_rows) return Step::kStop;
-  return Step::kNext;
+  ++rows_;
+  return Step::kRow;
 }
 
 // status first: it decides where nan is allowed.
@@ -411,25 +481,21 @@ bool ReplayParser::row_reference_and_moving(ReplayRow& r) {
   return true;
 }
 
-bool ReplayParser::finish() {
+bool ReplayParser::check_complete() {
   if (!have_header_) {
     error_ = path_ + ":" + std::to_string(line_no_) +
              ":1: expected a header line (t_s,gyr_x,...), found the end of the file";
     return false;
   }
-  if (out_.rows.empty()) {
+  if (rows_ == 0) {
     error_ = path_ + ":" + std::to_string(line_no_ + 1) + ":1: expected data rows after the header, found none";
     return false;
   }
-  double rate = 0.0;
-  if (!nominal_rate(rate)) return false;
-  out_.rate_hz = rate;
-  if (rate > 0.0) gap_warning(rate);
   return true;
 }
 
-// Nominal rate: metadata rate_hz if present and valid, else 1 / median dt.
-bool ReplayParser::nominal_rate(double& rate) {
+bool ReplayParser::nominal_rate(const std::vector<double>& t, double& rate) {
+  rate = 0.0;
   if (const std::string* r = out_.meta("rate_hz")) {
     double v = 0.0;
     const std::string why = parse_number(std::string_view(*r), false, v);
@@ -438,40 +504,55 @@ bool ReplayParser::nominal_rate(double& rate) {
       return false;
     }
     rate = v;
-  } else if (out_.rows.size() >= 2) {
+  } else if (t.size() >= 2) {
     std::vector<double> dts;
-    dts.reserve(out_.rows.size() - 1);
-    for (std::size_t i = 1; i < out_.rows.size(); ++i) dts.push_back(out_.rows[i].t_s - out_.rows[i - 1].t_s);
+    dts.reserve(t.size() - 1);
+    for (std::size_t i = 1; i < t.size(); ++i) dts.push_back(t[i] - t[i - 1]);
     std::nth_element(dts.begin(), dts.begin() + static_cast<std::ptrdiff_t>(dts.size() / 2), dts.end());
     rate = 1.0 / dts[dts.size() / 2];
   }
   return true;
 }
 
-// Counts the steps longer than 3 nominal periods; one warning for all of them.
-void ReplayParser::gap_warning(double rate) {
-  const double limit = 3.0 / rate;
-  std::size_t first_gap = 0;
-  for (std::size_t i = 1; i < out_.rows.size(); ++i) {
-    const double dt = out_.rows[i].t_s - out_.rows[i - 1].t_s;
-    if (dt > limit) {
-      if (out_.gap_count == 0) first_gap = i;
-      ++out_.gap_count;
-      out_.max_gap_s = std::max(out_.max_gap_s, dt);
+// The whole-file readers: every row into out.rows, then the rate (median over all rows) and gaps.
+// `next_line` yields (line, terminated) as LineReader::next does.
+template <typename NextLine>
+bool parse_all(const std::string& path, const ReadOptions& options, ReplayData& out, std::string& error,
+               NextLine&& next_line) {
+  ReplayParser parser(path, options, out, error);
+  for (;;) {
+    std::string_view line;
+    bool terminated = true;
+    const int got = next_line(line, terminated, parser.line_no() + 1);
+    if (got < 0) return false;
+    if (got == 0) break;
+    const ReplayParser::Step step = parser.on_line(line, terminated);
+    if (step == ReplayParser::Step::kFail) return false;
+    if (step == ReplayParser::Step::kStop) break;
+    if (step == ReplayParser::Step::kRow) {
+      out.rows.push_back(parser.row());
+      if (options.max_rows != 0 && out.rows.size() >= options.max_rows) break;
     }
   }
-  if (out_.gap_count == 0) return;
-  char buf[256];
-  std::snprintf(buf, sizeof buf,
-                "%s: %zu time gap(s) longer than 3 nominal periods (%.6g s at %.6g Hz); largest %.6g s; "
-                "first before t_s = %.9g (data row %zu)",
-                path_.c_str(), out_.gap_count, limit, rate, out_.max_gap_s, out_.rows[first_gap].t_s, first_gap + 1);
-  out_.warnings.push_back({buf});
+  if (!parser.check_complete()) return false;
+  std::vector<double> t;
+  if (out.meta("rate_hz") == nullptr) {
+    t.reserve(out.rows.size());
+    for (const ReplayRow& r : out.rows) t.push_back(r.t_s);
+  }
+  double rate = 0.0;
+  if (!parser.nominal_rate(t, rate)) return false;
+  out.rate_hz = rate;
+  GapCounter gaps;
+  gaps.start(rate);
+  for (std::size_t i = 1; i < out.rows.size(); ++i) gaps.add(i, out.rows[i].t_s, out.rows[i - 1].t_s, out);
+  gaps.warn(out);
+  return true;
 }
 
 }  // namespace
 
-const std::string* ReplayData::meta(const std::string& key) const {
+const std::string* ReplayInfo::meta(const std::string& key) const {
   for (const auto& kv : metadata)
     if (kv.first == key) return &kv.second;
   return nullptr;
@@ -487,10 +568,21 @@ std::size_t ReplayData::scored_rows() const {
 }
 
 bool read_replay_csv(const std::string& path, ReplayData& out, std::string& error, const ReadOptions& options) {
-  std::string text;
-  // With max_rows, read the header and max_rows rows (+1 so that a row cut by the limit is whole).
-  if (!read_whole_file(path, text, error, options.max_rows != 0 ? options.max_rows + 2 : 0)) return false;
-  return parse_replay_csv(path, text, out, error, options);
+  out = ReplayData{};
+  out.path = path;
+  LineReader reader;
+  if (!reader.open(path, error)) return false;
+  bool any = false;
+  auto next_line = [&](std::string_view& line, bool& terminated, std::size_t line_no) {
+    const int got = reader.next(line, terminated, line_no, error);
+    if (got == 0 && !any) {
+      error = path + ": empty file (expected metadata lines and a header)";
+      return -1;
+    }
+    any = true;
+    return got;
+  };
+  return parse_all(path, options, out, error, next_line);
 }
 
 bool parse_replay_csv(const std::string& path, const std::string& text, ReplayData& out, std::string& error,
@@ -502,8 +594,168 @@ bool parse_replay_csv(const std::string& path, const std::string& text, ReplayDa
     return false;
   }
   if (!check_no_nul(path, text, error)) return false;
-  ReplayParser parser(path, options, out, error);
-  return parser.parse(text);
+  std::size_t pos = 0;
+  auto next_line = [&](std::string_view& line, bool& terminated, std::size_t) {
+    if (pos >= text.size()) return 0;
+    const std::size_t nl = text.find('\n', pos);
+    terminated = nl != std::string::npos;
+    const std::size_t end = terminated ? nl : text.size();
+    line = std::string_view(text.data() + pos, end - pos);
+    pos = terminated ? nl + 1 : text.size();
+    return 1;
+  };
+  return parse_all(path, options, out, error, next_line);
+}
+
+// ---- ReplayStream ------------------------------------------------------------------------------
+
+struct ReplayStream::Impl {
+  Impl(const std::string& p, const ReadOptions& o) : path(p), options(o), parser(path, options, info, error) {
+    info.path = path;
+  }
+  // The parser's next row; Error also for a read error.
+  Next read_row(ReplayRow& row);
+  Next deliver(const ReplayRow& in, ReplayRow& row);
+
+  std::string path;
+  ReadOptions options;
+  ReplayInfo info;
+  std::string error;
+  LineReader reader;
+  ReplayParser parser;
+  GapCounter gaps;
+  std::vector<ReplayRow> ahead;  // the look-ahead rows, served first
+  std::size_t ahead_next = 0;
+  Next pending = Next::Row;      // End / Error once the file is done (served after `ahead`)
+  std::size_t delivered = 0;
+  double prev_t = 0.0;
+  bool any_bytes = false;
+  bool finished = false;         // gaps warning written
+  std::uint64_t file_size = 0;
+};
+
+ReplayStream::Next ReplayStream::Impl::read_row(ReplayRow& row) {
+  for (;;) {
+    std::string_view line;
+    bool terminated = true;
+    const int got = reader.next(line, terminated, parser.line_no() + 1, error);
+    if (got < 0) return Next::Error;
+    if (got == 0) {
+      if (!any_bytes) {
+        error = path + ": empty file (expected metadata lines and a header)";
+        return Next::Error;
+      }
+      return Next::End;
+    }
+    any_bytes = true;
+    const ReplayParser::Step step = parser.on_line(line, terminated);
+    if (step == ReplayParser::Step::kFail) return Next::Error;
+    if (step == ReplayParser::Step::kStop) return Next::End;
+    if (step == ReplayParser::Step::kRow) {
+      row = parser.row();
+      return Next::Row;
+    }
+  }
+}
+
+ReplayStream::Next ReplayStream::Impl::deliver(const ReplayRow& in, ReplayRow& row) {
+  if (delivered != 0) gaps.add(delivered, in.t_s, prev_t, info);
+  prev_t = in.t_s;
+  row = in;
+  ++delivered;
+  return Next::Row;
+}
+
+ReplayStream::ReplayStream() = default;
+ReplayStream::~ReplayStream() = default;
+
+bool ReplayStream::open(const std::string& path, std::string& error, const ReadOptions& options) {
+  impl_ = std::make_unique<Impl>(path, options);
+  Impl& m = *impl_;
+  if (!m.reader.open(path, m.error)) {
+    error = m.error;
+    return false;
+  }
+  {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (f != nullptr && std::fseek(f, 0, SEEK_END) == 0) {
+      const long n = std::ftell(f);
+      m.file_size = n > 0 ? static_cast<std::uint64_t>(n) : 0;
+    }
+    if (f != nullptr) std::fclose(f);
+  }
+  const std::size_t want =
+      options.max_rows != 0 ? std::min(options.max_rows, kLookaheadRows) : kLookaheadRows;
+  m.ahead.reserve(want);
+  while (m.ahead.size() < want) {
+    ReplayRow r;
+    const Next n = m.read_row(r);
+    if (n == Next::Error) {
+      error = m.error;
+      return false;
+    }
+    if (n == Next::End) {
+      m.pending = Next::End;
+      break;
+    }
+    m.ahead.push_back(r);
+  }
+  if (m.ahead.empty() && !m.parser.check_complete()) {
+    error = m.error;
+    return false;
+  }
+  std::vector<double> t;
+  if (m.info.meta("rate_hz") == nullptr) {
+    t.reserve(m.ahead.size());
+    for (const ReplayRow& r : m.ahead) t.push_back(r.t_s);
+  }
+  double rate = 0.0;
+  if (!m.parser.nominal_rate(t, rate)) {
+    error = m.error;
+    return false;
+  }
+  m.info.rate_hz = rate;
+  m.gaps.start(rate);
+  return true;
+}
+
+ReplayStream::Next ReplayStream::next(ReplayRow& row) {
+  Impl& m = *impl_;
+  if (m.ahead_next < m.ahead.size()) return m.deliver(m.ahead[m.ahead_next++], row);
+  if (m.pending == Next::Row) {
+    if (m.options.max_rows != 0 && m.delivered >= m.options.max_rows) {
+      m.pending = Next::End;
+    } else {
+      ReplayRow r;
+      const Next n = m.read_row(r);
+      if (n == Next::Row) return m.deliver(r, row);
+      m.pending = n;
+    }
+  }
+  if (m.pending == Next::End && !m.finished) {
+    m.finished = true;
+    m.gaps.warn(m.info);
+    m.reader.close();
+  }
+  return m.pending;
+}
+
+const ReplayInfo& ReplayStream::info() const noexcept { return impl_->info; }
+const std::string& ReplayStream::error() const noexcept { return impl_->error; }
+std::size_t ReplayStream::rows() const noexcept { return impl_ ? impl_->delivered : 0; }
+std::uint64_t ReplayStream::bytes_read() const noexcept { return impl_ ? impl_->reader.compressed_offset() : 0; }
+std::uint64_t ReplayStream::file_bytes() const noexcept { return impl_ ? impl_->file_size : 0; }
+
+bool recording_mag_hold(const ReplayInfo& info, bool& hold, std::string& error) {
+  hold = false;
+  const std::string* v = info.meta(kMagHoldKey);
+  if (v == nullptr) return true;
+  if (*v == "true") hold = true;
+  else if (*v != "false") {
+    error = info.path + ": metadata " + kMagHoldKey + ": expected true or false, found '" + *v + "'";
+    return false;
+  }
+  return true;
 }
 
 core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
@@ -512,7 +764,10 @@ core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
   s.gyr_rads = row.gyr_rads;
   s.acc_ms2 = row.acc_ms2;
   s.mag_uT = row.mag_uT;
-  s.mag = row.mag_fresh ? core::MagState::Fresh : core::MagState::Held;
+  const bool finite = std::isfinite(row.mag_uT[0]) && std::isfinite(row.mag_uT[1]) && std::isfinite(row.mag_uT[2]);
+  if ((row.status & kStatusMagUnusable) != 0 || !finite) s.mag = core::MagState::Invalid;
+  else if (!row.mag_fresh) s.mag = core::MagState::Held;
+  else s.mag = core::MagState::Fresh;
   return s;
 }
 

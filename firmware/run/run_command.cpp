@@ -329,7 +329,7 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
     if (!recorder.metadata("source", ("ahrs run " AHRS_VERSION " --device " + dev.description).c_str()) ||
         !recorder.metadata("rate_hz", rate) || !recorder.metadata("frame", "sensor (accel/gyro axes)") ||
         !recorder.metadata("units", "t_s s, gyr rad/s, acc m/s^2, mag uT, status = SampleFlag bits") ||
-        !recorder.header())
+        !recorder.metadata(io::kMagHoldKey, cfg.mag_hold ? "true" : "false") || !recorder.header())
       return "--record " + cfg.record + ": write failed";
   }
   if (!cfg.estimates.empty()) {

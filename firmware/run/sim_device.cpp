@@ -122,7 +122,7 @@ void SimImuSource::apply_faults() noexcept {
 
 // ---- start-up --------------------------------------------------------------------------------
 
-std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayData& recording,
+std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStream& recording,
                             std::string& description, SimDevice& sim) {
   const DeviceSpec& d = cfg.device;
   const std::string bus = d.kind == DeviceKind::SimSpi ? "sim-spi:" : "sim-i2c:";
@@ -138,9 +138,8 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayDat
   }
   std::string err;
   io::ReadOptions ro;
-  if (!io::read_replay_csv(d.path, recording, err, ro)) return "--device " + d.path + ": " + err;
-  if (recording.rows.empty()) return "--device " + d.path + ": no samples";
-  if (cfg.drdy.kind != DrdyKind::Timer) rate_hz = recording.rate_hz;
+  if (!recording.open(d.path, err, ro)) return "--device: " + err;  // err names the file
+  if (cfg.drdy.kind != DrdyKind::Timer) rate_hz = recording.info().rate_hz;
   sim.source = std::make_unique<io::RecordingSource>(recording);
   description = bus + d.path;
   return {};

@@ -14,87 +14,98 @@
 namespace ahrs::firmware::tools {
 namespace {
 
+// Every row of `data` through a RowRunner.
 bool run_once(const io::ReplayData& data, const core::EstimatorParams& params, const RunOptions& opt, RunResult& r,
               std::string& error) {
-  r = RunResult{};
-  r.params = params;
-  core::AnyEstimator est(params);
-  const core::NavFrame frame = params.ekf.frame;
-  const bool comp = params.kind == core::EstimatorKind::EkfComp;
+  bool hold = false;
+  if (!io::recording_mag_hold(data, hold, error)) return false;
+  RowRunner runner(params, opt, data.has_ref && data.has_moving, hold);
   const std::size_t n = opt.max_samples != 0 ? std::min(opt.max_samples, data.rows.size()) : data.rows.size();
   const std::size_t step = std::max<std::size_t>(1, n / 50);
-  core::Vec3d p_sum{};
-  std::size_t p_n = 0;
-  // The recording's own frame (identity mount); the magnetometer only where the row has a fresh value.
-  core::SampleConditioner conditioner;
-  core::ConditionerConfig cc;
-  cc.mag_hold = false;
-  (void)conditioner.configure(cc);
-  core::ConditionedSample cs;
   for (std::size_t i = 0; i < n; ++i) {
-    const io::ReplayRow& row = data.rows[i];
-    if (conditioner.condition(io::sensor_sample(row), cs) != core::Conditioned::Step) {
-      error = "row " + std::to_string(i + 1) + ": t_s " + std::to_string(row.t_s) +
-              " s is within 1 ns of the previous row's";
-      return false;
-    }
-    const core::Output o = est.step(cs.in);
-    for (std::size_t b = 0; b < r.flag_counts.size(); ++b)
-      if ((o.flags & (1u << b)) != 0) ++r.flag_counts[b];
-    const bool init = (o.flags & core::kFlagInitialising) != 0;
-    if (init) ++r.initialising;
-    if (!init) {
-      const core::Vec3f p = core::compensator_p(params.comp, o.psi_deg, o.psi_int_degs);
-      for (std::size_t c = 0; c < 3; ++c) p_sum[c] += static_cast<double>(p[c]);
-      ++p_n;
-    }
-    if (opt.estimates != nullptr && (opt.estimates_every <= 1 || i % opt.estimates_every == 0) &&
-        !opt.estimates->write_row(row.t_s, o)) {
-      error = "cannot write the estimate file (disk full?) at row " + std::to_string(i + 1);
-      return false;
-    }
-    if (data.has_ref && data.has_moving) {
-      const bool moving = row.moving == 1;
-      r.raw.add(o.q, o.euler_deg, row.ref_q, moving, frame);
-      if (opt.placebo != nullptr) {
-        const double t = row.t_s - data.rows[0].t_s;
-        core::Vec3f e{};
-        for (std::size_t c = 0; c < 3; ++c) {
-          const auto& k = (*opt.placebo)[c];
-          e[c] = static_cast<float>(
-              core::wrap_deg(static_cast<double>(o.euler_deg[c]) - (k[0] * t + k[1] * t * t + k[2])));
-        }
-        r.comp.add(core::enu_quat_from_euler_deg(e, frame), e, row.ref_q, moving, frame);
-      } else if (comp) {
-        r.comp.add(core::enu_quat_from_euler_deg(o.euler_comp_deg, frame), o.euler_comp_deg, row.ref_q, moving, frame);
-      } else {
-        r.comp.add(o.q, o.euler_deg, row.ref_q, moving, frame);
-      }
-      if (opt.collect_fit && moving && core::all_finite(row.ref_q)) {
-        core::Vec3d e{};
-        if (core::euler_error_deg(o.euler_deg, row.ref_q, frame, e)) {
-          const double t = row.t_s - data.rows[0].t_s;
-          for (std::size_t c = 0; c < 3; ++c) {
-            r.fit[c].add({static_cast<double>(o.psi_deg[c]), static_cast<double>(o.psi_int_degs[c]), 1.0}, e[c]);
-            r.fit_time[c].add({t, t * t, 1.0}, e[c]);
-          }
-        }
-      }
-    }
+    if (!runner.step(data.rows[i], error)) return false;
     if (opt.progress && (i % step == 0 || i + 1 == n)) opt.progress(i + 1, n);
   }
-  r.samples = n;
-  if (p_n != 0)
-    for (std::size_t c = 0; c < 3; ++c) r.p_mean[c] = p_sum[c] / static_cast<double>(p_n);
-  if (r.raw.estimate_nan() != 0 || r.comp.estimate_nan() != 0) {
-    error = data.path + ": " + std::to_string(std::max(r.raw.estimate_nan(), r.comp.estimate_nan())) +
+  return runner.finish(data.path, r, error);
+}
+
+}  // namespace
+
+RowRunner::RowRunner(const core::EstimatorParams& params, const RunOptions& options, bool scored, bool mag_hold)
+    : params_(params), opt_(options), scored_(scored), est_(params) {
+  r_.params = params;
+  // The recording's own frame (identity mount), its magnetometer policy.
+  core::ConditionerConfig cc;
+  cc.mag_hold = mag_hold;
+  (void)conditioner_.configure(cc);
+}
+
+bool RowRunner::step(const io::ReplayRow& row, std::string& error) {
+  const std::size_t i = i_++;
+  if (i == 0) t0_ = row.t_s;
+  core::ConditionedSample cs;
+  if (conditioner_.condition(io::sensor_sample(row), cs) != core::Conditioned::Step) {
+    error = "row " + std::to_string(i + 1) + ": t_s " + std::to_string(row.t_s) +
+            " s is within 1 ns of the previous row's";
+    return false;
+  }
+  const core::NavFrame frame = params_.ekf.frame;
+  const core::Output o = est_.step(cs.in);
+  for (std::size_t b = 0; b < r_.flag_counts.size(); ++b)
+    if ((o.flags & (1u << b)) != 0) ++r_.flag_counts[b];
+  const bool init = (o.flags & core::kFlagInitialising) != 0;
+  if (init) ++r_.initialising;
+  if (!init) {
+    const core::Vec3f p = core::compensator_p(params_.comp, o.psi_deg, o.psi_int_degs);
+    for (std::size_t c = 0; c < 3; ++c) p_sum_[c] += static_cast<double>(p[c]);
+    ++p_n_;
+  }
+  if (opt_.estimates != nullptr && (opt_.estimates_every <= 1 || i % opt_.estimates_every == 0) &&
+      !opt_.estimates->write_row(row.t_s, o)) {
+    error = "cannot write the estimate file (disk full?) at row " + std::to_string(i + 1);
+    return false;
+  }
+  if (!scored_) return true;
+  const bool moving = row.moving == 1;
+  r_.raw.add(o.q, o.euler_deg, row.ref_q, moving, frame);
+  if (opt_.placebo != nullptr) {
+    const double t = row.t_s - t0_;
+    core::Vec3f e{};
+    for (std::size_t c = 0; c < 3; ++c) {
+      const auto& k = (*opt_.placebo)[c];
+      e[c] = static_cast<float>(core::wrap_deg(static_cast<double>(o.euler_deg[c]) - (k[0] * t + k[1] * t * t + k[2])));
+    }
+    r_.comp.add(core::enu_quat_from_euler_deg(e, frame), e, row.ref_q, moving, frame);
+  } else if (params_.kind == core::EstimatorKind::EkfComp) {
+    r_.comp.add(core::enu_quat_from_euler_deg(o.euler_comp_deg, frame), o.euler_comp_deg, row.ref_q, moving, frame);
+  } else {
+    r_.comp.add(o.q, o.euler_deg, row.ref_q, moving, frame);
+  }
+  if (opt_.collect_fit && moving && core::all_finite(row.ref_q)) {
+    core::Vec3d e{};
+    if (core::euler_error_deg(o.euler_deg, row.ref_q, frame, e)) {
+      const double t = row.t_s - t0_;
+      for (std::size_t c = 0; c < 3; ++c) {
+        r_.fit[c].add({static_cast<double>(o.psi_deg[c]), static_cast<double>(o.psi_int_degs[c]), 1.0}, e[c]);
+        r_.fit_time[c].add({t, t * t, 1.0}, e[c]);
+      }
+    }
+  }
+  return true;
+}
+
+bool RowRunner::finish(const std::string& path, RunResult& out, std::string& error) {
+  r_.samples = i_;
+  if (p_n_ != 0)
+    for (std::size_t c = 0; c < 3; ++c) r_.p_mean[c] = p_sum_[c] / static_cast<double>(p_n_);
+  out = r_;
+  if (r_.raw.estimate_nan() != 0 || r_.comp.estimate_nan() != 0) {
+    error = path + ": " + std::to_string(std::max(r_.raw.estimate_nan(), r_.comp.estimate_nan())) +
             " scored samples have a non-finite estimate";
     return false;
   }
   return true;
 }
-
-}  // namespace
 
 bool run_estimator(const io::ReplayData& data, const core::EstimatorParams& params, const RunOptions& options,
                    RunResult& result, std::string& error) {
@@ -226,7 +237,7 @@ bool fit_compensator(const std::array<core::LeastSquares3, 3>& fit, core::Compen
   return true;
 }
 
-std::string trial_name(const io::ReplayData& d) {
+std::string trial_name(const io::ReplayInfo& d) {
   if (const std::string* s = d.meta("source")) {
     std::string v = *s;
     if (v.rfind("BROAD ", 0) == 0) v = v.substr(6);

@@ -55,7 +55,13 @@ std::string replay_help(const core::EstimatorParams& defaults) {
          "magnetic and acceleration disturbance rejection, parameters `ahrs tune --robust` searched on the 13 BROAD\n"
          "developer files; --estimator ekf runs the paper's EKF with the start-up gyro bias stage and its\n"
          "searched parameters, ekf+comp adds the compensator; see the README for the figures on files not tuned\n"
-         "on). Exit status: 0 ok, 1 runtime failure, 2 usage or input error.";
+         "on).\n"
+         "The recording is read row by row (memory independent of its length) and the metrics accumulate as it\n"
+         "goes; only --regulator offline (two passes over the record) loads the whole file. A malformed row found\n"
+         "late ends the replay with its file:line:column and exit status 2; the estimates written before it are\n"
+         "complete rows. The recording's `mag_hold` metadata (written by `ahrs run --record`) says whether a\n"
+         "magnetometer value flagged stale is used (true, as `ahrs run` does) or skipped (false, or no such line).\n"
+         "Exit status: 0 ok, 1 runtime failure, 2 usage or input error.";
 }
 
 void add_replay_options(CLI::App& app, ReplayOptions& o, const core::EstimatorParams& defaults) {
@@ -72,7 +78,7 @@ void add_replay_options(CLI::App& app, ReplayOptions& o, const core::EstimatorPa
   app.add_option("--max-samples", o.max_samples, "replay only the first N rows (0 = all)");
   app.add_option("--regulator", o.regulator,
                  "override the compensator regulator: fixed (eps from the params) | running (causal mean) | "
-                 "offline (Eq. 28 whole-record mean, two passes)");
+                 "offline (Eq. 28 whole-record mean, two passes: loads the whole file into memory)");
   app.add_flag("--quiet,-q", o.quiet, "no progress or warnings on stderr");
   app.add_flag("--allow-truncated", o.allow_truncated, "drop a truncated last line (with a warning) instead of failing");
 }
@@ -125,7 +131,30 @@ void set_progress(const ReplayOptions& o, const io::ReplayData& data, tools::Run
   };
 }
 
-void print_json(const ReplayOptions& o, const io::ReplayData& data, const tools::RunResult& r,
+// Progress of a streamed replay on stderr (files over 2 MB): by the bytes read, every 2 %; in logs
+// every 10 %.
+class StreamProgress {
+ public:
+  StreamProgress(const ReplayOptions& o, const io::ReplayStream& s)
+      : s_(s), on_(!o.quiet && s.file_bytes() > (2u << 20)), tty_(isatty(STDERR_FILENO) != 0) {}
+  void update(bool done) {
+    if (!on_ || (!done && (s_.rows() & 0xfffu) != 0)) return;
+    const double pct = done ? 100.0 : 100.0 * static_cast<double>(s_.bytes_read()) / static_cast<double>(s_.file_bytes());
+    const int step = static_cast<int>(pct) / (tty_ ? 2 : 10);
+    if (!done && step == last_) return;
+    last_ = step;
+    std::fprintf(stderr, tty_ ? "\rreplay: %zu samples (%3.0f %% of the file)" : "replay: %zu samples (%3.0f %% of the file)\n",
+                 s_.rows(), pct);
+    if (tty_ && done) std::fputc('\n', stderr);
+  }
+
+ private:
+  const io::ReplayStream& s_;
+  bool on_, tty_;
+  int last_ = -1;
+};
+
+void print_json(const ReplayOptions& o, const io::ReplayInfo& data, const tools::RunResult& r,
                 const std::string& source) {
   using tools::json_string;
   const bool scored = data.has_ref && data.has_moving;
@@ -139,7 +168,7 @@ void print_json(const ReplayOptions& o, const io::ReplayData& data, const tools:
   std::fputs(s.c_str(), stdout);
 }
 
-void print_text(const ReplayOptions& o, const io::ReplayData& data, const tools::RunResult& r,
+void print_text(const ReplayOptions& o, const io::ReplayInfo& data, const tools::RunResult& r,
                 const std::string& source) {
   using tools::fmt;
   const bool comp = r.params.kind == core::EstimatorKind::EkfComp;
@@ -171,6 +200,84 @@ void print_text(const ReplayOptions& o, const io::ReplayData& data, const tools:
 
 }  // namespace
 
+namespace {
+
+// --regulator offline: the whole file in memory (two passes).
+int replay_loaded(const char* prog, const ReplayOptions& o, const core::EstimatorParams& p, const std::string& source) {
+  io::ReplayData data;
+  if (const int rc = read_recording(prog, o, data); rc != 0) return rc;
+  io::EstimateCsvWriter writer;
+  tools::RunOptions opt;
+  if (const int rc = open_estimates(prog, o, p, source, writer, opt); rc != 0) return rc;
+  set_progress(o, data, opt);
+  tools::RunResult r;
+  std::string error;
+  if (!tools::run_estimator(data, p, opt, r, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    return 1;
+  }
+  if (!writer.close()) {
+    std::fprintf(stderr, "%s: %s: write failed\n", prog, o.out_path.c_str());
+    return 1;
+  }
+  if (o.json) print_json(o, data, r, source);
+  else print_text(o, data, r, source);
+  return 0;
+}
+
+// The estimator over the recording as it is read: one row in memory at a time.
+int replay_streamed(const char* prog, const ReplayOptions& o, const core::EstimatorParams& p, const std::string& source) {
+  io::ReadOptions ro;
+  ro.max_rows = o.max_samples;
+  ro.allow_truncated_last_line = o.allow_truncated;
+  if (!o.quiet) std::fprintf(stderr, "reading %s ...\n", o.file.c_str());
+  io::ReplayStream stream;
+  std::string error;
+  bool hold = false;
+  if (!stream.open(o.file, error, ro) || !io::recording_mag_hold(stream.info(), hold, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    return 2;
+  }
+  io::EstimateCsvWriter writer;
+  tools::RunOptions opt;
+  if (const int rc = open_estimates(prog, o, p, source, writer, opt); rc != 0) return rc;
+  tools::RowRunner runner(p, opt, stream.info().has_ref && stream.info().has_moving, hold);
+  StreamProgress progress(o, stream);
+  io::ReplayRow row;
+  io::ReplayStream::Next n;
+  while ((n = stream.next(row)) == io::ReplayStream::Next::Row) {
+    if (!runner.step(row, error)) {
+      (void)writer.close();
+      std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+      return 1;
+    }
+    progress.update(false);
+  }
+  const bool closed = writer.close();
+  if (n == io::ReplayStream::Next::Error) {
+    std::fprintf(stderr, "%s: %s (%zu rows replayed before it%s)\n", prog, stream.error().c_str(), stream.rows(),
+                 o.out_path.empty() ? "" : ", their estimates written");
+    return 2;
+  }
+  progress.update(true);
+  if (!o.quiet)
+    for (const auto& w : stream.info().warnings) std::fprintf(stderr, "warning: %s\n", w.text.c_str());
+  if (!closed) {
+    std::fprintf(stderr, "%s: %s: write failed\n", prog, o.out_path.c_str());
+    return 1;
+  }
+  tools::RunResult r;
+  if (!runner.finish(o.file, r, error)) {
+    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    return 1;
+  }
+  if (o.json) print_json(o, stream.info(), r, source);
+  else print_text(o, stream.info(), r, source);
+  return 0;
+}
+
+}  // namespace
+
 int cmd_replay(int argc, char** argv) {
   const core::EstimatorParams defaults = io::default_params();
   CLI::App app{replay_help(defaults), argv[0]};
@@ -193,24 +300,9 @@ int cmd_replay(int argc, char** argv) {
     std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
     return 2;
   }
-  io::ReplayData data;
-  if (const int rc = read_recording(prog, o, data); rc != 0) return rc;
-  io::EstimateCsvWriter writer;
-  tools::RunOptions opt;
-  if (const int rc = open_estimates(prog, o, p, source, writer, opt); rc != 0) return rc;
-  set_progress(o, data, opt);
-  tools::RunResult r;
-  if (!tools::run_estimator(data, p, opt, r, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
-    return 1;
-  }
-  if (!writer.close()) {
-    std::fprintf(stderr, "%s: %s: write failed\n", prog, o.out_path.c_str());
-    return 1;
-  }
-  if (o.json) print_json(o, data, r, source);
-  else print_text(o, data, r, source);
-  return 0;
+  const bool whole_file = p.kind == core::EstimatorKind::EkfComp && p.comp.regulator == core::Regulator::Offline;
+  const int rc = whole_file ? replay_loaded(prog, o, p, source) : replay_streamed(prog, o, p, source);
+  return rc;
 }
 
 }  // namespace ahrs::firmware

@@ -13,6 +13,15 @@ if(NOT CMAKE_CROSSCOMPILING)
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
     set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
+  # a recording replays to the run's estimates (both buses); a late malformed row while streaming
+  foreach(bus spi i2c)
+    add_test(NAME firmware.e2e.roundtrip_${bus}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/roundtrip_test.sh roundtrip $<TARGET_FILE:ahrs> ${_fw_work}/roundtrip_${bus} ${bus})
+    set_tests_properties(firmware.e2e.roundtrip_${bus} PROPERTIES LABELS firmware TIMEOUT 120)
+  endforeach()
+  add_test(NAME firmware.e2e.stream_late_error
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/roundtrip_test.sh late-error $<TARGET_FILE:ahrs> ${_fw_work}/late_error)
+  set_tests_properties(firmware.e2e.stream_late_error PROPERTIES LABELS firmware TIMEOUT 120)
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad

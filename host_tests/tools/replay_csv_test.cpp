@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
@@ -363,4 +364,181 @@ TEST(EstimateCsvWriter, HeaderMetadataAndNoHeapPerRow) {
                         "# source: some/file.csv.gz", "# euler_frame: NED"})
     EXPECT_NE(meta.find(k), std::string::npos) << k << "\n" << meta;
   std::filesystem::remove(path);
+}
+
+// ---- ReplayStream: the same rows, warnings and errors as the whole-file reader ----------------
+
+namespace {
+
+// A recording of `n` rows at 100 Hz with a 50 ms gap after every 1000th row; `bad_line` (1-based
+// file line, 0 = none) gets a malformed gyr_y.
+std::string long_file(std::size_t n, bool rate_meta, std::size_t bad_line = 0) {
+  std::string text = "# source: stream test\n";
+  if (rate_meta) text += "# rate_hz: 100\n";
+  text += kHeader;
+  double t = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::string r = row(t, "1,0,0,0", static_cast<int>(i % 2));
+    const std::size_t line = (rate_meta ? 3 : 2) + i + 1;
+    if (line == bad_line) r.replace(r.find(",0.02,"), 6, ",0.0x2,");
+    text += r;
+    t += (i + 1) % 1000 == 0 ? 0.05 : 0.01;
+  }
+  return text;
+}
+
+// Streams `path`; the rows until End or Error (then `error` is set).
+std::vector<ReplayRow> stream_rows(const std::string& path, std::string& error, ReplayInfo* info = nullptr,
+                                   const ReadOptions& o = {}) {
+  std::vector<ReplayRow> rows;
+  ReplayStream s;
+  if (!s.open(path, error, o)) return rows;
+  ReplayRow r;
+  ReplayStream::Next n;
+  while ((n = s.next(r)) == ReplayStream::Next::Row) rows.push_back(r);
+  if (n == ReplayStream::Next::Error) error = s.error();
+  EXPECT_EQ(s.next(r), n) << "the end repeats";
+  EXPECT_EQ(s.rows(), rows.size());
+  if (info != nullptr) *info = s.info();
+  return rows;
+}
+
+void expect_same_rows(const std::vector<ReplayRow>& a, const std::vector<ReplayRow>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].t_s, b[i].t_s) << i;
+    EXPECT_EQ(a[i].gyr_rads, b[i].gyr_rads) << i;
+    EXPECT_EQ(a[i].mag_uT, b[i].mag_uT) << i;
+    EXPECT_EQ(a[i].moving, b[i].moving) << i;
+    EXPECT_EQ(a[i].ref_q[0], b[i].ref_q[0]) << i;
+  }
+}
+
+}  // namespace
+
+TEST(ReplayStream, YieldsTheRowsGapsAndWarningsOfTheWholeFileReaderPlainAndGzip) {
+  for (bool gz : {false, true}) {
+    const std::string path = tmp_path(gz ? "stream.csv.gz" : "stream.csv");
+    const std::string text = long_file(5000, true);
+    if (gz) write_gzip(path, text);
+    else write_plain(path, text);
+    ReplayData d;
+    std::string err;
+    ASSERT_TRUE(read_replay_csv(path, d, err)) << err;
+    ReplayInfo info;
+    const std::vector<ReplayRow> rows = stream_rows(path, err, &info);
+    EXPECT_TRUE(err.empty()) << err;
+    expect_same_rows(rows, d.rows);
+    EXPECT_EQ(info.rate_hz, 100.0);
+    EXPECT_EQ(info.gap_count, 4u);
+    EXPECT_EQ(info.gap_count, d.gap_count);
+    EXPECT_EQ(info.max_gap_s, d.max_gap_s);
+    ASSERT_EQ(info.warnings.size(), d.warnings.size());
+    for (std::size_t i = 0; i < info.warnings.size(); ++i) EXPECT_EQ(info.warnings[i].text, d.warnings[i].text);
+    EXPECT_EQ(info.columns, d.columns);
+    ASSERT_NE(info.meta("source"), nullptr);
+    EXPECT_EQ(*info.meta("source"), "stream test");
+    std::filesystem::remove(path);
+  }
+}
+
+TEST(ReplayStream, RateWithoutMetadataIsTheMedianOfTheLookaheadRows) {
+  const std::string path = tmp_path("stream_rate.csv");
+  write_plain(path, long_file(3000, false));
+  ReplayStream s;
+  std::string err;
+  ASSERT_TRUE(s.open(path, err)) << err;
+  EXPECT_NEAR(s.info().rate_hz, 100.0, 1e-6);
+  std::filesystem::remove(path);
+}
+
+TEST(ReplayStream, ALateMalformedRowEndsTheStreamWithItsLineAfterTheGoodRows) {
+  const std::string path = tmp_path("stream_bad.csv");
+  const std::size_t bad_line = 3 + 4000;  // the 4000th row: beyond the look-ahead
+  write_plain(path, long_file(5000, true, bad_line));
+  ReplayData d;
+  std::string whole_err, stream_err;
+  ASSERT_FALSE(read_replay_csv(path, d, whole_err));
+  const std::vector<ReplayRow> rows = stream_rows(path, stream_err);
+  EXPECT_EQ(rows.size(), 3999u);
+  EXPECT_EQ(stream_err, whole_err);
+  EXPECT_NE(stream_err.find(":" + std::to_string(bad_line) + ":14: gyr_y: expected a number, found '0.0x2'"),
+            std::string::npos)
+      << stream_err;
+  // In the look-ahead: open() fails with the same message.
+  write_plain(path, long_file(5000, true, 3 + 10));
+  ASSERT_FALSE(read_replay_csv(path, d, whole_err));
+  ReplayStream s;
+  EXPECT_FALSE(s.open(path, stream_err));
+  EXPECT_EQ(stream_err, whole_err);
+  std::filesystem::remove(path);
+}
+
+TEST(ReplayStream, SameErrorsAsTheWholeFileReader) {
+  const std::string h = kHeader;
+  const std::string cases[] = {
+      "",
+      "# only: metadata\n",
+      h,
+      h + row(0.0) + row(0.0),
+      h + row(0.0) + "0.01,0,0\n",
+      h + row(0.0) + "0.01,0.1,0.2,0.3,0,0,9.8,1,1,1,1,0,0,0,1",  // truncated last line
+      h + row(0.0) + std::string("0.01,0.1,0.2\0,0.3\n", 18),
+      "t_s,gyr_x\n0,1\n",
+      "# rate_hz: fast\n" + h + row(0.0),
+      "# mag_hold: true\n" + h + row(0.0) + std::string(ReplayStream::kMaxLineBytes + 10, '1') + "\n",
+  };
+  const std::string path = tmp_path("stream_errors.csv");
+  for (const std::string& text : cases) {
+    write_plain(path, text);
+    ReplayData d;
+    std::string whole_err, stream_err;
+    const bool whole_ok = read_replay_csv(path, d, whole_err);
+    stream_rows(path, stream_err);
+    EXPECT_FALSE(stream_err.empty()) << text.substr(0, 200);
+    if (!whole_ok) EXPECT_EQ(stream_err, whole_err) << text.substr(0, 200);
+    else EXPECT_NE(stream_err.find("expected a line of at most"), std::string::npos) << stream_err;
+  }
+  std::filesystem::remove(path);
+}
+
+TEST(ReplayStream, MaxRowsAndTruncatedLastLineOption) {
+  const std::string path = tmp_path("stream_opts.csv");
+  write_plain(path, long_file(2000, true) + "9,1,2");
+  std::string err;
+  ReadOptions o;
+  o.max_rows = 1500;
+  EXPECT_EQ(stream_rows(path, err, nullptr, o).size(), 1500u);
+  EXPECT_TRUE(err.empty()) << err;
+  o.max_rows = 0;
+  o.allow_truncated_last_line = true;
+  ReplayInfo info;
+  EXPECT_EQ(stream_rows(path, err, &info, o).size(), 2000u);
+  EXPECT_TRUE(err.empty()) << err;
+  EXPECT_EQ(info.truncated_rows_dropped, 1u);
+  std::filesystem::remove(path);
+}
+
+TEST(ReplayMagPolicy, MetadataMagHoldAndTheSampleMagnetometerState) {
+  ReplayData d;
+  std::string err;
+  bool hold = true;
+  ASSERT_TRUE(parse_replay_csv("t.csv", good_file(), d, err)) << err;
+  EXPECT_TRUE(recording_mag_hold(d, hold, err));
+  EXPECT_FALSE(hold) << "absent: a stale value is not used (the behaviour before the key existed)";
+  ASSERT_TRUE(parse_replay_csv("t.csv", "# mag_hold: true\n" + good_file(), d, err)) << err;
+  EXPECT_TRUE(recording_mag_hold(d, hold, err));
+  EXPECT_TRUE(hold);
+  ASSERT_TRUE(parse_replay_csv("t.csv", "# mag_hold: yes\n" + good_file(), d, err)) << err;
+  EXPECT_FALSE(recording_mag_hold(d, hold, err));
+  EXPECT_NE(err.find("t.csv: metadata mag_hold: expected true or false, found 'yes'"), std::string::npos) << err;
+
+  ReplayRow r;
+  r.mag_uT = {20.0f, 0.0f, -40.0f};
+  EXPECT_EQ(sensor_sample(r).mag, ahrs::core::MagState::Fresh);
+  r.status = 1u << 1;  // kSampleMagStale
+  r.mag_fresh = false;
+  EXPECT_EQ(sensor_sample(r).mag, ahrs::core::MagState::Held);
+  r.status = 1u << 2;  // kSampleMagOverflow
+  EXPECT_EQ(sensor_sample(r).mag, ahrs::core::MagState::Invalid);
 }

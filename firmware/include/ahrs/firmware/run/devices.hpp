@@ -58,7 +58,7 @@ struct DeviceStack {
   ImuSource* imu = nullptr;
   drivers::SimMpu9250* sim = nullptr;         // simulated devices only
   drivers::SimDataReady* sim_drdy = nullptr;  // when the sim's own data-ready is used
-  io::ReplayData recording;                // sim-*:FILE
+  io::ReplayStream recording;                 // sim-*:FILE, read row by row as the chip needs it
   double sample_rate_hz = 0.0;                // the rate the chip was configured to
   std::string description;                    // for the summary
   struct Impl;

@@ -77,10 +77,11 @@ struct SimDevice {
   std::unique_ptr<SimImuSource> imu;
 };
 
-// The sample source of cfg.device: synthetic motion at `rate_hz`, or the recording, read into
-// `recording` (its rate replaces `rate_hz` unless a timer drives the device). Sets `description`.
-// Returns "" or the error message.
-std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayData& recording,
+// The sample source of cfg.device: synthetic motion at `rate_hz`, or the recording, opened as the
+// stream `recording` (its rate replaces `rate_hz` unless a timer drives the device; a malformed row
+// found later ends the source, its message on stderr). Sets `description`. Returns "" or the error
+// message.
+std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStream& recording,
                             std::string& description, SimDevice& sim);
 
 // The simulated chip over sim.source on `clock` with the faults of cfg.inject, and its own

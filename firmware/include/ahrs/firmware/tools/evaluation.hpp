@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/core/lsq.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/firmware/io/csv_writers.hpp"
@@ -43,7 +45,33 @@ struct RunResult {
   core::EstimatorParams params{}; // what was actually run (after the offline regulator's pass)
 };
 
-// Runs `params` over `data`. Regulator::Offline runs two passes (the first finds -mean(p), the
+// One estimator run fed row by row, the metrics accumulated as the rows come (no row is kept):
+// run_estimator's engine and `ahrs replay`'s streaming loop. The estimator input is built by
+// core::SampleConditioner in the recording's own frame, the magnetometer policy `mag_hold` (the
+// recording's, io::recording_mag_hold). `scored`: the recording has ref_q* and moving columns.
+class RowRunner {
+ public:
+  RowRunner(const core::EstimatorParams& params, const RunOptions& options, bool scored, bool mag_hold);
+  // One row (the i-th, 0-based, in file order). False with `error` (the estimate file cannot be
+  // written, a time step under 1 ns).
+  [[nodiscard]] bool step(const io::ReplayRow& row, std::string& error);
+  // The result; false with `error` ("path: ...") when a scored sample has a non-finite estimate.
+  [[nodiscard]] bool finish(const std::string& path, RunResult& out, std::string& error);
+
+ private:
+  core::EstimatorParams params_;
+  const RunOptions& opt_;
+  bool scored_;
+  core::AnyEstimator est_;
+  core::SampleConditioner conditioner_;
+  RunResult r_;
+  core::Vec3d p_sum_{};
+  std::size_t p_n_ = 0;
+  std::size_t i_ = 0;
+  double t0_ = 0.0;
+};
+
+// Runs `params` over `data` (the magnetometer policy from its metadata). Regulator::Offline runs two passes (the first finds -mean(p), the
 // second applies it as a fixed eps). Returns false with `error` when the output has a non-finite
 // estimate on a scored sample or the estimate file cannot be written.
 [[nodiscard]] bool run_estimator(const io::ReplayData& data, const core::EstimatorParams& params,
@@ -71,7 +99,7 @@ void parallel_for(std::size_t n, unsigned threads, const std::function<void(std:
                                    std::string& error);
 
 // Short name of a recording for tables: the `source` metadata without "BROAD ", else the file name.
-[[nodiscard]] std::string trial_name(const io::ReplayData& d);
+[[nodiscard]] std::string trial_name(const io::ReplayInfo& d);
 
 // ---- the compensator's evaluation over a set of files (ahrs tune --cross-validate, ahrs eval) ----
 
