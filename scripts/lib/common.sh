@@ -12,7 +12,8 @@ die() { say "error: $*"; exit 1; }
 # Debian packages for the host build and its tests.
 AHRS_HOST_PKGS=(cmake g++ make pkg-config file libeigen3-dev googletest libgtest-dev libgmock-dev
   libbenchmark-dev zlib1g-dev libgpiod-dev libcli11-dev libtomlplusplus-dev
-  python3 python3-numpy valgrind socat gpsd gpsd-clients clang-format clang-tidy dpkg-dev systemd fakeroot)
+  python3 python3-numpy valgrind socat gpsd gpsd-clients clang-format clang-tidy cppcheck dpkg-dev systemd fakeroot
+  clang libclang-rt-14-dev)  # clang + libFuzzer (scripts/fuzz)
 # Cross builds and target tests under qemu-user.
 AHRS_CROSS_PKGS=(crossbuild-essential-arm64 crossbuild-essential-armhf qemu-user)
 # Target libraries through multiarch (libc6 pinned to the host version, see PLATFORM_NOTES).
