@@ -71,3 +71,4 @@ add_subdirectory(drivers)
 add_subdirectory(tools)
 add_subdirectory(firmware)
 add_subdirectory(packaging)
+add_subdirectory(fuzz)        # fuzz targets (-DAHRS_FUZZ=ON, clang) and their corpus replay

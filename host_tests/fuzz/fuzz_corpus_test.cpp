@@ -1,0 +1,130 @@
+// Every fuzz target over its seed corpus (corpus/NAME/), the decoders against known frames, and
+// the regression inputs of what fuzzing found. A target aborts when a property fails.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/run/config.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
+#include "decoders.hpp"
+#include "targets.hpp"
+
+namespace ahrs::fuzz {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::uint8_t> read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// Runs `target` over corpus/<name>/*; returns the number of inputs.
+std::size_t replay_corpus(const char* name, int (*target)(const std::uint8_t*, std::size_t)) {
+  std::size_t n = 0;
+  const fs::path dir = fs::path(AHRS_FUZZ_CORPUS_DIR) / name;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    const std::vector<std::uint8_t> b = read_bytes(e.path());
+    SCOPED_TRACE(e.path().string());
+    EXPECT_EQ(target(b.data(), b.size()), 0);
+    ++n;
+  }
+  return n;
+}
+
+int run_text(int (*target)(const std::uint8_t*, std::size_t), const std::string& s) {
+  return target(reinterpret_cast<const std::uint8_t*>(s.data()), s.size());
+}
+
+TEST(FuzzCorpus, ReplayCsv) { EXPECT_GE(replay_corpus("replay_csv", fuzz_replay_csv), 5u); }
+TEST(FuzzCorpus, ReplayCsvGzip) { EXPECT_GE(replay_corpus("replay_csv_gzip", fuzz_replay_csv_gzip), 3u); }
+TEST(FuzzCorpus, RunConfig) { EXPECT_GE(replay_corpus("run_config", fuzz_run_config), 3u); }
+TEST(FuzzCorpus, Params) { EXPECT_GE(replay_corpus("params", fuzz_params), 3u); }
+TEST(FuzzCorpus, CliSpecs) { EXPECT_GE(replay_corpus("cli_specs", fuzz_cli_specs), 5u); }
+TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetry), 3u); }
+
+// ---- the decoders reject what is wrong --------------------------------------------------------
+
+TEST(FuzzDecoders, Crc16CheckValue) {
+  const std::string s = "123456789";
+  EXPECT_EQ(crc16_mcrf4xx({reinterpret_cast<const std::uint8_t*>(s.data()), s.size()}), 0x6F91);
+}
+
+TEST(FuzzDecoders, MavlinkFrameAcceptedThenEachCorruptionRefused) {
+  firmware::run::MavlinkEncoder enc(7, 9);
+  core::AttitudeReport r;
+  r.rpy_rad = {0.1f, -0.2f, 3.0f};
+  std::array<std::uint8_t, firmware::run::mavlink::kMaxFrame> buf{};
+  const std::size_t n = enc.attitude(buf, 1234, r);
+  MavlinkFrame f;
+  ASSERT_EQ(parse_mavlink({buf.data(), n}, f), "");
+  EXPECT_EQ(f.msgid, 30u);
+  EXPECT_EQ(f.u32(0), 1234u);
+  EXPECT_EQ(f.sysid, 7);
+  EXPECT_EQ(f.compid, 9);
+  for (std::size_t i : {std::size_t{0}, std::size_t{1}, std::size_t{7}, std::size_t{12}, n - 1}) {
+    std::array<std::uint8_t, firmware::run::mavlink::kMaxFrame> bad = buf;
+    bad[i] = static_cast<std::uint8_t>(bad[i] ^ 0x01);
+    EXPECT_NE(parse_mavlink({bad.data(), n}, f), "") << "byte " << i;
+  }
+  EXPECT_NE(parse_mavlink({buf.data(), n - 1}, f), "");
+}
+
+TEST(FuzzDecoders, NmeaChecksumLengthAndReservedCharacters) {
+  NmeaSentence s;
+  EXPECT_EQ(parse_nmea("$HCHDT,12.5,T*1F\r\n", s), "");  // checksum by hand: XOR of HCHDT,12.5,T
+  EXPECT_EQ(s.address, "HCHDT");
+  ASSERT_EQ(s.fields.size(), 2u);
+  EXPECT_EQ(s.fields[0], "12.5");
+  EXPECT_NE(parse_nmea("$HCHDT,12.5,T*1E\r\n", s), "");
+  EXPECT_NE(parse_nmea("$HCHDT,12.5,T*1f\r\n", s), "");
+  EXPECT_NE(parse_nmea("$HCHDT,12.5,T*1F\n", s), "");
+  EXPECT_NE(parse_nmea("$HCH!T,12.5,T*1F\r\n", s), "");
+  EXPECT_NE(parse_nmea("$P," + std::string(80, '1') + "*00\r\n", s), "");
+}
+
+TEST(FuzzDecoders, TextLineAndNumbers) {
+  std::vector<std::pair<std::string, std::string>> kv;
+  EXPECT_EQ(parse_text_line("a=1 b=x\n", kv), "");
+  EXPECT_EQ(kv.size(), 2u);
+  EXPECT_NE(parse_text_line("a=1  b=x\n", kv), "");
+  EXPECT_NE(parse_text_line("a=1 b=x", kv), "");
+  EXPECT_NE(parse_text_line("a=1 b=\n", kv), "");
+  double v = 0.0;
+  EXPECT_TRUE(parse_fixed("-12.50", 2, v));
+  EXPECT_EQ(v, -12.5);
+  EXPECT_FALSE(parse_fixed("-12.5", 2, v));
+  EXPECT_FALSE(parse_fixed("1e3", -1, v));
+  EXPECT_FALSE(parse_fixed("nan", -1, v));
+  EXPECT_FALSE(parse_fixed("12.", -1, v));
+}
+
+// ---- what fuzzing found ----------------------------------------------------------------------
+
+// toml++ asserted (SIGABRT, exit 134) on a table header that starts with a character a key cannot
+// start with; the config and params readers must report it with file:line:column instead.
+TEST(FuzzFinding, ConfigTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
+  firmware::run::RunConfig cfg;
+  const std::string err = firmware::run::load_config_string("[device]\n[+kf]\n", "bad.toml", cfg);
+  EXPECT_EQ(err.rfind("bad.toml:2:2: ", 0), 0u) << err;
+  EXPECT_EQ(run_text(fuzz_run_config, "[+kf]\n"), 0);
+}
+
+TEST(FuzzFinding, ParamsTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
+  core::EstimatorParams p = firmware::io::default_params();
+  std::string err;
+  EXPECT_FALSE(firmware::io::parse_params_text("bad.params", "estimator = \"ekf\"\n[+kf]\nx = 1\n", p, err));
+  EXPECT_EQ(err.rfind("bad.params:2:2", 0), 0u) << err;
+  EXPECT_EQ(run_text(fuzz_params, "estimator = \"ekf\"\n[+kf]\nsigma_g_\x87" "ads = 1.01\n"), 0);
+}
+
+}  // namespace
+}  // namespace ahrs::fuzz
