@@ -3,12 +3,21 @@
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/types.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <sstream>
 #include <charconv>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <string_view>
 #include <system_error>
@@ -21,34 +30,17 @@ namespace ahrs::firmware::io {
 
 namespace {
 constexpr float kNanF = std::numeric_limits<float>::quiet_NaN();
-}  // namespace
-namespace {
 
-bool open_file(const std::string& path, std::FILE*& f, bool& owned, std::string& error) {
-  if (path == "-") {
-    f = stdout;
-    owned = false;
-    return true;
-  }
-  f = std::fopen(path.c_str(), "w");
-  if (f == nullptr) {
-    error = path + ": cannot open for writing: " + std::strerror(errno);
-    return false;
-  }
-  owned = true;
-  return true;
-}
-
-bool write_meta(std::FILE* f, const char* key, const char* value, char* buf, std::size_t cap) noexcept {
-  if (f == nullptr) return false;
-  const int n = std::snprintf(buf, cap, "# %s: %s\n", key, value);
-  if (n < 0) return false;
-  std::size_t len = std::min(static_cast<std::size_t>(n), cap - 1);
+// `# key: value\n` into p (cap bytes, at least 2): one line, cut to cap. Its length, or 0.
+std::size_t format_meta(char* p, std::size_t cap, const char* key, const char* value) noexcept {
+  const int n = std::snprintf(p, cap, "# %s: %s\n", key, value);
+  if (n < 0) return 0;
+  const std::size_t len = std::min(static_cast<std::size_t>(n), cap - 1);
   // Keep it one line.
   for (std::size_t i = 0; i + 1 < len; ++i)
-    if (buf[i] == '\n' || buf[i] == '\r') buf[i] = ' ';
-  if (static_cast<std::size_t>(n) >= cap) buf[len - 1] = '\n';  // over-long value: truncated, still one line
-  return std::fwrite(buf, 1, len, f) == len;
+    if (p[i] == '\n' || p[i] == '\r') p[i] = ' ';
+  if (static_cast<std::size_t>(n) >= cap) p[len - 1] = '\n';  // over-long value: cut, still one line
+  return len;
 }
 
 // %.9g of a float (exact round trip); nan as "nan".
@@ -59,37 +51,126 @@ int put_float(char* p, std::size_t cap, float v) noexcept {
 
 }  // namespace
 
+// ---- the file, in whole lines ------------------------------------------------------------------
+
+void CsvOutput::reset_counts() noexcept {
+  header_done_ = false;
+  torn_ = false;
+  errno_ = 0;
+  rows_ = dropped_ = block_rows_ = len_ = 0;
+  write_failures_ = 0;
+}
+
 bool CsvOutput::open_path(const std::string& path, std::string& error) {
   (void)close();
-  if (!open_file(path, f_, owned_, error)) return false;
-  header_done_ = false;
-  rows_ = 0;
+  reset_counts();
+  if (path == "-") {
+    std::fflush(stdout);  // what stdio holds goes first
+    fd_ = STDOUT_FILENO;
+    owned_ = false;
+  } else {
+    fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (fd_ < 0) {
+      error = path + ": cannot open for writing: " + std::strerror(errno);
+      return false;
+    }
+    owned_ = true;
+  }
+  struct stat st {};
+  regular_ = ::fstat(fd_, &st) == 0 && S_ISREG(st.st_mode);
+  path_ = path;
   return true;
 }
 
 void CsvOutput::attach_file(std::FILE* f) noexcept {
   (void)close();
-  f_ = f;
+  reset_counts();
+  path_.clear();
+  if (f == nullptr) return;
+  std::fflush(f);
+  fd_ = ::fileno(f);
   owned_ = false;
-  header_done_ = false;
-  rows_ = 0;
+  struct stat st {};
+  regular_ = fd_ >= 0 && ::fstat(fd_, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+// One write(2) per block (more only when the kernel takes part of it). On a failure the complete
+// lines that reached the file stay, a partial last line is cut off, the rest is dropped.
+bool CsvOutput::write_block() noexcept {
+  if (len_ == 0 || fd_ < 0) return true;
+  std::size_t off = 0;
+  int err = 0;
+  if (!torn_) {
+    while (off < len_) {
+      const ssize_t n = ::write(fd_, block_.data() + off, len_ - off);
+      if (n > 0) {
+        off += static_cast<std::size_t>(n);
+      } else if (n < 0 && errno == EINTR) {
+        continue;
+      } else {
+        err = n < 0 ? errno : EIO;  // 0 bytes taken for a non-empty write
+        break;
+      }
+    }
+  }
+  if (off == len_) {
+    rows_ += block_rows_;
+    block_rows_ = len_ = 0;
+    return true;
+  }
+  if (!torn_) {
+    ++write_failures_;
+    errno_ = err;
+  }
+  std::size_t keep = off;  // bytes of complete lines
+  while (keep > 0 && block_[keep - 1] != '\n') --keep;
+  if (keep < off) {
+    // The file position is just after the `off` bytes written (also with O_APPEND).
+    const off_t pos = ::lseek(fd_, 0, SEEK_CUR);
+    const off_t cut = pos - static_cast<off_t>(off - keep);
+    if (!regular_ || pos < 0 || ::ftruncate(fd_, cut) != 0 || ::lseek(fd_, cut, SEEK_SET) != cut) torn_ = true;
+  }
+  if (block_rows_ > 0) {
+    const auto kept = static_cast<std::size_t>(std::count(block_.data(), block_.data() + keep, '\n'));
+    rows_ += kept;
+    dropped_ += block_rows_ - kept;
+  }
+  block_rows_ = len_ = 0;
+  return false;
+}
+
+bool CsvOutput::make_room() noexcept {
+  if (len_ < kBlockBytes) return true;  // block_ has kMaxLine bytes beyond kBlockBytes
+  return write_block();
+}
+
+void CsvOutput::commit(std::size_t n, bool is_row) noexcept {
+  len_ += n;
+  if (is_row) ++block_rows_;
 }
 
 bool CsvOutput::metadata(const char* key, const char* value) noexcept {
-  if (header_done_) return false;
-  return write_meta(f_, key, value, buf_.data(), buf_.size());
+  if (header_done_ || fd_ < 0) return false;
+  if (block_rows_ > 0 && !write_block()) return false;
+  const bool ok = make_room();
+  const std::size_t n = format_meta(line(), kMaxLine, key, value);
+  if (n == 0) return false;
+  commit(n, false);
+  return ok;
 }
 
-bool CsvOutput::flush() noexcept { return f_ != nullptr && std::fflush(f_) == 0; }
+bool CsvOutput::flush() noexcept { return fd_ >= 0 && write_block(); }
 
 bool CsvOutput::close() noexcept {
-  if (f_ == nullptr) return true;
-  bool ok = std::fflush(f_) == 0;
-  if (owned_) ok = std::fclose(f_) == 0 && ok;
-  f_ = nullptr;
+  if (fd_ < 0) return true;
+  bool ok = write_block();
+  if (owned_) ok = ::close(fd_) == 0 && ok;
+  fd_ = -1;
   owned_ = false;
   return ok;
 }
+
+// ---- replay CSV ----------------------------------------------------------------------------------
 
 bool ReplayCsvWriter::open(const std::string& path, bool with_reference, std::string& error) {
   if (!open_path(path, error)) return false;
@@ -103,13 +184,19 @@ void ReplayCsvWriter::attach(std::FILE* f, bool with_reference) noexcept {
 }
 
 bool ReplayCsvWriter::header() noexcept {
-  if (f_ == nullptr) return false;
+  if (!is_open()) return false;
   if (header_done_) return true;
-  header_done_ = true;
   const char* h = with_ref_ ? "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,ref_qw,ref_qx,ref_qy,ref_qz,"
                               "moving,status\n"
                             : "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status\n";
-  return std::fputs(h, f_) >= 0;
+  (void)make_room();
+  const std::size_t n = std::strlen(h);
+  std::memcpy(line(), h, n);
+  commit(n, false);
+  // Written now: a file that cannot take its header is found at start-up, and rows are never
+  // written without one.
+  header_done_ = write_block();
+  return header_done_;
 }
 
 bool ReplayCsvWriter::write_row(double t_s, const core::Vec3f& gyr_rads, const core::Vec3f& acc_ms2,
@@ -126,14 +213,15 @@ bool ReplayCsvWriter::write_row(double t_s, const core::Vec3f& gyr_rads, const c
 }
 
 bool ReplayCsvWriter::write_row(const ReplayRow& row) noexcept {
-  if (f_ == nullptr) return false;
-  if (!header_done_ && !header()) return false;
-  char* p = buf_.data();
-  const std::size_t cap = buf_.size();
+  if (!is_open()) return false;
+  if (!header_done_ && !header()) return refuse_row();
+  const bool room_ok = make_room();
+  char* p = line();
+  const std::size_t cap = kMaxLine;
   std::size_t len = 0;
   auto room = [&] { return cap - len; };
   int k = std::snprintf(p, cap, "%.9f", row.t_s);
-  if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+  if (k < 0 || static_cast<std::size_t>(k) >= room()) return refuse_row();
   len += static_cast<std::size_t>(k);
   auto add_f = [&](float v) {
     if (room() < 2) return false;
@@ -143,21 +231,20 @@ bool ReplayCsvWriter::write_row(const ReplayRow& row) noexcept {
     len += static_cast<std::size_t>(m);
     return true;
   };
-  for (float v : row.gyr_rads) if (!add_f(v)) return false;
-  for (float v : row.acc_ms2) if (!add_f(v)) return false;
-  for (float v : row.mag_uT) if (!add_f(v)) return false;
+  for (float v : row.gyr_rads) if (!add_f(v)) return refuse_row();
+  for (float v : row.acc_ms2) if (!add_f(v)) return refuse_row();
+  for (float v : row.mag_uT) if (!add_f(v)) return refuse_row();
   if (with_ref_) {
-    for (float v : row.ref_q) if (!add_f(v)) return false;
+    for (float v : row.ref_q) if (!add_f(v)) return refuse_row();
     k = std::snprintf(p + len, room(), ",%d", row.moving == 1 ? 1 : 0);
-    if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+    if (k < 0 || static_cast<std::size_t>(k) >= room()) return refuse_row();
     len += static_cast<std::size_t>(k);
   }
   k = std::snprintf(p + len, room(), ",%u\n", static_cast<unsigned>(row.status));
-  if (k < 0 || static_cast<std::size_t>(k) >= room()) return false;
+  if (k < 0 || static_cast<std::size_t>(k) >= room()) return refuse_row();
   len += static_cast<std::size_t>(k);
-  if (std::fwrite(p, 1, len, f_) != len) return false;
-  ++rows_;
-  return true;
+  commit(len, true);
+  return room_ok;
 }
 
 
@@ -221,29 +308,108 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
 }
 
 bool EstimateCsvWriter::header() noexcept {
-  if (f_ == nullptr) return false;
+  if (!is_open()) return false;
   if (header_done_) return true;
-  header_done_ = true;
-  return std::fputs("t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags,"
-                    "bias_x_rads,bias_y_rads,bias_z_rads,mag_age_s\n",
-                    f_) >= 0;
+  static constexpr std::string_view h =
+      "t_s,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,roll_comp_deg,pitch_comp_deg,yaw_comp_deg,flags,"
+      "bias_x_rads,bias_y_rads,bias_z_rads,mag_age_s\n";
+  (void)make_room();
+  std::memcpy(line(), h.data(), h.size());
+  commit(h.size(), false);
+  header_done_ = write_block();  // at once, as ReplayCsvWriter::header()
+  return header_done_;
 }
 
 bool EstimateCsvWriter::write_row(double t_s, const core::Output& o) noexcept {
-  if (f_ == nullptr) return false;
-  if (!header_done_ && !header()) return false;
+  if (!is_open()) return false;
+  if (!header_done_ && !header()) return refuse_row();
+  const bool room_ok = make_room();
   auto d = [](float x) { return static_cast<double>(x); };
-  const int n = std::snprintf(buf_.data(), buf_.size(),
+  const int n = std::snprintf(line(), kMaxLine,
                               "%.9f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u,%.6g,%.6g,%.6g,%.4f\n", t_s,
                               d(o.q[0]), d(o.q[1]), d(o.q[2]), d(o.q[3]), d(o.euler_deg[0]), d(o.euler_deg[1]),
                               d(o.euler_deg[2]), d(o.euler_comp_deg[0]), d(o.euler_comp_deg[1]),
                               d(o.euler_comp_deg[2]), static_cast<unsigned>(o.flags), d(o.gyro_bias_rads[0]),
                               d(o.gyro_bias_rads[1]), d(o.gyro_bias_rads[2]), d(o.mag_age_s));
-  if (n < 0 || static_cast<std::size_t>(n) >= buf_.size()) return false;
-  const auto len = static_cast<std::size_t>(n);
-  if (std::fwrite(buf_.data(), 1, len, f_) != len) return false;
-  ++rows_;
-  return true;
+  if (n < 0 || static_cast<std::size_t>(n) >= kMaxLine) return refuse_row();
+  commit(static_cast<std::size_t>(n), true);
+  return room_ok;
+}
+
+// ---- one file, two names ---------------------------------------------------------------------
+
+namespace {
+
+// What a path names: the existing file (device, inode, mode), or the absolute normalised path it
+// would be created at.
+struct FileIdentity {
+  bool exists = false;
+  dev_t dev = 0;
+  ino_t ino = 0;
+  mode_t mode = 0;
+  dev_t rdev = 0;  // the device a character / block special file stands for
+  std::string path;
+};
+
+FileIdentity identity(const std::string& p) {
+  namespace fs = std::filesystem;
+  FileIdentity id;
+  struct stat st {};
+  if (p == "-" ? ::fstat(STDOUT_FILENO, &st) == 0 : ::stat(p.c_str(), &st) == 0) {
+    id.exists = true;
+    id.dev = st.st_dev;
+    id.ino = st.st_ino;
+    id.mode = st.st_mode;
+    id.rdev = st.st_rdev;
+    return id;
+  }
+  if (p == "-") {
+    id.path = p;  // "-": standard output, closed
+    return id;
+  }
+  // A dangling symlink: opening it for writing creates its target.
+  fs::path cur = p;
+  std::error_code ec;
+  for (int hops = 0; hops < 40 && fs::is_symlink(fs::symlink_status(cur, ec)); ++hops) {
+    const fs::path target = fs::read_symlink(cur, ec);
+    if (ec) break;
+    cur = target.is_absolute() ? target : cur.parent_path() / target;
+  }
+  fs::path abs = fs::absolute(cur, ec);
+  if (ec) abs = cur;
+  const fs::path norm = fs::weakly_canonical(abs, ec);
+  id.path = (ec ? abs.lexically_normal() : norm).string();
+  return id;
+}
+
+// /dev/null, /dev/zero, /dev/full: the kernel's memory character devices (major 1) keep nothing.
+bool keeps_nothing(const FileIdentity& id) { return id.exists && S_ISCHR(id.mode) && major(id.rdev) == 1; }
+
+}  // namespace
+
+bool same_file(const std::string& a, const std::string& b) {
+  const FileIdentity x = identity(a), y = identity(b);
+  if (x.exists != y.exists) return false;
+  if (!x.exists) return x.path == y.path;
+  if (x.dev != y.dev || x.ino != y.ino) return false;
+  return !keeps_nothing(x);
+}
+
+std::string check_distinct_paths(const std::vector<NamedPath>& paths) {
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    for (std::size_t j = i + 1; j < paths.size(); ++j) {
+      const NamedPath& a = paths[i];
+      const NamedPath& b = paths[j];
+      if (a.path.empty() || b.path.empty() || (!a.output && !b.output)) continue;
+      if (!same_file(a.path, b.path)) continue;
+      const std::string names = a.option + " '" + a.path + "' and " + b.option + " '" + b.path + "'";
+      if (!a.output || !b.output)
+        return names + " are the same file: the output would overwrite the input it reads; give another path";
+      return names + " are the same file: two outputs would overwrite or interleave with each other; give "
+                     "each its own path";
+    }
+  }
+  return {};
 }
 
 }  // namespace ahrs::firmware::io

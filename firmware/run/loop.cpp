@@ -1,6 +1,7 @@
 // The timed loop of `ahrs run`. No heap, no exceptions, every anomaly counted.
 #include "ahrs/firmware/run/loop.hpp"
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -173,6 +174,7 @@ bool RunLoop::on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& 
   }
   st.consecutive_failures = 0;
   process(ev, sample);
+  if (stats_.record_stopped) return false;
   if (opt_.duration_ns > 0 && stats_.samples > 0 && stats_.last_t_ns - stats_.first_t_ns >= opt_.duration_ns) {
     stats_.duration_reached = true;
     return false;
@@ -219,8 +221,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     if (ws == hal::Status::NoData) continue;
     if (!(ws == hal::Status::Timeout ? on_timeout(st, slice_ns, sample) : on_event(st, ws, ev, sample))) break;
   }
-  if (record_ && !record_->flush()) ++stats_.record_failures;
-  if (estimates_ && !estimates_->flush()) ++stats_.record_failures;
+  flush_records();
   if (sink_ && sink_->is_open()) (void)sink_->flush();
   stats_.wall_end_ns = clock_.now_ns();
 }
@@ -282,10 +283,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     if (out.flags & (1u << b)) ++stats_.est_flag_counts[b];
 
   const double t_s = static_cast<double>(s.t_ns - origin_ns_) * 1e-9;
-  // The recording keeps what the chip delivered (sensor frame, before calibration), so that it
-  // replays like the chip.
-  if (record_ && !record_->write_row(t_s, s.gyr_rads, s.acc_ms2, s.mag_uT, s.flags)) ++stats_.record_failures;
-  if (estimates_ && !estimates_->write_row(t_s, out)) ++stats_.record_failures;
+  write_records(t_s, s, out);
   if (observer_) observer_->on_sample(c, out);
 
   if (s.t_ns >= next_output_ns_) {
@@ -295,6 +293,78 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ += (behind / opt_.output_period_ns + 1) * opt_.output_period_ns;
     last_report_ = core::make_attitude_report(out, c, s.flags, origin_ns_, opt_.report);
     emit(ev, last_report_);
+  }
+}
+
+// ---- recorders ------------------------------------------------------------------------------
+
+namespace {
+// The writers' blocks go to the file at least this often (sample time), so that a failing disk is
+// seen within this time also at low sample rates.
+constexpr std::int64_t kRecordFlushNs = 200'000'000;
+
+// errno text without the heap (glibc's table; strerror() may translate).
+const char* errno_text(int e) noexcept {
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 32))
+  const char* d = strerrordesc_np(e);
+  return d != nullptr ? d : "unknown error";
+#else
+  return std::strerror(e);
+#endif
+}
+const char* errno_name(int e) noexcept {
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 32))
+  const char* n = strerrorname_np(e);
+  return n != nullptr ? n : "?";
+#else
+  (void)e;
+  return "?";
+#endif
+}
+}  // namespace
+
+void RunLoop::write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept {
+  // The recording keeps what the chip delivered (sensor frame, before calibration), so that it
+  // replays like the chip.
+  if (record_ && !record_->write_row(t_s, s.gyr_rads, s.acc_ms2, s.mag_uT, s.flags)) record_failed(*record_, "--record");
+  if (estimates_ && !estimates_->write_row(t_s, out)) record_failed(*estimates_, "--estimates");
+  if (stats_.samples == 1) records_flushed_ns_ = s.t_ns;
+  if (s.t_ns - records_flushed_ns_ >= kRecordFlushNs) {
+    records_flushed_ns_ = s.t_ns;
+    flush_records();
+  }
+}
+
+void RunLoop::flush_records() noexcept {
+  if (record_ && !record_->flush()) record_failed(*record_, "--record");
+  if (estimates_ && !estimates_->flush()) record_failed(*estimates_, "--estimates");
+}
+
+// A writer lost rows: counted; the first time for each writer, said at once (fixed buffer, one
+// fputs); with RecordErrorPolicy::Stop the run ends.
+void RunLoop::record_failed(const io::CsvOutput& w, const char* option) noexcept {
+  ++stats_.record_failures;
+  bool& reported = &w == static_cast<const io::CsvOutput*>(record_) ? record_reported_ : estimates_reported_;
+  const bool stop = record_policy_ == RecordErrorPolicy::Stop;
+  const bool say = !reported && record_report_ != nullptr;
+  if (!say && (!stop || stats_.record_stopped)) return;
+  char detail[sizeof stats_.failure - 16];
+  const int e = w.error_number();
+  std::snprintf(detail, sizeof detail, "%s %s: write failed: %s (%s) after %zu rows, %zu rows dropped%s", option,
+                w.path(), e != 0 ? errno_text(e) : "row not accepted", e != 0 ? errno_name(e) : "-",
+                w.rows_written(), w.rows_dropped(), w.torn() ? "; the file ends in a partial line, nothing more is written" : "");
+  if (say) {
+    reported = true;
+    char msg[sizeof detail + 128];
+    std::snprintf(msg, sizeof msg, "ahrs run: %s; %s\n", detail,
+                  stop ? "the run stops (--on-record-error stop)"
+                       : "the run goes on, rows are dropped while writes fail (--on-record-error stop ends it)");
+    std::fputs(msg, record_report_);
+    std::fflush(record_report_);
+  }
+  if (stop && !stats_.record_stopped) {
+    stats_.record_stopped = true;
+    fail("recording", detail);
   }
 }
 
@@ -344,8 +414,7 @@ void RunLoop::service_sink(bool hup) noexcept {
       sink_down_ = true;
       reopen_at_ns_ = clock_.now_ns() + backoff_ns_;
     }
-    if (record_ && !record_->flush()) ++stats_.record_failures;
-    if (estimates_ && !estimates_->flush()) ++stats_.record_failures;
+    flush_records();
     return;
   }
   if (!sink_down_) return;

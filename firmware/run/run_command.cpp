@@ -50,6 +50,8 @@ std::string install_signals() {
   if (sigaction(SIGHUP, &sa, nullptr) != 0) return std::string("sigaction SIGHUP: ") + std::strerror(errno);
   sa.sa_handler = SIG_IGN;  // a closed pipe / pty peer must be an error code, not a kill
   if (sigaction(SIGPIPE, &sa, nullptr) != 0) return std::string("sigaction SIGPIPE: ") + std::strerror(errno);
+  // A recording over the file size limit (RLIMIT_FSIZE): EFBIG, handled as a full disk, not a kill.
+  if (sigaction(SIGXFSZ, &sa, nullptr) != 0) return std::string("sigaction SIGXFSZ: ") + std::strerror(errno);
   return {};
 }
 
@@ -102,6 +104,21 @@ class TruthObserver final : public SampleObserver {
   core::AccuracyMetric metric_{};
   core::AccuracyMetric metric_comp_{};
 };
+
+// The summary's recording lines: rows written and dropped per writer, the last write error.
+void print_recording(std::FILE* o, const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
+  if (!rec && !est) return;
+  std::fprintf(o, "  recording      %zu sample rows, %zu estimate rows written; %zu sample rows, %zu estimate rows "
+               "dropped; %llu failed writes\n",
+               rec ? rec->rows_written() : 0, est ? est->rows_written() : 0, rec ? rec->rows_dropped() : 0,
+               est ? est->rows_dropped() : 0,
+               static_cast<unsigned long long>((rec ? rec->write_failures() : 0) + (est ? est->write_failures() : 0)));
+  for (const io::CsvOutput* w : {static_cast<const io::CsvOutput*>(rec), static_cast<const io::CsvOutput*>(est)})
+    if (w != nullptr && w->error_number() != 0)
+      std::fprintf(o, "                 %s %s: last write error: %s%s\n", w == rec ? "--record" : "--estimates",
+                   w->path(), std::strerror(w->error_number()),
+                   w->torn() ? " (the file ends in a partial line: it is not a regular file)" : "");
+}
 
 void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
                    const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
@@ -157,10 +174,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
                static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
                static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
-  if (rec || est)
-    std::fprintf(o, "  recording      %zu sample rows, %zu estimate rows, %llu write failures\n",
-                 rec ? rec->rows_written() : 0, est ? est->rows_written() : 0,
-                 static_cast<unsigned long long>(s.record_failures));
+  print_recording(o, rec, est);
   if (truth) {
     const core::BroadRmse r = truth->raw().broad();
     const core::BroadRmse c = truth->comp().broad();
@@ -193,6 +207,8 @@ struct Cli {
   int baud = 0, sysid = 0, compid = 0, sched_fifo = 0, cpu = -1;
   std::uint64_t seed = 0;
   bool realtime = false, mlock = false, no_mag_hold = false;
+  std::string on_record_error;
+  CLI::Option* o_record_error{};
   CLI::Option *o_device{}, *o_drdy{}, *o_proto{}, *o_serial{}, *o_baud{}, *o_rate{}, *o_att{}, *o_sample_rate{},
       *o_estimator{}, *o_params{}, *o_duration{}, *o_realtime{}, *o_sysid{}, *o_compid{}, *o_fifo{}, *o_nohold{},
       *o_mlock{}, *o_cpu{}, *o_synth{}, *o_seed{}, *o_rest{};
@@ -240,6 +256,10 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
   c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
   app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
   app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+  c.o_record_error = app.add_option("--on-record-error", c.on_record_error,
+      "continue | stop: what a failed write of --record / --estimates (disk full) does. continue (default): "
+      "reported at once, the file keeps whole lines, dropped rows are counted, attitude keeps streaming; "
+      "stop: the run ends (exit 1). Either way the same file may not be named twice (exit 2)");
 }
 
 void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
@@ -306,6 +326,11 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
     else if (c.attitude == "raw") cfg.attitude = AttitudeSource::Raw;
     else return "--attitude: expected compensated or raw, found '" + c.attitude + "'";
   }
+  if (*c.o_record_error) {
+    if (c.on_record_error == "continue") cfg.stop_on_record_error = false;
+    else if (c.on_record_error == "stop") cfg.stop_on_record_error = true;
+    else return "--on-record-error: expected continue or stop, found '" + c.on_record_error + "'";
+  }
   if (!(err = apply_numbers(c, cfg)).empty()) return err;
   if (*c.o_realtime) cfg.realtime = true;
   if (*c.o_mlock) cfg.mlockall = true;
@@ -316,6 +341,18 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   const std::string_view perr = core::validate_params(cfg.estimator);
   if (!perr.empty()) return "estimator parameters: " + std::string(perr);
   return {};
+}
+
+// Two outputs on one file, or an output on a file the run reads: refused before anything is opened.
+std::string check_output_paths(const Cli& c, const RunConfig& cfg) {
+  std::vector<io::NamedPath> p;
+  if (!cfg.device.synthetic()) p.push_back({"--device", cfg.device.path, false});
+  p.push_back({"--config", c.config_path, false});
+  p.push_back({"--params", cfg.params_file.empty() ? c.params_path : cfg.params_file, false});
+  if (cfg.protocols.any()) p.push_back({"--serial", cfg.serial, true});
+  p.push_back({"--record", cfg.record, true});
+  p.push_back({"--estimates", cfg.estimates, true});
+  return io::check_distinct_paths(p);
 }
 
 // The recorders of --record / --estimates, with their metadata. "" or the error.
@@ -330,14 +367,14 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
         !recorder.metadata("rate_hz", rate) || !recorder.metadata("frame", "sensor (accel/gyro axes)") ||
         !recorder.metadata("units", "t_s s, gyr rad/s, acc m/s^2, mag uT, status = SampleFlag bits") ||
         !recorder.metadata(io::kMagHoldKey, cfg.mag_hold ? "true" : "false") || !recorder.header())
-      return "--record " + cfg.record + ": write failed";
+      return "--record " + cfg.record + ": write failed: " + std::strerror(recorder.error_number());
   }
   if (!cfg.estimates.empty()) {
     if (!estimates.open(cfg.estimates, err)) return "--estimates: " + err;
     if (!estimates.standard_metadata(cfg.estimator, dev.description.c_str()) ||
         !estimates.metadata("frame", "body (the sensor axes turned by the [mount] matrix) -> ENU, magnetic north") ||
         !estimates.header())
-      return "--estimates " + cfg.estimates + ": write failed";
+      return "--estimates " + cfg.estimates + ": write failed: " + std::strerror(estimates.error_number());
   }
   return {};
 }
@@ -409,6 +446,7 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (sink.sink) loop.set_sink(sink.sink.get());
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
+  loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
   std::unique_ptr<TruthObserver> truth;
   if (dev.sim) {
     truth = std::make_unique<TruthObserver>(*dev.sim, cfg.mount, p.loop->options().report.frame);
@@ -439,6 +477,7 @@ int cmd_run(int argc, char** argv) {
   std::string err;
   if (!cli.config_path.empty()) err = load_config_file(cli.config_path, cfg);
   if (err.empty()) err = apply_overrides(cli, cfg);
+  if (err.empty()) err = check_output_paths(cli, cfg);
   if (!err.empty()) {
     std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
     return 2;

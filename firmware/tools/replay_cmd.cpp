@@ -294,6 +294,12 @@ int cmd_replay(int argc, char** argv) {
     std::fprintf(stderr, "%s: --json and --out - both write to stdout; choose one\n", prog);
     return 2;
   }
+  if (const std::string e = io::check_distinct_paths(
+          {{"FILE", o.file, false}, {"--params", o.params_path, false}, {"--out", o.out_path, true}});
+      !e.empty()) {
+    std::fprintf(stderr, "%s: %s\n", prog, e.c_str());
+    return 2;
+  }
   core::EstimatorParams p;
   std::string source, error;
   if (!tools::resolve_params(o.params_path, o.estimator, o.regulator, p, source, error)) {

@@ -22,6 +22,12 @@ if(NOT CMAKE_CROSSCOMPILING)
   add_test(NAME firmware.e2e.stream_late_error
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/roundtrip_test.sh late-error $<TARGET_FILE:ahrs> ${_fw_work}/late_error)
   set_tests_properties(firmware.e2e.stream_late_error PROPERTIES LABELS firmware TIMEOUT 120)
+  # a recording that cannot grow (ulimit -f; a tmpfs when root), and outputs on one file
+  foreach(mode disk paths)
+    add_test(NAME firmware.e2e.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
+    set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
+  endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
@@ -37,3 +43,8 @@ if(NOT CMAKE_CROSSCOMPILING)
   set_tests_properties(firmware.interop.mavlink firmware.interop.gpsd firmware.interop.reopen
     PROPERTIES RESOURCE_LOCK ahrs_pty)
 endif()
+# the recorders on a file that cannot grow (RLIMIT_FSIZE), and two names of one output file
+ahrs_add_test(firmware_output_files_test
+  SOURCES test_record_errors.cpp test_same_file.cpp
+  LIBS ahrs_firmware
+  LABELS firmware unit)

@@ -7,6 +7,11 @@
 #                                      streaming to the end of --duration, < 0.6 s of samples lost; both
 #                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
 #   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % (ekf) / 8 % (robust) total RMSE
+#   e2e_test.sh disk    AHRS WORKDIR   recording to a file that cannot grow past 64 KiB (ulimit -f; as root
+#                                      also a 64 KiB tmpfs): reported once at once, whole lines, rows written +
+#                                      dropped = samples, telemetry complete; --on-record-error stop ends it
+#   e2e_test.sh paths   AHRS WORKDIR   two outputs (or an output and an input) on one file, by name, hard
+#                                      link or symlink: exit 2 naming both options, nothing overwritten
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -153,6 +158,73 @@ broad)
   [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
   echo "OK: $n runs within their tolerance"
   ;;
-*) echo "usage: $0 sigterm|config|rate|reset|broad AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
+disk)
+  # disk_case LABEL DIR [ULIMIT_KIB]: 20 s at 200 Hz, text on a pipe, the recording in DIR
+  disk_case() {
+    local label=$1 dir=$2 lim=${3:-unlimited}
+    rm -f "$dir/rec.csv" "$dir/est.csv" run.log
+    local lines
+    lines=$( (ulimit -f "$lim"; exec "$ahrs" run --duration 20 --protocol text --serial - --record "$dir/rec.csv" \
+               --estimates "$dir/est.csv" 2>run.log) | grep -c '^t=')
+    grep -q "ended by duration reached" run.log || fail "$label: the run did not go on to its duration"
+    [ "$lines" = 1001 ] || fail "$label: $lines text lines on stdout, expected 1001 (attitude keeps streaming)"
+    [ "$(grep -c 'write failed' run.log)" = 2 ] || fail "$label: expected one failure line per writer"
+    grep -q "^ahrs run: --record $dir/rec.csv: write failed: $4" run.log || fail "$label: no '$4' for --record"
+    local w d
+    read -r w d < <(sed -n 's/^  recording *\([0-9]*\) sample rows, [0-9]* estimate rows written; \([0-9]*\) sample.*/\1 \2/p' run.log)
+    [ -n "$w" ] && [ $((w + d)) = 4001 ] || fail "$label: rows written $w + dropped $d != 4001 samples"
+    [ "$(grep -vc '^#' "$dir/rec.csv")" = $((w + 1)) ] || fail "$label: rec.csv does not hold the $w rows written"
+    for f in rec.csv est.csv; do
+      [ "$(tail -c 1 "$dir/$f" | od -An -c | tr -d ' ')" = '\n' ] || fail "$label: $f ends mid-line"
+    done
+    "$ahrs" replay "$dir/rec.csv" -q >/dev/null || fail "$label: rec.csv does not replay"
+    echo "ok: $label: $w rows written, $d dropped, reported at once: $(grep -m1 'write failed' run.log)"
+  }
+  disk_case "ulimit -f 64" . 64 "File too large (EFBIG)"
+  rm -f rec.csv est.csv run.log
+  n=$( (ulimit -f 64; exec "$ahrs" run --duration 20 --protocol text --serial - --record rec.csv \
+          --on-record-error stop 2>run.log) | grep -c '^t=')
+  rc=${PIPESTATUS[0]}
+  grep -q "ended by failure" run.log && grep -q "FAILED         recording: --record rec.csv: write failed" run.log \
+    || fail "--on-record-error stop: the run did not end on the failure"
+  [ "$n" -lt 1001 ] || fail "--on-record-error stop: $n text lines, the run went on"
+  echo "ok: --on-record-error stop ends the run after $n text lines"
+  if [ "$(id -u)" = 0 ] && mkdir -p tmpfs && mount -t tmpfs -o size=64k ahrs-e2e "$PWD/tmpfs" 2>/dev/null; then
+    trap 'umount "$PWD/tmpfs" 2>/dev/null' EXIT
+    disk_case "64 KiB tmpfs" "$PWD/tmpfs" unlimited "No space left on device (ENOSPC)"
+  else
+    echo "skipped: a real 64 KiB tmpfs (needs root and mount)"
+  fi
+  echo "OK"
+  ;;
+paths)
+  printf '# rate_hz: 200\nt_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status\n' >in.csv
+  awk 'BEGIN { for (i = 0; i < 100; i++) printf "%.3f,0,0,0,0,0,9.81,20,0,-40,1\n", i * 0.005 }' >>in.csv
+  sum=$(md5sum in.csv)
+  rm -f a.csv link.csv hard.csv dangling.csv target.csv
+  ln -s in.csv link.csv; ln in.csv hard.csv; ln -s target.csv dangling.csv
+  refuse() {  # refuse EXPECTED_TEXT ARGS...
+    local want=$1; shift
+    "$ahrs" "$@" 2>err.txt | cat >/dev/null  # stdout a pipe: "-" is not /dev/null
+    local rc=${PIPESTATUS[0]}
+    [ "$rc" = 2 ] || fail "ahrs $*: exit $rc, expected 2 ($(cat err.txt))"
+    grep -qF -- "$want" err.txt || fail "ahrs $*: message '$(cat err.txt)' lacks '$want'"
+    echo "ok: $(cat err.txt)"
+  }
+  refuse "FILE 'in.csv' and --out 'in.csv' are the same file" replay in.csv --out in.csv
+  refuse "FILE 'in.csv' and --out 'link.csv' are the same file" replay in.csv --out link.csv
+  refuse "FILE 'hard.csv' and --out 'in.csv' are the same file" replay hard.csv --out in.csv
+  refuse "--record 'a.csv' and --estimates 'a.csv' are the same file" run --duration 1 --record a.csv --estimates a.csv
+  refuse "--serial 'a.csv' and --record './a.csv' are the same file" run --duration 1 --serial a.csv --record ./a.csv
+  refuse "--record 'dangling.csv' and --estimates 'target.csv' are the same file" run --duration 1 --protocol none \
+    --record dangling.csv --estimates target.csv
+  refuse "--device 'in.csv' and --record 'link.csv' are the same file" run --device sim-spi:in.csv --record link.csv
+  refuse "--serial '-' and --estimates '-' are the same file" run --duration 1 --estimates -
+  [ "$(md5sum in.csv)" = "$sum" ] || fail "in.csv was changed"
+  [ ! -e a.csv ] && [ ! -e target.csv ] || fail "an output was opened before the refusal"
+  "$ahrs" run --duration 1 --protocol none --record a.csv --estimates b.csv 2>/dev/null || fail "distinct paths refused"
+  echo "OK"
+  ;;
+*) echo "usage: $0 sigterm|config|rate|reset|broad|disk|paths AHRS WORKDIR [BROAD_DIR]"; exit 2 ;;
 esac
 exit 0

@@ -11,6 +11,7 @@
 #include <csignal>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
@@ -22,6 +23,7 @@
 #include "ahrs/hal/data_ready.hpp"
 
 namespace ahrs::firmware::io {
+class CsvOutput;
 class ReplayCsvWriter;
 class EstimateCsvWriter;
 }  // namespace ahrs::firmware::io
@@ -148,7 +150,8 @@ struct LoopStats {
   std::uint64_t reopen_attempts = 0;
   std::uint64_t reopens = 0;           // successful reopen after a failure
   std::uint64_t hup_reopens = 0;       // SIGHUP-requested reopens
-  std::uint64_t record_failures = 0;   // recorder / estimate writer failures
+  std::uint64_t record_failures = 0;   // recorder / estimate writer calls that lost rows
+  bool record_stopped = false;         // a lost row ended the run (RecordErrorPolicy::Stop)
   std::uint64_t est_flag_counts[core::kOutputFlagCount] = {};  // per OutputFlag bit: steps with it set
   core::Vec3f gyro_bias_rads{};  // the estimator's gyro bias at the last sample [rad/s]
   std::int64_t first_t_ns = 0;
@@ -167,6 +170,10 @@ struct LoopSignals {
   volatile std::sig_atomic_t stop = 0;
   volatile std::sig_atomic_t hup = 0;
 };
+
+// What a failed write of --record / --estimates does to the run: the loop goes on (the writer keeps
+// its file whole-lined and counts the rows it drops; attitude keeps streaming) or ends (failed).
+enum class RecordErrorPolicy : std::uint8_t { Continue, Stop };
 
 // Called for every stepped sample (tests and the accuracy summary); must not allocate.
 class SampleObserver {
@@ -189,6 +196,11 @@ class RunLoop final : private MessageOut {
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
   void set_recorder(io::ReplayCsvWriter* w) noexcept { record_ = w; }
   void set_estimates(io::EstimateCsvWriter* w) noexcept { estimates_ = w; }
+  // The first failed write of each writer is reported at once on `report` (null: not reported).
+  void set_record_errors(RecordErrorPolicy policy, std::FILE* report) noexcept {
+    record_policy_ = policy;
+    record_report_ = report;
+  }
   void set_observer(SampleObserver* o) noexcept { observer_ = o; }
 
   // Runs until a stop signal, the duration, the end of the source, or persistent failure.
@@ -222,6 +234,9 @@ class RunLoop final : private MessageOut {
   void message(std::span<const std::uint8_t> bytes) noexcept override;
   void service_sink(bool hup) noexcept;
   void fail(const char* what, const char* detail) noexcept;
+  void write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept;
+  void flush_records() noexcept;
+  void record_failed(const io::CsvOutput& w, const char* option) noexcept;
 
   LoopOptions opt_;
   hal::Clock& clock_;
@@ -236,6 +251,11 @@ class RunLoop final : private MessageOut {
   io::ReplayCsvWriter* record_ = nullptr;
   io::EstimateCsvWriter* estimates_ = nullptr;
   SampleObserver* observer_ = nullptr;
+  RecordErrorPolicy record_policy_ = RecordErrorPolicy::Continue;
+  std::FILE* record_report_ = stderr;
+  bool record_reported_ = false;     // --record's first failure printed
+  bool estimates_reported_ = false;  // --estimates' first failure printed
+  std::int64_t records_flushed_ns_ = 0;  // sample time of the last flush of the writers
 
   LoopStats stats_{};
   LatencyHistogram latency_{};
