@@ -229,7 +229,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
 void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept {
   // Duplicates and time going backwards are counted and not stepped (the conditioner says which):
   // a repeated sample carries no new information and a non-positive dt has no meaning.
-  core::ConditionedSample c;
+  core::ConditionedSample& c = cond_;  // a member: no per-sample initialisation
   const core::Conditioned verdict = conditioner_.condition(sensor_sample(s), c);
   if (verdict == core::Conditioned::Duplicate) {
     ++stats_.duplicates;

@@ -244,6 +244,7 @@ class RunLoop final : private MessageOut {
   ImuSource& imu_;
   core::Estimator& est_;
   core::SampleConditioner conditioner_{};
+  core::ConditionedSample cond_{};  // the conditioner's product of the current sample
   std::array<Encoder*, kMaxEncoders> encoders_{};
   std::size_t n_encoders_ = 0;
   char config_error_[160] = {};
