@@ -98,6 +98,7 @@ long long plain_count(std::string_view item, std::string_view key) {
   const std::string_view num = item.substr(key.size() + 1);
   unsigned long long v = 0;
   const auto r = std::from_chars(num.data(), num.data() + num.size(), v);
+  if (r.ec == std::errc::result_out_of_range && r.ptr == num.data() + num.size()) return -3;
   if (r.ec != std::errc{} || r.ptr != num.data() + num.size()) return -2;  // not a plain number
   return v > 0xFFFFFFFFull ? -3 : static_cast<long long>(v);
 }

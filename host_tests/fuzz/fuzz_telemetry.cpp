@@ -172,7 +172,9 @@ void check_number(const std::string& text, double v, int decimals, double rel_to
   double got = 0.0;
   AHRS_FUZZ_CHECK(parse_fixed(text, decimals, got), what + ": '" + text + "' is not a number with " +
                                                         std::to_string(decimals) + " decimals");
-  const double tol = 0.5 * std::pow(10.0, -decimals) * (1.0 + 1e-9) + std::fabs(v) * rel_tol;
+  // Half a unit of the last decimal (a tie rounds either way), plus the double rounding of the
+  // parse and the float scaling of the encoder (rel_tol).
+  const double tol = 0.5 * std::pow(10.0, -decimals) * (1.0 + 1e-9) + std::fabs(v) * (rel_tol + 1e-15);
   AHRS_FUZZ_CHECK(std::fabs(got - v) <= tol, what + ": '" + text + "' for " + str(v));
 }
 

@@ -17,6 +17,8 @@ int fuzz_replay_csv_gzip(const std::uint8_t* data, std::size_t size);
 int fuzz_run_config(const std::uint8_t* data, std::size_t size);
 // io::parse_params_text; what parses formats and parses back to the same text.
 int fuzz_params(const std::uint8_t* data, std::size_t size);
+// io::parse_calibration_text; what parses formats and parses back to the same text.
+int fuzz_calibration(const std::uint8_t* data, std::size_t size);
 // run::parse_device, parse_drdy, parse_protocols, parse_fault_spec on the same string.
 int fuzz_cli_specs(const std::uint8_t* data, std::size_t size);
 // A random core::AttitudeReport through MAVLink, NMEA, text and the registered encoders, decoded by
