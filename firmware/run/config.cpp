@@ -293,7 +293,10 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"protocol", string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); })},
       {"serial", string(c.serial)},
       {"baud", one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600})},
-      {"rate_hz", number(c.output_rate_hz, ranges::kOutputRateHz)},
+      {"rate_hz", [&c](const toml::node& n) {
+         c.output_rate_given = true;
+         return number(c.output_rate_hz, ranges::kOutputRateHz)(n);
+       }},
       {"attitude", choice(c.attitude, {{"compensated", AttitudeSource::Compensated}, {"raw", AttitudeSource::Raw}})},
       {"reopen_backoff_min_s", number(c.reopen_backoff_min_s, ranges::kBackoffMinS)},
       {"reopen_backoff_max_s", number(c.reopen_backoff_max_s, ranges::kBackoffMaxS)},
@@ -493,8 +496,13 @@ std::string check_chip_rate(double hz) {
 std::string validate(const RunConfig& c) {
   if (!c.device.simulated() && !c.protocols.any() && c.estimates.empty() && c.record.empty())
     return "nothing to output: no --protocol, --estimates or --record (a simulated device prints its summary)";
-  if (c.output_rate_hz > c.sample_rate_hz && !c.device.simulated())
-    return "output rate " + fmt_num(c.output_rate_hz) + " Hz is above the sample rate " + fmt_num(c.sample_rate_hz) + " Hz";
+  // Telemetry is decimated from the samples. A recording's own rate is checked when it is read.
+  const bool timer = c.drdy.kind == DrdyKind::Timer;
+  const double rate = timer ? c.drdy.timer_rate_hz : c.sample_rate_hz;
+  if (c.protocols.any() && c.output_rate_given && c.output_rate_hz > rate &&
+      (timer || !c.device.simulated() || c.device.synthetic()))
+    return "output rate " + fmt_num(c.output_rate_hz) + " Hz is above the sample rate " + fmt_num(rate) +
+           " Hz (telemetry is decimated from the samples)";
   if (c.reopen_backoff_min_s > c.reopen_backoff_max_s) return "output.reopen_backoff_min_s is above reopen_backoff_max_s";
   if (c.realtime && !c.device.simulated()) return "--realtime applies to simulated devices only (a real chip is always real time)";
   if (c.drdy.kind == DrdyKind::Gpio && c.device.simulated()) return "--drdy gpio: needs a real device (i2c: or spi:)";

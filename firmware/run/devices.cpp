@@ -199,20 +199,33 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
   const DeviceSpec& d = cfg.device;
   double rate = cfg.drdy.kind == DrdyKind::Timer ? cfg.drdy.timer_rate_hz : cfg.sample_rate_hz;
   std::string err;
+  auto input_error = [&dev](const std::string& e) {
+    dev.input_error = true;
+    return e;
+  };
   if (d.simulated()) err = open_sim_source(cfg, rate, dev.recording, dev.description, im.sim);
-  if (!err.empty()) return err;
+  if (!err.empty()) return input_error(err);
   hal::Clock& clock = select_clocks(cfg, dev);
 
   drivers::Mpu9250Config mc = chip_config(cfg);
   // A recording keeps its own rate; the chip runs at the nearest divider.
   err = set_sample_rate(rate, !d.simulated() || d.synthetic(), mc);
-  if (!err.empty()) return err;
+  if (!err.empty()) return input_error(err);
   dev.sample_rate_hz = rate;
+  // Telemetry is decimated from the samples (a recording's rate is known only now).
+  if (cfg.protocols.any() && cfg.output_rate_given && cfg.output_rate_hz > rate)
+    return input_error("--output-rate " + fmt(cfg.output_rate_hz) + " Hz is above the sample rate " + fmt(rate) +
+                       " Hz of " + dev.description + " (telemetry is decimated from the samples)");
 
   hal::RegisterBus* bus = nullptr;
-  if (d.simulated()) err = open_simulated(cfg, rate, clock, dev, bus);
-  else if (!cfg.inject.empty()) err = "--inject works on simulated devices only";
-  else err = open_bus(d, im, bus);
+  if (d.simulated()) {
+    err = open_simulated(cfg, rate, clock, dev, bus);
+    if (!err.empty()) return input_error(err);  // --inject errors: the chip itself cannot fail here
+  } else if (!cfg.inject.empty()) {
+    return input_error("--inject works on simulated devices only");
+  } else {
+    err = open_bus(d, im, bus);
+  }
   if (!err.empty()) return err;
 
   err = start_driver(cfg, mc, *bus, clock, dev);

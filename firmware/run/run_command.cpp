@@ -1,10 +1,13 @@
 // `ahrs run`: config + command line, device start-up, real-time options, signals, the loop,
 // and the summary on stderr.
 #include <CLI/CLI.hpp>
+
+#include "ahrs/firmware/cli_error.hpp"
 #include <sched.h>
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <csignal>
@@ -312,7 +315,7 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   std::string err;
   if (!c.params_path.empty() && *c.o_params) {
     cfg.estimator = io::default_params();
-    if (!io::load_params_file(c.params_path, cfg.estimator, err)) return err;
+    if (!io::load_params_file(c.params_path, cfg.estimator, err)) return "--params: " + err;
   }
   if (*c.o_estimator && !core::parse_estimator_kind(c.estimator_name, cfg.estimator.kind))
     return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + c.estimator_name + "'";
@@ -332,6 +335,7 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
     else return "--on-record-error: expected continue or stop, found '" + c.on_record_error + "'";
   }
   if (!(err = apply_numbers(c, cfg)).empty()) return err;
+  if (*c.o_rate) cfg.output_rate_given = true;
   if (*c.o_realtime) cfg.realtime = true;
   if (*c.o_mlock) cfg.mlockall = true;
   if (*c.o_nohold) cfg.mag_hold = false;
@@ -412,11 +416,13 @@ int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& de
 }
 
 void print_start(const RunConfig& cfg, const DeviceStack& dev) {
-  std::string protocols;
-  for (const std::string& n : cfg.protocols.names) protocols += n + " ";
-  std::fprintf(stderr, "ahrs run: %s, %.1f Hz, output %sat %.1f Hz to %s\n", dev.description.c_str(),
-               dev.sample_rate_hz, protocols.c_str(), cfg.output_rate_hz,
-               cfg.protocols.any() ? cfg.serial.c_str() : "(none)");
+  std::string protocols;  // "mavlink,nmea": one space between fields, none doubled
+  for (const std::string& n : cfg.protocols.names) protocols += (protocols.empty() ? "" : ",") + n;
+  if (cfg.protocols.any())
+    std::fprintf(stderr, "ahrs run: %s, %g Hz, output %s at %g Hz to %s\n", dev.description.c_str(),
+                 dev.sample_rate_hz, protocols.c_str(), std::min(cfg.output_rate_hz, dev.sample_rate_hz), cfg.serial.c_str());
+  else
+    std::fprintf(stderr, "ahrs run: %s, %g Hz, no telemetry output\n", dev.description.c_str(), dev.sample_rate_hz);
 }
 
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
@@ -428,7 +434,11 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   std::string err;
   if (!(err = install_signals()).empty()) return fail(err);
   DeviceStack dev;
-  if (!(err = open_device(cfg, dev)).empty()) return fail(err);
+  if (!(err = open_device(cfg, dev)).empty()) {
+    if (!dev.input_error) return fail(err);
+    std::fprintf(stderr, "%s: %s\n", prog, err.c_str());
+    return 2;  // a usage / input-file error, as in `ahrs replay`
+  }
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {
     hal::SinkOptions so;
@@ -472,7 +482,7 @@ int cmd_run(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   std::string err;
   if (!cli.config_path.empty()) err = load_config_file(cli.config_path, cfg);

@@ -10,6 +10,8 @@
 //   instructions/sample = (Ir(N2) - Ir(N1)) / (N2 - N1)
 // (scripts/callgrind-step does exactly that).
 #include <CLI/CLI.hpp>
+
+#include "ahrs/firmware/cli_error.hpp"
 #include <array>
 #include <chrono>
 #include <cstdint>
@@ -48,7 +50,7 @@ int cmd_bench(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   core::EstimatorParams params;
   if (estimator == "default") {

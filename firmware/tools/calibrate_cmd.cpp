@@ -3,6 +3,8 @@
 // keeping the other sections of an existing FILE.
 #include <CLI/CLI.hpp>
 
+#include "ahrs/firmware/cli_error.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <ctime>
@@ -135,7 +137,7 @@ int cmd_calibrate(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   std::string err;
   io::CalibrationFile file;

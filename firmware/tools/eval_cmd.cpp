@@ -1,5 +1,7 @@
 // ahrs eval DIR|FILES... [--estimator ekf|ekf+comp] [--params FILE] [--regulator R] [--markdown] [--json]
 #include <CLI/CLI.hpp>
+
+#include "ahrs/firmware/cli_error.hpp"
 #include <algorithm>
 #include <cstdio>
 #include <string>
@@ -289,7 +291,7 @@ int cmd_eval(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   const char* prog = argv[0];
   core::EstimatorParams base;

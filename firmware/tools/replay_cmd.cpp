@@ -1,5 +1,7 @@
 // ahrs replay FILE [--estimator ekf|ekf+comp] [--params FILE] [--out EST.csv] [--json] ...
 #include <CLI/CLI.hpp>
+
+#include "ahrs/firmware/cli_error.hpp"
 #include <cstdio>
 #include <string>
 #include <unistd.h>
@@ -286,8 +288,7 @@ int cmd_replay(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   const char* prog = argv[0];
   if (o.json && o.out_path == "-") {

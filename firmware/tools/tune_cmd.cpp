@@ -1,5 +1,7 @@
 // ahrs tune FILES...|DIR [--out PARAMS.toml] [--cross-validate] [--ekf] ...
 #include <CLI/CLI.hpp>
+
+#include "ahrs/firmware/cli_error.hpp"
 #include <algorithm>
 #include <cmath>
 #include <iterator>
@@ -496,7 +498,7 @@ int cmd_tune(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    return cli_parse_error(app, e, argv[0]);
   }
   const char* prog = argv[0];
   if (const int rc = check_search_options(prog, o); rc != 0) return rc;

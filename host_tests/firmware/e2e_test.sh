@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # End-to-end tests of the `ahrs run` binary on the simulated chip.
 #   e2e_test.sh sigterm AHRS WORKDIR   SIGTERM mid-run: exit 0, summary printed, recordings complete
-#   e2e_test.sh config  AHRS WORKDIR   config errors name file:line:column and the allowed range (exit 2)
-#   e2e_test.sh rate    AHRS WORKDIR   output count and rate (decimation), both buses
+#   e2e_test.sh config  AHRS WORKDIR   config errors name file:line:column and the allowed range (exit 2);
+#                                      exit code + message of usage / input errors, CLI11 prefixes, start-up line
+#   e2e_test.sh rate    AHRS WORKDIR   output count and rate (decimation), both buses; 4, 10, 16.7 Hz start and stream
 #   e2e_test.sh reset   AHRS WORKDIR   chip reset mid-run (--inject reset-at:4): detected, reconfigured,
 #                                      streaming to the end of --duration, < 0.6 s of samples lost; both
 #                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
@@ -63,6 +64,47 @@ config)
   [ $? = 2 ] && grep -q "timer rate must be" err.txt || fail "bad --drdy: $(cat err.txt)"
   "$ahrs" run --protocol json >/dev/null 2>err.txt
   [ $? = 2 ] && grep -q "protocol 'json'" err.txt || fail "bad --protocol: $(cat err.txt)"
+  # exit code + exact message: usage / configuration / input-file errors 2, runtime failures 1
+  printf '[device]\nsample_rate_hz = 300\n' >divider.toml
+  printf 't_s,gyr_x\n' >bad.csv
+  expect() {  # expect RC MESSAGE ARGS...: exit code and the whole first line of stderr
+    local rc_want=$1 msg=$2
+    shift 2
+    "$ahrs" "$@" >/dev/null 2>err.txt
+    local rc=$?
+    [ "$rc" = "$rc_want" ] || fail "ahrs $*: exit $rc, expected $rc_want ($(cat err.txt))"
+    [ "$(head -n 1 err.txt)" = "$msg" ] || fail "ahrs $*: message '$(head -n 1 err.txt)', expected '$msg'"
+    echo "ok: exit $rc: $msg"
+  }
+  expect 2 "ahrs run: divider.toml:2:18: device.sample_rate_hz: 300 Hz is not 1000/(1+N) Hz for an integer N (nearest: 333.333 Hz with SMPLRT_DIV 2)" \
+    run --config divider.toml
+  expect 2 "ahrs run: --sample-rate: 16.7 Hz is not 1000/(1+N) Hz for an integer N (nearest: 16.6667 Hz with SMPLRT_DIV 59)" \
+    run --sample-rate 16.7
+  expect 2 "ahrs run: --inject 'bogus:1': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS" \
+    run --inject bogus:1 --duration 1
+  expect 2 "ahrs run: --device: /nonexistent.csv: cannot open: No such file or directory" run --device sim-spi:/nonexistent.csv
+  "$ahrs" replay /nonexistent.csv >/dev/null 2>err.txt
+  [ $? = 2 ] && grep -qx "ahrs replay: /nonexistent.csv: cannot open: No such file or directory" err.txt \
+    || fail "replay of a missing file: $(cat err.txt)"
+  expect 2 "ahrs run: --device: bad.csv:1:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: gyr_y, gyr_z, acc_x, acc_y, acc_z, mag_x, mag_y, mag_z" \
+    run --device sim-i2c:bad.csv
+  expect 2 "ahrs run: --output-rate: -1e-09 is out of range (0, 1000]" run --output-rate -1e-9
+  expect 2 "ahrs run: --duration: inf is out of range [0, 1e+09]" run --duration inf
+  expect 2 "ahrs run: output rate 300 Hz is above the sample rate 200 Hz (telemetry is decimated from the samples)" \
+    run --output-rate 300
+  expect 2 "ahrs run: --params: /nonexistent.toml: cannot open: No such file or directory" run --params /nonexistent.toml
+  for cmd in run replay eval tune bench; do
+    "$ahrs" $cmd --no-such-option >/dev/null 2>err.txt
+    rc=$?
+    [ "$rc" = 2 ] || fail "ahrs $cmd --no-such-option: exit $rc"
+    grep -q "^ahrs $cmd: " err.txt || fail "ahrs $cmd: CLI11 error without the 'ahrs $cmd:' prefix: $(cat err.txt)"
+    grep -v "^ahrs $cmd: " err.txt | grep -q . && fail "ahrs $cmd: unprefixed line in: $(cat err.txt)"
+  done
+  echo "ok: CLI11 errors of run, replay, eval, tune, bench carry the command prefix (exit 2)"
+  "$ahrs" run --duration 0.1 --protocol nmea,text --serial /dev/null 2>err.txt || fail "start-up line run"
+  [ "$(head -n 1 err.txt)" = "ahrs run: sim-spi:synthetic (seed 1), 200 Hz, output nmea,text at 50 Hz to /dev/null" ] \
+    || fail "start-up line: '$(head -n 1 err.txt)'"
+  grep -q "  " <(head -n 1 err.txt) && fail "double space in the start-up line"
   echo "OK"
   ;;
 rate)
@@ -86,6 +128,21 @@ rate)
   [ $((samples + missed)) -ge 2000 ] && [ $((samples + missed)) -le 2002 ] || fail "samples $samples + missed $missed"
   grep -q "data_ready_missed=$missed" run.log || fail "driver health does not show the same misses"
   echo "OK: injected drdy misses: $missed counted, $samples stepped"
+  # 4 .. 16.7 Hz: start-up (AK8963 through SLV4) and streaming on both buses
+  for bus in sim-spi sim-i2c; do
+    for r in 4:249 10:99 16.6667:59; do
+      rate=${r%%:*} n=$(( ${r#*:} ))
+      rm -f run.log
+      "$ahrs" run --device "$bus:synthetic" --sample-rate "$rate" --duration 30 --protocol text --serial out.txt 2>run.log \
+        || fail "$bus at $rate Hz: exit $?"
+      samples=$(sed -n 's/^  samples *\([0-9]*\) stepped.*/\1/p' run.log)
+      want=$(( 30 * 1000 / (1 + n) + 1 ))
+      [ "$samples" -ge $((want - 1)) ] && [ "$samples" -le $((want + 1)) ] || fail "$bus at $rate Hz: $samples samples, expected $want"
+      grep -q " resets=0 " run.log && grep -q "bad_register=0 " run.log || fail "$bus at $rate Hz: reconfigured"
+      head -n 1 run.log | grep -q "output text at $rate Hz" || fail "$bus at $rate Hz: start-up line $(head -n 1 run.log)"
+      echo "ok: $bus at $rate Hz: $samples samples, no reconfiguration"
+    done
+  done
   ;;
 reset)
   # bound: one reset costs less than 0.6 s of samples (120 at 200 Hz, 600 at 1 kHz)

@@ -90,6 +90,8 @@ struct RunConfig {
   std::string serial = "-";
   int baud = 115200;
   double output_rate_hz = 50.0;   // decimated from the loop rate
+  bool output_rate_given = false; // set in the file or on the command line: above the sample rate is an
+                                  // error; the default 50 Hz becomes the sample rate when that is lower
   AttitudeSource attitude = AttitudeSource::Compensated;
   // [mavlink]
   int mavlink_sysid = 1;

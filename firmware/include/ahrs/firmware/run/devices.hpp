@@ -61,11 +61,13 @@ struct DeviceStack {
   io::ReplayStream recording;                 // sim-*:FILE, read row by row as the chip needs it
   double sample_rate_hz = 0.0;                // the rate the chip was configured to
   std::string description;                    // for the summary
+  bool input_error = false;  // open_device failed on the user's input (recording, --inject, rates): exit 2
   struct Impl;
   std::unique_ptr<Impl> impl;
 };
 
-// Builds everything for `cfg`. Returns "" on success, or an error message for the user.
+// Builds everything for `cfg`. Returns "" on success, or an error message for the user; with
+// dev.input_error set when the input was at fault (a usage error) rather than the device.
 std::string open_device(const RunConfig& cfg, DeviceStack& dev);
 
 }  // namespace ahrs::firmware::run
