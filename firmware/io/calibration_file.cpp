@@ -92,7 +92,11 @@ KeyReader mat3(core::Mat3f core::Calibration::*m) {
     }
     const double det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0]) +
                        r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
-    if (!(std::fabs(det) > 1e-6)) return "the matrix is singular (determinant " + std::to_string(det) + ")";
+    if (!(std::fabs(det) > 1e-6)) {
+      char b[64];
+      std::snprintf(b, sizeof b, "the matrix is singular (determinant %g)", det);
+      return b;
+    }
     c.cal.*m = r;
     return {};
   };

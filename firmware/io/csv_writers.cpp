@@ -291,6 +291,16 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
     for (const auto& f : core::kRobustBoolFields) r += std::string(" ") + f.key + (p.robust.*f.member ? "=true" : "=false");
     ok = metadata("robust", r.c_str()) && ok;
   }
+  // Where the values came from: the keys (of this estimator kind) whose value is not the built-in
+  // default_params.toml's (set by a params file, the run config or the command line); every other
+  // key has the built-in value.
+  std::string differing, same, used;
+  compare_params(p, default_params(), differing, same);
+  const bool robust = p.kind == core::EstimatorKind::Robust;
+  std::istringstream keys(differing);
+  for (std::string k; keys >> k;)
+    if ((k.rfind("robust.", 0) == 0) == robust || k == "estimator") used += (used.empty() ? "" : " ") + k;
+  ok = metadata("params_not_builtin", used.empty() ? "(none: all built-in)" : used.c_str()) && ok;
   ok = metadata("source", source != nullptr ? source : "") && ok;
   ok = metadata("quaternion", "qw,qx,qy,qz: Hamilton, scalar first, sensor -> earth in ENU (x east, y north, z up), w >= 0") && ok;
   ok = metadata("euler_frame", p.ekf.frame == core::NavFrame::Ned

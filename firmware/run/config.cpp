@@ -317,7 +317,6 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"record", string(c.record)},
       {"estimates", string(c.estimates)},
       {"on_error", choice(c.stop_on_record_error, {{"continue", false}, {"stop", true}})},
-      {"on_error", choice(c.stop_on_record_error, {{"continue", false}, {"stop", true}})},
   };
   s["run"] = {
       {"duration_s", number(c.duration_s, ranges::kDurationS)},

@@ -78,7 +78,9 @@ constexpr const char* kEvalHelp =
     "(fitted on all the other files, leave-one-file-out). Parameters: --params, else the built-in\n"
     "firmware/tools/default_params.toml; the compensator gains of the params file are not used here (they\n"
     "are fitted). The robust estimator's leave-one-file-out figure needs a parameter search per left-out\n"
-    "file: `ahrs tune --robust --cross-validate` (README).";
+    "file: `ahrs tune --robust --cross-validate` (README).\n"
+    "Every recording is loaded into memory (the cross-validation replays each file several times); `ahrs\n"
+    "replay` streams.";
 
 void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_option("DIR", o.inputs, "folder of .csv/.csv.gz recordings, or files")->required();

@@ -212,7 +212,8 @@ constexpr const char* kTuneHelp =
     "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and the\n"
     "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first searches\n"
     "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the EKF).\n"
-    "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.";
+    "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.\n"
+    "Every recording is loaded into memory (the search replays each file many times); `ahrs replay` streams.";
 
 void add_tune_options(CLI::App& app, TuneOptions& o) {
   app.add_option("FILES", o.inputs, "recordings with a reference, or folders of them")->required();

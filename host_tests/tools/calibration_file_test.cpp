@@ -82,7 +82,7 @@ TEST(CalibrationFile, RefusalsNameTheLineTheKeyAndWhatIsWrong) {
   EXPECT_EQ(error_of("format_version = 1\n[mag]\noffset_uT = [1, nan, 3]\n"),
             "cal.toml:3:13: mag.offset_uT: element 1: the value is not finite");
   EXPECT_EQ(error_of("format_version = 1\n[mag]\nmatrix = [[1, 0, 0], [0, 0, 0], [0, 0, 1]]\n"),
-            "cal.toml:3:10: mag.matrix: the matrix is singular (determinant 0.000000)");
+            "cal.toml:3:10: mag.matrix: the matrix is singular (determinant 0)");
   EXPECT_EQ(error_of("format_version = 1\n[mag]\nofset_uT = [1, 2, 3]\n"),
             "cal.toml:3:1: unknown key 'mag.ofset_uT' (known in [mag]: coverage, field_uT, matrix, offset_uT, "
             "residual_uT, samples)");

@@ -114,7 +114,6 @@ struct RunConfig {
   std::string record;           // replay CSV of the samples
   std::string estimates;        // estimate CSV
   bool stop_on_record_error = false;  // [recording] on_error = "stop": a lost row ends the run
-  bool stop_on_record_error = false;  // [recording] on_error = "stop": a lost row ends the run
   double reopen_backoff_min_s = 0.1;
   double reopen_backoff_max_s = 2.0;
   // test / measurement hooks (command line only)
