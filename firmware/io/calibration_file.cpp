@@ -3,6 +3,8 @@
 
 #include <toml++/toml.h>
 
+#include "ahrs/firmware/io/toml_precheck.hpp"
+
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -220,6 +222,10 @@ std::string quoted(const std::string& s) {
 bool parse_calibration_text(const std::string& name, const std::string& text, CalibrationFile& out,
                             std::string& error) {
   CalibrationFile c;
+  if (std::string pre = toml_precheck(name, text); !pre.empty()) {
+    error = pre;
+    return false;
+  }
   try {
     const toml::table root = toml::parse(text, name);
     if (!apply(name, root, c, error)) return false;

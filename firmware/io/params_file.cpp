@@ -9,6 +9,8 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "ahrs/firmware/io/toml_precheck.hpp"
+
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 
@@ -268,6 +270,10 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
 bool parse_params_text(const std::string& name, const std::string& text, core::EstimatorParams& params,
                        std::string& error) {
   core::EstimatorParams p = params;
+  if (std::string pre = toml_precheck(name, text); !pre.empty()) {
+    error = pre;
+    return false;
+  }
   try {
     const toml::table root = toml::parse(text, name);
     if (!apply(name, root, p, error)) return false;

@@ -6,6 +6,7 @@ list(APPEND AHRS_FIRMWARE_IO_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/csv_writers.cpp
   ${CMAKE_CURRENT_LIST_DIR}/params_file.cpp
   ${CMAKE_CURRENT_LIST_DIR}/calibration_file.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/toml_precheck.cpp
   ${CMAKE_CURRENT_LIST_DIR}/recording_source.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/default_params.cpp
 )

@@ -6,6 +6,7 @@
 #include "ahrs/core/robust_estimator.hpp"
 
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include <toml++/toml.h>
 
@@ -431,6 +432,7 @@ std::string parse_protocols(const std::string& text, Protocols& out) {
 
 std::string load_config_string(const std::string& toml_text, const std::string& source_name, RunConfig& cfg) {
   toml::table root;
+  if (std::string pre = io::toml_precheck(source_name, toml_text); !pre.empty()) return pre;
   try {
     root = toml::parse(toml_text, source_name);
   } catch (const toml::parse_error& e) {

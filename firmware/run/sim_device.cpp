@@ -3,6 +3,8 @@
 #include "ahrs/firmware/run/sim_device.hpp"
 
 #include <cmath>
+#include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 
@@ -53,11 +55,15 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
       if (!err.empty()) return err;
       continue;
     }
-    long n = 0;
+    long long n = 0;
     if (colon != std::string::npos) {
       char* end = nullptr;
-      n = std::strtol(item.c_str() + colon + 1, &end, 10);
-      if (*end != '\0' || n <= 0) return "--inject " + item + ": N must be a positive integer";
+      errno = 0;
+      const char* digits = item.c_str() + colon + 1;
+      n = std::strtoll(digits, &end, 10);
+      if (end == digits || *end != '\0' || n <= 0) return "--inject " + item + ": N must be a positive integer";
+      if (errno == ERANGE || n > static_cast<long long>(UINT32_MAX))
+        return "--inject " + item + ": N must be at most 4294967295";
     }
     if (key == "drdy-miss" && n > 0) out.drdy.miss_every_nth = static_cast<std::uint32_t>(n);
     else if (key == "drdy-late" && n > 0) out.drdy.late_every_nth = static_cast<std::uint32_t>(n);
