@@ -275,6 +275,7 @@ class ReplayParser {
   std::array<int, kNumKnown> idx_{};
   std::size_t ncols_ = 0;
   bool have_header_ = false;
+  bool blank_warned_ = false;
   std::size_t header_line_ = 0;
   std::vector<std::string_view> fields_;
   std::vector<std::size_t> field_col_;  // 1-based character column of each field
@@ -293,7 +294,14 @@ ReplayParser::Step ReplayParser::on_line(std::string_view line, bool terminated)
              "expected text, found a NUL byte (binary or corrupt file)";
     return Step::kFail;
   }
-  if (trim(line).empty()) return Step::kNext;  // blank lines carry nothing
+  if (trim(line).empty()) {  // blank lines carry nothing; among the data rows they are worth a word
+    if (have_header_ && !blank_warned_) {
+      blank_warned_ = true;
+      out_.warnings.push_back({path_ + ":" + std::to_string(line_no_) +
+                               ": a blank line among the data rows (skipped; later ones are skipped without a warning)"});
+    }
+    return Step::kNext;
+  }
   if (line.front() == '#') {
     metadata_line(line);
     return Step::kNext;

@@ -133,7 +133,9 @@ bool RunLoop::on_timeout(RunState& st, std::int64_t slice_ns, drivers::ImuSample
     ++stats_.recoveries;
     st.was_recovering = true;
   }
-  if (st.quiet_ns < st.quiet_budget_ns) return true;
+  // Dead: the quiet budget spent AND at least max_consecutive_timeouts waits (at low sample rates a
+  // wait lasts a period: the driver's recovery advances one step per service call and needs them).
+  if (st.quiet_ns < st.quiet_budget_ns || st.consecutive_timeouts < opt_.max_consecutive_timeouts) return true;
   if (imu_.finished()) stats_.source_finished = true;
   else fail_quiet(st, ss);
   return false;

@@ -102,6 +102,18 @@ TEST(ReplayCsvReader, MissingOptionalColumnsAndColumnOrderFromHeader) {
   EXPECT_NEAR(d.rate_hz, 10.0, 1e-9);  // no rate_hz metadata: 1 / median dt
 }
 
+TEST(ReplayCsvReader, ABlankDataLineIsSkippedWithOneWarning) {
+  const std::string text = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n"
+                           "0.5,0,0,0,0,0,9.8,20,0,-40\n\n0.6,0,0,0,0,0,9.8,20,0,-40\n\n0.7,0,0,0,0,0,9.8,20,0,-40\n";
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err)) << err;
+  EXPECT_EQ(d.rows.size(), 3u);
+  std::size_t blank = 0;
+  for (const auto& w : d.warnings) blank += w.text.find("t.csv:3: a blank line among the data rows") == 0 ? 1 : 0;
+  EXPECT_EQ(blank, 1u) << "one warning, at the first blank data line";
+}
+
 TEST(ReplayCsvReader, PlainAndGzipGiveTheSameRows) {
   const std::string plain = tmp_path("plain.csv"), gz = tmp_path("gz.csv.gz");
   write_plain(plain, good_file());
