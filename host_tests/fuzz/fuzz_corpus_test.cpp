@@ -120,6 +120,20 @@ TEST(FuzzFinding, ConfigTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
   EXPECT_EQ(run_text(fuzz_run_config, "[+kf]\n"), 0);
 }
 
+// The same class: toml++ asserts in parse_value ("[0, 0,}") and parse_time (a date-time whose
+// time part runs into a string); each must be a file:line:column error of every TOML reader.
+TEST(FuzzFinding, TomlValueAndTimeAssertionsAreErrorsNotAborts) {
+  const std::string texts[] = {"x = [0, 0,}\n",
+                               "\neate =0026-06-16T\"2026-06-!6T22:41:006r16T22:41:0Z\"\nte2mperature"};
+  for (const std::string& text : texts) {
+    firmware::run::RunConfig cfg;
+    const std::string err = firmware::run::load_config_string(text, "bad.toml", cfg);
+    EXPECT_EQ(err.rfind("bad.toml:", 0), 0u) << err;
+    EXPECT_EQ(run_text(fuzz_params, text), 0);
+    EXPECT_EQ(run_text(fuzz_calibration, text), 0);
+  }
+}
+
 TEST(FuzzFinding, ParamsTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
   core::EstimatorParams p = firmware::io::default_params();
   std::string err;
