@@ -1,7 +1,7 @@
 // Calibration files: reader (toml++, every error with file:line:column) and writer.
 #include "ahrs/firmware/io/calibration_file.hpp"
 
-#include <toml++/toml.h>
+#include "ahrs/firmware/io/toml.hpp"
 
 #include "ahrs/firmware/io/toml_precheck.hpp"
 

@@ -7,7 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
-#include <toml++/toml.h>
+#include "ahrs/firmware/io/toml.hpp"
 
 #include "ahrs/firmware/io/toml_precheck.hpp"
 

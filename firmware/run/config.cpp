@@ -8,7 +8,7 @@
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
-#include <toml++/toml.h>
+#include "ahrs/firmware/io/toml.hpp"
 
 #include <cmath>
 #include <cerrno>
