@@ -26,7 +26,11 @@ struct Scanner {
     ++i;
   }
   bool starts(const char* s) const { return t.compare(i, std::char_traits<char>::length(s), s) == 0; }
-  // Skips a string starting at i (basic, literal, multi-line); false when it does not end.
+  bool non_ascii = false;  // skip_string() met a byte >= 0x80 (at line/col)
+  std::size_t bad_line = 0, bad_col = 0;
+  // Skips a string starting at i (basic, literal, multi-line); false when it does not end or holds
+  // a non-ASCII byte (toml++ 3.3 can reach undefined behaviour on one even inside a string when
+  // the line around it is malformed: found by fuzzing).
   bool skip_string() {
     const char q = t[i];
     const bool multi = (q == '"' && starts("\"\"\"")) || (q == '\'' && starts("'''"));
@@ -38,6 +42,12 @@ struct Scanner {
         advance();
         if (i < t.size()) advance();
         continue;
+      }
+      if (static_cast<unsigned char>(t[i]) >= 0x80) {
+        non_ascii = true;
+        bad_line = line;
+        bad_col = col;
+        return false;
       }
       if (multi ? starts(q == '"' ? "\"\"\"" : "'''") : t[i] == q) {
         for (std::size_t k = 0; k < open; ++k) advance();
@@ -64,7 +74,10 @@ std::string toml_precheck(const std::string& name, const std::string& text) {
     }
     if (c == '"' || c == '\'') {
       const std::string w = where();
-      if (!s.skip_string()) return w + "a string that does not end";
+      if (!s.skip_string())
+        return s.non_ascii ? name + ":" + std::to_string(s.bad_line) + ":" + std::to_string(s.bad_col) +
+                                 ": a non-ASCII character (only ASCII is accepted outside comments)"
+                           : w + "a string that does not end";
       line_start = false;
       continue;
     }
@@ -78,7 +91,7 @@ std::string toml_precheck(const std::string& name, const std::string& text) {
       line_start = false;
       continue;
     }
-    if (static_cast<unsigned char>(c) >= 0x80) return where() + "a non-ASCII character outside a string or comment";
+    if (static_cast<unsigned char>(c) >= 0x80) return where() + "a non-ASCII character (only ASCII is accepted outside comments)";
     if (c == '[') ++depth;
     if (c == ']' && depth > 0) --depth;
     if (c == '\n') line_start = true;

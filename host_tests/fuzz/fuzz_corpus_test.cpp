@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "ahrs/firmware/io/calibration_file.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/sim_device.hpp"
@@ -132,6 +133,20 @@ TEST(FuzzFinding, TomlValueAndTimeAssertionsAreErrorsNotAborts) {
     EXPECT_EQ(run_text(fuzz_params, text), 0);
     EXPECT_EQ(run_text(fuzz_calibration, text), 0);
   }
+}
+
+// toml++ 3.3 also reached __builtin_unreachable (UBSan) on a non-ASCII character inside a literal
+// string when the line before it was malformed (found by the CI fuzz stage, target calibration):
+// the pre-check now accepts non-ASCII in comments only.
+TEST(FuzzFinding, NonAsciiInsideAStringOnAMalformedLineIsAnError) {
+  const std::string text = "ooooooorsion = 2oooooooo1ooooo\x04ooooofo'etroorsio\xd1\x96" "formaoofg'etr/aoon1]o\n";
+  firmware::io::CalibrationFile c;
+  std::string err;
+  EXPECT_FALSE(firmware::io::parse_calibration_text("bad.toml", text, c, err));
+  EXPECT_NE(err.find("only ASCII is accepted outside comments"), std::string::npos) << err;
+  EXPECT_EQ(run_text(fuzz_calibration, text), 0);
+  firmware::run::RunConfig cfg;
+  EXPECT_NE(firmware::run::load_config_string("# µT in a comment is fine\n", "ok.toml", cfg).find("ok.toml"), 0u);
 }
 
 TEST(FuzzFinding, ParamsTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
