@@ -139,7 +139,7 @@ class LineReader {
   }
   [[nodiscard]] std::uint64_t total() const noexcept { return total_; }
   [[nodiscard]] std::uint64_t compressed_offset() const noexcept {
-    const long o = f_ != nullptr ? gzoffset(f_) : -1;
+    const auto o = f_ != nullptr ? gzoffset(f_) : -1;  // z_off_t: 64-bit on armhf with large-file support
     return o > 0 ? static_cast<std::uint64_t>(o) : 0;
   }
 
