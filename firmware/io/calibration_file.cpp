@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -193,16 +194,23 @@ bool apply(const std::string& name, const toml::table& root, CalibrationFile& c,
   return true;
 }
 
-std::string num(double v) {
-  char b[32];
+// A TOML float that reads back to the same value: the fewest of 9 (all a float holds) or 17
+// significant digits that do; always with a '.' or an exponent, so that -0.0 stays a float (TOML's
+// integer -0 is 0: the round trip would lose the sign).
+std::string toml_float(double v, bool from_float) {
+  char b[40];
   std::snprintf(b, sizeof b, "%.9g", v);
-  return b;
+  const bool same = from_float ? std::strtof(b, nullptr) == static_cast<float>(v) : std::strtod(b, nullptr) == v;
+  if (!same) std::snprintf(b, sizeof b, "%.17g", v);
+  std::string s = b;
+  if (std::isfinite(v) && s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
 }
 
-std::string vec(const core::Vec3f& v) {
-  return "[" + num(static_cast<double>(v[0])) + ", " + num(static_cast<double>(v[1])) + ", " +
-         num(static_cast<double>(v[2])) + "]";
-}
+std::string num(double v) { return toml_float(v, false); }
+std::string num(float v) { return toml_float(static_cast<double>(v), true); }
+
+std::string vec(const core::Vec3f& v) { return "[" + num(v[0]) + ", " + num(v[1]) + ", " + num(v[2]) + "]"; }
 
 std::string mat(const core::Mat3f& m) { return "[" + vec(m[0]) + ", " + vec(m[1]) + ", " + vec(m[2]) + "]"; }
 

@@ -1,5 +1,6 @@
 // Every fuzz target over its seed corpus (corpus/NAME/), the decoders against known frames, and
 // the regression inputs of what fuzzing found. A target aborts when a property fails.
+#include <cmath>
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -164,6 +165,27 @@ TEST(FuzzFinding, ParamsTableHeaderWithANonKeyCharacterIsAnErrorNotAnAbort) {
   EXPECT_FALSE(firmware::io::parse_params_text("bad.params", "estimator = \"ekf\"\n[+kf]\nx = 1\n", p, err));
   EXPECT_EQ(err.rfind("bad.params:2:2", 0), 0u) << err;
   EXPECT_EQ(run_text(fuzz_params, "estimator = \"ekf\"\n[+kf]\nsigma_g_\x87" "ads = 1.01\n"), 0);
+}
+
+// The CI fuzz stage (fuzz_calibration, a seed with `offset_ms2 = [0.05, -0.0, 0.2]`): the writer
+// printed the float -0 as "-0", which TOML reads as the integer 0, so format -> parse -> format lost
+// the sign. Numbers are now written as TOML floats that read back to the same value.
+TEST(FuzzFinding, CalibrationNegativeZeroSurvivesTheRoundTrip) {
+  const std::string text =
+      "format_version = 1\n[accel]\noffset_ms2 = [0.05, -0.0, 0.2]\n"
+      "matrix = [[1.01, 0.002, 0], [0, 0.99, 0.001], [0, 0, 1.0]]\nresidual_ms2 = 0.004\nposes = 6\n";
+  firmware::io::CalibrationFile c;
+  std::string err;
+  ASSERT_TRUE(firmware::io::parse_calibration_text("neg0.toml", text, c, err)) << err;
+  ASSERT_TRUE(std::signbit(c.cal.acc_offset_ms2[1]));
+  const std::string once = firmware::io::format_calibration(c);
+  EXPECT_NE(once.find("offset_ms2 = [0.0500000007, -0.0, 0.200000003]"), std::string::npos) << once;
+  firmware::io::CalibrationFile d;
+  ASSERT_TRUE(firmware::io::parse_calibration_text("formatted", once, d, err)) << err;
+  EXPECT_TRUE(std::signbit(d.cal.acc_offset_ms2[1]));
+  EXPECT_EQ(firmware::io::format_calibration(d), once);
+  EXPECT_EQ(d.cal.acc_matrix[2][2], 1.0f);
+  EXPECT_EQ(run_text(fuzz_calibration, text), 0);
 }
 
 // --inject drdy-miss:4294967296 was accepted and stored as 0 (the fault silently off);
