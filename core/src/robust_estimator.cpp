@@ -96,6 +96,10 @@ inline bool dip_within(float s, float c, float rs, float rc, float sin_th) noexc
   return std::fabs(s * rc - c * rs) < sin_th && c * rc + s * rs > 0.0f;
 }
 
+// The gyro bias in motion is updated at most this often [Hz]: its regressor is low-passed with
+// tau_acc_s (seconds), so a slower update than the sample rate changes nothing that matters, and
+// the correction of the steps in between is summed.
+constexpr float kBiasMotionHz = 100.0f;
 constexpr float kMinAccNorm2 = 1e-6f;  // |f|^2 below this: no direction [m^2/s^4]
 constexpr float kMinMagNorm2 = 1e-6f;  // |m|^2 below this: no field [uT^2]
 
@@ -169,6 +173,15 @@ void RobustEstimator::set_rate(float dt) noexcept {
   c_.dt = dt;
   c_.dt_tol = 0.01f * dt;
   c_.lead_k = p.output_lead_s / dt;
+  // The in-motion bias update every bm_steps-th step (at most kBiasMotionHz), its low-pass for that period.
+  const float bm = std::floor(1.0f / (dt * kBiasMotionHz));
+  c_.bm_steps = bm >= 1.0f ? static_cast<std::uint32_t>(std::min(bm, 1000.0f)) : 1u;
+  const float dtb = dt * static_cast<float>(c_.bm_steps);
+  c_.k_acc_b = gain_of(dtb, p.tau_acc_s);
+  c_.lp_a_b = (dtb / p.tau_acc_s) * (dtb / p.tau_acc_s);
+  c_.lp_b_b = 2.0f * p.acc_lp_zeta * (dtb / p.tau_acc_s);
+  c_.inv_dt = 1.0f / dt;
+  st_.bm_left = std::min(st_.bm_left, c_.bm_steps);
   c_.k_acc = gain_of(dt, p.tau_acc_s);
   const float wdt = dt / p.tau_acc_s;  // natural frequency 1 / tau_acc_s
   c_.lp_a = wdt * wdt;
@@ -265,6 +278,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   const f4 bias_used = st.bias;
 
   float dt = 0.0f;
+  f4 lead = kZero4;  // [x, y, z, 0]: half the rotation the output is turned ahead by (output_lead_s)
   if (!st.initialised) {
     if (acc_ok) init_from(a, m, mag_ok);
     if (!st.initialised) flags |= kFlagInitialising;
@@ -279,7 +293,6 @@ Output RobustEstimator::step(const Sample& s) noexcept {
 
     // ---- rest detector (low-passed gyro and accelerometer steady, the gyro slow) and the bias at rest
     if (!st.rest_lp_started) {
-      st.g_prev = g;
       st.gyr_lp = g;
       if (acc_ok) st.acc_lp = a;
       st.rest_lp_started = true;
@@ -300,17 +313,13 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     st.p_bias = std::min(st.p_bias + c_.p_walk, c_.p0);
     if (rest && p.bias_rest && gyr_ok) {
       const float k = st.p_bias / (st.p_bias + c_.r_rest);
-      st.bias += k * (st.gyr_lp - st.bias);
+      st.bias = clamp4(st.bias + k * (st.gyr_lp - st.bias), p.bias_limit_rads);
       st.p_bias -= k * st.p_bias;
     }
 
     // ---- strapdown of the bias-corrected gyro: q_gyr <- q_gyr (x) exp(w dt / 2)
-    // The strapdown integrates w_k + (w_k - w_{k-1}) output_lead_s / dt: the sum telescopes, so
-    // q_gyr runs output_lead_s ahead at the current rate (to first order). That makes up for the
-    // sensor's own delay (the MPU-9250's gyro DLPF: 2.9 ms at 184 Hz, 5.9 ms at 41 Hz), which
-    // would otherwise be a lag of the output; it costs a subtraction, not a product per sample.
-    const f4 h = (0.5f * dt) * ((g - bias_used) + c_.lead_k * (g - st.g_prev));
-    st.g_prev = g;
+    const f4 h = (0.5f * dt) * (g - bias_used);
+    lead = c_.lead_k * h;  // half the rotation vector of output_lead_s at this rate (the output lead)
     const float hh = dot3(h, h);
 
     float cw, sinc;
@@ -359,25 +368,38 @@ Output RobustEstimator::step(const Sample& s) noexcept {
       }
     }
 
-    // ---- gyro bias in motion: the tilt correction rate c = -LP(R)_xy b_err, so b_err ~ -LP(R)_xy^T c
+    // ---- gyro bias in motion: the tilt correction rate c = -LP(R)_xy b_err, so b_err ~ -LP(R)_xy^T c.
+    // Every bm_steps-th step (at most kBiasMotionHz) with the corrections of the steps in between summed.
     if (p.bias_motion) {
-      // The regressor through the same low-pass as the specific force.
-      if (p.acc_lowpass) {
-        st.r2x += c_.lp_a * (rx - st.r1x) - c_.lp_b * st.r2x;
-        st.r2y += c_.lp_a * (ry - st.r1y) - c_.lp_b * st.r2y;
-        st.r1x += st.r2x;
-        st.r1y += st.r2y;
-      } else {
-        st.r1x += c_.k_acc * (rx - st.r1x);
-        st.r1y += c_.k_acc * (ry - st.r1y);
-      }
       if (acc_ok && !rest && gyr_ok) {
-        const float kb = st.p_bias / (st.p_bias + c_.r_motion);
-        st.bias -= (kb / dt) * (st.r1x * cx + st.r1y * cy);
-        st.p_bias -= (2.0f / 3.0f) * kb * st.p_bias;
+        st.bm_cx += cx;
+        st.bm_cy += cy;
+        ++st.bm_n;
+      }
+      if (--st.bm_left == 0) {
+        st.bm_left = c_.bm_steps;
+        // The regressor through the same low-pass as the specific force (at the update's period).
+        if (p.acc_lowpass) {
+          st.r2x += c_.lp_a_b * (rx - st.r1x) - c_.lp_b_b * st.r2x;
+          st.r2y += c_.lp_a_b * (ry - st.r1y) - c_.lp_b_b * st.r2y;
+          st.r1x += st.r2x;
+          st.r1y += st.r2y;
+        } else {
+          st.r1x += c_.k_acc_b * (rx - st.r1x);
+          st.r1y += c_.k_acc_b * (ry - st.r1y);
+        }
+        if (st.bm_n > 0) {
+          // n steps: the mean rate sum(c) / (n dt), its variance r_motion / n.
+          const float n = static_cast<float>(st.bm_n);
+          const float kb = n * st.p_bias / (n * st.p_bias + c_.r_motion);
+          st.bias = clamp4(st.bias - (kb * c_.inv_dt / n) * (st.r1x * st.bm_cx + st.r1y * st.bm_cy),
+                           p.bias_limit_rads);
+          st.p_bias -= (2.0f / 3.0f) * kb * st.p_bias;
+          st.bm_cx = st.bm_cy = 0.0f;
+          st.bm_n = 0;
+        }
       }
     }
-    st.bias = clamp4(st.bias, p.bias_limit_rads);
 
     // ---- magnetometer: heading only, gated against the learned reference field
     st.mag_age_s += dt;
@@ -514,7 +536,13 @@ Output RobustEstimator::step(const Sample& s) noexcept {
 
   Output o;
   // q = q_head (x) q_tilt (x) q_gyr, with q_head = w + z k: w qa + z (k (x) qa)
-  const f4 qa = qmul(st.qt, st.qg);
+  f4 qa = qmul(st.qt, st.qg);
+  if (c_.lead_k != 0.0f) {
+    // The output lead: the attitude output_lead_s ahead at the current rate, qa (x) (1, v) with
+    // v = w output_lead_s / 2 in the sensor frame, scaled by 1 - |v|^2 / 2 (unit to fourth order).
+    // Only the output turns: the frames the sensors are compared in stay where the samples are.
+    qa = (qa + qmul(qa, shuf<3, 0, 1, 2>(lead))) * (1.0f - 0.5f * dot3(lead, lead));
+  }
   f4 q = st.qh[0] * qa + st.qh[1] * (shuf<3, 2, 1, 0>(qa) * f4{-1.0f, -1.0f, 1.0f, 1.0f});
   const float qs = (q[0] + q[1]) + (q[2] + q[3]);
   if (!(qs - qs == 0.0f)) {

@@ -113,7 +113,7 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_flag("--ablation", o.ablation,
                "robust estimator: the mean total / inclination RMSE with each mechanism switched off alone "
                "(the [robust] switches: bias_rest, bias_motion, heading_only, mag_gating, mag_offset, "
-               "acc_lowpass), as a Markdown table, beside all on");
+               "acc_lowpass; and output_lead_s = 0), as a Markdown table, beside all on");
   app.add_option("--plots", o.plots_dir,
                  "also draw the figures into this folder (created if missing): per file NAME.png and NAME.svg "
                  "(roll, pitch, yaw against the reference over time and their errors, BROAD's total and "
@@ -161,6 +161,16 @@ int print_ablation(const char* prog, const EvalOptions& o, const std::vector<io:
     const double t = m.total_deg;
     std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.what, t, m.inclination_deg,
                 100.0 * (t - t0) / t0, *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
+  }
+  if (base.robust.output_lead_s > 0.0f) {  // the output lead, a number: off is 0
+    core::EstimatorParams p = base;
+    p.robust.output_lead_s = 0.0f;
+    MeanRmse m;
+    if (!mean_rmse(scored, p, o.threads, o.max_samples, m, error, o.calibration)) return fail(prog, error, 1);
+    const double t = m.total_deg;
+    std::printf("| output_lead_s = 0 (the output turned ahead by the sensor's delay) | %.2f | %.2f | %+.0f %% | %.2f |\n",
+                t, m.inclination_deg, 100.0 * (t - t0) / t0,
+                *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
   }
   return 0;
 }

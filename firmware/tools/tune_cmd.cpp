@@ -129,7 +129,8 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
 const char* const kRobustSearch[] = {"tau_acc_s", "acc_lp_zeta", "tau_mag_s",        "rest_gyr_rads",
                                      "rest_acc_ms2",       "bias_sigma_rest_rads", "bias_sigma_motion_rads",
                                      "bias_forget_s",      "mag_norm_th",      "mag_dip_th_deg",
-                                     "mag_ref_tau_s",      "mag_reject_max_s", "mag_new_field_s", "mag_offset_tau_s"};
+                                     "mag_ref_tau_s",      "mag_reject_max_s", "mag_new_field_s", "mag_offset_tau_s",
+                                     "output_lead_s"};
 // The parameters searched: kRobustSearch, or the list of `--robust-search`.
 std::vector<std::string> g_robust_search(std::begin(kRobustSearch), std::end(kRobustSearch));
 

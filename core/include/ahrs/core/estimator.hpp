@@ -108,10 +108,11 @@ struct RobustParams {
   float acc_lp_zeta = 0.7071f;  // its damping (1: two equal first-order stages; 0.707: Butterworth) [-]
   float tau_mag_s = 9.0f;   // heading correction time constant [s]
   float dt_max_s = 0.1f;    // a larger dt is a gap: no prediction, flag set [s]
-  // The attitude runs this far ahead at the current rate, to make up for the sensor's own delay
-  // (the MPU-9250's gyro DLPF: 2.9 ms at 184 Hz, 5.9 ms at 41 Hz). 0 = off, the default: on BROAD
-  // it helps the replay but not the register path with a held 100 Hz field (README) [s]
-  float output_lead_s = 0.0f;
+  // The output (only: not the frames the samples are compared in) is turned this far ahead at the
+  // current rate, to make up for the sensor's own delay (the MPU-9250's gyro DLPF: 2.9 ms at
+  // 184 Hz, 5.9 ms at 41 Hz; BROAD's IMU lags its optical reference by about one 3.5 ms sample).
+  // 0 = off [s]
+  float output_lead_s = 0.003f;
   // Samples beyond these are rejected (flagged), like non-finite ones: the MPU-9250's largest full
   // scales (2000 deg/s, 16 g) and the AK8963's (4912 uT), each + 15 %.
   // The EKF (AttitudeEstimator) applies the same three limits.

@@ -138,19 +138,24 @@ class RobustEstimator final : public Estimator {
     float p0 = 0.0f;                       // bias_sigma0^2
     float dt_tol = 0.0f;                   // a dt further than this from dt recomputes the gains
     float lead_k = 0.0f;                   // output_lead_s / dt
+    float inv_dt = 0.0f;                   // 1 / dt
+    std::uint32_t bm_steps = 1;            // the in-motion bias update every bm_steps-th step
+    float k_acc_b = 0.0f, lp_a_b = 0.0f, lp_b_b = 0.0f;  // k_acc, lp_a, lp_b for bm_steps * dt
   };
   // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
     bool initialised = false;
     v4::f4 g_last{};            // the last finite gyro sample (held over a non-finite one)
-    v4::f4 g_prev{};            // the gyro sample of the previous step (the output lead)
     std::uint32_t steps = 0;    // steps with a prediction (renormalisation every 16th)
     bool g_last_valid = false;
     v4::f4 qg = {1.0f, 0.0f, 0.0f, 0.0f};  // q_gyr
     v4::f4 qt = {1.0f, 0.0f, 0.0f, 0.0f};  // q_tilt
     float qh[2] = {1.0f, 0.0f};             // q_head = (w, 0, 0, z)
     v4::f4 s1{}, s2{};                      // low-passed specific force in I and dt times its rate
-    v4::f4 r1x{}, r2x{}, r1y{}, r2y{};      // the same for rows x, y of R(q_tilt q_gyr)
+    v4::f4 r1x{}, r2x{}, r1y{}, r2y{};      // the same for rows x, y of R(q_tilt q_gyr) (every bm_steps-th step)
+    float bm_cx = 0.0f, bm_cy = 0.0f;       // tilt corrections summed since the last in-motion bias update
+    std::uint32_t bm_n = 0;                 // steps in that sum
+    std::uint32_t bm_left = 1;              // steps to the next in-motion bias update
     // gyro bias
     v4::f4 bias{};
     float p_bias = 0.0f;
