@@ -6,6 +6,7 @@
 #include <cmath>
 #include <iterator>
 #include <cstdio>
+#include <filesystem>
 #include <map>
 #include <string>
 #include <vector>
@@ -200,7 +201,7 @@ bool robust_search(const std::vector<const io::ReplayData*>& files, const core::
 
 struct TuneOptions {
   std::vector<std::string> inputs;
-  std::string out_path = "-", params_path, estimator = "ekf+comp", search_list;
+  std::string out_path = "-", params_path, estimator = "ekf+comp", search_list, register_path;
   bool cross = false, ekf = false, robust = false, quiet = false;
   unsigned threads = 0;
   std::size_t max_samples = 0;
@@ -227,6 +228,11 @@ void add_tune_options(CLI::App& app, TuneOptions& o) {
   app.add_option("--robust-search", o.search_list,
                  "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list "
                  "(each must be > 0 at the start: the search is multiplicative)");
+  app.add_option("--register-path", o.register_path,
+                 "with --robust: DIR holds each file's register-path twin under the same name (what the firmware sees "
+                 "on a board: the simulated chip's int16 samples, the AK8963 at 100 Hz held; scripts/register-path-set "
+                 "writes them); the search minimises the mean over both, and leave-one-file-out leaves both out and "
+                 "reports both");
   app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)");
   app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)");
   app.add_flag("--quiet,-q", o.quiet, "no progress on stderr");
@@ -267,6 +273,10 @@ int check_search_options(const char* prog, const TuneOptions& o) {
   return 0;
 }
 
+// With --register-path, data holds the files then their twins in the same order: data[i + g_files]
+// is the twin of data[i]; g_files = data.size() without twins.
+std::size_t g_files = 0;
+
 // The starting parameters, the estimator to write and the recordings; 0, else the exit status.
 int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorParams& base, std::string& source,
                      core::EstimatorKind& out_kind, std::vector<std::string>& files,
@@ -284,15 +294,35 @@ int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorPara
     return 2;
   }
   if (!load_scored(files, data, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
+  g_files = data.size();
+  if (o.register_path.empty()) return 0;
+  if (!o.robust) {
+    std::fprintf(stderr, "%s: --register-path needs --robust\n", prog);
+    return 2;
+  }
+  std::vector<std::string> twins;
+  for (const std::string& f : files) {
+    const std::filesystem::path t = std::filesystem::path(o.register_path) / std::filesystem::path(f).filename();
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(t, ec)) {
+      std::fprintf(stderr, "%s: --register-path: no twin %s of %s (scripts/register-path-set %s writes them)\n", prog,
+                   t.string().c_str(), f.c_str(), o.register_path.c_str());
+      return 2;
+    }
+    twins.push_back(t.string());
+  }
+  std::vector<io::ReplayData> tw;
+  if (!load_scored(twins, tw, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
+  for (auto& d : tw) data.push_back(std::move(d));
   return 0;
 }
 
-// All the files but `skip` (none with the default).
+// All the files but `skip` and its twin (none with the default).
 std::vector<const io::ReplayData*> pointers(const std::vector<io::ReplayData>& data,
                                             std::size_t skip = static_cast<std::size_t>(-1)) {
   std::vector<const io::ReplayData*> r;
   for (std::size_t j = 0; j < data.size(); ++j)
-    if (j != skip) r.push_back(&data[j]);
+    if (j % g_files != skip) r.push_back(&data[j]);
   return r;
 }
 
@@ -314,9 +344,13 @@ void print_table(const TuneOptions& o, const std::string& table) {
 bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::EstimatorParams& base,
                            const core::RobustParams& best, const TuneOptions& o, std::string& table,
                            std::string& error) {
-  table = "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
-  double st = 0.0, si = 0.0, it = 0.0, ii = 0.0;
-  for (std::size_t i = 0; i < data.size(); ++i) {
+  const bool twins = data.size() > g_files;
+  table = twins ? "leave-one-file-out (searched on the other files and their twins), total / inclination RMSE [deg],"
+                  " replay | register path:\n"
+                : "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
+  // [0] the files, [1] their register-path twins: in-sample total, incl; left out total, incl
+  double sum[2][4] = {};
+  for (std::size_t i = 0; i < g_files; ++i) {
     core::RobustParams b;
     std::string r2;
     if (!robust_search(pointers(data, i), base, o.threads, o.max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error))
@@ -324,25 +358,35 @@ bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::
     core::EstimatorParams pin = base, pcv = base;
     pin.robust = best;
     pcv.robust = b;
-    double c = 0.0, t0 = 0.0, i0 = 0.0, t1 = 0.0, i1 = 0.0;
-    if (!robust_cost({&data[i]}, pin, 1, o.max_samples, c, t0, i0, error) ||
-        !robust_cost({&data[i]}, pcv, 1, o.max_samples, c, t1, i1, error))
-      return false;
-    char line[256];
-    std::snprintf(line, sizeof line, "  %-44s in-sample %6.3f / %5.3f   left out %6.3f / %5.3f\n",
-                  trial_name(data[i]).c_str(), t0, i0, t1, i1);
+    std::string line = "  " + trial_name(data[i]);
+    line.resize(46, ' ');
+    for (std::size_t w = 0; w < (twins ? 2u : 1u); ++w) {
+      const io::ReplayData* d = &data[i + w * g_files];
+      double c = 0.0, t0 = 0.0, i0 = 0.0, t1 = 0.0, i1 = 0.0;
+      if (!robust_cost({d}, pin, 1, o.max_samples, c, t0, i0, error) ||
+          !robust_cost({d}, pcv, 1, o.max_samples, c, t1, i1, error))
+        return false;
+      char cell[128];
+      std::snprintf(cell, sizeof cell, "%sin-sample %6.3f / %5.3f   left out %6.3f / %5.3f", w == 0 ? "" : "  |  ", t0,
+                    i0, t1, i1);
+      line += cell;
+      sum[w][0] += t0;
+      sum[w][1] += i0;
+      sum[w][2] += t1;
+      sum[w][3] += i1;
+    }
+    line += "\n";
     table += line;
-    if (!o.quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, data.size(), line);
-    it += t0;
-    ii += i0;
-    st += t1;
-    si += i1;
+    if (!o.quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, g_files, line.c_str());
   }
-  const double k = 1.0 / static_cast<double>(data.size());
-  char line[200];
-  std::snprintf(line, sizeof line, "  mean: in-sample %.3f / %.3f, leave-one-file-out %.3f / %.3f\n", it * k, ii * k,
-                st * k, si * k);
-  table += line;
+  const double k = 1.0 / static_cast<double>(g_files);
+  for (std::size_t w = 0; w < (twins ? 2u : 1u); ++w) {
+    char line[200];
+    std::snprintf(line, sizeof line, "  mean%s: in-sample %.3f / %.3f, leave-one-file-out %.3f / %.3f\n",
+                  twins ? (w == 0 ? " (replay)" : " (register path)") : "", sum[w][0] * k, sum[w][1] * k,
+                  sum[w][2] * k, sum[w][3] * k);
+    table += line;
+  }
   return true;
 }
 
@@ -355,8 +399,10 @@ int tune_robust(const char* prog, const TuneOptions& o, std::size_t nfiles, cons
   if (!robust_search(pointers(data), base, o.threads, o.max_samples, o.quiet, {2.0, std::sqrt(2.0)}, best, rep, error))
     return fail(prog, error, 1);
   std::fputs(rep.c_str(), stderr);
-  std::string comment = "ahrs tune --robust: parameters searched on " + std::to_string(nfiles) + " file(s):\n";
-  for (const auto& d : data) comment += "  " + trial_name(d) + "\n";
+  std::string comment = "ahrs tune --robust: parameters searched on " + std::to_string(nfiles) + " file(s)" +
+                        (data.size() > g_files ? " and their register-path twins (--register-path " + o.register_path + ")" : "") +
+                        ":\n";
+  for (std::size_t i = 0; i < g_files; ++i) comment += "  " + trial_name(data[i]) + "\n";
   comment += "starting from: " + source + "\n" + rep;
   if (o.cross) {
     std::string table;

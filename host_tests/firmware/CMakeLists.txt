@@ -40,6 +40,11 @@ if(NOT CMAKE_CROSSCOMPILING)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
             ${AHRS_BROAD_DIR})
   set_tests_properties(firmware.e2e.broad_register_path PROPERTIES LABELS slow SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # the register-path twins of BROAD files and the paired parameter search on them
+  add_test(NAME firmware.e2e.tune_register_path
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh tune_register_path $<TARGET_FILE:ahrs> ${_fw_work}/e2e_tune_rp
+            ${AHRS_BROAD_DIR} ${PROJECT_SOURCE_DIR}/scripts/register-path-set)
+  set_tests_properties(firmware.e2e.tune_register_path PROPERTIES LABELS slow SKIP_RETURN_CODE 77 TIMEOUT 600)
   # real clients through ptys: node-mavlink (npm), gpsd 3.22; and the pty disappearing
   foreach(mode mavlink gpsd reopen)
     add_test(NAME firmware.interop.${mode}

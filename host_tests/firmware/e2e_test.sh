@@ -8,6 +8,9 @@
 #                                      streaming to the end of --duration, < 0.6 s of samples lost; both
 #                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
 #   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % (ekf) / 8 % (robust) total RMSE
+#   e2e_test.sh tune_register_path AHRS WORKDIR BROAD_DIR SCRIPT  scripts/register-path-set writes the
+#                                      register-path twins; `ahrs tune --robust --register-path` searches
+#                                      on both and leaves both out; refusals (no twin, no --robust)
 #   e2e_test.sh disk    AHRS WORKDIR   recording to a file that cannot grow past 64 KiB (ulimit -f; as root
 #                                      also a 64 KiB tmpfs): reported once at once, whole lines, rows written +
 #                                      dropped = samples, telemetry complete; --on-record-error stop ends it
@@ -223,6 +226,38 @@ broad)
   done
   [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
   echo "OK: $n runs within their tolerance"
+  ;;
+tune_register_path)
+  broad=${4:?BROAD_DIR} script=${5:?register-path-set}
+  f02=$(ls "$broad"/02_*.csv.gz 2>/dev/null | head -n 1) f16=$(ls "$broad"/16_*.csv.gz 2>/dev/null | head -n 1)
+  [ -n "$f02" ] && [ -n "$f16" ] || { echo "SKIP: BROAD 02 and 16 not in $broad"; exit 77; }
+  rm -rf in twins && mkdir -p in
+  ln -s "$f02" in/ && ln -s "$f16" in/
+  AHRS_PROGRAM=$ahrs bash "$script" twins in 2>gen.log || { cat gen.log; fail "register-path-set failed"; }
+  for f in in/*.csv.gz; do
+    b=$(basename "$f")
+    [ -f "twins/$b" ] || fail "no twin twins/$b"
+    # the twin holds the chip's samples (the AK8963 field held between its 100 Hz measurements) and the reference
+    zcat "twins/$b" >twin.csv && zcat "$f" >orig.csv || fail "$b: cannot read"
+    grep -q '^# mag_hold: true' twin.csv || fail "$b: twin without the mag_hold metadata"
+    grep -q "^# source: BROAD ${b%%.*} through the register path" twin.csv || fail "$b: twin source line"
+    [ "$(grep -v '^#' twin.csv | sed -n 1p)" = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status,ref_qw,ref_qx,ref_qy,ref_qz,moving" ] \
+      || fail "$b: twin header"
+    [ "$(grep -vc '^#' twin.csv)" = "$(grep -vc '^#' orig.csv)" ] || fail "$b: twin row count"
+  done
+  "$ahrs" tune in --robust --register-path twins --cross-validate --robust-search tau_mag_s --max-samples 20000 \
+    --out p.toml 2>tune.log >table.txt || { cat tune.log; fail "ahrs tune --register-path exit $?"; }
+  grep -q "searched on 2 file(s) and their register-path twins (--register-path twins)" p.toml \
+    || { cat p.toml; fail "params comment does not name the twins"; }
+  grep -q "^robust search over 4 files" tune.log || { cat tune.log; fail "the search is not over the files and their twins"; }
+  [ "$(grep -c '  |  in-sample' table.txt)" = 2 ] || { cat table.txt; fail "the table lacks the register-path cells"; }
+  grep -q "mean (register path): in-sample" table.txt || { cat table.txt; fail "no register-path mean"; }
+  rm twins/16_*.csv.gz
+  "$ahrs" tune in --robust --register-path twins --max-samples 2000 >/dev/null 2>err.log
+  [ $? = 2 ] && grep -q "no twin twins/16_" err.log || { cat err.log; fail "a missing twin is not exit 2 naming it"; }
+  "$ahrs" tune in --register-path twins >/dev/null 2>err.log
+  [ $? = 2 ] && grep -q -- "--register-path needs --robust" err.log || { cat err.log; fail "--register-path without --robust"; }
+  echo "OK: twins written, searched and left out in pairs, refusals"
   ;;
 disk)
   # disk_case LABEL DIR [ULIMIT_KIB]: 20 s at 200 Hz, text on a pipe, the recording in DIR
