@@ -244,6 +244,42 @@ tune_register_path)
     [ "$(grep -v '^#' twin.csv | sed -n 1p)" = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status,ref_qw,ref_qx,ref_qy,ref_qz,moving" ] \
       || fail "$b: twin header"
     [ "$(grep -vc '^#' twin.csv)" = "$(grep -vc '^#' orig.csv)" ] || fail "$b: twin row count"
+    # What the driver decoded is what the chip encoded: every gyro / accel value within half an LSB of
+    # the recording's (2000 deg/s and 16 g full scale: 1.0653e-3 rad/s, 4.788e-3 m/s^2 per LSB), and
+    # every fresh field value (status bit 1 clear) one of the recording's last few values within
+    # 0.1 uT (the AK8963's 0.15 uT LSB, adjusted); a wrong scale, axis, sign or sample shows here.
+    python3 - orig.csv twin.csv <<'PY' || fail "$b: the register path's samples are not the recording's"
+import math, sys
+def rows(path):
+    head, out = None, []
+    for line in open(path):
+        if line.startswith("#"):
+            continue
+        v = line.rstrip("\n").split(",")
+        if head is None:
+            head = v
+        else:
+            out.append(v)
+    return head, out
+hf, f = rows(sys.argv[1])
+ht, t = rows(sys.argv[2])
+col = lambda h, names: [h.index(n) for n in names]
+g, a, m = ("gyr_x", "gyr_y", "gyr_z"), ("acc_x", "acc_y", "acc_z"), ("mag_x", "mag_y", "mag_z")
+lsb_g, lsb_a = math.radians(2000.0) / 32768.0, 16.0 * 9.80665 / 32768.0
+st = ht.index("status")
+worst = {"gyr": 0.0, "acc": 0.0, "mag": 0.0}
+fresh = 0
+for k, (x, y) in enumerate(zip(f, t)):
+    for name, names, lsb in (("gyr", g, lsb_g), ("acc", a, lsb_a)):
+        d = max(abs(float(x[i]) - float(y[j])) / lsb for i, j in zip(col(hf, names), col(ht, names)))
+        worst[name] = max(worst[name], d)
+    if int(y[st]) & 0x206 == 0 and k >= 5:
+        fresh += 1
+        d = min(max(abs(float(f[k - L][i]) - float(y[j])) for i, j in zip(col(hf, m), col(ht, m))) for L in range(6))
+        worst["mag"] = max(worst["mag"], d)
+print(f"{sys.argv[2]}: worst gyro {worst['gyr']:.4f} LSB, accel {worst['acc']:.4f} LSB, field {worst['mag']:.3f} uT over {fresh} fresh values")
+sys.exit(0 if worst["gyr"] <= 0.5005 and worst["acc"] <= 0.5005 and worst["mag"] <= 0.1 and fresh > 1000 else 1)
+PY
   done
   "$ahrs" tune in --robust --register-path twins --cross-validate --robust-search tau_mag_s --max-samples 20000 \
     --out p.toml 2>tune.log >table.txt || { cat tune.log; fail "ahrs tune --register-path exit $?"; }
