@@ -35,14 +35,15 @@ const std::map<std::string, double> kDefaultTotal = {
     {"25", 1.927}, {"27", 5.983}, {"31", 2.774}, {"33", 2.626},
 };
 constexpr double kDefaultMeanTotal = 2.469;
-// The built-in default since issue 9: the robust estimator with the parameters `ahrs tune --robust`
-// searched on all 13 files (in-sample; the README leads with the leave-one-file-out figure).
+// The built-in default since issue 9: the robust estimator with the parameters `ahrs tune --robust
+// --register-path` searched on all 13 files and their register-path twins (in-sample; the README
+// leads with the leave-one-file-out figure). Replayed here, as `ahrs eval` does.
 const std::map<std::string, double> kRobustTotal = {
-    {"02", 1.264}, {"04", 0.864}, {"07", 1.536}, {"08", 2.927}, {"11", 0.838}, {"15", 1.880}, {"16", 0.671},
-    {"25", 1.615}, {"27", 6.805}, {"28", 2.106}, {"31", 1.635}, {"33", 1.355}, {"34", 1.145},
+    {"02", 1.275}, {"04", 0.860}, {"07", 0.985}, {"08", 2.597}, {"11", 0.919}, {"15", 1.710}, {"16", 0.483},
+    {"25", 1.639}, {"27", 6.778}, {"28", 1.893}, {"31", 1.389}, {"33", 1.240}, {"34", 1.107},
 };
-constexpr double kRobustMeanTotal = 1.895;
-constexpr double kRobustMeanInclination = 0.699;
+constexpr double kRobustMeanTotal = 1.760;
+constexpr double kRobustMeanInclination = 0.550;
 
 const std::vector<ReplayData>& broad() {
   static std::vector<ReplayData> data;
