@@ -77,21 +77,35 @@ class NmeaProtocol final : public Encoder {
   std::array<char, kNmeaMaxSentence + 1> buf_{};
 };
 
-// One line per slot, from the first sample on (see text_line()), after one metadata line that says
-// which north the angles are relative to (text_metadata_line()).
+// One line per slot, from the first sample on (see text_line()). Before the first one, and again
+// before the first line at or after every text_metadata_period_ns of sample time since then (an
+// absolute schedule, as the heartbeat's) and before the first line after the output was reopened,
+// the metadata line that says which north the angles are relative to (text_metadata_line(), made of
+// this slot's report into the encoder's fixed buffer): a reader that opens the port later learns it.
 class TextProtocol final : public Encoder {
  public:
-  explicit TextProtocol(const EncoderSettings&) noexcept {}
+  explicit TextProtocol(const EncoderSettings& s) noexcept : period_ns_(s.text_metadata_period_ns) {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
-    if (!started_) {
+    const bool due = !started_ || reopened_ || (period_ns_ > 0 && r.t_ns >= next_metadata_ns_);
+    if (!started_) next_metadata_ns_ = r.t_ns;
+    if (due) {
       started_ = true;
+      reopened_ = false;
+      if (period_ns_ > 0 && r.t_ns >= next_metadata_ns_) {
+        const std::int64_t behind = r.t_ns - next_metadata_ns_;
+        next_metadata_ns_ += (behind / period_ns_ + 1) * period_ns_;
+      }
       send(out, buf_.data(), text_metadata_line(buf_, r));
     }
     send(out, buf_.data(), text_line(buf_, r));
   }
+  void output_reopened() noexcept override { reopened_ = true; }
 
  private:
+  std::int64_t period_ns_;
   bool started_ = false;
+  bool reopened_ = false;
+  std::int64_t next_metadata_ns_ = 0;
   std::array<char, kTextMaxLine> buf_{};
 };
 
@@ -103,7 +117,9 @@ std::unique_ptr<Encoder> make(const EncoderSettings& s) {
 constexpr EncoderEntry kEncoders[] = {
     {"mavlink", "MAVLink v2: HEARTBEAT, ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU", &make<MavlinkProtocol>},
     {"nmea", "NMEA 0183: $HCHDM, $HCHDG, $HCHDT (with a declination only), $PTNTHTM", &make<NmeaProtocol>},
-    {"text", "one text line per output: time, quaternion, angles, flags, health (after one '# north=' line)",
+    {"text",
+     "one text line per output: time, quaternion, angles, flags, health (after a '# ahrs text: north=' line, "
+     "sent again every 10 s and after a reopen)",
      &make<TextProtocol>},
 };
 

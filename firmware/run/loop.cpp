@@ -441,6 +441,12 @@ void RunLoop::message(std::span<const std::uint8_t> bytes) noexcept {
   reopen_at_ns_ = clock_.now_ns() + backoff_ns_;
 }
 
+// A reader on the reopened device has seen nothing yet: the encoders may send their start-up
+// messages again (the text protocol's metadata line).
+void RunLoop::sink_reopened() noexcept {
+  for (std::size_t i = 0; i < n_encoders_; ++i) encoders_[i]->output_reopened();
+}
+
 void RunLoop::service_sink(bool hup) noexcept {
   if (!sink_) return;
   if (hup) {
@@ -448,6 +454,7 @@ void RunLoop::service_sink(bool hup) noexcept {
     if (sink_->reopen() == hal::Status::Ok) {
       sink_down_ = false;
       backoff_ns_ = opt_.reopen_backoff_min_ns;
+      sink_reopened();
     } else {
       sink_down_ = true;
       reopen_at_ns_ = clock_.now_ns() + backoff_ns_;
@@ -463,6 +470,7 @@ void RunLoop::service_sink(bool hup) noexcept {
     ++stats_.reopens;
     sink_down_ = false;
     backoff_ns_ = opt_.reopen_backoff_min_ns;
+    sink_reopened();
   } else {
     backoff_ns_ = backoff_ns_ * 2 > opt_.reopen_backoff_max_ns ? opt_.reopen_backoff_max_ns : backoff_ns_ * 2;
     reopen_at_ns_ = now + backoff_ns_;

@@ -128,6 +128,28 @@ std::size_t count_lines(const std::vector<std::uint8_t>& d) {
   return n;
 }
 
+std::vector<std::string> text_lines(const std::vector<std::uint8_t>& d) {
+  std::vector<std::string> lines;
+  std::string cur;
+  for (auto c : d) {
+    if (c != '\n') {
+      cur += static_cast<char>(c);
+      continue;
+    }
+    lines.push_back(cur);
+    cur.clear();
+  }
+  return lines;
+}
+
+// The line after each text metadata line ('# ahrs text: ...'), "" when it is the last.
+std::vector<std::string> metadata_followers(const std::vector<std::string>& lines) {
+  std::vector<std::string> after;
+  for (std::size_t i = 0; i < lines.size(); ++i)
+    if (lines[i].rfind("# ahrs text: ", 0) == 0) after.push_back(i + 1 < lines.size() ? lines[i + 1] : "");
+  return after;
+}
+
 }  // namespace
 
 TEST(RunLoop, CountsAndDecimatesByTimestamps) {
@@ -234,10 +256,52 @@ TEST(RunLoop, SerialDisappearsIsReopenedWithBackoffWithoutStopping) {
   EXPECT_EQ(s.reopens, 1u);
   // down from t=0 for 0.1 + 0.2 + 0.4 + 0.4 s of backoff (1.1 s) -> ~55 lines lost, counted
   EXPECT_GT(s.bytes_dropped, 0u);
-  const std::size_t lines = count_lines(sink.data);
-  EXPECT_NEAR(static_cast<double>(lines), 1000.0 - 55.0, 2.0);
-  EXPECT_EQ(s.messages, 1001u) << "20 s at 50 Hz, each slot encoded (and counted) even while the device is gone, "
-                                  "after the text protocol's metadata line";
+  const std::vector<std::string> lines = text_lines(sink.data);
+  const std::vector<std::string> meta = metadata_followers(lines);
+  EXPECT_NEAR(static_cast<double>(lines.size() - meta.size()), 1000.0 - 55.0, 2.0);
+  // the metadata line of t = 0 was lost with the device; sent again at the first slot after the
+  // reopen (a reader there learns the north) and at t = 10 s
+  ASSERT_EQ(meta.size(), 2u);
+  EXPECT_EQ(lines.front().rfind("# ahrs text: north=magnetic (", 0), 0u) << lines.front();
+  EXPECT_EQ(meta[1].rfind("t=10.0000 ", 0), 0u) << meta[1];
+  EXPECT_EQ(s.messages, 1003u) << "20 s at 50 Hz, each slot encoded (and counted) even while the device is gone, "
+                                  "and the text protocol's metadata line at t = 0, after the reopen and at t = 10 s";
+}
+
+TEST(RunLoop, TextMetadataLineEvery10SecondsAndAfterASighupReopen) {
+  for (const bool hup : {false, true}) {
+    hal::VirtualClock clock;
+    ScriptDrdy drdy(clock);
+    ScriptImu imu(5000);  // 25 s at 200 Hz: slots t = 0 .. 24.98 s
+    core::AttitudeEstimator est;
+    MemSink sink;
+    LoopSignals sig;
+    struct Hup : SampleObserver {  // SIGHUP while sample 1400 (t = 6.995 s) is processed
+      LoopSignals* s = nullptr;
+      bool on = false;
+      int n = 0;
+      void on_sample(const core::ConditionedSample&, const core::Output&) noexcept override {
+        if (++n == 1400 && on) s->hup = 1;
+      }
+    } observer;
+    observer.s = &sig;
+    observer.on = hup;
+    RunLoop loop(text_opts(), clock, drdy, imu, est);
+    use_protocols(loop, {"text"});
+    loop.set_sink(&sink);
+    loop.set_observer(&observer);
+    loop.run(sig);
+    EXPECT_EQ(loop.stats().hup_reopens, hup ? 1u : 0u);
+    const std::vector<std::string> lines = text_lines(sink.data);
+    EXPECT_EQ(lines.front().rfind("# ahrs text: north=magnetic (", 0), 0u) << lines.front();
+    std::vector<std::string> want = {"t=0.0000 ", "t=10.0000 ", "t=20.0000 "};
+    if (hup) want.insert(want.begin() + 1, "t=7.0000 ");  // the first slot after the reopen
+    const std::vector<std::string> meta = metadata_followers(lines);
+    ASSERT_EQ(meta.size(), want.size()) << "hup " << hup;
+    for (std::size_t i = 0; i < want.size(); ++i) EXPECT_EQ(meta[i].rfind(want[i], 0), 0u) << meta[i];
+    EXPECT_EQ(lines.size(), 1250u + want.size()) << "one line per slot and the metadata lines";
+    EXPECT_EQ(loop.stats().messages, 1250u + want.size());
+  }
 }
 
 TEST(RunLoop, ShortWriteCountedAndBytesAccounted) {

@@ -460,3 +460,43 @@ TEST(Declination, TextSaysItsNorthOnceFirst) {
     EXPECT_EQ(c.msgs[2].rfind("t=", 0), 0u) << "the metadata line comes once";
   }
 }
+
+namespace {
+// The slots (index, at 50 Hz from t = 0) of a text stream that are preceded by the metadata line;
+// output_reopened() is called before slot `reopen_at` (-1: never).
+std::vector<int> text_metadata_slots(const EncoderSettings& settings, int slots, int reopen_at) {
+  EncoderSet set;
+  const std::string names[] = {"text"};
+  EXPECT_EQ(set.create(names, settings), "");
+  core::AttitudeReport r = declination_report(12.5f, true);
+  std::vector<int> at;
+  Collect c;
+  for (int k = 0; k < slots; ++k) {
+    if (k == reopen_at) set.list()[0]->output_reopened();
+    r.t_ns = std::int64_t{k} * 20'000'000;
+    c.msgs.clear();
+    set.list()[0]->encode(r, c);
+    EXPECT_EQ(c.msgs.back().rfind("t=", 0), 0u) << "slot " << k << ": its line last";
+    if (c.msgs.size() == 2) {
+      EXPECT_EQ(c.msgs[0].rfind("# ahrs text: north=true declination_deg=12.5 (", 0), 0u) << c.msgs[0];
+      at.push_back(k);
+    } else {
+      EXPECT_EQ(c.msgs.size(), 1u) << "slot " << k;
+    }
+  }
+  return at;
+}
+}  // namespace
+
+TEST(Declination, TextRepeatsItsNorthEvery10SecondsAndAfterAReopen) {
+  // 25 s at 50 Hz (t = 0 .. 24.98): at t = 0, 10, 20 s
+  EXPECT_EQ(text_metadata_slots(EncoderSettings{}, 1250, -1), (std::vector<int>{0, 500, 1000}));
+  // reopened before t = 7 s: there too; the 10 s schedule stays where it was
+  EXPECT_EQ(text_metadata_slots(EncoderSettings{}, 1250, 350), (std::vector<int>{0, 350, 500, 1000}));
+  EncoderSettings once;
+  once.text_metadata_period_ns = 0;
+  EXPECT_EQ(text_metadata_slots(once, 1250, 700), (std::vector<int>{0, 700}));
+  EncoderSettings fast;
+  fast.text_metadata_period_ns = 3'000'000'000;  // a slot at 3.00 s, 6.00 s, ... exactly
+  EXPECT_EQ(text_metadata_slots(fast, 500, -1), (std::vector<int>{0, 150, 300, 450}));
+}

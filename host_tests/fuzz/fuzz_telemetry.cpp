@@ -378,10 +378,16 @@ void check_registry(Bytes& b) {
   AHRS_FUZZ_CHECK(err.empty(), err);
   std::uint8_t seq = 0;
   std::int64_t t_ns = 0;
+  std::int64_t next_metadata_ns = 0;  // the text metadata line: at the first slot, then every period
   for (int k = 0; k < 4 && !b.empty(); ++k) {
     core::AttitudeReport r = report_from(b);
     t_ns += static_cast<std::int64_t>(b.get<std::uint32_t>());  // sample time moves forward
     r.t_ns = t_ns;
+    const bool metadata_due = k == 0 || t_ns >= next_metadata_ns;
+    if (metadata_due) {
+      if (k == 0) next_metadata_ns = t_ns;
+      while (next_metadata_ns <= t_ns) next_metadata_ns += s.text_metadata_period_ns;
+    }
     for (std::size_t i = 0; i < set.list().size(); ++i) {
       Collect c;
       set.list()[i]->encode(r, c);
@@ -398,14 +404,19 @@ void check_registry(Bytes& b) {
           const std::string e = parse_nmea({reinterpret_cast<const char*>(m.data()), m.size()}, ns);
           AHRS_FUZZ_CHECK(e.empty(), "nmea encoder: " + e);
         } else if (name == "text" && !m.empty() && m[0] == '#') {
-          // the metadata line, once, first: which north the angles are relative to
+          // the metadata line, first, at the first slot and every text_metadata_period_ns after
+          // it: which north the angles are relative to
           const std::string line(m.begin(), m.end());
-          AHRS_FUZZ_CHECK(k == 0 && &m == &c.msgs.front(), "text metadata line not first");
+          AHRS_FUZZ_CHECK(metadata_due && &m == &c.msgs.front(), "text metadata line not first or not due");
           const std::string want = r.north == core::North::True ? "# ahrs text: north=true declination_deg="
                                                                  : "# ahrs text: north=magnetic (";
           AHRS_FUZZ_CHECK(line.rfind(want, 0) == 0 && line.find('\n') == line.size() - 1,
                           "text metadata line '" + line + "'");
         } else if (name == "text") {
+          // (not sent only when its declination is not finite)
+          const bool metadata_sendable = r.north != core::North::True || std::isfinite(r.declination_deg);
+          AHRS_FUZZ_CHECK(!(metadata_due && metadata_sendable) || &m != &c.msgs.front(),
+                          "text metadata line missing when due");
           std::vector<std::pair<std::string, std::string>> kv;
           const std::string e = parse_text_line({reinterpret_cast<const char*>(m.data()), m.size()}, kv);
           AHRS_FUZZ_CHECK(e.empty(), "text encoder: " + e);

@@ -4,6 +4,7 @@
 #   interop_test.sh gpsd    AHRS WORKDIR [DECL]  gpsd 3.22 reads the NMEA stream and reports ATT objects;
 #                                                the raw sentences it relays are checked too
 #   interop_test.sh reopen  AHRS WORKDIR         the pty disappears and comes back: the loop reopens it
+#                                                (and the text metadata line is sent again)
 # DECL: run with --declination DECL (east positive): the decoded headings must be the estimate CSV's
 # magnetic ones + DECL (wrapped); without it they must be the magnetic ones and no $HCHDT is sent.
 # Each run: socat makes a linked pty pair A <-> B; `ahrs run` writes to A; the client reads B.
@@ -120,6 +121,8 @@ reopen)
   [ -s second.txt ] || fail "nothing arrived after the reopen"
   n2=$(grep -c '^t=' second.txt)
   [ "$n2" -ge 50 ] || fail "only $n2 lines after the reopen"
+  # the reader of the reopened device learns the north: the metadata line is sent again
+  grep -q '^# ahrs text: north=magnetic (' second.txt || fail "no '# ahrs text: north=' line after the reopen"
   grep -q "ended by duration reached" run.log || fail "the run did not end normally"
   echo "OK: $(grep -c '^t=' first.txt) lines before, $n2 after the reopen"
   ;;

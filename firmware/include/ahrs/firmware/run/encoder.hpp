@@ -35,6 +35,9 @@ class Encoder {
   // One output slot. No heap, no exceptions; decides itself what to send (e.g. nothing but a
   // heartbeat while the estimator initialises).
   virtual void encode(const core::AttitudeReport& r, MessageOut& out) noexcept = 0;
+  // The loop opened the output device again (after a failed write, or on SIGHUP): a reader there
+  // has not seen what was sent before. Called between slots. No heap; default: nothing.
+  virtual void output_reopened() noexcept {}
 };
 
 // Start-up settings an encoder may use (from the run config).
@@ -43,6 +46,9 @@ struct EncoderSettings {
   std::uint8_t mavlink_compid = 200;
   std::int64_t heartbeat_period_ns = 1'000'000'000;
   bool mavlink_highres_imu = true;
+  // The text protocol's metadata line ('# ahrs text: north=...') is sent again every this much
+  // sample time after the first slot (and at the first slot after a reopen); 0 = at the start only.
+  std::int64_t text_metadata_period_ns = 10'000'000'000;
 };
 
 struct EncoderEntry {

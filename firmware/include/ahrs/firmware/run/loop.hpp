@@ -243,6 +243,7 @@ class RunLoop final : private MessageOut {
   void message(std::span<const std::uint8_t> bytes) noexcept override;
   void suppressed() noexcept override { ++stats_.messages_suppressed; }
   void service_sink(bool hup) noexcept;
+  void sink_reopened() noexcept;
   void fail(const char* what, const char* detail) noexcept;
   void write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept;
   void flush_records() noexcept;

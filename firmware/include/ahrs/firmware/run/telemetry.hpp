@@ -106,8 +106,8 @@ inline constexpr std::size_t kTextMaxLine = 320;
 // (roll, pitch, yaw of the body in NED, as MAVLink's ATTITUDE), bias in deg/s (4 decimals), mag_age
 // in s (2 decimals). The earth frames are relative to r.north (see text_metadata_line()).
 std::size_t text_line(std::span<char> out, const core::AttitudeReport& r) noexcept;
-// The line the text protocol sends once, before its first text_line(): which north q, rpy and
-// rpy_comp are relative to. "# ahrs text: north=magnetic (...)\n" without a declination,
+// The line the text protocol sends before its first text_line(), and again every 10 s and after a
+// reopen of the output (encoders.cpp): which north q, rpy and rpy_comp are relative to. "# ahrs text: north=magnetic (...)\n" without a declination,
 // "# ahrs text: north=true declination_deg=<d> (...)\n" with one (east positive).
 std::size_t text_metadata_line(std::span<char> out, const core::AttitudeReport& r) noexcept;
 
