@@ -137,6 +137,23 @@ void check_golden(const std::string& params_file, const std::string& golden, std
 
 }  // namespace
 
+// regenerate.sh makes the goldens with `ahrs replay --params FILE`, which reads FILE on top of the
+// built-in parameters (io::default_params()); check_golden reads it on top of the core defaults. A key
+// the file leaves out and the two bases differ in would make the script write goldens this test
+// disagrees with: each params file sets every such key.
+TEST(GoldenReplay, ParamsFilesMeanTheSameOnTheBuiltInAndTheCoreDefaults) {
+  for (const char* file : {"params.toml", "params_robust.toml"}) {
+    ahrs::core::EstimatorParams on_core, on_builtin = default_params();
+    std::string err;
+    ASSERT_TRUE(load_params_file(golden_dir() + "/" + file, on_core, err)) << err;
+    ASSERT_TRUE(load_params_file(golden_dir() + "/" + file, on_builtin, err)) << err;
+    std::string differing, same;
+    compare_params(on_core, on_builtin, differing, same);
+    EXPECT_EQ(differing, "") << file << ": keys to set (at the core default) so that regenerate.sh and this test agree";
+    EXPECT_NE(same, "") << file;
+  }
+}
+
 // The paper's EKF + compensator (fixed parameters of golden/params.toml).
 TEST(GoldenReplay, Broad07First10000SamplesMatchCommittedOutput) {
   check_golden("params.toml", "replay_07_10000", 10000, 10);
