@@ -7,7 +7,10 @@
 #   e2e_test.sh reset   AHRS WORKDIR   chip reset mid-run (--inject reset-at:4): detected, reconfigured,
 #                                      streaming to the end of --duration, < 0.6 s of samples lost; both
 #                                      buses, own data-ready and a 1 kHz timer; dead-at:4 ends with exit 1
-#   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % (ekf) / 8 % (robust) total RMSE
+#   e2e_test.sh broad   AHRS WORKDIR BROAD_DIR  register path vs sample replay within 5 % (ekf) / 20 % (robust) total RMSE
+#   e2e_test.sh tune_register_path AHRS WORKDIR BROAD_DIR SCRIPT  scripts/register-path-set writes the
+#                                      register-path twins; `ahrs tune --robust --register-path` searches
+#                                      on both and leaves both out; refusals (no twin, no --robust)
 #   e2e_test.sh disk    AHRS WORKDIR   recording to a file that cannot grow past 64 KiB (ulimit -f; as root
 #                                      also a 64 KiB tmpfs): reported once at once, whole lines, rows written +
 #                                      dropped = samples, telemetry complete; --on-record-error stop ends it
@@ -197,13 +200,16 @@ broad)
   [ -f "$scorer" ] || { echo "SKIP: $scorer not found"; exit 77; }
   n=0
   # The paper's EKF within 5 %: the driver's conversions and timing (a wrong scale, axis or dt shows
-  # as a much larger difference). The robust estimator within 8 %: its heading follows the field
-  # closely, and the simulated AK8963 measures at 100 Hz (held in between) where the recording has
-  # the field at the full rate, so the two inputs differ a little more for it (02: 5.4 %).
+  # as a much larger difference). The robust estimator within 20 %: the simulated AK8963 measures at
+  # 100 Hz (held in between) where the recording has the field at about 200 Hz, and the robust
+  # estimator's field gating decides sample by sample, so the two inputs score differently on some
+  # files: on the 13 (scripts/register-path-set; ahrs eval of the twins vs of the files) -2.0 % to
+  # +17.5 % (15: 1.71 vs 2.01; 08 +16.9 %; 31 +15.8 %; 02 +5.0 %; 16 +2.9 %; mean +4.9 %). The sample-exact
+  # check of the driver's output is firmware.e2e.tune_register_path (half an LSB).
   # The estimates of `ahrs run` are of the body frame (the sensor axes turned by [mount]); BROAD's
   # reference is of the sensor: score with the identity mount.
   printf '[mount]\nmatrix = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n' >identity_mount.toml
-  for spec in "ekf 5" "robust 8"; do
+  for spec in "ekf 5" "robust 20"; do
     set -- $spec
     est=$1 tol=$2
     for f in "$broad"/02_*.csv.gz "$broad"/16_*.csv.gz "$broad"/31_*.csv.gz; do
@@ -223,6 +229,74 @@ broad)
   done
   [ "$n" -gt 0 ] || { echo "SKIP: no BROAD files in $broad"; exit 77; }
   echo "OK: $n runs within their tolerance"
+  ;;
+tune_register_path)
+  broad=${4:?BROAD_DIR} script=${5:?register-path-set}
+  f02=$(ls "$broad"/02_*.csv.gz 2>/dev/null | head -n 1) f16=$(ls "$broad"/16_*.csv.gz 2>/dev/null | head -n 1)
+  [ -n "$f02" ] && [ -n "$f16" ] || { echo "SKIP: BROAD 02 and 16 not in $broad"; exit 77; }
+  rm -rf in twins && mkdir -p in
+  ln -s "$f02" in/ && ln -s "$f16" in/
+  AHRS_PROGRAM=$ahrs bash "$script" twins in 2>gen.log || { cat gen.log; fail "register-path-set failed"; }
+  for f in in/*.csv.gz; do
+    b=$(basename "$f")
+    [ -f "twins/$b" ] || fail "no twin twins/$b"
+    # the twin holds the chip's samples (the AK8963 field held between its 100 Hz measurements) and the reference
+    zcat "twins/$b" >twin.csv && zcat "$f" >orig.csv || fail "$b: cannot read"
+    grep -q '^# mag_hold: true' twin.csv || fail "$b: twin without the mag_hold metadata"
+    grep -q "^# source: BROAD ${b%%.*} through the register path" twin.csv || fail "$b: twin source line"
+    [ "$(grep -v '^#' twin.csv | sed -n 1p)" = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,status,ref_qw,ref_qx,ref_qy,ref_qz,moving" ] \
+      || fail "$b: twin header"
+    [ "$(grep -vc '^#' twin.csv)" = "$(grep -vc '^#' orig.csv)" ] || fail "$b: twin row count"
+    # What the driver decoded is what the chip encoded: every gyro / accel value within half an LSB of
+    # the recording's (2000 deg/s and 16 g full scale: 1.0653e-3 rad/s, 4.788e-3 m/s^2 per LSB), and
+    # every fresh field value (status bit 1 clear) one of the recording's last few values within
+    # 0.1 uT (the AK8963's 0.15 uT LSB, adjusted); a wrong scale, axis, sign or sample shows here.
+    python3 - orig.csv twin.csv <<'PY' || fail "$b: the register path's samples are not the recording's"
+import math, sys
+def rows(path):
+    head, out = None, []
+    for line in open(path):
+        if line.startswith("#"):
+            continue
+        v = line.rstrip("\n").split(",")
+        if head is None:
+            head = v
+        else:
+            out.append(v)
+    return head, out
+hf, f = rows(sys.argv[1])
+ht, t = rows(sys.argv[2])
+col = lambda h, names: [h.index(n) for n in names]
+g, a, m = ("gyr_x", "gyr_y", "gyr_z"), ("acc_x", "acc_y", "acc_z"), ("mag_x", "mag_y", "mag_z")
+lsb_g, lsb_a = math.radians(2000.0) / 32768.0, 16.0 * 9.80665 / 32768.0
+st = ht.index("status")
+worst = {"gyr": 0.0, "acc": 0.0, "mag": 0.0}
+fresh = 0
+for k, (x, y) in enumerate(zip(f, t)):
+    for name, names, lsb in (("gyr", g, lsb_g), ("acc", a, lsb_a)):
+        d = max(abs(float(x[i]) - float(y[j])) / lsb for i, j in zip(col(hf, names), col(ht, names)))
+        worst[name] = max(worst[name], d)
+    if int(y[st]) & 0x206 == 0 and k >= 5:
+        fresh += 1
+        d = min(max(abs(float(f[k - L][i]) - float(y[j])) for i, j in zip(col(hf, m), col(ht, m))) for L in range(6))
+        worst["mag"] = max(worst["mag"], d)
+print(f"{sys.argv[2]}: worst gyro {worst['gyr']:.4f} LSB, accel {worst['acc']:.4f} LSB, field {worst['mag']:.3f} uT over {fresh} fresh values")
+sys.exit(0 if worst["gyr"] <= 0.5005 and worst["acc"] <= 0.5005 and worst["mag"] <= 0.1 and fresh > 1000 else 1)
+PY
+  done
+  "$ahrs" tune in --robust --register-path twins --cross-validate --robust-search tau_mag_s --max-samples 20000 \
+    --out p.toml 2>tune.log >table.txt || { cat tune.log; fail "ahrs tune --register-path exit $?"; }
+  grep -q "searched on 2 file(s) and their register-path twins (--register-path twins)" p.toml \
+    || { cat p.toml; fail "params comment does not name the twins"; }
+  grep -q "^robust search over 4 files" tune.log || { cat tune.log; fail "the search is not over the files and their twins"; }
+  [ "$(grep -c '  |  in-sample' table.txt)" = 2 ] || { cat table.txt; fail "the table lacks the register-path cells"; }
+  grep -q "mean (register path): in-sample" table.txt || { cat table.txt; fail "no register-path mean"; }
+  rm twins/16_*.csv.gz
+  "$ahrs" tune in --robust --register-path twins --max-samples 2000 >/dev/null 2>err.log
+  [ $? = 2 ] && grep -q "no twin twins/16_" err.log || { cat err.log; fail "a missing twin is not exit 2 naming it"; }
+  "$ahrs" tune in --register-path twins >/dev/null 2>err.log
+  [ $? = 2 ] && grep -q -- "--register-path needs --robust" err.log || { cat err.log; fail "--register-path without --robust"; }
+  echo "OK: twins written, searched and left out in pairs, refusals"
   ;;
 disk)
   # disk_case LABEL DIR [ULIMIT_KIB]: 20 s at 200 Hz, text on a pipe, the recording in DIR
