@@ -22,7 +22,8 @@ set(AHRS_TEST_ENV "AHRS_BROAD_DIR=${AHRS_BROAD_DIR}")
 #   One GoogleTest executable; each TEST() becomes one ctest test (discovered at test time,
 #   which also works through qemu-user).
 function(ahrs_add_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  # SERIAL: ctest runs these tests alone (real-time measurements that other tests' load would skew)
+  cmake_parse_arguments(T "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
   # gtest_discover_tests keeps one label only; "slow" and "interop" (filtered by scripts/test)
   # win over the area label.
   set(label "")
@@ -45,7 +46,7 @@ function(ahrs_add_test name)
   gtest_discover_tests(${name}
     DISCOVERY_MODE PRE_TEST
     DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "${AHRS_TEST_ENV}" LABELS "${label}")
+    PROPERTIES ENVIRONMENT "${AHRS_TEST_ENV}" LABELS "${label}" RUN_SERIAL ${T_SERIAL})
 endfunction()
 
 # Shared test helpers (allocation counter, data paths).

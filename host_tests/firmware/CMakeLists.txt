@@ -6,8 +6,9 @@ ahrs_add_test(firmware_run_unit_tests
   LABELS firmware unit)
 
 # the live view: the seqlock slot, the loop publishing, the server (own binary: its threads allocate
-# while other suites count the process's allocations)
-ahrs_add_test(firmware_web_test
+# while other suites count the process's allocations); run alone: LiveView.StalledClients... times a
+# real 200 Hz loop (a CI host stage failed it while clang-tidy took both cores: 20 late periods vs 3)
+ahrs_add_test(firmware_web_test SERIAL
   SOURCES test_web.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)

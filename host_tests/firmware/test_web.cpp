@@ -576,8 +576,10 @@ LoopStats timed_run(double seconds, bool web, int stalled, WebStats* ws) {
 }  // namespace
 
 // A blocking hand-off would hold the loop for a write timeout (500 ms = 100 timer periods) per
-// stalled client; the counters say the loop went on: as many samples as without the live view,
-// and missed / late timer periods within what this shared machine loses anyway (2 % of the periods).
+// stalled client, 800 periods for the 8; the counters say the loop went on: as many samples as
+// without the live view, and missed / late timer periods within 5 % of the periods (40) of the run
+// without it: what a shared 2-core machine loses anyway (a CI host stage under clang-tidy's load
+// measured 20 late periods with the server vs 3 without), a twentieth of a blocking hand-off.
 TEST(LiveView, StalledClientsDoNotDelayTheLoop) {
   SKIP_SERVER_TEST();
 #if defined(__SANITIZE_ADDRESS__)
@@ -594,7 +596,7 @@ TEST(LiveView, StalledClientsDoNotDelayTheLoop) {
   EXPECT_EQ(ws.streams_opened, static_cast<std::uint64_t>(kStalled));
   EXPECT_EQ(ws.streams_dropped, static_cast<std::uint64_t>(kStalled)) << "the clients did stall the server's writes";
   const std::uint64_t periods = static_cast<std::uint64_t>(kSeconds * 200.0);
-  const std::uint64_t slack = periods / 50;
+  const std::uint64_t slack = periods / 20;
   EXPECT_TRUE(base.duration_reached);
   EXPECT_TRUE(with.duration_reached) << with.failure << " signal " << with.stopped_by_signal << " finished "
                                      << with.source_finished << " samples " << with.samples << " timeouts "
