@@ -266,6 +266,10 @@ int check_search_options(const char* prog, const TuneOptions& o) {
       a = b + 1;
     }
   }
+  if (!o.register_path.empty() && !o.robust) {
+    std::fprintf(stderr, "%s: --register-path needs --robust\n", prog);
+    return 2;
+  }
   if (o.robust && o.ekf) {
     std::fprintf(stderr, "%s: --robust and --ekf search different estimators: give one\n", prog);
     return 2;
@@ -296,10 +300,6 @@ int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorPara
   if (!load_scored(files, data, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
   g_files = data.size();
   if (o.register_path.empty()) return 0;
-  if (!o.robust) {
-    std::fprintf(stderr, "%s: --register-path needs --robust\n", prog);
-    return 2;
-  }
   std::vector<std::string> twins;
   for (const std::string& f : files) {
     const std::filesystem::path t = std::filesystem::path(o.register_path) / std::filesystem::path(f).filename();
@@ -353,7 +353,8 @@ bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::
   for (std::size_t i = 0; i < g_files; ++i) {
     core::RobustParams b;
     std::string r2;
-    if (!robust_search(pointers(data, i), base, o.threads, o.max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error))
+    const std::vector<const io::ReplayData*> others = pointers(data, i);
+    if (!robust_search(others, base, o.threads, o.max_samples, true, {2.0, std::sqrt(2.0)}, b, r2, error))
       return false;
     core::EstimatorParams pin = base, pcv = base;
     pin.robust = best;
@@ -377,7 +378,9 @@ bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::
     }
     line += "\n";
     table += line;
-    if (!o.quiet) std::fprintf(stderr, "[robust cross-validation %zu/%zu] %s", i + 1, g_files, line.c_str());
+    if (!o.quiet)
+      std::fprintf(stderr, "[robust cross-validation %zu/%zu, searched on %zu recordings] %s", i + 1, g_files,
+                   others.size(), line.c_str());
   }
   const double k = 1.0 / static_cast<double>(g_files);
   for (std::size_t w = 0; w < (twins ? 2u : 1u); ++w) {

@@ -232,6 +232,7 @@ broad)
   ;;
 tune_register_path)
   broad=${4:?BROAD_DIR} script=${5:?register-path-set}
+  command -v python3 >/dev/null || { echo "SKIP: no python3 (register-path-set and the sample check need it)"; exit 77; }
   f02=$(ls "$broad"/02_*.csv.gz 2>/dev/null | head -n 1) f16=$(ls "$broad"/16_*.csv.gz 2>/dev/null | head -n 1)
   [ -n "$f02" ] && [ -n "$f16" ] || { echo "SKIP: BROAD 02 and 16 not in $broad"; exit 77; }
   rm -rf in twins && mkdir -p in
@@ -291,6 +292,11 @@ PY
   grep -q "^robust search over 4 files" tune.log || { cat tune.log; fail "the search is not over the files and their twins"; }
   [ "$(grep -c '  |  in-sample' table.txt)" = 2 ] || { cat table.txt; fail "the table lacks the register-path cells"; }
   grep -q "mean (register path): in-sample" table.txt || { cat table.txt; fail "no register-path mean"; }
+  # each left-out file's search ran on the other file and its twin only (2 recordings, not 3)
+  [ "$(grep -c '^\[robust cross-validation [12]/2, searched on 2 recordings\]' tune.log)" = 2 ] \
+    || { cat tune.log; fail "a left-out file's twin was searched on"; }
+  "$ahrs" tune in --robust --register-path /nonexistent --max-samples 2000 >/dev/null 2>err.log
+  [ $? = 2 ] && grep -q "no twin /nonexistent/02_" err.log || { cat err.log; fail "a missing twin folder is not exit 2 naming it"; }
   rm twins/16_*.csv.gz
   "$ahrs" tune in --robust --register-path twins --max-samples 2000 >/dev/null 2>err.log
   [ $? = 2 ] && grep -q "no twin twins/16_" err.log || { cat err.log; fail "a missing twin is not exit 2 naming it"; }
