@@ -81,6 +81,7 @@ struct Declination {
 // Names of the OutputFlag bits, index = bit (for summaries and metadata).
 inline constexpr std::string_view kOutputFlagNames[kOutputFlagCount] = {
     "initialising", "acc_rejected", "mag_rejected", "mag_stale", "gyro_invalid",
-    "dt_clamped",   "rest",         "mag_disturbed", "mag_offset", "state_reset"};
+    "dt_clamped",   "rest",         "mag_disturbed", "mag_offset", "state_reset",
+    "sensor_frozen", "stall",       "no_heading"};
 
 }  // namespace ahrs::core

@@ -40,9 +40,22 @@ enum OutputFlag : std::uint32_t {
   kFlagMagDisturbed = 1u << 7,  // robust: a fresh field outside the reference norm/dip: not used
   kFlagMagOffset = 1u << 8,     // robust: the heading was corrected from the offset-corrected field
   kFlagStateReset = 1u << 9,    // the state was found broken (non-finite, ...) and started again
+  kFlagSensorFrozen = 1u << 10,  // the sensor's data stopped changing (identical reads): not used, attitude invalid
+  kFlagStall = 1u << 11,         // a gap in the samples longer than the stall limit: attitude re-initialised
+  kFlagNoHeading = 1u << 12,     // no heading: the magnetometer has not initialised one (or runs 6-axis)
 };
 // Number of OutputFlag bits (for per-bit counters).
-inline constexpr unsigned kOutputFlagCount = 10;
+inline constexpr unsigned kOutputFlagCount = 13;
+
+// The attitude of an output with these flags may be reported as valid (outputs that carry an
+// attitude send it only then; others say it is invalid, e.g. MAVLink MAV_STATE_CRITICAL).
+[[nodiscard]] constexpr bool attitude_valid(std::uint32_t flags) noexcept {
+  return (flags & (kFlagInitialising | kFlagSensorFrozen | kFlagGyroInvalid)) == 0;
+}
+// The heading of an output with these flags may be reported (attitude valid and a heading known).
+[[nodiscard]] constexpr bool heading_valid(std::uint32_t flags) noexcept {
+  return attitude_valid(flags) && (flags & kFlagNoHeading) == 0;
+}
 
 // The accepted range of a parameter: [lo, hi], or (lo, hi] when lo_open. One table read by
 // validate_params, the run config's [estimator] section and the params files (firmware/io).
