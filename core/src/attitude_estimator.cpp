@@ -137,6 +137,7 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
 
 void AttitudeEstimator::reset() noexcept {
   state_ = State{};
+  stalled_ = false;
   carry_ = {0.0f, 0.0f, 0.0f};
   gyro_bias_.configure(params_.gyro_bias);
   state_resets_ = 0;
@@ -147,6 +148,26 @@ void AttitudeEstimator::reset() noexcept {
 // not feed the window (the filter flags them); the current bias is still subtracted.
 
 Output AttitudeEstimator::step(const Sample& s) noexcept {
+  // A stall: a gap longer than dt_max_s (the loop stopped while the chip kept sampling). The
+  // rotation over it is unknown: the attitude starts again from TRIAD on this sample; the gyro bias
+  // found before the gap is carried (reinitialise()). kFlagStall until the attitude is back.
+  if (state_.initialised && s.dt_s > coef_.dt_max_s) [[unlikely]] {
+    reinitialise();
+    stalled_ = true;
+    Output o = step_corrected(s);
+    o.flags |= kFlagStall | kFlagDtClamped;
+    stalled_ = !state_.initialised;
+    return o;
+  }
+  if (!stalled_) [[likely]]
+    return step_corrected(s);
+  Output o = step_corrected(s);
+  o.flags |= kFlagStall;
+  stalled_ = !state_.initialised;
+  return o;
+}
+
+Output AttitudeEstimator::step_corrected(const Sample& s) noexcept {
   const bool carried = (carry_[0] != 0.0f) | (carry_[1] != 0.0f) | (carry_[2] != 0.0f);
   if (params_.gyro_bias.window_s <= 0.0f && !carried) return step_ekf(s);
   Sample c = s;

@@ -267,6 +267,17 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   else if (!mag_ok) flags |= kFlagMagRejected;
   if (!acc_ok) flags |= kFlagAccRejected;
   if (!gyr_ok) flags |= kFlagGyroInvalid;
+  // A stall: a gap longer than dt_max_s (the loop stopped, the chip kept sampling). The rotation over
+  // it is unknown, so the attitude starts again from this sample (accelerometer and magnetometer);
+  // the bias and the field reference are the sensor's and are kept as they were before the gap.
+  if (st.initialised && s.dt_s > p.dt_max_s) [[unlikely]] {
+    reinitialise();
+    st.stalled = true;
+    // The tilt correction of the next seconds is the re-initialisation's error converging (a
+    // single accelerometer sample in motion), not a bias: no bias from motion for 2 tau_acc_s.
+    st.bias_hold_s = 2.0f * p.tau_acc_s;
+    flags |= kFlagDtClamped;
+  }
   // A non-finite gyro sample: the rotation of that step is not skipped but taken from the last
   // valid rate (zero-order hold; the bias is not updated on it).
   if (gyr_ok) {
@@ -282,6 +293,10 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   if (!st.initialised) {
     if (acc_ok) init_from(a, m, mag_ok);
     if (!st.initialised) flags |= kFlagInitialising;
+    if (st.stalled) {  // kFlagStall until the attitude is re-initialised, on that sample too
+      flags |= kFlagStall;
+      st.stalled = !st.initialised;
+    }
   } else {
     const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= p.dt_max_s;  // false for NaN
     if (!dt_ok) flags |= kFlagDtClamped;
@@ -371,7 +386,8 @@ Output RobustEstimator::step(const Sample& s) noexcept {
     // ---- gyro bias in motion: the tilt correction rate c = -LP(R)_xy b_err, so b_err ~ -LP(R)_xy^T c.
     // Every bm_steps-th step (at most kBiasMotionHz) with the corrections of the steps in between summed.
     if (p.bias_motion) {
-      if (acc_ok && !rest && gyr_ok) {
+      if (st.bias_hold_s > 0.0f) st.bias_hold_s -= dt;
+      if (acc_ok && !rest && gyr_ok && !(st.bias_hold_s > 0.0f)) {
         st.bm_cx += cx;
         st.bm_cy += cy;
         ++st.bm_n;

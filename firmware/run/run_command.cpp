@@ -267,13 +267,17 @@ void add_device_options(CLI::App& app, Cli& c) {
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
-  app.add_option("--inject", c.inject,
-                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
-                 "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
-                 "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
-                 "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
-                 "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
-                 "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");
+  app.add_option(
+      "--inject", c.inject,
+      "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
+      "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
+      "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
+      "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
+      "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
+      "resets and never answers again: the run ends with an error), pause-at:SECONDS:DURATION (after the "
+      "sample at SECONDS the loop does not read for DURATION seconds while the chip keeps sampling, as "
+      "under SIGSTOP or a starved CPU; repeatable, up to 8: the samples are counted missed and the "
+      "estimator re-initialises its attitude after the gap). Example: --inject reset-at:4,drdy-miss:50");
   add_sim_error_options(app, c.sim_errors);
 }
 

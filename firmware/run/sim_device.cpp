@@ -40,6 +40,39 @@ std::string parse_chip_fault(const std::string& item, const std::string& key, st
   return {};
 }
 
+// A number that is the whole of `text` (strtod), or false.
+bool whole_number(const std::string& text, double& v) {
+  if (text.empty()) return false;
+  char* end = nullptr;
+  v = std::strtod(text.c_str(), &end);
+  return end != text.c_str() && *end == '\0' && std::isfinite(v);
+}
+
+// pause-at:SECONDS:DURATION: after the sample at SECONDS of sample time (the chip's tick, as for
+// reset-at) the loop does not read for DURATION seconds.
+std::string parse_pause(const std::string& item, double rate_hz, PauseSchedule& s) {
+  const std::string what = "--inject " + item +
+                           ": expected pause-at:SECONDS:DURATION (the loop stalls for DURATION "
+                           "seconds after the sample at SECONDS; both numbers > 0, DURATION at most 3600)";
+  const auto c1 = item.find(':');
+  const auto c2 = c1 == std::string::npos ? std::string::npos : item.find(':', c1 + 1);
+  if (c2 == std::string::npos) return what;
+  double sec = 0.0, dur = 0.0;
+  if (!whole_number(item.substr(c1 + 1, c2 - c1 - 1), sec) || !whole_number(item.substr(c2 + 1), dur))
+    return what;
+  if (!(sec > 0.0 && sec < 1e6)) return "--inject " + item + ": SECONDS must be a number > 0 (and below 1e6)";
+  if (!(dur > 0.0 && dur <= 3600.0))
+    return "--inject " + item + ": DURATION must be a number > 0 and at most 3600 [s]";
+  if (s.n == PauseSchedule::kMaxPauses)
+    return "--inject " + item + ": at most " + std::to_string(PauseSchedule::kMaxPauses) + " pause-at faults";
+  const auto tick = static_cast<std::uint32_t>(std::llround(sec * rate_hz)) + 1u;
+  if (s.n > 0 && tick <= s.ticks[s.n - 1]) return "--inject " + item + ": pause-at times must increase";
+  s.ticks[s.n] = tick;
+  s.duration_ns[s.n] = static_cast<std::int64_t>(std::llround(dur * 1e9));
+  ++s.n;
+  return {};
+}
+
 // "X,Y,Z..." -> exactly out.size() finite numbers.
 template <std::size_t N>
 std::string parse_numbers(const char* option, const std::string& text, std::array<double, N>& out) {
@@ -90,7 +123,9 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
-      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
+      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS, "
+      "dead-at:SECONDS or "
+      "pause-at:SECONDS:DURATION";
   std::string spec = spec_in;
   while (!spec.empty()) {
     const auto comma = spec.find(',');
@@ -100,6 +135,11 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     const std::string key = item.substr(0, colon);
     if (key == "reset-at" || key == "dead-at") {
       std::string err = parse_chip_fault(item, key, colon, rate_hz, out.schedule);
+      if (!err.empty()) return err;
+      continue;
+    }
+    if (key == "pause-at") {
+      std::string err = parse_pause(item, rate_hz, out.pauses);
       if (!err.empty()) return err;
       continue;
     }
@@ -144,7 +184,20 @@ hal::Status SimImuSource::read(const hal::DataReadyEvent& ev, drivers::ImuSample
   apply_faults();
   const hal::Status s = drv_.read(ev, out);
   if (s != hal::Status::Ok && s != hal::Status::NoData) own_error_ = false;
+  apply_pauses();
   return s;
+}
+
+// The loop stalls after this read: its clock moves on by the pause (a virtual clock jumps, the
+// Linux clock sleeps) while the chip keeps its sample times, so the samples of the pause are never
+// read. The chip's data-ready reports them as edges that passed unseen (DataReadyEvent::missed), a
+// timer as missed periods.
+void SimImuSource::apply_pauses() noexcept {
+  if (clock_ == nullptr || pauses_.next >= pauses_.n) return;
+  const std::uint32_t tick = sim_.counters().samples;
+  if (tick < pauses_.ticks[pauses_.next]) return;
+  const std::int64_t d = pauses_.duration_ns[pauses_.next++];
+  (void)clock_->sleep_until(clock_->now_ns() + d);
 }
 
 hal::Status SimImuSource::service(std::int64_t now_ns, drivers::ImuSample& out) noexcept {
@@ -210,6 +263,7 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
 std::string open_sim_chip(const RunConfig& cfg, double rate_hz, hal::Clock& clock, hal::VirtualClock* vclock,
                           SimDevice& sim, hal::RegisterBus*& bus) {
   sim.chip = std::make_unique<drivers::SimMpu9250>(*sim.source, clock);
+  sim.clock = &clock;
   bus = cfg.device.kind == DeviceKind::SimSpi ? &sim.chip->spi() : &sim.chip->i2c();
   std::string err = parse_fault_spec(cfg.inject, rate_hz, sim.faults);
   if (!err.empty()) return err;
@@ -225,7 +279,8 @@ std::string open_sim_chip(const RunConfig& cfg, double rate_hz, hal::Clock& cloc
 
 ImuSource& attach_sim_imu(const RunConfig& cfg, DriverSource& drv, SimDevice& sim) {
   const bool strobe = cfg.drdy.kind == DrdyKind::Timer;
-  sim.imu = std::make_unique<SimImuSource>(drv, *sim.chip, strobe, sim.faults.schedule);
+  sim.imu = std::make_unique<SimImuSource>(drv, *sim.chip, strobe, sim.faults.schedule, sim.faults.pauses,
+                                           sim.clock);
   return *sim.imu;
 }
 

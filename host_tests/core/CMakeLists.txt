@@ -38,3 +38,6 @@ ahrs_add_test(core_calibration_test SOURCES core_calibration_test.cpp LIBS ahrs_
 
 # estimator properties under adversarial and random inputs (ekf, ekf+comp, robust)
 ahrs_add_test(core_property_test SOURCES core_property_test.cpp LIBS ahrs_core LABELS core)
+
+# samples the estimators cannot trust: a stall (gap > dt_max_s), invalid gyro / accel, a dead magnetometer
+ahrs_add_test(core_input_validity_test SOURCES core_input_validity_test.cpp LIBS ahrs_core ahrs_drivers LABELS core)

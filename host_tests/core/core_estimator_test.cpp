@@ -241,17 +241,28 @@ TEST(CoreEstimator, BadInputRaisesFlagsAndNeverNan) {
   const Bad bads[] = {
       {"nan accel", [](Sample& s) { s.acc_ms2[1] = g_nan; }, kFlagAccRejected},
       {"inf accel", [](Sample& s) { s.acc_ms2[2] = g_inf; }, kFlagAccRejected},
-      {"zero accel", [](Sample& s) { s.acc_ms2 = {0, 0, 0}; }, kFlagAccRejected},
+      {"zero accel",
+       [](Sample& s) {
+         s.acc_ms2 = {0, 0, 0};
+       },
+       kFlagAccRejected},
       {"nan mag", [](Sample& s) { s.mag_uT[0] = g_nan; }, kFlagMagRejected},
-      {"zero mag", [](Sample& s) { s.mag_uT = {0, 0, 0}; }, kFlagMagRejected},
-      {"mag parallel to f", [](Sample& s) { s.mag_uT = {s.acc_ms2[0] * 3, s.acc_ms2[1] * 3, s.acc_ms2[2] * 3}; },
+      {"zero mag",
+       [](Sample& s) {
+         s.mag_uT = {0, 0, 0};
+       },
+       kFlagMagRejected},
+      {"mag parallel to f",
+       [](Sample& s) {
+         s.mag_uT = {s.acc_ms2[0] * 3, s.acc_ms2[1] * 3, s.acc_ms2[2] * 3};
+       },
        kFlagMagRejected},
       {"mag stale", [](Sample& s) { s.mag_fresh = false; }, kFlagMagStale},
       {"nan gyro", [](Sample& s) { s.gyr_rads[0] = g_nan; }, kFlagGyroInvalid},
       {"nan dt", [](Sample& s) { s.dt_s = g_nan; }, kFlagGyroInvalid},
       {"zero dt", [](Sample& s) { s.dt_s = 0; }, kFlagDtClamped},
       {"negative dt", [](Sample& s) { s.dt_s = -0.01f; }, kFlagDtClamped},
-      {"gap", [](Sample& s) { s.dt_s = 0.5f; }, kFlagDtClamped},
+      {"gap (a stall: re-initialised)", [](Sample& s) { s.dt_s = 0.5f; }, kFlagDtClamped | kFlagStall},
   };
   for (const Bad& b : bads) {
     Sample s = imu.next();
@@ -282,26 +293,31 @@ TEST(CoreEstimator, BadInputRaisesFlagsAndNeverNan) {
   EXPECT_EQ(o.flags, kFlagAccRejected | kFlagMagRejected | kFlagGyroInvalid);
 }
 
-TEST(CoreEstimator, DtGapSkipsPredictionOnly) {
+TEST(CoreEstimator, DtGapAboveDtMaxReinitialisesFromTriadAndKeepsTheBias) {
   EstimatorParams p;
   p.kind = EstimatorKind::Ekf;
-  AttitudeEstimator a(p), b(p);
+  AttitudeEstimator a(p), fresh(p);
+  const Vec3f seed{0.01f, -0.02f, 0.005f};
+  a.seed_gyro_bias(seed);
+  fresh.seed_gyro_bias(seed);
   SyntheticImu imu;
-  for (int i = 0; i < 50; ++i) {
-    const Sample s = imu.next();
-    (void)a.step(s);
-    (void)b.step(s);
-  }
+  for (int i = 0; i < 50; ++i) (void)a.step(imu.next());
   Sample s = imu.next();
-  s.dt_s = 1.0f;  // > dt_max_s
+  s.dt_s = 1.0f;  // > dt_max_s: a stall
   const Output o = a.step(s);
-  EXPECT_EQ(o.flags, kFlagDtClamped);
-  // the same as an update with zero rate and no time step: q stays close, not rotated by 1 s of gyro
+  EXPECT_EQ(o.flags, kFlagDtClamped | kFlagStall);
+  EXPECT_EQ(a.state_resets(), 0u);  // not a broken state
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(o.gyro_bias_rads[i], seed[i]);
+  // the attitude is TRIAD of this sample, as a fresh estimator's first output
   Sample s0 = s;
-  s0.gyr_rads = {0, 0, 0};
-  s0.dt_s = 1e-9f;
-  const Output o0 = b.step(s0);
-  EXPECT_LT(ahrs::test::quat_angle(to_d(o.q), to_d(o0.q)), 1e-5);
+  s0.dt_s = 0.0f;
+  const Output o0 = fresh.step(s0);
+  EXPECT_LT(ahrs::test::quat_angle(to_d(o.q), to_d(o0.q)), 1e-6);
+  // then it runs on without the flag; a gap of exactly dt_max_s is not a stall
+  EXPECT_EQ(a.step(imu.next()).flags, 0u);
+  Sample at_max = imu.next();
+  at_max.dt_s = p.ekf.dt_max_s;
+  EXPECT_EQ(a.step(at_max).flags, 0u);
 }
 
 TEST(CoreEstimator, InitWindowAveragesBeforeTriad) {

@@ -36,6 +36,10 @@ if(NOT CMAKE_CROSSCOMPILING)
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
     set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
+  # a stalled loop (--inject pause-at:5:3): counted missed, the attitude re-initialised, the bias kept
+  add_test(NAME firmware.e2e.stall_pause
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh pause $<TARGET_FILE:ahrs> ${_fw_work}/stall_pause)
+  set_tests_properties(firmware.e2e.stall_pause PROPERTIES LABELS firmware TIMEOUT 120)
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad

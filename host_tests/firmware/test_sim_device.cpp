@@ -13,7 +13,9 @@ using namespace ahrs::firmware::run;
 
 namespace {
 const char* const kUsage =
-    "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
+    "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS, "
+    "dead-at:SECONDS or "
+    "pause-at:SECONDS:DURATION";
 }
 
 TEST(InjectSpec, EmptyListInjectsNothing) {
@@ -48,6 +50,52 @@ TEST(InjectSpec, ResetAndDeadTimesBecomeSampleTicks) {
   FaultSpec g;
   ASSERT_EQ(parse_fault_spec("reset-at:1", 100.0, g), "");
   EXPECT_EQ(g.schedule.reset_ticks[0], 101u);
+}
+
+TEST(InjectSpec, PauseTimesBecomeSampleTicksAndDurationsNanoseconds) {
+  FaultSpec f;
+  ASSERT_EQ(parse_fault_spec("pause-at:5:3,pause-at:12.5:0.25", 200.0, f), "");
+  ASSERT_EQ(f.pauses.n, 2u);
+  EXPECT_EQ(f.pauses.ticks[0], 1001u);  // tick 1 = t 0, as reset-at
+  EXPECT_EQ(f.pauses.duration_ns[0], 3'000'000'000);
+  EXPECT_EQ(f.pauses.ticks[1], 2501u);
+  EXPECT_EQ(f.pauses.duration_ns[1], 250'000'000);
+  EXPECT_EQ(f.pauses.next, 0u);
+  EXPECT_EQ(f.schedule.n_resets, 0u);  // nothing else
+  EXPECT_EQ(f.schedule.dead_tick, 0u);
+}
+
+TEST(InjectSpec, RejectedPausesSayWhy) {
+  const std::string form =
+      ": expected pause-at:SECONDS:DURATION (the loop stalls for DURATION seconds after the "
+      "sample at SECONDS; both numbers > 0, DURATION at most 3600)";
+  struct Case {
+    const char* spec;
+    std::string message;
+  };
+  const Case cases[] = {
+      {"pause-at", std::string("--inject pause-at") + form},
+      {"pause-at:5", std::string("--inject pause-at:5") + form},
+      {"pause-at:5:", std::string("--inject pause-at:5:") + form},
+      {"pause-at::3", std::string("--inject pause-at::3") + form},
+      {"pause-at:5:3s", std::string("--inject pause-at:5:3s") + form},
+      {"pause-at:5:3:1", std::string("--inject pause-at:5:3:1") + form},
+      {"pause-at:5:nan", std::string("--inject pause-at:5:nan") + form},
+      {"pause-at:0:3", "--inject pause-at:0:3: SECONDS must be a number > 0 (and below 1e6)"},
+      {"pause-at:-1:3", "--inject pause-at:-1:3: SECONDS must be a number > 0 (and below 1e6)"},
+      {"pause-at:5:0", "--inject pause-at:5:0: DURATION must be a number > 0 and at most 3600 [s]"},
+      {"pause-at:5:-2", "--inject pause-at:5:-2: DURATION must be a number > 0 and at most 3600 [s]"},
+      {"pause-at:5:4000", "--inject pause-at:5:4000: DURATION must be a number > 0 and at most 3600 [s]"},
+      {"pause-at:5:1,pause-at:2:1", "--inject pause-at:2:1: pause-at times must increase"},
+      {"pause-at:1:1,pause-at:2:1,pause-at:3:1,pause-at:4:1,pause-at:5:1,pause-at:6:1,pause-at:7:1,pause-at:"
+       "8:1,"
+       "pause-at:9:1",
+       "--inject pause-at:9:1: at most 8 pause-at faults"},
+  };
+  for (const Case& c : cases) {
+    FaultSpec f;
+    EXPECT_EQ(parse_fault_spec(c.spec, 200.0, f), c.message) << c.spec;
+  }
 }
 
 TEST(InjectSpec, RejectedItemsSayWhy) {

@@ -54,7 +54,8 @@ class AttitudeEstimator final : public Estimator {
   // beyond RobustParams' gyr_max_rads / acc_max_ms2 / mag_max_uT (or non-finite) are rejected and
   // flagged (gyro: no prediction). The state is checked after every update (q finite and unit,
   // P finite, symmetric, positive diagonal); when it is not, the filter starts again from TRIAD on
-  // the next sample (kFlagStateReset | kFlagInitialising, state_resets()). With
+  // the next sample (kFlagStateReset | kFlagInitialising, state_resets()). A dt above dt_max_s
+  // once initialised is a stall: reinitialise() and TRIAD again from that sample (kFlagStall). With
   // params.gyro_bias.window_s > 0 the start-up gyro bias (gyro_bias.hpp) is subtracted first.
   Output step(const Sample& s) noexcept override;
   const EstimatorParams& params() const noexcept override { return params_; }
@@ -126,6 +127,7 @@ class AttitudeEstimator final : public Estimator {
     std::uint32_t p_count = 0;
   };
 
+  Output step_corrected(const Sample& s) noexcept;  // bias correction (carried, start-up), then step_ekf
   Output step_ekf(const Sample& s) noexcept;  // the paper's EKF + compensator on s as given
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
   Output state_reset(std::uint32_t flags) noexcept;  // the state is broken: start again, say so
@@ -140,6 +142,7 @@ class AttitudeEstimator final : public Estimator {
   StartupGyroBias gyro_bias_{};
   Vec3f carry_{};  // subtracted before everything (seed, or carried over reinitialise())
   std::uint32_t state_resets_ = 0;
+  bool stalled_ = false;  // re-initialising after a stall (dt above dt_max_s): kFlagStall until initialised
 };
 
 }  // namespace ahrs::core

@@ -29,6 +29,11 @@
 // sensor (a magnet on the board) is estimated while the field is disturbed and, once it explains
 // the field (norm and dip back at the reference), the offset-corrected field steers the heading.
 //
+// A stall (dt above dt_max_s: the loop stopped while the chip kept sampling) re-initialises the
+// attitude from that sample (kFlagStall); the bias learned before the gap is kept, and none is
+// learned from motion for 2 tau_acc_s after it (the tilt correction then is the re-initialisation
+// converging, not a bias).
+//
 // Inputs beyond the chip's largest full scales (+15 %) are rejected like non-finite ones; a state
 // found non-finite starts again (kFlagStateReset, state_resets()). output_lead_s (off by default)
 // lets q_gyr run ahead by that time at the current rate (the sensor's delay).
@@ -145,6 +150,8 @@ class RobustEstimator final : public Estimator {
   // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
   struct State {
     bool initialised = false;
+    bool stalled = false;       // re-initialising after a stall (a gap longer than dt_max_s)
+    float bias_hold_s = 0.0f;   // no bias from motion for this long (after a stall) [s]
     v4::f4 g_last{};            // the last finite gyro sample (held over a non-finite one)
     std::uint32_t steps = 0;    // steps with a prediction (renormalisation every 16th)
     bool g_last_valid = false;

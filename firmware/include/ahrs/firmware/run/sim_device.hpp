@@ -44,11 +44,23 @@ struct ChipFaultSchedule {
   bool dead = false;
 };
 
+// Scheduled stalls of the loop (pause-at:SECONDS:DURATION): after reading the sample of that tick
+// the loop does not read for duration_ns of the loop clock, while the simulated chip keeps sampling
+// (as under SIGSTOP or a starved CPU): the samples in between are never read.
+struct PauseSchedule {
+  static constexpr std::size_t kMaxPauses = 8;
+  std::array<std::uint32_t, kMaxPauses> ticks{};  // the chip's sample tick after which the loop stalls
+  std::array<std::int64_t, kMaxPauses> duration_ns{};
+  std::size_t n = 0;
+  std::size_t next = 0;
+};
+
 // What an --inject list asks for.
 struct FaultSpec {
   drivers::SimDataReadyFaults drdy;  // drdy-miss:N, drdy-late:N
   drivers::SimFaults chip;           // fail-every:N, stuck-data, mag-overflow
   ChipFaultSchedule schedule;        // reset-at:SECONDS, dead-at:SECONDS
+  PauseSchedule pauses;              // pause-at:SECONDS:DURATION
 };
 
 // Parses an --inject list such as "drdy-miss:10,reset-at:4" into `out`; `rate_hz` (the sample
@@ -59,8 +71,10 @@ std::string parse_fault_spec(const std::string& spec, double rate_hz, FaultSpec&
 // chip, each event first loads the chip's next sample; the scheduled chip faults are applied when due.
 class SimImuSource final : public ImuSource {
  public:
-  SimImuSource(DriverSource& drv, drivers::SimMpu9250& sim, bool strobe, const ChipFaultSchedule& faults) noexcept
-      : drv_(drv), sim_(sim), strobe_(strobe), faults_(faults) {}
+  // `clock`: the loop's clock, slept on by the scheduled stalls (`pauses`; none when null).
+  SimImuSource(DriverSource& drv, drivers::SimMpu9250& sim, bool strobe, const ChipFaultSchedule& faults,
+               const PauseSchedule& pauses = {}, hal::Clock* clock = nullptr) noexcept
+      : drv_(drv), sim_(sim), strobe_(strobe), faults_(faults), pauses_(pauses), clock_(clock) {}
   [[nodiscard]] hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override;
   // A data-ready timeout: the chip is not strobed (no timer period, no new sample).
   [[nodiscard]] hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override;
@@ -73,11 +87,14 @@ class SimImuSource final : public ImuSource {
 
  private:
   void apply_faults() noexcept;  // the scheduled faults due at the chip's current sample tick
+  void apply_pauses() noexcept;  // a stall due after the sample just read: the loop clock jumps (or sleeps)
 
   DriverSource& drv_;
   drivers::SimMpu9250& sim_;
   bool strobe_;
   ChipFaultSchedule faults_;
+  PauseSchedule pauses_;
+  hal::Clock* clock_;
   bool own_error_ = false;  // the last failure was the sample source's, not the driver's
   char error_[200] = {};
 };
@@ -89,6 +106,7 @@ struct SimDevice {
   std::unique_ptr<drivers::SimDataReady> drdy;  // null when a timer strobes the chip
   FaultSpec faults;
   std::unique_ptr<SimImuSource> imu;
+  hal::Clock* clock = nullptr;  // the loop clock the chip was opened on (the stalls sleep on it)
 };
 
 // The sample source of cfg.device: synthetic motion at `rate_hz`, or the recording, opened as the

@@ -1,0 +1,208 @@
+// What the estimators do with samples they cannot trust (issue 20): a stall (a gap in the samples
+// longer than dt_max_s: the loop stopped while the chip kept sampling) re-initialises the attitude
+// and keeps the gyro bias learned before it; samples the driver or the conditioner marked invalid
+// (Sample::gyr_valid / acc_valid) are flagged and never learned from; an all-zero magnetometer is
+// rejected and the estimator runs 6-axis without a heading. Every estimator kind (ekf, ekf+comp,
+// robust), on the simulated chip's synthetic motion with known truth.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/metrics.hpp"
+#include "ahrs/drivers/synthetic_motion.hpp"
+
+namespace {
+
+using namespace ahrs::core;
+using ahrs::drivers::SyntheticMotion;
+using ahrs::drivers::SyntheticMotionParams;
+using ahrs::drivers::TruthSample;
+
+constexpr double kRad2Deg = 57.29577951308232;
+
+EstimatorParams params_of(EstimatorKind kind) {
+  EstimatorParams p;
+  p.kind = kind;
+  return p;
+}
+
+const EstimatorKind kKinds[] = {EstimatorKind::Ekf, EstimatorKind::EkfComp, EstimatorKind::Robust};
+
+std::string name_of(EstimatorKind k) { return std::string(to_string(k)); }
+
+SyntheticMotionParams motion(double duration_s) {
+  SyntheticMotionParams sp;
+  sp.rate_hz = 100.0;
+  sp.duration_s = duration_s;
+  sp.seed = 3;
+  return sp;
+}
+
+// One step's result against the truth.
+struct Rec {
+  double t = 0.0;
+  double total_deg = 0.0, incl_deg = 0.0;
+  std::uint32_t flags = 0;
+  Vec3f bias{};        // the bias the output says it subtracted
+  Vec3f bias_after{};  // est.gyro_bias() after the step
+};
+
+double rms_total(const std::vector<Rec>& r, double from, double to, double* incl = nullptr) {
+  double s = 0.0, si = 0.0;
+  std::size_t n = 0;
+  for (const Rec& x : r) {
+    if (x.t < from || x.t >= to) continue;
+    s += x.total_deg * x.total_deg;
+    si += x.incl_deg * x.incl_deg;
+    ++n;
+  }
+  if (incl != nullptr) *incl = n ? std::sqrt(si / static_cast<double>(n)) : 0.0;
+  return n ? std::sqrt(s / static_cast<double>(n)) : 0.0;
+}
+
+// The source through `est`, the samples with gap_from <= t < gap_to never given to it (a stall:
+// the first sample after carries the whole gap as its dt). `edit` may change each sample.
+template <class Edit>
+std::vector<Rec> run(Estimator& est, const SyntheticMotionParams& sp, double gap_from, double gap_to,
+                     Edit edit) {
+  SyntheticMotion src(sp);
+  std::vector<Rec> out;
+  TruthSample ts;
+  double t_prev = -1.0;
+  while (src.next(ts) == ahrs::hal::Status::Ok) {
+    const double t = static_cast<double>(ts.t_ns) * 1e-9;
+    if (t >= gap_from && t < gap_to) continue;
+    Sample s;
+    s.dt_s = t_prev < 0.0 ? 0.0f : static_cast<float>(t - t_prev);
+    s.gyr_rads = ts.gyr_rads;
+    s.acc_ms2 = ts.acc_ms2;
+    s.mag_uT = ts.mag_uT;
+    s.mag_fresh = true;
+    edit(t, s);
+    t_prev = t;
+    const Output o = est.step(s);
+    Rec r;
+    r.t = t;
+    BroadError e;
+    if (broad_error(o.q, ts.ref_q, e)) {
+      r.total_deg = e.total_rad * kRad2Deg;
+      r.incl_deg = e.inclination_rad * kRad2Deg;
+    }
+    r.flags = o.flags;
+    r.bias = o.gyro_bias_rads;
+    r.bias_after = est.gyro_bias();
+    out.push_back(r);
+  }
+  return out;
+}
+std::vector<Rec> run(Estimator& est, const SyntheticMotionParams& sp, double gap_from = -1.0,
+                     double gap_to = -1.0) {
+  return run(est, sp, gap_from, gap_to, [](double, Sample&) {});
+}
+
+void report(const std::string& what, double v) {
+  std::printf("[ numbers  ] %s: %.3f\n", what.c_str(), v);
+  ::testing::Test::RecordProperty(what, std::to_string(v));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stall: a 3 s gap in motion (the samples of 5 s <= t < 8 s never reach the estimator).
+
+TEST(Stall, AGapLongerThanDtMaxReinitialisesTheAttitudeAndKeepsTheBias) {
+  const SyntheticMotionParams sp = motion(38.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator ref(params_of(kind));
+    AnyEstimator est(params_of(kind));
+    // The EKF learns no bias by default: give both a bias to carry (the motion's own, roughly).
+    if (kind != EstimatorKind::Robust) {
+      const Vec3f seed{0.0017f, -0.0026f, 0.0035f};
+      ref.seed_gyro_bias(seed);
+      est.seed_gyro_bias(seed);
+    }
+    const std::vector<Rec> r0 = run(ref, sp);
+    const std::vector<Rec> r1 = run(est, sp, 5.0, 8.0);
+
+    // The first sample after the gap: flagged stall (and dt_clamped), and only that one.
+    std::size_t at = 0;
+    while (at < r1.size() && r1[at].t < 8.0) ++at;
+    ASSERT_LT(at, r1.size());
+    ASSERT_GT(at, 0u);
+    EXPECT_NE(r1[at].flags & kFlagStall, 0u) << "flags 0x" << std::hex << r1[at].flags;
+    EXPECT_NE(r1[at].flags & kFlagDtClamped, 0u);
+    EXPECT_EQ(r1[at].flags & kFlagInitialising, 0u) << "re-initialised on that very sample";
+    std::size_t stalls = 0;
+    for (const Rec& x : r1) stalls += (x.flags & kFlagStall) != 0u;
+    EXPECT_EQ(stalls, 1u);
+
+    // The bias: the one learned before the gap, exactly (nothing learned across it).
+    for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(r1[at].bias[i], r1[at - 1].bias_after[i]) << "axis " << i;
+
+    // The attitude right after the gap comes from the accelerometer and the magnetometer, and the
+    // 30 s after it are close to the run without a gap (measured, RMS total 8..38 s: robust 5.3 deg
+    // vs 4.2 without the gap, EKF 3.1 vs 1.0; the EKF and ekf+comp carried the old attitude across
+    // the gap before, which failed these bounds).
+    EXPECT_LT(r1[at].total_deg, 15.0);
+    double incl = 0.0;
+    const double after = rms_total(r1, 8.0, 38.0, &incl);
+    double ref_incl = 0.0;
+    const double ref_after = rms_total(r0, 8.0, 38.0, &ref_incl);
+    report(name_of(kind) + " rms total 8..38 s after the stall [deg]", after);
+    report(name_of(kind) + " rms total 8..38 s without it [deg]", ref_after);
+    report(name_of(kind) + " rms inclination 8..38 s after the stall [deg]", incl);
+    report(name_of(kind) + " rms inclination 8..38 s without it [deg]", ref_incl);
+    for (std::size_t i = 0; i < 3; ++i) {
+      report(name_of(kind) + " bias before the stall [deg/s] axis " + std::to_string(i),
+             static_cast<double>(r1[at - 1].bias_after[i]) * kRad2Deg);
+      report(name_of(kind) + " bias at 38 s [deg/s] axis " + std::to_string(i),
+             static_cast<double>(r1.back().bias_after[i]) * kRad2Deg);
+      report(name_of(kind) + " bias at 38 s without the stall [deg/s] axis " + std::to_string(i),
+             static_cast<double>(r0.back().bias_after[i]) * kRad2Deg);
+    }
+    EXPECT_LT(after, ref_after + 3.0);
+    EXPECT_LT(incl, ref_incl + 2.0);
+    // ... and the bias at the end is where the run without a gap has it (robust: learned in motion).
+    for (std::size_t i = 0; i < 3; ++i)
+      EXPECT_NEAR(static_cast<double>(r1.back().bias_after[i]) * kRad2Deg,
+                  static_cast<double>(r0.back().bias_after[i]) * kRad2Deg, 0.4)
+          << "axis " << i;
+  }
+}
+
+TEST(Stall, GapsUpToDtMaxAreNotStalls) {
+  const SyntheticMotionParams sp = motion(10.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator est(params_of(kind));
+    // 0.09 s missing: dt = 0.1 s (the default dt_max_s) at 100 Hz
+    const std::vector<Rec> r = run(est, sp, 5.0, 5.09);
+    for (const Rec& x : r) EXPECT_EQ(x.flags & kFlagStall, 0u) << "t " << x.t;
+  }
+}
+
+TEST(Stall, AStallBeforeAnAccelerometerSampleStaysFlaggedUntilTheAttitudeIsBack) {
+  const SyntheticMotionParams sp = motion(12.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator est(params_of(kind));
+    // after the gap the accelerometer reads 0 for 0.5 s: nothing to re-initialise from
+    const std::vector<Rec> r = run(est, sp, 5.0, 8.0, [](double t, Sample& s) {
+      if (t >= 8.0 && t < 8.5) s.acc_ms2 = {0.0f, 0.0f, 0.0f};
+    });
+    for (const Rec& x : r) {
+      if (x.t >= 8.0 && x.t < 8.5) {
+        EXPECT_NE(x.flags & kFlagStall, 0u) << "t " << x.t;
+        EXPECT_NE(x.flags & kFlagInitialising, 0u) << "t " << x.t;
+      } else if (x.t > 8.51) {
+        EXPECT_EQ(x.flags & (kFlagStall | kFlagInitialising), 0u) << "t " << x.t;
+      }
+    }
+  }
+}
+
+}  // namespace
