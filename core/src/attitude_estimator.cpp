@@ -138,6 +138,7 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
 void AttitudeEstimator::reset() noexcept {
   state_ = State{};
   stalled_ = false;
+  mag_dead_ = false;
   carry_ = {0.0f, 0.0f, 0.0f};
   gyro_bias_.configure(params_.gyro_bias);
   state_resets_ = 0;
@@ -177,7 +178,8 @@ Output AttitudeEstimator::step_corrected(const Sample& s) noexcept {
     // Only samples the filter accepts feed the window (range checks as in step_ekf; false for NaN).
     const Vec3f& w = c.gyr_rads;
     const Vec3f& a = s.acc_ms2;
-    const bool usable = w[0] * w[0] + w[1] * w[1] + w[2] * w[2] <= coef_.gyr_max2 &&
+    const bool usable = s.gyr_valid && s.acc_valid &&
+                        w[0] * w[0] + w[1] * w[1] + w[2] * w[2] <= coef_.gyr_max2 &&
                         a[0] * a[0] + a[1] * a[1] + a[2] * a[2] <= coef_.acc_max2 && std::isfinite(s.dt_s);
     if (usable) b = gyro_bias_.update(c.gyr_rads, s.acc_ms2, s.dt_s);
   }
@@ -214,7 +216,15 @@ Output AttitudeEstimator::init_step(const Sample& s, bool acc_ok, bool mag_ok) n
   if (mag_ok) st.mag_sum += to_v3(s.mag_uT);
   if (st.window_s < coef_.init_window_s) return finish(flags, nullptr, false, false);
   Quat4 q0;
-  if (!triad(st.acc_sum, st.mag_sum, coef_.up_n, coef_.north_n, q0)) {
+  bool ok = triad(st.acc_sum, st.mag_sum, coef_.up_n, coef_.north_n, q0);
+  if (!ok && mag_dead_) {
+    // 6-axis: the inclination from the accelerometer, the heading arbitrary (kFlagNoHeading): a
+    // body axis not parallel to f stands in for the field.
+    const V3 f = st.acc_sum;
+    const V3 ref = std::fabs(f[0]) < 0.9f * f.norm() ? V3(1.0f, 0.0f, 0.0f) : V3(0.0f, 1.0f, 0.0f);
+    ok = triad(f, ref, coef_.up_n, coef_.north_n, q0);
+  }
+  if (!ok) {
     // Nothing usable yet (no valid accel/mag, or parallel): start the window again.
     st.acc_sum.setZero();
     st.mag_sum.setZero();
@@ -369,12 +379,20 @@ Output AttitudeEstimator::step_ekf(const Sample& s) noexcept {
   const float f2 = sums[1], m2 = sums[2];
   bool gyr_fin = true;
   if (!(sums[0] == 0.0f)) gyr_fin = finite3(s.gyr_rads) && std::isfinite(s.dt_s);
-  const bool gyr_ok = gyr_fin && sums[3] <= coef_.gyr_max2;
-  const bool acc_ok = f2 > kMinAccNorm * kMinAccNorm && f2 <= coef_.acc_max2;
+  // The sensor's own verdict (a saturated axis: Sample::gyr_valid / acc_valid) rejects them too.
+  const bool gyr_ok = s.gyr_valid && gyr_fin && sums[3] <= coef_.gyr_max2;
+  const bool acc_ok = s.acc_valid && f2 > kMinAccNorm * kMinAccNorm && f2 <= coef_.acc_max2;
   const bool mag_ok = s.mag_fresh && m2 > 0.0f && m2 <= coef_.mag_max2;
-  if (!state_.initialised) return init_step(s, acc_ok, mag_ok);
+  // A magnetometer that reads exactly 0, 0, 0 (a real AK8963 always has noise: dead, not
+  // connected, a recording without one): 6-axis, no heading, until it reads a field again.
+  if (s.mag_fresh) mag_dead_ = s.mag_uT[0] == 0.0f && s.mag_uT[1] == 0.0f && s.mag_uT[2] == 0.0f;
+  if (!state_.initialised) {
+    Output o = init_step(s, acc_ok, mag_ok);
+    if (mag_dead_) o.flags |= kFlagNoHeading;
+    return o;
+  }
 
-  std::uint32_t flags = 0;
+  std::uint32_t flags = mag_dead_ ? static_cast<std::uint32_t>(kFlagNoHeading) : 0u;
   const bool dt_ok = s.dt_s > 0.0f && s.dt_s <= coef_.dt_max_s;
   const bool propagate = gyr_ok && dt_ok;
   if (!gyr_ok) flags |= kFlagGyroInvalid;

@@ -260,13 +260,18 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   // value fails them too (a NaN or infinite square sum compares false), and so does a finite but
   // absurd one, which would otherwise overflow the strapdown or the filters.
   const float a2 = dot3(a, a), m2 = dot3(m, m);
-  const bool gyr_ok = dot3(g, g) <= c_.gyr_max2;
-  const bool acc_ok = a2 > kMinAccNorm2 && a2 <= c_.acc_max2;
+  // The sensor's own verdict (a saturated axis: Sample::gyr_valid / acc_valid) rejects them too.
+  const bool gyr_ok = s.gyr_valid && dot3(g, g) <= c_.gyr_max2;
+  const bool acc_ok = s.acc_valid && a2 > kMinAccNorm2 && a2 <= c_.acc_max2;
   const bool mag_ok = s.mag_fresh && m2 > kMinMagNorm2 && m2 <= c_.mag_max2;
   if (!s.mag_fresh) flags |= kFlagMagStale;
   else if (!mag_ok) flags |= kFlagMagRejected;
   if (!acc_ok) flags |= kFlagAccRejected;
   if (!gyr_ok) flags |= kFlagGyroInvalid;
+  // A magnetometer that reads exactly 0, 0, 0 (a real AK8963 always has noise: dead, not
+  // connected, a recording without one): 6-axis, no heading, until it reads a field again.
+  if (s.mag_fresh) st.mag_dead = m[0] == 0.0f && m[1] == 0.0f && m[2] == 0.0f;
+  if (st.mag_dead) flags |= kFlagNoHeading;
   // A stall: a gap longer than dt_max_s (the loop stopped, the chip kept sampling). The rotation over
   // it is unknown, so the attitude starts again from this sample (accelerometer and magnetometer);
   // the bias and the field reference are the sensor's and are kept as they were before the gap.

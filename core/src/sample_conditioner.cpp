@@ -94,6 +94,8 @@ Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSampl
     out.in.mag_uT = to_body(s.mag_uT);
   }
   out.in.mag_fresh = s.mag == MagState::Fresh || (cfg_.mag_hold && s.mag == MagState::Held);
+  out.in.gyr_valid = s.gyr_valid;
+  out.in.acc_valid = s.acc_valid;
   prev_t_ns_ = s.t_ns;
   have_prev_ = true;
   return Conditioned::Step;

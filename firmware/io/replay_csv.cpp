@@ -198,6 +198,38 @@ bool check_no_nul(const std::string& path, const std::string& text, std::string&
   return false;
 }
 
+// Counts the rows whose magnetometer reads exactly 0, 0, 0 (one warning for all of them, at the end):
+// a real AK8963 always has noise, so that is a dead or absent magnetometer (or columns filled with
+// zeros), and the estimators run 6-axis on those rows, without a heading.
+class MagZeroCounter {
+ public:
+  void add(std::size_t index, const ReplayRow& r) {
+    if ((r.status & kStatusMagUnusable) != 0) return;
+    if (!(r.mag_uT[0] == 0.0f && r.mag_uT[1] == 0.0f && r.mag_uT[2] == 0.0f)) return;
+    if (n_ == 0) {
+      first_index_ = index;
+      first_t_ = r.t_s;
+    }
+    ++n_;
+  }
+  void warn(ReplayInfo& info, std::size_t rows) const {
+    if (n_ == 0) return;
+    char buf[480];
+    std::snprintf(
+        buf, sizeof buf,
+        "%s: the magnetometer columns are exactly 0, 0, 0 on %zu of %zu rows (first: data row %zu, t_s "
+        "= %.9g): no magnetometer (dead, not connected or not recorded); the estimators run 6-axis on "
+        "those rows, without a heading (flags mag_rejected and no_heading), so a heading error scored "
+        "there means nothing",
+        info.path.c_str(), n_, rows, first_index_ + 1, first_t_);
+    info.warnings.push_back({buf});
+  }
+
+ private:
+  std::size_t n_ = 0, first_index_ = 0;
+  double first_t_ = 0.0;
+};
+
 // Counts the steps longer than 3 nominal periods (one warning for all of them, at the end).
 class GapCounter {
  public:
@@ -555,6 +587,9 @@ bool parse_all(const std::string& path, const ReadOptions& options, ReplayData& 
   gaps.start(rate);
   for (std::size_t i = 1; i < out.rows.size(); ++i) gaps.add(i, out.rows[i].t_s, out.rows[i - 1].t_s, out);
   gaps.warn(out);
+  MagZeroCounter zeros;
+  for (std::size_t i = 0; i < out.rows.size(); ++i) zeros.add(i, out.rows[i]);
+  zeros.warn(out, out.rows.size());
   return true;
 }
 
@@ -632,6 +667,7 @@ struct ReplayStream::Impl {
   LineReader reader;
   ReplayParser parser;
   GapCounter gaps;
+  MagZeroCounter mag_zeros;
   std::vector<ReplayRow> ahead;  // the look-ahead rows, served first
   std::size_t ahead_next = 0;
   Next pending = Next::Row;      // End / Error once the file is done (served after `ahead`)
@@ -668,6 +704,7 @@ ReplayStream::Next ReplayStream::Impl::read_row(ReplayRow& row) {
 
 ReplayStream::Next ReplayStream::Impl::deliver(const ReplayRow& in, ReplayRow& row) {
   if (delivered != 0) gaps.add(delivered, in.t_s, prev_t, info);
+  mag_zeros.add(delivered, in);
   prev_t = in.t_s;
   row = in;
   ++delivered;
@@ -743,6 +780,7 @@ ReplayStream::Next ReplayStream::next(ReplayRow& row) {
   if (m.pending == Next::End && !m.finished) {
     m.finished = true;
     m.gaps.warn(m.info);
+    m.mag_zeros.warn(m.info, m.delivered);
     m.reader.close();
   }
   return m.pending;
@@ -776,6 +814,9 @@ core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
   if ((row.status & kStatusMagUnusable) != 0 || !finite) s.mag = core::MagState::Invalid;
   else if (!row.mag_fresh) s.mag = core::MagState::Held;
   else s.mag = core::MagState::Fresh;
+  // a recording's status column: the driver's saturation flags (SampleFlag bits 3 and 4)
+  s.acc_valid = (row.status & kStatusAccSaturated) == 0;
+  s.gyr_valid = (row.status & kStatusGyrSaturated) == 0;
   return s;
 }
 

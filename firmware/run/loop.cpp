@@ -26,6 +26,10 @@ core::SensorSample sensor_sample(const drivers::ImuSample& s) noexcept {
   c.mag_uT = s.mag_uT;
   c.temp_degC = s.temp_degC;
   c.mag = mag_state(s.flags);
+  // A saturated axis (at the configured full scale) is not the true value: the estimator must not
+  // use it, nor learn a bias from it.
+  c.gyr_valid = (s.flags & drivers::kSampleGyrSaturated) == 0;
+  c.acc_valid = (s.flags & drivers::kSampleAccSaturated) == 0;
   return c;
 }
 
@@ -277,6 +281,8 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ = s.t_ns;
     next_publish_ns_ = s.t_ns;
   }
+  if (c.in.mag_fresh && c.in.mag_uT[0] == 0.0f && c.in.mag_uT[1] == 0.0f && c.in.mag_uT[2] == 0.0f)
+    mag_zero_seen(s.t_ns);
   const core::Output out = est_.step(c.in);
   last_out_ = out;
   have_prev_ = true;
@@ -332,6 +338,22 @@ void RunLoop::publish(const drivers::ImuSample& s, const core::Output& out, bool
   f.resets = h.resets;
   f.mag_overflows = h.mag_overflows;
   slot_->write(f);
+}
+
+// A magnetometer sample of exactly 0, 0, 0 (a real AK8963 always has noise: dead, not connected, a
+// recording without one): counted, and said once as it happens (fixed buffer, one fputs).
+void RunLoop::mag_zero_seen(std::int64_t t_ns) noexcept {
+  ++stats_.mag_zero;
+  if (mag_zero_reported_ || record_report_ == nullptr) return;
+  mag_zero_reported_ = true;
+  char msg[320];
+  std::snprintf(msg, sizeof msg,
+                "ahrs run: warning: the magnetometer reads exactly 0, 0, 0 (first at t = %.3f s): dead, not "
+                "connected or not recorded; the estimator runs 6-axis without a heading while it does (flags "
+                "mag_rejected and no_heading; the summary counts the samples)\n",
+                static_cast<double>(t_ns - stats_.first_t_ns) * 1e-9);
+  std::fputs(msg, record_report_);
+  std::fflush(record_report_);
 }
 
 // ---- recorders ------------------------------------------------------------------------------

@@ -166,6 +166,11 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.non_monotonic),
                static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.gap_samples),
                static_cast<unsigned long long>(s.no_data), static_cast<unsigned long long>(s.read_failures));
+  if (s.mag_zero > 0)
+    std::fprintf(o,
+                 "  magnetometer   %llu samples read exactly 0, 0, 0 (dead, not connected or not recorded): "
+                 "6-axis there, no heading\n",
+                 static_cast<unsigned long long>(s.mag_zero));
   const drivers::HealthCounters h = dev.imu->health();
   std::fprintf(o, "  driver health  bus_errors=%u bad_register=%u data_ready_missed=%u fifo_overflows=%u "
                "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u\n",
@@ -187,6 +192,20 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[1]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[2]) * 57.29577951308232);
+  if (cfg.estimator.kind == core::EstimatorKind::Robust) {
+    // The bias estimate pinned at its clip: the gyro's offset is beyond what the estimator tracks
+    // (e.g. --sim-gyro-bias=1000,0,0): its attitude follows that offset, say so.
+    const float lim = cfg.estimator.robust.bias_limit_rads;
+    int at_limit = 0;
+    for (const float b : s.gyro_bias_rads) at_limit += std::fabs(b) >= 0.999f * lim ? 1 : 0;
+    if (at_limit > 0 && s.samples > 0)
+      std::fprintf(
+          o,
+          "  WARNING        the gyro bias estimate ends at its limit (robust.bias_limit_rads, %.2f deg/s) on "
+          "%d axes: the gyro's offset is larger than the estimator can track (calibrate it: ahrs calibrate "
+          "gyro); the attitude is not trustworthy\n",
+          static_cast<double>(lim) * 57.29577951308232, at_limit);
+  }
   std::fprintf(o, "  telemetry      %llu output slots (%.1f Hz), %llu messages (%llu not sent: a non-finite value), "
                "%llu bytes written, %llu bytes "
                "dropped, %llu short writes, %llu write failures, %llu reopens (%llu attempts), %llu SIGHUP reopens\n",

@@ -247,11 +247,11 @@ TEST(CoreEstimator, BadInputRaisesFlagsAndNeverNan) {
        },
        kFlagAccRejected},
       {"nan mag", [](Sample& s) { s.mag_uT[0] = g_nan; }, kFlagMagRejected},
-      {"zero mag",
+      {"zero mag (dead: no heading)",
        [](Sample& s) {
          s.mag_uT = {0, 0, 0};
        },
-       kFlagMagRejected},
+       kFlagMagRejected | kFlagNoHeading},
       {"mag parallel to f",
        [](Sample& s) {
          s.mag_uT = {s.acc_ms2[0] * 3, s.acc_ms2[1] * 3, s.acc_ms2[2] * 3};

@@ -14,6 +14,7 @@
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/metrics.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/synthetic_motion.hpp"
 
 namespace {
@@ -202,6 +203,111 @@ TEST(Stall, AStallBeforeAnAccelerometerSampleStaysFlaggedUntilTheAttitudeIsBack)
         EXPECT_EQ(x.flags & (kFlagStall | kFlagInitialising), 0u) << "t " << x.t;
       }
     }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Samples the sensor marked invalid (the driver's saturation flags -> Sample::gyr_valid / acc_valid)
+
+TEST(InvalidSamples, ASaturatedGyroIsFlaggedAndNeverLearnedFrom) {
+  SyntheticMotionParams sp = motion(20.0);
+  sp.moving = false;  // at rest: the robust estimator learns its bias from rest
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    EstimatorParams p = params_of(kind);
+    p.gyro_bias.window_s = 30.0f;  // the EKF's start-up rest window open the whole run
+    AnyEstimator est(p);
+    Vec3f before{};
+    std::vector<Rec> r = run(est, sp, -1.0, -1.0, [&](double t, Sample& s) {
+      if (t >= 10.0 && t < 12.0) {  // 2 s of a saturated gyro: full scale on x
+        s.gyr_rads = {34.9f, 0.0f, 0.0f};
+        s.gyr_valid = false;
+      }
+    });
+    for (const Rec& x : r) {
+      if (x.t < 9.999) before = x.bias_after;
+      if (x.t >= 10.0 && x.t < 12.0) {
+        EXPECT_NE(x.flags & kFlagGyroInvalid, 0u) << "t " << x.t;
+        EXPECT_FALSE(attitude_valid(x.flags));
+        for (std::size_t i = 0; i < 3; ++i)
+          EXPECT_EQ(x.bias_after[i], before[i]) << "t " << x.t << " axis " << i;
+      }
+    }
+    // the attitude did not turn with the saturated reading (34.9 rad/s for 2 s)
+    double max_after = 0.0;
+    for (const Rec& x : r)
+      if (x.t >= 12.0) max_after = std::max(max_after, x.total_deg);
+    EXPECT_LT(max_after, 5.0);
+  }
+}
+
+TEST(InvalidSamples, AnAccelerometerMarkedInvalidIsRejected) {
+  const SyntheticMotionParams sp = motion(20.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator est(params_of(kind));
+    // saturated at 16 g on x (what --sim-acc-scale=1e30,1,1 makes of the chip's registers)
+    std::vector<Rec> r = run(est, sp, -1.0, -1.0, [](double t, Sample& s) {
+      if (t >= 8.0 && t < 10.0) {
+        s.acc_ms2[0] = 156.9f;
+        s.acc_valid = false;
+      }
+    });
+    for (const Rec& x : r)
+      if (x.t >= 8.0 && x.t < 10.0) {
+        EXPECT_NE(x.flags & kFlagAccRejected, 0u) << "t " << x.t;
+      }
+    double incl = 0.0;
+    (void)rms_total(r, 8.0, 20.0, &incl);
+    report(name_of(kind) + " rms inclination 8..20 s with 2 s of invalid accel [deg]", incl);
+    EXPECT_LT(incl, 5.0);
+  }
+}
+
+TEST(InvalidSamples, TheConditionerCarriesTheSensorsVerdict) {
+  SampleConditioner c;
+  ASSERT_STREQ(c.configure(ConditionerConfig{}), "");
+  SensorSample s;
+  s.t_ns = 1;
+  s.gyr_valid = false;
+  ConditionedSample out;
+  ASSERT_EQ(c.condition(s, out), Conditioned::Step);
+  EXPECT_FALSE(out.in.gyr_valid);
+  EXPECT_TRUE(out.in.acc_valid);
+  s.t_ns = 2;
+  s.gyr_valid = true;
+  s.acc_valid = false;
+  ASSERT_EQ(c.condition(s, out), Conditioned::Step);
+  EXPECT_TRUE(out.in.gyr_valid);
+  EXPECT_FALSE(out.in.acc_valid);
+}
+
+// ---------------------------------------------------------------------------------------------
+// A magnetometer that reads exactly 0, 0, 0: 6-axis, flagged, no heading
+
+TEST(DeadMagnetometer, AllZeroRunsSixAxisWithoutAHeading) {
+  const SyntheticMotionParams sp = motion(20.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator est(params_of(kind));
+    std::vector<Rec> r = run(est, sp, -1.0, -1.0, [](double t, Sample& s) {
+      if (t < 15.0) s.mag_uT = {0.0f, 0.0f, 0.0f};
+    });
+    ASSERT_FALSE(r.empty());
+    EXPECT_EQ(r[1].flags & kFlagInitialising, 0u) << "the EKF initialises without a field too";
+    for (const Rec& x : r) {
+      if (x.t < 15.0) {
+        EXPECT_EQ(x.flags & (kFlagMagRejected | kFlagNoHeading), kFlagMagRejected | kFlagNoHeading)
+            << "t " << x.t;
+        EXPECT_FALSE(heading_valid(x.flags));
+      } else {
+        EXPECT_EQ(x.flags & kFlagNoHeading, 0u) << "t " << x.t;
+      }
+    }
+    double incl = 0.0;
+    (void)rms_total(r, 1.0, 15.0, &incl);
+    report(name_of(kind) + " rms inclination 1..15 s without a magnetometer [deg]", incl);
+    EXPECT_LT(incl, 5.0);
   }
 }
 

@@ -40,6 +40,10 @@ if(NOT CMAKE_CROSSCOMPILING)
   add_test(NAME firmware.e2e.stall_pause
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh pause $<TARGET_FILE:ahrs> ${_fw_work}/stall_pause)
   set_tests_properties(firmware.e2e.stall_pause PROPERTIES LABELS firmware TIMEOUT 120)
+  # a recording with an all-zero magnetometer: replay, eval (zeroed BROAD copy) and run warn once, 6-axis
+  add_test(NAME firmware.e2e.mag_zero
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh magzero $<TARGET_FILE:ahrs> ${_fw_work}/mag_zero ${AHRS_BROAD_DIR})
+  set_tests_properties(firmware.e2e.mag_zero PROPERTIES LABELS firmware TIMEOUT 120)
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad

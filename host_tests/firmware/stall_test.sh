@@ -7,6 +7,9 @@
 #     Measured (window 8..38 s, RMS total vs the known truth): robust 2.7 deg, ekf+comp 2.8 deg with
 #     the re-initialisation; 19.9 and 26.6 deg when the estimators only skipped the gap; 1.3 and 1.2
 #     deg without a pause. The bounds below: 5 deg, and 0.5 deg/s for the bias.
+#   stall_test.sh magzero AHRS WORKDIR [BROAD_DIR]   a recording whose magnetometer columns are all 0:
+#     `ahrs replay`, `ahrs eval` (on a zeroed BROAD copy, when BROAD_DIR is given) and `ahrs run` from
+#     it warn once, name the file, and the estimates are flagged mag_rejected + no_heading (6-axis)
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -64,8 +67,45 @@ pause)
   done
   echo "OK: a 3 s stall is counted and recovered from"
   ;;
+magzero)
+  rm -f rec.csv zero.csv est.csv run.log
+  "$ahrs" run --device sim-spi:synthetic --duration 5 --protocol none --record rec.csv 2>run.log ||
+    fail "recording the synthetic motion failed"
+  # the magnetometer columns (8, 9, 10) to 0 on every data row
+  awk -F, 'BEGIN { OFS = "," } /^#/ || $1 == "t_s" { print; next } { $8 = 0; $9 = 0; $10 = 0; print }' rec.csv >zero.csv
+  for est in robust ekf; do
+    "$ahrs" replay --estimator "$est" --out est.csv zero.csv >out.txt 2>run.log || fail "replay $est: exit $?"
+    # (the first two rows carry no magnetometer value yet: status mag invalid)
+    n=$(grep -c "zero.csv: the magnetometer columns are exactly 0, 0, 0 on 999 of 1001 rows" run.log)
+    [ "$n" = 1 ] || fail "replay $est: warned $n times about the all-zero magnetometer (expected once)"
+    bad=$(awk -F, '/^#/ { next } $1 == "t_s" { for (i = 1; i <= NF; i++) c[$i] = i; next }
+      $1 + 0 >= 0.01 { f = $(c["flags"]) + 0; if (int(f / 4) % 2 != 1 || int(f / 4096) % 2 != 1) n++ } END { print n + 0 }' est.csv)
+    [ "$bad" = 0 ] || fail "replay $est: $bad estimate rows not flagged mag_rejected + no_heading"
+    init=$(awk -F, '/^#/ { next } $1 == "t_s" { for (i = 1; i <= NF; i++) c[$i] = i; next }
+      { if (($(c["flags"]) + 0) % 2 == 1) n++ } END { print n + 0 }' est.csv)
+    [ "$init" -le 2 ] || fail "replay $est: $init rows initialising (6-axis must initialise without a field)"
+    echo "ok: replay $est warns once, every row flagged mag_rejected + no_heading"
+  done
+  "$ahrs" run --device sim-spi:zero.csv --protocol none 2>run.log || fail "run from zero.csv: exit $?"
+  n=$(grep -c "warning: the magnetometer reads exactly 0, 0, 0" run.log)
+  [ "$n" = 1 ] || fail "run: warned $n times (expected once)"
+  grep -q "^  magnetometer   999 samples read exactly 0, 0, 0" run.log || fail "run: no summary line"
+  grep -q " no_heading=999 " run.log || fail "run: not every sample with a field flagged no_heading"
+  echo "ok: run warns once and counts 999 samples"
+  if [ -n "${4:-}" ] && [ -f "$4/02_undisturbed_slow_rotation_B.csv.gz" ]; then
+    gzip -dc "$4/02_undisturbed_slow_rotation_B.csv.gz" |
+      awk -F, 'BEGIN { OFS = "," } /^#/ { print; next }
+        $1 == "t_s" { for (i = 1; i <= NF; i++) c[$i] = i; print; next }
+        { $(c["mag_x"]) = 0; $(c["mag_y"]) = 0; $(c["mag_z"]) = 0; print }' >broad_zero.csv
+    "$ahrs" eval broad_zero.csv >out.txt 2>run.log || fail "eval: exit $?"
+    n=$(grep -c "broad_zero.csv: the magnetometer columns are exactly 0, 0, 0" run.log)
+    [ "$n" = 1 ] || fail "eval: warned $n times (expected once)"
+    echo "ok: eval warns once"
+  fi
+  echo "OK: an all-zero magnetometer is said once and runs 6-axis without a heading"
+  ;;
 *)
-  echo "usage: stall_test.sh pause AHRS WORKDIR" >&2
+  echo "usage: stall_test.sh pause|magzero AHRS WORKDIR [BROAD_DIR]" >&2
   exit 2
   ;;
 esac

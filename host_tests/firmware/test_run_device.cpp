@@ -3,6 +3,8 @@
 // injected in the simulated chip are counted exactly.
 #include <gtest/gtest.h>
 
+#include <bit>
+
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -193,7 +195,9 @@ struct ResetRun {
   std::size_t scored = 0;
 };
 
-ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double duration_s, bool reinit = true) {
+// dt_max_s > 0: the estimator's gap limit (robust and ekf) set to it.
+ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double duration_s, bool reinit = true,
+                         float dt_max_s = 0.0f) {
   RunConfig cfg;
   EXPECT_EQ(parse_device(c.device, cfg.device), "");
   if (c.drdy[0] != '\0') {
@@ -202,6 +206,7 @@ ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double d
   cfg.protocols.names = {"mavlink", "nmea", "text"};
   cfg.duration_s = duration_s;
   cfg.inject = inject;
+  if (dt_max_s > 0.0f) cfg.estimator.robust.dt_max_s = cfg.estimator.ekf.dt_max_s = dt_max_s;
   DeviceStack dev;
   ResetRun r;
   const std::string err = open_device(cfg, dev);
@@ -268,12 +273,24 @@ TEST_P(RunDeviceReset, ChipResetMidRunIsDetectedReconfiguredAndSamplesResume) {
   EXPECT_LT(r.rms_after_deg, 8.0);
 }
 
-TEST_P(RunDeviceReset, ReinitialisingTheEstimatorAfterTheResetBeatsCarryingItsAttitude) {
+TEST_P(RunDeviceReset, TheEstimatorReinitialisesAfterTheResetWithOrWithoutTheLoopsCall) {
   const ResetCase c = GetParam();
+  // The recovery's gap (0.4-0.6 s) is longer than dt_max_s: without the loop's re-initialisation
+  // the estimator sees it as a stall and re-initialises itself (kFlagStall) from the same sample.
+  // (Before the stall handling the estimator skipped the gap and carried its attitude across it,
+  // which this test showed to be worse than the loop's re-initialisation. Predicting across the
+  // gap with the rate before it, dt_max_s = 5, is what `carried` does: measured 3.3-4.1 deg here,
+  // vs 4.5-5.0 re-initialised, on this smooth motion only; it is no answer to a stall of seconds.)
   const ResetRun on = run_with_inject(c, "reset-at:4", 10.0, true);
   const ResetRun off = run_with_inject(c, "reset-at:4", 10.0, false);
+  EXPECT_EQ(on.stats.est_flag_counts[std::countr_zero(static_cast<unsigned>(core::kFlagStall))], 0u)
+      << "the loop's re-initialisation comes first: no stall";
   EXPECT_EQ(off.stats.estimator_resets, 0u);
-  EXPECT_LT(on.rms_after_deg, off.rms_after_deg) << "on " << on.rms_after_deg << " deg, off " << off.rms_after_deg;
+  EXPECT_EQ(off.stats.est_flag_counts[std::countr_zero(static_cast<unsigned>(core::kFlagStall))], 1u)
+      << "one sample flagged stall";
+  EXPECT_LT(off.rms_after_deg, 8.0);
+  EXPECT_NEAR(off.rms_after_deg, on.rms_after_deg, 0.5)
+      << "on " << on.rms_after_deg << " deg, off " << off.rms_after_deg;
 }
 
 TEST_P(RunDeviceReset, RepeatedResetsRecoverEachTime) {

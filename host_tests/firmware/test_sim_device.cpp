@@ -183,3 +183,19 @@ TEST(DeviceSources, TheSimulatedSourceWrapsTheProductionAdapter) {
   EXPECT_NE(dynamic_cast<SimImuSource*>(dev.imu), nullptr);
   EXPECT_EQ(dev.sample_rate_hz, 200.0);
 }
+
+TEST(SensorSample, TheDriversSaturationFlagsMarkTheSampleInvalid) {
+  drivers::ImuSample s;
+  s.flags = drivers::kSampleMagFresh;
+  core::SensorSample c = sensor_sample(s);
+  EXPECT_TRUE(c.gyr_valid);
+  EXPECT_TRUE(c.acc_valid);
+  s.flags = drivers::kSampleMagFresh | drivers::kSampleGyrSaturated;
+  c = sensor_sample(s);
+  EXPECT_FALSE(c.gyr_valid);
+  EXPECT_TRUE(c.acc_valid);
+  s.flags = drivers::kSampleMagStale | drivers::kSampleAccSaturated;
+  c = sensor_sample(s);
+  EXPECT_TRUE(c.gyr_valid);
+  EXPECT_FALSE(c.acc_valid);
+}

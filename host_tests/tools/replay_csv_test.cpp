@@ -554,3 +554,38 @@ TEST(ReplayMagPolicy, MetadataMagHoldAndTheSampleMagnetometerState) {
   r.status = 1u << 2;  // kSampleMagOverflow
   EXPECT_EQ(sensor_sample(r).mag, ahrs::core::MagState::Invalid);
 }
+
+TEST(ReplayCsvReader, TheStatusColumnsSaturationBitsMarkTheSampleInvalid) {
+  ReplayRow r;
+  r.mag_uT = {20.0f, 0.0f, -40.0f};
+  EXPECT_TRUE(sensor_sample(r).gyr_valid);
+  EXPECT_TRUE(sensor_sample(r).acc_valid);
+  r.status = 1u << 4;  // kSampleGyrSaturated
+  EXPECT_FALSE(sensor_sample(r).gyr_valid);
+  EXPECT_TRUE(sensor_sample(r).acc_valid);
+  r.status = 1u << 3;  // kSampleAccSaturated
+  EXPECT_TRUE(sensor_sample(r).gyr_valid);
+  EXPECT_FALSE(sensor_sample(r).acc_valid);
+}
+
+TEST(ReplayCsvReader, AnAllZeroMagnetometerIsOneWarningNamingTheFileAndTheFirstRow) {
+  const std::string head = "t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n";
+  const std::string text =
+      head + "0.5,0,0,0,0,0,9.8,20,0,-40\n0.6,0,0,0,0,0,9.8,0,0,0\n0.7,0,0,0,0,0,9.8,0,0,0\n";
+  ReplayData d;
+  std::string err;
+  ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err)) << err;
+  std::size_t n = 0;
+  for (const auto& w : d.warnings)
+    n += w.text.find(
+             "t.csv: the magnetometer columns are exactly 0, 0, 0 on 2 of 3 rows (first: data row 2, t_s = "
+             "0.6): no magnetometer") == 0
+             ? 1
+             : 0;
+  EXPECT_EQ(n, 1u);
+  // a field that is merely small is no warning
+  ReplayData d2;
+  ASSERT_TRUE(
+      parse_replay_csv("t.csv", head + "0.5,0,0,0,0,0,9.8,0,0,0.01\n0.6,0,0,0,0,0,9.8,0.01,0,0\n", d2, err));
+  for (const auto& w : d2.warnings) EXPECT_EQ(w.text.find("magnetometer"), std::string::npos) << w.text;
+}

@@ -143,6 +143,7 @@ class AttitudeEstimator final : public Estimator {
   Vec3f carry_{};  // subtracted before everything (seed, or carried over reinitialise())
   std::uint32_t state_resets_ = 0;
   bool stalled_ = false;  // re-initialising after a stall (dt above dt_max_s): kFlagStall until initialised
+  bool mag_dead_ = false;  // the last fresh field sample was exactly 0, 0, 0: 6-axis, kFlagNoHeading
 };
 
 }  // namespace ahrs::core

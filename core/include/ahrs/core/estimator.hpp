@@ -191,6 +191,10 @@ struct Sample {
   Vec3f acc_ms2{};
   Vec3f mag_uT{};
   bool mag_fresh = true;  // false: mag holds an old value (or none); no mag update
+  // false: the sensor said the value is unusable (the driver's saturation flag: an axis at the
+  // configured full scale). Flagged kFlagGyroInvalid / kFlagAccRejected; never used or learned from.
+  bool gyr_valid = true;
+  bool acc_valid = true;
 };
 
 struct Output {

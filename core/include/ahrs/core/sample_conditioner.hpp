@@ -37,6 +37,8 @@ struct SensorSample {
   Vec3f mag_uT{};
   float temp_degC = 0.0f;
   MagState mag = MagState::Fresh;
+  bool gyr_valid = true;  // false: the driver flagged the gyro (saturated): Sample::gyr_valid
+  bool acc_valid = true;  // false: the driver flagged the accelerometer (saturated): Sample::acc_valid
 };
 
 // Sensor corrections, applied in the sensor frame before the mount rotation:

@@ -32,6 +32,10 @@ inline constexpr std::uint32_t kStatusSensorDropout = 1u << 31;
 // row's magnetometer not fresh (additionally kSampleMagStale).
 inline constexpr std::uint32_t kStatusMagUnusable = (1u << 2) | (1u << 9);
 inline constexpr std::uint32_t kStatusMagNotFresh = kStatusMagUnusable | (1u << 1);
+// The driver's saturation flags (SampleFlag kSampleAccSaturated, kSampleGyrSaturated): the row's
+// accelerometer / gyro is not used by the estimator (Sample::acc_valid / gyr_valid).
+inline constexpr std::uint32_t kStatusAccSaturated = 1u << 3;
+inline constexpr std::uint32_t kStatusGyrSaturated = 1u << 4;
 
 struct ReplayRow {
   double t_s = 0.0;

@@ -130,6 +130,7 @@ struct LoopStats {
   std::uint64_t duplicates = 0;        // same timestamp as the previous sample: not stepped
   std::uint64_t register_duplicates = 0;  // driver flagged identical registers at a new time: stepped
   std::uint64_t non_monotonic = 0;     // timestamp went backwards: not stepped
+  std::uint64_t mag_zero = 0;  // fresh magnetometer samples of exactly 0, 0, 0 (dead or absent: 6-axis)
   std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
   std::uint64_t late_events = 0;       // data-ready delivered late
   std::uint64_t gaps = 0;              // timestamp gaps > 1.5 nominal periods
@@ -248,6 +249,7 @@ class RunLoop final : private MessageOut {
   void write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept;
   void flush_records() noexcept;
   void record_failed(const io::CsvOutput& w, const char* option) noexcept;
+  void mag_zero_seen(std::int64_t t_ns) noexcept;
 
   LoopOptions opt_;
   hal::Clock& clock_;
@@ -270,6 +272,7 @@ class RunLoop final : private MessageOut {
   std::FILE* record_report_ = stderr;
   bool record_reported_ = false;     // --record's first failure printed
   bool estimates_reported_ = false;  // --estimates' first failure printed
+  bool mag_zero_reported_ = false;   // the first all-zero magnetometer sample printed
   std::int64_t records_flushed_ns_ = 0;  // sample time of the last flush of the writers
 
   LoopStats stats_{};
