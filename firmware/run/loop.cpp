@@ -264,7 +264,18 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     return;
   }
   if (opt_.pace_clock && have_prev_) {
-    (void)opt_.pace_clock->sleep_until(pace_start_ns_ + (s.t_ns - stats_.first_t_ns));
+    const std::int64_t due_ns = pace_start_ns_ + (s.t_ns - stats_.first_t_ns);
+    (void)opt_.pace_clock->sleep_until(due_ns);
+    // Fallen behind real time by more than kPaceStallNs (SIGSTOP, a starved CPU): a real chip
+    // would have gone on sampling meanwhile, so the simulated one does too. This sample is late;
+    // the loop clock (the simulated chip's, virtual) catches up, and the chip's samples of that
+    // time pass unseen: its data-ready reports them missed, the estimator sees the gap (a stall).
+    const std::int64_t behind_ns = opt_.pace_clock->now_ns() - due_ns;
+    if (behind_ns > kPaceStallNs) {
+      ++stats_.late_events;
+      ++stats_.pace_stalls;
+      (void)clock_.sleep_until(clock_.now_ns() + behind_ns);
+    }
   }
   if (have_prev_) {
     if (c.dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = c.dt_ns;

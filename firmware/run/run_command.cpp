@@ -156,10 +156,17 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
     std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
   else
     std::fprintf(o, ", %.2f s wall\n", wall_s);
-  std::fprintf(o, "  data-ready     %llu events, %llu missed, %llu late, %llu timeouts, %llu failures\n",
+  std::fprintf(o, "  data-ready     %llu events, %llu missed, %llu late, %llu timeouts, %llu failures",
                static_cast<unsigned long long>(s.events), static_cast<unsigned long long>(s.missed_events),
                static_cast<unsigned long long>(s.late_events), static_cast<unsigned long long>(s.timeouts),
                static_cast<unsigned long long>(s.drdy_failures));
+  if (s.pace_stalls > 0)
+    std::fprintf(
+        o,
+        "; the loop fell behind real time by more than %.0f ms %llu times (a stall: the chip's samples "
+        "meanwhile are the missed ones)",
+        static_cast<double>(kPaceStallNs) * 1e-6, static_cast<unsigned long long>(s.pace_stalls));
+  std::fprintf(o, "\n");
   std::fprintf(o, "  samples seen   %llu duplicates (same time, not stepped), %llu register duplicates (stepped), "
                "%llu time steps back, %llu gaps (%llu samples missing by timestamps), %llu no-data reads, %llu read failures\n",
                static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.register_duplicates),
@@ -344,7 +351,10 @@ void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "false): ekf: no start-up rest window; robust: no bias from rest phases or motion. The calibration file's "
       "[gyro] bias is then the only correction");
   c.o_duration = app.add_option("--duration", c.duration, "stop after this many seconds of sample time (0 = no limit)");
-  c.o_realtime = app.add_flag("--realtime", c.realtime, "simulated devices: pace by the sample timestamps instead of as fast as possible");
+  c.o_realtime = app.add_flag("--realtime", c.realtime,
+                              "simulated devices: pace by the sample timestamps instead of as fast as "
+                              "possible (a loop that falls more than 100 ms behind, e.g. under SIGSTOP, "
+                              "loses the chip's samples of that time, counted missed, as with a real chip)");
   c.o_fifo = app.add_option("--sched-fifo", c.sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
   c.o_nohold = app.add_flag("--no-mag-hold", c.no_mag_hold,
       "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");

@@ -128,6 +128,50 @@ TEST(RunDeviceFaults, InjectedDataReadyMissesAndLateEventsAreCountedExactly) {
   EXPECT_EQ(dev.imu->health().data_ready_missed, s.missed_events) << "the driver saw the same misses";
 }
 
+namespace {
+// A real-time pace clock that loses `stall_ns` once, at sample `at` (as SIGSTOP would): the loop's
+// sleep_until() jumps, like VirtualClock's, and the observer makes the jump.
+struct StallingPace final : SampleObserver {
+  hal::VirtualClock pace{0};
+  std::uint64_t n = 0, at = 0;
+  std::int64_t stall_ns = 0;
+  void on_sample(const core::ConditionedSample&, const core::Output&) noexcept override {
+    if (++n == at) pace.advance(stall_ns);
+  }
+};
+}  // namespace
+
+TEST(RunDeviceFaults, ARealTimeRunThatStallsLosesTheChipsSamplesAndSaysSo) {
+  RunConfig cfg;
+  ASSERT_EQ(parse_device("sim-spi:synthetic", cfg.device), "");
+  cfg.protocols.names = {"text"};
+  cfg.duration_s = 10.0;
+  DeviceStack dev;
+  ASSERT_EQ(open_device(cfg, dev), "");
+  core::AnyEstimator estimator(cfg.estimator);
+  StallingPace stall;
+  stall.at = 1000;  // t = 4.995 s
+  stall.stall_ns = 3'000'000'000;
+  LoopOptions lo = options_for(cfg, dev);
+  lo.pace_clock = &stall.pace;
+  RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  use_protocols(loop, cfg);
+  loop.set_observer(&stall);
+  LoopSignals sig;
+  loop.run(sig);
+  const LoopStats& s = loop.stats();
+  // the chip went on sampling for the 3 s (600 samples at 200 Hz): missed, one late event, one gap
+  EXPECT_EQ(s.pace_stalls, 1u);
+  EXPECT_EQ(s.late_events, 1u);
+  EXPECT_NEAR(static_cast<double>(s.missed_events), 600.0, 2.0);
+  EXPECT_EQ(s.gaps, 1u);
+  EXPECT_EQ(s.missed_events, s.gap_samples);
+  EXPECT_EQ(s.samples + s.missed_events, 2001u);
+  EXPECT_EQ(s.est_flag_counts[std::countr_zero(static_cast<unsigned>(core::kFlagStall))], 1u)
+      << "the estimator saw the gap";
+  EXPECT_TRUE(s.duration_reached);
+}
+
 TEST(RunDeviceFaults, BadDeviceSpecsFailWithAMessage) {
   RunConfig cfg;
   ASSERT_EQ(parse_device("sim-spi:/nonexistent/rec.csv.gz", cfg.device), "");

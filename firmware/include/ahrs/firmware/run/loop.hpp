@@ -71,6 +71,10 @@ class ImuSource {
 // The driver's sample as the conditioner takes it.
 [[nodiscard]] core::SensorSample sensor_sample(const drivers::ImuSample& s) noexcept;
 
+// A paced simulated device this far behind real time has stalled (the estimators' default
+// dt_max_s: shorter delays are latency, longer ones lose samples as a real chip would) [ns].
+inline constexpr std::int64_t kPaceStallNs = 100'000'000;
+
 struct LoopOptions {
   std::int64_t output_period_ns = 20'000'000;     // telemetry decimation (by sample timestamps)
   // Mount rotation, calibration, magnetometer hold (SampleConditioner).
@@ -93,7 +97,9 @@ struct LoopOptions {
   std::int64_t reopen_backoff_min_ns = 100'000'000;
   std::int64_t reopen_backoff_max_ns = 2'000'000'000;
   // Pacing of simulated devices in real time: when set, each sample waits until
-  // pace_clock time start + (t_sample - t_first). Null: as fast as possible.
+  // pace_clock time start + (t_sample - t_first). Null: as fast as possible. A loop that falls
+  // behind by more than kPaceStallNs (SIGSTOP, a starved CPU) moves the loop clock (the simulated
+  // chip's) on by as much: the chip's samples of that time are never read, as on a real chip.
   hal::Clock* pace_clock = nullptr;
   bool latency = false;                    // measure data-ready -> write latency
   // Re-initialise the estimator on the first sample after the driver reconfigured a reset chip
@@ -133,6 +139,8 @@ struct LoopStats {
   std::uint64_t mag_zero = 0;  // fresh magnetometer samples of exactly 0, 0, 0 (dead or absent: 6-axis)
   std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
   std::uint64_t late_events = 0;       // data-ready delivered late
+  std::uint64_t pace_stalls =
+      0;  // --realtime simulated devices: the loop fell behind real time (late_events too)
   std::uint64_t gaps = 0;              // timestamp gaps > 1.5 nominal periods
   std::uint64_t gap_samples = 0;       // samples missing in those gaps (estimated from dt)
   std::uint64_t timeouts = 0;          // data-ready waits that ended without an event
