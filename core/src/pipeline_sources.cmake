@@ -3,6 +3,7 @@
 # conditioner applies.
 list(APPEND AHRS_CORE_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/sample_conditioner.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/gyro_check.cpp
   ${CMAKE_CURRENT_LIST_DIR}/attitude_report.cpp
   ${CMAKE_CURRENT_LIST_DIR}/calibration_fit.cpp
 )

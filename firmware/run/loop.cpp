@@ -292,6 +292,12 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ = s.t_ns;
     next_publish_ns_ = s.t_ns;
   }
+  // A gyro that disagrees with the accelerometer (an offset of hundreds of deg/s that does not
+  // saturate the chip): not used, flagged gyro_invalid (the attitude is not valid), counted.
+  if (gyro_check_.step(c.in.gyr_rads, c.in.acc_ms2, c.first ? 0.0f : c.in.dt_s)) {
+    c.in.gyr_valid = false;
+    ++stats_.gyro_inconsistent;
+  }
   if (c.in.mag_fresh && c.in.mag_uT[0] == 0.0f && c.in.mag_uT[1] == 0.0f && c.in.mag_uT[2] == 0.0f)
     mag_zero_seen(s.t_ns);
   const core::Output out = est_.step(c.in);

@@ -173,6 +173,13 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.non_monotonic),
                static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.gap_samples),
                static_cast<unsigned long long>(s.no_data), static_cast<unsigned long long>(s.read_failures));
+  if (s.gyro_inconsistent > 0)
+    std::fprintf(
+        o,
+        "  WARNING        the gyro disagreed with the accelerometer on %llu samples (its rotation did not "
+        "turn the measured gravity: an offset of hundreds of deg/s, a wrong scale?): not used, flagged "
+        "gyro_invalid\n",
+        static_cast<unsigned long long>(s.gyro_inconsistent));
   if (s.mag_zero > 0)
     std::fprintf(o,
                  "  magnetometer   %llu samples read exactly 0, 0, 0 (dead, not connected or not recorded): "

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/core/gyro_check.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/synthetic_motion.hpp"
@@ -308,6 +309,55 @@ TEST(DeadMagnetometer, AllZeroRunsSixAxisWithoutAHeading) {
     (void)rms_total(r, 1.0, 15.0, &incl);
     report(name_of(kind) + " rms inclination 1..15 s without a magnetometer [deg]", incl);
     EXPECT_LT(incl, 5.0);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A gyro that disagrees with the accelerometer (GyroConsistency, used by the run loop)
+
+TEST(GyroConsistency, AGoodGyroAgreesThroughRotationAndTranslation) {
+  SyntheticMotionParams sp = motion(60.0);
+  sp.rate_hz = 200.0;  // as the simulated chip of ahrs run
+  SyntheticMotion src(sp);
+  GyroConsistency check;
+  TruthSample ts;
+  std::size_t flagged = 0;
+  double prev = -1.0;
+  while (src.next(ts) == ahrs::hal::Status::Ok) {
+    const double t = static_cast<double>(ts.t_ns) * 1e-9;
+    flagged += check.step(ts.gyr_rads, ts.acc_ms2, prev < 0.0 ? 0.0f : static_cast<float>(t - prev)) ? 1 : 0;
+    prev = t;
+  }
+  report("GyroConsistency windows judged in 60 s", static_cast<double>(check.windows_judged()));
+  EXPECT_GT(check.windows_judged(), 100u);
+  EXPECT_EQ(flagged, 0u);
+}
+
+TEST(GyroConsistency, AnOffsetOfHundredsOfDegreesPerSecondIsFound) {
+  for (const float bias_dps : {1000.0f, -1000.0f}) {
+    SCOPED_TRACE(bias_dps);
+    SyntheticMotionParams sp = motion(20.0);
+    sp.rate_hz = 200.0;
+    sp.gyro_bias_dps = {bias_dps, 0.0f, 0.0f};
+    SyntheticMotion src(sp);
+    GyroConsistency check;
+    TruthSample ts;
+    double prev = -1.0, first = -1.0;
+    std::size_t flagged = 0, n = 0;
+    while (src.next(ts) == ahrs::hal::Status::Ok) {
+      const double t = static_cast<double>(ts.t_ns) * 1e-9;
+      const bool bad = check.step(ts.gyr_rads, ts.acc_ms2, prev < 0.0 ? 0.0f : static_cast<float>(t - prev));
+      if (bad && first < 0.0) first = t;
+      flagged += bad ? 1 : 0;
+      ++n;
+      prev = t;
+    }
+    report("GyroConsistency first flagged [s], bias " + std::to_string(bias_dps), first);
+    report("GyroConsistency fraction flagged, bias " + std::to_string(bias_dps),
+           static_cast<double>(flagged) / static_cast<double>(n));
+    EXPECT_GE(first, 0.0);
+    EXPECT_LT(first, 5.0);
+    EXPECT_GT(static_cast<double>(flagged), 0.4 * static_cast<double>(n));
   }
 }
 

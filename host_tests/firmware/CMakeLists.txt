@@ -44,6 +44,10 @@ if(NOT CMAKE_CROSSCOMPILING)
   add_test(NAME firmware.e2e.mag_zero
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh magzero $<TARGET_FILE:ahrs> ${_fw_work}/mag_zero ${AHRS_BROAD_DIR})
   set_tests_properties(firmware.e2e.mag_zero PROPERTIES LABELS firmware TIMEOUT 120)
+  # a saturated accelerometer, a 1000 deg/s gyro offset: flagged, never a confident attitude
+  add_test(NAME firmware.e2e.bad_inputs
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh inputs $<TARGET_FILE:ahrs> ${_fw_work}/bad_inputs)
+  set_tests_properties(firmware.e2e.bad_inputs PROPERTIES LABELS firmware TIMEOUT 120)
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad

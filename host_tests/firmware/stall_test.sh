@@ -10,6 +10,10 @@
 #   stall_test.sh magzero AHRS WORKDIR [BROAD_DIR]   a recording whose magnetometer columns are all 0:
 #     `ahrs replay`, `ahrs eval` (on a zeroed BROAD copy, when BROAD_DIR is given) and `ahrs run` from
 #     it warn once, name the file, and the estimates are flagged mag_rejected + no_heading (6-axis)
+#   stall_test.sh inputs AHRS WORKDIR   sensor values the estimator must not trust: an accelerometer
+#     saturated on one axis (--sim-acc-scale=1e30,1,1) is rejected on every sample (never a confident
+#     attitude); a gyro offset of 1000 deg/s (--sim-gyro-bias=1000,0,0) is found inconsistent with the
+#     accelerometer, flagged gyro_invalid and warned about; the normal run has neither
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -104,8 +108,25 @@ magzero)
   fi
   echo "OK: an all-zero magnetometer is said once and runs 6-axis without a heading"
   ;;
+inputs)
+  "$ahrs" run --device sim-spi:synthetic --duration 10 --protocol none --sim-acc-scale=1e30,1,1 2>run.log ||
+    fail "acc scale: exit $?"
+  grep -q " acc_rejected=2001 " run.log || fail "acc scale: not every sample rejected"
+  grep -q " initialising=2001 " run.log || fail "acc scale: an attitude was reported from a saturated accelerometer"
+  echo "ok: a saturated accelerometer is rejected on all 2001 samples"
+  "$ahrs" run --device sim-spi:synthetic --duration 10 --protocol none --sim-gyro-bias=1000,0,0 2>run.log ||
+    fail "gyro bias: exit $?"
+  n=$(sed -n 's/^  WARNING        the gyro disagreed with the accelerometer on \([0-9]*\) samples.*/\1/p' run.log)
+  [ -n "$n" ] && [ "$n" -gt 500 ] || fail "gyro bias 1000 deg/s: '$n' samples found inconsistent (expected > 500)"
+  grep -q " gyro_invalid=$n " run.log || fail "gyro bias: the $n samples are not flagged gyro_invalid"
+  echo "ok: a 1000 deg/s gyro offset: $n samples flagged gyro_invalid, warned"
+  "$ahrs" run --device sim-spi:synthetic --duration 10 --protocol none 2>run.log || fail "normal run: exit $?"
+  ! grep -q "WARNING" run.log || fail "normal run: a warning"
+  grep -q " gyro_invalid=0 " run.log || fail "normal run: gyro flagged invalid"
+  echo "OK: untrustworthy sensor values are flagged"
+  ;;
 *)
-  echo "usage: stall_test.sh pause|magzero AHRS WORKDIR [BROAD_DIR]" >&2
+  echo "usage: stall_test.sh pause|magzero|inputs AHRS WORKDIR [BROAD_DIR]" >&2
   exit 2
   ;;
 esac

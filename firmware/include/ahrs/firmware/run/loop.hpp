@@ -15,6 +15,7 @@
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/gyro_check.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
@@ -136,6 +137,8 @@ struct LoopStats {
   std::uint64_t duplicates = 0;        // same timestamp as the previous sample: not stepped
   std::uint64_t register_duplicates = 0;  // driver flagged identical registers at a new time: stepped
   std::uint64_t non_monotonic = 0;     // timestamp went backwards: not stepped
+  std::uint64_t gyro_inconsistent =
+      0;  // samples whose gyro disagreed with the accelerometer (core::GyroConsistency): not used
   std::uint64_t mag_zero = 0;  // fresh magnetometer samples of exactly 0, 0, 0 (dead or absent: 6-axis)
   std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
   std::uint64_t late_events = 0;       // data-ready delivered late
@@ -266,6 +269,7 @@ class RunLoop final : private MessageOut {
   core::Estimator& est_;
   core::SampleConditioner conditioner_{};
   core::ConditionedSample cond_{};  // the conditioner's product of the current sample
+  core::GyroConsistency gyro_check_{};  // a gyro that disagrees with the accelerometer is not used
   std::array<Encoder*, kMaxEncoders> encoders_{};
   std::size_t n_encoders_ = 0;
   char config_error_[160] = {};
