@@ -1,6 +1,7 @@
 // Calibration files: reader (toml++, every error with file:line:column) and writer.
 #include "ahrs/firmware/io/calibration_file.hpp"
 
+#include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/io/toml.hpp"
 
 #include "ahrs/firmware/io/toml_precheck.hpp"
@@ -13,6 +14,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <utility>
 #include <sstream>
 
 namespace ahrs::firmware::io {
@@ -194,34 +196,12 @@ bool apply(const std::string& name, const toml::table& root, CalibrationFile& c,
   return true;
 }
 
-// A TOML float that reads back to the same value: the fewest of 9 (all a float holds) or 17
-// significant digits that do; always with a '.' or an exponent, so that -0.0 stays a float (TOML's
-// integer -0 is 0: the round trip would lose the sign).
-std::string toml_float(double v, bool from_float) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.9g", v);
-  const bool same = from_float ? std::strtof(b, nullptr) == static_cast<float>(v) : std::strtod(b, nullptr) == v;
-  if (!same) std::snprintf(b, sizeof b, "%.17g", v);
-  std::string s = b;
-  if (std::isfinite(v) && s.find_first_of(".e") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string num(double v) { return toml_float(v, false); }
-std::string num(float v) { return toml_float(static_cast<double>(v), true); }
+std::string num(double v) { return toml_float(v); }
+std::string num(float v) { return toml_float(v); }
 
 std::string vec(const core::Vec3f& v) { return "[" + num(v[0]) + ", " + num(v[1]) + ", " + num(v[2]) + "]"; }
 
 std::string mat(const core::Mat3f& m) { return "[" + vec(m[0]) + ", " + vec(m[1]) + ", " + vec(m[2]) + "]"; }
-
-std::string quoted(const std::string& s) {
-  std::string r = "\"";
-  for (const char ch : s) {
-    if (ch == '"' || ch == '\\') r += '\\';
-    r += ch;
-  }
-  return r + "\"";
-}
 
 }  // namespace
 
@@ -243,9 +223,9 @@ std::string format_calibration(const CalibrationFile& c) {
   std::string s = "# ahrs calibration file (written by `ahrs calibrate`)\nformat_version = " +
                   std::to_string(kCalibrationFormatVersion) + "\n";
   s += "\n[device]\n";
-  if (!c.who_am_i.empty()) s += "who_am_i = " + quoted(c.who_am_i) + "\n";
-  if (!c.bus.empty()) s += "bus = " + quoted(c.bus) + "\n";
-  if (!c.date.empty()) s += "date = " + quoted(c.date) + "\n";
+  if (!c.who_am_i.empty()) s += "who_am_i = " + toml_string(c.who_am_i) + "\n";
+  if (!c.bus.empty()) s += "bus = " + toml_string(c.bus) + "\n";
+  if (!c.date.empty()) s += "date = " + toml_string(c.date) + "\n";
   if (c.has_temperature) s += "temperature_degC = " + num(c.temperature_degC) + "\n";
   if (c.has_gyro)
     s += "\n[gyro]\nbias_rads = " + vec(c.cal.gyro_bias_rads) + "\nstd_rads = " + num(c.gyro_std_rads) +
@@ -261,6 +241,16 @@ std::string format_calibration(const CalibrationFile& c) {
 }
 
 bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error) {
+  // TOML strings are UTF-8: a value that is not cannot be written so that it reads back the same.
+  for (const auto& [key, value] : {std::pair<const char*, const std::string*>{"[device] who_am_i", &c.who_am_i},
+                                   {"[device] bus", &c.bus},
+                                   {"[device] date", &c.date}}) {
+    const std::string why = refuse_non_utf8(key, *value);
+    if (!why.empty()) {
+      error = path + ": " + why;
+      return false;
+    }
+  }
   const std::string tmp = path + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "w");
   if (f == nullptr) {

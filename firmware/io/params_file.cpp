@@ -7,6 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/io/toml.hpp"
 
 #include "ahrs/firmware/io/toml_precheck.hpp"
@@ -280,42 +281,42 @@ bool load_params_file(const std::string& path, core::EstimatorParams& params, st
 }
 
 std::string format_params(const core::EstimatorParams& p, const std::string& comment) {
-  std::string s;
-  std::istringstream lines(comment);
-  for (std::string l; std::getline(lines, l);) s += "# " + l + "\n";
-  char buf[512];
-  auto d = [](float x) { return static_cast<double>(x); };
-  std::snprintf(buf, sizeof buf, "estimator = \"%s\"\n\n", std::string(core::to_string(p.kind)).c_str());
-  s += buf;
-  const auto& e = p.ekf;
-  std::snprintf(buf, sizeof buf,
-                "[ekf]\nsigma_g_rads = %.9g\nkc = %.9g\nkr_per_rad = %.9g\nc_mag = %.9g\nsigma0_rad = %.9g\n"
-                "init_window_s = %.9g\ndt_max_s = %.9g\nframe = \"%s\"\nvertical = \"%s\"\n\n",
-                d(e.sigma_g_rads), d(e.kc), d(e.kr_per_rad), d(e.c_mag), d(e.sigma0_rad), d(e.init_window_s),
-                d(e.dt_max_s), to_string(e.frame), to_string(e.vertical));
-  s += buf;
-  const auto& c = p.comp;
-  auto v3 = [&](const char* k, const core::Vec3f& v) {
-    std::snprintf(buf, sizeof buf, "%s = [%.9g, %.9g, %.9g]\n", k, d(v[0]), d(v[1]), d(v[2]));
-    s += buf;
+  // Every number through toml_float (reads back bit-identical, -0.0 stays a float), every string
+  // through toml_string, the comment through toml_comment (no control character breaks the file).
+  std::string s = toml_comment(comment);
+  const auto kv = [&s](const char* k, const std::string& v) { s += std::string(k) + " = " + v + "\n"; };
+  const auto f = [&kv](const char* k, float v) { kv(k, toml_float(v)); };
+  const auto v3 = [&kv](const char* k, const core::Vec3f& v) {
+    kv(k, "[" + toml_float(v[0]) + ", " + toml_float(v[1]) + ", " + toml_float(v[2]) + "]");
   };
-  s += "[compensator]\n";
+  kv("estimator", toml_string(core::to_string(p.kind)));
+  const auto& e = p.ekf;
+  s += "\n[ekf]\n";
+  f("sigma_g_rads", e.sigma_g_rads);
+  f("kc", e.kc);
+  f("kr_per_rad", e.kr_per_rad);
+  f("c_mag", e.c_mag);
+  f("sigma0_rad", e.sigma0_rad);
+  f("init_window_s", e.init_window_s);
+  f("dt_max_s", e.dt_max_s);
+  kv("frame", toml_string(to_string(e.frame)));
+  kv("vertical", toml_string(to_string(e.vertical)));
+  const auto& c = p.comp;
+  s += "\n[compensator]\n";
   v3("kp", c.kp);
   v3("ki", c.ki);
   v3("eps_deg", c.eps_deg);
   v3("psi0_deg", c.psi0_deg);
-  s += std::string("regulator = \"") + to_string(c.regulator) + "\"\n\n";
+  kv("regulator", toml_string(to_string(c.regulator)));
   const auto& b = p.gyro_bias;
-  std::snprintf(buf, sizeof buf,
-                "[gyro_bias]\nwindow_s = %.9g\nmin_rest_s = %.9g\nrest_gyr_rads = %.9g\nrest_acc_ms2 = %.9g\n",
-                d(b.window_s), d(b.min_rest_s), d(b.rest_gyr_rads), d(b.rest_acc_ms2));
-  s += buf;
+  s += "\n[gyro_bias]\n";
+  f("window_s", b.window_s);
+  f("min_rest_s", b.min_rest_s);
+  f("rest_gyr_rads", b.rest_gyr_rads);
+  f("rest_acc_ms2", b.rest_acc_ms2);
   s += "\n[robust]\n";
-  for (const auto& f : core::kRobustFloatFields) {
-    std::snprintf(buf, sizeof buf, "%s = %.9g\n", f.key, d(p.robust.*f.member));
-    s += buf;
-  }
-  for (const auto& f : core::kRobustBoolFields) s += std::string(f.key) + (p.robust.*f.member ? " = true\n" : " = false\n");
+  for (const auto& rf : core::kRobustFloatFields) f(rf.key, p.robust.*rf.member);
+  for (const auto& rf : core::kRobustBoolFields) kv(rf.key, p.robust.*rf.member ? "true" : "false");
   v3("bias_seed_rads", p.robust.bias_seed_rads);
   return s;
 }

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <random>
 #include <fstream>
 #include <iterator>
 #include <span>
@@ -13,6 +14,7 @@
 
 #include "ahrs/firmware/io/calibration_file.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
@@ -53,6 +55,7 @@ TEST(FuzzCorpus, RunConfig) { EXPECT_GE(replay_corpus("run_config", fuzz_run_con
 TEST(FuzzCorpus, Params) { EXPECT_GE(replay_corpus("params", fuzz_params), 3u); }
 TEST(FuzzCorpus, Calibration) { EXPECT_GE(replay_corpus("calibration", fuzz_calibration), 3u); }
 TEST(FuzzCorpus, CliSpecs) { EXPECT_GE(replay_corpus("cli_specs", fuzz_cli_specs), 5u); }
+TEST(FuzzCorpus, TomlStrings) { EXPECT_GE(replay_corpus("toml_strings", fuzz_toml_strings), 5u); }
 TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetry), 3u); }
 TEST(FuzzCorpus, Http) {
 #ifdef AHRS_TEST_UNDER_EMULATOR
@@ -186,6 +189,92 @@ TEST(FuzzFinding, CalibrationNegativeZeroSurvivesTheRoundTrip) {
   EXPECT_EQ(firmware::io::format_calibration(d), once);
   EXPECT_EQ(d.cal.acc_matrix[2][2], 1.0f);
   EXPECT_EQ(run_text(fuzz_calibration, text), 0);
+}
+
+// A clean-clone CI run (main 023ae03, fuzz_calibration, 10 random seconds): a calibration whose
+// [device] bus held a control character (read from `bus = "sim\u0005..."`) was written raw, and the
+// formatted file did not parse ("unescaped control characters other than TAB are explicitly
+// prohibited"). Every string the writers emit is now escaped (io::toml_string).
+TEST(FuzzFinding, CalibrationStringWithAControlCharacterReadsBack) {
+  const std::string text = "format_version = 1\n[device]\nbus = \"sim\\u0005:x\\n\\\"q\\\"\\\\\"\n";
+  firmware::io::CalibrationFile c;
+  std::string err;
+  ASSERT_TRUE(firmware::io::parse_calibration_text("ctl.toml", text, c, err)) << err;
+  ASSERT_EQ(c.bus, std::string("sim\x05:x\n\"q\"\\"));
+  const std::string once = firmware::io::format_calibration(c);
+  EXPECT_NE(once.find("bus = \"sim\\u0005:x\\n\\\"q\\\"\\\\\"\n"), std::string::npos) << once;
+  firmware::io::CalibrationFile d;
+  ASSERT_TRUE(firmware::io::parse_calibration_text("formatted", once, d, err)) << err << "\n" << once;
+  EXPECT_EQ(d.bus, c.bus);
+  EXPECT_EQ(run_text(fuzz_calibration, text), 0);
+}
+
+// The property over byte strings, deterministic: every string of one byte, every two-byte string
+// with one of 32 bytes that matter (controls, quotes, backslash, UTF-8 lead and continuation bytes,
+// surrogate and overlong leads) first or second, then 6,000 seeded random strings of up to 24 bytes
+// drawn mostly from those. (scripts/fuzz toml_strings SECONDS explores further, at random.)
+// fuzz_toml_strings aborts on a failure; here it also counts that both branches were taken.
+TEST(TomlStrings, EveryShortByteStringReadsBackOrIsRefused) {
+  std::size_t valid = 0, refused = 0;
+  const auto one = [&](const std::string& s) {
+    ASSERT_EQ(run_text(fuzz_toml_strings, s), 0) << "input of " << s.size() << " bytes";
+    (firmware::io::valid_utf8(s) ? valid : refused) += 1;
+  };
+  static const unsigned char kInteresting[] = {0x00, 0x01, 0x08, 0x09, 0x0A, 0x0C, 0x0D, 0x1F, 0x7F, '"', '\\', '\'',
+                                               '#',  '=',  'a',  ' ',  0x80, 0xBF, 0xC0, 0xC2, 0xDF, 0xE0, 0xED, 0xEF,
+                                               0xF0, 0xF4, 0xF5, 0xFF, 0xA0, 0x9F, 0x90, 0x8F};
+  for (int a = 0; a < 256; ++a) {
+    one(std::string(1, static_cast<char>(a)));
+    for (const unsigned char b : kInteresting) {
+      one(std::string{static_cast<char>(a), static_cast<char>(b)});
+      one(std::string{static_cast<char>(b), static_cast<char>(a)});
+    }
+  }
+  std::mt19937 rng(20261222u);
+  std::uniform_int_distribution<int> len(0, 24), pick(0, sizeof kInteresting - 1), any(0, 255), coin(0, 3);
+  for (int i = 0; i < 6000; ++i) {
+    std::string s;
+    for (int k = len(rng); k > 0; --k)
+      s += static_cast<char>(coin(rng) == 0 ? any(rng) : kInteresting[static_cast<std::size_t>(pick(rng))]);
+    one(s);
+  }
+  EXPECT_GT(valid, 3000u);
+  EXPECT_GT(refused, 3000u);
+}
+
+TEST(TomlStrings, EscapesAndRefusals) {
+  namespace io = firmware::io;
+  EXPECT_EQ(io::toml_string("a\"b\\c\td\ne\x01\x7f\xc3\xa9\xf0\x9f\x98\x80"),
+            "\"a\\\"b\\\\c\\td\\ne\\u0001\\u007f\\u00e9\\U0001f600\"");
+  EXPECT_EQ(io::json_string("\xc3\xa9"), "\"\xc3\xa9\"");
+  EXPECT_EQ(io::json_string("x\x1fy"), "\"x\\u001fy\"");
+  std::size_t at = 99;
+  EXPECT_FALSE(io::valid_utf8("ab\xed\xa0\x80", &at));  // a surrogate
+  EXPECT_EQ(at, 2u);
+  EXPECT_FALSE(io::valid_utf8("\xc0\xaf"));            // overlong '/'
+  EXPECT_FALSE(io::valid_utf8("\xf4\x90\x80\x80"));    // above U+10FFFF
+  EXPECT_FALSE(io::valid_utf8("\xe2\x82"));            // cut short
+  EXPECT_TRUE(io::valid_utf8("\xf0\x9f\x98\x80 \xe2\x82\xac"));
+  EXPECT_EQ(io::refuse_non_utf8("[device] bus", "ok\xff"), "[device] bus: not valid UTF-8 at byte 2 (0xff): not written");
+  EXPECT_EQ(io::toml_comment("one\ntwo\x01\n"), "# one\n# two?\n");
+  EXPECT_EQ(io::toml_comment(""), "");
+  EXPECT_EQ(io::toml_float(-0.0f), "-0.0");
+  EXPECT_EQ(io::toml_float(1.0f), "1.0");
+  EXPECT_EQ(io::toml_float(0.1), "0.1");
+  EXPECT_EQ(io::toml_float(1.0 / 3.0), "0.33333333333333331");
+}
+
+// save_calibration_file refuses a string that is not UTF-8 and names the key; nothing is written.
+TEST(TomlStrings, SavingANonUtf8StringIsRefusedNamingTheKey) {
+  firmware::io::CalibrationFile c;
+  c.bus = "spi:/dev/spidev\xff";
+  const fs::path p = fs::temp_directory_path() / "ahrs_nonutf8_cal.toml";
+  fs::remove(p);
+  std::string err;
+  EXPECT_FALSE(firmware::io::save_calibration_file(p.string(), c, err));
+  EXPECT_NE(err.find("[device] bus: not valid UTF-8 at byte 15"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(p));
+  EXPECT_FALSE(fs::exists(p.string() + ".tmp"));
 }
 
 // --inject drdy-miss:4294967296 was accepted and stored as 0 (the fault silently off);

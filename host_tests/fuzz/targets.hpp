@@ -27,5 +27,8 @@ int fuzz_telemetry(const std::uint8_t* data, std::size_t size);
 // run::WebServer (the live view) on the input sent as one HTTP request over loopback: an HTTP answer
 // or a close, never a file outside the page's folder (nothing to do in a build without the server).
 int fuzz_http(const std::uint8_t* data, std::size_t size);
+// The writers' strings (io::toml_string, toml_comment, json_string) on arbitrary bytes: valid UTF-8
+// reads back identically through format_calibration / format_params, the rest is refused.
+int fuzz_toml_strings(const std::uint8_t* data, std::size_t size);
 
 }  // namespace ahrs::fuzz
