@@ -18,14 +18,22 @@ std::size_t utf8_sequence(std::string_view s, std::size_t i) noexcept {
   if (c < 0x80) return 1;
   std::size_t n = 0;
   unsigned char lo = 0x80, hi = 0xBF;
-  if (c >= 0xC2 && c <= 0xDF) n = 2;
-  else if (c == 0xE0) n = 3, lo = 0xA0;
-  else if (c == 0xED) n = 3, hi = 0x9F;  // no surrogates
-  else if (c >= 0xE1 && c <= 0xEF) n = 3;
-  else if (c == 0xF0) n = 4, lo = 0x90;
-  else if (c >= 0xF1 && c <= 0xF3) n = 4;
-  else if (c == 0xF4) n = 4, hi = 0x8F;  // at most U+10FFFF
-  else return 0;
+  if (c >= 0xC2 && c <= 0xDF)
+    n = 2;
+  else if (c == 0xE0)
+    n = 3, lo = 0xA0;
+  else if (c == 0xED)
+    n = 3, hi = 0x9F;  // no surrogates
+  else if (c >= 0xE1 && c <= 0xEF)
+    n = 3;
+  else if (c == 0xF0)
+    n = 4, lo = 0x90;
+  else if (c >= 0xF1 && c <= 0xF3)
+    n = 4;
+  else if (c == 0xF4)
+    n = 4, hi = 0x8F;  // at most U+10FFFF
+  else
+    return 0;
   if (i + n > s.size()) return 0;
   if (b(i + 1) < lo || b(i + 1) > hi) return 0;
   for (std::size_t k = 2; k < n; ++k)
@@ -35,7 +43,9 @@ std::size_t utf8_sequence(std::string_view s, std::size_t i) noexcept {
 
 // The code point of the well-formed n-byte sequence at s[i].
 std::uint32_t code_point(std::string_view s, std::size_t i, std::size_t n) noexcept {
-  const auto b = [&](std::size_t k) { return static_cast<std::uint32_t>(static_cast<unsigned char>(s[i + k])); };
+  const auto b = [&](std::size_t k) {
+    return static_cast<std::uint32_t>(static_cast<unsigned char>(s[i + k]));
+  };
   if (n == 2) return ((b(0) & 0x1Fu) << 6) | (b(1) & 0x3Fu);
   if (n == 3) return ((b(0) & 0x0Fu) << 12) | ((b(1) & 0x3Fu) << 6) | (b(2) & 0x3Fu);
   return ((b(0) & 0x07u) << 18) | ((b(1) & 0x3Fu) << 12) | ((b(2) & 0x3Fu) << 6) | (b(3) & 0x3Fu);
@@ -58,8 +68,10 @@ std::string quote(std::string_view s, bool ascii_only) {
       if (ascii_only) {
         const std::uint32_t cp = code_point(s, i, n);
         char u[16];
-        if (cp <= 0xFFFFu) std::snprintf(u, sizeof u, "\\u%04x", static_cast<unsigned>(cp));
-        else std::snprintf(u, sizeof u, "\\U%08x", static_cast<unsigned>(cp));
+        if (cp <= 0xFFFFu)
+          std::snprintf(u, sizeof u, "\\u%04x", static_cast<unsigned>(cp));
+        else
+          std::snprintf(u, sizeof u, "\\U%08x", static_cast<unsigned>(cp));
         r += u;
       } else {
         r.append(s.substr(i, n));
@@ -69,13 +81,27 @@ std::string quote(std::string_view s, bool ascii_only) {
     }
     ++i;
     switch (c) {
-      case '"': r += "\\\""; break;
-      case '\\': r += "\\\\"; break;
-      case '\b': r += "\\b"; break;
-      case '\t': r += "\\t"; break;
-      case '\n': r += "\\n"; break;
-      case '\f': r += "\\f"; break;
-      case '\r': r += "\\r"; break;
+      case '"':
+        r += "\\\"";
+        break;
+      case '\\':
+        r += "\\\\";
+        break;
+      case '\b':
+        r += "\\b";
+        break;
+      case '\t':
+        r += "\\t";
+        break;
+      case '\n':
+        r += "\\n";
+        break;
+      case '\f':
+        r += "\\f";
+        break;
+      case '\r':
+        r += "\\r";
+        break;
       default:
         if (c < 0x20 || c == 0x7F) {
           char u[8];
@@ -94,7 +120,8 @@ std::string float_text(double v, bool from_float) {
   if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
   char b[40];
   std::snprintf(b, sizeof b, "%.9g", v);
-  const bool same = from_float ? std::strtof(b, nullptr) == static_cast<float>(v) : std::strtod(b, nullptr) == v;
+  const bool same =
+      from_float ? std::strtof(b, nullptr) == static_cast<float>(v) : std::strtod(b, nullptr) == v;
   if (!same) std::snprintf(b, sizeof b, "%.17g", v);
   std::string s = b;
   if (s.find_first_of(".e") == std::string::npos) s += ".0";
@@ -127,7 +154,8 @@ std::string toml_comment(std::string_view text) {
   std::size_t start = 0;
   while (start <= text.size()) {
     const std::size_t nl = text.find('\n', start);
-    const std::string_view line = text.substr(start, nl == std::string_view::npos ? std::string_view::npos : nl - start);
+    const std::string_view line =
+        text.substr(start, nl == std::string_view::npos ? std::string_view::npos : nl - start);
     r += "# ";
     for (std::size_t i = 0; i < line.size();) {
       const std::size_t n = utf8_sequence(line, i);

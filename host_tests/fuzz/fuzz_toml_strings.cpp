@@ -66,8 +66,10 @@ int fuzz_toml_strings(const std::uint8_t* data, std::size_t size) {
   const std::string text = io::format_params(kBase, s);
   AHRS_FUZZ_CHECK(!has_raw_control(text), "a raw control character in the parameter file");
   core::EstimatorParams q = kBase;
-  AHRS_FUZZ_CHECK(io::parse_params_text("formatted", text, q, err), "the commented parameters do not parse: " + err);
-  AHRS_FUZZ_CHECK(io::format_params(q, "") == io::format_params(kBase, ""), "the comment changed the parameters");
+  AHRS_FUZZ_CHECK(io::parse_params_text("formatted", text, q, err),
+                  "the commented parameters do not parse: " + err);
+  AHRS_FUZZ_CHECK(io::format_params(q, "") == io::format_params(kBase, ""),
+                  "the comment changed the parameters");
   return 0;
 }
 
