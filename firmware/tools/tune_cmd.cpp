@@ -12,10 +12,11 @@
 #include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
-#include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/tools/evaluation.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
@@ -208,20 +209,37 @@ struct TuneOptions {
 };
 
 constexpr const char* kTuneHelp =
-    "Fits the compensator gains the paper's way, made reproducible: the predicted error u = Kp Psi + Ki int(Psi)\n"
-    "+ eps is linear in (Kp, Ki, eps), so per channel (roll, pitch, yaw) a least-squares fit of the EKF's wrapped\n"
-    "Euler error (estimate - reference, moving samples with a finite reference) on [Psi, int Psi, 1], pooled over\n"
-    "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and the\n"
-    "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first searches\n"
-    "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the EKF).\n"
-    "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. Deterministic.\n"
+    "Fits the compensator gains the paper's way, made reproducible: the predicted error u = Kp Psi + Ki "
+    "int(Psi)\n"
+    "+ eps is linear in (Kp, Ki, eps), so per channel (roll, pitch, yaw) a least-squares fit of the EKF's "
+    "wrapped\n"
+    "Euler error (estimate - reference, moving samples with a finite reference) on [Psi, int Psi, 1], pooled "
+    "over\n"
+    "all the given files. Writes a params file (--out; stdout without it) with the EKF parameters used and "
+    "the\n"
+    "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first "
+    "searches\n"
+    "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the "
+    "EKF).\n"
+    "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. "
+    "Deterministic.\n"
+    "The compensator corrects the EKF: when the starting parameters select an estimator without one "
+    "(\"robust\",\n"
+    "the built-in default), the fit runs the EKF of the same parameters ([ekf]), says so on stderr and in "
+    "the\n"
+    "file's comment, and the file selects --estimator (default ekf+comp). --estimator robust is refused "
+    "(exit 2):\n"
+    "--robust searches the robust estimator's own parameters.\n"
     "Every recording is loaded into memory (the search replays each file many times); `ahrs replay` streams.";
 
 void add_tune_options(CLI::App& app, TuneOptions& o) {
   app.add_option("FILES", o.inputs, "recordings with a reference, or folders of them")->required();
   app.add_option("--out", o.out_path, "params file to write ('-' = stdout)")->capture_default_str();
   app.add_option("--params", o.params_path, "starting parameters (TOML) instead of the built-in ones");
-  app.add_option("--estimator", o.estimator, "estimator written to the params file: ekf | ekf+comp")->capture_default_str();
+  app.add_option("--estimator", o.estimator,
+                 "estimator written to the params file: ekf | ekf+comp (the compensator is fitted on the EKF "
+                 "whatever the starting parameters select)")
+      ->capture_default_str();
   app.add_flag("--cross-validate", o.cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
   app.add_flag("--ekf", o.ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
   app.add_flag("--robust", o.robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
@@ -290,6 +308,14 @@ int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorPara
   if (!core::parse_estimator_kind(o.estimator, out_kind)) {
     std::fprintf(stderr, "%s: --estimator: expected %s, found '%s'\n", prog,
                  std::string(core::estimator_kind_names()).c_str(), o.estimator.c_str());
+    return 2;
+  }
+  if (!o.robust && out_kind == core::EstimatorKind::Robust) {
+    std::fprintf(
+        stderr,
+        "%s: --estimator robust: the robust estimator has no compensator to fit (--robust searches its "
+        "parameters; --estimator ekf or ekf+comp writes the fitted compensator)\n",
+        prog);
     return 2;
   }
   if (!expand_inputs(o.inputs, files, error)) return fail(prog, error, 2);
@@ -566,6 +592,17 @@ int cmd_tune(int argc, char** argv) {
   comment += "EKF parameters from: " + source + (o.ekf ? " then searched (--ekf)" : "") + "\n";
   comment += "compensator: least squares of the EKF's wrapped Euler error on [Psi, int Psi, 1], pooled over the files;\n"
              "gains are specific to psi0_deg.\n";
+  if (base.kind == core::EstimatorKind::Robust) {
+    // The compensator's input is the EKF's error state: fit (and search) the EKF of these parameters.
+    const std::string note =
+        "the starting parameters (" + source +
+        ") select estimator \"robust\", which has no compensator: the compensator is fitted on "
+        "the EKF of the same parameters ([ekf]) and the file written selects estimator \"" +
+        std::string(core::to_string(out_kind)) + "\" (--robust tunes the robust estimator)";
+    std::fprintf(stderr, "%s: %s\n", prog, note.c_str());
+    comment += "note: " + note + "\n";
+    base.kind = core::EstimatorKind::Ekf;
+  }
   std::string error;
   if (o.ekf && !search_ekf(data, o, base, comment, error)) return fail(prog, error, 1);
   return fit_and_write_compensator(prog, o, data, base, out_kind, comment);
