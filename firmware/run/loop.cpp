@@ -201,6 +201,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
   st.quiet_since_ns = stats_.wall_start_ns;
   hal::DataReadyEvent ev{};
   drivers::ImuSample sample{};
+  signals_ = &signals;
   while (true) {
     if (signals.stop) {
       stats_.stopped_by_signal = true;
@@ -225,7 +226,8 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     if (!(ws == hal::Status::Timeout ? on_timeout(st, slice_ns, sample) : on_event(st, ws, ev, sample))) break;
   }
   flush_records();
-  if (sink_ && sink_->is_open()) (void)sink_->flush();
+  finish_output();
+  signals_ = nullptr;
   stats_.wall_end_ns = clock_.now_ns();
 }
 
@@ -418,27 +420,119 @@ void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r)
   }
 }
 
+namespace {
+constexpr std::int64_t kOutputWaitNs =
+    100'000'000;  // a blocking output's wait slice (signals seen in between)
+constexpr std::int64_t kDropReportNs = 10'000'000'000;  // drop lines at most this often (sample time)
+}  // namespace
+
 void RunLoop::message(std::span<const std::uint8_t> bytes) noexcept {
-  const std::uint8_t* data = bytes.data();
   const std::size_t n = bytes.size();
   if (n == 0) return;
   ++stats_.messages;
   if (!sink_) return;
   if (sink_down_) {
-    stats_.bytes_dropped += n;
+    output_dropped(n, false);
     return;
   }
-  const hal::WriteResult r = sink_->write(std::span<const std::uint8_t>(data, n));
-  stats_.bytes_written += r.written;
+  hal::WriteResult r = sink_->write(bytes);
+  std::size_t done = r.written;
+  // Waited for (a virtual clock): the rest goes when the reader has taken some; a stop signal ends it.
+  while (block_output_ && r.status == hal::Status::ShortWrite && done < n &&
+         !(signals_ != nullptr && signals_->stop)) {
+    ++stats_.output_waits;
+    const hal::Status ws = sink_->wait_writable(kOutputWaitNs);
+    if (ws != hal::Status::Ok && ws != hal::Status::Timeout) {
+      r.status = ws;
+      break;
+    }
+    r = sink_->write(bytes.subspan(done));
+    done += r.written;
+  }
+  stats_.bytes_written += done;
   if (r.status == hal::Status::Ok) return;
-  stats_.bytes_dropped += n - r.written;
   if (r.status == hal::Status::ShortWrite) {
     ++stats_.short_writes;
+    if (done < n) output_dropped(n - done, false);
     return;
   }
+  if (done < n) output_dropped(n - done, true);
   ++stats_.write_failures;
   sink_down_ = true;
   reopen_at_ns_ = clock_.now_ns() + backoff_ns_;
+  output_failed();
+}
+
+void RunLoop::report_line(const char* line) noexcept {
+  if (record_report_ == nullptr) return;
+  std::fputs(line, record_report_);
+  std::fflush(record_report_);
+}
+
+// Bytes of messages the output did not take: counted; said when it starts, then at most every
+// kDropReportNs of sample time with the count since the last line (`quiet`: counted only).
+void RunLoop::output_dropped(std::size_t n, bool quiet) noexcept {
+  stats_.bytes_dropped += n;
+  const std::int64_t t = stats_.last_t_ns;
+  if (quiet || (drop_reported_ && t - drop_report_t_ns_ < kDropReportNs)) return;
+  char line[320];
+  if (!drop_reported_) {
+    std::snprintf(
+        line, sizeof line,
+        "ahrs run: telemetry: the output %s: %llu bytes of messages dropped; more are dropped while it "
+        "does not take them (said at most every 10 s; counted in the summary)\n",
+        sink_down_      ? "failed (it is reopened with back-off)"
+        : block_output_ ? "is not taking bytes"
+                        : "is full (a real-time output is never waited for)",
+        static_cast<unsigned long long>(stats_.bytes_dropped));
+  } else {
+    std::snprintf(
+        line, sizeof line,
+        "ahrs run: telemetry: %llu more bytes dropped in the last %.1f s of sample time (%llu in all)\n",
+        static_cast<unsigned long long>(stats_.bytes_dropped - dropped_at_report_),
+        static_cast<double>(t - drop_report_t_ns_) * 1e-9,
+        static_cast<unsigned long long>(stats_.bytes_dropped));
+  }
+  drop_reported_ = true;
+  drop_report_t_ns_ = t;
+  dropped_at_report_ = stats_.bytes_dropped;
+  report_line(line);
+}
+
+// The output failed (not a full queue): the first failure is said at once, later ones counted.
+void RunLoop::output_failed() noexcept {
+  if (stats_.output_error[0] != '\0') return;
+  const char* m = sink_->last_error().message;
+  std::snprintf(stats_.output_error, sizeof stats_.output_error, "%s", m[0] != '\0' ? m : "write failed");
+  char line[sizeof stats_.output_error + 160];
+  std::snprintf(line, sizeof line,
+                "ahrs run: telemetry: %s; messages are dropped while the output fails (it is reopened with "
+                "back-off; failures and bytes dropped are counted in the summary)\n",
+                stats_.output_error);
+  drop_reported_ = true;
+  drop_report_t_ns_ = stats_.last_t_ns;
+  dropped_at_report_ = stats_.bytes_dropped;
+  report_line(line);
+}
+
+// End of the run: what the output buffers goes out (waited for when the output is); bytes it
+// still holds then were never written: counted as dropped, not as written.
+void RunLoop::finish_output() noexcept {
+  if (!sink_) return;
+  if (sink_->is_open()) {
+    hal::Status s = sink_->flush();
+    while (block_output_ && s == hal::Status::ShortWrite && sink_->pending_bytes() > 0 &&
+           !(signals_ != nullptr && signals_->stop)) {
+      const hal::Status ws = sink_->wait_writable(kOutputWaitNs);
+      if (ws != hal::Status::Ok && ws != hal::Status::Timeout) break;
+      s = sink_->flush();
+    }
+  }
+  const std::uint64_t left = sink_->pending_bytes();
+  if (left == 0) return;
+  const std::uint64_t moved = left < stats_.bytes_written ? left : stats_.bytes_written;
+  stats_.bytes_written -= moved;
+  stats_.bytes_dropped += moved;
 }
 
 // A reader on the reopened device has seen nothing yet: the encoders may send their start-up

@@ -140,6 +140,13 @@ void print_injected(std::FILE* o, const DeviceStack& dev) {
   std::fprintf(o, " (simulated chip)\n");
 }
 
+// True when the loop's clock is virtual (a simulated device run as fast as it goes): waiting for
+// an output then delays nothing real.
+bool virtual_clock(const RunConfig& cfg, const DeviceStack& dev) {
+  return dev.pace_clock == nullptr && cfg.device.simulated() &&
+         !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime);
+}
+
 void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
                    const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
   const LoopStats& s = loop.stats();
@@ -152,7 +159,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
                static_cast<unsigned long long>(s.samples), span_s,
                span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
-  if (dev.pace_clock == nullptr && cfg.device.simulated() && !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime))
+  if (virtual_clock(cfg, dev))
     std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
   else
     std::fprintf(o, ", %.2f s wall\n", wall_s);
@@ -197,6 +204,12 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
                static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
                static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
+  if (s.output_waits > 0)
+    std::fprintf(
+        o,
+        "                 %llu waits for the output (a virtual clock: a full pipe or FIFO is waited for)\n",
+        static_cast<unsigned long long>(s.output_waits));
+  if (s.output_error[0] != '\0') std::fprintf(o, "                 first output error: %s\n", s.output_error);
   print_recording(o, rec, est);
   if (truth) {
     const core::BroadRmse r = truth->raw().broad();
@@ -280,7 +293,18 @@ void add_device_options(CLI::App& app, Cli& c) {
 void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
   c.o_proto = app.add_option("--protocol", c.protocol,
       encoder_names() + ", comma-separated to combine, or none (default text)");
-  c.o_serial = app.add_option("--serial", c.serial, "output: tty, pty, regular file, or - for stdout (default -)");
+  c.o_serial = app.add_option(
+      "--serial", c.serial,
+      "output: tty, pty, regular file, FIFO, or - for stdout (default -). On a simulated device without "
+      "--realtime "
+      "(a virtual clock) stdout, a file, a pipe or a FIFO is waited for when full and gets every message; a "
+      "tty or "
+      "pty, and every output of a real-time run, is never waited for: what it does not take is dropped, said "
+      "on "
+      "stderr when it starts (then at most every 10 s) and counted in the summary, as is a write failure "
+      "(said "
+      "once; the output is reopened with back-off). A FIFO without a reader is waited for at start-up "
+      "(SIGINT/SIGTERM end the wait, exit 0)");
   c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
   c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
@@ -321,7 +345,10 @@ void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "false): ekf: no start-up rest window; robust: no bias from rest phases or motion. The calibration file's "
       "[gyro] bias is then the only correction");
   c.o_duration = app.add_option("--duration", c.duration, "stop after this many seconds of sample time (0 = no limit)");
-  c.o_realtime = app.add_flag("--realtime", c.realtime, "simulated devices: pace by the sample timestamps instead of as fast as possible");
+  c.o_realtime = app.add_flag(
+      "--realtime", c.realtime,
+      "simulated devices: pace by the sample timestamps instead of as fast as possible (the outputs are then "
+      "real-time: never waited for, see --serial)");
   c.o_fifo = app.add_option("--sched-fifo", c.sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
   c.o_nohold = app.add_flag("--no-mag-hold", c.no_mag_hold,
       "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
@@ -551,6 +578,35 @@ void print_web_summary(const WebStats& w, std::uint32_t published) {
                static_cast<unsigned long long>(w.requests), static_cast<unsigned long long>(w.refused));
 }
 
+// --serial: the sink; a FIFO that nobody reads yet is waited for (SIGINT/SIGTERM end the wait:
+// `stopped` set). "" or the error.
+std::string open_output(const RunConfig& cfg, hal::OpenedSink& sink, bool& stopped) {
+  hal::SinkOptions so;
+  so.baud = static_cast<std::uint32_t>(cfg.baud);
+  so.file_mode = hal::FileMode::Truncate;
+  auto no_reader = [&sink] {
+    return !sink.sink && sink.kind == hal::SinkKind::File && sink.status == hal::Status::Disconnected &&
+           sink.error.errno_value == ENXIO;
+  };
+  sink = hal::open_sink(cfg.serial, so);
+  if (no_reader()) {
+    std::fprintf(stderr,
+                 "ahrs run: --serial %s: waiting for a reader on the FIFO (SIGINT or SIGTERM stops)\n",
+                 cfg.serial.c_str());
+    while (no_reader() && !g_signals.stop) {
+      timespec ts{0, 100'000'000};
+      (void)::nanosleep(&ts, nullptr);  // a signal ends it early (no SA_RESTART)
+      sink = hal::open_sink(cfg.serial, so);
+    }
+    if (g_signals.stop && !sink.sink) {
+      stopped = true;
+      return {};
+    }
+  }
+  if (!sink.sink) return "--serial " + cfg.serial + ": " + sink.error.message;
+  return {};
+}
+
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
 int start_and_run(const char* prog, const RunConfig& cfg) {
   auto fail = [prog](const std::string& m) {
@@ -567,11 +623,14 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   }
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {
-    hal::SinkOptions so;
-    so.baud = static_cast<std::uint32_t>(cfg.baud);
-    so.file_mode = hal::FileMode::Truncate;
-    sink = hal::open_sink(cfg.serial, so);
-    if (!sink.sink) return fail("--serial " + cfg.serial + ": " + sink.error.message);
+    bool stopped = false;
+    if (!(err = open_output(cfg, sink, stopped)).empty()) return fail(err);
+    if (stopped) {
+      std::fprintf(stderr,
+                   "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
+                   prog, cfg.serial.c_str());
+      return 0;
+    }
   }
   io::ReplayCsvWriter recorder;
   io::EstimateCsvWriter estimates;
@@ -579,7 +638,11 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   Pipeline p(cfg.estimator);
   if (!(err = build_pipeline(cfg, dev, p)).empty()) return fail(err);
   RunLoop& loop = *p.loop;
-  if (sink.sink) loop.set_sink(sink.sink.get());
+  if (sink.sink) {
+    loop.set_sink(sink.sink.get());
+    // Waited for on a virtual clock (nothing real is delayed); a tty is a real-time device always.
+    loop.set_output_blocking(virtual_clock(cfg, dev) && sink.kind != hal::SinkKind::Serial);
+  }
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);

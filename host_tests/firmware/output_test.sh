@@ -3,6 +3,12 @@
 #   output_test.sh tune  AHRS WORKDIR BROAD_DIR DEFAULT_PARAMS  `ahrs tune FILE` from parameters that select
 #                        "robust" (no compensator) fits the EKF's compensator, says so, writes ekf+comp;
 #                        --estimator robust is refused (exit 2)
+#   output_test.sh pipe  AHRS WORKDIR  a virtual-clock run to a pipe whose reader starts late gets every
+#                        message (stdout and a FIFO); a real-time run to a full pipe says it drops as it does
+#   output_test.sh full  AHRS WORKDIR  --serial /dev/full: the failure said once, 0 bytes written, the error
+#                        in the summary
+#   output_test.sh fifo  AHRS WORKDIR  --serial FIFO without a reader: waited for with a message, SIGTERM
+#                        ends the wait (exit 0); a reader that comes late gets the run's lines
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -36,6 +42,72 @@ tune)
   [ ! -e r.toml ] || fail "--estimator robust wrote a file"
   echo "OK: fitted on the EKF, said so, ekf+comp written; --estimator robust refused"
   ;;
-*) echo "usage: $0 tune AHRS WORKDIR ..."; exit 2 ;;
+pipe)
+  # the summary's telemetry counts, from run.log
+  messages() { sed -n 's/^  telemetry .* output slots ([^)]*), \([0-9]*\) messages.*/\1/p' run.log; }
+  dropped() { sed -n 's/^  telemetry .* bytes written, \([0-9]*\) bytes dropped.*/\1/p' run.log; }
+  rm -f run.log
+  n=$( (sleep 1; cat) < <("$ahrs" run --duration 60 --serial - 2>run.log) | wc -l)
+  grep -q "ended by duration reached" run.log || { cat run.log; fail "stdout: the run did not end by its duration"; }
+  [ "$(dropped)" = 0 ] || { cat run.log; fail "stdout: $(dropped) bytes dropped on a virtual clock"; }
+  [ -n "$(messages)" ] && [ "$n" = "$(messages)" ] || { cat run.log; fail "stdout: $n lines read, the summary says $(messages) messages"; }
+  echo "ok: stdout to a pipe read late: $n lines = $(messages) messages, 0 dropped"
+  rm -f fifo run.log && mkfifo fifo || fail "mkfifo"
+  ( (sleep 1; cat fifo) | wc -l >fifo.count ) &
+  reader=$!
+  "$ahrs" run --duration 60 --serial fifo 2>run.log || { cat run.log; fail "FIFO: exit $?"; }
+  wait "$reader"
+  n=$(cat fifo.count)
+  [ "$(dropped)" = 0 ] && [ "$n" = "$(messages)" ] || { cat run.log; fail "FIFO: $n lines read, $(messages) messages, $(dropped) bytes dropped"; }
+  echo "ok: a FIFO read late: $n lines = $(messages) messages, 0 dropped"
+  # real time, a reader that never reads: the drops are said while the run goes on, not only in the summary
+  rm -f run.log
+  "$ahrs" run --duration 3 --realtime --protocol mavlink,nmea,text --output-rate 200 --serial - 2>run.log | sleep 5
+  [ "$(dropped)" -gt 0 ] 2>/dev/null || { cat run.log; fail "real time: no bytes dropped into a pipe never read"; }
+  first=$(grep -n "^ahrs run: telemetry: the output is full (a real-time output is never waited for)" run.log | head -n 1 | cut -d: -f1)
+  summary=$(grep -n "^ahrs run summary" run.log | cut -d: -f1)
+  [ -n "$first" ] && [ "$first" -lt "$summary" ] || { cat run.log; fail "real time: the drops were not said as they began"; }
+  [ "$(grep -c '^ahrs run: telemetry:' run.log)" -le 2 ] || { cat run.log; fail "real time: drop lines not rate-limited"; }
+  echo "ok: real time: $(dropped) bytes dropped, said at once: $(sed -n "${first}p" run.log)"
+  ;;
+full)
+  rm -f run.log
+  "$ahrs" run --duration 5 --serial /dev/full 2>run.log
+  rc=$?
+  [ "$rc" = 0 ] || { cat run.log; fail "exit $rc"; }
+  [ "$(grep -c "^ahrs run: telemetry: file write /dev/full: $(printf 'No space left on device')" run.log)" = 1 ] \
+    || { cat run.log; fail "the ENOSPC failure is not said exactly once"; }
+  grep -q "^  telemetry .* 0 bytes written, [1-9][0-9]* bytes dropped, .* [1-9][0-9]* write failures" run.log \
+    || { cat run.log; fail "the summary does not say 0 bytes written, bytes dropped and the failures"; }
+  grep -q "^                 first output error: file write /dev/full: No space left on device" run.log \
+    || { cat run.log; fail "the summary lacks the error"; }
+  echo "ok: $(grep '^  telemetry' run.log)"
+  ;;
+fifo)
+  rm -f fifo run.log && mkfifo fifo || fail "mkfifo"
+  "$ahrs" run --duration 5 --serial fifo 2>run.log &
+  pid=$!
+  for _ in $(seq 100); do grep -q "waiting for a reader" run.log && break; sleep 0.1; done
+  grep -q "^ahrs run: --serial fifo: waiting for a reader on the FIFO (SIGINT or SIGTERM stops)" run.log \
+    || { kill -KILL "$pid"; cat run.log; fail "no message that the run waits for a reader"; }
+  kill -TERM "$pid"
+  for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$pid" 2>/dev/null; then kill -KILL "$pid"; wait "$pid"; fail "SIGTERM did not end the wait for a reader (5 s)"; fi
+  wait "$pid"
+  rc=$?
+  [ "$rc" = 0 ] || { cat run.log; fail "exit $rc after SIGTERM in the wait, expected 0"; }
+  grep -q "stopped by a signal while waiting for a reader on the FIFO fifo" run.log || { cat run.log; fail "no stop message"; }
+  echo "ok: waited for a reader, SIGTERM ended the wait: $(tail -n 1 run.log)"
+  # a reader that comes while the run waits: the run goes on to its end
+  rm -f run.log
+  "$ahrs" run --duration 2 --serial fifo 2>run.log &
+  pid=$!
+  for _ in $(seq 100); do grep -q "waiting for a reader" run.log && break; sleep 0.1; done
+  n=$(timeout 20 cat fifo | wc -l)
+  wait "$pid" || { cat run.log; fail "the run with a late reader: exit $?"; }
+  [ "$n" -gt 100 ] || { cat run.log; fail "the late reader got $n lines"; }
+  echo "ok: a reader that comes late gets $n lines"
+  ;;
+*) echo "usage: $0 tune|pipe|full|fifo AHRS WORKDIR ..."; exit 2 ;;
 esac
 exit 0

@@ -323,6 +323,154 @@ TEST(RunLoop, ShortWriteCountedAndBytesAccounted) {
   EXPECT_GT(s.bytes_dropped, 10u);
 }
 
+// A pipe whose reader is slow: every other write finds it full (0 bytes), the others take at most
+// 64 bytes; wait_writable() counts its calls (and can raise a stop signal). Or a device that
+// buffers and then refuses everything (pending_bytes()).
+class SlowSink final : public hal::ByteSink {
+ public:
+  SlowSink() { data.reserve(1 << 20); }
+  hal::WriteResult write(std::span<const std::uint8_t> b) noexcept override {
+    if (refuse) {
+      if (pending + b.size() > 100) return {hal::Status::IoError, 0};
+      pending += b.size();
+      return {hal::Status::Ok, b.size()};  // taken into a buffer that never reaches the device
+    }
+    if ((++calls % 2) == 0) return {hal::Status::ShortWrite, 0};
+    const std::size_t n = std::min<std::size_t>(b.size(), 64);
+    data.insert(data.end(), b.begin(), b.begin() + static_cast<std::ptrdiff_t>(n));
+    return {n == b.size() ? hal::Status::Ok : hal::Status::ShortWrite, n};
+  }
+  hal::Status wait_writable(std::int64_t) noexcept override {
+    ++waits;
+    if (stop_after > 0 && waits >= stop_after && sig != nullptr) sig->stop = 1;
+    return hal::Status::Ok;
+  }
+  hal::Status reopen() noexcept override { return hal::Status::IoError; }
+  std::size_t pending_bytes() const noexcept override { return pending; }
+  bool is_open() const noexcept override { return true; }
+  const hal::ErrorInfo& last_error() const noexcept override { return err; }
+  std::vector<std::uint8_t> data;
+  bool refuse = false;
+  std::size_t pending = 0;
+  std::uint64_t calls = 0, waits = 0, stop_after = 0;
+  LoopSignals* sig = nullptr;
+  hal::ErrorInfo err{};
+};
+
+// What the loop said on its report stream (a temporary file).
+struct Report {
+  std::FILE* f = std::tmpfile();
+  ~Report() {
+    if (f != nullptr) std::fclose(f);
+  }
+  std::string text() const {
+    std::string s;
+    std::rewind(f);
+    char b[512];
+    std::size_t n;
+    while ((n = std::fread(b, 1, sizeof b, f)) > 0) s.append(b, n);
+    return s;
+  }
+};
+
+std::size_t count_of(const std::string& s, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t at = s.find(what); at != std::string::npos; at = s.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST(RunLoop, ABlockingOutputWaitsForASlowReaderAndLosesNothing) {
+  for (const bool block : {true, false}) {
+    hal::VirtualClock clock;
+    ScriptDrdy drdy(clock);
+    ScriptImu imu(200 * 60);  // 60 s
+    core::AttitudeEstimator est;
+    SlowSink sink;
+    Report rep;
+    ASSERT_NE(rep.f, nullptr);
+    RunLoop loop(text_opts(), clock, drdy, imu, est);
+    use_protocols(loop, {"text"});
+    loop.set_sink(&sink);
+    loop.set_output_blocking(block);
+    loop.set_record_errors(RecordErrorPolicy::Continue, rep.f);
+    LoopSignals sig;
+    loop.run(sig);
+    const LoopStats& s = loop.stats();
+    const std::string said = rep.text();
+    if (block) {
+      EXPECT_EQ(s.bytes_dropped, 0u);
+      EXPECT_EQ(s.bytes_written, sink.data.size());
+      EXPECT_EQ(count_lines(sink.data), s.messages) << "every message, whole";
+      EXPECT_GT(s.output_waits, 0u);
+      EXPECT_EQ(said, "") << said;
+    } else {
+      EXPECT_GT(s.bytes_dropped, 0u);
+      EXPECT_EQ(s.bytes_written + s.bytes_dropped, s.bytes_written + s.bytes_dropped);
+      EXPECT_EQ(s.bytes_written, sink.data.size());
+      EXPECT_EQ(s.output_waits, 0u) << "a real-time output is never waited for";
+      // said when the drops begin, then at most every 10 s of sample time (60 s: at most 7 lines)
+      EXPECT_EQ(
+          count_of(said, "ahrs run: telemetry: the output is full (a real-time output is never waited for)"),
+          1u)
+          << said;
+      EXPECT_GE(count_of(said, "more bytes dropped in the last"), 4u) << said;
+      EXPECT_LE(count_of(said, "ahrs run: telemetry:"), 7u) << said;
+    }
+  }
+}
+
+TEST(RunLoop, AStopSignalEndsTheWaitForAFullOutput) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(1000);
+  core::AttitudeEstimator est;
+  SlowSink sink;
+  LoopSignals sig;
+  sink.sig = &sig;
+  sink.stop_after = 5;
+  RunLoop loop(text_opts(), clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
+  loop.set_sink(&sink);
+  loop.set_output_blocking(true);
+  loop.run(sig);
+  EXPECT_TRUE(loop.stats().stopped_by_signal);
+  EXPECT_EQ(sink.waits, 5u) << "no wait after the signal";
+}
+
+TEST(RunLoop, AFailingOutputIsSaidOnceAndBytesItNeverWroteAreNotCountedWritten) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(2000);  // 10 s
+  core::AttitudeEstimator est;
+  SlowSink sink;
+  sink.refuse = true;
+  std::snprintf(sink.err.message, sizeof sink.err.message,
+                "file write /dev/full: No space left on device (errno 28)");
+  Report rep;
+  ASSERT_NE(rep.f, nullptr);
+  LoopOptions o = text_opts();
+  o.reopen_backoff_min_ns = 100'000'000;
+  o.reopen_backoff_max_ns = 100'000'000;
+  RunLoop loop(o, clock, drdy, imu, est);
+  use_protocols(loop, {"text"});
+  loop.set_sink(&sink);
+  loop.set_record_errors(RecordErrorPolicy::Continue, rep.f);
+  LoopSignals sig;
+  loop.run(sig);
+  const LoopStats& s = loop.stats();
+  EXPECT_EQ(s.bytes_written, 0u) << "the buffered bytes never reached the device";
+  EXPECT_GT(s.bytes_dropped, 0u);
+  EXPECT_GT(s.write_failures, 0u);
+  EXPECT_STREQ(s.output_error, sink.err.message);
+  const std::string said = rep.text();
+  EXPECT_EQ(
+      count_of(said,
+               "ahrs run: telemetry: file write /dev/full: No space left on device (errno 28); messages "
+               "are dropped while the output fails"),
+      1u)
+      << said;
+}
+
 TEST(RunLoop, StopSignalEndsAtOnceAndHupReopens) {
   hal::VirtualClock clock;
   ScriptDrdy drdy(clock);

@@ -15,6 +15,8 @@
 
 #include <fcntl.h>
 #include <pty.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "ahrs/hal/linux/open_sink.hpp"
@@ -166,6 +168,85 @@ TEST(FileSink, DevNullIsAcceptedAsAFile) {
   ASSERT_EQ(sink.open("/dev/null"), Status::Ok) << sink.last_error().message;
   EXPECT_EQ(sink.write(bytes(pattern(10000))).status, Status::Ok);
   EXPECT_EQ(sink.flush(), Status::Ok);
+}
+
+std::string drain(int fd);
+
+TEST(FileSink, AFifoWithoutAReaderFailsAtOnceInsteadOfBlockingInOpen) {
+  ahrs::test::TempDir dir;
+  ASSERT_TRUE(dir.ok());
+  const std::string p = dir.path("fifo");
+  ASSERT_EQ(::mkfifo(p.c_str(), 0600), 0) << std::strerror(errno);
+  // In a child: a blocking open() would never return (bounded here by the parent's wait).
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    FileSink sink;
+    const Status s = sink.open(p, FileMode::Truncate);
+    const bool said = std::string(sink.last_error().message).find("FIFO") != std::string::npos;
+    ::_exit(s == Status::Disconnected && sink.is_fifo() && sink.last_error().errno_value == ENXIO && said
+                ? 0
+                : 1);
+  }
+  int st = 0;
+  pid_t done = 0;
+  for (int i = 0; i < 500 && done == 0; ++i) {  // up to 5 s
+    done = ::waitpid(child, &st, WNOHANG);
+    if (done == 0) ::usleep(10'000);
+  }
+  if (done == 0) {
+    ::kill(child, SIGKILL);
+    (void)::waitpid(child, &st, 0);
+    FAIL() << "open() of a FIFO without a reader blocked for 5 s";
+  }
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 0) << "expected Disconnected, is_fifo(), ENXIO and a message naming the FIFO";
+}
+
+TEST(FileSink, AFifoIsWrittenThroughAndAFullOneKeepsTheBytesUntilTheReaderTakesThem) {
+  ahrs::test::TempDir dir;
+  ASSERT_TRUE(dir.ok());
+  const std::string p = dir.path("fifo");
+  ASSERT_EQ(::mkfifo(p.c_str(), 0600), 0) << std::strerror(errno);
+  const int r = ::open(p.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(r, 0);
+  FileSink sink;
+  ASSERT_EQ(sink.open(p, FileMode::Truncate), Status::Ok) << sink.last_error().message;
+  EXPECT_TRUE(sink.is_fifo());
+  const auto w = sink.write(bytes("line 1\n"));
+  EXPECT_EQ(w.status, Status::Ok);
+  std::string got = drain(r);
+  EXPECT_EQ(got, "line 1\n") << "written through, not buffered";
+  // Fill the pipe: a ShortWrite, never a failure, every accepted byte kept in order.
+  const std::string chunk = pattern(1000);
+  std::string accepted;
+  bool saw_short = false;
+  for (int i = 0; i < 10000 && !saw_short; ++i) {
+    const auto wr = sink.write(bytes(chunk));
+    ASSERT_TRUE(wr.status == Status::Ok || wr.status == Status::ShortWrite) << sink.last_error().message;
+    accepted += chunk.substr(0, wr.written);
+    saw_short = wr.status == Status::ShortWrite;
+  }
+  ASSERT_TRUE(saw_short);
+  EXPECT_GT(sink.pending_bytes(), 0u) << "the refused rest of the message is kept";
+  EXPECT_EQ(sink.wait_writable(10'000'000), Status::Timeout) << "nobody reads: the wait ends at its timeout";
+  got = drain(r);
+  EXPECT_EQ(sink.wait_writable(10'000'000), Status::Ok);
+  for (int i = 0; i < 1000 && sink.pending_bytes() > 0; ++i) {
+    (void)sink.flush();
+    got += drain(r);
+  }
+  EXPECT_EQ(sink.pending_bytes(), 0u);
+  EXPECT_EQ(got, accepted) << "exactly the bytes reported as taken, in order";
+  ::close(r);
+}
+
+TEST(FileSink, BytesAFullDeviceRefusedArePendingNotWritten) {
+  FileSink sink;
+  ASSERT_EQ(sink.open("/dev/full"), Status::Ok);
+  EXPECT_EQ(sink.write(bytes("abc")).status, Status::Ok);
+  EXPECT_EQ(sink.flush(), Status::IoError);
+  EXPECT_EQ(sink.pending_bytes(), 3u) << "accepted, never written: the loop counts them as dropped";
 }
 
 // ---- StdoutSink ---------------------------------------------------------------------------

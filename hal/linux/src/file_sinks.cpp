@@ -13,6 +13,24 @@
 
 namespace ahrs::hal {
 
+namespace {
+
+// poll() for POLLOUT for at most timeout_ns (rounded up to ms). A signal ends it early (Timeout).
+Status wait_fd_writable(int fd, std::int64_t timeout_ns, ErrorInfo& error, const char* what,
+                        const char* name) noexcept {
+  if (timeout_ns < 0) timeout_ns = 0;
+  const std::int64_t ms = (timeout_ns + 999'999) / 1'000'000;
+  pollfd p{fd, POLLOUT, 0};
+  const int pr = ::poll(&p, 1, ms > 60'000 ? 60'000 : static_cast<int>(ms));
+  if (pr > 0) return Status::Ok;  // writable, or hung up / failed: the next write() says which
+  if (pr == 0) return Status::Timeout;
+  const int e = errno;
+  if (e == EINTR) return Status::Timeout;
+  return error.set(status_from_errno(e), what, name, e);
+}
+
+}  // namespace
+
 // ---- StdoutSink ---------------------------------------------------------------------------
 
 WriteResult StdoutSink::write(std::span<const std::uint8_t> bytes) noexcept {
@@ -56,6 +74,13 @@ WriteResult StdoutSink::write(std::span<const std::uint8_t> bytes) noexcept {
   return {Status::Ok, done};
 }
 
+Status StdoutSink::wait_writable(std::int64_t timeout_ns) noexcept {
+  char name[24];
+  std::snprintf(name, sizeof name, "(fd %d)", fd_);
+  if (disconnected_) return Status::Disconnected;
+  return wait_fd_writable(fd_, timeout_ns, error_, "stdout poll", name);
+}
+
 Status StdoutSink::reopen() noexcept {
   char name[24];
   std::snprintf(name, sizeof name, "(fd %d)", fd_);
@@ -92,14 +117,23 @@ Status FileSink::open(std::string_view path, FileMode mode, bool buffered) noexc
   used_ = 0;
   error_.clear();
   buffered_ = buffered;
+  fifo_ = false;
   if (!detail::copy_path(path, path_)) return detail::bad_path(error_, "file open", path, kMaxPathBytes);
   return open_flags(mode == FileMode::Append ? O_APPEND : O_TRUNC);
 }
 
 Status FileSink::open_flags(int extra) noexcept {
-  int fd = detail::open_retry(path_, O_WRONLY | O_CREAT | O_CLOEXEC | O_NOCTTY | extra, 0644);
+  // O_NONBLOCK: a FIFO without a reader fails at once (ENXIO) instead of blocking in open().
+  int fd = detail::open_retry(path_, O_WRONLY | O_CREAT | O_CLOEXEC | O_NOCTTY | O_NONBLOCK | extra, 0644);
   if (fd < 0) {
     const int e = errno;
+    struct stat pst {};
+    if (e == ENXIO && ::stat(path_, &pst) == 0 && S_ISFIFO(pst.st_mode)) {
+      fifo_ = true;
+      error_.set(Status::Disconnected, "file open", path_, 0, "a FIFO that no program reads yet (ENXIO)");
+      error_.errno_value = e;
+      return Status::Disconnected;
+    }
     return error_.set(status_from_errno(e), "file open", path_, e);
   }
   struct stat st {};
@@ -109,13 +143,16 @@ Status FileSink::open_flags(int extra) noexcept {
     return error_.set(status_from_errno(e), "file fstat", path_, e);
   }
   const bool chr_not_tty = S_ISCHR(st.st_mode) && ::isatty(fd) == 0;
-  if (!S_ISREG(st.st_mode) && !chr_not_tty) {
+  fifo_ = S_ISFIFO(st.st_mode);
+  if (!S_ISREG(st.st_mode) && !chr_not_tty && !fifo_) {
     detail::close_fd(fd);
     char detail_text[96];
     std::snprintf(detail_text, sizeof detail_text, "is %s, not a regular file%s", detail::file_kind(st.st_mode),
                   S_ISCHR(st.st_mode) ? " (a tty: use the serial sink)" : "");
     return error_.set(Status::WrongDevice, "file open", path_, 0, detail_text);
   }
+  // A FIFO is written through (a reader sees each message at once); a full pipe is a ShortWrite.
+  if (fifo_) buffered_ = false;
   fd_ = fd;
   return Status::Ok;
 }
@@ -130,9 +167,11 @@ Status FileSink::write_out(const std::uint8_t* data, std::size_t n, std::size_t&
     }
     const int e = w < 0 ? errno : ENOSPC;
     if (e == EINTR) continue;
-    return error_.set(e == EAGAIN ? Status::ShortWrite : status_from_errno(e) == Status::NoData ? Status::IoError
-                                                                                               : status_from_errno(e),
-                      "file write", path_, e);
+    if (e == EAGAIN) return Status::ShortWrite;  // a full FIFO: not a failure
+    const Status st = e == EPIPE                               ? Status::Disconnected
+                      : status_from_errno(e) == Status::NoData ? Status::IoError
+                                                               : status_from_errno(e);
+    return error_.set(st, "file write", path_, e);
   }
   return Status::Ok;
 }
@@ -149,7 +188,12 @@ Status FileSink::flush() noexcept {
     std::memmove(buffer_, buffer_ + done, used_ - done);
     used_ -= done;
   }
-  return s == Status::ShortWrite ? Status::IoError : s;
+  return s;  // ShortWrite: a full FIFO, the rest stays buffered
+}
+
+Status FileSink::wait_writable(std::int64_t timeout_ns) noexcept {
+  if (fd_ < 0) return Status::Disconnected;
+  return wait_fd_writable(fd_, timeout_ns, error_, "file poll", path_);
 }
 
 WriteResult FileSink::write(std::span<const std::uint8_t> bytes) noexcept {
@@ -172,7 +216,7 @@ WriteResult FileSink::write(std::span<const std::uint8_t> bytes) noexcept {
     if (keep > kBufferBytes) keep = kBufferBytes;
     std::memcpy(buffer_, bytes.data() + done, keep);
     used_ = keep;
-    return {Status::IoError, done + keep};
+    return {s, done + keep};  // ShortWrite (a full FIFO) or the failure
   }
   std::size_t taken = 0;
   while (taken < bytes.size()) {

@@ -149,12 +149,15 @@ struct LoopStats {
   std::uint64_t messages = 0;          // MAVLink frames + NMEA sentences + text lines encoded
   std::uint64_t messages_suppressed = 0;  // ... not sent: a value was not finite (MessageOut::suppressed)
   std::uint64_t bytes_written = 0;
-  std::uint64_t bytes_dropped = 0;     // not accepted by the device (short write, device gone)
+  std::uint64_t bytes_dropped = 0;  // not accepted by the device (short write, device gone), or
+                                    // accepted into a buffer the device refused to the end
   std::uint64_t short_writes = 0;
+  std::uint64_t output_waits = 0;      // waits for a full output that is waited for (set_output_blocking)
   std::uint64_t write_failures = 0;    // write reported a failure (device gone, I/O error)
   std::uint64_t reopen_attempts = 0;
   std::uint64_t reopens = 0;           // successful reopen after a failure
   std::uint64_t hup_reopens = 0;       // SIGHUP-requested reopens
+  char output_error[160] = {};         // the output's first write failure ("" = none)
   std::uint64_t record_failures = 0;   // recorder / estimate writer calls that lost rows
   bool record_stopped = false;         // a lost row ended the run (RecordErrorPolicy::Stop)
   std::uint64_t est_flag_counts[core::kOutputFlagCount] = {};  // per OutputFlag bit: steps with it set
@@ -199,9 +202,16 @@ class RunLoop final : private MessageOut {
   // The encoders of each output slot, in order (at most kMaxEncoders; they must outlive run()).
   void set_encoders(std::span<Encoder* const> encoders) noexcept;
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
+  // true: a full output is waited for (wait_writable, a stop signal ends the wait) and gets every
+  // byte: for a pipe, FIFO or file on a virtual clock, where waiting delays nothing real. false
+  // (default): real-time, never waited for: what the device does not take is dropped, counted,
+  // and said on the report stream (set_record_errors) when it starts and at most every 10 s of
+  // sample time after; the output's first write failure is said once.
+  void set_output_blocking(bool block) noexcept { block_output_ = block; }
   void set_recorder(io::ReplayCsvWriter* w) noexcept { record_ = w; }
   void set_estimates(io::EstimateCsvWriter* w) noexcept { estimates_ = w; }
-  // The first failed write of each writer is reported at once on `report` (null: not reported).
+  // The first failed write of each writer is reported at once on `report` (null: not reported);
+  // the telemetry output's failure and drops too.
   void set_record_errors(RecordErrorPolicy policy, std::FILE* report) noexcept {
     record_policy_ = policy;
     record_report_ = report;
@@ -243,6 +253,10 @@ class RunLoop final : private MessageOut {
   void message(std::span<const std::uint8_t> bytes) noexcept override;
   void suppressed() noexcept override { ++stats_.messages_suppressed; }
   void service_sink(bool hup) noexcept;
+  void output_dropped(std::size_t n, bool quiet) noexcept;
+  void output_failed() noexcept;
+  void finish_output() noexcept;
+  void report_line(const char* line) noexcept;
   void sink_reopened() noexcept;
   void fail(const char* what, const char* detail) noexcept;
   void write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept;
@@ -282,6 +296,11 @@ class RunLoop final : private MessageOut {
   std::int64_t pace_start_ns_ = 0;
   // sink state
   bool sink_down_ = false;
+  bool block_output_ = false;
+  const LoopSignals* signals_ = nullptr;  // run()'s, for the waits of a blocking output
+  bool drop_reported_ = false;            // a drop line was said (rate-limited after)
+  std::int64_t drop_report_t_ns_ = 0;     // sample time of the last drop line
+  std::uint64_t dropped_at_report_ = 0;   // bytes_dropped at the last drop line
   std::int64_t reopen_at_ns_ = 0;
   std::int64_t backoff_ns_ = 0;
 };

@@ -13,6 +13,10 @@
 //   is dropped silently): write() then reports IoError with the count it accepted. reopen()
 //   flushes, closes and opens the same path again in append mode (logrotate / SIGHUP: the
 //   renamed file is left alone and a fresh file is created at the path).
+//   A FIFO (named pipe) is a FileSink too, opened non-blocking: with no reader, open() fails at
+//   once with Disconnected (ENXIO; it never blocks), and a full pipe is a ShortWrite (EAGAIN)
+//   with the bytes kept in the buffer; wait_writable() waits for the reader. A reader that
+//   leaves (EPIPE) is Disconnected; reopen() finds the next one.
 #pragma once
 
 #include <cstddef>
@@ -32,6 +36,7 @@ class StdoutSink final : public ByteSink {
 
   [[nodiscard]] WriteResult write(std::span<const std::uint8_t> bytes) noexcept override;
   [[nodiscard]] Status reopen() noexcept override;
+  [[nodiscard]] Status wait_writable(std::int64_t timeout_ns) noexcept override;
   [[nodiscard]] bool is_open() const noexcept override { return !disconnected_; }
   [[nodiscard]] const ErrorInfo& last_error() const noexcept override { return error_; }
 
@@ -60,7 +65,11 @@ class FileSink final : public ByteSink {
   [[nodiscard]] WriteResult write(std::span<const std::uint8_t> bytes) noexcept override;
   [[nodiscard]] Status reopen() noexcept override;
   [[nodiscard]] Status flush() noexcept override;
+  [[nodiscard]] Status wait_writable(std::int64_t timeout_ns) noexcept override;
+  [[nodiscard]] std::size_t pending_bytes() const noexcept override { return used_; }
   [[nodiscard]] bool is_open() const noexcept override { return fd_ >= 0; }
+  // True when the path is a FIFO (known after open(), also when it failed for want of a reader).
+  [[nodiscard]] bool is_fifo() const noexcept { return fifo_; }
   [[nodiscard]] const ErrorInfo& last_error() const noexcept override { return error_; }
 
   [[nodiscard]] std::string_view path() const noexcept { return path_; }
@@ -72,6 +81,7 @@ class FileSink final : public ByteSink {
 
   int fd_ = -1;
   bool buffered_ = true;
+  bool fifo_ = false;
   char path_[kMaxPathBytes] = {};
   std::size_t used_ = 0;
   std::uint8_t buffer_[kBufferBytes] = {};

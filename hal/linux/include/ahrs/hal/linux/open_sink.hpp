@@ -4,7 +4,8 @@
 //   a path under /dev/ that does not exist-> SerialPort (NotFound; an unplugged USB adapter is
 //                                            not turned into a regular file under /dev)
 //   an existing char device that is not a tty (/dev/null, /dev/full) -> FileSink
-//   anything else                         -> FileSink (created if missing; options.file_mode)
+//   anything else (a FIFO too)            -> FileSink (created if missing; options.file_mode); a FIFO
+//                                            without a reader fails at once: Disconnected, ENXIO
 #pragma once
 
 #include <cstdint>
