@@ -10,6 +10,7 @@
 #include <sys/sysmacros.h>
 #include <sys/types.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <sstream>
@@ -53,6 +54,79 @@ int put_float(char* p, std::size_t cap, float v) noexcept {
 
 // ---- the file, in whole lines ------------------------------------------------------------------
 
+// A .gz file's deflate state and output buffer (allocated at open: no heap per row).
+struct CsvOutput::Gz {
+  z_stream z{};
+  std::array<unsigned char, 16384> out{};
+  bool ready = false;  // deflateInit2 succeeded (deflateEnd owed)
+  ~Gz() {
+    if (ready) (void)deflateEnd(&z);
+  }
+};
+
+CsvOutput::CsvOutput() noexcept = default;
+CsvOutput::~CsvOutput() { (void)close(); }
+
+namespace {
+bool ends_with_gz(const std::string& p) { return p.size() > 3 && p.compare(p.size() - 3, 3, ".gz") == 0; }
+}  // namespace
+
+bool CsvOutput::write_all(const unsigned char* p, std::size_t n, int& err) noexcept {
+  std::size_t off = 0;
+  while (off < n) {
+    const ssize_t w = ::write(fd_, p + off, n - off);
+    if (w > 0) {
+      off += static_cast<std::size_t>(w);
+    } else if (w < 0 && errno == EINTR) {
+      continue;
+    } else {
+      err = w < 0 ? errno : EIO;
+      return false;
+    }
+  }
+  return true;
+}
+
+// `n` bytes through deflate with flush `mode` (Z_SYNC_FLUSH, Z_FINISH), the output written.
+bool CsvOutput::deflate_out(const char* data, std::size_t n, int mode, int& err) noexcept {
+  z_stream& z = gz_->z;
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data));
+  z.avail_in = static_cast<uInt>(n);
+  do {
+    z.next_out = gz_->out.data();
+    z.avail_out = static_cast<uInt>(gz_->out.size());
+    if (deflate(&z, mode) == Z_STREAM_ERROR) {
+      err = EIO;
+      return false;
+    }
+    const std::size_t have = gz_->out.size() - z.avail_out;
+    if (have > 0 && !write_all(gz_->out.data(), have, err)) return false;
+  } while (z.avail_out == 0);
+  return true;
+}
+
+// A .gz file's block: one deflate with a sync flush, so that its rows are in the file when it
+// returns. A failed write cuts the stream: a regular file is cut back to the end of the last
+// block written (it decodes to whole lines), and nothing is written after it (torn_).
+bool CsvOutput::write_gz_block() noexcept {
+  int err = 0;
+  const off_t start = torn_ ? -1 : ::lseek(fd_, 0, SEEK_CUR);
+  if (!torn_ && deflate_out(block_.data(), len_, Z_SYNC_FLUSH, err)) {
+    rows_ += block_rows_;
+    block_rows_ = len_ = 0;
+    return true;
+  }
+  if (!torn_) {
+    ++write_failures_;
+    errno_ = err;
+    torn_ = true;
+    if (regular_ && start >= 0 && ::ftruncate(fd_, start) == 0) (void)::lseek(fd_, start, SEEK_SET);
+  }
+  dropped_ += block_rows_;
+  block_rows_ = len_ = 0;
+  return false;
+}
+
 void CsvOutput::reset_counts() noexcept {
   header_done_ = false;
   torn_ = false;
@@ -64,6 +138,7 @@ void CsvOutput::reset_counts() noexcept {
 bool CsvOutput::open_path(const std::string& path, std::string& error) {
   (void)close();
   reset_counts();
+  gz_.reset();
   if (path == "-") {
     std::fflush(stdout);  // what stdio holds goes first
     fd_ = STDOUT_FILENO;
@@ -79,12 +154,25 @@ bool CsvOutput::open_path(const std::string& path, std::string& error) {
   struct stat st {};
   regular_ = ::fstat(fd_, &st) == 0 && S_ISREG(st.st_mode);
   path_ = path;
+  if (path != "-" && ends_with_gz(path)) {
+    gz_ = std::make_unique<Gz>();
+    // windowBits 15 + 16: a gzip wrapper (what gzip, zcat and the replay reader read)
+    gz_->ready =
+        deflateInit2(&gz_->z, Z_DEFAULT_COMPRESSION, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) == Z_OK;
+    if (!gz_->ready) {
+      (void)close();
+      gz_.reset();
+      error = path + ": cannot set up gzip compression (zlib deflateInit2 failed)";
+      return false;
+    }
+  }
   return true;
 }
 
 void CsvOutput::attach_file(std::FILE* f) noexcept {
   (void)close();
   reset_counts();
+  gz_.reset();
   path_.clear();
   if (f == nullptr) return;
   std::fflush(f);
@@ -98,6 +186,7 @@ void CsvOutput::attach_file(std::FILE* f) noexcept {
 // lines that reached the file stay, a partial last line is cut off, the rest is dropped.
 bool CsvOutput::write_block() noexcept {
   if (len_ == 0 || fd_ < 0) return true;
+  if (gz_) return write_gz_block();
   std::size_t off = 0;
   int err = 0;
   if (!torn_) {
@@ -164,6 +253,17 @@ bool CsvOutput::flush() noexcept { return fd_ >= 0 && write_block(); }
 bool CsvOutput::close() noexcept {
   if (fd_ < 0) return true;
   bool ok = write_block();
+  if (gz_ && gz_->ready) {  // kept after close: compressed() still says what the file was
+    int err = 0;
+    if (!torn_ && !deflate_out(nullptr, 0, Z_FINISH, err)) {  // the last block and the gzip trailer
+      ++write_failures_;
+      errno_ = err;
+      torn_ = true;
+      ok = false;
+    }
+    (void)deflateEnd(&gz_->z);
+    gz_->ready = false;
+  }
   if (owned_) ok = ::close(fd_) == 0 && ok;
   fd_ = -1;
   owned_ = false;

@@ -390,9 +390,13 @@ void RunLoop::record_failed(const io::CsvOutput& w, const char* option) noexcept
   if (!say && (!stop || stats_.record_stopped)) return;
   char detail[sizeof stats_.failure - 16];
   const int e = w.error_number();
-  std::snprintf(detail, sizeof detail, "%s %s: write failed: %s (%s) after %zu rows, %zu rows dropped%s", option,
-                w.path(), e != 0 ? errno_text(e) : "row not accepted", e != 0 ? errno_name(e) : "-",
-                w.rows_written(), w.rows_dropped(), w.torn() ? "; the file ends in a partial line, nothing more is written" : "");
+  std::snprintf(detail, sizeof detail, "%s %s: write failed: %s (%s) after %zu rows, %zu rows dropped%s",
+                option, w.path(), e != 0 ? errno_text(e) : "row not accepted", e != 0 ? errno_name(e) : "-",
+                w.rows_written(), w.rows_dropped(),
+                w.torn()
+                    ? (w.compressed() ? "; the .gz stream is cut at the failed write, nothing more is written"
+                                      : "; the file ends in a partial line, nothing more is written")
+                    : "");
   if (say) {
     reported = true;
     char msg[sizeof detail + 128];

@@ -122,9 +122,12 @@ void print_recording(std::FILE* o, const io::ReplayCsvWriter* rec, const io::Est
                static_cast<unsigned long long>((rec ? rec->write_failures() : 0) + (est ? est->write_failures() : 0)));
   for (const io::CsvOutput* w : {static_cast<const io::CsvOutput*>(rec), static_cast<const io::CsvOutput*>(est)})
     if (w != nullptr && w->error_number() != 0)
-      std::fprintf(o, "                 %s %s: last write error: %s%s\n", w == rec ? "--record" : "--estimates",
-                   w->path(), std::strerror(w->error_number()),
-                   w->torn() ? " (the file ends in a partial line: it is not a regular file)" : "");
+      std::fprintf(o, "                 %s %s: last write error: %s%s\n",
+                   w == rec ? "--record" : "--estimates", w->path(), std::strerror(w->error_number()),
+                   w->torn()
+                       ? (w->compressed() ? " (the .gz stream is cut there: nothing more was written)"
+                                          : " (the file ends in a partial line: it is not a regular file)")
+                       : "");
 }
 
 // What the simulated chip's faults did (for checks such as scripts/soak: counted vs injected).
@@ -322,8 +325,11 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free port");
   c.o_web_root = app.add_option("--web-root", c.web_root,
       "the live view page's folder (default: <prefix>/share/ahrs/web when installed, else the source tree's firmware/web)");
-  app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
-  app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+  app.add_option("--record", cfg.record,
+                 "write every sample to this replay CSV (SI + status); a name ending in .gz is written "
+                 "gzip-compressed (ahrs replay and --device sim-spi: read it)");
+  app.add_option("--estimates", cfg.estimates,
+                 "write every estimate to this estimate CSV (as `ahrs replay --out`; .gz: gzip-compressed)");
   c.o_record_error = app.add_option("--on-record-error", c.on_record_error,
       "continue | stop: what a failed write of --record / --estimates (disk full) does. continue (default): "
       "reported at once, the file keeps whole lines, dropped rows are counted, attitude keeps streaming; "

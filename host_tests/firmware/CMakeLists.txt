@@ -47,12 +47,13 @@ if(NOT CMAKE_CROSSCOMPILING)
             ${AHRS_BROAD_DIR} ${PROJECT_SOURCE_DIR}/scripts/register-path-set)
   set_tests_properties(firmware.e2e.tune_register_path PROPERTIES LABELS slow SKIP_RETURN_CODE 77 TIMEOUT 600)
   # output defects of issue 20: tune without a compensator; a pipe or FIFO on a virtual clock loses
-  # nothing, real-time drops said at once; /dev/full; a FIFO without a reader
+  # nothing, real-time drops said at once; /dev/full; a FIFO without a reader;
+  # --record NAME.gz written gzip
   add_test(NAME firmware.e2e.tune_no_compensator
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/output_test.sh tune $<TARGET_FILE:ahrs> ${_fw_work}/out_tune
             ${AHRS_BROAD_DIR} ${PROJECT_SOURCE_DIR}/firmware/tools/default_params.toml)
   set_tests_properties(firmware.e2e.tune_no_compensator PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
-  foreach(mode pipe full fifo)
+  foreach(mode pipe full fifo gz)
     add_test(NAME firmware.e2e.output_${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/output_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/out_${mode})
     set_tests_properties(firmware.e2e.output_${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)

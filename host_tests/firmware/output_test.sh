@@ -9,6 +9,9 @@
 #                        in the summary
 #   output_test.sh fifo  AHRS WORKDIR  --serial FIFO without a reader: waited for with a message, SIGTERM
 #                        ends the wait (exit 0); a reader that comes late gets the run's lines
+#   output_test.sh gz    AHRS WORKDIR  --record / --estimates NAME.gz are gzip, the same text as without .gz,
+#                        replayed by `ahrs replay` and --device sim-spi:; a recording that cannot grow
+#                        decodes to whole lines, the rows counted written
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -108,6 +111,34 @@ fifo)
   [ "$n" -gt 100 ] || { cat run.log; fail "the late reader got $n lines"; }
   echo "ok: a reader that comes late gets $n lines"
   ;;
-*) echo "usage: $0 tune|pipe|full|fifo AHRS WORKDIR ..."; exit 2 ;;
+gz)
+  command -v gzip >/dev/null || { echo "SKIP: no gzip"; exit 77; }
+  rm -f rec.csv* est.csv* a.csv b.csv
+  "$ahrs" run --duration 5 --protocol none --record rec.csv.gz --estimates est.csv.gz 2>run.log || { cat run.log; fail "run .gz: exit $?"; }
+  "$ahrs" run --duration 5 --protocol none --record rec.csv --estimates est.csv 2>run2.log || { cat run2.log; fail "run: exit $?"; }
+  for f in rec est; do
+    gzip -t "$f.csv.gz" || fail "$f.csv.gz is not gzip"
+    cmp <(gzip -dc "$f.csv.gz") "$f.csv" || fail "$f.csv.gz does not hold the text of $f.csv"
+  done
+  [ "$(stat -c %s rec.csv.gz)" -lt "$(stat -c %s rec.csv)" ] || fail "rec.csv.gz is not smaller than rec.csv"
+  "$ahrs" replay rec.csv.gz -q --out a.csv >/dev/null || fail "ahrs replay rec.csv.gz: exit $?"
+  "$ahrs" replay rec.csv -q --out b.csv >/dev/null || fail "ahrs replay rec.csv: exit $?"
+  cmp <(grep -v '^#' a.csv) <(grep -v '^#' b.csv) || fail "rec.csv.gz replays differently from rec.csv"
+  "$ahrs" run --device sim-spi:rec.csv.gz --protocol none 2>run3.log || { cat run3.log; fail "--device sim-spi:rec.csv.gz: exit $?"; }
+  grep -q "^  samples *1001 stepped" run3.log || { cat run3.log; fail "--device sim-spi:rec.csv.gz did not step its 1001 rows"; }
+  echo "ok: gzip, the same text, replays ($(stat -c %s rec.csv.gz) of $(stat -c %s rec.csv) bytes)"
+  # a recording that cannot grow past 16 KiB: said, whole lines up to the cut, rows written + dropped = samples
+  rm -f rec.csv.gz run.log
+  ( ulimit -f 16; exec "$ahrs" run --duration 20 --protocol none --record rec.csv.gz 2>run.log )
+  grep -q "^ahrs run: --record rec.csv.gz: write failed: File too large (EFBIG) .*the .gz stream is cut at the failed write" run.log \
+    || { cat run.log; fail "the cut .gz recording is not said"; }
+  read -r w d < <(sed -n 's/^  recording *\([0-9]*\) sample rows, [0-9]* estimate rows written; \([0-9]*\) sample.*/\1 \2/p' run.log)
+  [ -n "$w" ] && [ $((w + d)) = 4001 ] || { cat run.log; fail "rows written $w + dropped $d != 4001 samples"; }
+  rows=$(gzip -dc rec.csv.gz 2>/dev/null | grep -vc '^#')
+  [ "$rows" = $((w + 1)) ] || fail "the cut rec.csv.gz decodes to $rows lines, expected the header and $w rows"
+  [ "$(gzip -dc rec.csv.gz 2>/dev/null | tail -c 1 | od -An -c | tr -d ' ')" = '\n' ] || fail "the cut rec.csv.gz ends mid-line"
+  echo "ok: cut at 16 KiB: $w rows written and decodable, $d dropped"
+  ;;
+*) echo "usage: $0 tune|pipe|full|fifo|gz AHRS WORKDIR ..."; exit 2 ;;
 esac
 exit 0

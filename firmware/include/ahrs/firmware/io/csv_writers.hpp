@@ -4,6 +4,9 @@
 // is full and on flush(). A write that fails part-way is cut back (ftruncate) to the last complete
 // line, so the file never ends mid-line; the rows lost are counted (rows_dropped()) and the error
 // kept (error_number()). Writing goes on at the next block: a disk that frees up is written again.
+// A path ending in ".gz" is written gzip-compressed (zlib, set up at open(); each block is one
+// deflate with a sync flush, so the rows counted written are in the file): a failed write cuts
+// the compressed stream there, and nothing more is written (torn(), compressed()).
 // Also here: same_file() / check_distinct_paths(), the check that two outputs (or an output and an
 // input) of a command are not one file.
 #pragma once
@@ -12,6 +15,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -29,10 +33,10 @@ class CsvOutput {
   static constexpr std::size_t kMaxLine = 512;     // longest line (metadata longer: cut, still one line)
   static constexpr std::size_t kBlockBytes = 4096;  // lines collected before one write(2)
 
-  CsvOutput() = default;
+  CsvOutput() noexcept;
   CsvOutput(const CsvOutput&) = delete;
   CsvOutput& operator=(const CsvOutput&) = delete;
-  ~CsvOutput() { (void)close(); }
+  ~CsvOutput();
 
   // `# key: value` lines; only before the first row. Newlines in key/value are replaced by spaces.
   [[nodiscard]] bool metadata(const char* key, const char* value) noexcept;
@@ -53,6 +57,8 @@ class CsvOutput {
   // True when a failed write left a partial line that could not be cut off (not a regular file):
   // nothing is written after it.
   [[nodiscard]] bool torn() const noexcept { return torn_; }
+  // True when the file is written gzip-compressed (a path ending in ".gz").
+  [[nodiscard]] bool compressed() const noexcept { return gz_ != nullptr; }
   // The path given to open() ("-" = standard output), "" when attached.
   [[nodiscard]] const char* path() const noexcept { return path_.c_str(); }
 
@@ -77,6 +83,11 @@ class CsvOutput {
 
  private:
   void reset_counts() noexcept;
+  struct Gz;
+  [[nodiscard]] bool write_all(const unsigned char* p, std::size_t n, int& err) noexcept;
+  [[nodiscard]] bool deflate_out(const char* data, std::size_t n, int mode, int& err) noexcept;
+  [[nodiscard]] bool write_gz_block() noexcept;
+  std::unique_ptr<Gz> gz_;  // the deflate state of a .gz file (null: plain text)
   int fd_ = -1;
   bool owned_ = false;
   bool regular_ = false;  // a regular file: a partial line can be cut off
