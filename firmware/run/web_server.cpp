@@ -3,7 +3,9 @@
 #include "ahrs/firmware/run/web_server.hpp"
 
 #include <arpa/inet.h>
+#include <netdb.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/time.h>
@@ -15,12 +17,18 @@
 #include <chrono>
 #include <climits>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <fstream>
+#include <functional>
 #include <iterator>
+#include <map>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 #if AHRS_HAVE_WEB
 #include <httplib.h>
@@ -220,16 +228,339 @@ std::string bind_error(const std::string& host, int port) {
           : e == EADDRNOTAVAIL ? " (not an address of this machine)" : "");
 }
 
+// ---- connections: a header deadline, an idle timeout, a limit per address and in all --------------
+//
+// cpp-httplib's read timeout bounds each recv(), not a request: a client that sends one byte a
+// second keeps a server thread for as long as it likes, and its fixed thread pool is then taken
+// by a dozen of them. GuardedServer serves each connection itself (process_and_close_socket,
+// over a Stream of its own) and hands each request to httplib's process_request(): the request
+// header must arrive whole within header_timeout_ms of its first byte (else 408 and closed), a
+// connection without a request for idle_timeout_ms is closed, and the connections of one client
+// address and of all clients are limited (more get 503 at once). GrowingPool starts threads as
+// connections need them, up to max_connections, and refuses beyond that in the accepting
+// thread (a 503 written without waiting), so that slow clients never queue the others.
+
+constexpr int kSliceMs = 100;  // waits are cut into slices of this length to notice stop()
+
+// Set by GrowingPool while it runs a connection's job in the accepting thread: refuse it at once.
+thread_local bool t_refuse_busy = false;
+
+class GrowingPool final : public httplib::TaskQueue {
+ public:
+  explicit GrowingPool(std::size_t max_threads) : max_(max_threads > 0 ? max_threads : 1) {}
+  ~GrowingPool() override = default;
+
+  void enqueue(std::function<void()> fn) override {
+    std::unique_lock<std::mutex> lock(m_);
+    if (busy_ + jobs_.size() >= max_) {
+      lock.unlock();
+      t_refuse_busy = true;  // the job only answers 503 and closes: no wait in this thread
+      fn();
+      t_refuse_busy = false;
+      return;
+    }
+    jobs_.push_back(std::move(fn));
+    if (idle_ < jobs_.size() && threads_.size() < max_) {
+      ++idle_;
+      threads_.emplace_back([this] { work(); });
+    }
+    lock.unlock();
+    cv_.notify_one();
+  }
+
+  void shutdown() override {
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    for (std::thread& t : threads_) t.join();
+  }
+
+ private:
+  void work() {
+    std::unique_lock<std::mutex> lock(m_);
+    for (;;) {
+      cv_.wait(lock, [this] { return stop_ || !jobs_.empty(); });
+      if (jobs_.empty()) {
+        --idle_;
+        return;
+      }
+      std::function<void()> fn = std::move(jobs_.front());
+      jobs_.pop_front();
+      --idle_;
+      ++busy_;
+      lock.unlock();
+      fn();
+      lock.lock();
+      --busy_;
+      ++idle_;
+    }
+  }
+
+  const std::size_t max_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::deque<std::function<void()>> jobs_;
+  std::vector<std::thread> threads_;
+  std::size_t busy_ = 0, idle_ = 0;
+  bool stop_ = false;
+};
+
+using SteadyClock = std::chrono::steady_clock;
+
+int ms_until(SteadyClock::time_point t) {
+  const auto d = std::chrono::duration_cast<std::chrono::milliseconds>(t - SteadyClock::now()).count();
+  return d <= 0 ? 0 : d > INT_MAX ? INT_MAX : static_cast<int>(d);
+}
+
+// One connection's socket as httplib reads and writes it, with the request header's deadline.
+class GuardedStream final : public httplib::Stream {
+ public:
+  GuardedStream(int sock, int read_timeout_ms, int write_timeout_ms, const std::atomic<bool>& stopping)
+      : sock_(sock), read_ms_(read_timeout_ms), write_ms_(write_timeout_ms), stopping_(stopping) {}
+
+  // A request starts (its first byte is there or buffered): its header is due by `deadline`.
+  void start_request(SteadyClock::time_point deadline) {
+    deadline_ = deadline;
+    in_header_ = true;
+  }
+  void header_done() { in_header_ = false; }
+  // False when the last request's header did not parse (httplib answered 400 / 414 or nothing).
+  [[nodiscard]] bool header_parsed() const { return !in_header_; }
+  [[nodiscard]] bool expired() const { return expired_; }
+  [[nodiscard]] bool has_buffered() const { return off_ < len_; }
+
+  // Waits up to `ms` for bytes (or the peer closing): true when there are some to read.
+  bool wait_readable(int ms) {
+    if (has_buffered()) return true;
+    const auto end = SteadyClock::now() + std::chrono::milliseconds(ms);
+    for (;;) {
+      if (stopping_.load()) return false;
+      const int left = ms_until(end);
+      pollfd p{sock_, POLLIN, 0};
+      const int r = ::poll(&p, 1, std::min(left, kSliceMs));
+      if (r > 0) return true;
+      if (r < 0 && errno != EINTR) return false;
+      if (left == 0) return false;
+    }
+  }
+
+  bool is_readable() const override { return has_buffered() || wait_fd(POLLIN, read_ms_); }
+  bool is_writable() const override { return !expired_ && wait_fd(POLLOUT, write_ms_); }
+
+  ssize_t read(char* ptr, size_t size) override {
+    if (!has_buffered()) {
+      if (expired_) return -1;
+      if (!wait_for_bytes()) return -1;
+      ssize_t n;
+      do {
+        n = ::recv(sock_, buf_, sizeof buf_, 0);
+      } while (n < 0 && errno == EINTR);
+      if (n <= 0) return n;
+      off_ = 0;
+      len_ = static_cast<std::size_t>(n);
+    }
+    const std::size_t k = std::min(size, len_ - off_);
+    std::memcpy(ptr, buf_ + off_, k);
+    off_ += k;
+    return static_cast<ssize_t>(k);
+  }
+
+  ssize_t write(const char* ptr, size_t size) override {
+    if (expired_ || !wait_fd(POLLOUT, write_ms_)) return -1;
+    ssize_t n;
+    do {
+      n = ::send(sock_, ptr, size, MSG_NOSIGNAL);
+    } while (n < 0 && errno == EINTR);
+    return n;
+  }
+
+  void get_remote_ip_and_port(std::string& ip, int& port) const override { name_of(true, ip, port); }
+  void get_local_ip_and_port(std::string& ip, int& port) const override { name_of(false, ip, port); }
+  socket_t socket() const override { return sock_; }
+
+ private:
+  // Bytes to read within the read timeout and, in a request header, before its deadline.
+  bool wait_for_bytes() {
+    const auto end = SteadyClock::now() + std::chrono::milliseconds(read_ms_);
+    for (;;) {
+      if (stopping_.load()) return false;
+      int left = ms_until(end);
+      if (in_header_) {
+        const int to_deadline = ms_until(deadline_);
+        if (to_deadline == 0) {
+          expired_ = true;  // nothing more is read or written: the connection gets its 408
+          return false;
+        }
+        left = std::min(left, to_deadline);
+      }
+      pollfd p{sock_, POLLIN, 0};
+      const int r = ::poll(&p, 1, std::min(left, kSliceMs));
+      if (r > 0) return true;
+      if (r < 0 && errno != EINTR) return false;
+      if (ms_until(end) == 0) return false;
+    }
+  }
+
+  bool wait_fd(short events, int ms) const {
+    const auto end = SteadyClock::now() + std::chrono::milliseconds(ms);
+    for (;;) {
+      if (stopping_.load()) return false;
+      const int left = ms_until(end);
+      pollfd p{sock_, events, 0};
+      const int r = ::poll(&p, 1, std::min(left, kSliceMs));
+      if (r > 0) return (p.revents & (POLLERR | POLLNVAL)) == 0 || (p.revents & events) != 0;
+      if (r < 0 && errno != EINTR) return false;
+      if (left == 0) return false;
+    }
+  }
+
+  void name_of(bool peer, std::string& ip, int& port) const {
+    sockaddr_storage a{};
+    socklen_t len = sizeof a;
+    const int rc = peer ? ::getpeername(sock_, reinterpret_cast<sockaddr*>(&a), &len)
+                        : ::getsockname(sock_, reinterpret_cast<sockaddr*>(&a), &len);
+    char host[NI_MAXHOST], serv[NI_MAXSERV];
+    if (rc != 0 || ::getnameinfo(reinterpret_cast<sockaddr*>(&a), len, host, sizeof host, serv, sizeof serv,
+                                 NI_NUMERICHOST | NI_NUMERICSERV) != 0) {
+      ip.clear();
+      port = 0;
+      return;
+    }
+    ip = host;
+    port = std::atoi(serv);
+  }
+
+  int sock_;
+  int read_ms_, write_ms_;
+  const std::atomic<bool>& stopping_;
+  SteadyClock::time_point deadline_{};
+  bool in_header_ = false;
+  bool expired_ = false;
+  char buf_[4096];
+  std::size_t off_ = 0, len_ = 0;
+};
+
+// What GuardedServer counts (the WebStats fields of the connections).
+struct ConnectionCounters {
+  std::atomic<std::uint64_t> refused_address{0}, refused_busy{0}, header_timeouts{0}, idle_closed{0};
+};
+
+class GuardedServer final : public httplib::Server {
+ public:
+  GuardedServer(const WebOptions& opt, const std::atomic<bool>& stopping, ConnectionCounters& counters)
+      : opt_(opt), stopping_(stopping), counters_(counters) {}
+
+  // httplib listens with a backlog of 5: a burst of connections (a page load, slow clients) then
+  // has its handshakes dropped and retried by the clients' TCP timers, seconds late. listen()
+  // again on the bound socket sets a longer queue (Linux).
+  void raise_backlog(int n) {
+    const int fd = svr_sock_.load();
+    if (fd != INVALID_SOCKET) (void)::listen(fd, n);
+  }
+
+ private:
+  // A short answer without waiting (the client may be the slow one): what it sent is discarded.
+  static void answer_and_close(int sock, const char* status, const char* why) {
+    char msg[256];
+    const int n =
+        std::snprintf(msg, sizeof msg,
+                      "HTTP/1.1 %s\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: %zu\r\n"
+                      "Connection: close\r\nRetry-After: 5\r\n\r\n%s\n",
+                      status, std::strlen(why) + 1, why);
+    if (n > 0) (void)::send(sock, msg, static_cast<std::size_t>(n), MSG_NOSIGNAL | MSG_DONTWAIT);
+    char sink[4096];
+    while (::recv(sock, sink, sizeof sink, MSG_DONTWAIT) > 0) {
+    }
+    (void)::shutdown(sock, SHUT_RDWR);
+    (void)::close(sock);
+  }
+
+  static std::string peer_address(int sock) {
+    sockaddr_storage a{};
+    socklen_t len = sizeof a;
+    char host[NI_MAXHOST];
+    if (::getpeername(sock, reinterpret_cast<sockaddr*>(&a), &len) != 0 ||
+        ::getnameinfo(reinterpret_cast<sockaddr*>(&a), len, host, sizeof host, nullptr, 0, NI_NUMERICHOST) !=
+            0)
+      return "?";
+    return host;
+  }
+
+  bool process_and_close_socket(socket_t sock) override {
+    if (t_refuse_busy) {
+      ++counters_.refused_busy;
+      answer_and_close(sock, "503 Service Unavailable", "the live view serves as many connections as it can");
+      return false;
+    }
+    const std::string who = peer_address(sock);
+    bool admitted = false;
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      int& n = per_address_[who];
+      admitted = n < opt_.max_connections_per_address;
+      if (admitted)
+        ++n;
+      else if (n == 0)
+        per_address_.erase(who);
+    }
+    if (!admitted) {
+      ++counters_.refused_address;
+      answer_and_close(sock, "503 Service Unavailable", "too many connections from this address");
+      return false;
+    }
+    const bool ret = serve(sock);
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      if (--per_address_[who] <= 0) per_address_.erase(who);
+    }
+    (void)::shutdown(sock, SHUT_RDWR);
+    (void)::close(sock);
+    return ret;
+  }
+
+  // The connection's requests (keep-alive), each with its header deadline; idle ones are closed.
+  bool serve(int sock) {
+    GuardedStream strm(sock, opt_.read_timeout_ms, opt_.write_timeout_ms, stopping_);
+    bool ret = false;
+    for (std::size_t count = keep_alive_max_count_; count > 0 && !stopping_.load(); --count) {
+      if (!strm.wait_readable(opt_.idle_timeout_ms)) {
+        if (!stopping_.load()) ++counters_.idle_closed;
+        break;
+      }
+      strm.start_request(SteadyClock::now() + std::chrono::milliseconds(opt_.header_timeout_ms));
+      bool closed = false;
+      ret = process_request(strm, count == 1, closed, [&strm](httplib::Request&) { strm.header_done(); });
+      if (strm.expired()) {
+        ++counters_.header_timeouts;
+        char msg[] = "HTTP/1.1 408 Request Timeout\r\nContent-Length: 0\r\nConnection: close\r\n\r\n";
+        (void)::send(sock, msg, sizeof msg - 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+        return false;
+      }
+      if (!ret || closed || !strm.header_parsed()) break;  // a malformed request ends the connection
+    }
+    return ret;
+  }
+
+  const WebOptions& opt_;
+  const std::atomic<bool>& stopping_;
+  ConnectionCounters& counters_;
+  std::mutex m_;
+  std::map<std::string, int> per_address_;
+};
+
 }  // namespace
 
 struct WebServer::Impl {
-  httplib::Server svr;
+  ConnectionCounters conns;
+  std::atomic<bool> stopping{false};
+  WebOptions opt;
+  GuardedServer svr{opt, stopping, conns};
   std::thread thread;
   const ReportSlot* slot = nullptr;
-  WebOptions opt;
   std::string root_real, three_real;
   int port = -1;
-  std::atomic<bool> stopping{false};
   std::atomic<std::uint64_t> requests{0}, opened{0}, refused_streams{0}, dropped{0}, open{0}, frames{0}, refused{0};
 
   // Reads `dir`/`rel` when it resolves to a regular file inside `dir_real`; false otherwise.
@@ -314,11 +645,12 @@ struct WebServer::Impl {
   }
 
   void setup() {
-    // One thread per open stream, two more for the page and /api. Their stacks stay glibc's 8 MiB:
+    // A thread per connection, started as connections come (GrowingPool), at most max_connections
+    // (and never fewer than the streams and two more for the page and /api). Their stacks stay glibc's 8 MiB:
     // httplib parses a Range header with std::regex, recursively, and an 8 KiB one (its longest
     // header line) needs 3-4 MiB of stack on x86-64 (tested by RefusesAbsurdRequestsAndStaysUp).
-    const std::size_t threads = static_cast<std::size_t>(opt.max_streams) + 2;
-    svr.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+    const std::size_t threads = static_cast<std::size_t>(std::max(opt.max_connections, opt.max_streams + 2));
+    svr.new_task_queue = [threads] { return new GrowingPool(threads); };
     const long wt_ms = opt.write_timeout_ms;
     const int sndbuf = opt.send_buffer;
     // SO_REUSEADDR (a restart binds again at once) but not httplib's default SO_REUSEPORT (a second
@@ -335,9 +667,8 @@ struct WebServer::Impl {
       (void)::setsockopt(s, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
     });
     svr.set_payload_max_length(opt.max_payload);
-    svr.set_keep_alive_max_count(20);
-    svr.set_keep_alive_timeout(1);
-    svr.set_read_timeout(5, 0);
+    svr.set_keep_alive_max_count(20);  // requests per connection (GuardedServer::serve)
+    // read, header and idle timeouts: opt (GuardedStream), not httplib's per-recv ones
     svr.set_write_timeout(opt.write_timeout_ms / 1000, (opt.write_timeout_ms % 1000) * 1000);
     // Files are served here, before httplib's routing: its routes are regular expressions, and a
     // catch-all one would run std::regex (recursive) over any path a client sends.
@@ -407,6 +738,7 @@ std::string WebServer::start(const WebOptions& opt, const ReportSlot& slot) {
     if (!m.svr.bind_to_port(opt.host, opt.port)) return opt.host + ":" + std::to_string(opt.port) + ": " + bind_error(opt.host, opt.port);
     m.port = opt.port;
   }
+  m.svr.raise_backlog(128);
   m.thread = std::thread([&m] { (void)m.svr.listen_after_bind(); });
   // Serving before start() returns: a stop() that came before listen_after_bind() set it running
   // would not stop it.
@@ -438,6 +770,10 @@ WebStats WebServer::stats() const noexcept {
   s.streams_open = m.open.load();
   s.frames_sent = m.frames.load();
   s.refused = m.refused.load();
+  s.connections_refused_address = m.conns.refused_address.load();
+  s.connections_refused_busy = m.conns.refused_busy.load();
+  s.header_timeouts = m.conns.header_timeouts.load();
+  s.idle_closed = m.conns.idle_closed.load();
   return s;
 }
 

@@ -4,6 +4,7 @@
 // --web address, and a stalled browser that must not delay the loop.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <unistd.h>
@@ -514,6 +515,188 @@ TEST(WebServer, ABindThatFailsSaysWhy) {
   opt.root = test::source_dir() + "/firmware/web";
   opt.three_dir = "/nonexistent";
   EXPECT_NE(second.start(opt, slot).find("libjs-three"), std::string::npos);
+}
+
+namespace {
+
+// A client socket bound to the loopback address `from` (127.0.0.x: another client address on this
+// machine) connected to the server; -1 when that is not possible here.
+int connect_from(const char* from, int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in src{};
+  src.sin_family = AF_INET;
+  if (fd < 0 || ::inet_pton(AF_INET, from, &src.sin_addr) != 1 ||
+      ::bind(fd, reinterpret_cast<sockaddr*>(&src), sizeof src) != 0) {
+    if (fd >= 0) ::close(fd);
+    return -1;
+  }
+  timeval tv{5, 0};  // a guard against a hang, not a measurement
+  (void)::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// Slowloris clients: each sends the start of a request as it connects (add) and then one more byte
+// of its header every 100 ms (each byte within any read timeout) from start() to stop(); their
+// sockets are closed at the end.
+struct SlowClients {
+  std::vector<int> fds;
+  std::atomic<bool> running{true};
+  std::thread drip;
+  bool add(int fd) {
+    if (fd < 0) return false;
+    send_all(fd, "GET /api/info HTTP/1.1\r\nHost: x\r\n");
+    fds.push_back(fd);
+    return true;
+  }
+  void start() {
+    drip = std::thread([this] {
+      for (int i = 0; running.load() && i < 600; ++i) {  // at most 60 s
+        for (int fd : fds) (void)::send(fd, "X", 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    });
+  }
+  void stop() {
+    running = false;
+    if (drip.joinable()) drip.join();
+    for (int fd : fds) ::close(fd);
+    fds.clear();
+  }
+  ~SlowClients() { stop(); }
+};
+
+// What a connection got before it was closed (or the guard ran out): "" when nothing.
+std::string read_until_closed(int fd) {
+  std::string out;
+  char buf[4096];
+  ssize_t n;
+  while ((n = ::recv(fd, buf, sizeof buf, 0)) > 0) out.append(buf, static_cast<std::size_t>(n));
+  return out;
+}
+
+}  // namespace
+
+// 12 slowloris clients (one byte of header every 100 ms) once took every server thread: 3 of 4
+// probes timed out. Now each connection has its thread (up to max_connections) and a header deadline.
+TEST(WebServer, SlowClientsDoNotKeepOthersFromBeingServed) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections = 48;
+  Served s(opt);
+  SlowClients slow;
+  for (int i = 0; i < 12; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  slow.start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // they hold their connections
+  for (int probe = 0; probe < 4; ++probe) {
+    const std::string r = get(s.port, "/api/info");
+    EXPECT_EQ(status_of(r), 200) << "probe " << probe << ": '" << r.substr(0, 60) << "'";
+  }
+  // 20 from another client address: 16 (max_connections_per_address) are served, 4 refused at once
+  // with 503; this address is still served.
+  SlowClients other;
+  for (int i = 0; i < 20; ++i)
+    if (!other.add(connect_from("127.0.0.2", s.port))) break;
+  if (other.fds.size() == 20) {
+    other.start();
+    for (int i = 0; i < 100 && s.server.stats().connections_refused_address < 4; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const WebStats st = s.server.stats();
+    EXPECT_EQ(st.connections_refused_address, 4u)
+        << "busy " << st.connections_refused_busy << ", header timeouts " << st.header_timeouts << ", idle "
+        << st.idle_closed << ", requests " << st.requests;
+    EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
+  } else {
+    std::printf("note: no client address 127.0.0.2 here: the per-address limit is not tested\n");
+  }
+  other.stop();
+  slow.stop();
+}
+
+TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections = 12;  // the streams and two more
+  opt.max_connections_per_address = 5;
+  Served s(opt);
+  SlowClients slow;
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  slow.start();
+  const int sixth = connect_to(s.port);
+  ASSERT_GE(sixth, 0);
+  const std::string r = read_until_closed(sixth);  // answered and closed at once, whatever it sends
+  ::close(sixth);
+  EXPECT_EQ(status_of(r), 503) << r;
+  EXPECT_NE(r.find("too many connections from this address"), std::string::npos) << r;
+  EXPECT_EQ(s.server.stats().connections_refused_address, 1u);
+  // every thread taken (5 + 5 + 2 from two more addresses): the next connection is refused by the server
+  SlowClients other;
+  for (int i = 0; i < 7; ++i) (void)other.add(connect_from(i < 5 ? "127.0.0.3" : "127.0.0.5", s.port));
+  if (other.fds.size() == 7) {
+    other.start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const int fd = connect_from("127.0.0.4", s.port);
+    ASSERT_GE(fd, 0);
+    const std::string busy = read_until_closed(fd);
+    ::close(fd);
+    EXPECT_EQ(status_of(busy), 503) << busy;
+    EXPECT_EQ(s.server.stats().connections_refused_busy, 1u);
+  }
+  other.stop();
+  slow.stop();
+}
+
+// A request header that trickles in (a byte every 100 ms, each well within any read timeout) is
+// answered 408 and closed at its deadline; one that never starts, at the idle timeout.
+TEST(WebServer, AHeaderNotWholeByItsDeadlineIsClosed) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.header_timeout_ms = 1000;
+  opt.idle_timeout_ms = 500;
+  Served s(opt);
+  SlowClients slow;
+  ASSERT_TRUE(slow.add(connect_to(s.port)));
+  const auto t0 = std::chrono::steady_clock::now();
+  slow.start();
+  // closed within 3x the deadline (bounded: the guard of connect_to is 5 s per recv, the drip 60 s)
+  std::string got;
+  char buf[512];
+  bool closed = false;
+  while (!closed && std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(3000)) {
+    pollfd p{slow.fds[0], POLLIN, 0};
+    if (::poll(&p, 1, 50) <= 0) continue;
+    const ssize_t n = ::recv(slow.fds[0], buf, sizeof buf, 0);
+    if (n > 0)
+      got.append(buf, static_cast<std::size_t>(n));
+    else
+      closed = true;
+  }
+  const auto took = std::chrono::steady_clock::now() - t0;
+  EXPECT_TRUE(closed) << "a slowloris connection still open after 3x the header deadline";
+  EXPECT_EQ(status_of(got), 408) << got;
+  EXPECT_GE(took, std::chrono::milliseconds(900)) << "closed before its deadline";
+  EXPECT_EQ(s.server.stats().header_timeouts, 1u);
+  slow.stop();
+  // a connection that sends nothing
+  const int idle = connect_to(s.port);
+  ASSERT_GE(idle, 0);
+  const auto t1 = std::chrono::steady_clock::now();
+  EXPECT_EQ(read_until_closed(idle), "");
+  EXPECT_LT(std::chrono::steady_clock::now() - t1, std::chrono::milliseconds(1500))
+      << "idle not closed in 3x";
+  ::close(idle);
+  for (int i = 0; i < 100 && s.server.stats().idle_closed < 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(s.server.stats().idle_closed, 1u);
+  // and the server serves as before
+  EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
 }
 
 TEST(WebServer, FramesAreOneLineOfJsonWithNullForNonFiniteValues) {

@@ -7,6 +7,10 @@
 // stream is closed; the loop does not notice. Requests are bounded: GET/HEAD only, no body (413
 // above max_payload), URI and header lines as cpp-httplib's limits (8 KiB), only regular files
 // inside the folders (a path with a `..` segment, also %2e%2e-encoded, is refused with 403).
+// Connections are bounded too (slow clients, "slowloris"): a request's header must arrive whole
+// within header_timeout_ms of its first byte (else 408, closed), a connection without a request
+// for idle_timeout_ms is closed, one client address holds at most max_connections_per_address
+// connections and all clients max_connections (threads started as needed); more get 503 at once.
 #pragma once
 
 #include <cstddef>
@@ -27,6 +31,14 @@ struct WebOptions {
   int push_period_ms = 40;         // frames per stream: 25 Hz
   int max_streams = 10;            // /events at once; more get 503
   int write_timeout_ms = 2000;     // a client that takes nothing for this long is dropped
+  int read_timeout_ms = 5000;      // a request (its header, then any read) that sends nothing for this long
+  int header_timeout_ms = 5000;    // a request header not whole this long after its first byte: 408, closed
+  int idle_timeout_ms =
+      2000;  // a connection without a request for this long is closed (also before its first)
+  // Connections from one client address at once (a browser opens 6 per server; behind an ssh -L
+  // tunnel every viewer is 127.0.0.1); more get 503 at once.
+  int max_connections_per_address = 16;
+  int max_connections = 32;        // connections served at once (each its thread); more get 503 at once
   int send_buffer = 65536;         // SO_SNDBUF of each connection (bounds what a stalled client holds)
   std::size_t max_payload = 1024;  // request bodies above this: 413
 };
@@ -39,6 +51,10 @@ struct WebStats {
   std::uint64_t streams_open = 0;     // open now
   std::uint64_t frames_sent = 0;      // frames written to streams
   std::uint64_t refused = 0;          // 403 / 404 / 405 / 413 answers
+  std::uint64_t connections_refused_address = 0;  // 503 at once: max_connections_per_address open
+  std::uint64_t connections_refused_busy = 0;     // 503 at once: max_connections open
+  std::uint64_t header_timeouts = 0;  // requests whose header did not arrive within header_timeout_ms (408)
+  std::uint64_t idle_closed = 0;      // connections closed after idle_timeout_ms without a request
 };
 
 // True when this build has the server (cpp-httplib found at configure time).
