@@ -106,6 +106,61 @@ TEST(CsvOutput, AFileThatCannotGrowKeepsWholeLinesAndCountsEveryRow) {
   std::filesystem::remove(path);
 }
 
+TEST(CsvOutput, AGzNameIsWrittenGzipWithoutHeapPerRowAndReadsBack) {
+  const std::string path = tmp_path("rec.csv.gz");
+  io::ReplayCsvWriter w;
+  std::string err;
+  ASSERT_TRUE(w.open(path, false, err)) << err;
+  EXPECT_TRUE(w.compressed());
+  ASSERT_TRUE(w.metadata("rate_hz", "200"));
+  ASSERT_TRUE(w.header());
+  std::size_t allocs = 0;
+  {
+    test::HeapGuard guard;
+    for (int i = 0; i < 5000; ++i)
+      ASSERT_TRUE(w.write_row(0.005 * i, v3(0.1f, -0.2f, 0.3f), v3(0.0f, 0.0f, 9.80665f),
+                              v3(20.0f, 1.0f, -40.0f), 1u));
+    ASSERT_TRUE(w.flush());
+    allocs = guard.allocations();
+  }
+  ASSERT_TRUE(w.close());
+  EXPECT_EQ(allocs, 0u) << "heap inside write_row / flush of a .gz file";
+  EXPECT_EQ(w.rows_written(), 5000u);
+  const std::string bytes = read_all(path);
+  ASSERT_GE(bytes.size(), 2u);
+  EXPECT_EQ(static_cast<unsigned char>(bytes[0]), 0x1fu) << "not gzip";
+  EXPECT_EQ(static_cast<unsigned char>(bytes[1]), 0x8bu) << "not gzip";
+  io::ReplayData d;
+  ASSERT_TRUE(io::read_replay_csv(path, d, err)) << err;
+  ASSERT_EQ(d.rows.size(), 5000u);
+  for (std::size_t i = 0; i < d.rows.size(); ++i)
+    ASSERT_DOUBLE_EQ(d.rows[i].t_s, 0.005 * static_cast<double>(i));
+  std::filesystem::remove(path);
+}
+
+TEST(CsvOutput, AGzFileThatCannotGrowIsCutAfterItsLastWholeBlockAndSaysSo) {
+  const std::string path = tmp_path("full.csv.gz");
+  io::ReplayCsvWriter w;
+  std::string err;
+  {
+    FileSizeLimit limit(6000);
+    ASSERT_TRUE(limit.ok());
+    ASSERT_TRUE(w.open(path, false, err)) << err;
+    ASSERT_TRUE(w.header());
+    for (int i = 0; i < 5000; ++i)
+      (void)w.write_row(0.005 * i, v3(0.1f * static_cast<float>(i % 7), -0.2f, 0.3f),
+                        v3(0.0f, 0.0f, 9.80665f), v3(20.0f, 1.0f, -40.0f), 1u);
+    EXPECT_FALSE(w.close());
+  }
+  EXPECT_EQ(w.error_number(), EFBIG);
+  EXPECT_TRUE(w.torn()) << "a cut .gz stream takes nothing more";
+  EXPECT_TRUE(w.compressed());
+  EXPECT_GT(w.rows_written(), 10u);
+  EXPECT_EQ(w.rows_written() + w.rows_dropped(), 5000u);
+  EXPECT_LE(read_all(path).size(), 6000u);
+  std::filesystem::remove(path);
+}
+
 TEST(CsvOutput, WritingGoesOnWhenTheFileHasRoomAgain) {
   const std::string path = tmp_path("resume.csv");
   io::EstimateCsvWriter w;
