@@ -319,16 +319,19 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "declination_deg) every stream is relative to magnetic north and no $HCHDT is sent");
   c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
   c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
+  const WebOptions wd;  // the limits the help states are the server's defaults
   c.o_web = app.add_option(
       "--web", c.web,
       "ADDR:PORT: serve the live view there (a page with the 3-D attitude, horizon, heading, charts and "
       "counters, pushed 25 times a second over Server-Sent Events), e.g. 127.0.0.1:8080 (this machine only: "
       "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free "
       "port. "
-      "Slow clients are bounded: a request header must arrive whole within 5 s of its first byte (else 408), "
-      "a "
-      "connection without a request for 2 s is closed, one address holds at most 16 connections and all "
-      "clients 32 (more get 503 at once)");
+      "Slow clients are bounded: a request header must arrive whole within " +
+          std::to_string(wd.header_timeout_ms / 1000) +
+          " s of its first byte (else 408), a connection without a request for " +
+          std::to_string(wd.idle_timeout_ms / 1000) + " s is closed, one address holds at most " +
+          std::to_string(wd.max_connections_per_address) + " connections and all clients " +
+          std::to_string(wd.max_connections) + " (more get 503 at once)");
   c.o_web_root = app.add_option("--web-root", c.web_root,
       "the live view page's folder (default: <prefix>/share/ahrs/web when installed, else the source tree's firmware/web)");
   app.add_option("--record", cfg.record,
