@@ -259,11 +259,21 @@ class GrowingPool final : public httplib::TaskQueue {
       t_refuse_busy = false;
       return;
     }
-    jobs_.push_back(std::move(fn));
-    if (idle_ < jobs_.size() && threads_.size() < max_) {
-      ++idle_;
-      threads_.emplace_back([this] { work(); });
+    if (idle_ <= jobs_.size() && threads_.size() < max_) {
+      try {
+        threads_.emplace_back([this] { work(); });
+        ++idle_;                         // under the lock: the new thread counts as idle until it takes a job
+      } catch (const std::exception&) {  // no thread (memory, RLIMIT_NPROC): refused, never thrown on
+        if (idle_ <= jobs_.size()) {
+          lock.unlock();
+          t_refuse_busy = true;
+          fn();
+          t_refuse_busy = false;
+          return;
+        }
+      }
     }
+    jobs_.push_back(std::move(fn));
     lock.unlock();
     cv_.notify_one();
   }

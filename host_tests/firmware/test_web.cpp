@@ -585,36 +585,41 @@ std::string read_until_closed(int fd) {
 }  // namespace
 
 // 12 slowloris clients (one byte of header every 100 ms) once took every server thread: 3 of 4
-// probes timed out. Now each connection has its thread (up to max_connections) and a header deadline.
+// probes timed out. Now each connection has its thread (up to max_connections) and a header
+// deadline, and one client address holds at most max_connections_per_address of them.
 TEST(WebServer, SlowClientsDoNotKeepOthersFromBeingServed) {
   SKIP_SERVER_TEST();
   WebOptions opt;
   opt.max_connections = 48;
   Served s(opt);
-  SlowClients slow;
-  for (int i = 0; i < 12; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  ASSERT_EQ(opt.max_connections_per_address, 12) << "the test's counts assume the default";
+  SlowClients slow;  // from another client address of this machine (127.0.0.2)
+  for (int i = 0; i < 12; ++i) {
+    const int fd = connect_from("127.0.0.2", s.port);
+    if (fd < 0) GTEST_SKIP() << "no client address 127.0.0.2 on this machine";
+    ASSERT_TRUE(slow.add(fd));
+  }
   slow.start();
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // they hold their connections
   for (int probe = 0; probe < 4; ++probe) {
     const std::string r = get(s.port, "/api/info");
     EXPECT_EQ(status_of(r), 200) << "probe " << probe << ": '" << r.substr(0, 60) << "'";
   }
-  // 20 from another client address: 16 (max_connections_per_address) are served, 4 refused at once
-  // with 503; this address is still served.
+  // 14 from a third address: 12 are served, 2 refused at once with 503; the others are still served.
   SlowClients other;
-  for (int i = 0; i < 20; ++i)
-    if (!other.add(connect_from("127.0.0.2", s.port))) break;
-  if (other.fds.size() == 20) {
+  for (int i = 0; i < 14; ++i)
+    if (!other.add(connect_from("127.0.0.3", s.port))) break;
+  if (other.fds.size() == 14) {
     other.start();
-    for (int i = 0; i < 100 && s.server.stats().connections_refused_address < 4; ++i)
+    for (int i = 0; i < 100 && s.server.stats().connections_refused_address < 2; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     const WebStats st = s.server.stats();
-    EXPECT_EQ(st.connections_refused_address, 4u)
+    EXPECT_EQ(st.connections_refused_address, 2u)
         << "busy " << st.connections_refused_busy << ", header timeouts " << st.header_timeouts << ", idle "
         << st.idle_closed << ", requests " << st.requests;
     EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
   } else {
-    std::printf("note: no client address 127.0.0.2 here: the per-address limit is not tested\n");
+    std::printf("note: no client address 127.0.0.3 here: the per-address limit is not tested\n");
   }
   other.stop();
   slow.stop();

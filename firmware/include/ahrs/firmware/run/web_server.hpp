@@ -37,8 +37,10 @@ struct WebOptions {
       2000;  // a connection without a request for this long is closed (also before its first)
   // Connections from one client address at once (a browser opens 6 per server; behind an ssh -L
   // tunnel every viewer is 127.0.0.1); more get 503 at once.
-  int max_connections_per_address = 16;
-  int max_connections = 32;        // connections served at once (each its thread); more get 503 at once
+  int max_connections_per_address = 12;
+  // Connections served at once, each its thread (8 MiB stacks, locked too under --mlockall); more
+  // get 503 at once.
+  int max_connections = 24;
   int send_buffer = 65536;         // SO_SNDBUF of each connection (bounds what a stalled client holds)
   std::size_t max_payload = 1024;  // request bodies above this: 413
 };
