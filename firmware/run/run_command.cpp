@@ -330,8 +330,11 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
           std::to_string(wd.header_timeout_ms / 1000) +
           " s of its first byte (else 408), a connection without a request for " +
           std::to_string(wd.idle_timeout_ms / 1000) + " s is closed, one address holds at most " +
-          std::to_string(wd.max_connections_per_address) + " connections and all clients " +
-          std::to_string(wd.max_connections) + " (more get 503 at once)");
+          std::to_string(wd.max_connections_per_address) +
+          " connections (one more closes the one that has waited "
+          "longest, over " +
+          std::to_string(wd.evict_after_ms / 1000) + " s, for its request) and all clients " +
+          std::to_string(wd.max_connections) + "; more get 503 at once");
   c.o_web_root = app.add_option("--web-root", c.web_root,
       "the live view page's folder (default: <prefix>/share/ahrs/web when installed, else the source tree's firmware/web)");
   app.add_option("--record", cfg.record,
@@ -593,12 +596,14 @@ void print_web_summary(const WebStats& w, std::uint32_t published) {
                static_cast<unsigned long long>(w.requests), static_cast<unsigned long long>(w.refused));
   std::fprintf(stderr,
                "                 connections: %llu refused at once (%llu: too many from one address, %llu: "
-               "the server full), %llu closed by the request header deadline, %llu closed idle\n",
+               "the server full), %llu closed by the request header deadline, %llu closed idle, %llu closed "
+               "to make room "
+               "for another of their address\n",
                static_cast<unsigned long long>(w.connections_refused_address + w.connections_refused_busy),
                static_cast<unsigned long long>(w.connections_refused_address),
                static_cast<unsigned long long>(w.connections_refused_busy),
                static_cast<unsigned long long>(w.header_timeouts),
-               static_cast<unsigned long long>(w.idle_closed));
+               static_cast<unsigned long long>(w.idle_closed), static_cast<unsigned long long>(w.evicted));
 }
 
 // --serial: the sink; a FIFO that nobody reads yet is waited for (SIGINT/SIGTERM end the wait:

@@ -25,6 +25,7 @@
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <list>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -454,7 +455,8 @@ class GuardedStream final : public httplib::Stream {
 
 // What GuardedServer counts (the WebStats fields of the connections).
 struct ConnectionCounters {
-  std::atomic<std::uint64_t> refused_address{0}, refused_busy{0}, header_timeouts{0}, idle_closed{0};
+  std::atomic<std::uint64_t> refused_address{0}, refused_busy{0}, header_timeouts{0}, idle_closed{0},
+      evicted{0};
 };
 
 class GuardedServer final : public httplib::Server {
@@ -505,24 +507,28 @@ class GuardedServer final : public httplib::Server {
       return false;
     }
     const std::string who = peer_address(sock);
+    std::list<Conn>::iterator self;
     bool admitted = false;
     {
       std::lock_guard<std::mutex> lock(m_);
       int& n = per_address_[who];
-      admitted = n < opt_.max_connections_per_address;
-      if (admitted)
+      admitted = n < opt_.max_connections_per_address || evict_slowest(who);
+      if (admitted) {
         ++n;
-      else if (n == 0)
+        self = conns_.insert(conns_.end(), Conn{sock, who, true, SteadyClock::now()});
+      } else if (n == 0) {
         per_address_.erase(who);
+      }
     }
     if (!admitted) {
       ++counters_.refused_address;
       answer_and_close(sock, "503 Service Unavailable", "too many connections from this address");
       return false;
     }
-    const bool ret = serve(sock);
+    const bool ret = serve(sock, self);
     {
       std::lock_guard<std::mutex> lock(m_);
+      conns_.erase(self);
       if (--per_address_[who] <= 0) per_address_.erase(who);
     }
     (void)::shutdown(sock, SHUT_RDWR);
@@ -530,18 +536,54 @@ class GuardedServer final : public httplib::Server {
     return ret;
   }
 
+  // One connection of the registry: waiting = no request header yet (idle, or arriving).
+  struct Conn {
+    int fd;
+    std::string address;
+    bool waiting;
+    SteadyClock::time_point since;  // when it started waiting
+  };
+
+  // Under m_: the connection of `who` that has waited longest for its request header, if that is
+  // at least evict_after_ms, is shut down (its thread then ends it) to make room: a slow client
+  // never keeps a prompt one of the same address (behind an ssh tunnel: every viewer) out.
+  bool evict_slowest(const std::string& who) {
+    const auto now = SteadyClock::now();
+    Conn* victim = nullptr;
+    for (Conn& c : conns_)
+      if (c.address == who && c.waiting && now - c.since >= std::chrono::milliseconds(opt_.evict_after_ms) &&
+          (victim == nullptr || c.since < victim->since))
+        victim = &c;
+    if (victim == nullptr) return false;
+    victim->waiting = false;  // chosen once
+    (void)::shutdown(victim->fd, SHUT_RDWR);
+    ++counters_.evicted;
+    return true;
+  }
+
+  void set_waiting(std::list<Conn>::iterator c, bool waiting) {
+    std::lock_guard<std::mutex> lock(m_);
+    c->waiting = waiting;
+    if (waiting) c->since = SteadyClock::now();
+  }
+
   // The connection's requests (keep-alive), each with its header deadline; idle ones are closed.
-  bool serve(int sock) {
+  bool serve(int sock, std::list<Conn>::iterator self) {
     GuardedStream strm(sock, opt_.read_timeout_ms, opt_.write_timeout_ms, stopping_);
     bool ret = false;
     for (std::size_t count = keep_alive_max_count_; count > 0 && !stopping_.load(); --count) {
+      if (count != keep_alive_max_count_)
+        set_waiting(self, true);  // the next request of a keep-alive connection
       if (!strm.wait_readable(opt_.idle_timeout_ms)) {
         if (!stopping_.load()) ++counters_.idle_closed;
         break;
       }
       strm.start_request(SteadyClock::now() + std::chrono::milliseconds(opt_.header_timeout_ms));
       bool closed = false;
-      ret = process_request(strm, count == 1, closed, [&strm](httplib::Request&) { strm.header_done(); });
+      ret = process_request(strm, count == 1, closed, [this, &strm, self](httplib::Request&) {
+        strm.header_done();
+        set_waiting(self, false);
+      });
       if (strm.expired()) {
         ++counters_.header_timeouts;
         char msg[] = "HTTP/1.1 408 Request Timeout\r\nContent-Length: 0\r\nConnection: close\r\n\r\n";
@@ -558,6 +600,7 @@ class GuardedServer final : public httplib::Server {
   ConnectionCounters& counters_;
   std::mutex m_;
   std::map<std::string, int> per_address_;
+  std::list<Conn> conns_;  // every admitted connection (m_)
 };
 
 }  // namespace
@@ -784,6 +827,7 @@ WebStats WebServer::stats() const noexcept {
   s.connections_refused_busy = m.conns.refused_busy.load();
   s.header_timeouts = m.conns.header_timeouts.load();
   s.idle_closed = m.conns.idle_closed.load();
+  s.evicted = m.conns.evicted.load();
   return s;
 }
 

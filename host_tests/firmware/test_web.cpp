@@ -591,6 +591,7 @@ TEST(WebServer, SlowClientsDoNotKeepOthersFromBeingServed) {
   SKIP_SERVER_TEST();
   WebOptions opt;
   opt.max_connections = 48;
+  opt.evict_after_ms = 60000;  // no eviction: the counts below are refusals
   Served s(opt);
   ASSERT_EQ(opt.max_connections_per_address, 12) << "the test's counts assume the default";
   SlowClients slow;  // from another client address of this machine (127.0.0.2)
@@ -630,6 +631,7 @@ TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
   WebOptions opt;
   opt.max_connections = 12;  // the streams and two more
   opt.max_connections_per_address = 5;
+  opt.evict_after_ms = 60000;
   Served s(opt);
   SlowClients slow;
   for (int i = 0; i < 5; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
@@ -655,6 +657,33 @@ TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
     EXPECT_EQ(s.server.stats().connections_refused_busy, 1u);
   }
   other.stop();
+  slow.stop();
+}
+
+// Behind an ssh tunnel every viewer has one address: a slow client of it does not keep a prompt one
+// out. At the limit, the connection that has waited longest for its header (longer than
+// evict_after_ms) is closed to make room.
+TEST(WebServer, ASlowClientMakesRoomForAPromptOneOfItsAddress) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections_per_address = 4;
+  opt.evict_after_ms = 300;
+  Served s(opt);
+  SlowClients slow;
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  slow.start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // all four have waited longer than 300 ms
+  EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
+  EXPECT_EQ(s.server.stats().evicted, 1u);
+  EXPECT_EQ(s.server.stats().connections_refused_address, 0u);
+  // one slow client was closed (the server shut it down), the other three are still open
+  int closed = 0;
+  for (int fd : slow.fds) {
+    pollfd p{fd, POLLIN, 0};
+    char c;
+    if (::poll(&p, 1, 200) == 1 && ::recv(fd, &c, 1, MSG_DONTWAIT) <= 0) ++closed;
+  }
+  EXPECT_EQ(closed, 1);
   slow.stop();
 }
 

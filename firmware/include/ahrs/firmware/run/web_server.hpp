@@ -10,7 +10,8 @@
 // Connections are bounded too (slow clients, "slowloris"): a request's header must arrive whole
 // within header_timeout_ms of its first byte (else 408, closed), a connection without a request
 // for idle_timeout_ms is closed, one client address holds at most max_connections_per_address
-// connections and all clients max_connections (threads started as needed); more get 503 at once.
+// connections (one more closes its slowest, see evict_after_ms) and all clients max_connections
+// (threads started as needed); more get 503 at once.
 #pragma once
 
 #include <cstddef>
@@ -36,8 +37,10 @@ struct WebOptions {
   int idle_timeout_ms =
       2000;  // a connection without a request for this long is closed (also before its first)
   // Connections from one client address at once (a browser opens 6 per server; behind an ssh -L
-  // tunnel every viewer is 127.0.0.1); more get 503 at once.
+  // tunnel every viewer is 127.0.0.1). One more closes that address's connection that has waited
+  // longest for its request header, when that is evict_after_ms or more; else it gets 503 at once.
   int max_connections_per_address = 12;
+  int evict_after_ms = 1000;
   // Connections served at once, each its thread (8 MiB stacks, locked too under --mlockall); more
   // get 503 at once.
   int max_connections = 24;
@@ -57,6 +60,7 @@ struct WebStats {
   std::uint64_t connections_refused_busy = 0;     // 503 at once: max_connections open
   std::uint64_t header_timeouts = 0;  // requests whose header did not arrive within header_timeout_ms (408)
   std::uint64_t idle_closed = 0;      // connections closed after idle_timeout_ms without a request
+  std::uint64_t evicted = 0;          // connections closed to make room for another of their address
 };
 
 // True when this build has the server (cpp-httplib found at configure time).
