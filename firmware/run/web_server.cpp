@@ -456,7 +456,7 @@ class GuardedStream final : public httplib::Stream {
 // What GuardedServer counts (the WebStats fields of the connections).
 struct ConnectionCounters {
   std::atomic<std::uint64_t> refused_address{0}, refused_busy{0}, header_timeouts{0}, idle_closed{0},
-      evicted{0};
+      evicted{0}, open{0};
 };
 
 class GuardedServer final : public httplib::Server {
@@ -516,6 +516,7 @@ class GuardedServer final : public httplib::Server {
       if (admitted) {
         ++n;
         self = conns_.insert(conns_.end(), Conn{sock, who, true, SteadyClock::now()});
+        ++counters_.open;
       } else if (n == 0) {
         per_address_.erase(who);
       }
@@ -529,6 +530,7 @@ class GuardedServer final : public httplib::Server {
     {
       std::lock_guard<std::mutex> lock(m_);
       conns_.erase(self);
+      --counters_.open;
       if (--per_address_[who] <= 0) per_address_.erase(who);
     }
     (void)::shutdown(sock, SHUT_RDWR);
@@ -828,6 +830,7 @@ WebStats WebServer::stats() const noexcept {
   s.header_timeouts = m.conns.header_timeouts.load();
   s.idle_closed = m.conns.idle_closed.load();
   s.evicted = m.conns.evicted.load();
+  s.connections_open = m.conns.open.load();
   return s;
 }
 

@@ -636,6 +636,9 @@ TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
   SlowClients slow;
   for (int i = 0; i < 5; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
   slow.start();
+  for (int i = 0; i < 300 && s.server.stats().connections_open < 5; ++i)  // the five admitted first
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(s.server.stats().connections_open, 5u);
   const int sixth = connect_to(s.port);
   ASSERT_GE(sixth, 0);
   const std::string r = read_until_closed(sixth);  // answered and closed at once, whatever it sends
@@ -648,7 +651,9 @@ TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
   for (int i = 0; i < 7; ++i) (void)other.add(connect_from(i < 5 ? "127.0.0.3" : "127.0.0.5", s.port));
   if (other.fds.size() == 7) {
     other.start();
-    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    for (int i = 0; i < 300 && s.server.stats().connections_open < 12; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_EQ(s.server.stats().connections_open, 12u);
     const int fd = connect_from("127.0.0.4", s.port);
     ASSERT_GE(fd, 0);
     const std::string busy = read_until_closed(fd);
@@ -672,6 +677,9 @@ TEST(WebServer, ASlowClientMakesRoomForAPromptOneOfItsAddress) {
   SlowClients slow;
   for (int i = 0; i < 4; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
   slow.start();
+  for (int i = 0; i < 300 && s.server.stats().connections_open < 4; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(s.server.stats().connections_open, 4u);
   std::this_thread::sleep_for(std::chrono::milliseconds(600));  // all four have waited longer than 300 ms
   EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
   EXPECT_EQ(s.server.stats().evicted, 1u);

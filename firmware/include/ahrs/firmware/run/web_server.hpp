@@ -61,6 +61,7 @@ struct WebStats {
   std::uint64_t header_timeouts = 0;  // requests whose header did not arrive within header_timeout_ms (408)
   std::uint64_t idle_closed = 0;      // connections closed after idle_timeout_ms without a request
   std::uint64_t evicted = 0;          // connections closed to make room for another of their address
+  std::uint64_t connections_open = 0;  // admitted and not closed yet (now)
 };
 
 // True when this build has the server (cpp-httplib found at configure time).
