@@ -122,9 +122,12 @@ void print_recording(std::FILE* o, const io::ReplayCsvWriter* rec, const io::Est
                static_cast<unsigned long long>((rec ? rec->write_failures() : 0) + (est ? est->write_failures() : 0)));
   for (const io::CsvOutput* w : {static_cast<const io::CsvOutput*>(rec), static_cast<const io::CsvOutput*>(est)})
     if (w != nullptr && w->error_number() != 0)
-      std::fprintf(o, "                 %s %s: last write error: %s%s\n", w == rec ? "--record" : "--estimates",
-                   w->path(), std::strerror(w->error_number()),
-                   w->torn() ? " (the file ends in a partial line: it is not a regular file)" : "");
+      std::fprintf(o, "                 %s %s: last write error: %s%s\n",
+                   w == rec ? "--record" : "--estimates", w->path(), std::strerror(w->error_number()),
+                   w->torn()
+                       ? (w->compressed() ? " (the .gz stream is cut there: nothing more was written)"
+                                          : " (the file ends in a partial line: it is not a regular file)")
+                       : "");
 }
 
 // What the simulated chip's faults did (for checks such as scripts/soak: counted vs injected).
@@ -140,6 +143,13 @@ void print_injected(std::FILE* o, const DeviceStack& dev) {
   std::fprintf(o, " (simulated chip)\n");
 }
 
+// True when the loop's clock is virtual (a simulated device run as fast as it goes): waiting for
+// an output then delays nothing real.
+bool virtual_clock(const RunConfig& cfg, const DeviceStack& dev) {
+  return dev.pace_clock == nullptr && cfg.device.simulated() &&
+         !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime);
+}
+
 void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
                    const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
   const LoopStats& s = loop.stats();
@@ -152,7 +162,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
                static_cast<unsigned long long>(s.samples), span_s,
                span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
-  if (dev.pace_clock == nullptr && cfg.device.simulated() && !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime))
+  if (virtual_clock(cfg, dev))
     std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
   else
     std::fprintf(o, ", %.2f s wall\n", wall_s);
@@ -197,6 +207,12 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
                static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
                static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
+  if (s.output_waits > 0)
+    std::fprintf(
+        o,
+        "                 %llu waits for the output (a virtual clock: a full pipe or FIFO is waited for)\n",
+        static_cast<unsigned long long>(s.output_waits));
+  if (s.output_error[0] != '\0') std::fprintf(o, "                 first output error: %s\n", s.output_error);
   print_recording(o, rec, est);
   if (truth) {
     const core::BroadRmse r = truth->raw().broad();
@@ -280,7 +296,18 @@ void add_device_options(CLI::App& app, Cli& c) {
 void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
   c.o_proto = app.add_option("--protocol", c.protocol,
       encoder_names() + ", comma-separated to combine, or none (default text)");
-  c.o_serial = app.add_option("--serial", c.serial, "output: tty, pty, regular file, or - for stdout (default -)");
+  c.o_serial = app.add_option(
+      "--serial", c.serial,
+      "output: tty, pty, regular file, FIFO, or - for stdout (default -). On a simulated device without "
+      "--realtime "
+      "(a virtual clock) stdout, a file, a pipe or a FIFO is waited for when full and gets every message; a "
+      "tty or "
+      "pty, and every output of a real-time run, is never waited for: what it does not take is dropped, said "
+      "on "
+      "stderr when it starts (then at most every 10 s) and counted in the summary, as is a write failure "
+      "(said "
+      "once; the output is reopened with back-off). A FIFO without a reader is waited for at start-up "
+      "(SIGINT/SIGTERM end the wait, exit 0)");
   c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
   c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
@@ -292,14 +319,29 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "declination_deg) every stream is relative to magnetic north and no $HCHDT is sent");
   c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
   c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
-  c.o_web = app.add_option("--web", c.web,
+  const WebOptions wd;  // the limits the help states are the server's defaults
+  c.o_web = app.add_option(
+      "--web", c.web,
       "ADDR:PORT: serve the live view there (a page with the 3-D attitude, horizon, heading, charts and "
       "counters, pushed 25 times a second over Server-Sent Events), e.g. 127.0.0.1:8080 (this machine only: "
-      "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free port");
+      "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free "
+      "port. "
+      "Slow clients are bounded: a request header must arrive whole within " +
+          std::to_string(wd.header_timeout_ms / 1000) +
+          " s of its first byte (else 408), a connection without a request for " +
+          std::to_string(wd.idle_timeout_ms / 1000) + " s is closed, one address holds at most " +
+          std::to_string(wd.max_connections_per_address) +
+          " connections (one more closes the one that has waited "
+          "longest, over " +
+          std::to_string(wd.evict_after_ms / 1000) + " s, for its request) and all clients " +
+          std::to_string(wd.max_connections) + "; more get 503 at once");
   c.o_web_root = app.add_option("--web-root", c.web_root,
       "the live view page's folder (default: <prefix>/share/ahrs/web when installed, else the source tree's firmware/web)");
-  app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
-  app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+  app.add_option("--record", cfg.record,
+                 "write every sample to this replay CSV (SI + status); a name ending in .gz is written "
+                 "gzip-compressed (ahrs replay and --device sim-spi: read it)");
+  app.add_option("--estimates", cfg.estimates,
+                 "write every estimate to this estimate CSV (as `ahrs replay --out`; .gz: gzip-compressed)");
   c.o_record_error = app.add_option("--on-record-error", c.on_record_error,
       "continue | stop: what a failed write of --record / --estimates (disk full) does. continue (default): "
       "reported at once, the file keeps whole lines, dropped rows are counted, attitude keeps streaming; "
@@ -321,7 +363,10 @@ void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "false): ekf: no start-up rest window; robust: no bias from rest phases or motion. The calibration file's "
       "[gyro] bias is then the only correction");
   c.o_duration = app.add_option("--duration", c.duration, "stop after this many seconds of sample time (0 = no limit)");
-  c.o_realtime = app.add_flag("--realtime", c.realtime, "simulated devices: pace by the sample timestamps instead of as fast as possible");
+  c.o_realtime = app.add_flag(
+      "--realtime", c.realtime,
+      "simulated devices: pace by the sample timestamps instead of as fast as possible (the outputs are then "
+      "real-time: never waited for, see --serial)");
   c.o_fifo = app.add_option("--sched-fifo", c.sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
   c.o_nohold = app.add_flag("--no-mag-hold", c.no_mag_hold,
       "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
@@ -549,6 +594,45 @@ void print_web_summary(const WebStats& w, std::uint32_t published) {
                static_cast<unsigned long long>(w.frames_sent), static_cast<unsigned long long>(w.streams_opened),
                static_cast<unsigned long long>(w.streams_refused), static_cast<unsigned long long>(w.streams_dropped),
                static_cast<unsigned long long>(w.requests), static_cast<unsigned long long>(w.refused));
+  std::fprintf(stderr,
+               "                 connections: %llu refused at once (%llu: too many from one address, %llu: "
+               "the server full), %llu closed by the request header deadline, %llu closed idle, %llu closed "
+               "to make room "
+               "for another of their address\n",
+               static_cast<unsigned long long>(w.connections_refused_address + w.connections_refused_busy),
+               static_cast<unsigned long long>(w.connections_refused_address),
+               static_cast<unsigned long long>(w.connections_refused_busy),
+               static_cast<unsigned long long>(w.header_timeouts),
+               static_cast<unsigned long long>(w.idle_closed), static_cast<unsigned long long>(w.evicted));
+}
+
+// --serial: the sink; a FIFO that nobody reads yet is waited for (SIGINT/SIGTERM end the wait:
+// `stopped` set). "" or the error.
+std::string open_output(const RunConfig& cfg, hal::OpenedSink& sink, bool& stopped) {
+  hal::SinkOptions so;
+  so.baud = static_cast<std::uint32_t>(cfg.baud);
+  so.file_mode = hal::FileMode::Truncate;
+  auto no_reader = [&sink] {
+    return !sink.sink && sink.kind == hal::SinkKind::File && sink.status == hal::Status::Disconnected &&
+           sink.error.errno_value == ENXIO;
+  };
+  sink = hal::open_sink(cfg.serial, so);
+  if (no_reader()) {
+    std::fprintf(stderr,
+                 "ahrs run: --serial %s: waiting for a reader on the FIFO (SIGINT or SIGTERM stops)\n",
+                 cfg.serial.c_str());
+    while (no_reader() && !g_signals.stop) {
+      timespec ts{0, 100'000'000};
+      (void)::nanosleep(&ts, nullptr);  // a signal ends it early (no SA_RESTART)
+      sink = hal::open_sink(cfg.serial, so);
+    }
+    if (g_signals.stop && !sink.sink) {
+      stopped = true;
+      return {};
+    }
+  }
+  if (!sink.sink) return "--serial " + cfg.serial + ": " + sink.error.message;
+  return {};
 }
 
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
@@ -567,11 +651,14 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   }
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {
-    hal::SinkOptions so;
-    so.baud = static_cast<std::uint32_t>(cfg.baud);
-    so.file_mode = hal::FileMode::Truncate;
-    sink = hal::open_sink(cfg.serial, so);
-    if (!sink.sink) return fail("--serial " + cfg.serial + ": " + sink.error.message);
+    bool stopped = false;
+    if (!(err = open_output(cfg, sink, stopped)).empty()) return fail(err);
+    if (stopped) {
+      std::fprintf(stderr,
+                   "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
+                   prog, cfg.serial.c_str());
+      return 0;
+    }
   }
   io::ReplayCsvWriter recorder;
   io::EstimateCsvWriter estimates;
@@ -579,7 +666,11 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   Pipeline p(cfg.estimator);
   if (!(err = build_pipeline(cfg, dev, p)).empty()) return fail(err);
   RunLoop& loop = *p.loop;
-  if (sink.sink) loop.set_sink(sink.sink.get());
+  if (sink.sink) {
+    loop.set_sink(sink.sink.get());
+    // Waited for on a virtual clock (nothing real is delayed); a tty is a real-time device always.
+    loop.set_output_blocking(virtual_clock(cfg, dev) && sink.kind != hal::SinkKind::Serial);
+  }
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
