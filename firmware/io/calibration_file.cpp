@@ -3,6 +3,7 @@
 
 #include "ahrs/firmware/io/toml.hpp"
 
+#include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include <cerrno>
@@ -150,7 +151,8 @@ bool apply_section(const std::string& name, const std::string& sec, const toml::
     const std::string key(k.str());
     auto it = keys.find(key);
     if (it == keys.end()) {
-      error = at(name, k.source()) + "unknown key '" + sec + "." + key + "' (known in [" + sec + "]: " + known(keys) + ")";
+      error = at(name, k.source()) + "unknown key '" + sec + "." + shown(key) + "' (known in [" + sec +
+              "]: " + known(keys) + ")";
       return false;
     }
     const std::string e = it->second(v, c);
@@ -181,7 +183,8 @@ bool apply(const std::string& name, const toml::table& root, CalibrationFile& c,
     const std::string key(k.str());
     if (key == "format_version") continue;
     if (schema().count(key) == 0) {
-      error = at(name, k.source()) + "unknown key '" + key + "' (known: format_version, " + known(schema()) + ")";
+      error = at(name, k.source()) + "unknown key '" + shown(key) + "' (known: format_version, " +
+              known(schema()) + ")";
       return false;
     }
     const toml::table* t = node.as_table();

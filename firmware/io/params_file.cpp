@@ -9,6 +9,7 @@
 #include <sstream>
 #include "ahrs/firmware/io/toml.hpp"
 
+#include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include "ahrs/core/attitude_estimator.hpp"
@@ -151,14 +152,15 @@ bool set_ekf_choice(const std::string& name, const std::string& full, const std:
     if (s == "enu") e.frame = core::NavFrame::Enu;
     else if (s == "ned") e.frame = core::NavFrame::Ned;
     else {
-      error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + s + "'";
+      error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + shown(s) + "'";
       return false;
     }
   } else {
     if (s == "measured") e.vertical = core::Vertical::Measured;
     else if (s == "predicted") e.vertical = core::Vertical::Predicted;
     else {
-      error = at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + s + "'";
+      error =
+          at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + shown(s) + "'";
       return false;
     }
   }
@@ -205,7 +207,8 @@ bool set_compensator(const std::string& name, const std::string& full, const std
     std::string s;
     if (!get_string(name, full, v2, s, error)) return false;
     if (!parse_regulator(s, c.regulator)) {
-      error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" + s + "'";
+      error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" +
+              shown(s) + "'";
       return false;
     }
     return true;
@@ -219,7 +222,7 @@ bool apply_section(const std::string& name, const std::string& key, const toml::
                    std::string& error) {
   for (auto&& [k2, v2] : t) {
     const std::string key2(k2.str());
-    const std::string full = key + "." + key2;
+    const std::string full = key + "." + shown(key2);  // for the messages
     bool known = true;
     bool ok = true;
     if (key == "robust") ok = set_robust(name, full, key2, v2, p.robust, error, known);
@@ -242,15 +245,15 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
       std::string s;
       if (!get_string(name, key, v, s, error)) return false;
       if (!core::parse_estimator_kind(s, p.kind)) {
-        error = at(name, v.source()) + "estimator: expected one of " + std::string(core::estimator_kind_names()) +
-                ", found '" + s + "'";
+        error = at(name, v.source()) + "estimator: expected one of " +
+                std::string(core::estimator_kind_names()) + ", found '" + shown(s) + "'";
         return false;
       }
     } else if (key == "robust" || key == "ekf" || key == "compensator" || key == "gyro_bias") {
       const toml::table* t = section_table(name, key, v, error);
       if (t == nullptr || !apply_section(name, key, *t, p, error)) return false;
     } else {
-      error = at(name, key_source(k, v)) + "unknown key '" + key +
+      error = at(name, key_source(k, v)) + "unknown key '" + shown(key) +
               "' (expected estimator, [ekf], [compensator], [gyro_bias] or [robust])";
       return false;
     }

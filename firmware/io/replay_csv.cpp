@@ -3,6 +3,7 @@
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 #include <zlib.h>
 
@@ -42,13 +43,7 @@ std::string where(const std::string& path, std::size_t line, std::size_t col) {
   return path + ":" + std::to_string(line) + ":" + std::to_string(col) + ": ";
 }
 
-std::string show(std::string_view s) {
-  constexpr std::size_t kMax = 40;
-  std::string r = "'";
-  r += s.size() > kMax ? std::string(s.substr(0, kMax)) + "..." : std::string(s);
-  r += "'";
-  return r;
-}
+std::string show(std::string_view s) { return "'" + shown(s) + "'"; }
 
 bool is_nan_text(std::string_view s) {
   if (s.size() != 3 && s.size() != 4) return false;
@@ -98,7 +93,7 @@ class LineReader {
     path_ = &path;
     f_ = gzopen(path.c_str(), "rb");
     if (f_ == nullptr) {
-      error = path + ": cannot open: " + std::strerror(errno);
+      error = shown(path) + ": cannot open: " + std::strerror(errno);
       return false;
     }
     (void)gzbuffer(f_, kChunk);
@@ -255,6 +250,7 @@ class ReplayParser {
   bool header(std::string_view line, bool terminated);
   bool header_names();
   bool header_columns(bool terminated);
+  [[nodiscard]] std::string found_columns() const;
   Step parse_row(std::string_view line, bool terminated);
   bool row_status(ReplayRow& r);
   bool row_sensors(ReplayRow& r);
@@ -288,6 +284,8 @@ class ReplayParser {
 
 ReplayParser::Step ReplayParser::on_line(std::string_view line, bool terminated) {
   ++line_no_;
+  // A UTF-8 byte order mark before the first line (a spreadsheet's "CSV UTF-8") is no character.
+  if (line_no_ == 1 && line.substr(0, 3) == "\xEF\xBB\xBF") line.remove_prefix(3);
   if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
   if (const void* z = std::memchr(line.data(), '\0', line.size())) {
     error_ = where(path_, line_no_, static_cast<std::size_t>(static_cast<const char*>(z) - line.data()) + 1) +
@@ -359,8 +357,8 @@ bool ReplayParser::header_names() {
     }
     for (std::size_t j = 0; j < i; ++j) {
       if (out_.columns[j] == name) {
-        error_ = where(path_, line_no_, field_col_[i]) + "expected unique column names, found '" + name +
-                 "' again (first at column " + std::to_string(field_col_[j]) + ")";
+        error_ = where(path_, line_no_, field_col_[i]) + "expected unique column names, found " + show(name) +
+                 " again (first at column " + std::to_string(field_col_[j]) + ")";
         return false;
       }
     }
@@ -371,14 +369,32 @@ bool ReplayParser::header_names() {
   return true;
 }
 
+// "N columns: 'a', 'b', ..." (the first 20), for the missing-column error; a column that holds a
+// known name among other characters (spaces, quotes, a stray byte) is pointed out.
+std::string ReplayParser::found_columns() const {
+  constexpr std::size_t kListed = 20;
+  const std::vector<std::string>& cols = out_.columns;
+  std::string s = std::to_string(cols.size()) + (cols.size() == 1 ? " column: " : " columns: ");
+  for (std::size_t i = 0; i < cols.size() && i < kListed; ++i) s += (i ? ", " : "") + show(cols[i]);
+  if (cols.size() > kListed) s += ", ...";
+  for (std::size_t i = 0; i < cols.size(); ++i)
+    for (int k = kT; k <= kMz; ++k)
+      if (idx_[static_cast<std::size_t>(k)] < 0 && cols[i] != kKnownNames[k] &&
+          cols[i].find(kKnownNames[k]) != std::string::npos)
+        return s + " (column " + std::to_string(i + 1) + " holds " + kKnownNames[k] +
+               " among other characters)";
+  return s;
+}
+
 // The required columns, the reference (all four or none), the optional ones.
 bool ReplayParser::header_columns(bool terminated) {
   std::string missing;
   for (int k = kT; k <= kMz; ++k)
     if (idx_[static_cast<std::size_t>(k)] < 0) missing += std::string(missing.empty() ? "" : ", ") + kKnownNames[k];
   if (!missing.empty()) {
-    error_ = where(path_, line_no_, 1) + "expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: " +
-             missing + (terminated ? "" : " (and no data rows)");
+    error_ = where(path_, line_no_, 1) +
+             "expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z; missing: " + missing + "; found " +
+             found_columns() + (terminated ? "" : " (and no data rows)");
     return false;
   }
   int nref = 0;
@@ -508,7 +524,7 @@ bool ReplayParser::nominal_rate(const std::vector<double>& t, double& rate) {
     double v = 0.0;
     const std::string why = parse_number(std::string_view(*r), false, v);
     if (!why.empty() || !(v > 0.0)) {
-      error_ = path_ + ": metadata rate_hz: expected a positive number, found '" + *r + "'";
+      error_ = path_ + ": metadata rate_hz: expected a positive number, found " + show(*r);
       return false;
     }
     rate = v;
@@ -760,7 +776,7 @@ bool recording_mag_hold(const ReplayInfo& info, bool& hold, std::string& error) 
   if (v == nullptr) return true;
   if (*v == "true") hold = true;
   else if (*v != "false") {
-    error = info.path + ": metadata " + kMagHoldKey + ": expected true or false, found '" + *v + "'";
+    error = info.path + ": metadata " + kMagHoldKey + ": expected true or false, found " + show(*v);
     return false;
   }
   return true;

@@ -7,6 +7,7 @@ list(APPEND AHRS_FIRMWARE_IO_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/params_file.cpp
   ${CMAKE_CURRENT_LIST_DIR}/calibration_file.cpp
   ${CMAKE_CURRENT_LIST_DIR}/toml_precheck.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/shown.cpp
   ${CMAKE_CURRENT_LIST_DIR}/recording_source.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/default_params.cpp
 )

@@ -6,6 +6,7 @@
 #include "ahrs/core/robust_estimator.hpp"
 
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include "ahrs/firmware/io/toml.hpp"
@@ -53,6 +54,8 @@ std::string fmt_num(double v) {
 }
 
 std::string where(const std::string& file, const toml::source_region& r) { return io::toml_where(file, r); }
+
+using io::shown;  // every value of the user's in a message goes through it
 
 // One key's handler: checks the node and stores the value, or returns an error (without location).
 using Handler = std::function<std::string(const toml::node&)>;
@@ -152,7 +155,7 @@ Handler choice(E& dst, std::vector<std::pair<std::string, E>> options) {
       }
       list += (list.empty() ? "\"" : ", \"") + name + "\"";
     }
-    return "\"" + s + "\" is not one of " + list;
+    return "\"" + shown(s) + "\" is not one of " + list;
   });
 }
 
@@ -214,7 +217,7 @@ std::string apply(const toml::table& root, const std::string& file, std::map<std
     if (sec == schema.end()) {
       std::string list;
       for (const auto& [s, _] : schema) list += (list.empty() ? "" : ", ") + s;
-      return where(file, key.source()) + ": unknown section [" + name + "] (known: " + list + ")";
+      return where(file, key.source()) + ": unknown section [" + shown(name) + "] (known: " + list + ")";
     }
     const toml::table* t = node.as_table();
     if (!t) return where(file, key.source()) + ": '" + name + "' must be a table [" + name + "]";
@@ -224,7 +227,8 @@ std::string apply(const toml::table& root, const std::string& file, std::map<std
       if (h == sec->second.end()) {
         std::string list;
         for (const auto& [s, _] : sec->second) list += (list.empty() ? "" : ", ") + s;
-        return where(file, k.source()) + ": unknown key '" + name + "." + kn + "' (known in [" + name + "]: " + list + ")";
+        return where(file, k.source()) + ": unknown key '" + name + "." + shown(kn) + "' (known in [" + name +
+               "]: " + list + ")";
       }
       std::string e = h->second(v);
       if (!e.empty()) return where(file, v.source()) + ": " + name + "." + kn + ": " + e;
@@ -244,7 +248,7 @@ Section estimator_section(RunConfig& c) {
       {"bias_learning", boolean(c.bias_learning)},
       {"kind", string_with([&ep](const std::string& v) -> std::string {
          if (core::parse_estimator_kind(v, ep.kind)) return {};
-         return "\"" + v + "\" is not one of " + std::string(core::estimator_kind_names());
+         return "\"" + shown(v) + "\" is not one of " + std::string(core::estimator_kind_names());
        })},
       {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
       {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
@@ -363,9 +367,9 @@ std::string parse_device(const std::string& text, DeviceSpec& out) {
   const std::string usage =
       "expected sim-spi:REC.csv[.gz], sim-i2c:REC.csv[.gz], sim-spi:synthetic, sim-i2c:synthetic, "
       "i2c:/dev/i2c-N:ADDR or spi:/dev/spidevB.C";
+  const std::string dev = "device '" + shown(text) + "': ";
   const auto colon = text.find(':');
-  if (colon == std::string::npos || colon + 1 >= text.size())
-    return "device '" + text + "': " + usage;
+  if (colon == std::string::npos || colon + 1 >= text.size()) return dev + usage;
   const std::string kind = text.substr(0, colon);
   std::string rest = text.substr(colon + 1);
   DeviceSpec d;
@@ -379,24 +383,25 @@ std::string parse_device(const std::string& text, DeviceSpec& out) {
   } else if (kind == "i2c") {
     d.kind = DeviceKind::I2c;
     const auto c2 = rest.rfind(':');
-    if (c2 == std::string::npos) return "device '" + text + "': i2c needs an address, e.g. i2c:/dev/i2c-1:0x68";
+    if (c2 == std::string::npos) return dev + "i2c needs an address, e.g. i2c:/dev/i2c-1:0x68";
     unsigned long addr = 0;
     const std::string a = rest.substr(c2 + 1);
     const bool hex = a.size() > 2 && a[0] == '0' && (a[1] == 'x' || a[1] == 'X');
     if (!parse_ulong(hex ? a.substr(2) : a, addr, hex ? 16 : 10) || addr < 0x08 || addr > 0x77)
-      return "device '" + text + "': I2C address '" + a + "' is not in [0x08, 0x77] (MPU-9250: 0x68 or 0x69)";
+      return dev + "I2C address '" + shown(a) + "' is not in [0x08, 0x77] (MPU-9250: 0x68 or 0x69)";
     d.path = rest.substr(0, c2);
     d.i2c_address = static_cast<std::uint8_t>(addr);
   } else {
-    return "device '" + text + "': unknown kind '" + kind + "'; " + usage;
+    return dev + "unknown kind '" + shown(kind) + "'; " + usage;
   }
-  if (d.path.empty()) return "device '" + text + "': empty path; " + usage;
+  if (d.path.empty()) return dev + "empty path; " + usage;
   out = d;
   return {};
 }
 
 std::string parse_drdy(const std::string& text, DrdySpec& out) {
   const std::string usage = "expected gpio:CHIP:LINE[:falling|:rising], timer:RATE_HZ or auto";
+  const std::string drdy = "drdy '" + shown(text) + "': ";
   DrdySpec d;
   if (text == "auto") {
     out = d;
@@ -405,7 +410,7 @@ std::string parse_drdy(const std::string& text, DrdySpec& out) {
   if (text.rfind("timer:", 0) == 0) {
     d.kind = DrdyKind::Timer;
     if (!parse_double(text.substr(6), d.timer_rate_hz) || d.timer_rate_hz < 1.0 || d.timer_rate_hz > 10000.0)
-      return "drdy '" + text + "': timer rate must be a number in [1, 10000] Hz";
+      return drdy + "timer rate must be a number in [1, 10000] Hz";
     out = d;
     return {};
   }
@@ -423,24 +428,28 @@ std::string parse_drdy(const std::string& text, DrdySpec& out) {
       }
     }
     parts.push_back(cur);
-    if (parts.size() < 2 || parts.size() > 3 || parts[0].empty()) return "drdy '" + text + "': " + usage;
+    if (parts.size() < 2 || parts.size() > 3 || parts[0].empty()) return drdy + usage;
     unsigned long line = 0;
-    if (!parse_ulong(parts[1], line) || line > 1023) return "drdy '" + text + "': line '" + parts[1] + "' is not an integer in [0, 1023]";
+    if (!parse_ulong(parts[1], line) || line > 1023)
+      return drdy + "line '" + shown(parts[1]) + "' is not an integer in [0, 1023]";
     d.chip = parts[0];
     d.line = static_cast<unsigned>(line);
     if (parts.size() == 3) {
       if (parts[2] == "falling") d.falling = true;
-      else if (parts[2] != "rising") return "drdy '" + text + "': edge '" + parts[2] + "' is not falling or rising";
+      else if (parts[2] != "rising")
+        return drdy + "edge '" + shown(parts[2]) + "' is not falling or rising";
     }
     out = d;
     return {};
   }
-  return "drdy '" + text + "': " + usage;
+  return drdy + usage;
 }
 
 std::string parse_listen_address(const std::string& text, ListenAddress& out) {
-  std::string usage = "web '" + text +
-      "': expected ADDR:PORT, e.g. 127.0.0.1:8080 (ADDR an IPv4 address, [IPv6 address] or localhost; "
+  const std::string web = "web '" + shown(text) + "': ";
+  std::string usage =
+      web +
+      "expected ADDR:PORT, e.g. 127.0.0.1:8080 (ADDR an IPv4 address, [IPv6 address] or localhost; "
       "0.0.0.0 = every interface; PORT 0..65535, 0 = any free port)";
   const auto colon = text.rfind(':');
   if (colon == std::string::npos || colon == 0 || colon + 1 >= text.size()) return usage;
@@ -448,17 +457,19 @@ std::string parse_listen_address(const std::string& text, ListenAddress& out) {
   const std::string port = text.substr(colon + 1);
   unsigned long p = 0;
   if (!parse_ulong(port, p) || port.size() > 5 || p > 65535)
-    return "web '" + text + "': port '" + port + "' is not an integer in [0, 65535]";
+    return web + "port '" + shown(port) + "' is not an integer in [0, 65535]";
   unsigned char buf[sizeof(in6_addr)];
   if (host == "localhost") {
     host = "127.0.0.1";
   } else if (host.front() == '[' && host.back() == ']' && host.size() > 2) {
     host = host.substr(1, host.size() - 2);
     if (inet_pton(AF_INET6, host.c_str(), buf) != 1)
-      return "web '" + text + "': '" + host + "' is not an IPv6 address; " + usage;
+      return web + "'" + shown(host) + "' is not an IPv6 address; " + usage;
   } else if (inet_pton(AF_INET, host.c_str(), buf) != 1) {
-    return "web '" + text + "': '" + host + "' is not an IPv4 address (a.b.c.d; names other than localhost are "
-           "not looked up); " + usage;
+    return web + "'" + shown(host) +
+           "' is not an IPv4 address (a.b.c.d; names other than localhost are "
+           "not looked up); " +
+           usage;
   }
   out.host = host;
   out.port = static_cast<std::uint16_t>(p);
@@ -480,7 +491,7 @@ std::string parse_protocols(const std::string& text, Protocols& out) {
   for (const std::string& it : items) {
     if (it == "none" && items.size() == 1) return out = p, std::string();
     if (find_encoder(it) == nullptr)
-      return "protocol '" + it + "' is not one of " + encoder_names() + " (comma-separated), or none";
+      return "protocol '" + shown(it) + "' is not one of " + encoder_names() + " (comma-separated), or none";
     if (!p.has(it)) p.names.push_back(it);
   }
   out = p;

@@ -89,7 +89,7 @@ config)
   "$ahrs" replay /nonexistent.csv >/dev/null 2>err.txt
   [ $? = 2 ] && grep -qx "ahrs replay: /nonexistent.csv: cannot open: No such file or directory" err.txt \
     || fail "replay of a missing file: $(cat err.txt)"
-  expect 2 "ahrs run: --device: bad.csv:1:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: gyr_y, gyr_z, acc_x, acc_y, acc_z, mag_x, mag_y, mag_z" \
+  expect 2 "ahrs run: --device: bad.csv:1:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z; missing: gyr_y, gyr_z, acc_x, acc_y, acc_z, mag_x, mag_y, mag_z; found 2 columns: 't_s', 'gyr_x'" \
     run --device sim-i2c:bad.csv
   expect 2 "ahrs run: --output-rate: -1e-09 is out of range (0, 1000]" run --output-rate -1e-9
   expect 2 "ahrs run: --duration: inf is out of range [0, 1e+09]" run --duration inf

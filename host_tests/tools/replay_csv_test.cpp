@@ -253,8 +253,10 @@ TEST(ReplayCsvReader, TruncatedLastLineIsReportedNotDropped) {
 TEST(ReplayCsvReader, HeaderRules) {
   // Missing required column (mag_z) on the header line 2.
   std::string e = error_of("# a: b\nt_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y\n0,0,0,0,0,0,0,0,0\n");
-  EXPECT_NE(e.find("t.csv:2:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z, found none of: mag_z"),
-            std::string::npos)
+  EXPECT_NE(
+      e.find("t.csv:2:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z; missing: mag_z; found 9 "
+             "columns: 't_s', 'gyr_x', 'gyr_y', 'gyr_z', 'acc_x', 'acc_y', 'acc_z', 'mag_x', 'mag_y'"),
+      std::string::npos)
       << e;
   // Partial reference.
   e = error_of("t_s,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,ref_qw\n0,0,0,0,0,0,0,0,0,0,1\n");
@@ -281,6 +283,63 @@ TEST(ReplayCsvReader, FieldCountMustMatchTheHeader) {
   EXPECT_NE(e.find("t.csv:2:28: expected 15 fields (header line 1), found 14"), std::string::npos) << e;
   e = error_of(std::string(kHeader) + "0,0,0,0,0,0,0,0,0,0,1,0,0,0,0,7\n");
   EXPECT_NE(e.find("t.csv:2:31: expected 15 fields (header line 1), found 16"), std::string::npos) << e;
+}
+
+// Issue #20: a UTF-8 byte order mark (a spreadsheet's "CSV UTF-8") before the first line is
+// skipped, before a header or a metadata line, by both readers; and a missing column is reported
+// with the columns the header has (it used to list the missing ones as "found").
+TEST(ReplayCsvReader, AByteOrderMarkBeforeTheFirstLineIsSkipped) {
+  const std::string bom = "\xEF\xBB\xBF";
+  for (const std::string& text : {bom + kHeader + row(0.0) + row(0.01), bom + good_file()}) {
+    ReplayData d;
+    std::string err;
+    ASSERT_TRUE(parse_replay_csv("t.csv", text, d, err)) << err;
+    EXPECT_EQ(d.columns.front(), "t_s");
+    const std::string path = tmp_path("bom.csv");
+    write_plain(path, text);
+    ReplayData f;
+    ASSERT_TRUE(read_replay_csv(path, f, err)) << err;
+    EXPECT_EQ(f.rows.size(), d.rows.size());
+    ReplayStream st;
+    ASSERT_TRUE(st.open(path, err)) << err;
+    std::filesystem::remove(path);
+  }
+  // Only at the start of the file: elsewhere the bytes are part of a column name, and said so.
+  const std::string e = error_of("# a: b\n" + bom + kHeader + row(0.0));
+  EXPECT_NE(
+      e.find("t.csv:2:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z; missing: t_s; found 15 "
+             "columns: '" +
+             bom + "t_s', 'gyr_x'"),
+      std::string::npos)
+      << e;
+  EXPECT_NE(e.find("(column 1 holds t_s among other characters)"), std::string::npos) << e;
+}
+
+TEST(ReplayCsvReader, TheMissingColumnErrorSaysWhatTheHeaderHas) {
+  const std::string e =
+      error_of("time,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n0,0,0,0,0,0,0,0,0,0\n");
+  EXPECT_NE(
+      e.find(
+          "t.csv:1:1: expected a header with t_s, gyr_x..z, acc_x..z, mag_x..z; missing: t_s; found 10 "
+          "columns: 'time', 'gyr_x', 'gyr_y', 'gyr_z', 'acc_x', 'acc_y', 'acc_z', 'mag_x', 'mag_y', 'mag_z'"),
+      std::string::npos)
+      << e;
+  EXPECT_EQ(e.find("among other characters"), std::string::npos) << e;
+}
+
+// Issue #20: a 10 MB field is shown cut, with its length (it came back whole on stderr).
+TEST(ReplayCsvReader, AHugeFieldIsShownCutWithItsLength) {
+  const std::string big(10 * 1024 * 1024, '7');
+  std::string e = error_of(std::string(kHeader) + "0," + big + "x,0,0,0,0,9.8,20,0,-40,1,0,0,0,0\n");
+  EXPECT_LT(e.size(), 400u) << e.substr(0, 400);
+  EXPECT_NE(e.find("'" + std::string(80, '7') + "... (10485761 bytes)'"), std::string::npos)
+      << e.substr(0, 400);
+  e = error_of("# rate_hz: " + big + "\n" + kHeader + row(0.0));
+  EXPECT_LT(e.size(), 400u) << e.substr(0, 400);
+  EXPECT_NE(e.find("... (10485760 bytes)'"), std::string::npos) << e.substr(0, 400);
+  e = error_of(big + ",gyr_x\n0,0\n");
+  EXPECT_LT(e.size(), 600u) << e.substr(0, 600);
+  EXPECT_NE(e.find("... (10485760 bytes)'"), std::string::npos) << e.substr(0, 600);
 }
 
 TEST(ReplayCsvReader, CrLfAndMaxRows) {
