@@ -662,7 +662,14 @@ Status SimDataReady::wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noex
     if (faults_.miss_every_nth != 0 && ticks_ % faults_.miss_every_nth == 0) {
       ++missed;
       ++injected_missed_;
-      continue;
+      // A lost edge is no event either: the wait ends once the edges lost span more than
+      // timeout_ns of chip time (with every edge lost, drdy-miss:1, it used to run through the whole
+      // source in one wait); an edge that comes after a lost one is delivered, whatever the timeout.
+      if (quiet_since < 0) quiet_since = t;
+      if (t - quiet_since <= timeout_ns) continue;
+      if (clock_ != nullptr) clock_->set(t);
+      missed_in_timeouts_ += missed;
+      return Status::Timeout;
     }
     ev.timestamp_ns = t;
     ev.missed = missed;

@@ -4,6 +4,7 @@
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -71,7 +72,7 @@ bool CsvOutput::open_path(const std::string& path, std::string& error) {
   } else {
     fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
     if (fd_ < 0) {
-      error = path + ": cannot open for writing: " + std::strerror(errno);
+      error = shown(path) + ": cannot open for writing: " + std::strerror(errno);
       return false;
     }
     owned_ = true;
@@ -427,7 +428,8 @@ std::string check_distinct_paths(const std::vector<NamedPath>& paths) {
       const NamedPath& b = paths[j];
       if (a.path.empty() || b.path.empty() || (!a.output && !b.output)) continue;
       if (!same_file(a.path, b.path)) continue;
-      const std::string names = a.option + " '" + a.path + "' and " + b.option + " '" + b.path + "'";
+      const std::string names =
+          a.option + " '" + shown(a.path) + "' and " + b.option + " '" + shown(b.path) + "'";
       if (!a.output || !b.output)
         return names + " are the same file: the output would overwrite the input it reads; give another path";
       return names + " are the same file: two outputs would overwrite or interleave with each other; give "

@@ -7,8 +7,6 @@ namespace ahrs::firmware::io {
 
 namespace {
 
-constexpr std::size_t kMessageMaxBytes = 4096;
-
 // Appends `v`, control characters escaped.
 void append_escaped(std::string& out, std::string_view v) {
   for (const char c : v) {
@@ -65,14 +63,14 @@ std::string shown_message(std::string_view msg) {
     std::size_t j = i;
     while (j < msg.size() && !blank(msg[j])) ++j;
     const std::string_view word = msg.substr(i, j - i);
-    if (word.size() > kShownMaxBytes)
+    if (word.size() > kShownMaxWordBytes)
       out += shown(word);
     else
       append_escaped(out, word);
     i = j;
   }
-  if (out.size() <= kMessageMaxBytes) return out;
-  const std::size_t n = cut_at(out, kMessageMaxBytes);
+  if (out.size() <= kShownMaxMessageBytes) return out;
+  const std::size_t n = cut_at(out, kShownMaxMessageBytes);
   return out.substr(0, n) + "... (" + std::to_string(out.size()) + " bytes)";
 }
 

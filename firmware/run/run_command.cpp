@@ -17,23 +17,24 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/attitude_report.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/frames.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/io/calibration_file.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
-#include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
+#include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/web_server.hpp"
-#include "ahrs/firmware/io/calibration_file.hpp"
-#include "ahrs/firmware/io/params_file.hpp"
-#include "ahrs/firmware/io/csv_writers.hpp"
-#include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
 
 namespace ahrs::firmware {
@@ -263,17 +264,22 @@ void add_device_options(CLI::App& app, Cli& c) {
       "a timer at the sample rate otherwise)");
   c.o_sample_rate = app.add_option("--sample-rate", c.sample_rate, "chip output data rate in Hz (default 200)");
   c.o_synth = app.add_option("--synthetic-duration", c.synth_duration, "length of the synthetic motion in seconds (default 20)");
-  c.o_seed = app.add_option("--seed", c.seed, "seed of the synthetic motion (default 1)");
+  c.o_seed = app.add_option("--seed", c.seed,
+                            "seed of the synthetic motion, a decimal integer 0 to 2^64-1 (default 1)")
+                 ->transform(kUnsignedDecimal);
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
-  app.add_option("--inject", c.inject,
-                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
-                 "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
-                 "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
-                 "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
-                 "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
-                 "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");
+  app.add_option(
+      "--inject", c.inject,
+      "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
+      "needs --drdy auto; drdy-miss:1 loses every edge: after 2 s the run ends with FAILED data-ready, "
+      "exit 1), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
+      "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
+      "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
+      "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
+      "resets and never answers again: the run ends with an error). Example: --inject "
+      "reset-at:4,drdy-miss:50");
   add_sim_error_options(app, c.sim_errors);
 }
 
@@ -367,7 +373,8 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
     if (!io::load_params_file(c.params_path, cfg.estimator, err)) return "--params: " + err;
   }
   if (*c.o_estimator && !core::parse_estimator_kind(c.estimator_name, cfg.estimator.kind))
-    return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + c.estimator_name + "'";
+    return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+           io::shown(c.estimator_name) + "'";
   if (*c.o_device && !(err = parse_device(c.device, cfg.device)).empty()) return "--device: " + err;
   if (*c.o_drdy && !(err = parse_drdy(c.drdy, cfg.drdy)).empty()) return "--drdy: " + err;
   if (*c.o_proto && !(err = parse_protocols(c.protocol, cfg.protocols)).empty()) return "--protocol: " + err;
@@ -390,12 +397,14 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   if (*c.o_att) {
     if (c.attitude == "compensated") cfg.attitude = AttitudeSource::Compensated;
     else if (c.attitude == "raw") cfg.attitude = AttitudeSource::Raw;
-    else return "--attitude: expected compensated or raw, found '" + c.attitude + "'";
+    else
+      return "--attitude: expected compensated or raw, found '" + io::shown(c.attitude) + "'";
   }
   if (*c.o_record_error) {
     if (c.on_record_error == "continue") cfg.stop_on_record_error = false;
     else if (c.on_record_error == "stop") cfg.stop_on_record_error = true;
-    else return "--on-record-error: expected continue or stop, found '" + c.on_record_error + "'";
+    else
+      return "--on-record-error: expected continue or stop, found '" + io::shown(c.on_record_error) + "'";
   }
   if (!(err = apply_numbers(c, cfg)).empty()) return err;
   if (*c.o_rate) cfg.output_rate_given = true;
@@ -554,7 +563,7 @@ void print_web_summary(const WebStats& w, std::uint32_t published) {
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
 int start_and_run(const char* prog, const RunConfig& cfg) {
   auto fail = [prog](const std::string& m) {
-    std::fprintf(stderr, "%s: %s\n", prog, m.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(m).c_str());
     return 1;
   };
   std::string err;
@@ -562,7 +571,7 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   DeviceStack dev;
   if (!(err = open_device(cfg, dev)).empty()) {
     if (!dev.input_error) return fail(err);
-    std::fprintf(stderr, "%s: %s\n", prog, err.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 2;  // a usage / input-file error, as in `ahrs replay`
   }
   hal::OpenedSink sink;
@@ -632,7 +641,8 @@ int cmd_run(int argc, char** argv) {
   std::string calibration_note;
   if (err.empty()) err = load_run_calibration(cfg, calibration_note);
   if (!err.empty()) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+    std::fprintf(stderr, "%s: %s\n", argv[0],
+                 io::shown_message(err).c_str());  // bounded (a path from anywhere)
     return 2;
   }
   if (!cfg.quiet && !calibration_note.empty()) std::fprintf(stderr, "ahrs run: %s\n", calibration_note.c_str());

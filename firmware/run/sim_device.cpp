@@ -12,6 +12,7 @@
 
 #include "ahrs/drivers/synthetic_motion.hpp"
 #include "ahrs/firmware/io/recording_source.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 namespace ahrs::firmware::run {
 
@@ -50,7 +51,8 @@ std::string parse_numbers(const char* option, const std::string& text, std::arra
     v[i] = std::strtod(p, &end);
     const char want = i + 1 < N ? ',' : '\0';
     if (end == p || *end != want || !std::isfinite(v[i]))
-      return std::string(option) + " '" + text + "': expected " + std::to_string(N) + " finite numbers separated by commas";
+      return std::string(option) + " '" + io::shown(text) + "': expected " + std::to_string(N) +
+             " finite numbers separated by commas";
     p = end + 1;
   }
   out = v;
@@ -79,9 +81,10 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
   if (!a.gyro_bias.empty() && !(err = parse_numbers("--sim-gyro-bias", a.gyro_bias, e.gyro_bias_dps)).empty()) return err;
   const auto& s = e.soft_iron;
   const double det = s[0] * (s[4] * s[8] - s[5] * s[7]) - s[1] * (s[3] * s[8] - s[5] * s[6]) + s[2] * (s[3] * s[7] - s[4] * s[6]);
-  if (!(std::fabs(det) > 1e-6)) return "--sim-soft-iron '" + a.soft_iron + "': the matrix is singular";
+  if (!(std::fabs(det) > 1e-6))
+    return "--sim-soft-iron '" + io::shown(a.soft_iron) + "': the matrix is singular";
   for (const double k : e.acc_scale)
-    if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + a.acc_scale + "': a scale of 0";
+    if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + io::shown(a.acc_scale) + "': a scale of 0";
   e.gyro_bias_given = !a.gyro_bias.empty();
   e.any = !(a.hard_iron.empty() && a.soft_iron.empty() && a.acc_offset.empty() && a.acc_scale.empty() && a.gyro_bias.empty());
   out = e;
@@ -109,9 +112,10 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
       errno = 0;
       const char* digits = item.c_str() + colon + 1;
       n = std::strtoll(digits, &end, 10);
-      if (end == digits || *end != '\0' || n <= 0) return "--inject " + item + ": N must be a positive integer";
+      if (end == digits || *end != '\0' || n <= 0)
+        return "--inject " + io::shown(item) + ": N must be a positive integer";
       if (errno == ERANGE || n > static_cast<long long>(UINT32_MAX))
-        return "--inject " + item + ": N must be at most 4294967295";
+        return "--inject " + io::shown(item) + ": N must be at most 4294967295";
     }
     if (key == "drdy-miss" && n > 0) out.drdy.miss_every_nth = static_cast<std::uint32_t>(n);
     else if (key == "drdy-late" && n > 0) out.drdy.late_every_nth = static_cast<std::uint32_t>(n);
@@ -119,7 +123,7 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     else if (key == "stuck-data" && colon == std::string::npos) out.chip.stuck_data = true;
     else if (key == "mag-overflow" && colon == std::string::npos) out.chip.mag_overflow = true;
     else
-      return "--inject '" + item + "': " + usage;
+      return "--inject '" + io::shown(item) + "': " + usage;
   }
   return {};
 }

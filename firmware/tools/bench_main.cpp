@@ -57,7 +57,7 @@ int cmd_bench(int argc, char** argv) {
     params = io::default_params();
   } else if (!core::parse_estimator_kind(estimator, params.kind)) {
     std::fprintf(stderr, "%s: --estimator: unknown estimator '%s' (expected one of %s or default)\n", argv[0],
-                 estimator.c_str(), std::string(core::estimator_kind_names()).c_str());
+                 io::shown(estimator).c_str(), std::string(core::estimator_kind_names()).c_str());
     return 2;
   }
   if (samples < 0) {

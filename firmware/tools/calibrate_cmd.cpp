@@ -186,7 +186,7 @@ int capture_recording(const char* prog, const CalibrateOptions& o, Capture& c, s
   io::ReplayData d;
   std::string err;
   if (!io::read_replay_csv(o.from, d, err)) {
-    std::fprintf(stderr, "%s: %s\n", prog, err.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 2;
   }
   const double t0 = d.rows.empty() ? 0.0 : d.rows.front().t_s;
@@ -312,13 +312,14 @@ int capture_live(const char* prog, const CalibrateOptions& o, Capture& c, io::Ca
   const double duration_s = o.duration_s > 0.0 ? o.duration_s : o.sensor == "gyro" ? 10.0 : o.sensor == "accel" ? 90.0 : 60.0;
   run::RunConfig cfg;
   std::string err = capture_config(o, duration_s, cfg);
-  if (!err.empty()) return std::fprintf(stderr, "%s: %s\n", prog, err.c_str()), 2;
+  if (!err.empty()) return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), 2;
   if (!install_signals()) return std::fprintf(stderr, "%s: sigaction failed\n", prog), 1;
   run::DeviceStack dev;
   if (!(err = run::open_device(cfg, dev)).empty())
-    return std::fprintf(stderr, "%s: %s\n", prog, err.c_str()), dev.input_error ? 2 : 1;
+    return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), dev.input_error ? 2 : 1;
   run::Pipeline p(cfg.estimator);
-  if (!(err = run::build_pipeline(cfg, dev, p)).empty()) return std::fprintf(stderr, "%s: %s\n", prog, err.c_str()), 1;
+  if (!(err = run::build_pipeline(cfg, dev, p)).empty())
+    return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), 1;
   std::fprintf(stderr, "ahrs calibrate %s on %s, %.0f s at %g Hz.\n%s\n", o.sensor.c_str(), dev.description.c_str(),
                duration_s, dev.sample_rate_hz, prompt(o.sensor));
   if (!wait_for_enter(cfg)) return std::fprintf(stderr, "\n%s: cancelled: nothing written\n", prog), kExitInterrupted;
@@ -359,7 +360,10 @@ void add_options(CLI::App& app, CalibrateOptions& o) {
   app.add_flag("--realtime", o.realtime, "--device sim-*: pace by the sample timestamps instead of as fast as possible");
   app.add_option("--synthetic-rest", o.synthetic_rest_s, "--device sim-*:synthetic: rest this many seconds before moving")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--seed", o.seed, "--device sim-*:synthetic: seed of the synthetic motion (default 1)");
+  app.add_option(
+         "--seed", o.seed,
+         "--device sim-*:synthetic: seed of the synthetic motion, a decimal integer 0 to 2^64-1 (default 1)")
+      ->transform(kUnsignedDecimal);
   run::add_sim_error_options(app, o.sim);
 }
 
@@ -392,7 +396,7 @@ int cmd_calibrate(int argc, char** argv) {
   if (o.device.empty()) file.bus = bus;
   file.date = utc_now();
   if (!io::save_calibration_file(o.out, file, err)) {
-    std::fprintf(stderr, "%s: %s\n", prog, err.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 1;
   }
   std::printf("written: [%s] in %s\n", o.sensor.c_str(), o.out.c_str());

@@ -123,13 +123,15 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
                  "python3-matplotlib) and plot_attitude.py from /usr/share/ahrs or the source tree");
   app.add_flag("--markdown", o.markdown, "print Markdown tables (for the README) instead of the text tables");
   app.add_flag("--json", o.json, "print a JSON summary to stdout instead of the tables");
-  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)");
-  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)");
+  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)")
+      ->transform(kUnsignedDecimal);
+  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)")
+      ->transform(kUnsignedDecimal);
   app.add_flag("--quiet,-q", o.quiet, "no progress on stderr");
 }
 
 int fail(const char* prog, const std::string& error, int code) {
-  std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+  std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
   return code;
 }
 

@@ -18,6 +18,7 @@
 
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 #ifndef AHRS_SOURCE_SCRIPTS_DIR
 #define AHRS_SOURCE_SCRIPTS_DIR ""
@@ -289,15 +290,16 @@ bool ends_with_ci(const std::string& s, const char* suffix) {
 
 std::string writable_folder(const fs::path& dir) {
   std::error_code ec;
-  if (!fs::exists(dir, ec)) return "folder '" + dir.string() + "' does not exist";
-  if (!fs::is_directory(dir, ec)) return "'" + dir.string() + "' is not a folder";
-  if (::access(dir.c_str(), W_OK | X_OK) != 0) return "folder '" + dir.string() + "' is not writable: " + std::strerror(errno);
+  if (!fs::exists(dir, ec)) return "folder '" + io::shown(dir.string()) + "' does not exist";
+  if (!fs::is_directory(dir, ec)) return "'" + io::shown(dir.string()) + "' is not a folder";
+  if (::access(dir.c_str(), W_OK | X_OK) != 0)
+    return "folder '" + io::shown(dir.string()) + "' is not writable: " + std::strerror(errno);
   return {};
 }
 }  // namespace
 
 std::string check_plot_file(const std::string& path) {
-  const std::string what = "--plot '" + path + "': ";
+  const std::string what = "--plot '" + io::shown(path) + "': ";
   if (!ends_with_ci(path, ".png") && !ends_with_ci(path, ".svg"))
     return what + "expected a file name ending in .png or .svg";
   std::error_code ec;
@@ -308,7 +310,7 @@ std::string check_plot_file(const std::string& path) {
 }
 
 std::string prepare_plot_dir(const std::string& dir) {
-  const std::string what = "--plots '" + dir + "': ";
+  const std::string what = "--plots '" + io::shown(dir) + "': ";
   std::error_code ec;
   if (dir.empty()) return "--plots: expected a folder";
   if (fs::exists(dir, ec)) {

@@ -1,10 +1,11 @@
 // ahrs replay FILE [--estimator ekf|ekf+comp] [--params FILE] [--out EST.csv] [--json] ...
 #include <CLI/CLI.hpp>
 
-#include "ahrs/firmware/cli_error.hpp"
+#include <unistd.h>
 #include <cstdio>
 #include <string>
-#include <unistd.h>
+#include "ahrs/firmware/cli_error.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/firmware/commands.hpp"
@@ -31,11 +32,12 @@ bool resolve_params(const std::string& params_path, const std::string& estimator
     source = params_path;
   }
   if (!estimator.empty() && !core::parse_estimator_kind(estimator, p.kind)) {
-    error = "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + estimator + "'";
+    error = "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+            io::shown(estimator) + "'";
     return false;
   }
   if (!regulator.empty() && !io::parse_regulator(regulator, p.comp.regulator)) {
-    error = "--regulator: expected fixed|running|offline, found '" + regulator + "'";
+    error = "--regulator: expected fixed|running|offline, found '" + io::shown(regulator) + "'";
     return false;
   }
   return true;
@@ -111,7 +113,8 @@ void add_replay_options(CLI::App& app, ReplayOptions& o, const core::EstimatorPa
                  "plot_attitude.py from /usr/share/ahrs or the source tree; AHRS_PYTHON / AHRS_PLOT_SCRIPT name "
                  "others)");
   app.add_flag("--json", o.json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
-  app.add_option("--max-samples", o.max_samples, "replay only the first N rows (0 = all)");
+  app.add_option("--max-samples", o.max_samples, "replay only the first N rows (0 = all)")
+      ->transform(kUnsignedDecimal);
   app.add_option("--regulator", o.regulator,
                  "override the compensator regulator: fixed (eps from the params) | running (causal mean) | "
                  "offline (Eq. 28 whole-record mean, two passes: loads the whole file into memory)");
@@ -127,7 +130,7 @@ int read_recording(const char* prog, const ReplayOptions& o, io::ReplayData& dat
   if (!o.quiet) std::fprintf(stderr, "reading %s ...\n", o.file.c_str());
   std::string error;
   if (!io::read_replay_csv(o.file, data, error, ro)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 2;
   }
   if (!o.quiet)
@@ -141,7 +144,7 @@ int open_estimates(const char* prog, const ReplayOptions& o, const core::Estimat
   if (o.out_path.empty()) return 0;
   std::string error;
   if (!writer.open(o.out_path, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   if (!writer.standard_metadata(p, o.file.c_str()) || !writer.metadata("params", source.c_str())) {
@@ -206,7 +209,7 @@ int plot_begin(const char* prog, const ReplayOptions& o, const core::EstimatorPa
                const io::ReplayInfo& info, ReplayPlot& pl, tools::RunOptions& opt) {
   std::string error;
   if (!pl.tmp.create(error) || !pl.writer.open(pl.data_path = pl.tmp.path() + "/plot.csv", error)) {
-    std::fprintf(stderr, "%s: --plot: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: --plot: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   pl.comp = p.kind == core::EstimatorKind::EkfComp;
@@ -236,7 +239,7 @@ int plot_end(const char* prog, const ReplayOptions& o, ReplayPlot& pl, const too
   if (pl.comp) pl.writer.metadata("rmse_comp", tools::rmse_metadata(r.comp));
   std::string error;
   if (!pl.writer.close(error) || !pl.script.run({"recording", "--data", pl.data_path, "--out", o.plot_path}, error)) {
-    std::fprintf(stderr, "%s: --plot: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: --plot: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   if (!o.quiet) std::fprintf(stderr, "plot: %s (drawn by %s)\n", o.plot_path.c_str(), pl.script.script().c_str());
@@ -247,12 +250,12 @@ int plot_end(const char* prog, const ReplayOptions& o, ReplayPlot& pl, const too
 int plot_prepare(const char* prog, const ReplayOptions& o, ReplayPlot& pl) {
   if (o.plot_path.empty()) return 0;
   if (const std::string e = tools::check_plot_file(o.plot_path); !e.empty()) {
-    std::fprintf(stderr, "%s: %s\n", prog, e.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(e).c_str());
     return 2;
   }
   std::string error;
   if (!pl.script.find(error)) {
-    std::fprintf(stderr, "%s: --plot: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: --plot: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   return 0;
@@ -324,7 +327,7 @@ int replay_loaded(const char* prog, const ReplayOptions& o, const core::Estimato
   tools::RunResult r;
   std::string error;
   if (!tools::run_estimator(data, p, opt, r, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   if (!writer.close()) {
@@ -347,7 +350,7 @@ int replay_streamed(const char* prog, const ReplayOptions& o, const core::Estima
   std::string error;
   bool hold = false;
   if (!stream.open(o.file, error, ro) || !io::recording_mag_hold(stream.info(), hold, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 2;
   }
   io::EstimateCsvWriter writer;
@@ -363,7 +366,7 @@ int replay_streamed(const char* prog, const ReplayOptions& o, const core::Estima
   while ((n = stream.next(row)) == io::ReplayStream::Next::Row) {
     if (!runner.step(row, error)) {
       (void)writer.close();
-      std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+      std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
       return 1;
     }
     progress.update(false);
@@ -383,7 +386,7 @@ int replay_streamed(const char* prog, const ReplayOptions& o, const core::Estima
   }
   tools::RunResult r;
   if (!runner.finish(o.file, r, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 1;
   }
   if (o.json) print_json(o, stream.info(), r, source);
@@ -413,17 +416,17 @@ int cmd_replay(int argc, char** argv) {
                                                       {"--calibration", o.calibration_path, false},
                                                       {"--out", o.out_path, true}, {"--plot", o.plot_path, true}});
       !e.empty()) {
-    std::fprintf(stderr, "%s: %s\n", prog, e.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(e).c_str());
     return 2;
   }
   core::EstimatorParams p;
   std::string source, error;
   if (!tools::resolve_params(o.params_path, o.estimator, o.regulator, p, source, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 2;
   }
   if (!tools::load_calibration_option(o.calibration_path, o.calibration, o.calibration_note, error)) {
-    std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
     return 2;
   }
   if (o.no_bias_learning) {

@@ -233,13 +233,15 @@ void add_tune_options(CLI::App& app, TuneOptions& o) {
                  "on a board: the simulated chip's int16 samples, the AK8963 at 100 Hz held; scripts/register-path-set "
                  "writes them); the search minimises the mean over both, and leave-one-file-out leaves both out and "
                  "reports both");
-  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)");
-  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)");
+  app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)")
+      ->transform(kUnsignedDecimal);
+  app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)")
+      ->transform(kUnsignedDecimal);
   app.add_flag("--quiet,-q", o.quiet, "no progress on stderr");
 }
 
 int fail(const char* prog, const std::string& error, int code) {
-  std::fprintf(stderr, "%s: %s\n", prog, error.c_str());
+  std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(error).c_str());
   return code;
 }
 
@@ -259,7 +261,8 @@ int check_search_options(const char* prog, const TuneOptions& o) {
       bool known = false;
       for (const auto& f : core::kRobustFloatFields) known = known || k == f.key;
       if (!known) {
-        std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", prog, k.c_str());
+        std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", prog,
+                     io::shown(k).c_str());
         return 2;
       }
       g_robust_search.push_back(k);
@@ -289,7 +292,7 @@ int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorPara
   if (!resolve_params(o.params_path, "", "", base, source, error)) return fail(prog, error, 2);
   if (!core::parse_estimator_kind(o.estimator, out_kind)) {
     std::fprintf(stderr, "%s: --estimator: expected %s, found '%s'\n", prog,
-                 std::string(core::estimator_kind_names()).c_str(), o.estimator.c_str());
+                 std::string(core::estimator_kind_names()).c_str(), io::shown(o.estimator).c_str());
     return 2;
   }
   if (!expand_inputs(o.inputs, files, error)) return fail(prog, error, 2);
@@ -305,8 +308,9 @@ int load_tune_inputs(const char* prog, const TuneOptions& o, core::EstimatorPara
     const std::filesystem::path t = std::filesystem::path(o.register_path) / std::filesystem::path(f).filename();
     std::error_code ec;
     if (!std::filesystem::is_regular_file(t, ec)) {
-      std::fprintf(stderr, "%s: --register-path: no twin %s of %s (scripts/register-path-set %s writes them)\n", prog,
-                   t.string().c_str(), f.c_str(), o.register_path.c_str());
+      std::fprintf(stderr,
+                   "%s: --register-path: no twin %s of %s (scripts/register-path-set %s writes them)\n", prog,
+                   io::shown(t.string()).c_str(), f.c_str(), io::shown(o.register_path).c_str());
       return 2;
     }
     twins.push_back(t.string());

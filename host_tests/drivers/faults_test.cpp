@@ -241,6 +241,29 @@ TEST(Faults, MissingAndLateDataReady) {
   EXPECT_EQ(ok, 600);
 }
 
+// Issue #20: with every edge lost (drdy-miss:1) a wait used to run through the whole source and
+// return Disconnected ("end of the source"); it ends after its timeout of chip time, as when the pin
+// does not move, so the loop's data-ready timeout fires.
+TEST(Faults, EveryDataReadyEdgeLostEndsTheWaitInATimeout) {
+  Rig r(Path::I2cMaster);
+  ASSERT_EQ(r.drv.start(), Status::Ok);
+  warm_up(r);
+  r.dr.faults().miss_every_nth = 1;
+  for (int k = 0; k < 3; ++k) {
+    const std::int64_t t0 = r.clock.now_ns();
+    const std::uint32_t lost0 = r.dr.injected_missed();
+    hal::DataReadyEvent ev;
+    ASSERT_EQ(r.dr.wait(20'000'000, ev), Status::Timeout)
+        << "wait " << k << ": " << r.dr.last_error().message;
+    const std::int64_t waited = r.clock.now_ns() - t0;
+    EXPECT_GT(waited, 20'000'000) << "wait " << k;
+    EXPECT_LE(waited, 35'000'000) << "wait " << k << ": two sample periods past the timeout at most";
+    EXPECT_GE(r.dr.injected_missed() - lost0, 5u) << "the edges of 20 ms at 200 Hz were lost";
+    EXPECT_LE(r.dr.injected_missed() - lost0, 7u);
+  }
+  EXPECT_EQ(r.dr.missed_in_timeouts(), r.dr.injected_missed()) << "each lost edge is counted in the timeouts";
+}
+
 TEST(Faults, MagNackCountedThenRecovered) {
   for (Path p : {Path::SpiMaster, Path::I2cBypass}) {
     SCOPED_TRACE(test::path_name(p));

@@ -36,6 +36,13 @@ if(NOT CMAKE_CROSSCOMPILING)
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
     set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
+  # the command line as a hostile user types it (issue #20): 100 kB option values echoed cut, unsigned
+  # options refused when negative, every data-ready edge lost ends the run as documented
+  foreach(mode long-values seed drdy-miss)
+    add_test(NAME firmware.cli.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_values_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/cli_${mode})
+    set_tests_properties(firmware.cli.${mode} PROPERTIES LABELS firmware TIMEOUT 180)
+  endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad

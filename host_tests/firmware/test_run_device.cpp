@@ -126,6 +126,37 @@ TEST(RunDeviceFaults, InjectedDataReadyMissesAndLateEventsAreCountedExactly) {
   EXPECT_EQ(dev.imu->health().data_ready_missed, s.missed_events) << "the driver saw the same misses";
 }
 
+// Issue #20: `--inject drdy-miss:1` (every edge lost) ended with "end of the source" and exit 0; the
+// README documents a data-ready line without edges as FAILED data-ready, the device answering reads.
+TEST(RunDeviceFaults, EveryDataReadyEdgeLostEndsTheRunWithTheDataReadyFailure) {
+  for (const char* device : {"sim-spi:synthetic", "sim-i2c:synthetic"}) {
+    RunConfig cfg;
+    ASSERT_EQ(parse_device(device, cfg.device), "");
+    cfg.protocols.names = {"text"};
+    cfg.duration_s = 10.0;
+    cfg.inject = "drdy-miss:1";
+    DeviceStack dev;
+    ASSERT_EQ(open_device(cfg, dev), "");
+    core::AnyEstimator estimator(cfg.estimator);
+    LoopOptions lo = options_for(cfg, dev);
+    RunLoop loop(lo, *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+    use_protocols(loop, cfg);
+    LoopSignals sig;
+    loop.run(sig);
+    const LoopStats& s = loop.stats();
+    EXPECT_TRUE(s.failed) << device;
+    EXPECT_FALSE(s.source_finished) << device;
+    EXPECT_EQ(s.events, 0u) << device;
+    EXPECT_GE(s.timeouts, lo.max_consecutive_timeouts) << device;
+    const std::string f = s.failure;
+    EXPECT_EQ(f.rfind("data-ready: no data-ready event for ", 0), 0u) << device << ": " << f;
+    EXPECT_NE(f.find("; the device answers reads: the data-ready line gives no edges"), std::string::npos)
+        << device << ": " << f;
+    EXPECT_LE(dev.sim->counters().samples, 3u * 200u)
+        << device << ": stopped after the 2 s budget, not at the end";
+  }
+}
+
 TEST(RunDeviceFaults, BadDeviceSpecsFailWithAMessage) {
   RunConfig cfg;
   ASSERT_EQ(parse_device("sim-spi:/nonexistent/rec.csv.gz", cfg.device), "");

@@ -75,9 +75,12 @@ TEST(Shown, ShortValuesAsTheyAreLongOnesCutWithTheirLength) {
             "--seed: Value " + kBigShown + " could not be converted");
   std::string words;
   for (int i = 0; i < 10000; ++i) words += "word ";
+  for (int i = 0; i < 10000; ++i) words += "word ";
   const std::string m = io::shown_message(words);
-  EXPECT_LT(m.size(), 4200u);
-  EXPECT_NE(m.find("... (50000 bytes)"), std::string::npos) << m.substr(m.size() - 40);
+  EXPECT_LT(m.size(), 8300u);
+  EXPECT_NE(m.find("... (100000 bytes)"), std::string::npos) << m.substr(m.size() - 40);
+  const std::string path = "/" + std::string(200, 'p') + "/rec.csv: cannot open";
+  EXPECT_EQ(io::shown_message(path), path) << "a long path is no huge value";
 }
 
 // Each string the run config echoes, 10 MB long: the message shows 80 bytes and the length.

@@ -221,8 +221,11 @@ class SimMpu9250 {
 // already past (the caller was busy, e.g. reconfiguring) are advanced through and reported in
 // ev.missed. At the end of the source: Status::Disconnected with last_error() saying so.
 // No event is delivered while INT_ENABLE.RAW_RDY_EN = 0, the chip sleeps, or (LATCH_INT_EN = 1)
-// the previous RAW_DATA_RDY_INT was never cleared (the pin does not move): the chip keeps sampling for timeout_ns of its time (at least one sample), then Timeout.
-// A chip that reset has RAW_RDY_EN = 0: call Mpu9250::read() on Timeout too, so it can recover.
+// the previous RAW_DATA_RDY_INT was never cleared (the pin does not move): the chip keeps sampling for
+// timeout_ns of its time (at least one sample), then Timeout. The same when the edges are lost
+// (SimDataReadyFaults::miss_every_nth): a wait whose lost edges span more than timeout_ns of chip time ends
+// in Timeout (an edge after a lost one is delivered). A chip that reset has RAW_RDY_EN = 0: call
+// Mpu9250::read() on Timeout too, so it can recover.
 struct SimDataReadyFaults {
   std::uint32_t miss_every_nth = 0;  // every Nth event is lost (the chip still samples)
   std::uint32_t late_every_nth = 0;  // every Nth event arrives late

@@ -18,9 +18,12 @@ inline constexpr std::size_t kShownMaxBytes = 80;
 // as \xNN (\t, \n, \r as such); other bytes are kept.
 [[nodiscard]] std::string shown(std::string_view v);
 
-// A whole message from elsewhere (CLI11's, toml++'s) bounded the same way: every run of
-// non-blank characters longer than kShownMaxBytes goes through shown(), and the result is cut at
-// 4096 bytes ("... (N bytes)").
+// A whole message from elsewhere (CLI11's, toml++'s, or one a command is about to print) bounded:
+// every run of non-blank characters longer than kShownMaxWordBytes (longer than any path: PATH_MAX
+// is 4096) goes through shown(), control characters are escaped, and the result is cut at
+// kShownMaxMessageBytes ("... (N bytes)").
+inline constexpr std::size_t kShownMaxWordBytes = 4096;
+inline constexpr std::size_t kShownMaxMessageBytes = 8192;
 [[nodiscard]] std::string shown_message(std::string_view msg);
 
 }  // namespace ahrs::firmware::io
