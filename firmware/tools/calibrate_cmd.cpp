@@ -129,12 +129,14 @@ class Capture {
 
 int fit_gyro(const Capture& c, io::CalibrationFile& out) {
   const core::GyroBiasFit f = c.rest().fit();
-  std::printf("gyro: %zu samples, bias %.5f %.5f %.5f rad/s (%.3f %.3f %.3f deg/s), std %.5f rad/s, |acc| %.3f\n",
-              f.n, static_cast<double>(f.bias_rads[0]), static_cast<double>(f.bias_rads[1]),
-              static_cast<double>(f.bias_rads[2]), static_cast<double>(f.bias_rads[0]) * 57.2957795,
-              static_cast<double>(f.bias_rads[1]) * 57.2957795, static_cast<double>(f.bias_rads[2]) * 57.2957795,
-              f.gyr_std_rads, f.acc_norm_ms2);
-  if (!f.ok) return std::fprintf(stderr, "ahrs calibrate gyro: refused: %s\n", f.reason.c_str()), 1;
+  if (!f.ok)
+    return std::fprintf(stderr, "ahrs calibrate gyro: refused: %s\n", f.reason.c_str()), 1;  // nothing fitted
+  std::printf(
+      "gyro: %zu samples, bias %.5f %.5f %.5f rad/s (%.3f %.3f %.3f deg/s), std %.5f rad/s, |acc| %.3f\n",
+      f.n, static_cast<double>(f.bias_rads[0]), static_cast<double>(f.bias_rads[1]),
+      static_cast<double>(f.bias_rads[2]), static_cast<double>(f.bias_rads[0]) * 57.2957795,
+      static_cast<double>(f.bias_rads[1]) * 57.2957795, static_cast<double>(f.bias_rads[2]) * 57.2957795,
+      f.gyr_std_rads, f.acc_norm_ms2);
   out.has_gyro = true;
   out.cal.gyro_bias_rads = f.bias_rads;
   out.gyro_std_rads = f.gyr_std_rads;
@@ -145,8 +147,10 @@ int fit_gyro(const Capture& c, io::CalibrationFile& out) {
 int fit_accel(Capture& c, io::CalibrationFile& out) {
   (void)c.poses().finish();
   const core::EllipsoidFit f = core::fit_accelerometer(c.poses().poses());
+  if (!f.ok)
+    return std::fprintf(stderr, "ahrs calibrate accel: refused: %s\n", f.reason.c_str()),
+           1;  // nothing fitted
   print_fit("accel", f, "m/s^2");
-  if (!f.ok) return std::fprintf(stderr, "ahrs calibrate accel: refused: %s\n", f.reason.c_str()), 1;
   out.has_accel = true;
   out.cal.acc_offset_ms2 = f.offset;
   out.cal.acc_matrix = f.matrix;
@@ -159,8 +163,9 @@ int fit_mag(const CalibrateOptions& o, const Capture& c, io::CalibrationFile& ou
   core::MagFitOptions mo;
   mo.min_coverage = o.min_coverage;
   const core::EllipsoidFit f = core::fit_magnetometer(c.mag(), mo);
+  if (!f.ok)
+    return std::fprintf(stderr, "ahrs calibrate mag: refused: %s\n", f.reason.c_str()), 1;  // nothing fitted
   print_fit("mag", f, "uT");
-  if (!f.ok) return std::fprintf(stderr, "ahrs calibrate mag: refused: %s\n", f.reason.c_str()), 1;
   if (f.radius < 25.0 || f.radius > 65.0)
     std::fprintf(stderr, "ahrs calibrate mag: note: the field after the fit is %.1f uT; the earth's is 25-65 uT "
                  "(a magnet or steel nearby?)\n", f.radius);
@@ -254,9 +259,12 @@ class LiveCapture final : public run::SampleObserver {
     std::fprintf(stderr, "%s  %5.1f / %.0f s: ", tty_ ? "\r\033[K" : "", t, duration_s_);
     if (c_.sensor() == "gyro") {
       const core::GyroBiasFit f = c_.rest().fit();
-      std::fprintf(stderr, "%zu samples, gyro std %.4f rad/s (still below %.3f), bias so far %.3f %.3f %.3f deg/s",
-                   f.n, f.gyr_std_rads, core::RestFitOptions{}.max_gyr_std_rads,
-                   static_cast<double>(f.bias_rads[0]) * 57.2957795, static_cast<double>(f.bias_rads[1]) * 57.2957795,
+      const double limit = core::RestFitOptions{}.max_gyr_std_rads;
+      std::fprintf(stderr, "%zu samples, gyro std %.4f rad/s (%s %.3f%s), bias so far %.3f %.3f %.3f deg/s",
+                   f.n, f.gyr_std_rads, f.gyr_std_rads <= limit ? "within the limit" : "above the limit",
+                   limit, f.gyr_std_rads <= limit ? "" : ": it moves, the fit would be refused",
+                   static_cast<double>(f.bias_rads[0]) * 57.2957795,
+                   static_cast<double>(f.bias_rads[1]) * 57.2957795,
                    static_cast<double>(f.bias_rads[2]) * 57.2957795);
     } else if (c_.sensor() == "accel") {
       std::fprintf(stderr, "%zu distinct poses held (6 needed, 12 for the cross-axis terms)", c_.poses().poses().size());

@@ -122,7 +122,11 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
                  "RMSE per file beside the anchors of ANCHORS.md); python3 with matplotlib (Debian's "
                  "python3-matplotlib) and plot_attitude.py from /usr/share/ahrs or the source tree");
   app.add_flag("--markdown", o.markdown, "print Markdown tables (for the README) instead of the text tables");
-  app.add_flag("--json", o.json, "print a JSON summary to stdout instead of the tables");
+  app.add_flag(
+      "--json", o.json,
+      "print a JSON summary to stdout instead of the tables: \"estimator\" (the one that ran), per file and "
+      "the mean \"raw\" (the estimator's attitude) and, with ekf+comp, \"in_sample\" and "
+      "\"cross_validated\" (after the compensator)");
   app.add_option("--threads", o.threads, "worker threads over files (0 = all cores)")
       ->transform(kUnsignedDecimal);
   app.add_option("--max-samples", o.max_samples, "use only the first N rows of each file (0 = all)")
@@ -214,13 +218,13 @@ void print_json(const EvalReport& r) {
                   (r.calibration.empty() ? std::string("null") : json_string(r.calibration)) + ",\"files\":[";
   for (std::size_t i = 0; i < r.ev.size(); ++i) {
     const auto& f = r.ev[i];
-    s += std::string(i ? "," : "") + "{\"trial\":" + json_string(f.trial) + ",\"n\":" + std::to_string(f.ekf.raw.broad().n) +
-         ",\"ekf\":" + jrow(row(f.ekf.raw));
+    s += std::string(i ? "," : "") + "{\"trial\":" + json_string(f.trial) +
+         ",\"n\":" + std::to_string(f.ekf.raw.broad().n) + ",\"raw\":" + jrow(row(f.ekf.raw));
     if (r.comp) s += ",\"in_sample\":" + jrow(row(f.in_sample.comp));
     if (r.cv) s += ",\"cross_validated\":" + jrow(row(f.cv.comp));
     s += "}";
   }
-  s += "],\"mean\":{\"ekf\":" + jrow(r.m0);
+  s += "],\"mean\":{\"raw\":" + jrow(r.m0);
   if (r.comp) s += ",\"in_sample\":" + jrow(r.m1);
   if (r.cv) s += ",\"cross_validated\":" + jrow(r.m2);
   s += "}}\n";
@@ -259,7 +263,8 @@ void print_markdown(const EvalReport& r) {
 }
 
 void print_text(const EvalReport& r) {
-  std::printf("EKF parameters: %s; compensator regulator: %s\n", r.source.c_str(), r.comp ? r.reg : "(none)");
+  std::printf("estimator: %s, parameters: %s; compensator regulator: %s\n", r.estimator.c_str(),
+              r.source.c_str(), r.comp ? r.reg : "(none)");
   if (!r.calibration_note.empty()) std::printf("%s\n", r.calibration_note.c_str());
   std::printf("  %-22s %7s %7s %7s   %7s %7s %7s\n", "RMSE [deg]", "total", "heading", "incl.", "roll", "pitch", "yaw");
   for (const auto& f : r.ev) {
@@ -310,7 +315,7 @@ int evaluate_and_print(const char* prog, const EvalOptions& o, const std::vector
   r.cv = r.comp && r.ev.size() >= 2;
   r.placebo = so.placebo;
   r.source = source;
-  r.estimator = o.estimator;
+  r.estimator = std::string(core::to_string(base.kind));  // what ran (--estimator, else the params file's)
   r.calibration = o.calibration_path;
   r.calibration_note = o.calibration_note;
   r.reg = io::to_string(base.comp.regulator);

@@ -112,7 +112,11 @@ void add_replay_options(CLI::App& app, ReplayOptions& o, const core::EstimatorPa
                  "compensator with ekf+comp (python3 with matplotlib: Debian's python3-matplotlib; the script "
                  "plot_attitude.py from /usr/share/ahrs or the source tree; AHRS_PYTHON / AHRS_PLOT_SCRIPT name "
                  "others)");
-  app.add_flag("--json", o.json, "print a machine-readable summary (JSON) to stdout instead of the text summary");
+  app.add_flag(
+      "--json", o.json,
+      "print a machine-readable summary (JSON) to stdout instead of the text summary; its metrics: "
+      "broad_raw / euler_raw (the estimator's attitude) and, with ekf+comp, broad_comp / euler_comp (after "
+      "the compensator)");
   app.add_option("--max-samples", o.max_samples, "replay only the first N rows (0 = all)")
       ->transform(kUnsignedDecimal);
   app.add_option("--regulator", o.regulator,

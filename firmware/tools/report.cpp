@@ -48,8 +48,11 @@ std::string euler_json(const core::EulerRmse& e) {
 }  // namespace
 
 std::string metrics_json(const RunResult& r) {
-  return "{\"broad_ekf\":" + broad_json(r.raw.broad()) + ",\"broad_comp\":" + broad_json(r.comp.broad()) +
-         ",\"euler_ekf\":" + euler_json(r.raw.euler()) + ",\"euler_comp\":" + euler_json(r.comp.euler()) + "}";
+  std::string s =
+      "{\"broad_raw\":" + broad_json(r.raw.broad()) + ",\"euler_raw\":" + euler_json(r.raw.euler());
+  if (r.params.kind == core::EstimatorKind::EkfComp)
+    s += ",\"broad_comp\":" + broad_json(r.comp.broad()) + ",\"euler_comp\":" + euler_json(r.comp.euler());
+  return s + "}";
 }
 
 }  // namespace ahrs::firmware::tools

@@ -43,6 +43,15 @@ if(NOT CMAKE_CROSSCOMPILING)
     set_tests_properties(tools.calibration_cli.${mode} PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 300)
   endforeach()
 endif()
+# what eval / replay / calibrate call their results (labels_test.sh: each mode's checks)
+if(NOT CMAKE_CROSSCOMPILING)
+  foreach(mode json calibrate)
+    add_test(NAME tools.labels.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/labels_test.sh ${mode} $<TARGET_FILE:ahrs>
+              ${CMAKE_CURRENT_BINARY_DIR}/work/labels_${mode} ${AHRS_BROAD_DIR})
+    set_tests_properties(tools.labels.${mode} PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 300)
+  endforeach()
+endif()
 # The figures (ahrs replay --plot, ahrs eval --plots; scripts/plot_attitude.py with Debian's
 # python3-matplotlib, which scripts/lib/common.sh installs): the program and the script together.
 if(NOT CMAKE_CROSSCOMPILING)

@@ -125,14 +125,19 @@ void check_golden(const std::string& params_file, const std::string& golden, std
   std::stringstream js;
   js << js_in.rdbuf();
   const auto b0 = r.raw.broad(), b1 = r.comp.broad();
-  EXPECT_NEAR(b0.total_deg, json_number(js.str(), "broad_ekf", "total_deg"), 1e-4);
-  EXPECT_NEAR(b0.heading_deg, json_number(js.str(), "broad_ekf", "heading_deg"), 1e-4);
-  EXPECT_NEAR(b0.inclination_deg, json_number(js.str(), "broad_ekf", "inclination_deg"), 1e-4);
-  EXPECT_NEAR(b1.total_deg, json_number(js.str(), "broad_comp", "total_deg"), 1e-4);
+  EXPECT_NEAR(b0.total_deg, json_number(js.str(), "broad_raw", "total_deg"), 1e-4);
+  EXPECT_NEAR(b0.heading_deg, json_number(js.str(), "broad_raw", "heading_deg"), 1e-4);
+  EXPECT_NEAR(b0.inclination_deg, json_number(js.str(), "broad_raw", "inclination_deg"), 1e-4);
   const auto e0 = r.raw.euler(), e1 = r.comp.euler();
-  EXPECT_NEAR(e0.rpy_deg[2], json_number(js.str(), "euler_ekf", "yaw_deg"), 1e-4);
-  EXPECT_NEAR(e1.rpy_deg[0], json_number(js.str(), "euler_comp", "roll_deg"), 1e-4);
-  EXPECT_EQ(static_cast<double>(b0.n), json_number(js.str(), "broad_ekf", "n"));
+  EXPECT_NEAR(e0.rpy_deg[2], json_number(js.str(), "euler_raw", "yaw_deg"), 1e-4);
+  EXPECT_EQ(static_cast<double>(b0.n), json_number(js.str(), "broad_raw", "n"));
+  // after the compensator: only for an estimator that has one (the robust golden has no *_comp)
+  const bool comp = p.kind == ahrs::core::EstimatorKind::EkfComp;
+  EXPECT_EQ(js.str().find("\"broad_comp\":") != std::string::npos, comp) << golden;
+  if (comp) {
+    EXPECT_NEAR(b1.total_deg, json_number(js.str(), "broad_comp", "total_deg"), 1e-4);
+    EXPECT_NEAR(e1.rpy_deg[0], json_number(js.str(), "euler_comp", "roll_deg"), 1e-4);
+  }
 }
 
 }  // namespace

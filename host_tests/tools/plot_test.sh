@@ -57,7 +57,7 @@ replay)
     'EKF (before the compensator)' 'after the compensator' 'id="ref-roll"' 'id="ekf-yaw"' 'id="comp-pitch"' \
     'id="ekf-err-roll"' 'id="comp-err-yaw"' 'id="comp-total-err"' 'id="ekf-incl-err"'
   # the legend carries the replay's own RMSE (before and after the compensator)
-  raw=$(json_total out.json broad_ekf) comp=$(json_total out.json broad_comp) || fail "no metrics in the JSON: $(cat out.json)"
+  raw=$(json_total out.json broad_raw) comp=$(json_total out.json broad_comp) || fail "no metrics in the JSON: $(cat out.json)"
   has c.svg "EKF (before the compensator): RMSE total ${raw}°" "after the compensator (gains of the params): RMSE total ${comp}°"
   [ "$(grep -c '<path' c.svg)" -ge 40 ] || fail "c.svg has only $(grep -c '<path' c.svg) paths"
   echo "OK: r.png $(stat -c %s r.png) bytes, c.svg $(stat -c %s c.svg) bytes (EKF ${raw}°, compensated ${comp}°)"

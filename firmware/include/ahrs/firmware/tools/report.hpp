@@ -13,7 +13,8 @@ namespace ahrs::firmware::tools {
 std::string json_string(const std::string& s);
 // "1.234" or "nan".
 std::string fmt(double v, int decimals = 3);
-// JSON object with the metrics of one run ("broad_ekf", "broad_comp", "euler_ekf", "euler_comp").
+// JSON object with the metrics of one run: "broad_raw", "euler_raw" (the estimator's attitude, as
+// `ahrs run --attitude raw`), and with ekf+comp "broad_comp", "euler_comp" (after the compensator).
 std::string metrics_json(const RunResult& r);
 
 }  // namespace ahrs::firmware::tools
