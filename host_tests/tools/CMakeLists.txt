@@ -52,6 +52,14 @@ if(NOT CMAKE_CROSSCOMPILING)
     set_tests_properties(tools.labels.${mode} PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 300)
   endforeach()
 endif()
+# the README's examples a reader copies (the text line, the options of its commands, the telemetry
+# sizes and what 115200 baud carries) against the program
+if(NOT CMAKE_CROSSCOMPILING)
+  add_test(NAME tools.readme_examples
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/readme_examples_test.sh $<TARGET_FILE:ahrs> ${CMAKE_SOURCE_DIR}/README.md
+            ${CMAKE_CURRENT_BINARY_DIR}/work/readme_examples)
+  set_tests_properties(tools.readme_examples PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 120)
+endif()
 # The figures (ahrs replay --plot, ahrs eval --plots; scripts/plot_attitude.py with Debian's
 # python3-matplotlib, which scripts/lib/common.sh installs): the program and the script together.
 if(NOT CMAKE_CROSSCOMPILING)
