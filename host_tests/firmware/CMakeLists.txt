@@ -1,7 +1,7 @@
 # tests of firmware/run (the `ahrs run` program: encoders, config, loop, interop)
 ahrs_add_test(firmware_run_unit_tests
   SOURCES test_telemetry.cpp test_config.cpp test_loop.cpp test_run_device.cpp
-          test_sim_device.cpp
+          test_sim_device.cpp test_user_values.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)
 
@@ -35,6 +35,13 @@ if(NOT CMAKE_CROSSCOMPILING)
     add_test(NAME firmware.e2e.${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/e2e_${mode})
     set_tests_properties(firmware.e2e.${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
+  endforeach()
+  # the command line as a hostile user types it (issue #20): 100 kB option values echoed cut, unsigned
+  # options refused when negative, every data-ready edge lost ends the run as documented
+  foreach(mode long-values seed drdy-miss)
+    add_test(NAME firmware.cli.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_values_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/cli_${mode})
+    set_tests_properties(firmware.cli.${mode} PROPERTIES LABELS firmware TIMEOUT 180)
   endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
