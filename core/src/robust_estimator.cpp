@@ -559,6 +559,8 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;
   o.euler_deg = {rpy[0], rpy[1], rpy[2]};
   o.euler_comp_deg = o.euler_deg;
+  // No magnetometer sample has set the heading since the (re)initialisation: the yaw is arbitrary.
+  if (st.mag_n == 0) flags |= kFlagNoHeading;
   o.flags = flags;
   o.gyro_bias_rads = {bias_used[0], bias_used[1], bias_used[2]};
   o.mag_age_s = st.mag_age_s;

@@ -2,6 +2,7 @@
 #include "ahrs/core/sample_conditioner.hpp"
 
 #include <cmath>
+#include <cstring>
 
 namespace ahrs::core {
 
@@ -15,7 +16,8 @@ bool finite(const Mat3f& m) noexcept {
 }
 
 float det3(const Mat3f& m) noexcept {
-  return m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+  return m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
+         m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
          m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
 }
 
@@ -28,12 +30,15 @@ bool is_identity(const Mat3f& m) noexcept {
 
 bool is_zero(const Vec3f& v) noexcept { return v[0] == 0.0f && v[1] == 0.0f && v[2] == 0.0f; }
 
-bool finite(const Vec3f& v) noexcept { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+bool finite(const Vec3f& v) noexcept {
+  return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+}
 
 }  // namespace
 
 const char* SampleConditioner::configure(const ConditionerConfig& cfg) noexcept {
-  if (!finite(cfg.mount) || !is_rotation(cfg.mount, 1e-3f)) return "mount: not a proper rotation matrix (orthonormal, determinant +1)";
+  if (!finite(cfg.mount) || !is_rotation(cfg.mount, 1e-3f))
+    return "mount: not a proper rotation matrix (orthonormal, determinant +1)";
   const Calibration& c = cfg.calibration;
   if (!finite(c.gyro_bias_rads) || !finite(c.acc_offset_ms2) || !finite(c.mag_offset_uT))
     return "calibration: an offset is not finite";
@@ -57,8 +62,10 @@ const char* SampleConditioner::configure(const ConditionerConfig& cfg) noexcept 
         permutation_ = false;
       }
     }
-    if (found < 0) permutation_ = false;
-    else axis_[i] = static_cast<std::uint8_t>(found);
+    if (found < 0)
+      permutation_ = false;
+    else
+      axis_[i] = static_cast<std::uint8_t>(found);
   }
   reset();
   return "";
@@ -81,10 +88,12 @@ Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSampl
     const Calibration& c = cfg_.calibration;
     const Vec3f g{s.gyr_rads[0] - c.gyro_bias_rads[0], s.gyr_rads[1] - c.gyro_bias_rads[1],
                   s.gyr_rads[2] - c.gyro_bias_rads[2]};
-    const Vec3f a = mat_vec(c.acc_matrix, Vec3f{s.acc_ms2[0] - c.acc_offset_ms2[0], s.acc_ms2[1] - c.acc_offset_ms2[1],
-                                            s.acc_ms2[2] - c.acc_offset_ms2[2]});
-    const Vec3f m = mat_vec(c.mag_matrix, Vec3f{s.mag_uT[0] - c.mag_offset_uT[0], s.mag_uT[1] - c.mag_offset_uT[1],
-                                            s.mag_uT[2] - c.mag_offset_uT[2]});
+    const Vec3f a =
+        mat_vec(c.acc_matrix, Vec3f{s.acc_ms2[0] - c.acc_offset_ms2[0], s.acc_ms2[1] - c.acc_offset_ms2[1],
+                                    s.acc_ms2[2] - c.acc_offset_ms2[2]});
+    const Vec3f m =
+        mat_vec(c.mag_matrix, Vec3f{s.mag_uT[0] - c.mag_offset_uT[0], s.mag_uT[1] - c.mag_offset_uT[1],
+                                    s.mag_uT[2] - c.mag_offset_uT[2]});
     out.in.gyr_rads = to_body(g);
     out.in.acc_ms2 = to_body(a);
     out.in.mag_uT = to_body(m);
@@ -94,6 +103,14 @@ Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSampl
     out.in.mag_uT = to_body(s.mag_uT);
   }
   out.in.mag_fresh = s.mag == MagState::Fresh || (cfg_.mag_hold && s.mag == MagState::Held);
+  // Frozen-sensor detection on the values as the sensor gave them (bits: a NaN repeats too).
+  std::array<std::uint32_t, 6> bits{};
+  std::memcpy(bits.data(), s.gyr_rads.data(), sizeof(float) * 3);
+  std::memcpy(bits.data() + 3, s.acc_ms2.data(), sizeof(float) * 3);
+  run_ = run_ > 0 && bits == prev_bits_ ? (run_ < UINT32_MAX ? run_ + 1 : run_) : 1;
+  prev_bits_ = bits;
+  out.identical_run = run_;
+  out.frozen = cfg_.frozen_samples > 0 && run_ >= cfg_.frozen_samples;
   prev_t_ns_ = s.t_ns;
   have_prev_ = true;
   return Conditioned::Step;

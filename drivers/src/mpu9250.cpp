@@ -347,6 +347,15 @@ Status Mpu9250::start() noexcept {
   return err_.set(Status::Timeout, "mpu9250", "start", 0, "start-up state machine did not finish");
 }
 
+bool Mpu9250::request_reset(const char* why) noexcept {
+  if (state_ != State::Running) return false;
+  char d[150];
+  std::snprintf(d, sizeof d, "%s: resetting the chip", why != nullptr ? why : "reset requested");
+  err_.set(Status::IoError, "mpu9250", "reset request", 0, d);
+  begin_recovery();
+  return true;
+}
+
 void Mpu9250::begin_recovery() noexcept {
   ++health_.resets;
   mag_suspended_ = false;  // try the magnetometer again

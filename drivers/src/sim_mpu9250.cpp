@@ -88,6 +88,7 @@ void SimMpu9250::reset_registers() noexcept {
     regs_[h + 1] = static_cast<std::uint8_t>(w & 0xFFu & ~kAccelTrimReservedBit);  // bit 0 reserved
   }
   rendered_ = false;
+  faults_.stuck_until_reset = false;  // a reset clears a latched-up data path
   fifo_head_ = fifo_count_ = 0;
   fifo_count_latched_ = 0;
   fifo_last_byte_ = 0;
@@ -106,7 +107,8 @@ void SimMpu9250::inject_power_on_reset(bool include_mag) noexcept {
 
 // ---- data path ---------------------------------------------------------------------------------
 void SimMpu9250::render_data() noexcept {
-  if (!have_sample_ || (faults_.stuck_data && rendered_)) return;  // stuck: frozen at the last value
+  // stuck: frozen at the last value
+  if (!have_sample_ || ((faults_.stuck_data || faults_.stuck_until_reset) && rendered_)) return;
   if (regs_[A(Register::PWR_MGMT_1)] & m::PWR_MGMT_1::SLEEP) return;
   const std::uint8_t gc = regs_[A(Register::GYRO_CONFIG)], ac = regs_[A(Register::ACCEL_CONFIG)];
   const std::uint8_t gfs = m::GYRO_CONFIG::GYRO_FS_SEL.get(gc), afs = m::ACCEL_CONFIG::ACCEL_FS_SEL.get(ac);

@@ -23,8 +23,14 @@ void send(MessageOut& out, const char* p, std::size_t n) noexcept {
 }
 
 // HEARTBEAT at its own period (by sample time), ATTITUDE + ATTITUDE_QUATERNION (+ HIGHRES_IMU)
-// per slot once the estimator has an attitude. Attitude of the FRD body in NED, relative to the
-// report's north: true north with a declination, magnetic north without one.
+// per slot while the attitude is valid. Attitude of the FRD body in NED, relative to the report's
+// north: true north with a declination, magnetic north without one.
+// Validity (MAVLink's ATTITUDE has no validity field, so an invalid attitude is not sent): ATTITUDE
+// and ATTITUDE_QUATERNION only when core::heading_valid() (they carry a yaw: not before the
+// magnetometer has set the heading, not while the sensor is frozen, initialising or the gyro
+// invalid); HIGHRES_IMU (the sensor values) once initialised and not while the sensor is frozen.
+// HEARTBEAT system_status MAV_STATE_CRITICAL while the sensor is frozen, after a stall, or with the
+// gyro or the accelerometer invalid; MAV_STATE_ACTIVE otherwise (also while initialising).
 class MavlinkProtocol final : public Encoder {
  public:
   explicit MavlinkProtocol(const EncoderSettings& s) noexcept
@@ -35,14 +41,18 @@ class MavlinkProtocol final : public Encoder {
       started_ = true;
       const std::int64_t behind = r.t_ns - next_heartbeat_ns_;
       next_heartbeat_ns_ += (behind / period_ns_ + 1) * period_ns_;
-      const bool healthy = (r.est_flags & (core::kFlagGyroInvalid | core::kFlagAccRejected)) == 0;
+      constexpr std::uint32_t kCritical =
+          core::kFlagGyroInvalid | core::kFlagAccRejected | core::kFlagSensorFrozen | core::kFlagStall;
+      const bool healthy = (r.est_flags & kCritical) == 0;
       send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
     }
-    if (r.initialising) return;
     const auto ms = static_cast<std::uint32_t>(r.t_ns / 1'000'000);
-    send(out, buf_.data(), mav_.attitude(buf_, ms, r));
-    send(out, buf_.data(), mav_.attitude_quaternion(buf_, ms, r));
-    if (highres_) send(out, buf_.data(), mav_.highres_imu(buf_, r));
+    if (core::heading_valid(r.est_flags)) {
+      send(out, buf_.data(), mav_.attitude(buf_, ms, r));
+      send(out, buf_.data(), mav_.attitude_quaternion(buf_, ms, r));
+    }
+    if (highres_ && !r.initialising && (r.est_flags & core::kFlagSensorFrozen) == 0)
+      send(out, buf_.data(), mav_.highres_imu(buf_, r));
   }
 
  private:
@@ -54,7 +64,8 @@ class MavlinkProtocol final : public Encoder {
   std::array<std::uint8_t, mavlink::kMaxFrame> buf_{};
 };
 
-// Once the estimator has an attitude, per slot: $HCHDM (magnetic heading), $HCHDG (magnetic heading
+// While the heading is valid (core::heading_valid(): not initialising, not frozen, the gyro valid,
+// the heading set by the magnetometer), per slot: $HCHDM (magnetic heading), $HCHDG (magnetic heading
 // and the declination as the variation, empty without one), $HCHDT (true heading; only with a
 // declination: without one the true heading is not known) and $PTNTHTM (heading relative to the
 // report's north, as $HCHDT's when there is one: gpsd puts both in ATT.heading; pitch, roll, dip, |B|).
@@ -62,7 +73,7 @@ class NmeaProtocol final : public Encoder {
  public:
   explicit NmeaProtocol(const EncoderSettings&) noexcept {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
-    if (r.initialising) return;
+    if (!core::heading_valid(r.est_flags)) return;  // every sentence here carries the heading
     const bool true_north = r.north == core::North::True;
     const float decl = true_north ? r.declination_deg : 0.0f;
     emit(out, nmea_hchdm(buf_, r.heading_mag_deg));
@@ -77,7 +88,8 @@ class NmeaProtocol final : public Encoder {
   std::array<char, kNmeaMaxSentence + 1> buf_{};
 };
 
-// One line per slot, from the first sample on (see text_line()). Before the first one, and again
+// One line per slot, from the first sample on (see text_line()), also while the attitude is not
+// valid: the est= field then has kFlagInitialising, kFlagSensorFrozen or kFlagGyroInvalid set. Before the first one, and again
 // before the first line at or after every text_metadata_period_ns of sample time since then (an
 // absolute schedule, as the heartbeat's) and before the first line after the output was reopened,
 // the metadata line that says which north the angles are relative to (text_metadata_line(), made of
@@ -115,8 +127,14 @@ std::unique_ptr<Encoder> make(const EncoderSettings& s) {
 }
 
 constexpr EncoderEntry kEncoders[] = {
-    {"mavlink", "MAVLink v2: HEARTBEAT, ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU", &make<MavlinkProtocol>},
-    {"nmea", "NMEA 0183: $HCHDM, $HCHDG, $HCHDT (with a declination only), $PTNTHTM", &make<NmeaProtocol>},
+    {"mavlink",
+     "MAVLink v2: HEARTBEAT (MAV_STATE_CRITICAL while the sensor is frozen or the gyro/accel invalid), "
+     "ATTITUDE, ATTITUDE_QUATERNION (only while the attitude and heading are valid), HIGHRES_IMU",
+     &make<MavlinkProtocol>},
+    {"nmea",
+     "NMEA 0183: $HCHDM, $HCHDG, $HCHDT (with a declination only), $PTNTHTM (only while the attitude and "
+     "heading are valid)",
+     &make<NmeaProtocol>},
     {"text",
      "one text line per output: time, quaternion, angles, flags, health (after a '# ahrs text: north=' line, "
      "sent again every 10 s and after a reopen)",

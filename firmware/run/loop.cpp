@@ -67,6 +67,8 @@ RunLoop::RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy
   backoff_ns_ = opt_.reopen_backoff_min_ns;
   const char* err = conditioner_.configure(opt_.conditioner);
   if (err[0] != '\0') std::snprintf(config_error_, sizeof config_error_, "%s", err);
+  frozen_guard_.configure(opt_.conditioner.frozen_samples);
+  frozen_backoff_ns_ = opt_.frozen_reset_backoff_min_ns;
 }
 
 void RunLoop::set_encoders(std::span<Encoder* const> encoders) noexcept {
@@ -277,7 +279,9 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     next_output_ns_ = s.t_ns;
     next_publish_ns_ = s.t_ns;
   }
-  const core::Output out = est_.step(c.in);
+  const core::Output out = frozen_guard_.step(est_, c);
+  if (frozen_guard_.frozen()) frozen(s.t_ns);
+  if (frozen_guard_.resumed()) ++stats_.frozen_resumes;
   last_out_ = out;
   have_prev_ = true;
   ++stats_.samples;
@@ -301,6 +305,27 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     emit(ev, last_report_);
   }
   if (slot_ != nullptr && s.t_ns >= next_publish_ns_) publish(s, out, report_made);
+}
+
+// A frozen sample (held by the guard): counted; a chip reset is asked for at the first one of an
+// episode and again while the freeze lasts, with a backoff that doubles while resets do not help.
+void RunLoop::frozen(std::int64_t t_ns) noexcept {
+  ++stats_.frozen_samples;
+  if (frozen_guard_.episode_started()) {
+    ++stats_.frozen_episodes;
+    // The data moved for a while since the last freeze: resets are worth trying at once again.
+    if (stats_.frozen_episodes > 1 && t_ns - frozen_last_ns_ >= opt_.frozen_reset_forget_ns) {
+      frozen_backoff_ns_ = opt_.frozen_reset_backoff_min_ns;
+      next_frozen_reset_ns_ = t_ns;
+    }
+  }
+  frozen_last_ns_ = t_ns;
+  if (!opt_.frozen_reset || t_ns < next_frozen_reset_ns_) return;
+  if (!imu_.reset_device("sensor data frozen (gyro and accelerometer registers identical)")) return;
+  ++stats_.frozen_resets;
+  next_frozen_reset_ns_ = t_ns + frozen_backoff_ns_;
+  frozen_backoff_ns_ = frozen_backoff_ns_ * 2 > opt_.frozen_reset_backoff_max_ns ? opt_.frozen_reset_backoff_max_ns
+                                                                                 : frozen_backoff_ns_ * 2;
 }
 
 // The live view's frame: this sample's report (the telemetry's when it made one) and the counters;

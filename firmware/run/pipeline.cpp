@@ -18,6 +18,7 @@ LoopOptions loop_options(const RunConfig& cfg, const DeviceStack& dev) {
   lo.conditioner.mount = cfg.mount;
   lo.conditioner.mag_hold = cfg.mag_hold;
   lo.conditioner.calibration = cfg.calibration;
+  lo.conditioner.frozen_samples = core::frozen_samples_for_rate(dev.sample_rate_hz);
   lo.report = core::report_config(cfg.estimator, cfg.attitude == AttitudeSource::Compensated, cfg.declination);
   lo.duration_ns = ns_of(cfg.duration_s);
   lo.nominal_period_ns = ns_of(1.0 / dev.sample_rate_hz);

@@ -96,6 +96,12 @@ class TruthObserver final : public SampleObserver {
     const drivers::TruthSample& t = sim_.current();
     if (!t.has_ref || (out.flags & core::kFlagInitialising)) return;
     const core::Quatf ref_body = core::quat_mul(t.ref_q, sensor_from_body_);
+    // An attitude the outputs say is not valid (frozen sensor, gyro invalid) is not scored with the
+    // valid ones: its error is shown apart (what a user who ignored the flags would have seen).
+    if (!core::attitude_valid(out.flags)) {
+      metric_invalid_.add(out.q, out.euler_deg, ref_body, t.moving, frame_);
+      return;
+    }
     metric_.add(out.q, out.euler_deg, ref_body, t.moving, frame_);
     // the compensated attitude, scored the same way
     const core::Quatf qc = core::nav_to_enu(core::quat_from_euler_zyx_deg(out.euler_comp_deg), frame_);
@@ -103,6 +109,7 @@ class TruthObserver final : public SampleObserver {
   }
   const core::AccuracyMetric& raw() const { return metric_; }
   const core::AccuracyMetric& comp() const { return metric_comp_; }
+  const core::AccuracyMetric& invalid() const { return metric_invalid_; }
 
  private:
   const drivers::SimMpu9250& sim_;
@@ -110,6 +117,7 @@ class TruthObserver final : public SampleObserver {
   core::NavFrame frame_;
   core::AccuracyMetric metric_{};
   core::AccuracyMetric metric_comp_{};
+  core::AccuracyMetric metric_invalid_{};
 };
 
 // The summary's recording lines: rows written and dropped per writer, the last write error.
@@ -172,6 +180,12 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
                h.resets, h.duplicates);
   if (dev.sim != nullptr) print_injected(o, dev);
+  std::fprintf(o, "  frozen sensor  %llu episodes (gyro + accel identical for %u samples in a row), %llu samples held "
+               "(attitude invalid, estimator not stepped), %llu chip resets tried, %llu re-initialisations when the "
+               "data moved again\n",
+               static_cast<unsigned long long>(s.frozen_episodes), loop.options().conditioner.frozen_samples,
+               static_cast<unsigned long long>(s.frozen_samples), static_cast<unsigned long long>(s.frozen_resets),
+               static_cast<unsigned long long>(s.frozen_resumes));
   std::fprintf(o, "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
                "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
                "%llu failed), longest gap %.1f ms\n",
@@ -211,6 +225,11 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
     } else {
       std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
     }
+    const core::BroadRmse inv = truth->invalid().broad();
+    if (inv.n > 0)
+      std::fprintf(o, "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen sensor, "
+                   "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
+                   inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
   }
   if (cfg.latency_report) {
     const LatencyHistogram& l = loop.latency();
@@ -270,7 +289,9 @@ void add_device_options(CLI::App& app, Cli& c) {
   app.add_option("--inject", c.inject,
                  "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
                  "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
-                 "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
+                 "registers frozen from the start; a chip reset unfreezes them for one sample), stuck-at:SECONDS "
+                 "(the gyro/accel data registers freeze at that sample time until a chip reset clears them; "
+                 "repeatable, up to 8; the run detects the freeze and resets the chip), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
                  "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
                  "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
                  "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");

@@ -17,7 +17,7 @@ namespace ahrs::firmware::run {
 
 namespace {
 
-// reset-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the chip's
+// reset-at:SECONDS / stuck-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the chip's
 // sample tick (tick 1 = t 0).
 std::string parse_chip_fault(const std::string& item, const std::string& key, std::size_t colon, double rate_hz,
                              ChipFaultSchedule& s) {
@@ -31,6 +31,13 @@ std::string parse_chip_fault(const std::string& item, const std::string& key, st
   const auto tick = static_cast<std::uint32_t>(std::llround(sec * rate_hz)) + 1u;
   if (key == "dead-at") {
     s.dead_tick = tick;
+    return {};
+  }
+  if (key == "stuck-at") {
+    if (s.n_stuck == ChipFaultSchedule::kMaxResets)
+      return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) + " stuck-at faults";
+    if (s.n_stuck > 0 && tick <= s.stuck_ticks[s.n_stuck - 1]) return "--inject " + item + ": stuck-at times must increase";
+    s.stuck_ticks[s.n_stuck++] = tick;
     return {};
   }
   if (s.n_resets == ChipFaultSchedule::kMaxResets)
@@ -90,7 +97,8 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
-      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
+      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, reset-at:SECONDS "
+      "or dead-at:SECONDS";
   std::string spec = spec_in;
   while (!spec.empty()) {
     const auto comma = spec.find(',');
@@ -98,7 +106,7 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
     const auto colon = item.find(':');
     const std::string key = item.substr(0, colon);
-    if (key == "reset-at" || key == "dead-at") {
+    if (key == "reset-at" || key == "dead-at" || key == "stuck-at") {
       std::string err = parse_chip_fault(item, key, colon, rate_hz, out.schedule);
       if (!err.empty()) return err;
       continue;
@@ -165,6 +173,10 @@ void SimImuSource::apply_faults() noexcept {
   while (faults_.next_reset < faults_.n_resets && tick >= faults_.reset_ticks[faults_.next_reset]) {
     sim_.inject_power_on_reset(true);
     ++faults_.next_reset;
+  }
+  while (faults_.next_stuck < faults_.n_stuck && tick >= faults_.stuck_ticks[faults_.next_stuck]) {
+    sim_.faults().stuck_until_reset = true;  // the registers keep this tick's values until a reset
+    ++faults_.next_stuck;
   }
   if (faults_.dead_tick != 0 && !faults_.dead && tick >= faults_.dead_tick) {
     faults_.dead = true;

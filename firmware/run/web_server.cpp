@@ -82,6 +82,10 @@ std::string live_frame_json(const LiveFrame& f, std::uint32_t seq) {
   num(o, static_cast<double>(r.t_ns) * 1e-9, 4);
   key(o, "init");
   o += r.initialising ? "true" : "false";
+  key(o, "valid");  // core::attitude_valid(): false while initialising, frozen or the gyro invalid
+  o += core::attitude_valid(r.est_flags) ? "true" : "false";
+  key(o, "heading_valid");
+  o += core::heading_valid(r.est_flags) ? "true" : "false";
   key(o, "q_ned");
   o += '[';
   for (std::size_t i = 0; i < 4; ++i) {

@@ -6,6 +6,8 @@
 //     -> mount rotation (v_body = mount * v_sensor), once
 //     -> dt from the timestamps, duplicate / backwards detection
 //     -> magnetometer hold (the AK8963 measures at 100 Hz; in between the last value is held)
+//     -> frozen-sensor detection (gyro and accelerometer identical bit for bit for frozen_samples
+//        samples in a row: see frozen_sensor.hpp, which also says what the sample path does then)
 //   = ConditionedSample { core::Sample (what Estimator::step takes), body-frame values for reports }
 //
 // What the estimator learns itself (its gyro bias, kept over Estimator::reinitialise()) stays in
@@ -57,6 +59,11 @@ struct ConditionerConfig {
   // true: feed the held magnetometer value on every sample (zero-order hold, as a recording at the
   // full rate does); false: only fresh measurements update the estimator.
   bool mag_hold = true;
+  // Frozen-sensor detection: a sample that is the frozen_samples-th (or later) in a row whose gyro
+  // and accelerometer values (as the sensor gave them, before calibration) are identical bit for
+  // bit to the previous one is marked ConditionedSample::frozen. 0 = off (the default here; `ahrs
+  // run` sets frozen_samples_for_rate() of its sample rate, see frozen_sensor.hpp).
+  std::uint32_t frozen_samples = 0;
 };
 
 // What the conditioner made of one sample.
@@ -67,18 +74,25 @@ enum class Conditioned : std::uint8_t {
 };
 
 struct ConditionedSample {
-  Sample in{};                 // the estimator input (body frame)
-  std::int64_t t_ns = 0;       // the sample's timestamp
-  std::int64_t dt_ns = 0;      // since the previous stepped sample (0 on the first)
+  Sample in{};             // the estimator input (body frame)
+  std::int64_t t_ns = 0;   // the sample's timestamp
+  std::int64_t dt_ns = 0;  // since the previous stepped sample (0 on the first)
   float temp_degC = 0.0f;
-  bool first = true;           // the first stepped sample (since reset())
+  bool first = true;  // the first stepped sample (since reset())
+  // Consecutive stepped samples with gyro + accelerometer identical bit for bit, this one included
+  // (1 = it differs from the previous one).
+  std::uint32_t identical_run = 1;
+  bool frozen = false;  // identical_run >= frozen_samples (detection on): the sensor is frozen
 };
 
 class SampleConditioner {
  public:
   // Empty on success, otherwise what is wrong (mount or a calibration matrix not usable).
   [[nodiscard]] const char* configure(const ConditionerConfig& cfg) noexcept;
-  void reset() noexcept { have_prev_ = false; }
+  void reset() noexcept {
+    have_prev_ = false;
+    run_ = 0;
+  }
   [[nodiscard]] Conditioned condition(const SensorSample& s, ConditionedSample& out) noexcept;
   [[nodiscard]] const ConditionerConfig& config() const noexcept { return cfg_; }
   // v_body = mount * v_sensor for any sensor-frame vector (e.g. for a reference attitude).
@@ -94,6 +108,9 @@ class SampleConditioner {
   bool calibrated_ = false;  // a calibration other than the identity is configured
   bool have_prev_ = false;
   std::int64_t prev_t_ns_ = 0;
+  // frozen-sensor detection: the raw bits of the previous stepped sample's gyro and accelerometer
+  std::array<std::uint32_t, 6> prev_bits_{};
+  std::uint32_t run_ = 0;
 };
 
 }  // namespace ahrs::core

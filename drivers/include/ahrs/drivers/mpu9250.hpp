@@ -98,6 +98,10 @@ class Mpu9250 {
   // AN-MPU-9250A-03 self-test (changes the configuration; start() again afterwards). Needs a
   // started driver. The chip is sampled every 1 ms through the clock.
   [[nodiscard]] hal::Status self_test(SelfTestResult& out) noexcept;
+  // Starts the reset recovery now (H_RESET, then the whole configuration, without blocking inside
+  // read(), as for a chip found reset; counted in health().resets), e.g. for a chip whose data
+  // registers froze. `why` becomes last_error(). False (nothing done) unless running.
+  [[nodiscard]] bool request_reset(const char* why) noexcept;
 
   [[nodiscard]] const HealthCounters& health() const noexcept { return health_; }
   [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept { return err_; }

@@ -63,6 +63,9 @@ struct SimFaults {
   std::uint32_t fail_every_nth = 0;    // every Nth host transfer fails (0 = off)
   bool nack_all = false;               // the device does not answer on I2C (address NACK)
   bool stuck_data = false;             // sensor data registers stop updating (frozen at the last value)
+  // The same, until the next chip reset (H_RESET or power-on) clears it: a latched-up data path
+  // that the driver's reset brings back (--inject stuck-at:SECONDS). Cleared by the model itself.
+  bool stuck_until_reset = false;
   bool mag_overflow = false;           // every AK8963 measurement sets ST2.HOFL
   bool mag_nack = false;               // the AK8963 NACKs the internal master and the bypass
   bool fifo_overflow_bit_stuck = false;  // FIFO_OFLOW_INT reads 1 always (D13)

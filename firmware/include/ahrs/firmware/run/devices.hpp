@@ -29,6 +29,7 @@ class DriverSource final : public ImuSource {
   [[nodiscard]] hal::Status read(const hal::DataReadyEvent& ev, drivers::ImuSample& out) noexcept override;
   [[nodiscard]] hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override;
   [[nodiscard]] bool recovering() const noexcept override { return !drv_.running(); }
+  [[nodiscard]] bool reset_device(const char* why) noexcept override { return drv_.request_reset(why); }
   [[nodiscard]] drivers::HealthCounters health() const noexcept override { return drv_.health(); }
   [[nodiscard]] const char* last_error() const noexcept override { return error_; }
 

@@ -15,6 +15,7 @@
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/frozen_sensor.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
@@ -53,6 +54,13 @@ class ImuSource {
   // (the driver found the chip reset). The loop then waits in short slices and calls service()
   // after each one that times out, so the recovery state machine advances at its own deadlines.
   [[nodiscard]] virtual bool recovering() const noexcept { return false; }
+  // Asks the device to reset the chip (its reset recovery: H_RESET, reconfiguration; the driver
+  // then delivers kSampleReconfigured). The loop calls it when the sensor data are frozen. True
+  // when a reset was started; false when the source cannot reset (the default) or is not running.
+  [[nodiscard]] virtual bool reset_device(const char* why) noexcept {
+    (void)why;
+    return false;
+  }
   // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
   [[nodiscard]] virtual bool finished() const noexcept { return false; }
   [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
@@ -73,8 +81,18 @@ class ImuSource {
 
 struct LoopOptions {
   std::int64_t output_period_ns = 20'000'000;     // telemetry decimation (by sample timestamps)
-  // Mount rotation, calibration, magnetometer hold (SampleConditioner).
+  // Mount rotation, calibration, magnetometer hold, frozen-sensor detection (SampleConditioner;
+  // conditioner.frozen_samples = 0 turns the detection off: the default here, `ahrs run` sets
+  // core::frozen_samples_for_rate()). While frozen the estimator is held (core::FrozenGuard).
   core::ConditionerConfig conditioner{};
+  // Frozen sensor: the chip reset the loop asks for (ImuSource::reset_device) when a freeze is seen,
+  // and again while it lasts, at least frozen_reset_backoff_min_ns of sample time apart, doubling
+  // up to frozen_reset_backoff_max_ns while resets do not help (back to the minimum once the data
+  // moved for frozen_reset_forget_ns). false: no reset.
+  bool frozen_reset = true;
+  std::int64_t frozen_reset_backoff_min_ns = 1'000'000'000;
+  std::int64_t frozen_reset_backoff_max_ns = 64'000'000'000;
+  std::int64_t frozen_reset_forget_ns = 10'000'000'000;
   // Which attitude the outputs carry (core::report_config of the estimator's parameters).
   core::ReportConfig report{};
   std::int64_t duration_ns = 0;            // 0 = no limit (sample time since the first sample)
@@ -141,6 +159,10 @@ struct LoopStats {
   std::uint64_t recoveries = 0;        // times the source entered recovery (seen by the loop)
   std::uint64_t reconfigured = 0;      // samples flagged kSampleReconfigured (first after a recovery)
   std::uint64_t estimator_resets = 0;  // estimator re-initialised after a reconfiguration
+  std::uint64_t frozen_episodes = 0;   // frozen-sensor episodes (identical gyro + accel reads)
+  std::uint64_t frozen_samples = 0;    //   ... samples held in them (the estimator not stepped)
+  std::uint64_t frozen_resets = 0;     //   ... chip resets tried (ImuSource::reset_device)
+  std::uint64_t frozen_resumes = 0;    //   ... data moved again: the estimator re-initialised
   std::int64_t max_gap_ns = 0;         // largest timestamp step between stepped samples
   std::uint64_t drdy_failures = 0;
   std::uint64_t read_failures = 0;     // driver read returned a failure
@@ -239,6 +261,7 @@ class RunLoop final : private MessageOut {
   bool on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& ev, drivers::ImuSample& sample) noexcept;
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
   void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
+  void frozen(std::int64_t t_ns) noexcept;
   void publish(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept;
   void message(std::span<const std::uint8_t> bytes) noexcept override;
   void suppressed() noexcept override { ++stats_.messages_suppressed; }
@@ -256,6 +279,10 @@ class RunLoop final : private MessageOut {
   core::Estimator& est_;
   core::SampleConditioner conditioner_{};
   core::ConditionedSample cond_{};  // the conditioner's product of the current sample
+  core::FrozenGuard frozen_guard_{};
+  std::int64_t next_frozen_reset_ns_ = 0;  // sample time before which no frozen reset is tried
+  std::int64_t frozen_backoff_ns_ = 0;
+  std::int64_t frozen_last_ns_ = 0;  // sample time of the last frozen sample
   std::array<Encoder*, kMaxEncoders> encoders_{};
   std::size_t n_encoders_ = 0;
   char config_error_[160] = {};

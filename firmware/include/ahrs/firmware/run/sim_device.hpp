@@ -34,12 +34,18 @@ void add_sim_error_options(CLI::App& app, SimErrorArgs& args);
 // The given ones into `out` (finite numbers, the soft iron non-singular). "" or the error naming the option.
 std::string parse_sim_errors(const SimErrorArgs& args, SimSensorErrors& out);
 
-// Scheduled chip faults (reset-at:S, dead-at:S), by the chip's sample tick (tick 1 = the first sample).
+// Scheduled chip faults (reset-at:S, stuck-at:S, dead-at:S), by the chip's sample tick (tick 1 = the
+// first sample).
 struct ChipFaultSchedule {
   static constexpr std::size_t kMaxResets = 8;
   std::array<std::uint32_t, kMaxResets> reset_ticks{};  // power-on reset when the chip reaches this tick
   std::size_t n_resets = 0;
   std::size_t next_reset = 0;
+  // stuck-at: from this tick the data registers keep the value of this tick until a chip reset
+  // (SimFaults::stuck_until_reset)
+  std::array<std::uint32_t, kMaxResets> stuck_ticks{};
+  std::size_t n_stuck = 0;
+  std::size_t next_stuck = 0;
   std::uint32_t dead_tick = 0;  // 0 = never: the chip resets and never answers again
   bool dead = false;
 };
@@ -48,7 +54,7 @@ struct ChipFaultSchedule {
 struct FaultSpec {
   drivers::SimDataReadyFaults drdy;  // drdy-miss:N, drdy-late:N
   drivers::SimFaults chip;           // fail-every:N, stuck-data, mag-overflow
-  ChipFaultSchedule schedule;        // reset-at:SECONDS, dead-at:SECONDS
+  ChipFaultSchedule schedule;        // reset-at:SECONDS, stuck-at:SECONDS, dead-at:SECONDS
 };
 
 // Parses an --inject list such as "drdy-miss:10,reset-at:4" into `out`; `rate_hz` (the sample
@@ -65,6 +71,7 @@ class SimImuSource final : public ImuSource {
   // A data-ready timeout: the chip is not strobed (no timer period, no new sample).
   [[nodiscard]] hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept override;
   [[nodiscard]] bool recovering() const noexcept override { return drv_.recovering(); }
+  [[nodiscard]] bool reset_device(const char* why) noexcept override { return drv_.reset_device(why); }
   [[nodiscard]] bool finished() const noexcept override { return sim_.exhausted(); }
   // The recording's / motion's own time, unless a timer strobes the chip (then the timer's times).
   [[nodiscard]] bool source_time_ns(std::int64_t& t_ns) const noexcept override;
