@@ -15,8 +15,10 @@ constexpr float kRadToDeg = 57.29577951308232f;
 
 // n == 0: the formatter refused the message (a non-finite value): counted, not sent.
 void send(MessageOut& out, const std::uint8_t* p, std::size_t n) noexcept {
-  if (n > 0) out.message({p, n});
-  else out.suppressed();
+  if (n > 0)
+    out.message({p, n});
+  else
+    out.suppressed();
 }
 void send(MessageOut& out, const char* p, std::size_t n) noexcept {
   send(out, reinterpret_cast<const std::uint8_t*>(p), n);
@@ -30,21 +32,29 @@ void send(MessageOut& out, const char* p, std::size_t n) noexcept {
 // magnetometer has set the heading, not while the sensor is frozen, initialising or the gyro
 // invalid); HIGHRES_IMU (the sensor values) once initialised and not while the sensor is frozen.
 // HEARTBEAT system_status MAV_STATE_CRITICAL while the sensor is frozen, after a stall, or with the
-// gyro or the accelerometer invalid; MAV_STATE_ACTIVE otherwise (also while initialising).
+// gyro or the accelerometer invalid; MAV_STATE_ACTIVE otherwise (also while initialising). A change
+// of that state sends a HEARTBEAT at once, besides the periodic ones.
 class MavlinkProtocol final : public Encoder {
  public:
   explicit MavlinkProtocol(const EncoderSettings& s) noexcept
-      : mav_(s.mavlink_sysid, s.mavlink_compid), period_ns_(s.heartbeat_period_ns), highres_(s.mavlink_highres_imu) {}
+      : mav_(s.mavlink_sysid, s.mavlink_compid),
+        period_ns_(s.heartbeat_period_ns),
+        highres_(s.mavlink_highres_imu) {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    constexpr std::uint32_t kCritical =
+        core::kFlagGyroInvalid | core::kFlagAccRejected | core::kFlagSensorFrozen | core::kFlagStall;
+    const bool healthy = (r.est_flags & kCritical) == 0;
     if (!started_ || r.t_ns >= next_heartbeat_ns_) {
       if (!started_) next_heartbeat_ns_ = r.t_ns;
       started_ = true;
       const std::int64_t behind = r.t_ns - next_heartbeat_ns_;
       next_heartbeat_ns_ += (behind / period_ns_ + 1) * period_ns_;
-      constexpr std::uint32_t kCritical =
-          core::kFlagGyroInvalid | core::kFlagAccRejected | core::kFlagSensorFrozen | core::kFlagStall;
-      const bool healthy = (r.est_flags & kCritical) == 0;
       send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
+      healthy_sent_ = healthy;
+    } else if (healthy != healthy_sent_) {
+      // The state changed: said at once (an extra HEARTBEAT), not at the next period.
+      send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
+      healthy_sent_ = healthy;
     }
     const auto ms = static_cast<std::uint32_t>(r.t_ns / 1'000'000);
     if (core::heading_valid(r.est_flags)) {
@@ -60,6 +70,7 @@ class MavlinkProtocol final : public Encoder {
   std::int64_t period_ns_;
   bool highres_;
   bool started_ = false;
+  bool healthy_sent_ = true;  // system_status of the last HEARTBEAT sent: ACTIVE
   std::int64_t next_heartbeat_ns_ = 0;
   std::array<std::uint8_t, mavlink::kMaxFrame> buf_{};
 };
@@ -89,9 +100,9 @@ class NmeaProtocol final : public Encoder {
 };
 
 // One line per slot, from the first sample on (see text_line()), also while the attitude is not
-// valid: the est= field then has kFlagInitialising, kFlagSensorFrozen or kFlagGyroInvalid set. Before the first one, and again
-// before the first line at or after every text_metadata_period_ns of sample time since then (an
-// absolute schedule, as the heartbeat's) and before the first line after the output was reopened,
+// valid: the est= field then has kFlagInitialising, kFlagSensorFrozen or kFlagGyroInvalid set. Before the
+// first one, and again before the first line at or after every text_metadata_period_ns of sample time since
+// then (an absolute schedule, as the heartbeat's) and before the first line after the output was reopened,
 // the metadata line that says which north the angles are relative to (text_metadata_line(), made of
 // this slot's report into the encoder's fixed buffer): a reader that opens the port later learns it.
 class TextProtocol final : public Encoder {

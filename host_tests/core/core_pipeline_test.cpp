@@ -167,8 +167,10 @@ TEST(FrozenSensor, ExactlyTheNthIdenticalSampleIsFrozenNotTheOneBefore) {
   cfg.frozen_samples = 50;
   ASSERT_STREQ(c.configure(cfg), "");
   const std::vector<bool> f = frozen_flags(c, sample_at(0), 60, 0);
-  for (int i = 0; i < 49; ++i) EXPECT_FALSE(f[static_cast<std::size_t>(i)]) << "sample " << i + 1 << " of the run";
-  for (int i = 49; i < 60; ++i) EXPECT_TRUE(f[static_cast<std::size_t>(i)]) << "sample " << i + 1 << " of the run";
+  for (int i = 0; i < 49; ++i)
+    EXPECT_FALSE(f[static_cast<std::size_t>(i)]) << "sample " << i + 1 << " of the run";
+  for (int i = 49; i < 60; ++i)
+    EXPECT_TRUE(f[static_cast<std::size_t>(i)]) << "sample " << i + 1 << " of the run";
   // one different value ends the run; the next 49 identical ones are not frozen again
   SensorSample moved = sample_at(0);
   moved.gyr_rads[2] = std::nextafter(moved.gyr_rads[2], 1.0f);  // one bit of one axis
@@ -240,7 +242,8 @@ TEST(FrozenSensor, SamplesForRateKeepTheDetectionWithinHalfASecond) {
   EXPECT_EQ(frozen_samples_for_rate(100.0), 25u);
   EXPECT_EQ(frozen_samples_for_rate(4.0), kFrozenSamplesMin);
   for (double r = 32.0; r <= 1000.0; r += 1.0)
-    EXPECT_LE((frozen_samples_for_rate(r) - 1) / r, 0.5) << r << " Hz: the N-th identical read comes within 0.5 s";
+    EXPECT_LE((frozen_samples_for_rate(r) - 1) / r, 0.5)
+        << r << " Hz: the N-th identical read comes within 0.5 s";
 }
 
 TEST(FrozenGuard, HoldsTheAttitudeLearnsNothingAndReinitialisesWhenTheDataMove) {
@@ -302,7 +305,8 @@ TEST(FrozenGuard, HoldsTheAttitudeLearnsNothingAndReinitialisesWhenTheDataMove) 
   const Vec3f bias_frozen = est.gyro_bias();
   for (std::size_t k = 0; k < 3; ++k) {
     EXPECT_EQ(bias_frozen[k], bias_detected[k]) << "axis " << k << ": not stepped once frozen";
-    EXPECT_NEAR(bias_frozen[k], bias_before[k], 0.002f) << "axis " << k << ": the 49 reads before the detection";
+    EXPECT_NEAR(bias_frozen[k], bias_before[k], 0.002f)
+        << "axis " << k << ": the 49 reads before the detection";
   }
   for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(o.q[k], first_held.q[k]) << "the attitude is held";
   // the data move again: re-initialised, flagged for 49 more samples, then valid

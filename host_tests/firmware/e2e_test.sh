@@ -83,7 +83,7 @@ config)
     run --config divider.toml
   expect 2 "ahrs run: --sample-rate: 16.7 Hz is not 1000/(1+N) Hz for an integer N (nearest: 16.6667 Hz with SMPLRT_DIV 59)" \
     run --sample-rate 16.7
-  expect 2 "ahrs run: --inject 'bogus:1': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS" \
+  expect 2 "ahrs run: --inject 'bogus:1': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, reset-at:SECONDS or dead-at:SECONDS" \
     run --inject bogus:1 --duration 1
   expect 2 "ahrs run: --device: /nonexistent.csv: cannot open: No such file or directory" run --device sim-spi:/nonexistent.csv
   "$ahrs" replay /nonexistent.csv >/dev/null 2>err.txt

@@ -10,13 +10,15 @@
 #include <vector>
 
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/drivers/sim_mpu9250.hpp"
-#include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/core/frames.hpp"
+#include "ahrs/drivers/sim_mpu9250.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
-#include "ahrs/firmware/io/csv_writers.hpp"
-#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs;
@@ -193,7 +195,8 @@ struct ResetRun {
   std::size_t scored = 0;
 };
 
-ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double duration_s, bool reinit = true) {
+ResetRun run_with_inject(const ResetCase& c, const std::string& inject, double duration_s,
+                         bool reinit = true) {
   RunConfig cfg;
   EXPECT_EQ(parse_device(c.device, cfg.device), "");
   if (c.drdy[0] != '\0') {
@@ -273,7 +276,8 @@ TEST_P(RunDeviceReset, ReinitialisingTheEstimatorAfterTheResetBeatsCarryingItsAt
   const ResetRun on = run_with_inject(c, "reset-at:4", 10.0, true);
   const ResetRun off = run_with_inject(c, "reset-at:4", 10.0, false);
   EXPECT_EQ(off.stats.estimator_resets, 0u);
-  EXPECT_LT(on.rms_after_deg, off.rms_after_deg) << "on " << on.rms_after_deg << " deg, off " << off.rms_after_deg;
+  EXPECT_LT(on.rms_after_deg, off.rms_after_deg)
+      << "on " << on.rms_after_deg << " deg, off " << off.rms_after_deg;
 }
 
 TEST_P(RunDeviceReset, RepeatedResetsRecoverEachTime) {
@@ -303,16 +307,19 @@ TEST_P(RunDeviceReset, ADeadChipEndsTheRunWithAClearError) {
 }
 
 INSTANTIATE_TEST_SUITE_P(BusesAndDataReady, RunDeviceReset,
-                         ::testing::Values(ResetCase{"sim-spi:synthetic", ""}, ResetCase{"sim-i2c:synthetic", ""},
+                         ::testing::Values(ResetCase{"sim-spi:synthetic", ""},
+                                           ResetCase{"sim-i2c:synthetic", ""},
                                            ResetCase{"sim-spi:synthetic", "timer:200"},
                                            ResetCase{"sim-i2c:synthetic", "timer:200"}),
                          [](const ::testing::TestParamInfo<ResetCase>& i) {
-                           std::string n = std::string(i.param.device).substr(4, 3) + (i.param.drdy[0] ? "_timer" : "_drdy");
+                           std::string n = std::string(i.param.device).substr(4, 3) +
+                                           (i.param.drdy[0] ? "_timer" : "_drdy");
                            return n;
                          });
 
 TEST(RunDeviceFaults, ResetAndDeadSpecsAreChecked) {
-  for (const char* bad : {"reset-at", "reset-at:0", "reset-at:-1", "reset-at:x", "dead-at:", "reset-at:3,reset-at:2"}) {
+  for (const char* bad :
+       {"reset-at", "reset-at:0", "reset-at:-1", "reset-at:x", "dead-at:", "reset-at:3,reset-at:2"}) {
     RunConfig cfg;
     cfg.inject = bad;
     DeviceStack dev;
@@ -358,3 +365,226 @@ TEST(InputLimits, FollowTheConfiguredFullScale) {
     EXPECT_EQ(est.step(s).flags & core::kFlagGyroInvalid, 0u) << static_cast<int>(kind);
   }
 }
+
+// ---- a frozen sensor (#20): --inject stuck-at / stuck-data on the whole path -----------------------
+namespace {
+struct FrozenSample {
+  std::int64_t t_ns;
+  std::uint32_t flags;
+  core::Vec3f bias;
+};
+// Per sample: time since the first one, flags, bias. The loop calls it before the encoders of that
+// sample, so the sink tags each message with the sample it was made for.
+class FlagTap final : public SampleObserver {
+ public:
+  void on_sample(const core::ConditionedSample& s, const core::Output& out) noexcept override {
+    if (first_ < 0) first_ = s.t_ns;
+    now = {s.t_ns - first_, out.flags, out.gyro_bias_rads};
+    samples.push_back(now);
+  }
+  FrozenSample now{};
+  std::vector<FrozenSample> samples;
+
+ private:
+  std::int64_t first_ = -1;
+};
+struct TaggedMessage {
+  FrozenSample at;
+  std::vector<std::uint8_t> bytes;
+  [[nodiscard]] bool mavlink(std::uint32_t id) const {
+    return bytes.size() > 10 && bytes[0] == 0xFD &&
+           (bytes[7] | bytes[8] << 8 | bytes[9] << 16) == static_cast<int>(id);
+  }
+  [[nodiscard]] bool nmea() const { return !bytes.empty() && bytes[0] == '$'; }
+  [[nodiscard]] bool text() const { return bytes.size() > 2 && bytes[0] == 't' && bytes[1] == '='; }
+};
+class TapSink final : public hal::ByteSink {
+ public:
+  explicit TapSink(const FlagTap& tap) : tap_(tap) {}
+  hal::WriteResult write(std::span<const std::uint8_t> b) noexcept override {
+    messages.push_back({tap_.now, std::vector<std::uint8_t>(b.begin(), b.end())});
+    return {hal::Status::Ok, b.size()};
+  }
+  hal::Status reopen() noexcept override { return hal::Status::Ok; }
+  bool is_open() const noexcept override { return true; }
+  const hal::ErrorInfo& last_error() const noexcept override { return err; }
+  std::vector<TaggedMessage> messages;
+  hal::ErrorInfo err{};
+
+ private:
+  const FlagTap& tap_;
+};
+
+struct FrozenRun {
+  LoopStats stats{};
+  drivers::HealthCounters health{};
+  std::vector<FrozenSample> samples;
+  std::vector<TaggedMessage> messages;
+  double rms_after_deg = 0.0;
+};
+
+// `ahrs run` with the built-in parameters (robust) or another estimator kind.
+FrozenRun run_frozen(const std::string& inject, double duration_s, std::int64_t score_from_ns,
+                     core::EstimatorKind kind = core::EstimatorKind::Robust) {
+  RunConfig cfg;
+  cfg.estimator = firmware::io::default_params();
+  cfg.estimator.kind = kind;
+  EXPECT_EQ(parse_device("sim-spi:synthetic", cfg.device), "");
+  cfg.protocols.names = {"mavlink", "nmea", "text"};
+  cfg.duration_s = duration_s;
+  cfg.inject = inject;
+  DeviceStack dev;
+  FrozenRun r;
+  const std::string err = open_device(cfg, dev);
+  EXPECT_EQ(err, "");
+  if (!err.empty()) return r;
+  core::AnyEstimator estimator(cfg.estimator);
+  FlagTap tap;
+  tap.samples.reserve(static_cast<std::size_t>(duration_s * 200.0) + 10);
+  TapSink sink(tap);
+  sink.messages.reserve(static_cast<std::size_t>(duration_s * 50.0 * 8.0));
+  RunLoop loop(options_for(cfg, dev), *dev.loop_clock, *dev.drdy, *dev.imu, estimator);
+  use_protocols(loop, cfg);
+  loop.set_sink(&sink);
+  // Both observers: the flag tap (the loop takes one observer: chain them).
+  AngleError err_after(*dev.sim, score_from_ns, cfg.mount);
+  struct Both final : SampleObserver {
+    SampleObserver* a;
+    SampleObserver* b;
+    Both(SampleObserver* x, SampleObserver* y) : a(x), b(y) {}
+    void on_sample(const core::ConditionedSample& s, const core::Output& o) noexcept override {
+      a->on_sample(s, o);
+      b->on_sample(s, o);
+    }
+  } both(&tap, &err_after);
+  loop.set_observer(&both);
+  LoopSignals sig;
+  loop.run(sig);
+  r.stats = loop.stats();
+  r.health = dev.imu->health();
+  r.samples = tap.samples;
+  r.messages = std::move(sink.messages);
+  r.rms_after_deg = err_after.rms_deg();
+  return r;
+}
+constexpr std::int64_t kS = 1'000'000'000;
+double sec(std::int64_t ns) { return static_cast<double>(ns) * 1e-9; }
+}  // namespace
+
+class FrozenSensorRun : public ::testing::TestWithParam<core::EstimatorKind> {};
+
+TEST_P(FrozenSensorRun, StuckAtIsSeenWithinHalfASecondNothingValidIsSentTheChipIsResetAndTheOutputsComeBack) {
+  const FrozenRun r = run_frozen("stuck-at:2", 8.0, 4 * kS, GetParam());
+  ASSERT_FALSE(r.samples.empty());
+  const LoopStats& s = r.stats;
+  EXPECT_TRUE(s.duration_reached) << s.failure;
+  // seen: the first sample flagged frozen within 0.5 s of the freeze (t = 2 s)
+  std::int64_t t_frozen = -1, t_back = -1;
+  core::Vec3f bias_before{}, bias_back{};
+  for (const FrozenSample& x : r.samples) {
+    if (x.t_ns < 2 * kS) bias_before = x.bias;
+    if (t_frozen < 0 && (x.flags & core::kFlagSensorFrozen) != 0) t_frozen = x.t_ns;
+    if (t_frozen >= 0 && t_back < 0 && core::attitude_valid(x.flags)) {
+      t_back = x.t_ns;
+      bias_back = x.bias;
+    }
+  }
+  ASSERT_GE(t_frozen, 2 * kS);
+  EXPECT_LE(t_frozen, 2 * kS + kS / 2)
+      << "frozen flag " << sec(t_frozen - 2 * kS) * 1e3 << " ms after the freeze";
+  ASSERT_GT(t_back, t_frozen) << "the outputs never came back";
+  EXPECT_LT(t_back - t_frozen, kS) << "valid again " << sec(t_back - t_frozen) * 1e3
+                                   << " ms after the detection";
+  // counted: one episode, one reset tried (and done by the driver), data moved again once
+  EXPECT_EQ(s.frozen_episodes, 1u);
+  EXPECT_EQ(s.frozen_resets, 1u);
+  EXPECT_EQ(r.health.resets, 1u);
+  EXPECT_EQ(s.reconfigured, 1u);
+  EXPECT_EQ(s.frozen_resumes, 1u);
+  EXPECT_GT(s.frozen_samples, 0u);
+  // the bias was not driven: within 0.1 deg/s of its value before the freeze when the outputs come
+  // back (today the frozen gyro drives it to the 2 deg/s limit)
+  for (std::size_t k = 0; k < 3; ++k)
+    EXPECT_NEAR(bias_back[k] * 57.29578f, bias_before[k] * 57.29578f, 0.1f) << "axis " << k;
+  // the outputs: nothing that carries an attitude or a heading while it is not valid
+  int att_before = 0, att_after = 0, nmea_after = 0, critical = 0, frozen_text = 0;
+  for (const TaggedMessage& m : r.messages) {
+    const bool att = m.mavlink(30) || m.mavlink(31);
+    if (att || m.nmea()) {
+      EXPECT_TRUE(core::heading_valid(m.at.flags))
+          << (att ? "ATTITUDE" : "NMEA") << " sent at t " << sec(m.at.t_ns) << " s with est flags 0x"
+          << std::hex << m.at.flags;
+      EXPECT_FALSE(m.at.t_ns >= t_frozen && m.at.t_ns < t_back) << "sent while frozen, t " << sec(m.at.t_ns);
+    }
+    if (att && m.at.t_ns < 2 * kS) ++att_before;
+    if (att && m.at.t_ns >= t_back) ++att_after;
+    if (m.nmea() && m.at.t_ns >= t_back) ++nmea_after;
+    if (m.mavlink(0) && m.bytes.size() > 17 && m.bytes[10 + 7] == mavlink::kMavStateCritical) {
+      ++critical;
+      EXPECT_GE(m.at.t_ns, t_frozen);
+      EXPECT_LT(m.at.t_ns, t_back);
+    }
+    if (m.text() && m.at.t_ns >= t_frozen && m.at.t_ns < t_back) {
+      // the line is kept and says so: est= with the sensor_frozen bit
+      const std::string line(m.bytes.begin(), m.bytes.end());
+      const std::size_t e = line.find(" est=0x");
+      ASSERT_NE(e, std::string::npos) << line;
+      const unsigned long est = std::stoul(line.substr(e + 7), nullptr, 16);
+      EXPECT_NE(est & core::kFlagSensorFrozen, 0u) << line;
+      ++frozen_text;
+    }
+  }
+  EXPECT_GT(att_before, 0);
+  EXPECT_GT(att_after, 0) << "ATTITUDE back after the recovery";
+  EXPECT_GT(nmea_after, 0) << "NMEA heading back after the recovery";
+  EXPECT_GE(critical, 1) << "HEARTBEAT MAV_STATE_CRITICAL while frozen";
+  EXPECT_GT(frozen_text, 0);
+  // back on the truth after the recovery (4.5-5 deg RMS without a fault)
+  EXPECT_LT(r.rms_after_deg, 8.0);
+}
+
+TEST_P(FrozenSensorRun, StuckFromTheStartNeverReportsAValidAttitudeAfterTheDetectionAndResetsBackOff) {
+  const FrozenRun r = run_frozen("stuck-data", 20.0, 0, GetParam());
+  EXPECT_TRUE(r.stats.duration_reached) << r.stats.failure;
+  for (const TaggedMessage& m : r.messages)
+    if (m.at.t_ns > kS / 4 && (m.mavlink(30) || m.mavlink(31) || m.nmea())) {
+      ADD_FAILURE() << "an attitude or heading sent at t " << sec(m.at.t_ns) << " s from a frozen chip";
+      break;
+    }
+  // a reset does not help (stuck-data is not cleared by one): retried 1, 2, 4, 8 s apart
+  EXPECT_GE(r.stats.frozen_resets, 3u);
+  EXPECT_LE(r.stats.frozen_resets, 6u);
+  EXPECT_EQ(r.health.resets, r.stats.frozen_resets);
+}
+
+TEST_P(FrozenSensorRun, NoHeadingIsSentBeforeTheMagnetometerHasSetOne) {
+  const FrozenRun r = run_frozen("", 1.0, 0, GetParam());
+  ASSERT_FALSE(r.samples.empty());
+  // the first sample has no magnetometer value: no heading (robust: kFlagNoHeading with roll and
+  // pitch valid; the EKF's TRIAD needs the field: initialising)
+  EXPECT_FALSE(core::heading_valid(r.samples.front().flags)) << std::hex << r.samples.front().flags;
+  if (GetParam() == core::EstimatorKind::Robust) {
+    EXPECT_NE(r.samples.front().flags & core::kFlagNoHeading, 0u);
+  }
+  int nmea = 0;
+  for (const TaggedMessage& m : r.messages) {
+    if (m.nmea() || m.mavlink(30) || m.mavlink(31)) {
+      EXPECT_EQ(m.at.flags & core::kFlagNoHeading, 0u)
+          << "sent at t " << sec(m.at.t_ns) << " s before a heading";
+      ++nmea;
+    }
+    if (m.nmea()) {
+      // $PTNTHTM with the field: never dip 0.0 and |B| 0.0 (no field measured yet)
+      const std::string sentence(m.bytes.begin(), m.bytes.end());
+      EXPECT_EQ(sentence.find(",0.0,0.0*"), std::string::npos) << sentence;
+    }
+  }
+  EXPECT_GT(nmea, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Estimators, FrozenSensorRun,
+                         ::testing::Values(core::EstimatorKind::Robust, core::EstimatorKind::EkfComp),
+                         [](const ::testing::TestParamInfo<core::EstimatorKind>& i) {
+                           return i.param == core::EstimatorKind::Robust ? std::string("robust")
+                                                                         : std::string("ekf_comp");
+                         });

@@ -13,7 +13,9 @@ using namespace ahrs::firmware::run;
 
 namespace {
 const char* const kUsage =
-    "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS or dead-at:SECONDS";
+    "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
+    "reset-at:SECONDS "
+    "or dead-at:SECONDS";
 }
 
 TEST(InjectSpec, EmptyListInjectsNothing) {
@@ -50,6 +52,24 @@ TEST(InjectSpec, ResetAndDeadTimesBecomeSampleTicks) {
   EXPECT_EQ(g.schedule.reset_ticks[0], 101u);
 }
 
+TEST(InjectSpec, StuckAtTimesBecomeSampleTicksAndStuckDataStaysFromTheStart) {
+  FaultSpec f;
+  ASSERT_EQ(parse_fault_spec("stuck-at:2,reset-at:3,stuck-at:7.5", 200.0, f), "");
+  ASSERT_EQ(f.schedule.n_stuck, 2u);
+  EXPECT_EQ(f.schedule.stuck_ticks[0], 401u);  // tick 1 = t 0
+  EXPECT_EQ(f.schedule.stuck_ticks[1], 1501u);
+  EXPECT_EQ(f.schedule.n_resets, 1u);
+  EXPECT_FALSE(f.chip.stuck_data) << "stuck-at does not freeze from the start";
+  EXPECT_FALSE(f.chip.stuck_until_reset) << "set by the schedule when the chip reaches the tick";
+  FaultSpec g;
+  EXPECT_EQ(parse_fault_spec("stuck-at:3,stuck-at:2", 200.0, g),
+            "--inject stuck-at:2: stuck-at times must increase");
+  FaultSpec h;
+  std::string nine;
+  for (int i = 1; i <= 9; ++i) nine += (i > 1 ? ",stuck-at:" : "stuck-at:") + std::to_string(i);
+  EXPECT_EQ(parse_fault_spec(nine, 200.0, h), "--inject stuck-at:9: at most 8 stuck-at faults");
+}
+
 TEST(InjectSpec, RejectedItemsSayWhy) {
   struct Case {
     const char* spec;
@@ -64,6 +84,9 @@ TEST(InjectSpec, RejectedItemsSayWhy) {
       {"bogus", std::string("--inject 'bogus': ") + kUsage},
       {"drdy-miss:3,,", std::string("--inject '': ") + kUsage},
       {"reset-at", "--inject reset-at: SECONDS must be a number > 0"},
+      {"stuck-at", "--inject stuck-at: SECONDS must be a number > 0"},
+      {"stuck-at:0", "--inject stuck-at:0: SECONDS must be a number > 0"},
+      {"stuck-at:2x", "--inject stuck-at:2x: SECONDS must be a number > 0"},
       {"reset-at:0", "--inject reset-at:0: SECONDS must be a number > 0"},
       {"dead-at:-1", "--inject dead-at:-1: SECONDS must be a number > 0"},
       {"reset-at:2s", "--inject reset-at:2s: SECONDS must be a number > 0"},
@@ -85,7 +108,8 @@ TEST(InjectSpec, DataReadyFaultsNeedTheSimulatedDataReady) {
   cfg.drdy.timer_rate_hz = 200.0;
   cfg.inject = "drdy-late:5";
   DeviceStack dev;
-  EXPECT_EQ(open_device(cfg, dev), "--inject drdy-*: needs the simulated chip's own data-ready (--drdy auto)");
+  EXPECT_EQ(open_device(cfg, dev),
+            "--inject drdy-*: needs the simulated chip's own data-ready (--drdy auto)");
   RunConfig real;
   ASSERT_EQ(parse_device("i2c:/dev/i2c-1:0x68", real.device), "");
   real.inject = "stuck-data";
