@@ -311,11 +311,13 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
                          "estimator's own frame, which the magnetometer defines; true heading = magnetic heading + "
                          "the magnetic declination, east positive)") &&
        ok;
-  ok = metadata("flags", "bit0 initialising, bit1 accel rejected, bit2 mag rejected, bit3 mag stale, bit4 gyro invalid, "
-                         "bit5 dt out of range, bit6 at rest, bit7 mag disturbed (not used), bit8 heading from the "
-                         "offset-corrected field, bit9 state found non-finite and started again, bit10 sensor "
-                         "frozen (identical reads: attitude held, not valid), bit11 stall, bit12 no heading (the "
-                         "magnetometer has not set one)") &&
+  ok = metadata(
+           "flags",
+           "bit0 initialising, bit1 accel rejected, bit2 mag rejected, bit3 mag stale, bit4 gyro invalid, "
+           "bit5 dt out of range, bit6 at rest, bit7 mag disturbed (not used), bit8 heading from the "
+           "offset-corrected field, bit9 state found non-finite and started again, bit10 sensor "
+           "frozen (identical reads: attitude held, not valid), bit11 stall, bit12 no heading (the "
+           "magnetometer has not set one)") &&
        ok;
   ok = metadata("health", "bias_*_rads: gyro bias subtracted from the sample [rad/s]; mag_age_s: time since the last "
                           "accepted magnetometer update [s] (robust; 0 for the EKF)") &&

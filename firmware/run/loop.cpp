@@ -324,8 +324,9 @@ void RunLoop::frozen(std::int64_t t_ns) noexcept {
   if (!imu_.reset_device("sensor data frozen (gyro and accelerometer registers identical)")) return;
   ++stats_.frozen_resets;
   next_frozen_reset_ns_ = t_ns + frozen_backoff_ns_;
-  frozen_backoff_ns_ = frozen_backoff_ns_ * 2 > opt_.frozen_reset_backoff_max_ns ? opt_.frozen_reset_backoff_max_ns
-                                                                                 : frozen_backoff_ns_ * 2;
+  frozen_backoff_ns_ = frozen_backoff_ns_ * 2 > opt_.frozen_reset_backoff_max_ns
+                           ? opt_.frozen_reset_backoff_max_ns
+                           : frozen_backoff_ns_ * 2;
 }
 
 // The live view's frame: this sample's report (the telemetry's when it made one) and the counters;

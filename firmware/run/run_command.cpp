@@ -180,12 +180,14 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
                h.resets, h.duplicates);
   if (dev.sim != nullptr) print_injected(o, dev);
-  std::fprintf(o, "  frozen sensor  %llu episodes (gyro + accel identical for %u samples in a row), %llu samples held "
-               "(attitude invalid, estimator not stepped), %llu chip resets tried, %llu re-initialisations when the "
-               "data moved again\n",
-               static_cast<unsigned long long>(s.frozen_episodes), loop.options().conditioner.frozen_samples,
-               static_cast<unsigned long long>(s.frozen_samples), static_cast<unsigned long long>(s.frozen_resets),
-               static_cast<unsigned long long>(s.frozen_resumes));
+  std::fprintf(
+      o,
+      "  frozen sensor  %llu episodes (gyro + accel identical for %u samples in a row), %llu samples held "
+      "(attitude invalid, estimator not stepped), %llu chip resets tried, %llu re-initialisations when the "
+      "data moved again\n",
+      static_cast<unsigned long long>(s.frozen_episodes), loop.options().conditioner.frozen_samples,
+      static_cast<unsigned long long>(s.frozen_samples), static_cast<unsigned long long>(s.frozen_resets),
+      static_cast<unsigned long long>(s.frozen_resumes));
   std::fprintf(o, "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
                "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
                "%llu failed), longest gap %.1f ms\n",
@@ -227,9 +229,11 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
     }
     const core::BroadRmse inv = truth->invalid().broad();
     if (inv.n > 0)
-      std::fprintf(o, "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen sensor, "
-                   "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
-                   inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
+      std::fprintf(
+          o,
+          "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen sensor, "
+          "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
+          inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
   }
   if (cfg.latency_report) {
     const LatencyHistogram& l = loop.latency();
@@ -286,15 +290,18 @@ void add_device_options(CLI::App& app, Cli& c) {
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
-  app.add_option("--inject", c.inject,
-                 "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
-                 "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
-                 "registers frozen from the start; a chip reset unfreezes them for one sample), stuck-at:SECONDS "
-                 "(the gyro/accel data registers freeze at that sample time until a chip reset clears them; "
-                 "repeatable, up to 8; the run detects the freeze and resets the chip), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
-                 "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
-                 "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
-                 "resets and never answers again: the run ends with an error). Example: --inject reset-at:4,drdy-miss:50");
+  app.add_option(
+      "--inject", c.inject,
+      "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
+      "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
+      "registers frozen from the start; a chip reset unfreezes them for one sample), stuck-at:SECONDS "
+      "(the gyro/accel data registers freeze at that sample time until a chip reset clears them; "
+      "repeatable, up to 8; the run detects the freeze and resets the chip), mag-overflow (every AK8963 "
+      "measurement sets HOFL), fail-every:N (every Nth bus "
+      "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
+      "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
+      "resets and never answers again: the run ends with an error). Example: --inject "
+      "reset-at:4,drdy-miss:50");
   add_sim_error_options(app, c.sim_errors);
 }
 

@@ -17,8 +17,8 @@ namespace ahrs::firmware::run {
 
 namespace {
 
-// reset-at:SECONDS / stuck-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the chip's
-// sample tick (tick 1 = t 0).
+// reset-at:SECONDS / stuck-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the
+// chip's sample tick (tick 1 = t 0).
 std::string parse_chip_fault(const std::string& item, const std::string& key, std::size_t colon, double rate_hz,
                              ChipFaultSchedule& s) {
   double sec = -1.0;
@@ -35,8 +35,10 @@ std::string parse_chip_fault(const std::string& item, const std::string& key, st
   }
   if (key == "stuck-at") {
     if (s.n_stuck == ChipFaultSchedule::kMaxResets)
-      return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) + " stuck-at faults";
-    if (s.n_stuck > 0 && tick <= s.stuck_ticks[s.n_stuck - 1]) return "--inject " + item + ": stuck-at times must increase";
+      return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) +
+             " stuck-at faults";
+    if (s.n_stuck > 0 && tick <= s.stuck_ticks[s.n_stuck - 1])
+      return "--inject " + item + ": stuck-at times must increase";
     s.stuck_ticks[s.n_stuck++] = tick;
     return {};
   }
@@ -97,7 +99,8 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
-      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, reset-at:SECONDS "
+      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
+      "reset-at:SECONDS "
       "or dead-at:SECONDS";
   std::string spec = spec_in;
   while (!spec.empty()) {

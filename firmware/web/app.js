@@ -274,8 +274,12 @@
     setText('c-bias', f.bias.map((v) => fmt(v, 3)).join(' '), f.bias.join(','));
     setText('c-field', fmt(f.field, 1) + ' µT, ' + fmt(f.dip, 1) + '°');
     setText('c-temp', fmt(f.temp, 1) + ' °C');
-    setText('c-est', f.init ? 'initialising' : (f.est & 0x400) ? 'SENSOR FROZEN: attitude invalid 0x' + f.est.toString(16)
-      : f.valid === false ? 'attitude invalid 0x' + f.est.toString(16) : '0x' + f.est.toString(16), f.est);
+    const estHex = '0x' + f.est.toString(16);
+    let estText = estHex;
+    if (f.init) estText = 'initialising';
+    else if (f.est & 0x400) estText = 'SENSOR FROZEN: attitude invalid ' + estHex;  // kFlagSensorFrozen
+    else if (f.valid === false) estText = 'attitude invalid ' + estHex;
+    setText('c-est', estText, f.est);
     setText('c-tele', f.outputs + ', ' + f.bytes_dropped);
     setText('c-frames', String(view.frames), view.frames);
   }
