@@ -31,8 +31,9 @@ Output FrozenGuard::step(Estimator& est, const ConditionedSample& c) noexcept {
     }
     ++held_;
     Output o = last_;
-    // The held attitude; what was not known before stays unknown (initialising, no heading).
-    o.flags = kFlagSensorFrozen | (last_.flags & (kFlagInitialising | kFlagNoHeading));
+    // The held attitude; what was not known before stays unknown (initialising, no heading); no
+    // magnetometer sample was used (mag_stale).
+    o.flags = kFlagSensorFrozen | kFlagMagStale | (last_.flags & (kFlagInitialising | kFlagNoHeading));
     o.gyro_bias_rads = est.gyro_bias();
     return o;
   }
