@@ -527,6 +527,20 @@ TEST(WebServer, FramesAreOneLineOfJsonWithNullForNonFiniteValues) {
   EXPECT_EQ(j.back(), '}');
 }
 
+TEST(WebServer, FramesSayWhetherTheAttitudeAndTheHeadingAreValid) {
+  LiveFrame f = frame_of(5);
+  f.report.initialising = false;
+  f.report.est_flags = 0;
+  std::string j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":true,\"heading_valid\":true"), std::string::npos) << j;
+  f.report.est_flags = core::kFlagSensorFrozen;
+  j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":false,\"heading_valid\":false"), std::string::npos) << j;
+  f.report.est_flags = core::kFlagNoHeading;
+  j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":true,\"heading_valid\":false"), std::string::npos) << j;
+}
+
 // ---- a stalled browser and the loop ---------------------------------------------------------------
 
 namespace {
