@@ -88,6 +88,7 @@ void SimMpu9250::reset_registers() noexcept {
     regs_[h + 1] = static_cast<std::uint8_t>(w & 0xFFu & ~kAccelTrimReservedBit);  // bit 0 reserved
   }
   rendered_ = false;
+  faults_.stuck_until_reset = false;  // a reset clears a latched-up data path
   fifo_head_ = fifo_count_ = 0;
   fifo_count_latched_ = 0;
   fifo_last_byte_ = 0;
@@ -106,7 +107,8 @@ void SimMpu9250::inject_power_on_reset(bool include_mag) noexcept {
 
 // ---- data path ---------------------------------------------------------------------------------
 void SimMpu9250::render_data() noexcept {
-  if (!have_sample_ || (faults_.stuck_data && rendered_)) return;  // stuck: frozen at the last value
+  // stuck: frozen at the last value
+  if (!have_sample_ || ((faults_.stuck_data || faults_.stuck_until_reset) && rendered_)) return;
   if (regs_[A(Register::PWR_MGMT_1)] & m::PWR_MGMT_1::SLEEP) return;
   const std::uint8_t gc = regs_[A(Register::GYRO_CONFIG)], ac = regs_[A(Register::ACCEL_CONFIG)];
   const std::uint8_t gfs = m::GYRO_CONFIG::GYRO_FS_SEL.get(gc), afs = m::ACCEL_CONFIG::ACCEL_FS_SEL.get(ac);
@@ -662,7 +664,14 @@ Status SimDataReady::wait(std::int64_t timeout_ns, hal::DataReadyEvent& ev) noex
     if (faults_.miss_every_nth != 0 && ticks_ % faults_.miss_every_nth == 0) {
       ++missed;
       ++injected_missed_;
-      continue;
+      // A lost edge is no event either: the wait ends once the edges lost span more than
+      // timeout_ns of chip time (with every edge lost, drdy-miss:1, it used to run through the whole
+      // source in one wait); an edge that comes after a lost one is delivered, whatever the timeout.
+      if (quiet_since < 0) quiet_since = t;
+      if (t - quiet_since <= timeout_ns) continue;
+      if (clock_ != nullptr) clock_->set(t);
+      missed_in_timeouts_ += missed;
+      return Status::Timeout;
     }
     ev.timestamp_ns = t;
     ev.missed = missed;

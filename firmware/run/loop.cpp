@@ -71,6 +71,8 @@ RunLoop::RunLoop(const LoopOptions& opt, hal::Clock& clock, hal::DataReady& drdy
   backoff_ns_ = opt_.reopen_backoff_min_ns;
   const char* err = conditioner_.configure(opt_.conditioner);
   if (err[0] != '\0') std::snprintf(config_error_, sizeof config_error_, "%s", err);
+  frozen_guard_.configure(opt_.conditioner.frozen_samples);
+  frozen_backoff_ns_ = opt_.frozen_reset_backoff_min_ns;
 }
 
 void RunLoop::set_encoders(std::span<Encoder* const> encoders) noexcept {
@@ -205,6 +207,7 @@ void RunLoop::run(LoopSignals& signals) noexcept {
   st.quiet_since_ns = stats_.wall_start_ns;
   hal::DataReadyEvent ev{};
   drivers::ImuSample sample{};
+  signals_ = &signals;
   while (true) {
     if (signals.stop) {
       stats_.stopped_by_signal = true;
@@ -229,7 +232,8 @@ void RunLoop::run(LoopSignals& signals) noexcept {
     if (!(ws == hal::Status::Timeout ? on_timeout(st, slice_ns, sample) : on_event(st, ws, ev, sample))) break;
   }
   flush_records();
-  if (sink_ && sink_->is_open()) (void)sink_->flush();
+  finish_output();
+  signals_ = nullptr;
   stats_.wall_end_ns = clock_.now_ns();
 }
 
@@ -300,7 +304,9 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   }
   if (c.in.mag_fresh && c.in.mag_uT[0] == 0.0f && c.in.mag_uT[1] == 0.0f && c.in.mag_uT[2] == 0.0f)
     mag_zero_seen(s.t_ns);
-  const core::Output out = est_.step(c.in);
+  const core::Output out = frozen_guard_.step(est_, c);
+  if (frozen_guard_.frozen()) frozen(s.t_ns);
+  if (frozen_guard_.resumed()) ++stats_.frozen_resumes;
   last_out_ = out;
   have_prev_ = true;
   ++stats_.samples;
@@ -324,6 +330,28 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     emit(ev, last_report_);
   }
   if (slot_ != nullptr && s.t_ns >= next_publish_ns_) publish(s, out, report_made);
+}
+
+// A frozen sample (held by the guard): counted; a chip reset is asked for at the first one of an
+// episode and again while the freeze lasts, with a backoff that doubles while resets do not help.
+void RunLoop::frozen(std::int64_t t_ns) noexcept {
+  ++stats_.frozen_samples;
+  if (frozen_guard_.episode_started()) {
+    ++stats_.frozen_episodes;
+    // The data moved for a while since the last freeze: resets are worth trying at once again.
+    if (stats_.frozen_episodes > 1 && t_ns - frozen_last_ns_ >= opt_.frozen_reset_forget_ns) {
+      frozen_backoff_ns_ = opt_.frozen_reset_backoff_min_ns;
+      next_frozen_reset_ns_ = t_ns;
+    }
+  }
+  frozen_last_ns_ = t_ns;
+  if (!opt_.frozen_reset || t_ns < next_frozen_reset_ns_) return;
+  if (!imu_.reset_device("sensor data frozen (gyro and accelerometer registers identical)")) return;
+  ++stats_.frozen_resets;
+  next_frozen_reset_ns_ = t_ns + frozen_backoff_ns_;
+  frozen_backoff_ns_ = frozen_backoff_ns_ * 2 > opt_.frozen_reset_backoff_max_ns
+                           ? opt_.frozen_reset_backoff_max_ns
+                           : frozen_backoff_ns_ * 2;
 }
 
 // The live view's frame: this sample's report (the telemetry's when it made one) and the counters;
@@ -427,9 +455,13 @@ void RunLoop::record_failed(const io::CsvOutput& w, const char* option) noexcept
   if (!say && (!stop || stats_.record_stopped)) return;
   char detail[sizeof stats_.failure - 16];
   const int e = w.error_number();
-  std::snprintf(detail, sizeof detail, "%s %s: write failed: %s (%s) after %zu rows, %zu rows dropped%s", option,
-                w.path(), e != 0 ? errno_text(e) : "row not accepted", e != 0 ? errno_name(e) : "-",
-                w.rows_written(), w.rows_dropped(), w.torn() ? "; the file ends in a partial line, nothing more is written" : "");
+  std::snprintf(detail, sizeof detail, "%s %s: write failed: %s (%s) after %zu rows, %zu rows dropped%s",
+                option, w.path(), e != 0 ? errno_text(e) : "row not accepted", e != 0 ? errno_name(e) : "-",
+                w.rows_written(), w.rows_dropped(),
+                w.torn()
+                    ? (w.compressed() ? "; the .gz stream is cut at the failed write, nothing more is written"
+                                      : "; the file ends in a partial line, nothing more is written")
+                    : "");
   if (say) {
     reported = true;
     char msg[sizeof detail + 128];
@@ -457,27 +489,119 @@ void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r)
   }
 }
 
+namespace {
+constexpr std::int64_t kOutputWaitNs =
+    100'000'000;  // a blocking output's wait slice (signals seen in between)
+constexpr std::int64_t kDropReportNs = 10'000'000'000;  // drop lines at most this often (sample time)
+}  // namespace
+
 void RunLoop::message(std::span<const std::uint8_t> bytes) noexcept {
-  const std::uint8_t* data = bytes.data();
   const std::size_t n = bytes.size();
   if (n == 0) return;
   ++stats_.messages;
   if (!sink_) return;
   if (sink_down_) {
-    stats_.bytes_dropped += n;
+    output_dropped(n, false);
     return;
   }
-  const hal::WriteResult r = sink_->write(std::span<const std::uint8_t>(data, n));
-  stats_.bytes_written += r.written;
+  hal::WriteResult r = sink_->write(bytes);
+  std::size_t done = r.written;
+  // Waited for (a virtual clock): the rest goes when the reader has taken some; a stop signal ends it.
+  while (block_output_ && r.status == hal::Status::ShortWrite && done < n &&
+         !(signals_ != nullptr && signals_->stop)) {
+    ++stats_.output_waits;
+    const hal::Status ws = sink_->wait_writable(kOutputWaitNs);
+    if (ws != hal::Status::Ok && ws != hal::Status::Timeout) {
+      r.status = ws;
+      break;
+    }
+    r = sink_->write(bytes.subspan(done));
+    done += r.written;
+  }
+  stats_.bytes_written += done;
   if (r.status == hal::Status::Ok) return;
-  stats_.bytes_dropped += n - r.written;
   if (r.status == hal::Status::ShortWrite) {
     ++stats_.short_writes;
+    if (done < n) output_dropped(n - done, false);
     return;
   }
+  if (done < n) output_dropped(n - done, true);
   ++stats_.write_failures;
   sink_down_ = true;
   reopen_at_ns_ = clock_.now_ns() + backoff_ns_;
+  output_failed();
+}
+
+void RunLoop::report_line(const char* line) noexcept {
+  if (record_report_ == nullptr) return;
+  std::fputs(line, record_report_);
+  std::fflush(record_report_);
+}
+
+// Bytes of messages the output did not take: counted; said when it starts, then at most every
+// kDropReportNs of sample time with the count since the last line (`quiet`: counted only).
+void RunLoop::output_dropped(std::size_t n, bool quiet) noexcept {
+  stats_.bytes_dropped += n;
+  const std::int64_t t = stats_.last_t_ns;
+  if (quiet || (drop_reported_ && t - drop_report_t_ns_ < kDropReportNs)) return;
+  char line[320];
+  if (!drop_reported_) {
+    std::snprintf(
+        line, sizeof line,
+        "ahrs run: telemetry: the output %s: %llu bytes of messages dropped; more are dropped while it "
+        "does not take them (said at most every 10 s; counted in the summary)\n",
+        sink_down_      ? "failed (it is reopened with back-off)"
+        : block_output_ ? "is not taking bytes"
+                        : "is full (a real-time output is never waited for)",
+        static_cast<unsigned long long>(stats_.bytes_dropped));
+  } else {
+    std::snprintf(
+        line, sizeof line,
+        "ahrs run: telemetry: %llu more bytes dropped in the last %.1f s of sample time (%llu in all)\n",
+        static_cast<unsigned long long>(stats_.bytes_dropped - dropped_at_report_),
+        static_cast<double>(t - drop_report_t_ns_) * 1e-9,
+        static_cast<unsigned long long>(stats_.bytes_dropped));
+  }
+  drop_reported_ = true;
+  drop_report_t_ns_ = t;
+  dropped_at_report_ = stats_.bytes_dropped;
+  report_line(line);
+}
+
+// The output failed (not a full queue): the first failure is said at once, later ones counted.
+void RunLoop::output_failed() noexcept {
+  if (stats_.output_error[0] != '\0') return;
+  const char* m = sink_->last_error().message;
+  std::snprintf(stats_.output_error, sizeof stats_.output_error, "%s", m[0] != '\0' ? m : "write failed");
+  char line[sizeof stats_.output_error + 160];
+  std::snprintf(line, sizeof line,
+                "ahrs run: telemetry: %s; messages are dropped while the output fails (it is reopened with "
+                "back-off; failures and bytes dropped are counted in the summary)\n",
+                stats_.output_error);
+  drop_reported_ = true;
+  drop_report_t_ns_ = stats_.last_t_ns;
+  dropped_at_report_ = stats_.bytes_dropped;
+  report_line(line);
+}
+
+// End of the run: what the output buffers goes out (waited for when the output is); bytes it
+// still holds then were never written: counted as dropped, not as written.
+void RunLoop::finish_output() noexcept {
+  if (!sink_) return;
+  if (sink_->is_open()) {
+    hal::Status s = sink_->flush();
+    while (block_output_ && s == hal::Status::ShortWrite && sink_->pending_bytes() > 0 &&
+           !(signals_ != nullptr && signals_->stop)) {
+      const hal::Status ws = sink_->wait_writable(kOutputWaitNs);
+      if (ws != hal::Status::Ok && ws != hal::Status::Timeout) break;
+      s = sink_->flush();
+    }
+  }
+  const std::uint64_t left = sink_->pending_bytes();
+  if (left == 0) return;
+  const std::uint64_t moved = left < stats_.bytes_written ? left : stats_.bytes_written;
+  stats_.bytes_written -= moved;
+  stats_.bytes_dropped += moved;
 }
 
 // A reader on the reopened device has seen nothing yet: the encoders may send their start-up

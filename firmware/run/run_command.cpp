@@ -17,23 +17,24 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/attitude_report.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/frames.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/commands.hpp"
+#include "ahrs/firmware/io/calibration_file.hpp"
+#include "ahrs/firmware/io/csv_writers.hpp"
+#include "ahrs/firmware/io/params_file.hpp"
+#include "ahrs/firmware/io/replay_csv.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
-#include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
+#include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/web_server.hpp"
-#include "ahrs/firmware/io/calibration_file.hpp"
-#include "ahrs/firmware/io/params_file.hpp"
-#include "ahrs/firmware/io/csv_writers.hpp"
-#include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
 
 namespace ahrs::firmware {
@@ -96,6 +97,12 @@ class TruthObserver final : public SampleObserver {
     const drivers::TruthSample& t = sim_.current();
     if (!t.has_ref || (out.flags & core::kFlagInitialising)) return;
     const core::Quatf ref_body = core::quat_mul(t.ref_q, sensor_from_body_);
+    // An attitude the outputs say is not valid (frozen sensor, gyro invalid) is not scored with the
+    // valid ones: its error is shown apart (what a user who ignored the flags would have seen).
+    if (!core::attitude_valid(out.flags)) {
+      metric_invalid_.add(out.q, out.euler_deg, ref_body, t.moving, frame_);
+      return;
+    }
     metric_.add(out.q, out.euler_deg, ref_body, t.moving, frame_);
     // the compensated attitude, scored the same way
     const core::Quatf qc = core::nav_to_enu(core::quat_from_euler_zyx_deg(out.euler_comp_deg), frame_);
@@ -103,6 +110,7 @@ class TruthObserver final : public SampleObserver {
   }
   const core::AccuracyMetric& raw() const { return metric_; }
   const core::AccuracyMetric& comp() const { return metric_comp_; }
+  const core::AccuracyMetric& invalid() const { return metric_invalid_; }
 
  private:
   const drivers::SimMpu9250& sim_;
@@ -110,6 +118,7 @@ class TruthObserver final : public SampleObserver {
   core::NavFrame frame_;
   core::AccuracyMetric metric_{};
   core::AccuracyMetric metric_comp_{};
+  core::AccuracyMetric metric_invalid_{};
 };
 
 // The summary's recording lines: rows written and dropped per writer, the last write error.
@@ -122,9 +131,12 @@ void print_recording(std::FILE* o, const io::ReplayCsvWriter* rec, const io::Est
                static_cast<unsigned long long>((rec ? rec->write_failures() : 0) + (est ? est->write_failures() : 0)));
   for (const io::CsvOutput* w : {static_cast<const io::CsvOutput*>(rec), static_cast<const io::CsvOutput*>(est)})
     if (w != nullptr && w->error_number() != 0)
-      std::fprintf(o, "                 %s %s: last write error: %s%s\n", w == rec ? "--record" : "--estimates",
-                   w->path(), std::strerror(w->error_number()),
-                   w->torn() ? " (the file ends in a partial line: it is not a regular file)" : "");
+      std::fprintf(o, "                 %s %s: last write error: %s%s\n",
+                   w == rec ? "--record" : "--estimates", w->path(), std::strerror(w->error_number()),
+                   w->torn()
+                       ? (w->compressed() ? " (the .gz stream is cut there: nothing more was written)"
+                                          : " (the file ends in a partial line: it is not a regular file)")
+                       : "");
 }
 
 // What the simulated chip's faults did (for checks such as scripts/soak: counted vs injected).
@@ -140,6 +152,13 @@ void print_injected(std::FILE* o, const DeviceStack& dev) {
   std::fprintf(o, " (simulated chip)\n");
 }
 
+// True when the loop's clock is virtual (a simulated device run as fast as it goes): waiting for
+// an output then delays nothing real.
+bool virtual_clock(const RunConfig& cfg, const DeviceStack& dev) {
+  return dev.pace_clock == nullptr && cfg.device.simulated() &&
+         !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime);
+}
+
 void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
                    const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
   const LoopStats& s = loop.stats();
@@ -152,7 +171,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
                static_cast<unsigned long long>(s.samples), span_s,
                span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
-  if (dev.pace_clock == nullptr && cfg.device.simulated() && !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime))
+  if (virtual_clock(cfg, dev))
     std::fprintf(o, ", %.2f s of loop clock (virtual)\n", wall_s);
   else
     std::fprintf(o, ", %.2f s wall\n", wall_s);
@@ -191,6 +210,14 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
                h.resets, h.duplicates);
   if (dev.sim != nullptr) print_injected(o, dev);
+  std::fprintf(
+      o,
+      "  frozen sensor  %llu episodes (gyro + accel identical for %u samples in a row), %llu samples held "
+      "(attitude invalid, estimator not stepped), %llu chip resets tried, %llu re-initialisations when the "
+      "data moved again\n",
+      static_cast<unsigned long long>(s.frozen_episodes), loop.options().conditioner.frozen_samples,
+      static_cast<unsigned long long>(s.frozen_samples), static_cast<unsigned long long>(s.frozen_resets),
+      static_cast<unsigned long long>(s.frozen_resumes));
   std::fprintf(o, "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
                "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
                "%llu failed), longest gap %.1f ms\n",
@@ -230,6 +257,12 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
                static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
                static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
+  if (s.output_waits > 0)
+    std::fprintf(
+        o,
+        "                 %llu waits for the output (a virtual clock: a full pipe or FIFO is waited for)\n",
+        static_cast<unsigned long long>(s.output_waits));
+  if (s.output_error[0] != '\0') std::fprintf(o, "                 first output error: %s\n", s.output_error);
   print_recording(o, rec, est);
   if (truth) {
     const core::BroadRmse r = truth->raw().broad();
@@ -244,6 +277,13 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
     } else {
       std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
     }
+    const core::BroadRmse inv = truth->invalid().broad();
+    if (inv.n > 0)
+      std::fprintf(
+          o,
+          "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen sensor, "
+          "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
+          inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
   }
   if (cfg.latency_report) {
     const LatencyHistogram& l = loop.latency();
@@ -282,7 +322,13 @@ constexpr const char* kRunHelp =
     "The firmware: reads the MPU-9250 (real or simulated), steps the estimator on every sample (built-in default:\n"
     "\"robust\": gyro bias tracking, heading-only magnetometer, disturbance rejection; --estimator ekf or\n"
     "ekf+comp selects the paper's EKF, alone or with its error compensator) and\n"
-    "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. Settings come from\n"
+    "streams the attitude (MAVLink v2, NMEA 0183, text) to a serial device, a file or stdout. An attitude that is\n"
+    "not valid is not sent as one: while initialising, while the sensor is frozen (gyro and accelerometer reads\n"
+    "identical for 0.25 s, 16..50 samples: the attitude is held, the chip reset, the estimator re-initialised\n"
+    "when the data move again) or with the gyro invalid, no MAVLink ATTITUDE/ATTITUDE_QUATERNION (HEARTBEAT\n"
+    "MAV_STATE_CRITICAL when frozen) and no NMEA sentence; nor a heading before the magnetometer has set one;\n"
+    "the text line is sent with the reason in est= (bit 0x1 initialising, 0x10 gyro invalid, 0x400 frozen,\n"
+    "0x1000 no heading). Settings come from\n"
     "the TOML file given with --config (firmware/packaging/ahrs.toml documents every key), then from these options.\n"
     "Signals: SIGINT/SIGTERM end the run (recordings flushed, summary on stderr); SIGHUP reopens the serial output.\n"
     "Exit codes: 0 ok, 1 runtime failure (device, real-time option refused), 2 usage or configuration error.";
@@ -296,15 +342,21 @@ void add_device_options(CLI::App& app, Cli& c) {
       "a timer at the sample rate otherwise)");
   c.o_sample_rate = app.add_option("--sample-rate", c.sample_rate, "chip output data rate in Hz (default 200)");
   c.o_synth = app.add_option("--synthetic-duration", c.synth_duration, "length of the synthetic motion in seconds (default 20)");
-  c.o_seed = app.add_option("--seed", c.seed, "seed of the synthetic motion (default 1)");
+  c.o_seed = app.add_option("--seed", c.seed,
+                            "seed of the synthetic motion, a decimal integer 0 to 2^64-1 (default 1)")
+                 ->transform(kUnsignedDecimal);
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
   app.add_option(
       "--inject", c.inject,
       "simulated devices, for tests: comma-separated faults drdy-miss:N (every Nth data-ready edge lost; "
-      "needs --drdy auto), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
-      "registers frozen), mag-overflow (every AK8963 measurement sets HOFL), fail-every:N (every Nth bus "
+      "needs --drdy auto; drdy-miss:1 loses every edge: after 2 s the run ends with FAILED data-ready, "
+      "exit 1), drdy-late:N (every Nth edge 2 ms late; --drdy auto), stuck-data (sensor "
+      "registers frozen from the start; a chip reset unfreezes them for one sample), stuck-at:SECONDS "
+      "(the gyro/accel data registers freeze at that sample time until a chip reset clears them; "
+      "repeatable, up to 8; the run detects the freeze and resets the chip), mag-overflow (every AK8963 "
+      "measurement sets HOFL), fail-every:N (every Nth bus "
       "transfer fails), reset-at:SECONDS (power-on reset of the chip and the AK8963 at that sample time; "
       "repeatable, up to 8; the driver detects it and reconfigures the chip), dead-at:SECONDS (the chip "
       "resets and never answers again: the run ends with an error), pause-at:SECONDS:DURATION (after the "
@@ -317,7 +369,18 @@ void add_device_options(CLI::App& app, Cli& c) {
 void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
   c.o_proto = app.add_option("--protocol", c.protocol,
       encoder_names() + ", comma-separated to combine, or none (default text)");
-  c.o_serial = app.add_option("--serial", c.serial, "output: tty, pty, regular file, or - for stdout (default -)");
+  c.o_serial = app.add_option(
+      "--serial", c.serial,
+      "output: tty, pty, regular file, FIFO, or - for stdout (default -). On a simulated device without "
+      "--realtime "
+      "(a virtual clock) stdout, a file, a pipe or a FIFO is waited for when full and gets every message; a "
+      "tty or "
+      "pty, and every output of a real-time run, is never waited for: what it does not take is dropped, said "
+      "on "
+      "stderr when it starts (then at most every 10 s) and counted in the summary, as is a write failure "
+      "(said "
+      "once; the output is reopened with back-off). A FIFO without a reader is waited for at start-up "
+      "(SIGINT/SIGTERM end the wait, exit 0)");
   c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
   c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
@@ -329,14 +392,29 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "declination_deg) every stream is relative to magnetic north and no $HCHDT is sent");
   c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
   c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
-  c.o_web = app.add_option("--web", c.web,
+  const WebOptions wd;  // the limits the help states are the server's defaults
+  c.o_web = app.add_option(
+      "--web", c.web,
       "ADDR:PORT: serve the live view there (a page with the 3-D attitude, horizon, heading, charts and "
       "counters, pushed 25 times a second over Server-Sent Events), e.g. 127.0.0.1:8080 (this machine only: "
-      "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free port");
+      "use ssh -L 8080:127.0.0.1:8080 to reach it) or 0.0.0.0:8080 (every interface); port 0 = any free "
+      "port. "
+      "Slow clients are bounded: a request header must arrive whole within " +
+          std::to_string(wd.header_timeout_ms / 1000) +
+          " s of its first byte (else 408), a connection without a request for " +
+          std::to_string(wd.idle_timeout_ms / 1000) + " s is closed, one address holds at most " +
+          std::to_string(wd.max_connections_per_address) +
+          " connections (one more closes the one that has waited "
+          "longest, over " +
+          std::to_string(wd.evict_after_ms / 1000) + " s, for its request) and all clients " +
+          std::to_string(wd.max_connections) + "; more get 503 at once");
   c.o_web_root = app.add_option("--web-root", c.web_root,
       "the live view page's folder (default: <prefix>/share/ahrs/web when installed, else the source tree's firmware/web)");
-  app.add_option("--record", cfg.record, "write every sample to this replay CSV (SI + status)");
-  app.add_option("--estimates", cfg.estimates, "write every estimate to this estimate CSV (as `ahrs replay --out`)");
+  app.add_option("--record", cfg.record,
+                 "write every sample to this replay CSV (SI + status); a name ending in .gz is written "
+                 "gzip-compressed (ahrs replay and --device sim-spi: read it)");
+  app.add_option("--estimates", cfg.estimates,
+                 "write every estimate to this estimate CSV (as `ahrs replay --out`; .gz: gzip-compressed)");
   c.o_record_error = app.add_option("--on-record-error", c.on_record_error,
       "continue | stop: what a failed write of --record / --estimates (disk full) does. continue (default): "
       "reported at once, the file keeps whole lines, dropped rows are counted, attitude keeps streaming; "
@@ -358,10 +436,11 @@ void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "false): ekf: no start-up rest window; robust: no bias from rest phases or motion. The calibration file's "
       "[gyro] bias is then the only correction");
   c.o_duration = app.add_option("--duration", c.duration, "stop after this many seconds of sample time (0 = no limit)");
-  c.o_realtime = app.add_flag("--realtime", c.realtime,
-                              "simulated devices: pace by the sample timestamps instead of as fast as "
-                              "possible (a loop that falls more than 100 ms behind, e.g. under SIGSTOP, "
-                              "loses the chip's samples of that time, counted missed, as with a real chip)");
+  c.o_realtime = app.add_flag(
+      "--realtime", c.realtime,
+      "simulated devices: pace by the sample timestamps instead of as fast as possible (the outputs are then "
+      "real-time: never waited for, see --serial; a loop that falls more than 100 ms behind, e.g. under "
+      "SIGSTOP, loses the chip's samples of that time, counted missed, as with a real chip)");
   c.o_fifo = app.add_option("--sched-fifo", c.sched_fifo, "run under SCHED_FIFO at this priority 1..99 (fails if not permitted)");
   c.o_nohold = app.add_flag("--no-mag-hold", c.no_mag_hold,
       "step the magnetometer update only on fresh AK8963 samples (100 Hz) instead of holding the last value");
@@ -407,7 +486,8 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
     if (!io::load_params_file(c.params_path, cfg.estimator, err)) return "--params: " + err;
   }
   if (*c.o_estimator && !core::parse_estimator_kind(c.estimator_name, cfg.estimator.kind))
-    return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + c.estimator_name + "'";
+    return "--estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+           io::shown(c.estimator_name) + "'";
   if (*c.o_device && !(err = parse_device(c.device, cfg.device)).empty()) return "--device: " + err;
   if (*c.o_drdy && !(err = parse_drdy(c.drdy, cfg.drdy)).empty()) return "--drdy: " + err;
   if (*c.o_proto && !(err = parse_protocols(c.protocol, cfg.protocols)).empty()) return "--protocol: " + err;
@@ -430,12 +510,14 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   if (*c.o_att) {
     if (c.attitude == "compensated") cfg.attitude = AttitudeSource::Compensated;
     else if (c.attitude == "raw") cfg.attitude = AttitudeSource::Raw;
-    else return "--attitude: expected compensated or raw, found '" + c.attitude + "'";
+    else
+      return "--attitude: expected compensated or raw, found '" + io::shown(c.attitude) + "'";
   }
   if (*c.o_record_error) {
     if (c.on_record_error == "continue") cfg.stop_on_record_error = false;
     else if (c.on_record_error == "stop") cfg.stop_on_record_error = true;
-    else return "--on-record-error: expected continue or stop, found '" + c.on_record_error + "'";
+    else
+      return "--on-record-error: expected continue or stop, found '" + io::shown(c.on_record_error) + "'";
   }
   if (!(err = apply_numbers(c, cfg)).empty()) return err;
   if (*c.o_rate) cfg.output_rate_given = true;
@@ -589,12 +671,51 @@ void print_web_summary(const WebStats& w, std::uint32_t published) {
                static_cast<unsigned long long>(w.frames_sent), static_cast<unsigned long long>(w.streams_opened),
                static_cast<unsigned long long>(w.streams_refused), static_cast<unsigned long long>(w.streams_dropped),
                static_cast<unsigned long long>(w.requests), static_cast<unsigned long long>(w.refused));
+  std::fprintf(stderr,
+               "                 connections: %llu refused at once (%llu: too many from one address, %llu: "
+               "the server full), %llu closed by the request header deadline, %llu closed idle, %llu closed "
+               "to make room "
+               "for another of their address\n",
+               static_cast<unsigned long long>(w.connections_refused_address + w.connections_refused_busy),
+               static_cast<unsigned long long>(w.connections_refused_address),
+               static_cast<unsigned long long>(w.connections_refused_busy),
+               static_cast<unsigned long long>(w.header_timeouts),
+               static_cast<unsigned long long>(w.idle_closed), static_cast<unsigned long long>(w.evicted));
+}
+
+// --serial: the sink; a FIFO that nobody reads yet is waited for (SIGINT/SIGTERM end the wait:
+// `stopped` set). "" or the error.
+std::string open_output(const RunConfig& cfg, hal::OpenedSink& sink, bool& stopped) {
+  hal::SinkOptions so;
+  so.baud = static_cast<std::uint32_t>(cfg.baud);
+  so.file_mode = hal::FileMode::Truncate;
+  auto no_reader = [&sink] {
+    return !sink.sink && sink.kind == hal::SinkKind::File && sink.status == hal::Status::Disconnected &&
+           sink.error.errno_value == ENXIO;
+  };
+  sink = hal::open_sink(cfg.serial, so);
+  if (no_reader()) {
+    std::fprintf(stderr,
+                 "ahrs run: --serial %s: waiting for a reader on the FIFO (SIGINT or SIGTERM stops)\n",
+                 cfg.serial.c_str());
+    while (no_reader() && !g_signals.stop) {
+      timespec ts{0, 100'000'000};
+      (void)::nanosleep(&ts, nullptr);  // a signal ends it early (no SA_RESTART)
+      sink = hal::open_sink(cfg.serial, so);
+    }
+    if (g_signals.stop && !sink.sink) {
+      stopped = true;
+      return {};
+    }
+  }
+  if (!sink.sink) return "--serial " + cfg.serial + ": " + sink.error.message;
+  return {};
 }
 
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
 int start_and_run(const char* prog, const RunConfig& cfg) {
   auto fail = [prog](const std::string& m) {
-    std::fprintf(stderr, "%s: %s\n", prog, m.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(m).c_str());
     return 1;
   };
   std::string err;
@@ -602,16 +723,19 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   DeviceStack dev;
   if (!(err = open_device(cfg, dev)).empty()) {
     if (!dev.input_error) return fail(err);
-    std::fprintf(stderr, "%s: %s\n", prog, err.c_str());
+    std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 2;  // a usage / input-file error, as in `ahrs replay`
   }
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {
-    hal::SinkOptions so;
-    so.baud = static_cast<std::uint32_t>(cfg.baud);
-    so.file_mode = hal::FileMode::Truncate;
-    sink = hal::open_sink(cfg.serial, so);
-    if (!sink.sink) return fail("--serial " + cfg.serial + ": " + sink.error.message);
+    bool stopped = false;
+    if (!(err = open_output(cfg, sink, stopped)).empty()) return fail(err);
+    if (stopped) {
+      std::fprintf(stderr,
+                   "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
+                   prog, cfg.serial.c_str());
+      return 0;
+    }
   }
   io::ReplayCsvWriter recorder;
   io::EstimateCsvWriter estimates;
@@ -619,7 +743,11 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   Pipeline p(cfg.estimator);
   if (!(err = build_pipeline(cfg, dev, p)).empty()) return fail(err);
   RunLoop& loop = *p.loop;
-  if (sink.sink) loop.set_sink(sink.sink.get());
+  if (sink.sink) {
+    loop.set_sink(sink.sink.get());
+    // Waited for on a virtual clock (nothing real is delayed); a tty is a real-time device always.
+    loop.set_output_blocking(virtual_clock(cfg, dev) && sink.kind != hal::SinkKind::Serial);
+  }
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
@@ -672,7 +800,8 @@ int cmd_run(int argc, char** argv) {
   std::string calibration_note;
   if (err.empty()) err = load_run_calibration(cfg, calibration_note);
   if (!err.empty()) {
-    std::fprintf(stderr, "%s: %s\n", argv[0], err.c_str());
+    std::fprintf(stderr, "%s: %s\n", argv[0],
+                 io::shown_message(err).c_str());  // bounded (a path from anywhere)
     return 2;
   }
   if (!cfg.quiet && !calibration_note.empty()) std::fprintf(stderr, "ahrs run: %s\n", calibration_note.c_str());

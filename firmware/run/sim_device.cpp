@@ -12,13 +12,14 @@
 
 #include "ahrs/drivers/synthetic_motion.hpp"
 #include "ahrs/firmware/io/recording_source.hpp"
+#include "ahrs/firmware/io/shown.hpp"
 
 namespace ahrs::firmware::run {
 
 namespace {
 
-// reset-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the chip's
-// sample tick (tick 1 = t 0).
+// reset-at:SECONDS / stuck-at:SECONDS / dead-at:SECONDS: seconds of sample time since the first sample -> the
+// chip's sample tick (tick 1 = t 0).
 std::string parse_chip_fault(const std::string& item, const std::string& key, std::size_t colon, double rate_hz,
                              ChipFaultSchedule& s) {
   double sec = -1.0;
@@ -31,6 +32,15 @@ std::string parse_chip_fault(const std::string& item, const std::string& key, st
   const auto tick = static_cast<std::uint32_t>(std::llround(sec * rate_hz)) + 1u;
   if (key == "dead-at") {
     s.dead_tick = tick;
+    return {};
+  }
+  if (key == "stuck-at") {
+    if (s.n_stuck == ChipFaultSchedule::kMaxResets)
+      return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) +
+             " stuck-at faults";
+    if (s.n_stuck > 0 && tick <= s.stuck_ticks[s.n_stuck - 1])
+      return "--inject " + item + ": stuck-at times must increase";
+    s.stuck_ticks[s.n_stuck++] = tick;
     return {};
   }
   if (s.n_resets == ChipFaultSchedule::kMaxResets)
@@ -83,7 +93,8 @@ std::string parse_numbers(const char* option, const std::string& text, std::arra
     v[i] = std::strtod(p, &end);
     const char want = i + 1 < N ? ',' : '\0';
     if (end == p || *end != want || !std::isfinite(v[i]))
-      return std::string(option) + " '" + text + "': expected " + std::to_string(N) + " finite numbers separated by commas";
+      return std::string(option) + " '" + io::shown(text) + "': expected " + std::to_string(N) +
+             " finite numbers separated by commas";
     p = end + 1;
   }
   out = v;
@@ -112,9 +123,10 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
   if (!a.gyro_bias.empty() && !(err = parse_numbers("--sim-gyro-bias", a.gyro_bias, e.gyro_bias_dps)).empty()) return err;
   const auto& s = e.soft_iron;
   const double det = s[0] * (s[4] * s[8] - s[5] * s[7]) - s[1] * (s[3] * s[8] - s[5] * s[6]) + s[2] * (s[3] * s[7] - s[4] * s[6]);
-  if (!(std::fabs(det) > 1e-6)) return "--sim-soft-iron '" + a.soft_iron + "': the matrix is singular";
+  if (!(std::fabs(det) > 1e-6))
+    return "--sim-soft-iron '" + io::shown(a.soft_iron) + "': the matrix is singular";
   for (const double k : e.acc_scale)
-    if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + a.acc_scale + "': a scale of 0";
+    if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + io::shown(a.acc_scale) + "': a scale of 0";
   e.gyro_bias_given = !a.gyro_bias.empty();
   e.any = !(a.hard_iron.empty() && a.soft_iron.empty() && a.acc_offset.empty() && a.acc_scale.empty() && a.gyro_bias.empty());
   out = e;
@@ -123,9 +135,8 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
-      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, mag-overflow, reset-at:SECONDS, "
-      "dead-at:SECONDS or "
-      "pause-at:SECONDS:DURATION";
+      "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
+      "reset-at:SECONDS, dead-at:SECONDS or pause-at:SECONDS:DURATION";
   std::string spec = spec_in;
   while (!spec.empty()) {
     const auto comma = spec.find(',');
@@ -133,7 +144,7 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
     const auto colon = item.find(':');
     const std::string key = item.substr(0, colon);
-    if (key == "reset-at" || key == "dead-at") {
+    if (key == "reset-at" || key == "dead-at" || key == "stuck-at") {
       std::string err = parse_chip_fault(item, key, colon, rate_hz, out.schedule);
       if (!err.empty()) return err;
       continue;
@@ -149,9 +160,10 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
       errno = 0;
       const char* digits = item.c_str() + colon + 1;
       n = std::strtoll(digits, &end, 10);
-      if (end == digits || *end != '\0' || n <= 0) return "--inject " + item + ": N must be a positive integer";
+      if (end == digits || *end != '\0' || n <= 0)
+        return "--inject " + io::shown(item) + ": N must be a positive integer";
       if (errno == ERANGE || n > static_cast<long long>(UINT32_MAX))
-        return "--inject " + item + ": N must be at most 4294967295";
+        return "--inject " + io::shown(item) + ": N must be at most 4294967295";
     }
     if (key == "drdy-miss" && n > 0) out.drdy.miss_every_nth = static_cast<std::uint32_t>(n);
     else if (key == "drdy-late" && n > 0) out.drdy.late_every_nth = static_cast<std::uint32_t>(n);
@@ -159,7 +171,7 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     else if (key == "stuck-data" && colon == std::string::npos) out.chip.stuck_data = true;
     else if (key == "mag-overflow" && colon == std::string::npos) out.chip.mag_overflow = true;
     else
-      return "--inject '" + item + "': " + usage;
+      return "--inject '" + io::shown(item) + "': " + usage;
   }
   return {};
 }
@@ -218,6 +230,10 @@ void SimImuSource::apply_faults() noexcept {
   while (faults_.next_reset < faults_.n_resets && tick >= faults_.reset_ticks[faults_.next_reset]) {
     sim_.inject_power_on_reset(true);
     ++faults_.next_reset;
+  }
+  while (faults_.next_stuck < faults_.n_stuck && tick >= faults_.stuck_ticks[faults_.next_stuck]) {
+    sim_.faults().stuck_until_reset = true;  // the registers keep this tick's values until a reset
+    ++faults_.next_stuck;
   }
   if (faults_.dead_tick != 0 && !faults_.dead && tick >= faults_.dead_tick) {
     faults_.dead = true;

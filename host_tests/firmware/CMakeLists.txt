@@ -1,7 +1,7 @@
 # tests of firmware/run (the `ahrs run` program: encoders, config, loop, interop)
 ahrs_add_test(firmware_run_unit_tests
   SOURCES test_telemetry.cpp test_config.cpp test_loop.cpp test_run_device.cpp
-          test_sim_device.cpp
+          test_sim_device.cpp test_user_values.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)
 
@@ -48,6 +48,13 @@ if(NOT CMAKE_CROSSCOMPILING)
   add_test(NAME firmware.e2e.bad_inputs
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh inputs $<TARGET_FILE:ahrs> ${_fw_work}/bad_inputs)
   set_tests_properties(firmware.e2e.bad_inputs PROPERTIES LABELS firmware TIMEOUT 120)
+  # the command line as a hostile user types it (issue #20): 100 kB option values echoed cut, unsigned
+  # options refused when negative, every data-ready edge lost ends the run as documented
+  foreach(mode long-values seed drdy-miss)
+    add_test(NAME firmware.cli.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_values_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/cli_${mode})
+    set_tests_properties(firmware.cli.${mode} PROPERTIES LABELS firmware TIMEOUT 180)
+  endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
@@ -58,6 +65,18 @@ if(NOT CMAKE_CROSSCOMPILING)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh tune_register_path $<TARGET_FILE:ahrs> ${_fw_work}/e2e_tune_rp
             ${AHRS_BROAD_DIR} ${PROJECT_SOURCE_DIR}/scripts/register-path-set)
   set_tests_properties(firmware.e2e.tune_register_path PROPERTIES LABELS slow SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # output defects of issue 20: tune without a compensator; a pipe or FIFO on a virtual clock loses
+  # nothing, real-time drops said at once; /dev/full; a FIFO without a reader;
+  # --record NAME.gz written gzip
+  add_test(NAME firmware.e2e.tune_no_compensator
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/output_test.sh tune $<TARGET_FILE:ahrs> ${_fw_work}/out_tune
+            ${AHRS_BROAD_DIR} ${PROJECT_SOURCE_DIR}/firmware/tools/default_params.toml)
+  set_tests_properties(firmware.e2e.tune_no_compensator PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
+  foreach(mode pipe full fifo gz)
+    add_test(NAME firmware.e2e.output_${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/output_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/out_${mode})
+    set_tests_properties(firmware.e2e.output_${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
+  endforeach()
   # real clients through ptys: node-mavlink (npm), gpsd 3.22; and the pty disappearing
   foreach(mode mavlink gpsd reopen)
     add_test(NAME firmware.interop.${mode}

@@ -94,7 +94,8 @@ magzero)
   n=$(grep -c "warning: the magnetometer reads exactly 0, 0, 0" run.log)
   [ "$n" = 1 ] || fail "run: warned $n times (expected once)"
   grep -q "^  magnetometer   999 samples read exactly 0, 0, 0" run.log || fail "run: no summary line"
-  grep -q " no_heading=999 " run.log || fail "run: not every sample with a field flagged no_heading"
+  # no heading on any sample: the first two have no magnetometer value yet, the others read 0, 0, 0
+  grep -q " no_heading=1001 " run.log || fail "run: not every sample flagged no_heading"
   echo "ok: run warns once and counts 999 samples"
   if [ -n "${4:-}" ] && [ -f "$4/02_undisturbed_slow_rotation_B.csv.gz" ]; then
     gzip -dc "$4/02_undisturbed_slow_rotation_B.csv.gz" |

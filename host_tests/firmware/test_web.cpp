@@ -4,6 +4,7 @@
 // --web address, and a stalled browser that must not delay the loop.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <unistd.h>
@@ -516,6 +517,230 @@ TEST(WebServer, ABindThatFailsSaysWhy) {
   EXPECT_NE(second.start(opt, slot).find("libjs-three"), std::string::npos);
 }
 
+namespace {
+
+// A client socket bound to the loopback address `from` (127.0.0.x: another client address on this
+// machine) connected to the server; -1 when that is not possible here.
+int connect_from(const char* from, int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in src{};
+  src.sin_family = AF_INET;
+  if (fd < 0 || ::inet_pton(AF_INET, from, &src.sin_addr) != 1 ||
+      ::bind(fd, reinterpret_cast<sockaddr*>(&src), sizeof src) != 0) {
+    if (fd >= 0) ::close(fd);
+    return -1;
+  }
+  timeval tv{5, 0};  // a guard against a hang, not a measurement
+  (void)::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// Slowloris clients: each sends the start of a request as it connects (add) and then one more byte
+// of its header every 100 ms (each byte within any read timeout) from start() to stop(); their
+// sockets are closed at the end.
+struct SlowClients {
+  std::vector<int> fds;
+  std::atomic<bool> running{true};
+  std::thread drip;
+  bool add(int fd) {
+    if (fd < 0) return false;
+    send_all(fd, "GET /api/info HTTP/1.1\r\nHost: x\r\n");
+    fds.push_back(fd);
+    return true;
+  }
+  void start() {
+    drip = std::thread([this] {
+      for (int i = 0; running.load() && i < 600; ++i) {  // at most 60 s
+        for (int fd : fds) (void)::send(fd, "X", 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    });
+  }
+  void stop() {
+    running = false;
+    if (drip.joinable()) drip.join();
+    for (int fd : fds) ::close(fd);
+    fds.clear();
+  }
+  ~SlowClients() { stop(); }
+};
+
+// What a connection got before it was closed (or the guard ran out): "" when nothing.
+std::string read_until_closed(int fd) {
+  std::string out;
+  char buf[4096];
+  ssize_t n;
+  while ((n = ::recv(fd, buf, sizeof buf, 0)) > 0) out.append(buf, static_cast<std::size_t>(n));
+  return out;
+}
+
+}  // namespace
+
+// 12 slowloris clients (one byte of header every 100 ms) once took every server thread: 3 of 4
+// probes timed out. Now each connection has its thread (up to max_connections) and a header
+// deadline, and one client address holds at most max_connections_per_address of them.
+TEST(WebServer, SlowClientsDoNotKeepOthersFromBeingServed) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections = 48;
+  opt.evict_after_ms = 60000;  // no eviction: the counts below are refusals
+  Served s(opt);
+  ASSERT_EQ(opt.max_connections_per_address, 12) << "the test's counts assume the default";
+  SlowClients slow;  // from another client address of this machine (127.0.0.2)
+  for (int i = 0; i < 12; ++i) {
+    const int fd = connect_from("127.0.0.2", s.port);
+    if (fd < 0) GTEST_SKIP() << "no client address 127.0.0.2 on this machine";
+    ASSERT_TRUE(slow.add(fd));
+  }
+  slow.start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // they hold their connections
+  for (int probe = 0; probe < 4; ++probe) {
+    const std::string r = get(s.port, "/api/info");
+    EXPECT_EQ(status_of(r), 200) << "probe " << probe << ": '" << r.substr(0, 60) << "'";
+  }
+  // 14 from a third address: 12 are served, 2 refused at once with 503; the others are still served.
+  SlowClients other;
+  for (int i = 0; i < 14; ++i)
+    if (!other.add(connect_from("127.0.0.3", s.port))) break;
+  if (other.fds.size() == 14) {
+    other.start();
+    for (int i = 0; i < 100 && s.server.stats().connections_refused_address < 2; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const WebStats st = s.server.stats();
+    EXPECT_EQ(st.connections_refused_address, 2u)
+        << "busy " << st.connections_refused_busy << ", header timeouts " << st.header_timeouts << ", idle "
+        << st.idle_closed << ", requests " << st.requests;
+    EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
+  } else {
+    std::printf("note: no client address 127.0.0.3 here: the per-address limit is not tested\n");
+  }
+  other.stop();
+  slow.stop();
+}
+
+TEST(WebServer, ConnectionsBeyondTheLimitsAreRefusedAtOnce) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections = 12;  // the streams and two more
+  opt.max_connections_per_address = 5;
+  opt.evict_after_ms = 60000;
+  Served s(opt);
+  SlowClients slow;
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  slow.start();
+  for (int i = 0; i < 300 && s.server.stats().connections_open < 5; ++i)  // the five admitted first
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(s.server.stats().connections_open, 5u);
+  const int sixth = connect_to(s.port);
+  ASSERT_GE(sixth, 0);
+  const std::string r = read_until_closed(sixth);  // answered and closed at once, whatever it sends
+  ::close(sixth);
+  EXPECT_EQ(status_of(r), 503) << r;
+  EXPECT_NE(r.find("too many connections from this address"), std::string::npos) << r;
+  EXPECT_EQ(s.server.stats().connections_refused_address, 1u);
+  // every thread taken (5 + 5 + 2 from two more addresses): the next connection is refused by the server
+  SlowClients other;
+  for (int i = 0; i < 7; ++i) (void)other.add(connect_from(i < 5 ? "127.0.0.3" : "127.0.0.5", s.port));
+  if (other.fds.size() == 7) {
+    other.start();
+    for (int i = 0; i < 300 && s.server.stats().connections_open < 12; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_EQ(s.server.stats().connections_open, 12u);
+    const int fd = connect_from("127.0.0.4", s.port);
+    ASSERT_GE(fd, 0);
+    const std::string busy = read_until_closed(fd);
+    ::close(fd);
+    EXPECT_EQ(status_of(busy), 503) << busy;
+    EXPECT_EQ(s.server.stats().connections_refused_busy, 1u);
+  }
+  other.stop();
+  slow.stop();
+}
+
+// Behind an ssh tunnel every viewer has one address: a slow client of it does not keep a prompt one
+// out. At the limit, the connection that has waited longest for its header (longer than
+// evict_after_ms) is closed to make room.
+TEST(WebServer, ASlowClientMakesRoomForAPromptOneOfItsAddress) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.max_connections_per_address = 4;
+  opt.evict_after_ms = 300;
+  Served s(opt);
+  SlowClients slow;
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(slow.add(connect_to(s.port)));
+  slow.start();
+  for (int i = 0; i < 300 && s.server.stats().connections_open < 4; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(s.server.stats().connections_open, 4u);
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // all four have waited longer than 300 ms
+  EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
+  EXPECT_EQ(s.server.stats().evicted, 1u);
+  EXPECT_EQ(s.server.stats().connections_refused_address, 0u);
+  // one slow client was closed (the server shut it down), the other three are still open
+  int closed = 0;
+  for (int fd : slow.fds) {
+    pollfd p{fd, POLLIN, 0};
+    char c;
+    if (::poll(&p, 1, 200) == 1 && ::recv(fd, &c, 1, MSG_DONTWAIT) <= 0) ++closed;
+  }
+  EXPECT_EQ(closed, 1);
+  slow.stop();
+}
+
+// A request header that trickles in (a byte every 100 ms, each well within any read timeout) is
+// answered 408 and closed at its deadline; one that never starts, at the idle timeout.
+TEST(WebServer, AHeaderNotWholeByItsDeadlineIsClosed) {
+  SKIP_SERVER_TEST();
+  WebOptions opt;
+  opt.header_timeout_ms = 1000;
+  opt.idle_timeout_ms = 500;
+  Served s(opt);
+  SlowClients slow;
+  ASSERT_TRUE(slow.add(connect_to(s.port)));
+  const auto t0 = std::chrono::steady_clock::now();
+  slow.start();
+  // closed within 3x the deadline (bounded: the guard of connect_to is 5 s per recv, the drip 60 s)
+  std::string got;
+  char buf[512];
+  bool closed = false;
+  while (!closed && std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(3000)) {
+    pollfd p{slow.fds[0], POLLIN, 0};
+    if (::poll(&p, 1, 50) <= 0) continue;
+    const ssize_t n = ::recv(slow.fds[0], buf, sizeof buf, 0);
+    if (n > 0)
+      got.append(buf, static_cast<std::size_t>(n));
+    else
+      closed = true;
+  }
+  const auto took = std::chrono::steady_clock::now() - t0;
+  EXPECT_TRUE(closed) << "a slowloris connection still open after 3x the header deadline";
+  EXPECT_EQ(status_of(got), 408) << got;
+  EXPECT_GE(took, std::chrono::milliseconds(900)) << "closed before its deadline";
+  EXPECT_EQ(s.server.stats().header_timeouts, 1u);
+  slow.stop();
+  // a connection that sends nothing
+  const int idle = connect_to(s.port);
+  ASSERT_GE(idle, 0);
+  const auto t1 = std::chrono::steady_clock::now();
+  EXPECT_EQ(read_until_closed(idle), "");
+  EXPECT_LT(std::chrono::steady_clock::now() - t1, std::chrono::milliseconds(1500))
+      << "idle not closed in 3x";
+  ::close(idle);
+  for (int i = 0; i < 100 && s.server.stats().idle_closed < 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(s.server.stats().idle_closed, 1u);
+  // and the server serves as before
+  EXPECT_EQ(status_of(get(s.port, "/api/info")), 200);
+}
+
 TEST(WebServer, FramesAreOneLineOfJsonWithNullForNonFiniteValues) {
   LiveFrame f = frame_of(5);
   f.report.rpy_rad = {0.1f, std::numeric_limits<float>::quiet_NaN(), 0.3f};
@@ -525,6 +750,20 @@ TEST(WebServer, FramesAreOneLineOfJsonWithNullForNonFiniteValues) {
   EXPECT_NE(j.find("\"rpy\":[5.730,null,17.189]"), std::string::npos) << j;
   EXPECT_NE(j.find("\"samples\":5,"), std::string::npos);
   EXPECT_EQ(j.back(), '}');
+}
+
+TEST(WebServer, FramesSayWhetherTheAttitudeAndTheHeadingAreValid) {
+  LiveFrame f = frame_of(5);
+  f.report.initialising = false;
+  f.report.est_flags = 0;
+  std::string j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":true,\"heading_valid\":true"), std::string::npos) << j;
+  f.report.est_flags = core::kFlagSensorFrozen;
+  j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":false,\"heading_valid\":false"), std::string::npos) << j;
+  f.report.est_flags = core::kFlagNoHeading;
+  j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"valid\":true,\"heading_valid\":false"), std::string::npos) << j;
 }
 
 // ---- a stalled browser and the loop ---------------------------------------------------------------

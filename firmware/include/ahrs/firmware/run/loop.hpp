@@ -16,6 +16,7 @@
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
 #include "ahrs/core/gyro_check.hpp"
+#include "ahrs/core/frozen_sensor.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
@@ -54,6 +55,13 @@ class ImuSource {
   // (the driver found the chip reset). The loop then waits in short slices and calls service()
   // after each one that times out, so the recovery state machine advances at its own deadlines.
   [[nodiscard]] virtual bool recovering() const noexcept { return false; }
+  // Asks the device to reset the chip (its reset recovery: H_RESET, reconfiguration; the driver
+  // then delivers kSampleReconfigured). The loop calls it when the sensor data are frozen. True
+  // when a reset was started; false when the source cannot reset (the default) or is not running.
+  [[nodiscard]] virtual bool reset_device(const char* why) noexcept {
+    (void)why;
+    return false;
+  }
   // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
   [[nodiscard]] virtual bool finished() const noexcept { return false; }
   [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
@@ -78,8 +86,18 @@ inline constexpr std::int64_t kPaceStallNs = 100'000'000;
 
 struct LoopOptions {
   std::int64_t output_period_ns = 20'000'000;     // telemetry decimation (by sample timestamps)
-  // Mount rotation, calibration, magnetometer hold (SampleConditioner).
+  // Mount rotation, calibration, magnetometer hold, frozen-sensor detection (SampleConditioner;
+  // conditioner.frozen_samples = 0 turns the detection off: the default here, `ahrs run` sets
+  // core::frozen_samples_for_rate()). While frozen the estimator is held (core::FrozenGuard).
   core::ConditionerConfig conditioner{};
+  // Frozen sensor: the chip reset the loop asks for (ImuSource::reset_device) when a freeze is seen,
+  // and again while it lasts, at least frozen_reset_backoff_min_ns of sample time apart, doubling
+  // up to frozen_reset_backoff_max_ns while resets do not help (back to the minimum once the data
+  // moved for frozen_reset_forget_ns). false: no reset.
+  bool frozen_reset = true;
+  std::int64_t frozen_reset_backoff_min_ns = 1'000'000'000;
+  std::int64_t frozen_reset_backoff_max_ns = 64'000'000'000;
+  std::int64_t frozen_reset_forget_ns = 10'000'000'000;
   // Which attitude the outputs carry (core::report_config of the estimator's parameters).
   core::ReportConfig report{};
   std::int64_t duration_ns = 0;            // 0 = no limit (sample time since the first sample)
@@ -153,6 +171,10 @@ struct LoopStats {
   std::uint64_t recoveries = 0;        // times the source entered recovery (seen by the loop)
   std::uint64_t reconfigured = 0;      // samples flagged kSampleReconfigured (first after a recovery)
   std::uint64_t estimator_resets = 0;  // estimator re-initialised after a reconfiguration
+  std::uint64_t frozen_episodes = 0;   // frozen-sensor episodes (identical gyro + accel reads)
+  std::uint64_t frozen_samples = 0;    //   ... samples held in them (the estimator not stepped)
+  std::uint64_t frozen_resets = 0;     //   ... chip resets tried (ImuSource::reset_device)
+  std::uint64_t frozen_resumes = 0;    //   ... data moved again: the estimator re-initialised
   std::int64_t max_gap_ns = 0;         // largest timestamp step between stepped samples
   std::uint64_t drdy_failures = 0;
   std::uint64_t read_failures = 0;     // driver read returned a failure
@@ -161,12 +183,15 @@ struct LoopStats {
   std::uint64_t messages = 0;          // MAVLink frames + NMEA sentences + text lines encoded
   std::uint64_t messages_suppressed = 0;  // ... not sent: a value was not finite (MessageOut::suppressed)
   std::uint64_t bytes_written = 0;
-  std::uint64_t bytes_dropped = 0;     // not accepted by the device (short write, device gone)
+  std::uint64_t bytes_dropped = 0;  // not accepted by the device (short write, device gone), or
+                                    // accepted into a buffer the device refused to the end
   std::uint64_t short_writes = 0;
+  std::uint64_t output_waits = 0;      // waits for a full output that is waited for (set_output_blocking)
   std::uint64_t write_failures = 0;    // write reported a failure (device gone, I/O error)
   std::uint64_t reopen_attempts = 0;
   std::uint64_t reopens = 0;           // successful reopen after a failure
   std::uint64_t hup_reopens = 0;       // SIGHUP-requested reopens
+  char output_error[160] = {};         // the output's first write failure ("" = none)
   std::uint64_t record_failures = 0;   // recorder / estimate writer calls that lost rows
   bool record_stopped = false;         // a lost row ended the run (RecordErrorPolicy::Stop)
   std::uint64_t est_flag_counts[core::kOutputFlagCount] = {};  // per OutputFlag bit: steps with it set
@@ -211,9 +236,16 @@ class RunLoop final : private MessageOut {
   // The encoders of each output slot, in order (at most kMaxEncoders; they must outlive run()).
   void set_encoders(std::span<Encoder* const> encoders) noexcept;
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
+  // true: a full output is waited for (wait_writable, a stop signal ends the wait) and gets every
+  // byte: for a pipe, FIFO or file on a virtual clock, where waiting delays nothing real. false
+  // (default): real-time, never waited for: what the device does not take is dropped, counted,
+  // and said on the report stream (set_record_errors) when it starts and at most every 10 s of
+  // sample time after; the output's first write failure is said once.
+  void set_output_blocking(bool block) noexcept { block_output_ = block; }
   void set_recorder(io::ReplayCsvWriter* w) noexcept { record_ = w; }
   void set_estimates(io::EstimateCsvWriter* w) noexcept { estimates_ = w; }
-  // The first failed write of each writer is reported at once on `report` (null: not reported).
+  // The first failed write of each writer is reported at once on `report` (null: not reported);
+  // the telemetry output's failure and drops too.
   void set_record_errors(RecordErrorPolicy policy, std::FILE* report) noexcept {
     record_policy_ = policy;
     record_report_ = report;
@@ -251,10 +283,15 @@ class RunLoop final : private MessageOut {
   bool on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& ev, drivers::ImuSample& sample) noexcept;
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
   void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
+  void frozen(std::int64_t t_ns) noexcept;
   void publish(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept;
   void message(std::span<const std::uint8_t> bytes) noexcept override;
   void suppressed() noexcept override { ++stats_.messages_suppressed; }
   void service_sink(bool hup) noexcept;
+  void output_dropped(std::size_t n, bool quiet) noexcept;
+  void output_failed() noexcept;
+  void finish_output() noexcept;
+  void report_line(const char* line) noexcept;
   void sink_reopened() noexcept;
   void fail(const char* what, const char* detail) noexcept;
   void write_records(double t_s, const drivers::ImuSample& s, const core::Output& out) noexcept;
@@ -270,6 +307,10 @@ class RunLoop final : private MessageOut {
   core::SampleConditioner conditioner_{};
   core::ConditionedSample cond_{};  // the conditioner's product of the current sample
   core::GyroConsistency gyro_check_{};  // a gyro that disagrees with the accelerometer is not used
+  core::FrozenGuard frozen_guard_{};
+  std::int64_t next_frozen_reset_ns_ = 0;  // sample time before which no frozen reset is tried
+  std::int64_t frozen_backoff_ns_ = 0;
+  std::int64_t frozen_last_ns_ = 0;  // sample time of the last frozen sample
   std::array<Encoder*, kMaxEncoders> encoders_{};
   std::size_t n_encoders_ = 0;
   char config_error_[160] = {};
@@ -297,6 +338,11 @@ class RunLoop final : private MessageOut {
   std::int64_t pace_start_ns_ = 0;
   // sink state
   bool sink_down_ = false;
+  bool block_output_ = false;
+  const LoopSignals* signals_ = nullptr;  // run()'s, for the waits of a blocking output
+  bool drop_reported_ = false;            // a drop line was said (rate-limited after)
+  std::int64_t drop_report_t_ns_ = 0;     // sample time of the last drop line
+  std::uint64_t dropped_at_report_ = 0;   // bytes_dropped at the last drop line
   std::int64_t reopen_at_ns_ = 0;
   std::int64_t backoff_ns_ = 0;
 };
