@@ -48,9 +48,10 @@ enum OutputFlag : std::uint32_t {
 inline constexpr unsigned kOutputFlagCount = 13;
 
 // The attitude of an output with these flags may be reported as valid (outputs that carry an
-// attitude send it only then; others say it is invalid, e.g. MAVLink MAV_STATE_CRITICAL).
+// attitude send it only then; others say it is invalid, e.g. MAVLink MAV_STATE_CRITICAL). A stall's
+// sample (the attitude just re-initialised from it, or not yet) counts as invalid too.
 [[nodiscard]] constexpr bool attitude_valid(std::uint32_t flags) noexcept {
-  return (flags & (kFlagInitialising | kFlagSensorFrozen | kFlagGyroInvalid)) == 0;
+  return (flags & (kFlagInitialising | kFlagSensorFrozen | kFlagGyroInvalid | kFlagStall)) == 0;
 }
 // The heading of an output with these flags may be reported (attitude valid and a heading known).
 [[nodiscard]] constexpr bool heading_valid(std::uint32_t flags) noexcept {
