@@ -28,6 +28,7 @@
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 #include "ahrs/firmware/io/shown.hpp"
+#include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
@@ -634,14 +635,8 @@ std::string find_web_page(RunConfig& cfg) {
 // The live view's server over `slot`: what the run is for /api/info, the page's folder (cfg.web_root,
 // found by cmd_run), the address. "" or the error.
 std::string start_web(const RunConfig& cfg, const DeviceStack& dev, const ReportSlot& slot, WebServer& web) {
-  auto quoted = [](const std::string& v) {
-    std::string o = "\"";
-    for (char ch : v) {
-      if (ch == '"' || ch == '\\') o += '\\';
-      if (static_cast<unsigned char>(ch) >= 0x20) o += ch;
-    }
-    return o + "\"";
-  };
+  // JSON strings: control characters escaped (they used to be dropped), invalid UTF-8 as U+FFFD.
+  auto quoted = [](const std::string& v) { return ahrs::firmware::io::json_string(v); };
   std::string protocols;
   for (const std::string& n : cfg.protocols.names) protocols += (protocols.empty() ? "" : ",") + n;
   WebOptions wo;
