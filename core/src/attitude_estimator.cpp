@@ -138,6 +138,7 @@ void AttitudeEstimator::configure(const EstimatorParams& p) noexcept {
 void AttitudeEstimator::reset() noexcept {
   state_ = State{};
   stalled_ = false;
+  gyro_invalid_s_ = 0.0f;
   mag_dead_ = false;
   carry_ = {0.0f, 0.0f, 0.0f};
   gyro_bias_.configure(params_.gyro_bias);
@@ -160,12 +161,33 @@ Output AttitudeEstimator::step(const Sample& s) noexcept {
     stalled_ = !state_.initialised;
     return o;
   }
-  if (!stalled_) [[likely]]
-    return step_corrected(s);
+  if (!stalled_) [[likely]] {
+    Output o = step_corrected(s);
+    if ((o.flags & kFlagGyroInvalid) != 0u || gyro_invalid_s_ > 0.0f) [[unlikely]]
+      after_invalid_gyro(s, o);
+    return o;
+  }
   Output o = step_corrected(s);
   o.flags |= kFlagStall;
   stalled_ = !state_.initialised;
   return o;
+}
+
+// A stretch of invalid (saturated, absurd) gyro samples: the rotation over it is unknown, as over a
+// gap. When the gyro is valid again after more than dt_max_s of it, the attitude starts again from
+// the next sample (TRIAD; the bias carried) and this one is flagged kFlagStall, like a stall.
+void AttitudeEstimator::after_invalid_gyro(const Sample& s, Output& o) noexcept {
+  if ((o.flags & kFlagGyroInvalid) != 0u) {
+    if (s.dt_s > 0.0f && s.dt_s <= coef_.dt_max_s) gyro_invalid_s_ += s.dt_s;
+    return;
+  }
+  const bool lost = gyro_invalid_s_ > coef_.dt_max_s;
+  gyro_invalid_s_ = 0.0f;
+  if (lost && state_.initialised) {
+    reinitialise();
+    stalled_ = true;
+    o.flags |= kFlagStall;
+  }
 }
 
 Output AttitudeEstimator::step_corrected(const Sample& s) noexcept {

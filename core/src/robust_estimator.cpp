@@ -275,13 +275,22 @@ Output RobustEstimator::step(const Sample& s) noexcept {
   // A stall: a gap longer than dt_max_s (the loop stopped, the chip kept sampling). The rotation over
   // it is unknown, so the attitude starts again from this sample (accelerometer and magnetometer);
   // the bias and the field reference are the sensor's and are kept as they were before the gap.
-  if (st.initialised && s.dt_s > p.dt_max_s) [[unlikely]] {
+  // A stretch of invalid (saturated, absurd) gyro samples longer than dt_max_s is the same: the
+  // rotation over it is unknown, so the first valid sample after it starts the attitude again.
+  bool gyro_lost = false;
+  if (!gyr_ok) [[unlikely]] {
+    if (s.dt_s > 0.0f && s.dt_s <= p.dt_max_s) st.gyr_invalid_s += s.dt_s;
+  } else if (st.gyr_invalid_s > 0.0f) [[unlikely]] {
+    gyro_lost = st.gyr_invalid_s > p.dt_max_s;
+    st.gyr_invalid_s = 0.0f;
+  }
+  if (st.initialised && (s.dt_s > p.dt_max_s || gyro_lost)) [[unlikely]] {
     reinitialise();
     st.stalled = true;
     // The tilt correction of the next seconds is the re-initialisation's error converging (a
     // single accelerometer sample in motion), not a bias: no bias from motion for 2 tau_acc_s.
     st.bias_hold_s = 2.0f * p.tau_acc_s;
-    flags |= kFlagDtClamped;
+    if (!gyro_lost) flags |= kFlagDtClamped;
   }
   // A non-finite gyro sample: the rotation of that step is not skipped but taken from the last
   // valid rate (zero-order hold; the bias is not updated on it).

@@ -242,6 +242,40 @@ TEST(InvalidSamples, ASaturatedGyroIsFlaggedAndNeverLearnedFrom) {
   }
 }
 
+// A saturated stretch in motion (1 s of the gyro flagged invalid, 10 <= t < 11): the rotation over it
+// is unknown, as over a gap. The first valid sample after it is flagged stall and the attitude starts
+// again from the accelerometer and magnetometer, the bias kept; before, the estimators carried on
+// from the held rate (robust) or without prediction (EKF), and the error stayed large for seconds.
+TEST(InvalidSamples, ASaturatedStretchLongerThanDtMaxIsAStall) {
+  const SyntheticMotionParams sp = motion(20.0);
+  for (const EstimatorKind kind : kKinds) {
+    SCOPED_TRACE(name_of(kind));
+    AnyEstimator est(params_of(kind));
+    Vec3f before{};
+    const std::vector<Rec> r = run(est, sp, -1.0, -1.0, [&](double t, Sample& s) {
+      if (t >= 10.0 && t < 11.0) s.gyr_valid = false;
+    });
+    const Rec* first_after = nullptr;
+    for (const Rec& x : r) {
+      if (x.t < 9.999) before = x.bias_after;
+      if (x.t >= 11.0 && first_after == nullptr) first_after = &x;
+    }
+    ASSERT_NE(first_after, nullptr);
+    EXPECT_NE(first_after->flags & kFlagStall, 0u) << "flags 0x" << std::hex << first_after->flags;
+    EXPECT_FALSE(attitude_valid(first_after->flags));
+    for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(first_after->bias_after[i], before[i], 1e-6) << "axis " << i;
+    const double after = rms_total(r, 11.5, 14.0);
+    report(name_of(kind) + " RMS 11.5-14 s after a 1 s saturated stretch [deg]", after);
+    EXPECT_LT(after, 20.0);  // measured 7.4 (ekf) / 12.0 (robust); without the re-initialisation 50.0 / 57.8
+    // a short clip (below dt_max_s) is not a stall
+    AnyEstimator est2(params_of(kind));
+    const std::vector<Rec> r2 = run(est2, sp, -1.0, -1.0, [&](double t, Sample& s) {
+      if (t >= 10.0 && t < 10.05) s.gyr_valid = false;
+    });
+    for (const Rec& x : r2) EXPECT_EQ(x.flags & kFlagStall, 0u) << "t " << x.t;
+  }
+}
+
 TEST(InvalidSamples, AnAccelerometerMarkedInvalidIsRejected) {
   const SyntheticMotionParams sp = motion(20.0);
   for (const EstimatorKind kind : kKinds) {

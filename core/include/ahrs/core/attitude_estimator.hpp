@@ -128,6 +128,7 @@ class AttitudeEstimator final : public Estimator {
   };
 
   Output step_corrected(const Sample& s) noexcept;  // bias correction (carried, start-up), then step_ekf
+  void after_invalid_gyro(const Sample& s, Output& o) noexcept;  // a long invalid stretch ends: a stall
   Output step_ekf(const Sample& s) noexcept;  // the paper's EKF + compensator on s as given
   Output init_step(const Sample& s, bool acc_ok, bool mag_ok) noexcept;
   Output state_reset(std::uint32_t flags) noexcept;  // the state is broken: start again, say so
@@ -143,6 +144,7 @@ class AttitudeEstimator final : public Estimator {
   Vec3f carry_{};  // subtracted before everything (seed, or carried over reinitialise())
   std::uint32_t state_resets_ = 0;
   bool stalled_ = false;  // re-initialising after a stall (dt above dt_max_s): kFlagStall until initialised
+  float gyro_invalid_s_ = 0.0f;  // length of the current stretch of invalid gyro samples [s]
   bool mag_dead_ = false;  // the last fresh field sample was exactly 0, 0, 0: 6-axis, kFlagNoHeading
 };
 

@@ -152,6 +152,7 @@ class RobustEstimator final : public Estimator {
     bool initialised = false;
     bool stalled = false;       // re-initialising after a stall (a gap longer than dt_max_s)
     float bias_hold_s = 0.0f;   // no bias from motion for this long (after a stall) [s]
+    float gyr_invalid_s = 0.0f;  // length of the current stretch of invalid gyro samples [s]
     bool mag_dead = false;      // the last fresh field sample was exactly 0, 0, 0: no heading
     v4::f4 g_last{};            // the last finite gyro sample (held over a non-finite one)
     std::uint32_t steps = 0;    // steps with a prediction (renormalisation every 16th)
