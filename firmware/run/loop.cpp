@@ -237,6 +237,41 @@ void RunLoop::run(LoopSignals& signals) noexcept {
   stats_.wall_end_ns = clock_.now_ns();
 }
 
+// --realtime on a simulated device: wait for the sample's due time on the real clock.
+void RunLoop::pace(std::int64_t t_ns) noexcept {
+  const std::int64_t due_ns = pace_start_ns_ + (t_ns - stats_.first_t_ns);
+  (void)opt_.pace_clock->sleep_until(due_ns);
+  // Fallen behind real time by more than kPaceStallNs (SIGSTOP, a starved CPU): a real chip
+  // would have gone on sampling meanwhile, so the simulated one does too. This sample is late;
+  // the loop clock (the simulated chip's, virtual) catches up, and the chip's samples of that
+  // time pass unseen: its data-ready reports them missed, the estimator sees the gap (a stall).
+  const std::int64_t behind_ns = opt_.pace_clock->now_ns() - due_ns;
+  if (behind_ns > kPaceStallNs) {
+    ++stats_.late_events;
+    ++stats_.pace_stalls;
+    (void)clock_.sleep_until(clock_.now_ns() + behind_ns);
+  }
+}
+
+// The sample's time: gaps counted; the first sample sets the time origin and the schedules.
+void RunLoop::count_time(const core::ConditionedSample& c, std::int64_t t_ns) noexcept {
+  if (have_prev_) {
+    if (c.dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = c.dt_ns;
+    if (opt_.nominal_period_ns > 0 && c.dt_ns * 2 > opt_.nominal_period_ns * 3) {
+      ++stats_.gaps;
+      stats_.gap_samples += static_cast<std::uint64_t>((c.dt_ns + opt_.nominal_period_ns / 2) / opt_.nominal_period_ns - 1);
+    }
+    return;
+  }
+  stats_.first_t_ns = t_ns;
+  // t_s = 0 at the first sample, or the source's own time base when the source has one (a
+  // recording replayed through the simulated chip keeps the recording's t_s).
+  std::int64_t src_ns = 0;
+  origin_ns_ = imu_.source_time_ns(src_ns) ? t_ns - src_ns : t_ns;
+  next_output_ns_ = t_ns;
+  next_publish_ns_ = t_ns;
+}
+
 void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept {
   // Duplicates and time going backwards are counted and not stepped (the conditioner says which):
   // a repeated sample carries no new information and a non-positive dt has no meaning.
@@ -267,35 +302,8 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     ++stats_.non_monotonic;
     return;
   }
-  if (opt_.pace_clock && have_prev_) {
-    const std::int64_t due_ns = pace_start_ns_ + (s.t_ns - stats_.first_t_ns);
-    (void)opt_.pace_clock->sleep_until(due_ns);
-    // Fallen behind real time by more than kPaceStallNs (SIGSTOP, a starved CPU): a real chip
-    // would have gone on sampling meanwhile, so the simulated one does too. This sample is late;
-    // the loop clock (the simulated chip's, virtual) catches up, and the chip's samples of that
-    // time pass unseen: its data-ready reports them missed, the estimator sees the gap (a stall).
-    const std::int64_t behind_ns = opt_.pace_clock->now_ns() - due_ns;
-    if (behind_ns > kPaceStallNs) {
-      ++stats_.late_events;
-      ++stats_.pace_stalls;
-      (void)clock_.sleep_until(clock_.now_ns() + behind_ns);
-    }
-  }
-  if (have_prev_) {
-    if (c.dt_ns > stats_.max_gap_ns) stats_.max_gap_ns = c.dt_ns;
-    if (opt_.nominal_period_ns > 0 && c.dt_ns * 2 > opt_.nominal_period_ns * 3) {
-      ++stats_.gaps;
-      stats_.gap_samples += static_cast<std::uint64_t>((c.dt_ns + opt_.nominal_period_ns / 2) / opt_.nominal_period_ns - 1);
-    }
-  } else {
-    stats_.first_t_ns = s.t_ns;
-    // t_s = 0 at the first sample, or the source's own time base when the source has one (a
-    // recording replayed through the simulated chip keeps the recording's t_s).
-    std::int64_t src_ns = 0;
-    origin_ns_ = imu_.source_time_ns(src_ns) ? s.t_ns - src_ns : s.t_ns;
-    next_output_ns_ = s.t_ns;
-    next_publish_ns_ = s.t_ns;
-  }
+  if (opt_.pace_clock && have_prev_) pace(s.t_ns);
+  count_time(c, s.t_ns);
   // A gyro that disagrees with the accelerometer (an offset of hundreds of deg/s that does not
   // saturate the chip): not used, flagged gyro_invalid (the attitude is not valid), counted.
   if (gyro_check_.step(c.in.gyr_rads, c.in.acc_ms2, c.first ? 0.0f : c.in.dt_s)) {

@@ -160,15 +160,9 @@ bool virtual_clock(const RunConfig& cfg, const DeviceStack& dev) {
          !(cfg.drdy.kind == DrdyKind::Timer && cfg.realtime);
 }
 
-void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
-                   const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
-  const LoopStats& s = loop.stats();
-  const double span_s = static_cast<double>(s.last_t_ns - s.first_t_ns) * 1e-9;
-  const double wall_s = static_cast<double>(s.wall_end_ns - s.wall_start_ns) * 1e-9;
-  const char* why = s.stopped_by_signal ? "signal" : s.duration_reached ? "duration reached"
-                    : s.source_finished ? "end of the source" : s.failed ? "failure" : "stopped";
-  std::FILE* o = stderr;
-  std::fprintf(o, "ahrs run summary (%s; ended by %s)\n", dev.description.c_str(), why);
+// The summary's sample lines: samples, data-ready, samples seen, and the warnings about them.
+void print_samples(std::FILE* o, const RunConfig& cfg, const DeviceStack& dev, const LoopStats& s,
+                   double span_s, double wall_s) {
   std::fprintf(o, "  samples        %llu stepped over %.3f s of sample time (%.1f Hz)",
                static_cast<unsigned long long>(s.samples), span_s,
                span_s > 0 ? static_cast<double>(s.samples > 0 ? s.samples - 1 : 0) / span_s : 0.0);
@@ -187,12 +181,15 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
         "meanwhile are the missed ones)",
         static_cast<double>(kPaceStallNs) * 1e-6, static_cast<unsigned long long>(s.pace_stalls));
   std::fprintf(o, "\n");
-  std::fprintf(o, "  samples seen   %llu duplicates (same time, not stepped), %llu register duplicates (stepped), "
-               "%llu time steps back, %llu gaps (%llu samples missing by timestamps), %llu no-data reads, %llu read failures\n",
-               static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.register_duplicates),
-               static_cast<unsigned long long>(s.non_monotonic),
-               static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.gap_samples),
-               static_cast<unsigned long long>(s.no_data), static_cast<unsigned long long>(s.read_failures));
+  std::fprintf(
+      o,
+      "  samples seen   %llu duplicates (same time, not stepped), %llu register duplicates (stepped), "
+      "%llu time steps back, %llu gaps (%llu samples missing by timestamps), %llu no-data reads, %llu read "
+      "failures\n",
+      static_cast<unsigned long long>(s.duplicates), static_cast<unsigned long long>(s.register_duplicates),
+      static_cast<unsigned long long>(s.non_monotonic), static_cast<unsigned long long>(s.gaps),
+      static_cast<unsigned long long>(s.gap_samples), static_cast<unsigned long long>(s.no_data),
+      static_cast<unsigned long long>(s.read_failures));
   if (s.gyro_inconsistent > 0)
     std::fprintf(
         o,
@@ -205,11 +202,16 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
                  "  magnetometer   %llu samples read exactly 0, 0, 0 (dead, not connected or not recorded): "
                  "6-axis there, no heading\n",
                  static_cast<unsigned long long>(s.mag_zero));
+}
+
+// The summary's driver lines: driver health, the simulated chip's account, frozen sensor, recovery.
+void print_driver(std::FILE* o, const DeviceStack& dev, const RunLoop& loop, const LoopStats& s) {
   const drivers::HealthCounters h = dev.imu->health();
-  std::fprintf(o, "  driver health  bus_errors=%u bad_register=%u data_ready_missed=%u fifo_overflows=%u "
+  std::fprintf(o,
+               "  driver health  bus_errors=%u bad_register=%u data_ready_missed=%u fifo_overflows=%u "
                "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u\n",
-               h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows, h.mag_stale,
-               h.resets, h.duplicates);
+               h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows,
+               h.mag_stale, h.resets, h.duplicates);
   if (dev.sim != nullptr) print_injected(o, dev);
   std::fprintf(
       o,
@@ -219,17 +221,23 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
       static_cast<unsigned long long>(s.frozen_episodes), loop.options().conditioner.frozen_samples,
       static_cast<unsigned long long>(s.frozen_samples), static_cast<unsigned long long>(s.frozen_resets),
       static_cast<unsigned long long>(s.frozen_resumes));
-  std::fprintf(o, "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
-               "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
-               "%llu failed), longest gap %.1f ms\n",
-               h.resets, static_cast<unsigned long long>(s.reconfigured),
-               static_cast<unsigned long long>(s.estimator_resets), static_cast<unsigned long long>(s.service_reads),
-               static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
-               static_cast<double>(s.max_gap_ns) * 1e-6);
+  std::fprintf(
+      o,
+      "  recovery       %u chip resets found by the driver, %llu samples after a reconfiguration "
+      "(estimator re-initialised %llu times), %llu reads on data-ready timeouts (%llu returned a sample, "
+      "%llu failed), longest gap %.1f ms\n",
+      h.resets, static_cast<unsigned long long>(s.reconfigured),
+      static_cast<unsigned long long>(s.estimator_resets), static_cast<unsigned long long>(s.service_reads),
+      static_cast<unsigned long long>(s.service_samples), static_cast<unsigned long long>(s.service_failures),
+      static_cast<double>(s.max_gap_ns) * 1e-6);
+}
+
+// The summary's estimator lines: its flag counts and bias, and the robust bias-at-its-limit warning.
+void print_estimator(std::FILE* o, const RunConfig& cfg, const LoopStats& s) {
   std::fprintf(o, "  estimator     ");
   for (std::size_t b = 0; b < core::kOutputFlagCount; ++b)
-    std::fprintf(o, " %.*s=%llu", static_cast<int>(core::kOutputFlagNames[b].size()), core::kOutputFlagNames[b].data(),
-                 static_cast<unsigned long long>(s.est_flag_counts[b]));
+    std::fprintf(o, " %.*s=%llu", static_cast<int>(core::kOutputFlagNames[b].size()),
+                 core::kOutputFlagNames[b].data(), static_cast<unsigned long long>(s.est_flag_counts[b]));
   std::fprintf(o, " (steps with the flag); gyro bias now %.4f %.4f %.4f deg/s\n",
                static_cast<double>(s.gyro_bias_rads[0]) * 57.29577951308232,
                static_cast<double>(s.gyro_bias_rads[1]) * 57.29577951308232,
@@ -248,44 +256,69 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
           "gyro); the attitude is not trustworthy\n",
           static_cast<double>(lim) * 57.29577951308232, at_limit);
   }
-  std::fprintf(o, "  telemetry      %llu output slots (%.1f Hz), %llu messages (%llu not sent: a non-finite value), "
-               "%llu bytes written, %llu bytes "
-               "dropped, %llu short writes, %llu write failures, %llu reopens (%llu attempts), %llu SIGHUP reopens\n",
-               static_cast<unsigned long long>(s.outputs),
-               span_s > 0 ? static_cast<double>(s.outputs) / span_s : 0.0,
-               static_cast<unsigned long long>(s.messages), static_cast<unsigned long long>(s.messages_suppressed),
-               static_cast<unsigned long long>(s.bytes_written),
-               static_cast<unsigned long long>(s.bytes_dropped), static_cast<unsigned long long>(s.short_writes),
-               static_cast<unsigned long long>(s.write_failures), static_cast<unsigned long long>(s.reopens),
-               static_cast<unsigned long long>(s.reopen_attempts), static_cast<unsigned long long>(s.hup_reopens));
+}
+
+// The summary's telemetry lines.
+void print_telemetry(std::FILE* o, const LoopStats& s, double span_s) {
+  std::fprintf(
+      o,
+      "  telemetry      %llu output slots (%.1f Hz), %llu messages (%llu not sent: a non-finite value), "
+      "%llu bytes written, %llu bytes "
+      "dropped, %llu short writes, %llu write failures, %llu reopens (%llu attempts), %llu SIGHUP reopens\n",
+      static_cast<unsigned long long>(s.outputs), span_s > 0 ? static_cast<double>(s.outputs) / span_s : 0.0,
+      static_cast<unsigned long long>(s.messages), static_cast<unsigned long long>(s.messages_suppressed),
+      static_cast<unsigned long long>(s.bytes_written), static_cast<unsigned long long>(s.bytes_dropped),
+      static_cast<unsigned long long>(s.short_writes), static_cast<unsigned long long>(s.write_failures),
+      static_cast<unsigned long long>(s.reopens), static_cast<unsigned long long>(s.reopen_attempts),
+      static_cast<unsigned long long>(s.hup_reopens));
   if (s.output_waits > 0)
     std::fprintf(
         o,
         "                 %llu waits for the output (a virtual clock: a full pipe or FIFO is waited for)\n",
         static_cast<unsigned long long>(s.output_waits));
   if (s.output_error[0] != '\0') std::fprintf(o, "                 first output error: %s\n", s.output_error);
-  print_recording(o, rec, est);
-  if (truth) {
-    const core::BroadRmse r = truth->raw().broad();
-    const core::BroadRmse c = truth->comp().broad();
-    if (r.n > 0) {
-      std::fprintf(o, "  accuracy       vs known truth over %zu moving samples (BROAD RMSE, deg): total %.3f, "
-                   "heading %.3f, inclination %.3f (%s)\n", r.n, r.total_deg, r.heading_deg, r.inclination_deg,
-                   std::string(core::to_string(cfg.estimator.kind)).c_str());
-      if (cfg.estimator.kind == core::EstimatorKind::EkfComp)
-        std::fprintf(o, "                 compensated: total %.3f, heading %.3f, inclination %.3f\n", c.total_deg,
-                     c.heading_deg, c.inclination_deg);
-    } else {
-      std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
-    }
-    const core::BroadRmse inv = truth->invalid().broad();
-    if (inv.n > 0)
-      std::fprintf(
-          o,
-          "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen sensor, "
-          "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
-          inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
+}
+
+// The summary's accuracy lines (simulated devices with a known truth).
+void print_accuracy(std::FILE* o, const RunConfig& cfg, const TruthObserver& t) {
+  const core::BroadRmse r = t.raw().broad();
+  const core::BroadRmse c = t.comp().broad();
+  if (r.n > 0) {
+    std::fprintf(o,
+                 "  accuracy       vs known truth over %zu moving samples (BROAD RMSE, deg): total %.3f, "
+                 "heading %.3f, inclination %.3f (%s)\n",
+                 r.n, r.total_deg, r.heading_deg, r.inclination_deg,
+                 std::string(core::to_string(cfg.estimator.kind)).c_str());
+    if (cfg.estimator.kind == core::EstimatorKind::EkfComp)
+      std::fprintf(o, "                 compensated: total %.3f, heading %.3f, inclination %.3f\n",
+                   c.total_deg, c.heading_deg, c.inclination_deg);
+  } else {
+    std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
   }
+  const core::BroadRmse inv = t.invalid().broad();
+  if (inv.n > 0)
+    std::fprintf(o,
+                 "  not scored     %zu moving samples whose attitude the outputs marked invalid (frozen "
+                 "sensor, stall, "
+                 "gyro invalid): their error total %.3f, heading %.3f, inclination %.3f\n",
+                 inv.n, inv.total_deg, inv.heading_deg, inv.inclination_deg);
+}
+
+void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& loop, const TruthObserver* truth,
+                   const io::ReplayCsvWriter* rec, const io::EstimateCsvWriter* est) {
+  const LoopStats& s = loop.stats();
+  const double span_s = static_cast<double>(s.last_t_ns - s.first_t_ns) * 1e-9;
+  const double wall_s = static_cast<double>(s.wall_end_ns - s.wall_start_ns) * 1e-9;
+  const char* why = s.stopped_by_signal ? "signal" : s.duration_reached ? "duration reached"
+                    : s.source_finished ? "end of the source" : s.failed ? "failure" : "stopped";
+  std::FILE* o = stderr;
+  std::fprintf(o, "ahrs run summary (%s; ended by %s)\n", dev.description.c_str(), why);
+  print_samples(o, cfg, dev, s, span_s, wall_s);
+  print_driver(o, dev, loop, s);
+  print_estimator(o, cfg, s);
+  print_telemetry(o, s, span_s);
+  print_recording(o, rec, est);
+  if (truth) print_accuracy(o, cfg, *truth);
   if (cfg.latency_report) {
     const LatencyHistogram& l = loop.latency();
     std::fprintf(o, "  latency        data-ready -> bytes handed to the sink, %llu outputs: p50 %.1f us, p99 %.1f us, "

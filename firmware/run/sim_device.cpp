@@ -61,9 +61,9 @@ bool whole_number(const std::string& text, double& v) {
 // pause-at:SECONDS:DURATION: after the sample at SECONDS of sample time (the chip's tick, as for
 // reset-at) the loop does not read for DURATION seconds.
 std::string parse_pause(const std::string& item, double rate_hz, PauseSchedule& s) {
-  const std::string what = "--inject " + item +
-                           ": expected pause-at:SECONDS:DURATION (the loop stalls for DURATION "
-                           "seconds after the sample at SECONDS; both numbers > 0, DURATION at most 3600)";
+  std::string what = "--inject " + item +
+                     ": expected pause-at:SECONDS:DURATION (the loop stalls for DURATION "
+                     "seconds after the sample at SECONDS; both numbers > 0, DURATION at most 3600)";
   const auto c1 = item.find(':');
   const auto c2 = c1 == std::string::npos ? std::string::npos : item.find(':', c1 + 1);
   if (c2 == std::string::npos) return what;

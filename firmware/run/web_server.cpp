@@ -444,7 +444,7 @@ class GuardedStream final : public httplib::Stream {
       return;
     }
     ip = host;
-    port = std::atoi(serv);
+    port = static_cast<int>(std::strtol(serv, nullptr, 10));  // NI_NUMERICSERV: digits only
   }
 
   int sock_;
@@ -453,7 +453,7 @@ class GuardedStream final : public httplib::Stream {
   SteadyClock::time_point deadline_{};
   bool in_header_ = false;
   bool expired_ = false;
-  char buf_[4096];
+  char buf_[4096] = {};
   std::size_t off_ = 0, len_ = 0;
 };
 

@@ -282,6 +282,8 @@ class RunLoop final : private MessageOut {
   bool on_timeout(RunState& st, std::int64_t slice_ns, drivers::ImuSample& sample) noexcept;
   bool on_event(RunState& st, hal::Status ws, const hal::DataReadyEvent& ev, drivers::ImuSample& sample) noexcept;
   void process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept;
+  void pace(std::int64_t t_ns) noexcept;                                  // --realtime pacing of a simulated device
+  void count_time(const core::ConditionedSample& c, std::int64_t t_ns) noexcept;  // gaps; the first sample's origin
   void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
   void frozen(std::int64_t t_ns) noexcept;
   void publish(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept;
