@@ -85,6 +85,11 @@ ensure_cross_deps() {
 # configure_build DIR [cmake args...]: configures DIR once (again if the args changed).
 configure_build() {
   local dir=$1; shift
+  if [ "${AHRS_CCACHE:-0}" = 1 ]; then  # opt-in for development: shares objects between worktrees
+    apt_install ccache
+    local launch="env;CCACHE_BASEDIR=$(dirname "$AHRS_ROOT");CCACHE_NOHASHDIR=1;ccache"
+    set -- "$@" "-DCMAKE_CXX_COMPILER_LAUNCHER=$launch" "-DCMAKE_C_COMPILER_LAUNCHER=$launch"
+  fi
   local stamp="$dir/.ahrs-configure-args" args="$*"
   if [ ! -f "$dir/CMakeCache.txt" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$args" ]; then
     cmake -S "$AHRS_ROOT" -B "$dir" -DCMAKE_BUILD_TYPE=Release "$@" >"$dir.configure.log" 2>&1 \
