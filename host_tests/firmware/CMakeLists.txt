@@ -55,6 +55,13 @@ if(NOT CMAKE_CROSSCOMPILING)
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_values_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/cli_${mode})
     set_tests_properties(firmware.cli.${mode} PROPERTIES LABELS firmware TIMEOUT 180)
   endforeach()
+  # the first five minutes (issue #26): latency on a virtual clock, eval progress, the scripts' fast path
+  foreach(mode latency eval scripts)
+    add_test(NAME firmware.first_minutes.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/first_minutes_test.sh ${mode} $<TARGET_FILE:ahrs>
+              ${_fw_work}/first_${mode} ${CMAKE_SOURCE_DIR} ${AHRS_BROAD_DIR})
+    set_tests_properties(firmware.first_minutes.${mode} PROPERTIES LABELS firmware TIMEOUT 180 SKIP_RETURN_CODE 77)
+  endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
