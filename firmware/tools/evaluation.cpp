@@ -1,4 +1,5 @@
 #include "ahrs/firmware/tools/evaluation.hpp"
+#include "ahrs/firmware/tools/progress.hpp"
 
 #include <algorithm>
 #include <atomic>
@@ -159,14 +160,12 @@ bool load_all(const std::vector<std::string>& paths, std::vector<io::ReplayData>
   out.assign(paths.size(), io::ReplayData{});
   std::vector<std::string> errors(paths.size());
   std::vector<char> ok(paths.size(), 0);
-  std::mutex m;
-  std::size_t done = 0;
+  Progress progress("load", paths.size(), quiet);
   parallel_for(paths.size(), threads, [&](std::size_t i) {
     ok[i] = io::read_replay_csv(paths[i], out[i], errors[i], options) ? 1 : 0;
-    std::lock_guard<std::mutex> lock(m);
-    ++done;
-    if (!quiet) std::fprintf(stderr, "[load %zu/%zu] %s: %zu rows\n", done, paths.size(), paths[i].c_str(), out[i].rows.size());
+    progress.step(paths[i] + ": " + std::to_string(out[i].rows.size()) + " rows");
   });
+  progress.finish();
   for (std::size_t i = 0; i < paths.size(); ++i) {
     if (!ok[i]) {
       error = errors[i];
@@ -301,8 +300,7 @@ bool ekf_pass(const std::vector<io::ReplayData>& data, const core::EstimatorPara
   const std::size_t n = data.size();
   std::vector<std::string> errs(n);
   std::vector<char> ok(n, 1);
-  std::mutex m;
-  std::size_t done = 0;
+  Progress progress("estimate", n, o.quiet);
   parallel_for(n, o.threads, [&](std::size_t i) {
     RunOptions ro;
     ro.max_samples = o.max_samples;
@@ -315,10 +313,9 @@ bool ekf_pass(const std::vector<io::ReplayData>& data, const core::EstimatorPara
       return;
     }
     ok[i] = run_estimator(data[i], p1, ro, out[i].ekf, errs[i]) ? 1 : 0;
-    std::lock_guard<std::mutex> lock(m);
-    ++done;
-    if (!o.quiet) std::fprintf(stderr, "[ekf %zu/%zu] %s\n", done, n, out[i].trial.c_str());
+    progress.step(out[i].trial);
   });
+  progress.finish();
   return all_ok(ok, errs, error);
 }
 
@@ -393,17 +390,15 @@ bool evaluate_set(const std::vector<io::ReplayData>& data, const core::Estimator
   if (!o.compensate) return true;
   std::vector<std::string> errs(n);
   std::vector<char> ok(n, 1);
-  std::mutex m;
-  std::size_t done = 0;
+  Progress progress("compensator", n, o.quiet);
   parallel_for(n, o.threads, [&](std::size_t i) {
     if (!compensate_file(data[i], base, p1, o, all, all_time, n, out[i], errs[i])) {
       ok[i] = 0;
       return;
     }
-    std::lock_guard<std::mutex> lock(m);
-    ++done;
-    if (!o.quiet) std::fprintf(stderr, "[compensator %zu/%zu] %s\n", done, n, out[i].trial.c_str());
+    progress.step(out[i].trial);
   });
+  progress.finish();
   return all_ok(ok, errs, error);
 }
 

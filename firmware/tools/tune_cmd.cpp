@@ -17,6 +17,7 @@
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
+#include "ahrs/firmware/tools/progress.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
 namespace ahrs::firmware {
@@ -47,6 +48,7 @@ struct Search {
   bool quiet = false;
   std::map<std::array<float, kNumSearch>, double> cache;
   std::size_t evaluations = 0;
+  Progress* progress = nullptr;
 
   bool cost(const core::EkfParams& e, double& c, std::string& error) {
     std::array<float, kNumSearch> key{};
@@ -61,10 +63,12 @@ struct Search {
     if (!mean_total_rmse(data, p, threads, max_samples, c, error)) return false;
     cache[key] = c;
     ++evaluations;
-    if (!quiet) {
-      std::fprintf(stderr, "[ekf search %3zu] sigma_g=%.4g kc=%.4g kr=%.4g c=%.4g sigma0=%.4g -> mean total %.4f deg\n",
-                   evaluations, static_cast<double>(key[0]), static_cast<double>(key[1]), static_cast<double>(key[2]),
-                   static_cast<double>(key[3]), static_cast<double>(key[4]), c);
+    if (progress != nullptr) {
+      char item[200];
+      std::snprintf(item, sizeof item, "sigma_g=%.4g kc=%.4g kr=%.4g c=%.4g sigma0=%.4g -> mean total %.4f deg",
+                    static_cast<double>(key[0]), static_cast<double>(key[1]), static_cast<double>(key[2]),
+                    static_cast<double>(key[3]), static_cast<double>(key[4]), c);
+      progress->step(item);
     }
     return true;
   }
@@ -80,15 +84,25 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
   s.threads = threads;
   s.max_samples = max_samples;
   s.quiet = quiet;
-  (void)label;
+  Progress progress(label.empty() ? std::string("ekf search") : "ekf search, " + label, 0, quiet);
+  s.progress = &progress;
   best = base.ekf;
   double best_c = 0.0;
+  // A range, as in the robust search: a factor ends after a sweep without an improvement (6 at most),
+  // and the flatness check at the end costs 2 passes per parameter (fewer when cached).
+  constexpr std::size_t kFactors = 3, kMaxSweeps = 6, kSweep = 2 * kNumSearch;
+  progress.set_bound(kFactors * kSweep + kSweep, 1 + kFactors * kMaxSweeps * kSweep + kSweep);
   if (!s.cost(best, best_c, error)) return false;
   const double start_c = best_c;
+  std::size_t fi = 0;
   for (const double f : {4.0, 2.0, std::sqrt(2.0)}) {
-    for (int sweep = 0; sweep < 6; ++sweep) {
+    for (std::size_t sweep = 0; sweep < kMaxSweeps; ++sweep) {
       bool improved = false;
       for (std::size_t j = 0; j < kNumSearch; ++j) {
+        const std::size_t rest = 2 * (kNumSearch - j - 1), later = kFactors - fi - 1;
+        progress.set_bound(rest + (improved ? kSweep : 0) + later * kSweep + kSweep,
+                           s.evaluations + 2 + rest + kSweep * (kMaxSweeps - 1 - sweep) +
+                               later * kSweep * kMaxSweeps + kSweep);
         for (const double m : {f, 1.0 / f}) {
           core::EkfParams t = best;
           search_param(t, j) = static_cast<float>(static_cast<double>(search_param(t, j)) * m);
@@ -105,6 +119,7 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
       }
       if (!improved) break;
     }
+    ++fi;
   }
   flat = "EKF search over " + std::to_string(files.size()) + " files: mean BROAD total RMSE " + fmt(start_c, 4) +
          " -> " + fmt(best_c, 4) + " deg (" + std::to_string(s.evaluations) +
@@ -158,13 +173,29 @@ bool robust_search(const std::vector<const io::ReplayData*>& files, const core::
   core::EstimatorParams p = base;
   best = base.robust;
   double best_c = 0.0, tot = 0.0, inc = 0.0;
+  Progress progress("robust search", 0, quiet);
   if (!robust_cost(files, p, threads, max_samples, best_c, tot, inc, error)) return false;
   const double start_c = best_c, start_t = tot, start_i = inc;
   std::size_t evals = 1;
+  // The number of passes is known only as a range: a factor ends after its first sweep without an
+  // improvement (at least 2 passes per parameter), after 8 sweeps at most.
+  const std::size_t per_sweep = 2 * g_robust_search.size(), n_factors = factors.size();
+  constexpr int kMaxSweeps = 8;
+  {
+    char item[160];
+    std::snprintf(item, sizeof item, "start -> total %.4f incl %.4f deg (cost: their sum)", tot, inc);
+    progress.step(item);
+  }
+  std::size_t fi = 0;
   for (const double f : factors) {
-    for (int sweep = 0; sweep < 8; ++sweep) {
+    for (int sweep = 0; sweep < kMaxSweeps; ++sweep) {
       bool improved = false;
       for (std::size_t j = 0; j < g_robust_search.size(); ++j) {
+        const std::size_t rest = 2 * (g_robust_search.size() - j - 1);
+        const std::size_t later = n_factors - fi - 1;
+        progress.set_bound(rest + (improved ? per_sweep : 0) + later * per_sweep,
+                           evals + 2 + rest + per_sweep * static_cast<std::size_t>(kMaxSweeps - 1 - sweep) +
+                               later * per_sweep * kMaxSweeps);
         for (const double m : {f, 1.0 / f}) {
           p.robust = best;
           float& v = robust_param(p.robust, j);
@@ -173,9 +204,10 @@ bool robust_search(const std::vector<const io::ReplayData*>& files, const core::
           double c = 0.0, t = 0.0, i = 0.0;
           if (!robust_cost(files, p, threads, max_samples, c, t, i, error)) return false;
           ++evals;
-          if (!quiet)
-            std::fprintf(stderr, "[robust search %3zu] %s x %.3g -> total %.4f incl %.4f (best %.4f)\n", evals,
-                         g_robust_search[j].c_str(), m, t, i, best_c);
+          char item[200];
+          std::snprintf(item, sizeof item, "%s x %.3g -> total %.4f incl %.4f deg (best total+incl %.4f)",
+                        g_robust_search[j].c_str(), m, t, i, best_c);
+          progress.step(item);
           if (c < best_c - 1e-5) {
             best = p.robust;
             best_c = c;
@@ -188,7 +220,9 @@ bool robust_search(const std::vector<const io::ReplayData*>& files, const core::
       }
       if (!improved) break;
     }
+    ++fi;
   }
+  progress.finish();
   char line[256];
   std::snprintf(line, sizeof line,
                 "robust search over %zu files (%zu evaluations): mean total / inclination RMSE %.4f / %.4f -> "
@@ -380,6 +414,7 @@ bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::
                 : "leave-one-file-out (searched on the other files), total / inclination RMSE [deg]:\n";
   // [0] the files, [1] their register-path twins: in-sample total, incl; left out total, incl
   double sum[2][4] = {};
+  Progress progress("robust cross-validation", g_files, o.quiet);
   for (std::size_t i = 0; i < g_files; ++i) {
     core::RobustParams b;
     std::string r2;
@@ -406,12 +441,11 @@ bool robust_cross_validate(const std::vector<io::ReplayData>& data, const core::
       sum[w][2] += t1;
       sum[w][3] += i1;
     }
+    progress.step(line + " (searched on " + std::to_string(others.size()) + " recordings)");
     line += "\n";
     table += line;
-    if (!o.quiet)
-      std::fprintf(stderr, "[robust cross-validation %zu/%zu, searched on %zu recordings] %s", i + 1, g_files,
-                   others.size(), line.c_str());
   }
+  progress.finish();
   const double k = 1.0 / static_cast<double>(g_files);
   for (std::size_t w = 0; w < (twins ? 2u : 1u); ++w) {
     char line[200];

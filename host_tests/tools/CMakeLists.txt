@@ -5,7 +5,7 @@ ahrs_add_test(tools_io_test
   LIBS ahrs_firmware ZLIB::ZLIB
   LABELS tools)
 ahrs_add_test(tools_metrics_test
-  SOURCES metrics_test.cpp lsq_test.cpp evaluation_test.cpp
+  SOURCES metrics_test.cpp lsq_test.cpp evaluation_test.cpp progress_test.cpp
   LIBS ahrs_firmware
   LABELS tools)
 # Change indication: 10,000 samples of BROAD 07 against the committed golden output
@@ -35,7 +35,7 @@ ahrs_add_test(tools_calibration_broad_test
   LABELS tools)
 # the calibration file through run / replay / eval (calibration_cli_test.sh: each mode's checks)
 if(NOT CMAKE_CROSSCOMPILING)
-  foreach(mode apply bias live broad)
+  foreach(mode apply bias live broad poses)
     add_test(NAME tools.calibration_cli.${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/calibration_cli_test.sh ${mode} $<TARGET_FILE:ahrs>
               ${CMAKE_CURRENT_BINARY_DIR}/work/calibration_${mode} ${AHRS_BROAD_DIR}
