@@ -79,6 +79,61 @@ std::array<double, 3> SyntheticMotion::lin_acc_enu_at(double t) const noexcept {
   return {r * (dde * sn + 2.0 * de * om * c - e * om * om * sn), 0.0, 0.0};
 }
 
+std::array<double, 4> SyntheticMotion::pose(int k) const noexcept {
+  // The sensor axis that points up in each pose: the six faces, then six edges between them (every
+  // pair of axes with both signs of their product: the cross-axis terms of a calibration need them).
+  static constexpr std::array<std::array<double, 3>, 12> kUp{{{0, 0, 1},
+                                                               {1, 0, 0},
+                                                               {0, 0, -1},
+                                                               {-1, 0, 0},
+                                                               {0, 1, 0},
+                                                               {0, -1, 0},
+                                                               {1, 1, 0},
+                                                               {-1, 1, 0},
+                                                               {1, 0, 1},
+                                                               {1, 0, -1},
+                                                               {0, 1, 1},
+                                                               {0, -1, 1}}};
+  const int n = p_.poses == 12 ? 12 : 6;
+  const auto& u = kUp[static_cast<std::size_t>(((k % n) + n) % n)];
+  const double un = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+  const std::array<double, 3> a{u[0] / un, u[1] / un, u[2] / un};
+  // R a = up: about a x up by acos(a_z); a = -up: half a turn about x.
+  std::array<double, 3> ax{a[1], -a[0], 0.0};
+  const double an = std::sqrt(ax[0] * ax[0] + ax[1] * ax[1]);
+  if (an < 1e-12) return a[2] > 0 ? std::array<double, 4>{1, 0, 0, 0} : std::array<double, 4>{0, 1, 0, 0};
+  const double ang = std::acos(a[2]);
+  const double sh = std::sin(ang / 2) / an;
+  return {std::cos(ang / 2), ax[0] * sh, ax[1] * sh, 0.0};
+}
+
+// The pose sequence: segment k holds pose k for pose_hold_s, then turns to pose k + 1. The turn's
+// axis and angle come from the orientation reached (q_), so small integration errors do not add up.
+bool SyntheticMotion::pose_rate(double t, std::array<double, 3>& w) noexcept {
+  w = {0.0, 0.0, 0.0};
+  const double seg_s = p_.pose_hold_s + p_.pose_turn_s;
+  const auto seg = static_cast<std::int64_t>(std::floor(t / seg_s));
+  const double tau = t - static_cast<double>(seg) * seg_s - p_.pose_hold_s;
+  if (tau < 0.0) return true;
+  if (seg != turn_seg_) {
+    const std::array<double, 4> a = q_, b = pose(static_cast<int>((seg + 1) % 12));
+    // d = conj(a) * b: the turn in the body frame
+    std::array<double, 4> d{a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3],
+                            a[0] * b[1] - a[1] * b[0] - a[2] * b[3] + a[3] * b[2],
+                            a[0] * b[2] + a[1] * b[3] - a[2] * b[0] - a[3] * b[1],
+                            a[0] * b[3] - a[1] * b[2] + a[2] * b[1] - a[3] * b[0]};
+    if (d[0] < 0.0)
+      for (auto& v : d) v = -v;
+    const double vn = std::sqrt(d[1] * d[1] + d[2] * d[2] + d[3] * d[3]);
+    turn_angle_ = 2.0 * std::atan2(vn, d[0]);
+    turn_axis_ = vn > 0.0 ? std::array<double, 3>{d[1] / vn, d[2] / vn, d[3] / vn} : std::array<double, 3>{1, 0, 0};
+    turn_seg_ = seg;
+  }
+  const Smooth sm = smootherstep(tau / p_.pose_turn_s);
+  for (std::size_t i = 0; i < 3; ++i) w[i] = turn_axis_[i] * turn_angle_ * sm.d / p_.pose_turn_s;
+  return false;
+}
+
 SyntheticMotion::SyntheticMotion(const SyntheticMotionParams& p) noexcept : p_(p) { restart(); }
 
 void SyntheticMotion::restart() noexcept {
@@ -87,7 +142,8 @@ void SyntheticMotion::restart() noexcept {
   // Start tilted and turned a little, so no axis is special.
   const double a = 0.3, ax = 0.48, ay = 0.6, az = 0.64;  // unit axis
   q_ = {std::cos(a / 2), ax * std::sin(a / 2), ay * std::sin(a / 2), az * std::sin(a / 2)};
-  if (!p_.moving) q_ = {1.0, 0.0, 0.0, 0.0};
+  if (!p_.moving || p_.poses > 0) q_ = {1.0, 0.0, 0.0, 0.0};
+  turn_seg_ = -1;
 }
 
 std::uint64_t SyntheticMotion::next_u64() noexcept {  // splitmix64
@@ -107,12 +163,13 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   const double dt = 1.0 / p_.rate_hz;
   const double t = static_cast<double>(index_) * dt;
   if (t > p_.duration_s) return hal::Status::NoData;
-  const bool resting = !p_.moving || t < p_.rest_s;
+  const bool posing = p_.poses > 0;
+  std::array<double, 3> w{};  // angular rate (sensor frame), smooth
+  const bool held = posing && pose_rate(t, w);
+  const bool resting = posing ? held : !p_.moving || t < p_.rest_s;
   const double tm = t - (p_.moving ? p_.rest_s : 0.0);  // time of the motion (0 when it starts)
 
-  // Angular rate (sensor frame), smooth.
-  std::array<double, 3> w{};
-  if (!resting) {
+  if (!resting && !posing) {
     const double f = p_.rot_base_freq_hz, A = p_.rot_amplitude_rads;
     w = {A * std::sin(2 * kPi * f * tm) * std::cos(2 * kPi * 0.31 * f * tm),
          A * 0.8 * std::sin(2 * kPi * 1.7 * f * tm + 1.0),
@@ -120,7 +177,7 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   }
   // Translation: p = A sin(2 pi f t + phase_i), a = -A (2 pi f)^2 sin(...), ENU.
   std::array<double, 3> acc_enu{0.0, 0.0, kG};
-  if (!resting) {
+  if (!resting && !posing) {
     const double om = 2 * kPi * p_.trans_freq_hz;
     for (int i = 0; i < 3; ++i)
       acc_enu[static_cast<std::size_t>(i)] -=

@@ -294,6 +294,13 @@ Section device_section(RunConfig& c) {
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
       {"synthetic_duration_s", number(c.synthetic_duration_s, ranges::kSyntheticDurationS)},
       {"synthetic_rest_s", number(c.synthetic_rest_s, ranges::kSyntheticRestS)},
+      {"synthetic_motion", [&c](const toml::node& n) -> std::string {
+         const auto v = n.value_exact<std::string>();
+         if (!v) return "expected a string";
+         std::string e = check_synthetic_motion(*v);
+         if (e.empty()) c.synthetic_motion = *v;
+         return e;
+       }},
       {"calibration", string(c.calibration_file)},  // relative to the config file (load_config_string)
       {"synthetic_seed", [&c](const toml::node& n) -> std::string {
          auto i = n.value_exact<std::int64_t>();
@@ -559,6 +566,15 @@ std::string check_chip_rate(double hz) {
     return fmt_num(hz) + " Hz is not 1000/(1+N) Hz for an integer N (nearest: " + fmt_num(chip) +
            " Hz with SMPLRT_DIV " + std::to_string(div) + ")";
   return {};
+}
+
+std::string check_synthetic_motion(const std::string& name) {
+  std::string all;
+  for (const char* m : kSyntheticMotions) {
+    if (name == m) return {};
+    all += all.empty() ? m : std::string(", ") + m;
+  }
+  return "expected one of " + all + ", found '" + name + "'";
 }
 
 std::string validate(const RunConfig& c) {

@@ -349,7 +349,8 @@ struct Cli {
   CLI::Option *o_web{}, *o_web_root{};
   CLI::Option *o_device{}, *o_drdy{}, *o_proto{}, *o_serial{}, *o_baud{}, *o_rate{}, *o_att{}, *o_sample_rate{},
       *o_estimator{}, *o_params{}, *o_duration{}, *o_realtime{}, *o_sysid{}, *o_compid{}, *o_fifo{}, *o_nohold{},
-      *o_mlock{}, *o_cpu{}, *o_synth{}, *o_seed{}, *o_rest{};
+      *o_mlock{}, *o_cpu{}, *o_synth{}, *o_seed{}, *o_rest{}, *o_motion{};
+  std::string synth_motion;
 };
 
 constexpr const char* kRunHelp =
@@ -379,6 +380,9 @@ void add_device_options(CLI::App& app, Cli& c) {
   c.o_seed = app.add_option("--seed", c.seed,
                             "seed of the synthetic motion, a decimal integer 0 to 2^64-1 (default 1)")
                  ->transform(kUnsignedDecimal);
+  c.o_motion = app.add_option("--synthetic-motion", c.synth_motion,
+      "sim-*:synthetic: default (turning and moving) | rest (still, flat) | poses (six faces up in turn, 4 s each, "
+      "2 s turns: an accelerometer calibration) | poses12 (twelve: the six and six tilted 45 deg)");
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "
       "estimator learns the gyro bias in that rest)");
@@ -510,6 +514,10 @@ std::string apply_numbers(const Cli& c, RunConfig& cfg) {
       !(e = set_checked(c.o_rest, "--synthetic-rest", c.synth_rest, ranges::kSyntheticRestS, cfg.synthetic_rest_s)).empty())
     return e;
   if (*c.o_sample_rate && !(e = check_chip_rate(cfg.sample_rate_hz)).empty()) return "--sample-rate: " + e;
+  if (*c.o_motion) {
+    if (!(e = check_synthetic_motion(c.synth_motion)).empty()) return "--synthetic-motion: " + e;
+    cfg.synthetic_motion = c.synth_motion;
+  }
   return {};
 }
 
@@ -753,6 +761,13 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
     if (!dev.input_error) return fail(err);
     std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 2;  // a usage / input-file error, as in `ahrs replay`
+  }
+  if (cfg.latency_report && virtual_clock(cfg, dev)) {
+    std::fprintf(stderr,
+                 "%s: --latency-report measures data-ready -> bytes on a real clock; the simulated chip without "
+                 "--realtime runs on a virtual clock, where every latency would read 0: add --realtime\n",
+                 prog);
+    return 2;
   }
   hal::OpenedSink sink;
   if (cfg.protocols.any()) {

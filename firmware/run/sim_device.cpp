@@ -255,6 +255,9 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
     sp.rate_hz = rate_hz;
     sp.duration_s = cfg.duration_s > 0.0 ? cfg.duration_s + 1.0 : cfg.synthetic_duration_s;
     sp.rest_s = cfg.synthetic_rest_s;
+    if (cfg.synthetic_motion == "rest") sp.moving = false;
+    if (cfg.synthetic_motion == "poses") sp.poses = 6;
+    if (cfg.synthetic_motion == "poses12") sp.poses = 12;
     const SimSensorErrors& e = cfg.sim_errors;
     sp.hard_iron_uT = e.hard_iron_uT;
     sp.soft_iron = e.soft_iron;
@@ -263,7 +266,8 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
     if (e.gyro_bias_given)
       for (std::size_t i = 0; i < 3; ++i) sp.gyro_bias_dps[i] = static_cast<float>(e.gyro_bias_dps[i]);
     sim.source = std::make_unique<drivers::SyntheticMotion>(sp);
-    description = bus + "synthetic (seed " + std::to_string(cfg.synthetic_seed) + ")";
+    description = bus + "synthetic (" + (cfg.synthetic_motion == "default" ? "" : cfg.synthetic_motion + ", ") +
+                  "seed " + std::to_string(cfg.synthetic_seed) + ")";
     return {};
   }
   if (cfg.sim_errors.any) return "--sim-*: the simulated sensor errors apply to sim-spi:synthetic and sim-i2c:synthetic only";

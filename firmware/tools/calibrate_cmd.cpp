@@ -40,6 +40,7 @@ struct CalibrateOptions {
   // --device
   double sample_rate_hz = 200.0;
   double synthetic_rest_s = 0.0;
+  std::string synthetic_motion = "default";
   std::uint64_t seed = 1;
   bool realtime = false;
   run::SimErrorArgs sim;
@@ -301,6 +302,8 @@ std::string capture_config(const CalibrateOptions& o, double duration_s, run::Ru
   cfg.duration_s = duration_s;
   cfg.realtime = o.realtime;
   cfg.synthetic_rest_s = o.synthetic_rest_s;
+  if (!(err = run::check_synthetic_motion(o.synthetic_motion)).empty()) return "--synthetic-motion: " + err;
+  cfg.synthetic_motion = o.synthetic_motion;
   cfg.synthetic_seed = o.seed;
   cfg.quiet = true;
   return {};
@@ -366,6 +369,9 @@ void add_options(CLI::App& app, CalibrateOptions& o) {
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--sample-rate", o.sample_rate_hz, "--device: chip output data rate in Hz (default 200)");
   app.add_flag("--realtime", o.realtime, "--device sim-*: pace by the sample timestamps instead of as fast as possible");
+  app.add_option("--synthetic-motion", o.synthetic_motion,
+                 "--device sim-*:synthetic: default | rest | poses (six faces up in turn: try `accel` without a "
+                 "board) | poses12 (twelve)");
   app.add_option("--synthetic-rest", o.synthetic_rest_s, "--device sim-*:synthetic: rest this many seconds before moving")
       ->check(CLI::NonNegativeNumber);
   app.add_option(

@@ -243,7 +243,15 @@
 
   // ---- numbers -------------------------------------------------------------------------------------
   const fmt = (v, d) => (v === null || v === undefined ? '–' : Number(v).toFixed(d));
-  let rateWindow = [];  // [browser time ms, samples, span] for the sample rate over the last second
+  // The sample rate over the last second or more of sample time: null until a second has passed
+  // (6 frames in 0.1 s say nothing about a rate). win = [[span s, samples], ...], oldest first.
+  function sampleRate(win) {
+    if (win.length < 2) return null;
+    const a = win[0], b = win[win.length - 1], ds = b[0] - a[0];
+    return ds >= 1.0 ? (b[1] - a[1]) / ds : null;
+  }
+  view.sampleRate = sampleRate;
+  let rateWindow = [];  // [span s, samples]: from the newest frame at least 1 s old to now
   function setText(id, text, value) {
     const el = $(id);
     el.textContent = text;
@@ -256,12 +264,13 @@
     setText('pitch', fmt(f.rpy[1], 2), f.rpy[1]);
     setText('yaw', fmt(f.rpy[2], 2), f.rpy[2]);
     setText('heading', fmt(f.heading, 1), f.heading);
+    if (rateWindow.length && f.span < rateWindow[rateWindow.length - 1][0]) rateWindow = [];  // a new run
     rateWindow.push([f.span, f.samples]);
-    while (rateWindow.length > 2 && rateWindow[0][0] < f.span - 1.0) rateWindow.shift();
-    const a = rateWindow[0], ds = f.span - a[0];
-    const rate = ds > 0 ? (f.samples - a[1]) / ds : 0;
+    while (rateWindow.length > 2 && rateWindow[1][0] <= f.span - 1.0) rateWindow.shift();
+    const rate = sampleRate(rateWindow);
     setText('c-samples', String(f.samples), f.samples);
-    setText('c-rate', rate.toFixed(1) + ' Hz', rate);
+    if (rate === null) setText('c-rate', '– (< 1 s)');
+    else setText('c-rate', rate.toFixed(1) + ' Hz', rate);
     setText('c-missed', String(f.missed + f.drdy_missed_driver), f.missed + f.drdy_missed_driver);
     setText('c-late', String(f.late), f.late);
     setText('c-gaps', String(f.gaps), f.gaps);

@@ -170,7 +170,7 @@ else
   SDROOT=$WORK/sdroot
   mkdir -p "$SDROOT/lib/systemd" "$SDROOT/bin"
   cp -a /lib/systemd/system "$SDROOT/lib/systemd/"
-  cp /bin/kill "$SDROOT/bin/"  # ExecReload (procps on the board)
+  cp -L /bin/sh "$SDROOT/bin/sh"  # ExecReload (dash, Essential on the board)
   dpkg-deb -x "${DEB[$first]}" "$SDROOT"
   verify_empty() {  # UNIT: systemd-analyze verify exits 0 and prints nothing
     local out rc=0
@@ -197,6 +197,30 @@ else
         || { say "[$sec] lacks '$l'"; return 1; }
     done
   }
+  # Every program the unit starts comes from the package itself, an Essential package or Depends
+  # (ExecReload=/bin/kill came from procps, which nothing depended on).
+  owner_package() {  # PATH: the package that owns it (through symlinks, diversions and usrmerge)
+    local p=$1 c pkg
+    for c in "$p" "$(dirname "$p")/$(readlink "$p")" "$(readlink -f "$p")" "${p#/usr}" "/usr$p"; do
+      pkg=$(dpkg -S "$c" 2>/dev/null | grep -v '^diversion' | head -n1 | cut -d: -f1)
+      [ -n "$pkg" ] && { echo "$pkg"; return 0; }
+    done
+  }
+  unit_programs_installed() {
+    local deps names prog pkg
+    deps=$(dpkg-deb -f "${DEB[$first]}" Depends)
+    names=" $(echo "$deps" | tr ',|' '\n\n' | sed 's/^ *//; s/[ (:].*//' | tr '\n' ' ') "
+    for prog in $(sed -n 's/^Exec[A-Za-z]*=[-@:+!]*\([^ ]*\).*/\1/p' "$UNIT"); do
+      if dpkg-deb -c "${DEB[$first]}" | awk '{print $6}' | grep -qx ".$prog"; then echo "$prog: in the package"; continue; fi
+      pkg=$(owner_package "$prog")
+      [ -n "$pkg" ] || { say "$prog: from no installed package"; return 1; }
+      if [ "$(dpkg-query -W -f='${Essential}' "$pkg")" = yes ]; then echo "$prog: $pkg (Essential)"
+      else case $names in *" $pkg "*) echo "$prog: $pkg (in Depends)" ;;
+        *) say "$prog comes from $pkg, which is neither Essential nor in Depends"; return 1 ;; esac
+      fi
+    done
+  }
+  check "unit: every Exec program is in the package, an Essential package or Depends" unit_programs_installed
   check "unit: runs 'ahrs run --config /etc/ahrs/ahrs.toml' as user ahrs" unit_has Service \
     "ExecStart=/usr/bin/ahrs run --config /etc/ahrs/ahrs.toml" User=ahrs Group=ahrs
   check "unit: Restart=on-failure, rate limit in [Unit], WantedBy=multi-user.target" sh -c "

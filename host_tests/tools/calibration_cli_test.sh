@@ -14,6 +14,9 @@
 #   calibration_cli_test.sh live AHRS WORKDIR
 #       `ahrs calibrate mag|gyro --device sim-*:synthetic` with --sim-* errors: hard/soft iron and gyro bias
 #       recovered within the stated tolerances, a partial rotation refused, SIGINT writes nothing.
+#   calibration_cli_test.sh poses AHRS WORKDIR
+#       `ahrs calibrate accel --device sim-spi:synthetic --synthetic-motion poses|poses12` with a known
+#       accelerometer offset and scale: recovered within 0.02 m/s^2 and 0.002 (issue #26).
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -32,6 +35,33 @@ expect_error() {
 json_field() { sed -n "s/.*\"$2\":\([-0-9.e]*\).*/\1/p" "$1" | head -n 1; }
 
 case "$mode" in
+poses)
+  # The command line of the issue, then the twelve-pose sequence (cross-axis terms: off-diagonal < 0.002).
+  for motion in poses poses12; do
+    rm -f "F_$motion.toml"
+    "$ahrs" calibrate accel --device sim-spi:synthetic --synthetic-motion "$motion" --sim-acc-offset=0.3,-0.2,0.1 \
+      --sim-acc-scale=1.02,0.98,1.01 --out "F_$motion.toml" >"cal_$motion.log" 2>&1 \
+      || fail "calibrate accel --synthetic-motion $motion: exit $? ($(tail -n 3 "cal_$motion.log"))"
+    grep -q "distinct poses held" "cal_$motion.log" || fail "no pose progress in cal_$motion.log"
+    /usr/bin/python3 - "F_$motion.toml" <<'PY' || fail "$motion: the fit is not the simulated chip's truth"
+import sys, tomllib
+import numpy as np
+c = tomllib.load(open(sys.argv[1], "rb"))["accel"]
+off = np.array(c["offset_ms2"]); scale = np.linalg.inv(np.array(c["matrix"]))  # measured = S true + o
+print(f"{sys.argv[1]}: offset {off.round(4)}, scale {np.diag(scale).round(5)}, poses {c['poses']}")
+ok = np.all(np.abs(off - [0.3, -0.2, 0.1]) <= 0.02)
+ok &= np.all(np.abs(scale - np.diag([1.02, 0.98, 1.01])) <= 0.002)
+sys.exit(0 if ok else 1)
+PY
+  done
+  # the poses need the pose sequence: the default motion holds none
+  expect_error 1 "refused" "$ahrs" calibrate accel --device sim-spi:synthetic --duration 20 --out F_default.toml
+  expect_error 2 "--synthetic-motion: expected one of default, rest, poses, poses12, found 'pose'" \
+    "$ahrs" calibrate accel --device sim-spi:synthetic --synthetic-motion pose --out F_bad.toml
+  expect_error 2 "--synthetic-motion: expected one of default, rest, poses, poses12, found 'boat'" \
+    "$ahrs" run --device sim-spi:synthetic --synthetic-motion boat --duration 1
+  echo "PASS"
+  ;;
 apply)
   broad=${4:?BROAD dir}
   rec=$(ls "$broad"/02_*.csv.gz 2>/dev/null | head -n 1)

@@ -59,6 +59,11 @@ try {
   if (!(b.mag_used > a.mag_used)) fail(`the magnetometer counter did not move: ${a.mag_used} -> ${b.mag_used}`);
   if (!(b.frames > a.frames + 10)) fail(`frames received: ${a.frames} -> ${b.frames}`);
   if (!(b.rate > 150 && b.rate < 250)) fail(`displayed sample rate ${b.rate} Hz (the run is at 200 Hz)`);
+  // no rate over less than a second: 6 samples in 0.1 s is not "60 Hz"
+  const short = await page.evaluate(() => window.ahrsView.sampleRate([[0.0, 0], [0.1, 6]]));
+  const long = await page.evaluate(() => window.ahrsView.sampleRate([[0.0, 0], [0.5, 100], [1.25, 250]]));
+  if (short !== null) fail(`a rate shown over 0.1 s: ${short}`);
+  if (Math.abs(long - 200) > 1e-9) fail(`rate over 1.25 s: ${long}, expected 200`);
   // frames per second of sample time (the run is in real time): the server pushes 25 a second; the
   // page takes 18-25 of them a second here (headless chromium drawing WebGL on the CPU, on 2 shared
   // cores, falls behind for a while after start). At least 12: a live push, not an occasional poll.

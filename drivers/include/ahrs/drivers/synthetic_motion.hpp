@@ -50,6 +50,14 @@ struct SyntheticMotionParams {
   double rest_s = 0.0;                    // with moving: the sensor rests this long first (as
                                           // when switched on), then the motion starts from there
   bool noise = true;
+  // A pose sequence instead of the motion (6 or 12; 0 = off): the sensor holds each pose for
+  // pose_hold_s (at rest), then turns to the next in pose_turn_s about one body axis (smooth rate,
+  // zero at both ends), cycling. The six: z up, x up, z down, x down, y up, y down (each axis up and
+  // down once, as an accelerometer calibration asks); twelve adds six edges, tilted 45 degrees between
+  // two faces (x+y, -x+y, x+z, x-z, y+z, -y+z up): the cross-axis terms need them.
+  int poses = 0;
+  double pose_hold_s = 4.0;
+  double pose_turn_s = 2.0;
 
   // Stress cases (see the top of this file); the defaults switch them off.
   double bias_step_at_s = 0.0;                  // the step happens here [s]
@@ -90,6 +98,8 @@ class SyntheticMotion final : public SampleSource {
   [[nodiscard]] bool ext_field_on_at(double t) const noexcept;
   [[nodiscard]] bool lin_acc_on_at(double t) const noexcept;
   [[nodiscard]] std::array<double, 3> lin_acc_enu_at(double t) const noexcept;  // a_lin, ENU [m/s^2]
+  // The pose sequence's target k (sensor -> ENU, w first), k modulo the number of poses.
+  [[nodiscard]] std::array<double, 4> pose(int k) const noexcept;
 
  private:
   [[nodiscard]] double gauss() noexcept;
@@ -99,6 +109,11 @@ class SyntheticMotion final : public SampleSource {
   std::uint64_t rng_ = 0;
   std::uint64_t index_ = 0;
   std::array<double, 4> q_{1.0, 0.0, 0.0, 0.0};  // sensor -> ENU
+  // The pose sequence's current turn: body axis and angle, computed when turn turn_seg_ starts.
+  std::int64_t turn_seg_ = -1;
+  std::array<double, 3> turn_axis_{};
+  double turn_angle_ = 0.0;
+  [[nodiscard]] bool pose_rate(double t, std::array<double, 3>& w) noexcept;  // true while held
 };
 
 }  // namespace ahrs::drivers
