@@ -56,7 +56,7 @@ constexpr const char* kCalibrateHelp =
     "         away from steel and magnets; refused below the coverage threshold\n"
     "The fit goes into --out as its section ([gyro], [accel], [mag]); the other sections of an existing file are\n"
     "kept, and the file is replaced atomically (a new file renamed over it). `ahrs run/replay/eval --calibration\n"
-    "FILE` apply it (see the README, Calibration). A live capture lasts --duration seconds (default: gyro 10,\n"
+    "FILE` apply it (see docs/calibration.md). A live capture lasts --duration seconds (default: gyro 10,\n"
     "accel 90, mag 60); Ctrl-C (SIGINT) or SIGTERM ends it without writing anything.\n"
     "Exit codes: 0 written, 1 the fit was refused (the reason is printed) or the device failed, 2 usage or input\n"
     "error, 130 interrupted (nothing written).";

@@ -86,7 +86,7 @@ constexpr const char* kEvalHelp =
     "(fitted on all the other files, leave-one-file-out). Parameters: --params, else the built-in\n"
     "firmware/tools/default_params.toml; the compensator gains of the params file are not used here (they\n"
     "are fitted). The robust estimator's leave-one-file-out figure needs a parameter search per left-out\n"
-    "file: `ahrs tune --robust --cross-validate` (README).\n"
+    "file: `ahrs tune --robust --cross-validate` (docs/accuracy.md).\n"
     "Every recording is loaded into memory (the cross-validation replays each file several times); `ahrs\n"
     "replay` streams.";
 
@@ -121,7 +121,7 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
                  "fitted in-sample and cross-validated) and summary.png / summary.svg (total and inclination "
                  "RMSE per file beside the anchors of ANCHORS.md); python3 with matplotlib (Debian's "
                  "python3-matplotlib) and plot_attitude.py from /usr/share/ahrs or the source tree");
-  app.add_flag("--markdown", o.markdown, "print Markdown tables (for the README) instead of the text tables");
+  app.add_flag("--markdown", o.markdown, "print Markdown tables (for docs/accuracy.md) instead of the text tables");
   app.add_flag(
       "--json", o.json,
       "print a JSON summary to stdout instead of the tables: \"estimator\" (the one that ran), per file and "

@@ -80,7 +80,7 @@ std::string replay_help(const core::EstimatorParams& defaults) {
          "(estimator \"" + std::string(core::to_string(defaults.kind)) + "\": gyro bias tracking, heading-only magnetometer,\n"
          "magnetic and acceleration disturbance rejection, parameters `ahrs tune --robust` searched on the 13 BROAD\n"
          "developer files; --estimator ekf runs the paper's EKF with the start-up gyro bias stage and its\n"
-         "searched parameters, ekf+comp adds the compensator; see the README for the figures on files not tuned\n"
+         "searched parameters, ekf+comp adds the compensator; see docs/accuracy.md for the figures on files not tuned\n"
          "on).\n"
          "The recording is read row by row (memory independent of its length) and the metrics accumulate as it\n"
          "goes; only --regulator offline (two passes over the record) loads the whole file. A malformed row found\n"

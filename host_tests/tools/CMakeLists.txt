@@ -59,6 +59,9 @@ if(NOT CMAKE_CROSSCOMPILING)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/readme_examples_test.sh $<TARGET_FILE:ahrs> ${CMAKE_SOURCE_DIR}/README.md
             ${CMAKE_CURRENT_BINARY_DIR}/work/readme_examples)
   set_tests_properties(tools.readme_examples PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 120)
+  # README.md and docs/: every relative link and anchor resolves, every page is reachable, README short
+  add_test(NAME tools.docs_links COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${CMAKE_SOURCE_DIR})
+  set_tests_properties(tools.docs_links PROPERTIES LABELS tools)
 endif()
 # The figures (ahrs replay --plot, ahrs eval --plots; scripts/plot_attitude.py with Debian's
 # python3-matplotlib, which scripts/lib/common.sh installs): the program and the script together.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's examples a reader copies, checked against the program (issue #20: they had drifted).
+# The examples a reader copies from the README and docs/, checked against the program (issue #20: they had drifted).
 #   readme_examples_test.sh AHRS README WORKDIR
 # 1. The text protocol's sample line (the ``` block line starting "t=" after "A line of a slot"):
 #    the same fields, in the same order, with the same number formats (decimals, hex) as the line
@@ -15,6 +15,9 @@ ahrs=$1 readme=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
 [ -x /usr/bin/python3 ] || { echo "SKIP: /usr/bin/python3 not found"; exit 77; }
 fail() { echo "FAIL: $*"; exit 1; }
+# The README and the docs/ pages it hands off to, read as one text.
+cat "$readme" "$(dirname "$readme")"/docs/*.md >all_docs.md || fail "cannot read $readme and docs/"
+readme=$work/all_docs.md
 
 # 1. the text line (to a file: a pipe is not what this checks)
 "$ahrs" run --duration 3 --serial text.out -q 2>err.txt || fail "ahrs run --duration 3: $(cat err.txt)"
