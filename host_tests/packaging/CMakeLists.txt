@@ -18,28 +18,31 @@ endif()
 if(NOT CMAKE_CROSSCOMPILING)
   find_program(AHRS_BASH bash)
   if(AHRS_BASH)
+    # the lengths come from lint.clang_tidy's output (one clang-tidy pass for both lints)
     add_test(NAME lint.function_sizes
       COMMAND ${CMAKE_COMMAND} -E env AHRS_BUILD=${CMAKE_BINARY_DIR}
-              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/function-sizes 80 firmware)
-    set_tests_properties(lint.function_sizes PROPERTIES LABELS lint SKIP_RETURN_CODE 77 TIMEOUT 600)
+              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/function-sizes --from ${CMAKE_BINARY_DIR}/lint/clang-tidy.out
+              80 firmware)
+    set_tests_properties(lint.function_sizes PROPERTIES LABELS lint SKIP_RETURN_CODE 77 TIMEOUT 600
+                         FIXTURES_REQUIRED ahrs_lint_tidy)
   endif()
 endif()
 
 # Static analysis of core/ drivers/ hal/ firmware/ over this build's compile_commands.json, label
-# lint: clang-tidy with the checks of /.clang-tidy (run-clang-tidy, every finding an error) and
+# lint: clang-tidy with the checks of /.clang-tidy (scripts/lint-tidy, every finding an error) and
 # cppcheck --enable=warning,performance,portability (suppressions: /.ci/cppcheck-suppressions.txt,
 # each with its reason). A missing tool: the test is skipped (exit 77).
 if(NOT CMAKE_CROSSCOMPILING)
   find_program(AHRS_BASH bash)
-  find_program(AHRS_RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
+  find_program(AHRS_CLANG_TIDY NAMES clang-tidy clang-tidy-14)
   find_program(AHRS_CPPCHECK cppcheck)
-  set(_ahrs_lint_dirs "^${CMAKE_SOURCE_DIR}/(core|drivers|hal|firmware)/")
-  if(AHRS_RUN_CLANG_TIDY)
+  if(AHRS_CLANG_TIDY AND AHRS_BASH)
     add_test(NAME lint.clang_tidy
-      COMMAND ${AHRS_RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -j 2 -quiet -extra-arg=-w
-              -header-filter=${_ahrs_lint_dirs} ${_ahrs_lint_dirs})
+      COMMAND ${CMAKE_COMMAND} -E env CLANG_TIDY=${AHRS_CLANG_TIDY} AHRS_JOBS=2
+              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/lint-tidy ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/lint/clang-tidy.out)
+    set_tests_properties(lint.clang_tidy PROPERTIES FIXTURES_SETUP ahrs_lint_tidy)
   elseif(AHRS_BASH)
-    add_test(NAME lint.clang_tidy COMMAND ${AHRS_BASH} -c "echo 'SKIP: run-clang-tidy is not installed (Debian package clang-tidy)'; exit 77")
+    add_test(NAME lint.clang_tidy COMMAND ${AHRS_BASH} -c "echo 'SKIP: clang-tidy is not installed (Debian package clang-tidy)'; exit 77")
   endif()
   if(AHRS_CPPCHECK)
     add_test(NAME lint.cppcheck
