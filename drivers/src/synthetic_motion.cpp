@@ -134,6 +134,20 @@ bool SyntheticMotion::pose_rate(double t, std::array<double, 3>& w) noexcept {
   return false;
 }
 
+// The boat's body rate from its ZYX Euler angles (yaw psi, pitch theta, roll phi) and their rates:
+// p = phi' - psi' sin(theta), q = theta' cos(phi) + psi' sin(phi) cos(theta),
+// r = -theta' sin(phi) + psi' cos(phi) cos(theta). Every angle is 0 at t = 0 (the start, level).
+std::array<double, 3> SyntheticMotion::boat_rate(double t) const noexcept {
+  const double heel = p_.boat_heel_deg * kDeg, wr = 2 * kPi / 8.0, wp = 2 * kPi / 11.0;
+  const double phi = heel * std::sin(wr * t), dphi = heel * wr * std::cos(wr * t);
+  const double th = heel / 3 * std::sin(wp * t), dth = heel / 3 * wp * std::cos(wp * t);
+  // yaw: a 90 degree turn in the last 10 s of every 40 s
+  const double seg = std::fmod(t, 40.0);
+  const double dpsi = seg >= 30.0 ? (kPi / 2) * smootherstep((seg - 30.0) / 10.0).d / 10.0 : 0.0;
+  return {dphi - dpsi * std::sin(th), dth * std::cos(phi) + dpsi * std::sin(phi) * std::cos(th),
+          -dth * std::sin(phi) + dpsi * std::cos(phi) * std::cos(th)};
+}
+
 SyntheticMotion::SyntheticMotion(const SyntheticMotionParams& p) noexcept : p_(p) { restart(); }
 
 void SyntheticMotion::restart() noexcept {
@@ -142,7 +156,7 @@ void SyntheticMotion::restart() noexcept {
   // Start tilted and turned a little, so no axis is special.
   const double a = 0.3, ax = 0.48, ay = 0.6, az = 0.64;  // unit axis
   q_ = {std::cos(a / 2), ax * std::sin(a / 2), ay * std::sin(a / 2), az * std::sin(a / 2)};
-  if (!p_.moving || p_.poses > 0) q_ = {1.0, 0.0, 0.0, 0.0};
+  if (!p_.moving || p_.poses > 0 || p_.boat) q_ = {1.0, 0.0, 0.0, 0.0};
   turn_seg_ = -1;
 }
 
@@ -163,9 +177,10 @@ hal::Status SyntheticMotion::next(TruthSample& out) noexcept {
   const double dt = 1.0 / p_.rate_hz;
   const double t = static_cast<double>(index_) * dt;
   if (t > p_.duration_s) return hal::Status::NoData;
-  const bool posing = p_.poses > 0;
+  const bool posing = p_.poses > 0 || p_.boat;
   std::array<double, 3> w{};  // angular rate (sensor frame), smooth
-  const bool held = posing && pose_rate(t, w);
+  const bool held = p_.poses > 0 && pose_rate(t, w);
+  if (p_.boat) w = boat_rate(t);
   const bool resting = posing ? held : !p_.moving || t < p_.rest_s;
   const double tm = t - (p_.moving ? p_.rest_s : 0.0);  // time of the motion (0 when it starts)
 

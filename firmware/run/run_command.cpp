@@ -381,7 +381,8 @@ void add_device_options(CLI::App& app, Cli& c) {
                             "seed of the synthetic motion, a decimal integer 0 to 2^64-1 (default 1)")
                  ->transform(kUnsignedDecimal);
   c.o_motion = app.add_option("--synthetic-motion", c.synth_motion,
-      "sim-*:synthetic: default (turning and moving) | rest (still, flat) | poses (six faces up in turn, 4 s each, "
+      "sim-*:synthetic: default (turning and moving) | rest (still, flat) | boat (90 deg yaw turns every 40 s, "
+      "heel up to 15 deg, slow pitch) | poses (six faces up in turn, 4 s each, "
       "2 s turns: an accelerometer calibration) | poses12 (twelve: the six and six tilted 45 deg)");
   c.o_rest = app.add_option("--synthetic-rest", c.synth_rest,
       "the synthetic sensor rests this many seconds before it moves, as when switched on (default 0; the "

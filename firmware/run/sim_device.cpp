@@ -256,6 +256,7 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
     sp.duration_s = cfg.duration_s > 0.0 ? cfg.duration_s + 1.0 : cfg.synthetic_duration_s;
     sp.rest_s = cfg.synthetic_rest_s;
     if (cfg.synthetic_motion == "rest") sp.moving = false;
+    if (cfg.synthetic_motion == "boat") sp.boat = true;
     if (cfg.synthetic_motion == "poses") sp.poses = 6;
     if (cfg.synthetic_motion == "poses12") sp.poses = 12;
     const SimSensorErrors& e = cfg.sim_errors;

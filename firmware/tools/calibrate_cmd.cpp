@@ -370,7 +370,7 @@ void add_options(CLI::App& app, CalibrateOptions& o) {
   app.add_option("--sample-rate", o.sample_rate_hz, "--device: chip output data rate in Hz (default 200)");
   app.add_flag("--realtime", o.realtime, "--device sim-*: pace by the sample timestamps instead of as fast as possible");
   app.add_option("--synthetic-motion", o.synthetic_motion,
-                 "--device sim-*:synthetic: default | rest | poses (six faces up in turn: try `accel` without a "
+                 "--device sim-*:synthetic: default | rest | boat | poses (six faces up in turn: try `accel` without a "
                  "board) | poses12 (twelve)");
   app.add_option("--synthetic-rest", o.synthetic_rest_s, "--device sim-*:synthetic: rest this many seconds before moving")
       ->check(CLI::NonNegativeNumber);

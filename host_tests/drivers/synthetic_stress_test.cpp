@@ -5,6 +5,7 @@
 // an empty window) the output is bit-for-bit the plain run's.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>
@@ -175,6 +176,69 @@ TEST(SyntheticStress, LinearAccelerationTurnsAndItsVelocityStaysBounded) {
     EXPECT_GT(vmax[i], 0.9 * speed) << i;
     EXPECT_LT(std::fabs(v[i]), 0.01 * speed) << "velocity left after the motion, axis " << i;
   }
+}
+
+}  // namespace
+
+namespace {
+
+// Roll, pitch (ZYX) of a sensor -> ENU quaternion, degrees.
+std::array<double, 2> roll_pitch_deg(const std::array<float, 4>& q) {
+  const std::array<double, 3> up = to_sensor(q, {0.0, 0.0, 1.0});
+  return {std::atan2(up[1], up[2]) * 180.0 / kPi, -std::asin(std::clamp(up[0], -1.0, 1.0)) * 180.0 / kPi};
+}
+
+TEST(SyntheticModes, PosesHoldEachFaceUpAtRestThenTurn) {
+  for (const int n : {6, 12}) {
+    SyntheticMotionParams p = base();
+    p.poses = n;
+    p.noise = false;
+    p.duration_s = 6.0 * n;
+    const std::vector<TruthSample> v = all(p);
+    std::vector<std::array<double, 3>> held;  // the up axis in the sensor frame at the end of each hold
+    for (std::size_t k = 1; k < v.size(); ++k)
+      if (!v[k].moving && v[k - 1].moving == false && (k + 1 == v.size() || v[k + 1].moving)) {
+        held.push_back(to_sensor(v[k].ref_q, {0.0, 0.0, 1.0}));
+        // at rest the accelerometer reads g along that axis, the gyro only its bias
+        for (std::size_t i = 0; i < 3; ++i) {
+          EXPECT_NEAR(static_cast<double>(v[k].acc_ms2[i]), 9.80665 * held.back()[i], 2e-3) << n << " " << k;
+          EXPECT_NEAR(static_cast<double>(v[k].gyr_rads[i]), static_cast<double>(p.gyro_bias_dps[i]) * kPi / 180.0,
+                      1e-6);
+        }
+      }
+    ASSERT_EQ(held.size(), static_cast<std::size_t>(n)) << n;
+    // every face up once: each axis +1 and -1 among the first six; all poses at least 40 deg apart
+    const std::array<std::array<double, 3>, 6> faces{{{0, 0, 1}, {1, 0, 0}, {0, 0, -1}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}}};
+    for (std::size_t k = 0; k < 6; ++k)
+      for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(held[k][i], faces[k][i], 2e-3) << n << " pose " << k;
+    for (std::size_t a = 0; a < held.size(); ++a)
+      for (std::size_t b = a + 1; b < held.size(); ++b) {
+        const double c = held[a][0] * held[b][0] + held[a][1] * held[b][1] + held[a][2] * held[b][2];
+        EXPECT_LT(c, std::cos(40.0 * kPi / 180.0)) << n << ": poses " << a << " and " << b;
+      }
+  }
+}
+
+TEST(SyntheticModes, BoatHeelsWithinItsLimitAndTurns) {
+  SyntheticMotionParams p = base();
+  p.boat = true;
+  p.noise = false;
+  p.duration_s = 120.0;
+  const std::vector<TruthSample> v = all(p);
+  double max_roll = 0.0, max_pitch = 0.0;
+  for (const TruthSample& t : v) {
+    const std::array<double, 2> rp = roll_pitch_deg(t.ref_q);
+    max_roll = std::max(max_roll, std::fabs(rp[0]));
+    max_pitch = std::max(max_pitch, std::fabs(rp[1]));
+    EXPECT_TRUE(t.moving);
+  }
+  EXPECT_NEAR(max_roll, 15.0, 0.3);
+  EXPECT_NEAR(max_pitch, 5.0, 0.3);
+  // three 90 degree turns in 120 s: the sensor's x axis ends pointing the other way (180 + 90)
+  const auto& q = v.back().ref_q;
+  const double w = static_cast<double>(q[0]), z = static_cast<double>(q[3]);
+  const double yaw = 2.0 * std::atan2(z, w) * 180.0 / kPi;  // about the vertical, tilt aside
+  EXPECT_NEAR(std::remainder(yaw - 270.0, 360.0), 0.0, 8.0) << yaw;
 }
 
 }  // namespace

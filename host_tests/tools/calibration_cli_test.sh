@@ -56,10 +56,10 @@ PY
   done
   # the poses need the pose sequence: the default motion holds none
   expect_error 1 "refused" "$ahrs" calibrate accel --device sim-spi:synthetic --duration 20 --out F_default.toml
-  expect_error 2 "--synthetic-motion: expected one of default, rest, poses, poses12, found 'pose'" \
+  expect_error 2 "--synthetic-motion: expected one of default, rest, boat, poses, poses12, found 'pose'" \
     "$ahrs" calibrate accel --device sim-spi:synthetic --synthetic-motion pose --out F_bad.toml
-  expect_error 2 "--synthetic-motion: expected one of default, rest, poses, poses12, found 'boat'" \
-    "$ahrs" run --device sim-spi:synthetic --synthetic-motion boat --duration 1
+  expect_error 2 "--synthetic-motion: expected one of default, rest, boat, poses, poses12, found 'ship'" \
+    "$ahrs" run --device sim-spi:synthetic --synthetic-motion ship --duration 1
   echo "PASS"
   ;;
 apply)

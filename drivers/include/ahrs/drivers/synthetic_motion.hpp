@@ -56,6 +56,10 @@ struct SyntheticMotionParams {
   // down once, as an accelerometer calibration asks); twelve adds six edges, tilted 45 degrees between
   // two faces (x+y, -x+y, x+z, x-z, y+z, -y+z up): the cross-axis terms need them.
   int poses = 0;
+  // A boat instead of the motion: turns of 90 degrees in yaw every 40 s (10 s each, smooth), heel
+  // (roll) up to boat_heel_deg with an 8 s period, pitch up to a third of it with an 11 s period.
+  bool boat = false;
+  double boat_heel_deg = 15.0;
   double pose_hold_s = 4.0;
   double pose_turn_s = 2.0;
 
@@ -114,6 +118,7 @@ class SyntheticMotion final : public SampleSource {
   std::array<double, 3> turn_axis_{};
   double turn_angle_ = 0.0;
   [[nodiscard]] bool pose_rate(double t, std::array<double, 3>& w) noexcept;  // true while held
+  [[nodiscard]] std::array<double, 3> boat_rate(double t) const noexcept;
 };
 
 }  // namespace ahrs::drivers

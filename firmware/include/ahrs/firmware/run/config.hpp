@@ -97,9 +97,9 @@ inline constexpr Range kDeclinationDeg{-180.0, 180.0};
 // "" when the chip runs at `hz`: 1000/(1+N) Hz for N = SMPLRT_DIV 0..255, within a relative 1e-5
 // (so the nearest rate as printed, e.g. 16.6667, is accepted); otherwise the error naming the nearest.
 [[nodiscard]] std::string check_chip_rate(double hz);
-// The synthetic motion modes (sim-*:synthetic): the moving default, a rest, the six- and twelve-pose
-// sequences of an accelerometer calibration. "" or what was expected.
-inline constexpr const char* kSyntheticMotions[] = {"default", "rest", "poses", "poses12"};
+// The synthetic motion modes (sim-*:synthetic): the moving default, a rest, a boat (yaw turns with
+// heel and pitch), the six- and twelve-pose sequences of an accelerometer calibration. "" or what was expected.
+inline constexpr const char* kSyntheticMotions[] = {"default", "rest", "boat", "poses", "poses12"};
 [[nodiscard]] std::string check_synthetic_motion(const std::string& name);
 
 struct RunConfig {
@@ -113,7 +113,7 @@ struct RunConfig {
   double synthetic_duration_s = 20.0; // length of the synthetic motion (sim-*:synthetic)
   double synthetic_rest_s = 0.0;      // the synthetic sensor rests this long before it moves
   std::uint64_t synthetic_seed = 1;
-  std::string synthetic_motion = "default";  // kSyntheticMotions: default | rest | poses | poses12
+  std::string synthetic_motion = "default";  // kSyntheticMotions: default | rest | boat | poses | poses12
   // [device] calibration: the calibration file (firmware/io/calibration_file.hpp) whose corrections
   // the conditioner applies ("" = none; a file without sections = the identity). `calibration`
   // holds them once load_run_calibration (pipeline.hpp) has read the file.
