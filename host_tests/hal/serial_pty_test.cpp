@@ -113,7 +113,8 @@ TEST(SerialPty, ConfigurableBaud) {
     std::uint32_t baud;
     speed_t code;
   };
-  for (const Case c : {Case{9600, B9600}, Case{57600, B57600}, Case{230400, B230400}, Case{460800, B460800}}) {
+  for (const Case c :
+       {Case{9600, B9600}, Case{57600, B57600}, Case{230400, B230400}, Case{460800, B460800}}) {
     Pty pty;
     ASSERT_TRUE(pty.open());
     SerialPort port;
@@ -164,6 +165,33 @@ TEST(SerialPty, BytesAreExactPeerToPort) {
   const std::vector<std::uint8_t> in = all_byte_values();
   ASSERT_EQ(::write(pty.master, in.data(), in.size()), static_cast<ssize_t>(in.size()));
   EXPECT_EQ(read_n(port.native_handle(), in.size()), in) << "raw input: no ICRNL, no IXON, no ISIG";
+}
+
+TEST(SerialPty, ReadGetsThePeersBytesWithoutBlocking) {
+  Pty pty;
+  ASSERT_TRUE(pty.open());
+  SerialPort port;
+  ASSERT_EQ(port.open(pty.name), Status::Ok) << port.last_error().message;
+  std::uint8_t buf[512];
+  const auto none = port.read(buf);
+  EXPECT_EQ(none.status, Status::Ok) << "nothing arrived is not an error";
+  EXPECT_EQ(none.got, 0U);
+  const std::vector<std::uint8_t> in = all_byte_values();
+  ASSERT_EQ(::write(pty.master, in.data(), in.size()), static_cast<ssize_t>(in.size()));
+  std::vector<std::uint8_t> got;
+  for (int i = 0; i < 200 && got.size() < in.size(); ++i) {
+    pollfd p{port.native_handle(), POLLIN, 10};
+    (void)poll(&p, 1, 10);
+    const auto r = port.read(buf);
+    ASSERT_EQ(r.status, Status::Ok) << port.last_error().message;
+    got.insert(got.end(), buf, buf + r.got);
+  }
+  EXPECT_EQ(got, in);
+  EXPECT_EQ(port.counters().bytes_read, in.size());
+  EXPECT_EQ(port.read(buf).got, 0U) << "drained";
+  pty.close_master();
+  EXPECT_EQ(port.read(buf).status, Status::Disconnected) << "a closed peer reads as a disconnect";
+  EXPECT_FALSE(port.is_open());
 }
 
 TEST(SerialPty, FullQueueGivesShortWritesAndNothingIsLost) {

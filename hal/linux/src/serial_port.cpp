@@ -120,7 +120,8 @@ Status SerialPort::open_current() noexcept {
       ::cfgetospeed(&back) != code) {
     detail::close_fd(fd);
     char detail_text[96];
-    std::snprintf(detail_text, sizeof detail_text, "the driver did not keep raw 8N1 at %u baud (read back differs)",
+    std::snprintf(detail_text, sizeof detail_text,
+                  "the driver did not keep raw 8N1 at %u baud (read back differs)",
                   static_cast<unsigned>(baud_));
     return error_.set(Status::WrongDevice, "serial open", path_, 0, detail_text);
   }
@@ -174,6 +175,37 @@ WriteResult SerialPort::write(std::span<const std::uint8_t> bytes) noexcept {
   }
   counters_.bytes_written += done;
   return {Status::Ok, done};
+}
+
+ReadResult SerialPort::read(std::span<std::uint8_t> into) noexcept {
+  if (fd_ < 0) return {Status::Disconnected, 0};
+  if (into.empty()) return {};
+  for (;;) {
+    const ssize_t n = ::read(fd_, into.data(), into.size());
+    if (n > 0) {
+      counters_.bytes_read += static_cast<std::uint64_t>(n);
+      return {Status::Ok, static_cast<std::size_t>(n)};
+    }
+    const int e = n < 0 ? errno : 0;
+    if (e == EINTR) continue;
+    if (e == EAGAIN) return {};
+    if (n == 0 || is_disconnect_errno(e)) {
+      // A tty in raw mode with VMIN = 0 reads 0 when empty; only a hangup tells it from "nothing".
+      pollfd p{fd_, POLLIN, 0};
+      const bool hup = n < 0 || (::poll(&p, 1, 0) > 0 && (p.revents & (POLLHUP | POLLERR | POLLNVAL)) != 0);
+      if (!hup) return {};
+      ++counters_.disconnects;
+      close();
+      if (e != 0) {
+        error_.set(Status::Disconnected, "serial read", path_, e);
+      } else {
+        error_.set(Status::Disconnected, "serial read", path_, 0,
+                   "hangup (POLLHUP): the device or the pty peer went away");
+      }
+      return {Status::Disconnected, 0};
+    }
+    return {error_.set(status_from_errno(e), "serial read", path_, e), 0};
+  }
 }
 
 Status SerialPort::reopen() noexcept {

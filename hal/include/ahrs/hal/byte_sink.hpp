@@ -1,4 +1,4 @@
-// A serial byte sink: termios tty, pty, stdout or a regular file.
+// A byte sink: termios tty, pty, stdout, a regular file or a socket; some also carry replies (read()).
 #pragma once
 
 #include <cstddef>
@@ -14,6 +14,11 @@ struct WriteResult {
   std::size_t written = 0;     // bytes accepted by the device
 };
 
+struct ReadResult {
+  Status status = Status::Ok;
+  std::size_t got = 0;
+};
+
 class ByteSink {
  public:
   virtual ~ByteSink() = default;
@@ -21,6 +26,12 @@ class ByteSink {
   [[nodiscard]] virtual WriteResult write(std::span<const std::uint8_t> bytes) noexcept = 0;
   // Closes and opens the device again (after a disconnect, or on SIGHUP). Ok when it is back.
   [[nodiscard]] virtual Status reopen() noexcept = 0;
+  // Non-blocking read of bytes that arrived from the peer(s) (e.g. MAVLink from a ground
+  // station). Never blocks. Default: nothing arrives.
+  [[nodiscard]] virtual ReadResult read(std::span<std::uint8_t> into) noexcept {
+    (void)into;
+    return {};
+  }
   // Flushes buffered data to the device (files), no-op for ttys.
   [[nodiscard]] virtual Status flush() noexcept { return Status::Ok; }
   // After a ShortWrite: waits until the device takes bytes again, at most timeout_ns (a signal

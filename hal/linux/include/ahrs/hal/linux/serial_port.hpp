@@ -8,6 +8,9 @@
 //    ENODEV or POLLHUP (pty peer closed, USB adapter unplugged). After a disconnect the fd is
 //    closed (so the kernel can free the device node) and write() keeps returning Disconnected
 //    with written = 0 until reopen() succeeds.
+//  * read(): never blocks. Ok with `got` bytes (0 when nothing arrived: EAGAIN); Disconnected
+//    (and the fd closed, as for write()) on EIO / ENXIO / ENODEV or a hangup (a pty whose peer
+//    closed reads EIO). Bytes read are counted in bytes_read.
 //  * reopen(): closes and opens the same path with the same baud (works after the node
 //    disappears and comes back); NotFound while it is missing.
 #pragma once
@@ -27,6 +30,7 @@ struct SerialCounters {
   std::uint64_t short_writes = 0;
   std::uint64_t disconnects = 0;
   std::uint64_t reopens = 0;  // successful reopen() calls
+  std::uint64_t bytes_read = 0;
 };
 
 class SerialPort final : public ByteSink {
@@ -44,6 +48,7 @@ class SerialPort final : public ByteSink {
 
   [[nodiscard]] WriteResult write(std::span<const std::uint8_t> bytes) noexcept override;
   [[nodiscard]] Status reopen() noexcept override;
+  [[nodiscard]] ReadResult read(std::span<std::uint8_t> into) noexcept override;
   [[nodiscard]] bool is_open() const noexcept override { return fd_ >= 0; }
   [[nodiscard]] const ErrorInfo& last_error() const noexcept override { return error_; }
 
