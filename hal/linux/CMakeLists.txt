@@ -9,6 +9,7 @@ add_library(ahrs_hal_linux STATIC
   src/serial_port.cpp
   src/file_sinks.cpp
   src/open_sink.cpp
+  src/net_sinks.cpp
 )
 target_include_directories(ahrs_hal_linux PUBLIC include)
 target_link_libraries(ahrs_hal_linux PUBLIC ahrs_hal PRIVATE ahrs_warnings)

@@ -7,6 +7,6 @@ ahrs_add_test(hal_timer_test
   LABELS hal)
 ahrs_add_test(hal_linux_test
   SOURCES serial_pty_test.cpp device_errors_test.cpp bus_transfer_test.cpp
-          gpio_fake_test.cpp file_sinks_test.cpp linux_clock_test.cpp
+          gpio_fake_test.cpp file_sinks_test.cpp linux_clock_test.cpp net_sinks_test.cpp
   LIBS ahrs_hal_linux
   LABELS hal)

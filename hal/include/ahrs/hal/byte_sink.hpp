@@ -19,6 +19,17 @@ struct ReadResult {
   std::size_t got = 0;
 };
 
+// What the receivers of a sink that sends to several peers got (a TCP server's clients, the UDP
+// peers of a listening socket, a UDP destination): a message counts once per receiver.
+struct FanoutCounters {
+  std::uint64_t bytes_sent = 0;       // bytes the OS took, summed over the receivers
+  std::uint64_t bytes_dropped = 0;    // bytes of messages a receiver did not get (full, refused, gone)
+  std::uint32_t clients = 0;          // receivers now (connected clients, peers heard lately, 1 for udp)
+  std::uint64_t clients_seen = 0;     // receivers ever (accepted connections, new peers)
+  std::uint64_t clients_dropped = 0;  // receivers closed because they did not read (a slow TCP client)
+  std::uint64_t bytes_received = 0;   // bytes read from the receivers (read())
+};
+
 class ByteSink {
  public:
   virtual ~ByteSink() = default;
@@ -44,6 +55,9 @@ class ByteSink {
   // Bytes write() accepted that are not on the device yet (a file's buffer): lost if the sink is
   // closed while its device refuses them.
   [[nodiscard]] virtual std::size_t pending_bytes() const noexcept { return 0; }
+  // The per-receiver counters of a sink that sends to peers (sockets); nullptr for a device or file,
+  // whose counts are the loop's (WriteResult).
+  [[nodiscard]] virtual const FanoutCounters* fanout() const noexcept { return nullptr; }
   [[nodiscard]] virtual bool is_open() const noexcept = 0;
   [[nodiscard]] virtual const ErrorInfo& last_error() const noexcept = 0;
 };
