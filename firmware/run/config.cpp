@@ -304,13 +304,9 @@ Section device_section(RunConfig& c) {
   };
 }
 
-std::map<std::string, Section> make_schema(RunConfig& c) {
-  std::map<std::string, Section> s;
-  s["device"] = device_section(c);
-  s["output"] = {
-      {"protocol", string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); })},
-      {"serial", string(c.serial)},
-      {"baud", one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600})},
+// The keys of [output] that are not about the single output (also [telemetry]).
+Section telemetry_keys(RunConfig& c) {
+  return {
       {"rate_hz", [&c](const toml::node& n) {
          c.output_rate_given = true;
          return number(c.output_rate_hz, ranges::kOutputRateHz)(n);
@@ -326,6 +322,82 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
        })},
       {"web_root", string(c.web_root)},
   };
+}
+
+// One [[output]] table: protocols = ["mavlink", ...] (or "mavlink,nmea"), to = "TRANSPORT", rate_hz.
+std::string output_table(const toml::table& t, const std::string& file, OutputSpec& o) {
+  o.origin = where(file, t.source()) + " [[output]]";
+  bool have_to = false, have_protocols = false;
+  for (auto&& [k, v] : t) {
+    const std::string kn(k.str());
+    const std::string at = where(file, v.source()) + ": output." + kn + ": ";
+    if (kn == "protocols") {
+      std::string list;
+      if (auto str = v.value_exact<std::string>()) {
+        list = *str;
+      } else if (const toml::array* a = v.as_array()) {
+        for (auto&& item : *a) {
+          auto name = item.value_exact<std::string>();
+          if (!name) return at + "expected an array of protocol names (strings), e.g. [\"mavlink\", \"nmea\"]";
+          list += (list.empty() ? "" : ",") + *name;
+        }
+      } else {
+        return at + "expected an array of protocol names, e.g. [\"mavlink\", \"nmea\"]";
+      }
+      Protocols p;
+      std::string e = list.empty() ? std::string("empty: name at least one of ") + encoder_names() : parse_protocols(list, p);
+      if (e.empty() && !p.any()) e = "none is not an output (remove the [[output]] table)";
+      if (!e.empty()) return at + e;
+      o.protocols = p.names;
+      have_protocols = true;
+    } else if (kn == "to") {
+      auto str = v.value_exact<std::string>();
+      if (!str) return at + "expected a string, e.g. \"udp:127.0.0.1:14550\"";
+      if (std::string e = parse_transport(*str, o.to); !e.empty()) return at + e;
+      o.to_text = *str;
+      have_to = true;
+    } else if (kn == "rate_hz") {
+      if (std::string e = number(o.rate_hz, ranges::kOutputRateHz)(v); !e.empty()) return at + e;
+    } else {
+      return where(file, k.source()) + ": unknown key 'output." + shown(kn) + "' in [[output]] (known: protocols, to, rate_hz)";
+    }
+  }
+  if (!have_protocols) return o.origin + ": protocols = [...] is missing (e.g. protocols = [\"mavlink\"])";
+  if (!have_to) return o.origin + ": to = \"TRANSPORT\" is missing (e.g. to = \"udp:127.0.0.1:14550\")";
+  return {};
+}
+
+// [[output]] tables: taken out of `root` (the other sections are applied by the schema).
+std::string output_tables(toml::table& root, const std::string& file, RunConfig& c) {
+  toml::node* n = root.get("output");
+  if (n == nullptr || !n->is_array()) return {};
+  const toml::array& a = *n->as_array();
+  std::vector<OutputSpec> list;
+  for (auto&& item : a) {
+    const toml::table* t = item.as_table();
+    if (t == nullptr) return where(file, item.source()) + ": output: expected [[output]] tables or one [output] table";
+    OutputSpec o;
+    if (std::string e = output_table(*t, file, o); !e.empty()) return e;
+    list.push_back(o);
+  }
+  if (list.size() > kMaxOutputs)
+    return where(file, a.source()) + ": " + std::to_string(list.size()) + " [[output]] tables: at most " +
+           std::to_string(kMaxOutputs);
+  c.outputs = list;
+  root.erase("output");
+  return {};
+}
+
+std::map<std::string, Section> make_schema(RunConfig& c) {
+  std::map<std::string, Section> s;
+  s["device"] = device_section(c);
+  s["output"] = telemetry_keys(c);
+  s["output"]["protocol"] = string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); });
+  s["output"]["serial"] = string(c.serial);
+  s["output"]["baud"] = one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600});
+  // [telemetry]: the run-wide output keys of [output] for a file that lists its outputs as
+  // [[output]] tables (TOML cannot have both an [output] table and [[output]] tables).
+  s["telemetry"] = telemetry_keys(c);
   s["mavlink"] = {
       {"sysid", integer(c.mavlink_sysid, ranges::kMavlinkId)},
       {"compid", integer(c.mavlink_compid, ranges::kMavlinkId)},
@@ -498,6 +570,145 @@ std::string parse_protocols(const std::string& text, Protocols& out) {
   return {};
 }
 
+std::string_view to_string(TransportKind k) noexcept {
+  switch (k) {
+    case TransportKind::Udp: return "udp";
+    case TransportKind::UdpIn: return "udpin";
+    case TransportKind::TcpIn: return "tcpin";
+    case TransportKind::Tcp: return "tcp";
+    case TransportKind::Serial: return "serial";
+    case TransportKind::File: return "file";
+    case TransportKind::Stdout: return "stdout";
+    case TransportKind::Path: return "path";
+  }
+  return "unknown";
+}
+
+namespace {
+
+constexpr const char* kTransportForms =
+    "udp:HOST:PORT, udpin:ADDR:PORT, tcpin:ADDR:PORT, tcp:HOST:PORT, serial:PATH[:BAUD], file:PATH or - (stdout)";
+
+// "HOST:PORT" of a socket transport: HOST an IPv4 address, [IPv6 address] or localhost.
+std::string parse_host_port(const std::string& kind, const std::string& rest, bool listen, TransportSpec& t) {
+  const std::string example = listen ? kind + ":127.0.0.1:10110" : kind + ":127.0.0.1:14550";
+  const auto colon = rest.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 >= rest.size())
+    return kind + ": expected " + kind + (listen ? ":ADDR:PORT" : ":HOST:PORT") + ", e.g. " + example;
+  std::string host = rest.substr(0, colon);
+  const std::string port = rest.substr(colon + 1);
+  unsigned long p = 0;
+  const unsigned long lo = listen ? 0 : 1;
+  if (!parse_ulong(port, p) || port.size() > 5 || p > 65535 || p < lo)
+    return kind + ": port '" + shown(port) + "' is not an integer in [" + std::to_string(lo) + ", 65535]" +
+           (listen ? " (0 = a free port, said at start-up)" : "");
+  unsigned char buf[sizeof(in6_addr)];
+  if (host == "localhost") {
+    host = "127.0.0.1";
+  } else if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+    if (inet_pton(AF_INET6, host.c_str(), buf) != 1) return kind + ": '" + shown(host) + "' is not an IPv6 address";
+  } else if (inet_pton(AF_INET, host.c_str(), buf) != 1) {
+    return kind + ": '" + shown(host) +
+           "' is not an IPv4 address a.b.c.d, [IPv6 address] or localhost (names are not looked up), e.g. " + example;
+  }
+  if (!listen && (host == "0.0.0.0" || host == "::"))
+    return kind + ": " + host + " is not a destination (" + (kind == "udp" ? "to listen use udpin:" : "to serve use tcpin:") +
+           host + ":PORT)";
+  t.host = host;
+  t.port = static_cast<std::uint16_t>(p);
+  return {};
+}
+
+}  // namespace
+
+std::string parse_transport(const std::string& text, TransportSpec& out) {
+  const std::string head = "transport '" + shown(text) + "': ";
+  TransportSpec t;
+  if (text == "-") {
+    t.kind = TransportKind::Stdout;
+    out = t;
+    return {};
+  }
+  const auto colon = text.find(':');
+  if (colon == std::string::npos) return head + "expected " + kTransportForms;
+  const std::string kind = text.substr(0, colon), rest = text.substr(colon + 1);
+  std::string e;
+  if (kind == "udp" || kind == "tcp" || kind == "udpin" || kind == "tcpin") {
+    t.kind = kind == "udp" ? TransportKind::Udp : kind == "tcp" ? TransportKind::Tcp
+             : kind == "udpin" ? TransportKind::UdpIn : TransportKind::TcpIn;
+    e = parse_host_port(kind, rest, kind == "udpin" || kind == "tcpin", t);
+  } else if (kind == "serial") {
+    t.kind = TransportKind::Serial;
+    t.path = rest;
+    const auto c2 = rest.rfind(':');
+    if (c2 != std::string::npos) {
+      unsigned long b = 0;
+      if (!parse_ulong(rest.substr(c2 + 1), b) || b > 4000000)
+        return head + "baud '" + shown(rest.substr(c2 + 1)) + "' is not a number (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
+      t.baud = static_cast<int>(b);
+      t.path = rest.substr(0, c2);
+      static constexpr int kBauds[] = {1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000,
+                                       576000, 921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000};
+      bool ok = false;
+      for (int v : kBauds) ok = ok || v == t.baud;
+      if (!ok) return head + "baud " + std::to_string(b) + " is not a supported rate (1200 .. 4000000: 9600 57600 115200 230400 460800 921600 ...)";
+    }
+    if (t.path.empty()) e = "serial: the device path is empty (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
+  } else if (kind == "file") {
+    t.kind = TransportKind::File;
+    t.path = rest;
+    if (t.path.empty()) e = "file: the path is empty (file:PATH)";
+  } else {
+    return head + "unknown transport '" + shown(kind) + "'; expected " + kTransportForms;
+  }
+  if (!e.empty()) return head + e;
+  out = t;
+  return {};
+}
+
+std::string parse_output(const std::string& text, OutputSpec& out) {
+  const std::string head = "'" + shown(text) + "': ";
+  const auto at = text.find('@');
+  if (at == std::string::npos || at == 0 || at + 1 >= text.size())
+    return head + "expected PROTOCOLS[/RATE_HZ]@TRANSPORT, e.g. mavlink@udp:127.0.0.1:14550 or nmea/10@tcpin:127.0.0.1:10110";
+  std::string protos = text.substr(0, at);
+  OutputSpec o;
+  if (const auto slash = protos.find('/'); slash != std::string::npos) {
+    const std::string rate = protos.substr(slash + 1);
+    double hz = 0.0;
+    if (!parse_double(rate, hz)) return head + "rate '" + shown(rate) + "' is not a number of Hz";
+    if (std::string e = check_range(hz, ranges::kOutputRateHz); !e.empty()) return head + "rate: " + e;
+    o.rate_hz = hz;
+    protos = protos.substr(0, slash);
+  }
+  Protocols p;
+  if (std::string e = parse_protocols(protos, p); !e.empty()) return head + e;
+  if (!p.any()) return head + "none is not an output (leave the --output away)";
+  o.protocols = p.names;
+  if (std::string e = parse_transport(text.substr(at + 1), o.to); !e.empty()) return head + e;
+  o.to_text = text.substr(at + 1);
+  out = o;
+  return {};
+}
+
+std::vector<OutputSpec> effective_outputs(const RunConfig& cfg) {
+  std::vector<OutputSpec> list = cfg.outputs;
+  if (list.empty() && cfg.protocols.any()) {
+    OutputSpec o;
+    o.protocols = cfg.protocols.names;
+    o.to.kind = TransportKind::Path;
+    o.to.path = cfg.serial;
+    o.to.baud = cfg.baud;
+    o.to_text = cfg.serial;
+    o.origin = "--serial";
+    list.push_back(o);
+  }
+  for (OutputSpec& o : list)
+    if (o.rate_hz <= 0.0) o.rate_hz = cfg.output_rate_hz;
+  return list;
+}
+
 std::string load_config_string(const std::string& toml_text, const std::string& source_name, RunConfig& cfg) {
   toml::table root;
   if (std::string err; !io::parse_toml(source_name, toml_text, root, err)) return err;
@@ -517,6 +728,7 @@ std::string load_config_string(const std::string& toml_text, const std::string& 
       return where(source_name, pn->source()) + ": estimator.params: " + perr;
     work.params_file = path;
   }
+  if (std::string oerr = output_tables(root, source_name, work); !oerr.empty()) return oerr;
   auto schema = make_schema(work);
   std::string err = apply(root, source_name, schema);
   if (!err.empty()) return err;
@@ -562,15 +774,25 @@ std::string check_chip_rate(double hz) {
 }
 
 std::string validate(const RunConfig& c) {
-  if (!c.device.simulated() && !c.protocols.any() && c.estimates.empty() && c.record.empty() && !c.web)
-    return "nothing to output: no --protocol, --estimates, --record or --web (a simulated device prints its summary)";
+  const std::vector<OutputSpec> outs = effective_outputs(c);
+  if (!c.device.simulated() && outs.empty() && c.estimates.empty() && c.record.empty() && !c.web)
+    return "nothing to output: no --protocol, --output, --estimates, --record or --web (a simulated device prints its summary)";
+  if (outs.size() > kMaxOutputs) return std::to_string(outs.size()) + " outputs: at most " + std::to_string(kMaxOutputs);
+  for (const OutputSpec& o : outs)
+    for (const std::string& n : o.protocols)
+      if (const EncoderEntry* e = find_encoder(n); e != nullptr && e->make == nullptr)
+        return o.origin + " " + o.to_text + ": protocol '" + n + "': " + std::string(e->what);
   // Telemetry is decimated from the samples. A recording's own rate is checked when it is read.
   const bool timer = c.drdy.kind == DrdyKind::Timer;
   const double rate = timer ? c.drdy.timer_rate_hz : c.sample_rate_hz;
-  if (c.protocols.any() && c.output_rate_given && c.output_rate_hz > rate &&
-      (timer || !c.device.simulated() || c.device.synthetic()))
+  const bool rate_known = timer || !c.device.simulated() || c.device.synthetic();
+  if (!outs.empty() && c.output_rate_given && c.output_rate_hz > rate && rate_known)
     return "output rate " + fmt_num(c.output_rate_hz) + " Hz is above the sample rate " + fmt_num(rate) +
            " Hz (telemetry is decimated from the samples)";
+  for (const OutputSpec& o : c.outputs)
+    if (o.rate_hz > rate && rate_known)
+      return o.origin + " " + o.to_text + ": rate " + fmt_num(o.rate_hz) + " Hz is above the sample rate " +
+             fmt_num(rate) + " Hz (telemetry is decimated from the samples)";
   if (c.reopen_backoff_min_s > c.reopen_backoff_max_s) return "output.reopen_backoff_min_s is above reopen_backoff_max_s";
   if (c.realtime && !c.device.simulated()) return "--realtime applies to simulated devices only (a real chip is always real time)";
   if (c.drdy.kind == DrdyKind::Gpio && c.device.simulated()) return "--drdy gpio: needs a real device (i2c: or spi:)";

@@ -150,6 +150,10 @@ constexpr EncoderEntry kEncoders[] = {
      "one text line per output: time, quaternion, angles, flags, health (after a '# ahrs text: north=' line, "
      "sent again every 10 s and after a reopen)",
      &make<TextProtocol>},
+    // SignalK delta JSON (issue 21 item 3): the name is known to every parser (--protocol, --output,
+    // [[output]] protocols); the encoder is plugged in here. Until then `make` is null and validate()
+    // refuses the name with a clear error (exit 2).
+    {"signalk", "SignalK delta JSON (not in this build yet)", nullptr},
 };
 
 }  // namespace
@@ -169,6 +173,7 @@ std::string EncoderSet::create(std::span<const std::string> names, const Encoder
   for (const std::string& n : names) {
     const EncoderEntry* e = find_encoder(n);
     if (e == nullptr) return "protocol '" + n + "' is not one of " + encoder_names();
+    if (e->make == nullptr) return "protocol '" + n + "': " + std::string(e->what);
     if (!add(e->make(settings))) return "at most " + std::to_string(kMaxEncoders) + " protocols at once";
   }
   return {};

@@ -81,6 +81,33 @@ void RunLoop::set_encoders(std::span<Encoder* const> encoders) noexcept {
     if (e != nullptr && n_encoders_ < encoders_.size()) encoders_[n_encoders_++] = e;
 }
 
+bool RunLoop::add_output(OutputChannel* ch) noexcept {
+  if (ch == nullptr || n_channels_ + 1 >= kMaxOutputs) return false;
+  channels_[n_channels_++] = ch;
+  return true;
+}
+
+OutputCounters RunLoop::primary_counters() const noexcept {
+  OutputCounters c;
+  c.slots = stats_.outputs;
+  c.messages = stats_.messages;
+  c.suppressed = stats_.messages_suppressed;
+  c.bytes = stats_.bytes_written;
+  c.dropped = stats_.bytes_dropped;
+  c.write_failures = stats_.write_failures;
+  c.reopens = stats_.reopens;
+  if (sink_ == nullptr) return c;
+  if (sink_->fanout() != nullptr) {
+    // A socket counts per receiver; what was dropped while it was down is the loop's count.
+    const std::uint64_t loop_dropped = c.dropped;
+    merge_sink_counters(sink_, c);
+    c.dropped += loop_dropped;
+  } else {
+    c.clients = sink_->is_open() && !sink_down_ ? 1u : 0u;
+  }
+  return c;
+}
+
 void RunLoop::fail(const char* what, const char* detail) noexcept {
   stats_.failed = true;
   std::snprintf(stats_.failure, sizeof stats_.failure, "%s: %s", what, detail);
@@ -270,6 +297,7 @@ void RunLoop::count_time(const core::ConditionedSample& c, std::int64_t t_ns) no
   origin_ns_ = imu_.source_time_ns(src_ns) ? t_ns - src_ns : t_ns;
   next_output_ns_ = t_ns;
   next_publish_ns_ = t_ns;
+  for (std::size_t i = 0; i < n_channels_; ++i) channels_[i]->start(t_ns);
 }
 
 void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s) noexcept {
@@ -337,6 +365,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
     report_made = true;
     emit(ev, last_report_);
   }
+  if (n_channels_ > 0) report_made = emit_channels(s, out, report_made);
   if (slot_ != nullptr && s.t_ns >= next_publish_ns_) publish(s, out, report_made);
 }
 
@@ -361,6 +390,16 @@ void RunLoop::frozen(std::int64_t t_ns) noexcept {
                            ? opt_.frozen_reset_backoff_max_ns
                            : frozen_backoff_ns_ * 2;
 }
+
+namespace {
+void live_output(LiveOutput& l, const OutputCounters& c) noexcept {
+  l.bytes = c.bytes;
+  l.messages = c.messages;
+  l.dropped = c.dropped;
+  l.clients = c.clients;
+  l.clients_dropped = static_cast<std::uint32_t>(c.clients_dropped);
+}
+}  // namespace
 
 // The live view's frame: this sample's report (the telemetry's when it made one) and the counters;
 // one seqlock write (no wait for readers, no heap). Same absolute schedule as the telemetry.
@@ -390,6 +429,10 @@ void RunLoop::publish(const drivers::ImuSample& s, const core::Output& out, bool
   f.drdy_missed_driver = h.data_ready_missed;
   f.resets = h.resets;
   f.mag_overflows = h.mag_overflows;
+  f.n_outputs = 0;
+  if (sink_ != nullptr) live_output(f.per_output[f.n_outputs++], primary_counters());
+  for (std::size_t i = 0; i < n_channels_ && f.n_outputs < f.per_output.size(); ++i)
+    live_output(f.per_output[f.n_outputs++], channels_[i]->counters());
   slot_->write(f);
 }
 
@@ -483,6 +526,20 @@ void RunLoop::record_failed(const io::CsvOutput& w, const char* option) noexcept
     stats_.record_stopped = true;
     fail("recording", detail);
   }
+}
+
+// The outputs after the first whose slot is due (the report made once per sample). True when a
+// report of this sample is in last_report_.
+bool RunLoop::emit_channels(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept {
+  for (std::size_t i = 0; i < n_channels_; ++i) {
+    if (!channels_[i]->due(s.t_ns)) continue;
+    if (!report_made) {
+      last_report_ = core::make_attitude_report(out, cond_, s.flags, origin_ns_, opt_.report);
+      report_made = true;
+    }
+    channels_[i]->emit(last_report_);
+  }
+  return report_made;
 }
 
 void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept {
@@ -619,6 +676,12 @@ void RunLoop::sink_reopened() noexcept {
 }
 
 void RunLoop::service_sink(bool hup) noexcept {
+  bool any_down = false;
+  for (std::size_t i = 0; i < n_channels_; ++i) any_down = any_down || channels_[i]->down();
+  if (any_down) {
+    const std::int64_t now = clock_.now_ns();
+    for (std::size_t i = 0; i < n_channels_; ++i) channels_[i]->service(now);
+  }
   if (!sink_) return;
   if (hup) {
     ++stats_.hup_reopens;

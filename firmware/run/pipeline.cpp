@@ -14,7 +14,9 @@ std::int64_t ns_of(double seconds) { return static_cast<std::int64_t>(std::llrou
 
 LoopOptions loop_options(const RunConfig& cfg, const DeviceStack& dev) {
   LoopOptions lo;
-  lo.output_period_ns = ns_of(1.0 / cfg.output_rate_hz);
+  // The first output's rate (the loop's own sink); the other outputs have their channels' rates.
+  const std::vector<OutputSpec> outs = effective_outputs(cfg);
+  lo.output_period_ns = ns_of(1.0 / (outs.empty() ? cfg.output_rate_hz : outs.front().rate_hz));
   lo.conditioner.mount = cfg.mount;
   lo.conditioner.mag_hold = cfg.mag_hold;
   lo.conditioner.calibration = cfg.calibration;
@@ -50,7 +52,9 @@ void fit_input_limits(const RunConfig& cfg, core::EstimatorParams& params) noexc
 }
 
 std::string build_pipeline(const RunConfig& cfg, DeviceStack& dev, Pipeline& p) {
-  std::string err = p.encoders.create(cfg.protocols.names, encoder_settings(cfg));
+  // The first output's protocols (the loop's own encoders); attach_outputs builds the others'.
+  const std::vector<OutputSpec> outs = effective_outputs(cfg);
+  std::string err = outs.empty() ? std::string() : p.encoders.create(outs.front().protocols, encoder_settings(cfg));
   if (!err.empty()) return err;
   p.loop = std::make_unique<RunLoop>(loop_options(cfg, dev), *dev.loop_clock, *dev.drdy, *dev.imu, p.estimator);
   if (!p.loop->ok()) return p.loop->error();

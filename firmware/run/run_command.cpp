@@ -32,10 +32,12 @@
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/outputs.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
 #include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/firmware/run/web_server.hpp"
+#include "ahrs/hal/linux/linux_clock.hpp"
 #include "ahrs/hal/linux/open_sink.hpp"
 
 namespace ahrs::firmware {
@@ -347,6 +349,8 @@ struct Cli {
   SimErrorArgs sim_errors;
   std::string web, web_root;
   CLI::Option *o_web{}, *o_web_root{};
+  std::vector<std::string> outputs;
+  CLI::Option* o_output{};
   CLI::Option *o_device{}, *o_drdy{}, *o_proto{}, *o_serial{}, *o_baud{}, *o_rate{}, *o_att{}, *o_sample_rate{},
       *o_estimator{}, *o_params{}, *o_duration{}, *o_realtime{}, *o_sysid{}, *o_compid{}, *o_fifo{}, *o_nohold{},
       *o_mlock{}, *o_cpu{}, *o_synth{}, *o_seed{}, *o_rest{};
@@ -415,6 +419,17 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "(said "
       "once; the output is reopened with back-off). A FIFO without a reader is waited for at start-up "
       "(SIGINT/SIGTERM end the wait, exit 0)");
+  c.o_output = app.add_option("--output", c.outputs,
+      "PROTOCOLS[/RATE_HZ]@TRANSPORT, repeatable (up to 8): PROTOCOLS a comma list of " + encoder_names() +
+      "; TRANSPORT udp:HOST:PORT (send to; replies read), udpin:ADDR:PORT (listen; send to every peer heard "
+      "in the last 10 s), tcpin:ADDR:PORT (a server, up to 16 clients), tcp:HOST:PORT (a client, reconnects "
+      "with back-off), serial:PATH[:BAUD], file:PATH or - (stdout). HOST/ADDR: an IPv4 address, [IPv6] or "
+      "localhost. RATE_HZ: this output's rate (default --output-rate). Network outputs are never waited for: "
+      "a receiver that does not take a message misses it (counted), a TCP client that does not read is "
+      "closed. Replaces the config's [[output]] tables; not with --protocol/--serial (the single-output "
+      "shorthand). Example: --output mavlink@udp:127.0.0.1:14550 --output nmea/10@tcpin:127.0.0.1:10110")
+                   ->expected(1)
+                   ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
   c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
@@ -513,6 +528,27 @@ std::string apply_numbers(const Cli& c, RunConfig& cfg) {
   return {};
 }
 
+// --output (replaces the config's [[output]] tables); --protocol/--serial alone: the shorthand's
+// single output (replaces them too).
+std::string apply_outputs(const Cli& c, RunConfig& cfg) {
+  if (!*c.o_output) {
+    if (*c.o_proto || *c.o_serial) cfg.outputs.clear();
+    return {};
+  }
+  if (*c.o_proto || *c.o_serial)
+    return "--output: give every output as --output, or one with --protocol/--serial, not both";
+  if (c.outputs.size() > kMaxOutputs)
+    return "--output: " + std::to_string(c.outputs.size()) + " outputs: at most " + std::to_string(kMaxOutputs);
+  cfg.outputs.clear();
+  for (const std::string& text : c.outputs) {
+    OutputSpec o;
+    if (std::string err = parse_output(text, o); !err.empty()) return "--output " + err;
+    o.origin = "--output";
+    cfg.outputs.push_back(o);
+  }
+  return {};
+}
+
 std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   std::string err;
   if (!c.params_path.empty() && *c.o_params) {
@@ -526,6 +562,7 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   if (*c.o_drdy && !(err = parse_drdy(c.drdy, cfg.drdy)).empty()) return "--drdy: " + err;
   if (*c.o_proto && !(err = parse_protocols(c.protocol, cfg.protocols)).empty()) return "--protocol: " + err;
   if (*c.o_serial) cfg.serial = c.serial;
+  if (!(err = apply_outputs(c, cfg)).empty()) return err;
   if (*c.o_web) {
     ListenAddress a;
     if (!(err = parse_listen_address(c.web, a)).empty()) return "--web: " + err;
@@ -574,7 +611,12 @@ std::string check_output_paths(const Cli& c, const RunConfig& cfg) {
   p.push_back({"--config", c.config_path, false});
   p.push_back({"--params", cfg.params_file.empty() ? c.params_path : cfg.params_file, false});
   p.push_back({"--calibration", cfg.calibration_file, false});
-  if (cfg.protocols.any()) p.push_back({"--serial", cfg.serial, true});
+  for (const OutputSpec& o : effective_outputs(cfg)) {
+    if (o.to.kind == TransportKind::Path || o.to.kind == TransportKind::Serial || o.to.kind == TransportKind::File)
+      p.push_back({o.origin == "--serial" ? "--serial" : o.origin + " " + o.to_text, o.to.path, true});
+    else if (o.to.kind == TransportKind::Stdout)
+      p.push_back({o.origin + " " + o.to_text, "-", true});
+  }
   p.push_back({"--record", cfg.record, true});
   p.push_back({"--estimates", cfg.estimates, true});
   return io::check_distinct_paths(p);
@@ -607,7 +649,8 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
 
 // Runs the loop and prints the summary; the exit code.
 int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& dev, RunLoop& loop,
-                   const TruthObserver* truth, io::ReplayCsvWriter& recorder, io::EstimateCsvWriter& estimates) {
+                   const TruthObserver* truth, io::ReplayCsvWriter& recorder, io::EstimateCsvWriter& estimates,
+                   const std::vector<std::unique_ptr<RunOutput>>& outs) {
   timespec cpu0{}, cpu1{}, wall0{}, wall1{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu0);
   clock_gettime(CLOCK_MONOTONIC, &wall0);
@@ -623,6 +666,10 @@ int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& de
   if (!cfg.estimates.empty() && !estimates.close()) write_ok = false;
   print_summary(cfg, dev, loop, truth, cfg.record.empty() ? nullptr : &recorder,
                 cfg.estimates.empty() ? nullptr : &estimates);
+  // Per output (when they were listed with --output / [[output]]): what each sent and to how many.
+  if (!cfg.outputs.empty())
+    for (std::size_t i = 0; i < outs.size(); ++i)
+      print_output_summary(stderr, i, *outs[i], i == 0 ? loop.primary_counters() : outs[i]->channel.counters());
   const LoopStats& st = loop.stats();
   if (st.samples > 0)
     std::fprintf(stderr, "  loop cost      %.0f ns CPU per sample (thread CPU time of the whole loop: data-ready, "
@@ -645,12 +692,24 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
   if (cfg.declination.known)
     std::snprintf(north, sizeof north, ", true north (declination %g deg %s)", std::fabs(cfg.declination.deg),
                   cfg.declination.deg < 0.0 ? "W" : "E");
-  if (cfg.protocols.any())
+  if (!cfg.outputs.empty())
+    std::fprintf(stderr, "ahrs run: %s, %g Hz, %zu outputs%s\n", dev.description.c_str(), dev.sample_rate_hz,
+                 cfg.outputs.size(), north);
+  else if (cfg.protocols.any())
     std::fprintf(stderr, "ahrs run: %s, %g Hz, output %s at %g Hz to %s%s\n", dev.description.c_str(),
                  dev.sample_rate_hz, protocols.c_str(), std::min(cfg.output_rate_hz, dev.sample_rate_hz), cfg.serial.c_str(),
                  north);
   else
     std::fprintf(stderr, "ahrs run: %s, %g Hz, no telemetry output\n", dev.description.c_str(), dev.sample_rate_hz);
+}
+
+// The outputs of --output / [[output]], one line each (after the start line).
+void print_outputs_start(const RunConfig& cfg, const DeviceStack& dev, const std::vector<std::unique_ptr<RunOutput>>& outs) {
+  (void)cfg;
+  for (std::size_t i = 0; i < outs.size(); ++i) {
+    const RunOutput& o = *outs[i];
+    std::fprintf(stderr, "ahrs run: %s at %g Hz\n", o.label.c_str(), std::min(o.spec.rate_hz, dev.sample_rate_hz));
+  }
 }
 
 // --web: the server is in this build and the page's folder is there (a usage error otherwise).
@@ -665,9 +724,22 @@ std::string find_web_page(RunConfig& cfg) {
   return {};
 }
 
+// /api/info's "outputs": one {"label", "rate_hz"} per output, in the order of the frames' counters.
+std::string outputs_json(const std::vector<std::unique_ptr<RunOutput>>& outs, double sample_rate_hz) {
+  std::string j = "[";
+  for (const auto& o : outs) {
+    char rate[32];
+    std::snprintf(rate, sizeof rate, "%g", std::min(o->spec.rate_hz, sample_rate_hz));
+    j += (j.size() > 1 ? "," : "") + std::string("{\"label\":") + ahrs::firmware::io::json_string(o->label) +
+         ",\"rate_hz\":" + rate + "}";
+  }
+  return j + "]";
+}
+
 // The live view's server over `slot`: what the run is for /api/info, the page's folder (cfg.web_root,
 // found by cmd_run), the address. "" or the error.
-std::string start_web(const RunConfig& cfg, const DeviceStack& dev, const ReportSlot& slot, WebServer& web) {
+std::string start_web(const RunConfig& cfg, const DeviceStack& dev, const ReportSlot& slot, WebServer& web,
+                      const std::vector<std::unique_ptr<RunOutput>>& outs) {
   // JSON strings: control characters escaped (they used to be dropped), invalid UTF-8 as U+FFFD.
   auto quoted = [](const std::string& v) { return ahrs::firmware::io::json_string(v); };
   std::string protocols;
@@ -683,7 +755,7 @@ std::string start_web(const RunConfig& cfg, const DeviceStack& dev, const Report
   wo.root = cfg.web_root;
   wo.info_json = "{\"program\":\"ahrs " AHRS_VERSION "\",\"device\":" + quoted(dev.description) + ",\"estimator\":" +
                  quoted(std::string(core::to_string(cfg.estimator.kind))) + ",\"protocols\":" + quoted(protocols) + "," +
-                 rates + "}";
+                 rates + ",\"outputs\":" + outputs_json(outs, dev.sample_rate_hz) + "}";
   return web.start(wo, slot);
 }
 
@@ -740,6 +812,26 @@ std::string open_output(const RunConfig& cfg, hal::OpenedSink& sink, bool& stopp
   return {};
 }
 
+// Every output's sink: the shorthand's --serial through open_output (a FIFO waited for), the others
+// by their transport. "" or the error.
+std::string open_outputs(const RunConfig& cfg, hal::Clock& peer_clock, std::vector<std::unique_ptr<RunOutput>>& outs,
+                         bool& stopped) {
+  for (const OutputSpec& spec : effective_outputs(cfg)) {
+    auto o = std::make_unique<RunOutput>();
+    if (spec.to.kind == TransportKind::Path) {
+      hal::OpenedSink sink;
+      if (std::string err = open_output(cfg, sink, stopped); !err.empty() || stopped) return err;
+      o->spec = spec;
+      o->sink = std::move(sink.sink);
+      o->tty = sink.kind == hal::SinkKind::Serial;
+    } else if (std::string err = open_transport(spec, peer_clock, *o); !err.empty()) {
+      return err;
+    }
+    outs.push_back(std::move(o));
+  }
+  return {};
+}
+
 // Start-up (may allocate): signals, device, sink, recorders, the pipeline; then the loop.
 int start_and_run(const char* prog, const RunConfig& cfg) {
   auto fail = [prog](const std::string& m) {
@@ -754,16 +846,14 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
     std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 2;  // a usage / input-file error, as in `ahrs replay`
   }
-  hal::OpenedSink sink;
-  if (cfg.protocols.any()) {
-    bool stopped = false;
-    if (!(err = open_output(cfg, sink, stopped)).empty()) return fail(err);
-    if (stopped) {
-      std::fprintf(stderr,
-                   "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
-                   prog, cfg.serial.c_str());
-      return 0;
-    }
+  hal::LinuxClock peer_clock;  // times udpin's peers (real time, also on a virtual loop clock)
+  std::vector<std::unique_ptr<RunOutput>> outs;
+  bool stopped = false;
+  if (!(err = open_outputs(cfg, peer_clock, outs, stopped)).empty()) return fail(err);
+  if (stopped) {
+    std::fprintf(stderr, "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
+                 prog, cfg.serial.c_str());
+    return 0;
   }
   io::ReplayCsvWriter recorder;
   io::EstimateCsvWriter estimates;
@@ -771,10 +861,11 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   Pipeline p(cfg.estimator);
   if (!(err = build_pipeline(cfg, dev, p)).empty()) return fail(err);
   RunLoop& loop = *p.loop;
-  if (sink.sink) {
-    loop.set_sink(sink.sink.get());
-    // Waited for on a virtual clock (nothing real is delayed); a tty is a real-time device always.
-    loop.set_output_blocking(virtual_clock(cfg, dev) && sink.kind != hal::SinkKind::Serial);
+  if (!outs.empty()) {
+    loop.set_sink(outs.front()->sink.get());
+    // Waited for on a virtual clock (nothing real is delayed); a tty and a network peer are real-time always.
+    loop.set_output_blocking(virtual_clock(cfg, dev) && !outs.front()->tty && !outs.front()->spec.to.network());
+    if (!(err = attach_outputs(outs, cfg, dev.sample_rate_hz, loop)).empty()) return fail(err);
   }
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
@@ -789,13 +880,14 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   ReportSlot slot;
   WebServer web;
   if (cfg.web) {
-    if (!(err = start_web(cfg, dev, slot, web)).empty()) return fail("--web: " + err);
+    if (!(err = start_web(cfg, dev, slot, web, outs)).empty()) return fail("--web: " + err);
     loop.set_report_slot(&slot);
   }
   if (!(err = apply_realtime(cfg)).empty()) return fail(err);
   if (!cfg.quiet) print_start(cfg, dev);
   if (cfg.web && !cfg.quiet) print_web_start(*cfg.web, web.port(), cfg.web_root);
-  const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates);
+  if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(cfg, dev, outs);
+  const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
   if (cfg.web) {
     web.stop();
     print_web_summary(web.stats(), slot.writes());

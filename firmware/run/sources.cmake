@@ -6,6 +6,8 @@ list(APPEND AHRS_FIRMWARE_RUN_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/pipeline.cpp
   ${CMAKE_CURRENT_LIST_DIR}/config.cpp
   ${CMAKE_CURRENT_LIST_DIR}/loop.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/output_channel.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/outputs.cpp
   ${CMAKE_CURRENT_LIST_DIR}/devices.cpp
   ${CMAKE_CURRENT_LIST_DIR}/sim_device.cpp
   ${CMAKE_CURRENT_LIST_DIR}/run_command.cpp

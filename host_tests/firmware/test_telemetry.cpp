@@ -339,6 +339,7 @@ class Collect final : public MessageOut {
 // Issue #11: a message with a non-finite value is not sent, and the loop is told (it counts them).
 TEST(Encoders, ANonFiniteValueSuppressesTheMessageAndSaysSo) {
   for (const EncoderEntry& e : encoder_registry()) {
+    if (e.make == nullptr) continue;  // a name the parsers know whose encoder is not built (signalk)
     const std::unique_ptr<Encoder> enc = e.make(EncoderSettings{});
     core::AttitudeReport r = declination_report(0.0f, false);
     Collect ok;

@@ -368,12 +368,14 @@ void check_registry(Bytes& b) {
   s.heartbeat_period_ns = 1'000'000 + (b.get<std::uint32_t>() % 10'000'000'000ull);
   s.mavlink_highres_imu = (b.get<std::uint8_t>() & 1u) != 0;
   for (const run::EncoderEntry& e : run::encoder_registry()) {
+    if (e.make == nullptr) continue;  // a name the parsers know whose encoder is not built (signalk)
     std::unique_ptr<run::Encoder> enc = e.make(s);
     AHRS_FUZZ_CHECK(enc != nullptr, "registry entry made no encoder");
   }
   run::EncoderSet set;
   std::vector<std::string> names;
-  for (const run::EncoderEntry& e : run::encoder_registry()) names.emplace_back(e.name);
+  for (const run::EncoderEntry& e : run::encoder_registry())
+    if (e.make != nullptr) names.emplace_back(e.name);
   const std::string err = set.create(names, s);
   AHRS_FUZZ_CHECK(err.empty(), err);
   std::uint8_t seq = 0;

@@ -69,6 +69,32 @@ struct Protocols {
   }
 };
 
+// Where one output's bytes go (--output PROTOCOLS@TRANSPORT, [[output]] to = "TRANSPORT"); see
+// docs/outputs.md. Path: the single-output shorthand's --serial PATH (a tty/pty, a file, a FIFO or
+// "-", chosen by what the path is).
+enum class TransportKind : std::uint8_t { Udp, UdpIn, TcpIn, Tcp, Serial, File, Stdout, Path };
+struct TransportSpec {
+  TransportKind kind = TransportKind::Stdout;
+  std::string host;          // udp, udpin, tcpin, tcp: a numeric address (localhost = 127.0.0.1)
+  std::uint16_t port = 0;    // udp, tcp: 1..65535; udpin, tcpin: 0..65535 (0 = a free port)
+  std::string path;          // serial, file, path
+  int baud = 115200;         // serial (serial:PATH:BAUD), path (--baud)
+  [[nodiscard]] bool network() const noexcept {
+    return kind == TransportKind::Udp || kind == TransportKind::UdpIn || kind == TransportKind::TcpIn ||
+           kind == TransportKind::Tcp;
+  }
+};
+[[nodiscard]] std::string_view to_string(TransportKind k) noexcept;
+
+// One output: a protocol set on a transport at its own rate.
+struct OutputSpec {
+  std::vector<std::string> protocols;  // encoder_registry() names, in the order given
+  TransportSpec to{};
+  std::string to_text;                 // the transport as written ("udp:127.0.0.1:14550")
+  double rate_hz = 0.0;                // 0 = the run's output rate (--output-rate, rate_hz)
+  std::string origin;                  // "--output" or "FILE:LINE:COLUMN [[output]]", for messages
+};
+
 // The allowed range of a numeric setting: one table for the config file and the command line.
 struct Range {
   double lo;
@@ -117,6 +143,9 @@ struct RunConfig {
   // [output]
   Protocols protocols{{"text"}};
   std::string serial = "-";
+  // [[output]] tables / --output: when any is listed these are the outputs and protocol/serial
+  // (the single-output shorthand) are not used.
+  std::vector<OutputSpec> outputs;
   int baud = 115200;
   double output_rate_hz = 50.0;   // decimated from the loop rate
   bool output_rate_given = false; // set in the file or on the command line: above the sample rate is an
@@ -170,6 +199,16 @@ std::string parse_drdy(const std::string& text, DrdySpec& out);
 std::string parse_listen_address(const std::string& text, ListenAddress& out);
 // Parses "mavlink,nmea,text" (any non-empty subset of encoder_registry(), or "none").
 std::string parse_protocols(const std::string& text, Protocols& out);
+// Parses a transport: udp:HOST:PORT, udpin:ADDR:PORT, tcpin:ADDR:PORT, tcp:HOST:PORT,
+// serial:PATH[:BAUD], file:PATH or - (stdout). HOST/ADDR an IPv4 address, [IPv6 address] or
+// localhost. The error says which part is wrong and what is expected.
+std::string parse_transport(const std::string& text, TransportSpec& out);
+// Parses --output's "PROTOCOLS[/RATE_HZ]@TRANSPORT", e.g. "mavlink@udp:127.0.0.1:14550",
+// "nmea/10@tcpin:127.0.0.1:10110" (out.origin is left to the caller).
+std::string parse_output(const std::string& text, OutputSpec& out);
+// The outputs of a run: cfg.outputs, or (none listed) the single-output shorthand from
+// protocol/serial/baud (nothing when the protocol is none). Rates resolved (0 -> output_rate_hz).
+[[nodiscard]] std::vector<OutputSpec> effective_outputs(const RunConfig& cfg);
 
 // Loads `path` into `cfg` (only the keys present change). Errors name "path:line:column",
 // the key, the value and the allowed range. Returns the error text, empty on success.

@@ -66,6 +66,8 @@ struct EncoderEntry {
 
 // The most encoders one run may combine (the loop holds them in a fixed array).
 inline constexpr std::size_t kMaxEncoders = 8;
+// The most outputs one run may have (--output, [[output]]; the loop holds them in a fixed array).
+inline constexpr std::size_t kMaxOutputs = 8;
 
 // The encoders of one run, built at start-up (the only allocation) and owned here.
 class EncoderSet {

@@ -20,6 +20,7 @@
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
+#include "ahrs/firmware/run/output_channel.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
 #include "ahrs/hal/byte_sink.hpp"
 #include "ahrs/hal/clock.hpp"
@@ -236,6 +237,12 @@ class RunLoop final : private MessageOut {
   // The encoders of each output slot, in order (at most kMaxEncoders; they must outlive run()).
   void set_encoders(std::span<Encoder* const> encoders) noexcept;
   void set_sink(hal::ByteSink* sink) noexcept { sink_ = sink; }
+  // One more output (--output beyond the first: its own encoders, sink and rate; real-time, never
+  // waited for). It must outlive run(). False when kMaxOutputs - 1 are already added.
+  bool add_output(OutputChannel* ch) noexcept;
+  [[nodiscard]] std::span<OutputChannel* const> outputs() const noexcept { return {channels_.data(), n_channels_}; }
+  // The first output's counters (the sink of set_sink: LoopStats, or the sink's fanout() for a socket).
+  [[nodiscard]] OutputCounters primary_counters() const noexcept;
   // true: a full output is waited for (wait_writable, a stop signal ends the wait) and gets every
   // byte: for a pipe, FIFO or file on a virtual clock, where waiting delays nothing real. false
   // (default): real-time, never waited for: what the device does not take is dropped, counted,
@@ -285,6 +292,7 @@ class RunLoop final : private MessageOut {
   void pace(std::int64_t t_ns) noexcept;                                  // --realtime pacing of a simulated device
   void count_time(const core::ConditionedSample& c, std::int64_t t_ns) noexcept;  // gaps; the first sample's origin
   void emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept;
+  bool emit_channels(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept;
   void frozen(std::int64_t t_ns) noexcept;
   void publish(const drivers::ImuSample& s, const core::Output& out, bool report_made) noexcept;
   void message(std::span<const std::uint8_t> bytes) noexcept override;
@@ -315,6 +323,8 @@ class RunLoop final : private MessageOut {
   std::int64_t frozen_last_ns_ = 0;  // sample time of the last frozen sample
   std::array<Encoder*, kMaxEncoders> encoders_{};
   std::size_t n_encoders_ = 0;
+  std::array<OutputChannel*, kMaxOutputs> channels_{};  // the outputs after the first
+  std::size_t n_channels_ = 0;
   char config_error_[160] = {};
   hal::ByteSink* sink_ = nullptr;
   io::ReplayCsvWriter* record_ = nullptr;
