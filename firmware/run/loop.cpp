@@ -544,6 +544,11 @@ bool RunLoop::emit_channels(const drivers::ImuSample& s, const core::Output& out
 
 void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept {
   ++stats_.outputs;
+  // A socket's new receiver (a TCP client, a UDP peer) has seen nothing yet: as after a reopen.
+  if (const hal::FanoutCounters* f = sink_ != nullptr ? sink_->fanout() : nullptr; f != nullptr && f->clients_seen != sink_seen_) {
+    sink_seen_ = f->clients_seen;
+    sink_reopened();
+  }
   for (std::size_t i = 0; i < n_encoders_; ++i) encoders_[i]->encode(r, *this);
   if (opt_.latency) {
     const std::int64_t t_ns = r.t_ns + origin_ns_;

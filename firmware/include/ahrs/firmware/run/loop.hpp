@@ -350,6 +350,7 @@ class RunLoop final : private MessageOut {
   std::int64_t pace_start_ns_ = 0;
   // sink state
   bool sink_down_ = false;
+  std::uint64_t sink_seen_ = 0;  // the sink's fanout()->clients_seen at the last slot (sockets)
   bool block_output_ = false;
   const LoopSignals* signals_ = nullptr;  // run()'s, for the waits of a blocking output
   bool drop_reported_ = false;            // a drop line was said (rate-limited after)

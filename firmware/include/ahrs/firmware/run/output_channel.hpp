@@ -78,7 +78,8 @@ class OutputChannel final : private MessageOut {
   bool reopen_pending_ = false;  // down since the last service(): the back-off starts there
   std::FILE* report_ = nullptr;
   OutputCounters c_{};
-  std::uint64_t down_dropped_ = 0;  // bytes of messages made while the sink was down
+  std::uint64_t down_dropped_ = 0;
+  std::uint64_t seen_ = 0;  // fanout()->clients_seen at the last slot  // bytes of messages made while the sink was down
   char label_[kLabelBytes] = {};
   char error_[160] = {};
 };
