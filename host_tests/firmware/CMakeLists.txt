@@ -91,8 +91,17 @@ if(NOT CMAKE_CROSSCOMPILING)
               ${_fw_work}/interop_${mode}_declination 12.5)
     set_tests_properties(firmware.interop.${mode}_declination PROPERTIES LABELS interop SKIP_RETURN_CODE 77 TIMEOUT 300)
   endforeach()
+  # gpsd over the network (issue 21 item 4): gpsd reads our NMEA from tcp://127.0.0.1:PORT, our tcpin server
+  add_test(NAME firmware.interop.gpsd_tcp
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interop/interop_test.sh gpsd_tcp $<TARGET_FILE:ahrs> ${_fw_work}/interop_gpsd_tcp)
+  add_test(NAME firmware.interop.gpsd_tcp_declination
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interop/interop_test.sh gpsd_tcp $<TARGET_FILE:ahrs>
+            ${_fw_work}/interop_gpsd_tcp_declination 12.5)
+  set_tests_properties(firmware.interop.gpsd_tcp firmware.interop.gpsd_tcp_declination
+    PROPERTIES LABELS interop SKIP_RETURN_CODE 77 TIMEOUT 300)
   set_tests_properties(firmware.interop.mavlink firmware.interop.gpsd firmware.interop.reopen
     firmware.interop.mavlink_declination firmware.interop.gpsd_declination
+    firmware.interop.gpsd_tcp firmware.interop.gpsd_tcp_declination
     PROPERTIES RESOURCE_LOCK ahrs_pty)
   # the live view (--web): Debian's chromium through puppeteer-core (npm) against the text stream,
   # screenshot in work/web_browser/live_view.png (label interop: host stage only); argument and

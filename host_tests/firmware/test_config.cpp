@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include "ahrs/firmware/io/toml_precheck.hpp"
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
 #include "test_support.hpp"
@@ -17,8 +18,44 @@ TEST(Config, ShippedDefaultConfigParses) {
   EXPECT_EQ(err, "");
   EXPECT_EQ(validate(c), "");
   EXPECT_EQ(c.device.kind, DeviceKind::Spi);
-  EXPECT_TRUE(c.protocols.has("mavlink"));
+  // [[output]] tables since issue 21: MAVLink on the UART (the network outputs are commented out).
+  ASSERT_EQ(c.outputs.size(), 1u);
+  EXPECT_EQ(c.outputs[0].protocols, std::vector<std::string>{"mavlink"});
+  EXPECT_EQ(c.outputs[0].to.kind, TransportKind::Serial);
+  EXPECT_EQ(c.outputs[0].to.path, "/dev/ttyAMA0");
+  EXPECT_EQ(effective_outputs(c).front().rate_hz, 50.0);
   EXPECT_FALSE(c.declination.known) << "the packaged config sets no declination (magnetic north)";
+}
+
+// The packaged config's commented-out network outputs, uncommented, parse: a MAVLink UDP output and
+// an NMEA TCP server, both bound to localhost.
+TEST(Config, ShippedConfigsCommentedNetworkOutputsParseWhenUncommented) {
+  std::string text, err;
+  ASSERT_TRUE(ahrs::firmware::io::read_text_file(ahrs::test::source_dir() + "/firmware/packaging/ahrs.toml",
+                                                 text, err))
+      << err;
+  std::string uncommented;
+  std::size_t from = 0, n = 0;
+  for (std::size_t eol; (eol = text.find('\n', from)) != std::string::npos; from = eol + 1) {
+    std::string line = text.substr(from, eol - from);
+    for (const char* key : {"# [[output]]", "# protocols = ", "# to = ", "# rate_hz = "})
+      if (line.rfind(key, 0) == 0) {
+        line = line.substr(2);
+        ++n;
+      }
+    uncommented += line + "\n";
+  }
+  EXPECT_EQ(n, 7u) << "two commented [[output]] tables";
+  RunConfig c;
+  ASSERT_EQ(load_config_string(uncommented, "ahrs.toml", c), "");
+  ASSERT_EQ(c.outputs.size(), 3u);
+  EXPECT_EQ(c.outputs[1].to.kind, TransportKind::Udp);
+  EXPECT_EQ(c.outputs[1].to.host, "127.0.0.1");
+  EXPECT_EQ(c.outputs[1].protocols, std::vector<std::string>{"mavlink"});
+  EXPECT_EQ(c.outputs[2].to.kind, TransportKind::TcpIn);
+  EXPECT_EQ(c.outputs[2].to.host, "127.0.0.1");
+  EXPECT_EQ(c.outputs[2].protocols, std::vector<std::string>{"nmea"});
+  EXPECT_EQ(validate(c), "");
 }
 
 // [device] calibration: the packaged calibration.toml beside it (relative to the config file),
@@ -55,7 +92,8 @@ kind = "ekf"
 kp = [0.1, 0.2, 0.3]
 [realtime]
 sched_fifo_priority = 50
-)", "t.toml", c);
+)",
+                                             "t.toml", c);
   ASSERT_EQ(err, "");
   EXPECT_EQ(c.device.kind, DeviceKind::SimI2c);
   EXPECT_TRUE(c.device.synthetic());
@@ -109,12 +147,14 @@ TEST(Config, OutOfRangeShowsAllowedRange) {
 TEST(Config, SampleRateNotAChipRateHasLocation) {
   RunConfig c;
   std::string err = load_config_string("[device]\nsample_rate_hz = 300\n", "q.toml", c);
-  EXPECT_NE(err.find("q.toml:2:18: device.sample_rate_hz: 300 Hz is not 1000/(1+N) Hz"), std::string::npos) << err;
+  EXPECT_NE(err.find("q.toml:2:18: device.sample_rate_hz: 300 Hz is not 1000/(1+N) Hz"), std::string::npos)
+      << err;
   EXPECT_NE(err.find("nearest: 333.333 Hz with SMPLRT_DIV 2"), std::string::npos) << err;
   EXPECT_DOUBLE_EQ(c.sample_rate_hz, 200.0);
   for (const char* ok : {"4", "10", "16.6667", "1000"}) {
     RunConfig d;
-    EXPECT_EQ(load_config_string(std::string("[device]\nsample_rate_hz = ") + ok + "\n", "q.toml", d), "") << ok;
+    EXPECT_EQ(load_config_string(std::string("[device]\nsample_rate_hz = ") + ok + "\n", "q.toml", d), "")
+        << ok;
   }
   EXPECT_EQ(check_chip_rate(1000.0 / 60.0), "");
   EXPECT_EQ(check_chip_rate(16.6667), "") << "the nearest rate as printed is accepted";
@@ -133,7 +173,8 @@ TEST(Config, Declination) {
   EXPECT_DOUBLE_EQ(c.declination.deg, -7.0);
   for (const char* bad : {"nan", "inf", "-inf", "180.5", "-200", "1e300"}) {
     RunConfig d;
-    const std::string err = load_config_string(std::string("[heading]\ndeclination_deg = ") + bad + "\n", "h.toml", d);
+    const std::string err =
+        load_config_string(std::string("[heading]\ndeclination_deg = ") + bad + "\n", "h.toml", d);
     EXPECT_EQ(err.rfind("h.toml:2:19: heading.declination_deg: ", 0), 0u) << err;
     EXPECT_NE(err.find("expected a finite number of degrees in [-180, 180], east positive, west negative"),
               std::string::npos)
@@ -141,8 +182,9 @@ TEST(Config, Declination) {
     EXPECT_FALSE(d.declination.known) << bad;
   }
   std::string err = load_config_string("[heading]\ndeclination_deg = \"12.5E\"\n", "h.toml", c);
-  EXPECT_EQ(err, "h.toml:2:19: heading.declination_deg: expected a number of degrees (east positive, west "
-                 "negative), e.g. 12.5 or -3.2")
+  EXPECT_EQ(err,
+            "h.toml:2:19: heading.declination_deg: expected a number of degrees (east positive, west "
+            "negative), e.g. 12.5 or -3.2")
       << err;
   err = load_config_string("[heading]\ndeclinaton_deg = 1\n", "h.toml", c);
   EXPECT_NE(err.find("h.toml:2:1: unknown key 'heading.declinaton_deg'"), std::string::npos) << err;

@@ -3,6 +3,8 @@
 #   interop_test.sh mavlink AHRS WORKDIR [DECL]  node-mavlink (npm, pinned in package.json) decodes the stream
 #   interop_test.sh gpsd    AHRS WORKDIR [DECL]  gpsd 3.22 reads the NMEA stream and reports ATT objects;
 #                                                the raw sentences it relays are checked too
+#   interop_test.sh gpsd_tcp AHRS WORKDIR [DECL] the same gpsd over the network: it reads our NMEA from
+#                                                tcp://127.0.0.1:PORT, our tcpin server (--output nmea@tcpin:...)
 #   interop_test.sh reopen  AHRS WORKDIR         the pty disappears and comes back: the loop reopens it
 #                                                (and the text metadata line is sent again)
 # DECL: run with --declination DECL (east positive): the decoded headings must be the estimate CSV's
@@ -99,6 +101,39 @@ gpsd)
   [ "$kind" = "ekf+comp" ] && comp=(--compensated)
   python3 "$here/check_interop.py" gpsd gpsd.out est.csv --min 40 "${comp[@]}" "${check_decl[@]}" || fail "mismatch"
   ;;
+gpsd_tcp)
+  command -v gpsd >/dev/null || skip "gpsd is not installed (Debian packages gpsd gpsd-clients)"
+  command -v gpspipe >/dev/null || skip "gpspipe is not installed (Debian package gpsd-clients)"
+  free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+  nport=$(free_port)
+  # Our server first (gpsd connects to it); 12 s of real time, NMEA at 10 Hz to every client.
+  "$ahrs" run --device sim-spi:synthetic --output "nmea/10@tcpin:127.0.0.1:$nport" --realtime --duration 12 \
+    --estimates est.csv "${decl_args[@]}" 2>run.log &
+  ahrs_pid=$!
+  pids+=("$ahrs_pid")
+  for _ in $(seq 100); do grep -q "output 1 (nmea@tcpin:127.0.0.1:$nport)" run.log 2>/dev/null && break; sleep 0.05; done
+  grep -q "output 1 (nmea@tcpin:127.0.0.1:$nport) at 10 Hz" run.log || fail "no start line for the tcpin output"
+  port=$(free_port)
+  gpsd -N -n -S "$port" -P "$work/gpsd.pid" "tcp://127.0.0.1:$nport" 2>gpsd.log &
+  gpsd_pid=$!
+  pids+=("$gpsd_pid")
+  for _ in $(seq 100); do (echo >/dev/tcp/127.0.0.1/"$port") 2>/dev/null && break; sleep 0.05; done
+  timeout 10 gpspipe -w -r -n 320 127.0.0.1:"$port" >gpsd.out 2>gpspipe.log &
+  pipe_pid=$!
+  pids+=("$pipe_pid")
+  wait "$pipe_pid"
+  wait "$ahrs_pid" || fail "ahrs run exited $?"
+  check_csv_north
+  # the summary's line of the output: gpsd was a client, none was dropped as slow, nothing dropped
+  line=$(grep "^  output 1 " run.log) || fail "no summary line for the output"
+  echo "$line"
+  echo "$line" | grep -qE "[1-9][0-9]* seen, 0 dropped as slow" || fail "gpsd was not a client of the tcpin server"
+  echo "$line" | grep -q " 0 bytes dropped" || fail "bytes were dropped on the way to gpsd"
+  kind=$(sed -n 's/^# estimator: //p' est.csv)
+  comp=()
+  [ "$kind" = "ekf+comp" ] && comp=(--compensated)
+  python3 "$here/check_interop.py" gpsd gpsd.out est.csv --min 40 "${comp[@]}" "${check_decl[@]}" || fail "mismatch"
+  ;;
 reopen)
   start_ptys
   cat B >first.txt 2>/dev/null &
@@ -126,6 +161,6 @@ reopen)
   grep -q "ended by duration reached" run.log || fail "the run did not end normally"
   echo "OK: $(grep -c '^t=' first.txt) lines before, $n2 after the reopen"
   ;;
-*) echo "usage: $0 mavlink|gpsd|reopen AHRS WORKDIR [DECLINATION]"; exit 2 ;;
+*) echo "usage: $0 mavlink|gpsd|gpsd_tcp|reopen AHRS WORKDIR [DECLINATION]"; exit 2 ;;
 esac
 exit 0
