@@ -139,6 +139,20 @@ std::string live_frame_json(const LiveFrame& f, std::uint32_t seq) {
   u64(o, "mag_rejected", f.mag_rejected);
   u64(o, "outputs", f.outputs);
   u64(o, "bytes_dropped", f.bytes_dropped);
+  // Per output (--output / [[output]] order; /api/info's "outputs" has their labels).
+  key(o, "out");
+  o += '[';
+  for (std::uint32_t i = 0; i < f.n_outputs && i < f.per_output.size(); ++i) {
+    const LiveOutput& l = f.per_output[i];
+    o += i ? ",{\"bytes\":" : "{\"bytes\":";
+    o += std::to_string(l.bytes);
+    u64(o, "messages", l.messages);
+    u64(o, "dropped", l.dropped);
+    u64(o, "clients", l.clients);
+    u64(o, "slow", l.clients_dropped);
+    o += '}';
+  }
+  o += ']';
   o += '}';
   return o;
 }

@@ -281,6 +281,14 @@
     else if (f.valid === false) estText = 'attitude invalid ' + estHex;
     setText('c-est', estText, f.est);
     setText('c-tele', f.outputs + ', ' + f.bytes_dropped);
+    // One line per output: its label (/api/info), bytes, messages, dropped, receivers now.
+    const outs = (f.out || []).map((o, i) => {
+      const info = view.info && view.info.outputs && view.info.outputs[i];
+      const name = info ? info.label.replace(/^output \d+ \((.*)\)$/, '$1') : 'output ' + (i + 1);
+      return `${name}: ${o.bytes} B, ${o.messages} msgs, ${o.dropped} B dropped, ${o.clients} receivers` +
+        (o.slow ? `, ${o.slow} slow closed` : '');
+    });
+    setText('c-outs', outs.length ? outs.join('\n') : 'none', outs.join('|'));
     setText('c-frames', String(view.frames), view.frames);
   }
 

@@ -752,6 +752,20 @@ TEST(WebServer, FramesAreOneLineOfJsonWithNullForNonFiniteValues) {
   EXPECT_EQ(j.back(), '}');
 }
 
+// Issue 21: each output's counters (bytes, messages, dropped, receivers, slow clients closed).
+TEST(WebServer, FramesCarryEachOutputsCounters) {
+  LiveFrame f = frame_of(5);
+  EXPECT_NE(live_frame_json(f, 10).find("\"out\":[]}"), std::string::npos) << "no output";
+  f.n_outputs = 2;
+  f.per_output[0] = {1000, 40, 0, 1, 0};
+  f.per_output[1] = {2000, 30, 77, 9, 2};
+  const std::string j = live_frame_json(f, 10);
+  EXPECT_NE(j.find("\"out\":[{\"bytes\":1000,\"messages\":40,\"dropped\":0,\"clients\":1,\"slow\":0},"
+                   "{\"bytes\":2000,\"messages\":30,\"dropped\":77,\"clients\":9,\"slow\":2}]}"),
+            std::string::npos)
+      << j;
+}
+
 TEST(WebServer, FramesSayWhetherTheAttitudeAndTheHeadingAreValid) {
   LiveFrame f = frame_of(5);
   f.report.initialising = false;
