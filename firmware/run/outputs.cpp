@@ -97,12 +97,14 @@ std::string attach_outputs(std::vector<std::unique_ptr<RunOutput>>& outputs, con
 
 void print_output_summary(std::FILE* o, std::size_t index, const RunOutput& out, const OutputCounters& c) {
   std::fprintf(o,
-               "  output %zu       %s: %" PRIu64 " slots, %" PRIu64 " messages, %" PRIu64 " bytes written, %" PRIu64
-               " bytes dropped, %u clients now (%" PRIu64 " seen, %" PRIu64 " dropped as slow), %" PRIu64
-               " bytes received, %" PRIu64 " write failures, %" PRIu64 " reopens\n",
-               index + 1, out.what.c_str(), c.slots, c.messages, c.bytes, c.dropped,
-               static_cast<unsigned>(c.clients), c.clients_seen, c.clients_dropped, c.received, c.write_failures,
-               c.reopens);
+               "  output %zu       %s: %" PRIu64 " slots, %" PRIu64 " messages (%" PRIu64 " not sent: a non-finite value), %" PRIu64
+               " bytes written, %" PRIu64 " bytes dropped, %" PRIu64 " write failures, %" PRIu64 " reopens\n",
+               index + 1, out.what.c_str(), c.slots, c.messages, c.suppressed, c.bytes, c.dropped, c.write_failures, c.reopens);
+  if (out.sink != nullptr && out.sink->fanout() != nullptr)
+    std::fprintf(o,
+                 "                 receivers: %u now, %" PRIu64 " seen, %" PRIu64 " closed as slow (did not read); %" PRIu64
+                 " bytes received from them (bytes written and dropped are summed over the receivers)\n",
+                 static_cast<unsigned>(c.clients), c.clients_seen, c.clients_dropped, c.received);
 }
 
 }  // namespace ahrs::firmware::run

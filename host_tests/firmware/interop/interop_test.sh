@@ -125,9 +125,9 @@ gpsd_tcp)
   wait "$ahrs_pid" || fail "ahrs run exited $?"
   check_csv_north
   # the summary's line of the output: gpsd was a client, none was dropped as slow, nothing dropped
-  line=$(grep "^  output 1 " run.log) || fail "no summary line for the output"
+  line=$(grep -A1 "^  output 1 " run.log) || fail "no summary line for the output"
   echo "$line"
-  echo "$line" | grep -qE "[1-9][0-9]* seen, 0 dropped as slow" || fail "gpsd was not a client of the tcpin server"
+  echo "$line" | grep -qE "[1-9][0-9]* seen, 0 closed as slow" || fail "gpsd was not a client of the tcpin server"
   echo "$line" | grep -q " 0 bytes dropped" || fail "bytes were dropped on the way to gpsd"
   kind=$(sed -n 's/^# estimator: //p' est.csv)
   comp=()
