@@ -693,8 +693,8 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
     std::snprintf(north, sizeof north, ", true north (declination %g deg %s)", std::fabs(cfg.declination.deg),
                   cfg.declination.deg < 0.0 ? "W" : "E");
   if (!cfg.outputs.empty())
-    std::fprintf(stderr, "ahrs run: %s, %g Hz, %zu outputs%s\n", dev.description.c_str(), dev.sample_rate_hz,
-                 cfg.outputs.size(), north);
+    std::fprintf(stderr, "ahrs run: %s, %g Hz, %zu output%s%s\n", dev.description.c_str(), dev.sample_rate_hz,
+                 cfg.outputs.size(), cfg.outputs.size() == 1 ? "" : "s", north);
   else if (cfg.protocols.any())
     std::fprintf(stderr, "ahrs run: %s, %g Hz, output %s at %g Hz to %s%s\n", dev.description.c_str(),
                  dev.sample_rate_hz, protocols.c_str(), std::min(cfg.output_rate_hz, dev.sample_rate_hz), cfg.serial.c_str(),
