@@ -307,11 +307,13 @@ Section device_section(RunConfig& c) {
 // The keys of [output] that are not about the single output (also [telemetry]).
 Section telemetry_keys(RunConfig& c) {
   return {
-      {"rate_hz", [&c](const toml::node& n) {
+      {"rate_hz",
+       [&c](const toml::node& n) {
          c.output_rate_given = true;
          return number(c.output_rate_hz, ranges::kOutputRateHz)(n);
        }},
-      {"attitude", choice(c.attitude, {{"compensated", AttitudeSource::Compensated}, {"raw", AttitudeSource::Raw}})},
+      {"attitude",
+       choice(c.attitude, {{"compensated", AttitudeSource::Compensated}, {"raw", AttitudeSource::Raw}})},
       {"reopen_backoff_min_s", number(c.reopen_backoff_min_s, ranges::kBackoffMinS)},
       {"reopen_backoff_max_s", number(c.reopen_backoff_max_s, ranges::kBackoffMaxS)},
       {"web", string_with([&c](const std::string& v) {
@@ -338,14 +340,16 @@ std::string output_table(const toml::table& t, const std::string& file, OutputSp
       } else if (const toml::array* a = v.as_array()) {
         for (auto&& item : *a) {
           auto name = item.value_exact<std::string>();
-          if (!name) return at + "expected an array of protocol names (strings), e.g. [\"mavlink\", \"nmea\"]";
+          if (!name)
+            return at + "expected an array of protocol names (strings), e.g. [\"mavlink\", \"nmea\"]";
           list += (list.empty() ? "" : ",") + *name;
         }
       } else {
         return at + "expected an array of protocol names, e.g. [\"mavlink\", \"nmea\"]";
       }
       Protocols p;
-      std::string e = list.empty() ? std::string("empty: name at least one of ") + encoder_names() : parse_protocols(list, p);
+      std::string e = list.empty() ? std::string("empty: name at least one of ") + encoder_names()
+                                   : parse_protocols(list, p);
       if (e.empty() && !p.any()) e = "none is not an output (remove the [[output]] table)";
       if (!e.empty()) return at + e;
       o.protocols = p.names;
@@ -359,7 +363,8 @@ std::string output_table(const toml::table& t, const std::string& file, OutputSp
     } else if (kn == "rate_hz") {
       if (std::string e = number(o.rate_hz, ranges::kOutputRateHz)(v); !e.empty()) return at + e;
     } else {
-      return where(file, k.source()) + ": unknown key 'output." + shown(kn) + "' in [[output]] (known: protocols, to, rate_hz)";
+      return where(file, k.source()) + ": unknown key 'output." + shown(kn) +
+             "' in [[output]] (known: protocols, to, rate_hz)";
     }
   }
   if (!have_protocols) return o.origin + ": protocols = [...] is missing (e.g. protocols = [\"mavlink\"])";
@@ -375,7 +380,8 @@ std::string output_tables(toml::table& root, const std::string& file, RunConfig&
   std::vector<OutputSpec> list;
   for (auto&& item : a) {
     const toml::table* t = item.as_table();
-    if (t == nullptr) return where(file, item.source()) + ": output: expected [[output]] tables or one [output] table";
+    if (t == nullptr)
+      return where(file, item.source()) + ": output: expected [[output]] tables or one [output] table";
     OutputSpec o;
     if (std::string e = output_table(*t, file, o); !e.empty()) return e;
     list.push_back(o);
@@ -392,7 +398,8 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
   std::map<std::string, Section> s;
   s["device"] = device_section(c);
   s["output"] = telemetry_keys(c);
-  s["output"]["protocol"] = string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); });
+  s["output"]["protocol"] =
+      string_with([&c](const std::string& v) { return parse_protocols(v, c.protocols); });
   s["output"]["serial"] = string(c.serial);
   s["output"]["baud"] = one_of(c.baud, {9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600});
   // [telemetry]: the run-wide output keys of [output] for a file that lists its outputs as
@@ -572,14 +579,22 @@ std::string parse_protocols(const std::string& text, Protocols& out) {
 
 std::string_view to_string(TransportKind k) noexcept {
   switch (k) {
-    case TransportKind::Udp: return "udp";
-    case TransportKind::UdpIn: return "udpin";
-    case TransportKind::TcpIn: return "tcpin";
-    case TransportKind::Tcp: return "tcp";
-    case TransportKind::Serial: return "serial";
-    case TransportKind::File: return "file";
-    case TransportKind::Stdout: return "stdout";
-    case TransportKind::Path: return "path";
+    case TransportKind::Udp:
+      return "udp";
+    case TransportKind::UdpIn:
+      return "udpin";
+    case TransportKind::TcpIn:
+      return "tcpin";
+    case TransportKind::Tcp:
+      return "tcp";
+    case TransportKind::Serial:
+      return "serial";
+    case TransportKind::File:
+      return "file";
+    case TransportKind::Stdout:
+      return "stdout";
+    case TransportKind::Path:
+      return "path";
   }
   return "unknown";
 }
@@ -587,7 +602,8 @@ std::string_view to_string(TransportKind k) noexcept {
 namespace {
 
 constexpr const char* kTransportForms =
-    "udp:HOST:PORT, udpin:ADDR:PORT, tcpin:ADDR:PORT, tcp:HOST:PORT, serial:PATH[:BAUD], file:PATH or - (stdout)";
+    "udp:HOST:PORT, udpin:ADDR:PORT, tcpin:ADDR:PORT, tcp:HOST:PORT, serial:PATH[:BAUD], file:PATH or - "
+    "(stdout)";
 
 // "HOST:PORT" of a socket transport: HOST an IPv4 address, [IPv6 address] or localhost.
 std::string parse_host_port(const std::string& kind, const std::string& rest, bool listen, TransportSpec& t) {
@@ -607,14 +623,16 @@ std::string parse_host_port(const std::string& kind, const std::string& rest, bo
     host = "127.0.0.1";
   } else if (host.size() > 2 && host.front() == '[' && host.back() == ']') {
     host = host.substr(1, host.size() - 2);
-    if (inet_pton(AF_INET6, host.c_str(), buf) != 1) return kind + ": '" + shown(host) + "' is not an IPv6 address";
+    if (inet_pton(AF_INET6, host.c_str(), buf) != 1)
+      return kind + ": '" + shown(host) + "' is not an IPv6 address";
   } else if (inet_pton(AF_INET, host.c_str(), buf) != 1) {
     return kind + ": '" + shown(host) +
-           "' is not an IPv4 address a.b.c.d, [IPv6 address] or localhost (names are not looked up), e.g. " + example;
+           "' is not an IPv4 address a.b.c.d, [IPv6 address] or localhost (names are not looked up), e.g. " +
+           example;
   }
   if (!listen && (host == "0.0.0.0" || host == "::"))
-    return kind + ": " + host + " is not a destination (" + (kind == "udp" ? "to listen use udpin:" : "to serve use tcpin:") +
-           host + ":PORT)";
+    return kind + ": " + host + " is not a destination (" +
+           (kind == "udp" ? "to listen use udpin:" : "to serve use tcpin:") + host + ":PORT)";
   t.host = host;
   t.port = static_cast<std::uint16_t>(p);
   return {};
@@ -635,8 +653,10 @@ std::string parse_transport(const std::string& text, TransportSpec& out) {
   const std::string kind = text.substr(0, colon), rest = text.substr(colon + 1);
   std::string e;
   if (kind == "udp" || kind == "tcp" || kind == "udpin" || kind == "tcpin") {
-    t.kind = kind == "udp" ? TransportKind::Udp : kind == "tcp" ? TransportKind::Tcp
-             : kind == "udpin" ? TransportKind::UdpIn : TransportKind::TcpIn;
+    t.kind = kind == "udp"     ? TransportKind::Udp
+             : kind == "tcp"   ? TransportKind::Tcp
+             : kind == "udpin" ? TransportKind::UdpIn
+                               : TransportKind::TcpIn;
     e = parse_host_port(kind, rest, kind == "udpin" || kind == "tcpin", t);
   } else if (kind == "serial") {
     t.kind = TransportKind::Serial;
@@ -645,16 +665,21 @@ std::string parse_transport(const std::string& text, TransportSpec& out) {
     if (c2 != std::string::npos) {
       unsigned long b = 0;
       if (!parse_ulong(rest.substr(c2 + 1), b) || b > 4000000)
-        return head + "baud '" + shown(rest.substr(c2 + 1)) + "' is not a number (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
+        return head + "baud '" + shown(rest.substr(c2 + 1)) +
+               "' is not a number (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
       t.baud = static_cast<int>(b);
       t.path = rest.substr(0, c2);
-      static constexpr int kBauds[] = {1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000,
-                                       576000, 921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000};
+      static constexpr int kBauds[] = {1200,    2400,    4800,    9600,    19200,   38400,   57600,
+                                       115200,  230400,  460800,  500000,  576000,  921600,  1000000,
+                                       1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000};
       bool ok = false;
       for (int v : kBauds) ok = ok || v == t.baud;
-      if (!ok) return head + "baud " + std::to_string(b) + " is not a supported rate (1200 .. 4000000: 9600 57600 115200 230400 460800 921600 ...)";
+      if (!ok)
+        return head + "baud " + std::to_string(b) +
+               " is not a supported rate (1200 .. 4000000: 9600 57600 115200 230400 460800 921600 ...)";
     }
-    if (t.path.empty()) e = "serial: the device path is empty (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
+    if (t.path.empty())
+      e = "serial: the device path is empty (serial:PATH[:BAUD], e.g. serial:/dev/ttyAMA0:115200)";
   } else if (kind == "file") {
     t.kind = TransportKind::File;
     t.path = rest;
@@ -671,7 +696,9 @@ std::string parse_output(const std::string& text, OutputSpec& out) {
   const std::string head = "'" + shown(text) + "': ";
   const auto at = text.find('@');
   if (at == std::string::npos || at == 0 || at + 1 >= text.size())
-    return head + "expected PROTOCOLS[/RATE_HZ]@TRANSPORT, e.g. mavlink@udp:127.0.0.1:14550 or nmea/10@tcpin:127.0.0.1:10110";
+    return head +
+           "expected PROTOCOLS[/RATE_HZ]@TRANSPORT, e.g. mavlink@udp:127.0.0.1:14550 or "
+           "nmea/10@tcpin:127.0.0.1:10110";
   std::string protos = text.substr(0, at);
   OutputSpec o;
   if (const auto slash = protos.find('/'); slash != std::string::npos) {
@@ -776,8 +803,10 @@ std::string check_chip_rate(double hz) {
 std::string validate(const RunConfig& c) {
   const std::vector<OutputSpec> outs = effective_outputs(c);
   if (!c.device.simulated() && outs.empty() && c.estimates.empty() && c.record.empty() && !c.web)
-    return "nothing to output: no --protocol, --output, --estimates, --record or --web (a simulated device prints its summary)";
-  if (outs.size() > kMaxOutputs) return std::to_string(outs.size()) + " outputs: at most " + std::to_string(kMaxOutputs);
+    return "nothing to output: no --protocol, --output, --estimates, --record or --web (a simulated device "
+           "prints its summary)";
+  if (outs.size() > kMaxOutputs)
+    return std::to_string(outs.size()) + " outputs: at most " + std::to_string(kMaxOutputs);
   for (const OutputSpec& o : outs)
     for (const std::string& n : o.protocols)
       if (const EncoderEntry* e = find_encoder(n); e != nullptr && e->make == nullptr)

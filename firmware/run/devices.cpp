@@ -218,8 +218,9 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
                        " Hz of " + dev.description + " (telemetry is decimated from the samples)");
   for (const OutputSpec& o : cfg.outputs)
     if (o.rate_hz > rate)
-      return input_error(o.origin + " " + o.to_text + ": rate " + fmt(o.rate_hz) + " Hz is above the sample rate " +
-                         fmt(rate) + " Hz of " + dev.description + " (telemetry is decimated from the samples)");
+      return input_error(o.origin + " " + o.to_text + ": rate " + fmt(o.rate_hz) +
+                         " Hz is above the sample rate " + fmt(rate) + " Hz of " + dev.description +
+                         " (telemetry is decimated from the samples)");
 
   hal::RegisterBus* bus = nullptr;
   if (d.simulated()) {

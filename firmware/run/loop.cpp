@@ -545,7 +545,8 @@ bool RunLoop::emit_channels(const drivers::ImuSample& s, const core::Output& out
 void RunLoop::emit(const hal::DataReadyEvent& ev, const core::AttitudeReport& r) noexcept {
   ++stats_.outputs;
   // A socket's new receiver (a TCP client, a UDP peer) has seen nothing yet: as after a reopen.
-  if (const hal::FanoutCounters* f = sink_ != nullptr ? sink_->fanout() : nullptr; f != nullptr && f->clients_seen != sink_seen_) {
+  if (const hal::FanoutCounters* f = sink_ != nullptr ? sink_->fanout() : nullptr;
+      f != nullptr && f->clients_seen != sink_seen_) {
     sink_seen_ = f->clients_seen;
     sink_reopened();
   }

@@ -37,7 +37,8 @@ void OutputChannel::emit(const core::AttitudeReport& r) noexcept {
   ++c_.slots;
   // A new receiver (a TCP client accepted, a connection made, a UDP peer heard) has seen nothing
   // yet: the encoders send their start-up messages again (the text protocol's metadata line).
-  if (const hal::FanoutCounters* f = sink_ != nullptr ? sink_->fanout() : nullptr; f != nullptr && f->clients_seen != seen_) {
+  if (const hal::FanoutCounters* f = sink_ != nullptr ? sink_->fanout() : nullptr;
+      f != nullptr && f->clients_seen != seen_) {
     seen_ = f->clients_seen;
     for (std::size_t i = 0; i < n_encoders_; ++i) encoders_[i]->output_reopened();
   }

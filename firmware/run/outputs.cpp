@@ -33,10 +33,18 @@ std::string open_transport(const OutputSpec& spec, hal::Clock& peer_clock, RunOu
   out.spec = spec;
   std::string err;
   switch (t.kind) {
-    case TransportKind::Udp: err = open_net(std::make_unique<hal::UdpSink>(), t, out); break;
-    case TransportKind::UdpIn: err = open_net(std::make_unique<hal::UdpInSink>(peer_clock), t, out); break;
-    case TransportKind::TcpIn: err = open_net(std::make_unique<hal::TcpServerSink>(), t, out); break;
-    case TransportKind::Tcp: err = open_net(std::make_unique<hal::TcpClientSink>(), t, out); break;
+    case TransportKind::Udp:
+      err = open_net(std::make_unique<hal::UdpSink>(), t, out);
+      break;
+    case TransportKind::UdpIn:
+      err = open_net(std::make_unique<hal::UdpInSink>(peer_clock), t, out);
+      break;
+    case TransportKind::TcpIn:
+      err = open_net(std::make_unique<hal::TcpServerSink>(), t, out);
+      break;
+    case TransportKind::Tcp:
+      err = open_net(std::make_unique<hal::TcpClientSink>(), t, out);
+      break;
     case TransportKind::Serial: {
       auto port = std::make_unique<hal::SerialPort>();
       if (port->open(t.path, static_cast<std::uint32_t>(t.baud)) != hal::Status::Ok) {
@@ -56,8 +64,12 @@ std::string open_transport(const OutputSpec& spec, hal::Clock& peer_clock, RunOu
       }
       break;
     }
-    case TransportKind::Stdout: out.sink = std::make_unique<hal::StdoutSink>(STDOUT_FILENO); break;
-    case TransportKind::Path: err = "internal: the --serial shorthand is opened by open_sink"; break;
+    case TransportKind::Stdout:
+      out.sink = std::make_unique<hal::StdoutSink>(STDOUT_FILENO);
+      break;
+    case TransportKind::Path:
+      err = "internal: the --serial shorthand is opened by open_sink";
+      break;
   }
   if (!err.empty()) return spec.origin + " " + spec.to_text + ": " + err;
   return {};
@@ -97,12 +109,15 @@ std::string attach_outputs(std::vector<std::unique_ptr<RunOutput>>& outputs, con
 
 void print_output_summary(std::FILE* o, std::size_t index, const RunOutput& out, const OutputCounters& c) {
   std::fprintf(o,
-               "  output %zu       %s: %" PRIu64 " slots, %" PRIu64 " messages (%" PRIu64 " not sent: a non-finite value), %" PRIu64
-               " bytes written, %" PRIu64 " bytes dropped, %" PRIu64 " write failures, %" PRIu64 " reopens\n",
-               index + 1, out.what.c_str(), c.slots, c.messages, c.suppressed, c.bytes, c.dropped, c.write_failures, c.reopens);
+               "  output %zu       %s: %" PRIu64 " slots, %" PRIu64 " messages (%" PRIu64
+               " not sent: a non-finite value), %" PRIu64 " bytes written, %" PRIu64
+               " bytes dropped, %" PRIu64 " write failures, %" PRIu64 " reopens\n",
+               index + 1, out.what.c_str(), c.slots, c.messages, c.suppressed, c.bytes, c.dropped,
+               c.write_failures, c.reopens);
   if (out.sink != nullptr && out.sink->fanout() != nullptr)
     std::fprintf(o,
-                 "                 receivers: %u now, %" PRIu64 " seen, %" PRIu64 " closed as slow (did not read); %" PRIu64
+                 "                 receivers: %u now, %" PRIu64 " seen, %" PRIu64
+                 " closed as slow (did not read); %" PRIu64
                  " bytes received from them (bytes written and dropped are summed over the receivers)\n",
                  static_cast<unsigned>(c.clients), c.clients_seen, c.clients_dropped, c.received);
 }

@@ -54,7 +54,8 @@ void fit_input_limits(const RunConfig& cfg, core::EstimatorParams& params) noexc
 std::string build_pipeline(const RunConfig& cfg, DeviceStack& dev, Pipeline& p) {
   // The first output's protocols (the loop's own encoders); attach_outputs builds the others'.
   const std::vector<OutputSpec> outs = effective_outputs(cfg);
-  std::string err = outs.empty() ? std::string() : p.encoders.create(outs.front().protocols, encoder_settings(cfg));
+  std::string err =
+      outs.empty() ? std::string() : p.encoders.create(outs.front().protocols, encoder_settings(cfg));
   if (!err.empty()) return err;
   p.loop = std::make_unique<RunLoop>(loop_options(cfg, dev), *dev.loop_clock, *dev.drdy, *dev.imu, p.estimator);
   if (!p.loop->ok()) return p.loop->error();

@@ -419,17 +419,26 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "(said "
       "once; the output is reopened with back-off). A FIFO without a reader is waited for at start-up "
       "(SIGINT/SIGTERM end the wait, exit 0)");
-  c.o_output = app.add_option("--output", c.outputs,
-      "PROTOCOLS[/RATE_HZ]@TRANSPORT, repeatable (up to 8): PROTOCOLS a comma list of " + encoder_names() +
-      "; TRANSPORT udp:HOST:PORT (send to; replies read), udpin:ADDR:PORT (listen; send to every peer heard "
-      "in the last 10 s), tcpin:ADDR:PORT (a server, up to 16 clients), tcp:HOST:PORT (a client, reconnects "
-      "with back-off), serial:PATH[:BAUD], file:PATH or - (stdout). HOST/ADDR: an IPv4 address, [IPv6] or "
-      "localhost. RATE_HZ: this output's rate (default --output-rate). Network outputs are never waited for: "
-      "a receiver that does not take a message misses it (counted), a TCP client that does not read is "
-      "closed. Replaces the config's [[output]] tables; not with --protocol/--serial (the single-output "
-      "shorthand). Example: --output mavlink@udp:127.0.0.1:14550 --output nmea/10@tcpin:127.0.0.1:10110")
-                   ->expected(1)
-                   ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  c.o_output =
+      app.add_option("--output", c.outputs,
+                     "PROTOCOLS[/RATE_HZ]@TRANSPORT, repeatable (up to 8): PROTOCOLS a comma list of " +
+                         encoder_names() +
+                         "; TRANSPORT udp:HOST:PORT (send to; replies read), udpin:ADDR:PORT (listen; send "
+                         "to every peer heard "
+                         "in the last 10 s), tcpin:ADDR:PORT (a server, up to 16 clients), tcp:HOST:PORT (a "
+                         "client, reconnects "
+                         "with back-off), serial:PATH[:BAUD], file:PATH or - (stdout). HOST/ADDR: an IPv4 "
+                         "address, [IPv6] or "
+                         "localhost. RATE_HZ: this output's rate (default --output-rate). Network outputs "
+                         "are never waited for: "
+                         "a receiver that does not take a message misses it (counted), a TCP client that "
+                         "does not read is "
+                         "closed. Replaces the config's [[output]] tables; not with --protocol/--serial (the "
+                         "single-output "
+                         "shorthand). Example: --output mavlink@udp:127.0.0.1:14550 --output "
+                         "nmea/10@tcpin:127.0.0.1:10110")
+          ->expected(1)
+          ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   c.o_baud = app.add_option("--baud", c.baud, "serial speed (default 115200)");
   c.o_rate = app.add_option("--output-rate", c.output_rate, "telemetry rate in Hz, decimated from the sample rate (default 50)");
   c.o_att = app.add_option("--attitude", c.attitude, "compensated | raw: which attitude MAVLink/NMEA carry (default compensated; the same except for ekf+comp)");
@@ -538,7 +547,8 @@ std::string apply_outputs(const Cli& c, RunConfig& cfg) {
   if (*c.o_proto || *c.o_serial)
     return "--output: give every output as --output, or one with --protocol/--serial, not both";
   if (c.outputs.size() > kMaxOutputs)
-    return "--output: " + std::to_string(c.outputs.size()) + " outputs: at most " + std::to_string(kMaxOutputs);
+    return "--output: " + std::to_string(c.outputs.size()) + " outputs: at most " +
+           std::to_string(kMaxOutputs);
   cfg.outputs.clear();
   for (const std::string& text : c.outputs) {
     OutputSpec o;
@@ -612,7 +622,8 @@ std::string check_output_paths(const Cli& c, const RunConfig& cfg) {
   p.push_back({"--params", cfg.params_file.empty() ? c.params_path : cfg.params_file, false});
   p.push_back({"--calibration", cfg.calibration_file, false});
   for (const OutputSpec& o : effective_outputs(cfg)) {
-    if (o.to.kind == TransportKind::Path || o.to.kind == TransportKind::Serial || o.to.kind == TransportKind::File)
+    if (o.to.kind == TransportKind::Path || o.to.kind == TransportKind::Serial ||
+        o.to.kind == TransportKind::File)
       p.push_back({o.origin == "--serial" ? "--serial" : o.origin + " " + o.to_text, o.to.path, true});
     else if (o.to.kind == TransportKind::Stdout)
       p.push_back({o.origin + " " + o.to_text, "-", true});
@@ -649,8 +660,8 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
 
 // Runs the loop and prints the summary; the exit code.
 int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& dev, RunLoop& loop,
-                   const TruthObserver* truth, io::ReplayCsvWriter& recorder, io::EstimateCsvWriter& estimates,
-                   const std::vector<std::unique_ptr<RunOutput>>& outs) {
+                   const TruthObserver* truth, io::ReplayCsvWriter& recorder,
+                   io::EstimateCsvWriter& estimates, const std::vector<std::unique_ptr<RunOutput>>& outs) {
   timespec cpu0{}, cpu1{}, wall0{}, wall1{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu0);
   clock_gettime(CLOCK_MONOTONIC, &wall0);
@@ -669,7 +680,8 @@ int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& de
   // Per output (when they were listed with --output / [[output]]): what each sent and to how many.
   if (!cfg.outputs.empty())
     for (std::size_t i = 0; i < outs.size(); ++i)
-      print_output_summary(stderr, i, *outs[i], i == 0 ? loop.primary_counters() : outs[i]->channel.counters());
+      print_output_summary(stderr, i, *outs[i],
+                           i == 0 ? loop.primary_counters() : outs[i]->channel.counters());
   const LoopStats& st = loop.stats();
   if (st.samples > 0)
     std::fprintf(stderr, "  loop cost      %.0f ns CPU per sample (thread CPU time of the whole loop: data-ready, "
@@ -704,11 +716,13 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
 }
 
 // The outputs of --output / [[output]], one line each (after the start line).
-void print_outputs_start(const RunConfig& cfg, const DeviceStack& dev, const std::vector<std::unique_ptr<RunOutput>>& outs) {
+void print_outputs_start(const RunConfig& cfg, const DeviceStack& dev,
+                         const std::vector<std::unique_ptr<RunOutput>>& outs) {
   (void)cfg;
   for (std::size_t i = 0; i < outs.size(); ++i) {
     const RunOutput& o = *outs[i];
-    std::fprintf(stderr, "ahrs run: %s at %g Hz\n", o.label.c_str(), std::min(o.spec.rate_hz, dev.sample_rate_hz));
+    std::fprintf(stderr, "ahrs run: %s at %g Hz\n", o.label.c_str(),
+                 std::min(o.spec.rate_hz, dev.sample_rate_hz));
   }
 }
 
@@ -753,9 +767,10 @@ std::string start_web(const RunConfig& cfg, const DeviceStack& dev, const Report
   wo.host = cfg.web->host;
   wo.port = cfg.web->port;
   wo.root = cfg.web_root;
-  wo.info_json = "{\"program\":\"ahrs " AHRS_VERSION "\",\"device\":" + quoted(dev.description) + ",\"estimator\":" +
-                 quoted(std::string(core::to_string(cfg.estimator.kind))) + ",\"protocols\":" + quoted(protocols) + "," +
-                 rates + ",\"outputs\":" + outputs_json(outs, dev.sample_rate_hz) + "}";
+  wo.info_json = "{\"program\":\"ahrs " AHRS_VERSION "\",\"device\":" + quoted(dev.description) +
+                 ",\"estimator\":" + quoted(std::string(core::to_string(cfg.estimator.kind))) +
+                 ",\"protocols\":" + quoted(protocols) + "," + rates +
+                 ",\"outputs\":" + outputs_json(outs, dev.sample_rate_hz) + "}";
   return web.start(wo, slot);
 }
 
@@ -814,8 +829,8 @@ std::string open_output(const RunConfig& cfg, hal::OpenedSink& sink, bool& stopp
 
 // Every output's sink: the shorthand's --serial through open_output (a FIFO waited for), the others
 // by their transport. "" or the error.
-std::string open_outputs(const RunConfig& cfg, hal::Clock& peer_clock, std::vector<std::unique_ptr<RunOutput>>& outs,
-                         bool& stopped) {
+std::string open_outputs(const RunConfig& cfg, hal::Clock& peer_clock,
+                         std::vector<std::unique_ptr<RunOutput>>& outs, bool& stopped) {
   for (const OutputSpec& spec : effective_outputs(cfg)) {
     auto o = std::make_unique<RunOutput>();
     if (spec.to.kind == TransportKind::Path) {
@@ -851,7 +866,8 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   bool stopped = false;
   if (!(err = open_outputs(cfg, peer_clock, outs, stopped)).empty()) return fail(err);
   if (stopped) {
-    std::fprintf(stderr, "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
+    std::fprintf(stderr,
+                 "%s: stopped by a signal while waiting for a reader on the FIFO %s (nothing was run)\n",
                  prog, cfg.serial.c_str());
     return 0;
   }
@@ -864,7 +880,8 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (!outs.empty()) {
     loop.set_sink(outs.front()->sink.get());
     // Waited for on a virtual clock (nothing real is delayed); a tty and a network peer are real-time always.
-    loop.set_output_blocking(virtual_clock(cfg, dev) && !outs.front()->tty && !outs.front()->spec.to.network());
+    loop.set_output_blocking(virtual_clock(cfg, dev) && !outs.front()->tty &&
+                             !outs.front()->spec.to.network());
     if (!(err = attach_outputs(outs, cfg, dev.sample_rate_hz, loop)).empty()) return fail(err);
   }
   if (!cfg.record.empty()) loop.set_recorder(&recorder);

@@ -76,7 +76,8 @@ std::vector<std::string> drain_datagrams(int fd) {
   std::vector<std::string> out;
   char buf[2048];
   ssize_t n;
-  while ((n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT)) > 0) out.emplace_back(buf, static_cast<std::size_t>(n));
+  while ((n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT)) > 0)
+    out.emplace_back(buf, static_cast<std::size_t>(n));
   return out;
 }
 std::string drain_stream(int fd) {
@@ -159,7 +160,8 @@ TEST(OutputSpecs, EveryTransportParses) {
   EXPECT_EQ(o.to.path, "/tmp/a@b.txt");
   ASSERT_EQ(parse_output("text@-", o), "");
   EXPECT_EQ(o.to.kind, TransportKind::Stdout);
-  ASSERT_EQ(parse_output("signalk@udp:127.0.0.1:4123", o), "") << "the name is known (its encoder comes later)";
+  ASSERT_EQ(parse_output("signalk@udp:127.0.0.1:4123", o), "")
+      << "the name is known (its encoder comes later)";
 }
 
 TEST(OutputSpecs, BadAddressesPortsAndProtocolsSayWhatIsWrong) {
@@ -218,13 +220,17 @@ TEST(OutputSpecs, ConfigTablesParseWithFileLineErrors) {
     const char* expect;
   };
   const Case bad[] = {
-      {"[[output]]\nprotocols = [\"mavlink\"]\nto = \"udp:127.0.0.1:99999\"\n", "b.toml:3:6: output.to: transport"},
+      {"[[output]]\nprotocols = [\"mavlink\"]\nto = \"udp:127.0.0.1:99999\"\n",
+       "b.toml:3:6: output.to: transport"},
       {"[[output]]\nprotocols = [\"mavlink\"]\n", "b.toml:1:1 [[output]]: to = \"TRANSPORT\" is missing"},
       {"[[output]]\nto = \"udp:127.0.0.1:1\"\n", "protocols = [...] is missing"},
-      {"[[output]]\nprotocols = [1]\nto = \"udp:127.0.0.1:1\"\n", "b.toml:2:13: output.protocols: expected an array"},
+      {"[[output]]\nprotocols = [1]\nto = \"udp:127.0.0.1:1\"\n",
+       "b.toml:2:13: output.protocols: expected an array"},
       {"[[output]]\nprotocols = []\nto = \"udp:127.0.0.1:1\"\n", "output.protocols: empty"},
-      {"[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nport = 3\n", "b.toml:4:1: unknown key 'output.port'"},
-      {"[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nrate_hz = 0\n", "output.rate_hz: 0 is out of range"},
+      {"[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nport = 3\n",
+       "b.toml:4:1: unknown key 'output.port'"},
+      {"[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nrate_hz = 0\n",
+       "output.rate_hz: 0 is out of range"},
       {"[output]\nserial = \"-\"\n[[output]]\nprotocols = [\"nmea\"]\nto = \"-\"\n", "b.toml"},
   };
   for (const Case& b : bad) {
@@ -233,8 +239,11 @@ TEST(OutputSpecs, ConfigTablesParseWithFileLineErrors) {
     EXPECT_TRUE(contains(e, b.expect)) << b.toml << " -> " << e;
   }
   RunConfig d;
-  ASSERT_EQ(load_config_string("[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nrate_hz = 400\n", "r.toml", d), "");
-  EXPECT_TRUE(contains(validate(d), "r.toml:1:1 [[output]] udp:127.0.0.1:1: rate 400 Hz is above the sample rate 200 Hz"))
+  ASSERT_EQ(load_config_string(
+                "[[output]]\nprotocols = [\"nmea\"]\nto = \"udp:127.0.0.1:1\"\nrate_hz = 400\n", "r.toml", d),
+            "");
+  EXPECT_TRUE(contains(validate(d),
+                       "r.toml:1:1 [[output]] udp:127.0.0.1:1: rate 400 Hz is above the sample rate 200 Hz"))
       << validate(d);
 }
 
@@ -265,7 +274,9 @@ TEST(NetOutputs, MavlinkOverUdpAndNmeaOverTcpinAtOnceEveryReceiverGetsWhatIsCoun
   SKIP_UNDER_EMULATOR();
   const int gcs = udp_bound();
   NetRun run;
-  ASSERT_EQ(run.start({"mavlink@udp:127.0.0.1:" + std::to_string(port_of(gcs)), "nmea/10@tcpin:127.0.0.1:0"}, 5.0), "");
+  ASSERT_EQ(
+      run.start({"mavlink@udp:127.0.0.1:" + std::to_string(port_of(gcs)), "nmea/10@tcpin:127.0.0.1:0"}, 5.0),
+      "");
   const int plotter = tcp_connect(run.sink<hal::TcpServerSink>(1).local_port());
   LoopSignals sig;
   run.p->loop->run(sig);
@@ -339,7 +350,8 @@ TEST(NetOutputs, ATcpClientOutputThroughTheLoopReconnectsWithBackOff) {
   ASSERT_TRUE(client.connected());
   ch.emit(r);
   const std::string got = drain_stream(conn);
-  EXPECT_TRUE(contains(got, "# ahrs text:")) << "after a reconnect the metadata line is sent again: " << got.substr(0, 80);
+  EXPECT_TRUE(contains(got, "# ahrs text:"))
+      << "after a reconnect the metadata line is sent again: " << got.substr(0, 80);
   EXPECT_TRUE(contains(got, "\nt=")) << got.substr(0, 200);
   ::close(conn);
   ::close(listener);

@@ -75,10 +75,10 @@ struct Protocols {
 enum class TransportKind : std::uint8_t { Udp, UdpIn, TcpIn, Tcp, Serial, File, Stdout, Path };
 struct TransportSpec {
   TransportKind kind = TransportKind::Stdout;
-  std::string host;          // udp, udpin, tcpin, tcp: a numeric address (localhost = 127.0.0.1)
-  std::uint16_t port = 0;    // udp, tcp: 1..65535; udpin, tcpin: 0..65535 (0 = a free port)
-  std::string path;          // serial, file, path
-  int baud = 115200;         // serial (serial:PATH:BAUD), path (--baud)
+  std::string host;        // udp, udpin, tcpin, tcp: a numeric address (localhost = 127.0.0.1)
+  std::uint16_t port = 0;  // udp, tcp: 1..65535; udpin, tcpin: 0..65535 (0 = a free port)
+  std::string path;        // serial, file, path
+  int baud = 115200;       // serial (serial:PATH:BAUD), path (--baud)
   [[nodiscard]] bool network() const noexcept {
     return kind == TransportKind::Udp || kind == TransportKind::UdpIn || kind == TransportKind::TcpIn ||
            kind == TransportKind::Tcp;
@@ -90,9 +90,9 @@ struct TransportSpec {
 struct OutputSpec {
   std::vector<std::string> protocols;  // encoder_registry() names, in the order given
   TransportSpec to{};
-  std::string to_text;                 // the transport as written ("udp:127.0.0.1:14550")
-  double rate_hz = 0.0;                // 0 = the run's output rate (--output-rate, rate_hz)
-  std::string origin;                  // "--output" or "FILE:LINE:COLUMN [[output]]", for messages
+  std::string to_text;   // the transport as written ("udp:127.0.0.1:14550")
+  double rate_hz = 0.0;  // 0 = the run's output rate (--output-rate, rate_hz)
+  std::string origin;    // "--output" or "FILE:LINE:COLUMN [[output]]", for messages
 };
 
 // The allowed range of a numeric setting: one table for the config file and the command line.

@@ -15,8 +15,8 @@
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_iface.hpp"
-#include "ahrs/core/gyro_check.hpp"
 #include "ahrs/core/frozen_sensor.hpp"
+#include "ahrs/core/gyro_check.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
@@ -240,7 +240,9 @@ class RunLoop final : private MessageOut {
   // One more output (--output beyond the first: its own encoders, sink and rate; real-time, never
   // waited for). It must outlive run(). False when kMaxOutputs - 1 are already added.
   bool add_output(OutputChannel* ch) noexcept;
-  [[nodiscard]] std::span<OutputChannel* const> outputs() const noexcept { return {channels_.data(), n_channels_}; }
+  [[nodiscard]] std::span<OutputChannel* const> outputs() const noexcept {
+    return {channels_.data(), n_channels_};
+  }
   // The first output's counters (the sink of set_sink: LoopStats, or the sink's fanout() for a socket).
   [[nodiscard]] OutputCounters primary_counters() const noexcept;
   // true: a full output is waited for (wait_writable, a stop signal ends the wait) and gets every

@@ -28,7 +28,7 @@ struct OutputCounters {
   std::uint64_t clients_dropped = 0;  // slow TCP clients closed
   std::uint64_t received = 0;         // bytes read from the receivers
   std::uint64_t write_failures = 0;
-  std::uint64_t reopens = 0;          // successful reopen after a failure
+  std::uint64_t reopens = 0;  // successful reopen after a failure
 };
 
 // The counters of a sink: its fanout() when it has one (sockets), else what write() reported.
@@ -78,8 +78,8 @@ class OutputChannel final : private MessageOut {
   bool reopen_pending_ = false;  // down since the last service(): the back-off starts there
   std::FILE* report_ = nullptr;
   OutputCounters c_{};
-  std::uint64_t down_dropped_ = 0;
-  std::uint64_t seen_ = 0;  // fanout()->clients_seen at the last slot  // bytes of messages made while the sink was down
+  std::uint64_t down_dropped_ = 0;  // bytes of messages made while the sink was down
+  std::uint64_t seen_ = 0;          // fanout()->clients_seen at the last slot
   char label_[kLabelBytes] = {};
   char error_[160] = {};
 };

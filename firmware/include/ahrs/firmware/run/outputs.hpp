@@ -31,8 +31,8 @@ struct RunOutput {
 [[nodiscard]] std::string open_transport(const OutputSpec& spec, hal::Clock& peer_clock, RunOutput& out);
 
 // The outputs after the first: encoders built, channels set and added to the loop. "" or the error.
-[[nodiscard]] std::string attach_outputs(std::vector<std::unique_ptr<RunOutput>>& outputs, const RunConfig& cfg,
-                                         double sample_rate_hz, RunLoop& loop);
+[[nodiscard]] std::string attach_outputs(std::vector<std::unique_ptr<RunOutput>>& outputs,
+                                         const RunConfig& cfg, double sample_rate_hz, RunLoop& loop);
 
 // "udp:127.0.0.1:14550", "tcpin:127.0.0.1:10110" (the port the system chose when 0 was given).
 [[nodiscard]] std::string transport_text(const RunOutput& o);

@@ -68,10 +68,10 @@ class SeqlockSlot {
 
 // One output's counters in the live view (OutputCounters, narrowed to what the page shows).
 struct LiveOutput {
-  std::uint64_t bytes = 0;     // bytes taken (a socket: summed over its receivers)
-  std::uint64_t messages = 0;  // messages encoded
-  std::uint64_t dropped = 0;   // bytes not taken
-  std::uint32_t clients = 0;   // receivers now
+  std::uint64_t bytes = 0;            // bytes taken (a socket: summed over its receivers)
+  std::uint64_t messages = 0;         // messages encoded
+  std::uint64_t dropped = 0;          // bytes not taken
+  std::uint32_t clients = 0;          // receivers now
   std::uint32_t clients_dropped = 0;  // slow TCP clients closed
 };
 inline constexpr std::size_t kLiveOutputs = 8;  // = kMaxOutputs (encoder.hpp)
@@ -94,7 +94,7 @@ struct LiveFrame {
   std::uint32_t drdy_missed_driver = 0;
   std::uint32_t resets = 0;
   std::uint32_t mag_overflows = 0;
-  std::uint32_t n_outputs = 0;        // per_output[0 .. n_outputs) in the order of --output / [[output]]
+  std::uint32_t n_outputs = 0;  // per_output[0 .. n_outputs) in the order of --output / [[output]]
   std::array<LiveOutput, kLiveOutputs> per_output{};
 };
 
