@@ -714,7 +714,7 @@ std::string parse_output(const std::string& text, OutputSpec& out) {
     if (!parse_double(rate, hz)) return head + "rate '" + shown(rate) + "' is not a number of Hz";
     if (std::string e = check_range(hz, ranges::kOutputRateHz); !e.empty()) return head + "rate: " + e;
     o.rate_hz = hz;
-    protos = protos.substr(0, slash);
+    protos.resize(slash);
   }
   Protocols p;
   if (std::string e = parse_protocols(protos, p); !e.empty()) return head + e;
