@@ -129,10 +129,14 @@ else()
 endif()
 
 # ---- project targets ----------------------------------------------------------------------
+# Installed files without a COMPONENT belong to the program's package (ahrs); lib/ names its own.
+set(CMAKE_INSTALL_DEFAULT_COMPONENT_NAME ahrs)
 add_subdirectory(core)      # ahrs_core      : Eigen only
 add_subdirectory(hal)       # ahrs_hal       : interfaces; ahrs_hal_linux: Linux backends
 add_subdirectory(drivers)   # ahrs_drivers   : hal interfaces only
 add_subdirectory(firmware)  # ahrs_firmware + the program `ahrs`
+add_subdirectory(lib)       # libahrs-core (shared, static, C API) + the Python module ahrsfw
+include(${CMAKE_SOURCE_DIR}/firmware/packaging/packaging.cmake OPTIONAL)  # ahrs, libahrs-core*, python3-ahrsfw
 
 if(AHRS_BUILD_TESTS)
   enable_testing()

@@ -39,4 +39,5 @@ add_executable(ahrs src/main.cpp)
 target_link_libraries(ahrs PRIVATE ahrs_firmware ahrs_warnings)
 install(TARGETS ahrs RUNTIME DESTINATION bin)
 
-include(${CMAKE_CURRENT_LIST_DIR}/packaging/packaging.cmake OPTIONAL)
+# The Debian packages (firmware/packaging/packaging.cmake) are set up by the top-level
+# CMakeLists.txt after lib/, whose library and Python packages they include.
