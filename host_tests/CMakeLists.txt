@@ -72,4 +72,5 @@ add_subdirectory(drivers)
 add_subdirectory(tools)
 add_subdirectory(firmware)
 add_subdirectory(packaging)
+add_subdirectory(lib)         # libahrs-core: C vs C++ API, the Python module vs `ahrs replay`
 add_subdirectory(fuzz)        # fuzz targets (-DAHRS_FUZZ=ON, clang) and their corpus replay

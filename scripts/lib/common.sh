@@ -12,7 +12,8 @@ die() { say "error: $*"; exit 1; }
 # Debian packages for the host build and its tests.
 AHRS_HOST_PKGS=(cmake g++ make pkg-config file libeigen3-dev googletest libgtest-dev libgmock-dev
   libbenchmark-dev zlib1g-dev libgpiod-dev libcli11-dev libtomlplusplus-dev
-  python3 python3-numpy python3-matplotlib valgrind socat gpsd gpsd-clients clang-format clang-tidy cppcheck dpkg-dev systemd fakeroot
+  python3 python3-numpy python3-matplotlib python3-dev python3-pybind11  # + the module ahrsfw (lib/python)
+  valgrind socat gpsd gpsd-clients clang-format clang-tidy cppcheck dpkg-dev systemd fakeroot
   clang libclang-rt-14-dev  # clang + libFuzzer (scripts/fuzz)
   libcpp-httplib-dev libjs-three chromium)  # the live view (--web): server, 3-D page, browser test
 # Cross builds and target tests under qemu-user.
@@ -106,4 +107,15 @@ ensure_host_program() {
   cmake --build "$AHRS_BUILD" --target ahrs -j "$AHRS_JOBS" >"$AHRS_BUILD.build.log" 2>&1 \
     || { tail -n 60 "$AHRS_BUILD.build.log" >&2; die "building ahrs failed (full log: $AHRS_BUILD.build.log)"; }
   printf '%s\n' "$AHRS_BUILD/firmware/ahrs"
+}
+
+# ensure_host_python_module: the host build of the Python module ahrsfw, built if needed. Prints
+# the folder to put on PYTHONPATH.
+ensure_host_python_module() {
+  ensure_host_deps
+  mkdir -p "$AHRS_BUILD"
+  configure_build "$AHRS_BUILD"
+  cmake --build "$AHRS_BUILD" --target ahrsfw -j "$AHRS_JOBS" >"$AHRS_BUILD.build.log" 2>&1 \
+    || { tail -n 60 "$AHRS_BUILD.build.log" >&2; die "building the Python module ahrsfw failed (full log: $AHRS_BUILD.build.log)"; }
+  printf '%s\n' "$AHRS_BUILD/lib/python"
 }

@@ -1,0 +1,11 @@
+# libahrs-core (lib/): the C API against the C++ API, and the Python module against `ahrs replay`.
+ahrs_add_test(lib_api_test SOURCES lib_api_test.cpp LIBS ahrs-core-shared LABELS lib)
+target_compile_definitions(lib_api_test PRIVATE AHRS_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+if(AHRS_HAVE_PYTHON)
+  # The Python module: batch = `ahrs replay --out` (1e-6 on every row), update() loop = batch.
+  add_test(NAME lib.python_module
+    COMMAND ${AHRS_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_ahrsfw.py $<TARGET_FILE:ahrs>)
+  set_tests_properties(lib.python_module PROPERTIES LABELS lib
+    ENVIRONMENT "PYTHONPATH=${AHRS_PYTHON_MODULE_DIR};${AHRS_TEST_ENV}" TIMEOUT 300)
+endif()
