@@ -454,6 +454,150 @@ for arch in arm64 armhf; do
   check_v "$arch: packaged binary + packaged /etc/ahrs/ahrs.toml run the simulated chip for 1 s (same line count as the host)" packaged_config_runs
 done
 
+# ---- libahrs-core1, libahrs-core-dev, python3-ahrsfw (issue #22) ---------------------------------
+triplet() { case $1 in amd64) echo x86_64-linux-gnu ;; arm64) echo aarch64-linux-gnu ;; armhf) echo arm-linux-gnueabihf ;; esac; }
+LIBSRC=$REPO/host_tests/packaging/lib_consumer
+lib_files() {  # ARCH: the library packages hold exactly these files
+  local arch=$1 t
+  t=$(triplet "$arch")
+  dpkg-deb -c "$DIST/libahrs-core1_${version}_$arch.deb" | awk '$1 !~ /^[dl]/ {print $6}' | sort >"$WORK/lib1.files"
+  printf '%s\n' "./usr/lib/$t/libahrs-core.so.1.0.0" | diff -u - "$WORK/lib1.files" || return 1
+  dpkg-deb -c "$DIST/libahrs-core-dev_${version}_$arch.deb" | awk '$1 !~ /^d/ {print $6}' | sort >"$WORK/dev.files"
+  printf '%s\n' ./usr/include/ahrs/ahrs_core.hpp ./usr/include/ahrs/core/estimator.hpp ./usr/include/ahrs_core.h \
+    "./usr/lib/$t/cmake/ahrs-core/ahrs-core-targets-release.cmake" "./usr/lib/$t/cmake/ahrs-core/ahrs-core-targets.cmake" \
+    "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfig.cmake" "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfigVersion.cmake" \
+    "./usr/lib/$t/libahrs-core.a" "./usr/lib/$t/libahrs-core.so" "./usr/lib/$t/pkgconfig/ahrs-core.pc" | sort | diff -u - "$WORK/dev.files"
+}
+lib_soname() {  # ARCH ROOT: SONAME libahrs-core.so.1, the right machine, shlibs file, only the API exported
+  local arch=$1 root=$2 so m
+  so=$root/usr/lib/$(triplet "$arch")/libahrs-core.so.1.0.0
+  readelf -d "$so" | grep -q 'SONAME.*\[libahrs-core.so.1\]' || { say "SONAME: $(readelf -d "$so" | grep SONAME)"; return 1; }
+  m=$(readelf -h "$so" | sed -n 's/^ *Machine: *//p')
+  [ "$m" = "$(elf_machine "$arch")" ] || { say "libahrs-core.so is for '$m'"; return 1; }
+  mkdir -p "$WORK/$arch/lib1ctrl" && dpkg-deb -e "$DIST/libahrs-core1_${version}_$arch.deb" "$WORK/$arch/lib1ctrl"
+  grep -qx "libahrs-core 1 libahrs-core1 (>= $version)" "$WORK/$arch/lib1ctrl/shlibs" || { say "shlibs: $(cat "$WORK/$arch/lib1ctrl/shlibs")"; return 1; }
+  # exported: the C API, ahrs::lib and the standard library's template instances (vague linkage);
+  # nothing of ahrs::core, ahrs::firmware or toml++
+  local bad syms
+  syms=$(nm -D --defined-only "$so" | awk '{print $3}')
+  bad=$(echo "$syms" | grep -E '4ahrs4core|4ahrs8firmware|toml' | head -n 5)
+  [ -z "$bad" ] || { say "exported beyond the API: $bad"; return 1; }
+  echo "$syms" | grep -qx 'ahrs_core_create' || { say "ahrs_core_create not exported"; return 1; }
+  echo "exported: $(echo "$syms" | grep -c '^ahrs_core_') C functions, $(echo "$syms" | grep -c '4ahrs3lib') ahrs::lib symbols"
+}
+lib_depends() {  # ARCH: Depends of each library package covers its ELF files' NEEDED libraries
+  local arch=$1 p f lib pkg names deps
+  for p in libahrs-core1 python3-ahrsfw; do
+    f=$DIST/${p}_${version}_$arch.deb
+    [ -f "$f" ] || continue
+    deps=$(dpkg-deb -f "$f" Depends); echo "$p Depends: $deps"
+    names=" $(echo "$deps" | tr ',' '\n' | sed 's/^ *//; s/[ (].*//' | tr '\n' ' ') "
+    mkdir -p "$WORK/$arch/$p" && dpkg-deb -x "$f" "$WORK/$arch/$p"
+    for so in $(find "$WORK/$arch/$p" -name '*.so*' -type f); do
+      for lib in $(readelf -d "$so" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p'); do
+        case $lib in libpython*) say "$p links $lib (an extension module must not)"; return 1 ;; esac
+        pkg=$(lib_package "$lib")
+        [ -n "$pkg" ] || { say "$p: NEEDED $lib: no known Debian package"; return 1; }
+        case $names in *" $pkg "*) ;; *) say "$p: NEEDED $lib but Depends lacks $pkg"; return 1 ;; esac
+      done
+    done
+  done
+  [ "$(dpkg-deb -f "$DIST/libahrs-core-dev_${version}_$arch.deb" Depends)" = "libahrs-core1 (= $version), zlib1g-dev" ] \
+    || { say "libahrs-core-dev Depends: $(dpkg-deb -f "$DIST/libahrs-core-dev_${version}_$arch.deb" Depends)"; return 1; }
+  if [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ]; then
+    case " $(dpkg-deb -f "$DIST/python3-ahrsfw_${version}_$arch.deb" Depends) " in
+      *"python3 (>= 3.11), python3 (<< 3.12), python3-numpy"*) ;; *) say "python3-ahrsfw lacks the python3 ABI bounds or numpy"; return 1 ;; esac
+  fi
+}
+# A bare root whose dpkg database has only the base packages the library packages may depend on
+# (at this host's versions): dpkg itself then checks every Depends (no --force-depends).
+bare_root_deps() {  # ARCH
+  local arch=$1 R=$WORK/libroot-$1 p v pkgs=(libc6 libgcc-s1 libstdc++6 zlib1g zlib1g-dev python3 python3-numpy)
+  rm -rf "$R"; mkdir -p "$R/var/lib/dpkg/info" "$R/var/lib/dpkg/updates" "$R/var/lib/dpkg/triggers"
+  touch "$R/var/lib/dpkg/available"
+  dpkg --root="$R" --add-architecture "$arch" 2>/dev/null || true
+  for p in "${pkgs[@]}"; do
+    v=$(dpkg-query -W -f='${Version}' "$p" 2>/dev/null | head -n 1) || true
+    [ -n "$v" ] || { say "host has no $p to stand for it"; return 1; }
+    local a=$arch
+    printf 'Package: %s\nStatus: install ok installed\nPriority: optional\nMaintainer: x\nArchitecture: %s\nMulti-Arch: same\nVersion: %s\nDescription: stand-in\n\n' \
+      "$p" "$a" "$v" >>"$R/var/lib/dpkg/status"
+  done
+  local D=(dpkg --root="$R" --force-not-root --force-script-chrootless --force-architecture)
+  if "${D[@]}" -i "$DIST/libahrs-core-dev_${version}_$arch.deb" </dev/null >"$WORK/dev-alone.log" 2>&1; then
+    say "libahrs-core-dev installed without libahrs-core1"; return 1
+  fi
+  grep -q 'depends on libahrs-core1' "$WORK/dev-alone.log" || { say "unexpected failure: $(tail -n 3 "$WORK/dev-alone.log")"; return 1; }
+  echo "libahrs-core-dev alone: refused (depends on libahrs-core1)"
+  "${D[@]}" --configure -a </dev/null >/dev/null 2>&1; "${D[@]}" -r libahrs-core-dev </dev/null >/dev/null 2>&1
+  local debs=("$DIST/libahrs-core1_${version}_$arch.deb" "$DIST/libahrs-core-dev_${version}_$arch.deb")
+  [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ] && debs+=("$DIST/python3-ahrsfw_${version}_$arch.deb")
+  "${D[@]}" -i "${debs[@]}" </dev/null >"$WORK/lib-install.log" 2>&1 || { cat "$WORK/lib-install.log"; return 1; }
+  for p in libahrs-core1 libahrs-core-dev; do
+    [ "$(dpkg-query --admindir="$R/var/lib/dpkg" -W -f='${Status}' "$p")" = "install ok installed" ] || { say "$p not installed"; return 1; }
+  done
+  echo "installed with only ${pkgs[*]} present: $(for d in "${debs[@]}"; do basename "$d"; done | tr '\n' ' ')"
+}
+consumer_builds() {  # ARCH: the out-of-tree CMake project and a pkg-config-built C program, run
+  local arch=$1 R=$WORK/libroot-$1 B=$WORK/consumer-$1 t tc="" emu=() want
+  t=$(triplet "$arch")
+  case $arch in
+    arm64) tc=$REPO/toolchain/aarch64-linux-gnu.cmake; emu=(qemu-aarch64 -L /usr/aarch64-linux-gnu) ;;
+    armhf) tc=$REPO/toolchain/arm-linux-gnueabihf.cmake; emu=(qemu-arm -L /usr/arm-linux-gnueabihf) ;;
+  esac
+  cmake -S "$LIBSRC" -B "$B" -DCMAKE_PREFIX_PATH="$R/usr" -DCMAKE_FIND_ROOT_PATH="$R" ${tc:+-DCMAKE_TOOLCHAIN_FILE=$tc} \
+    >"$B.log" 2>&1 && cmake --build "$B" >>"$B.log" 2>&1 || { tail -n 20 "$B.log"; return 1; }
+  local cc=gcc; [ -z "$tc" ] || cc=$t-gcc
+  # shellcheck disable=SC2046
+  $cc -std=c11 -Wall -Wextra -Werror -o "$B/pc_c" "$LIBSRC/consumer.c" \
+    $(PKG_CONFIG_SYSROOT_DIR="$R" PKG_CONFIG_PATH="$R/usr/lib/$t/pkgconfig" pkg-config --cflags --libs ahrs-core) \
+    || { say "the C program does not build with pkg-config's flags"; return 1; }
+  want="robust q=1.000000,0.000000,0.000000,0.000000 flags=64 valid=1"
+  for x in consumer_cpp consumer_cpp_static consumer_c pc_c; do
+    local got
+    got=$(LD_LIBRARY_PATH="$R/usr/lib/$t" "${emu[@]}" "$B/$x") || { say "$x failed"; return 1; }
+    [ "$got" = "$want" ] || { say "$x: '$got', expected '$want'"; return 1; }
+  done
+  readelf -d "$B/consumer_c" | grep -q 'NEEDED.*libahrs-core.so.1' || { say "consumer_c does not link libahrs-core.so.1"; return 1; }
+  echo "consumer_cpp (ahrs::ahrs-core), consumer_cpp_static (ahrs::ahrs-core-static), consumer_c, pkg-config C: $want"
+}
+python_from_package() {  # the packaged module (amd64): ahrsfw.run over a BROAD file = the host build's ahrs replay
+  local R=$WORK/libroot-amd64
+  [ $replay_ready = 1 ] || { say "no host replay to compare with"; return 1; }
+  PYTHONPATH="$R/usr/lib/python3/dist-packages" /usr/bin/python3 - "$broad_file" "$WORK/host.csv" <<'PY'
+import sys, numpy as np, ahrsfw
+assert "/usr/lib/python3/dist-packages/" in ahrsfw.__file__, ahrsfw.__file__  # the package's, not the build's
+rec = ahrsfw.read_replay(sys.argv[1])
+res = ahrsfw.run(ahrsfw.default_estimator, rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state, mag_hold=rec.mag_hold)
+lines = [l for l in open(sys.argv[2]) if not l.startswith("#")]
+hdr = lines[0].strip().split(",")
+d = np.array([[float(x) for x in l.split(",")] for l in lines[1:]])
+diff = np.abs(d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]] - res.quat).max()
+print(f"{ahrsfw.__file__}: {len(rec)} rows, max |dq| {diff:.2g}")
+sys.exit(0 if diff <= 1e-6 and len(d) == len(rec) else 1)
+PY
+}
+for arch in $ARCHS; do
+  if [ ! -f "$DIST/libahrs-core1_${version}_$arch.deb" ] || [ ! -f "$DIST/libahrs-core-dev_${version}_$arch.deb" ]; then
+    bad "$arch: libahrs-core1_${version}_$arch.deb and libahrs-core-dev_${version}_$arch.deb in $DIST"
+    continue
+  fi
+  ok "$arch: packages libahrs-core1, libahrs-core-dev$([ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ] && echo ", python3-ahrsfw")"
+  check "$arch: libahrs-core1 / libahrs-core-dev files (dpkg-deb -c)" lib_files "$arch"
+  mkdir -p "$WORK/$arch/libroot" && dpkg-deb -x "$DIST/libahrs-core1_${version}_$arch.deb" "$WORK/$arch/libroot"
+  check_v "$arch: libahrs-core.so.1: SONAME, $(elf_machine "$arch"), shlibs file, only the API exported" lib_soname "$arch" "$WORK/$arch/libroot"
+  check_v "$arch: library packages' Depends cover their NEEDED libraries; -dev = libahrs-core1 (= $version)" lib_depends "$arch"
+  check_v "$arch: bare-root install: -dev alone refused; lib + dev (+ python3) install with only their Depends present" bare_root_deps "$arch"
+  check_v "$arch: out-of-tree CMake project (find_package(ahrs-core)) and a pkg-config C program build against the packages and run${arch/amd64/}" consumer_builds "$arch"
+done
+case " $ARCHS " in *" amd64 "*)
+  if [ -f "$DIST/python3-ahrsfw_${version}_amd64.deb" ]; then
+    check_v "amd64: the packaged python3-ahrsfw: ahrsfw.run over $(basename "${broad_file:-BROAD}") = host ahrs replay (1e-6)" python_from_package
+  else
+    bad "amd64: python3-ahrsfw_${version}_amd64.deb in $DIST"
+  fi ;;
+esac
+
 # ---- scripts/deploy ----------------------------------------------------------------------------------
 SHIMS=$WORK/shims
 mkdir -p "$SHIMS"

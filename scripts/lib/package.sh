@@ -52,8 +52,11 @@ package_build() {
   else
     configure_build "$dir" -DCMAKE_TOOLCHAIN_FILE="$tc"
   fi
-  say "building ahrs for $arch in $dir"
-  cmake --build "$dir" --target ahrs -j "$AHRS_JOBS" >"$dir.package-build.log" 2>&1 \
+  # the program, libahrs-core (shared + static) and, in the host build, the Python module ahrsfw
+  local targets=(ahrs ahrs-core-shared ahrs-core-static)
+  [ -n "$tc" ] || targets+=(ahrsfw)
+  say "building ${targets[*]} for $arch in $dir"
+  cmake --build "$dir" --target "${targets[@]}" -j "$AHRS_JOBS" >"$dir.package-build.log" 2>&1 \
     || { tail -n 60 "$dir.package-build.log" >&2; die "building ahrs for $arch failed (log: $dir.package-build.log)"; }
   [ -f "$dir/CPackConfig.cmake" ] || die "$dir/CPackConfig.cmake missing (firmware/packaging/packaging.cmake not included?)"
   rm -rf "$dir/packages"
@@ -65,9 +68,19 @@ package_build() {
   local got
   got=$(dpkg-deb -f "$deb" Architecture)
   [ "$got" = "$arch" ] || die "$deb has Architecture '$got', expected '$arch'"
-  rm -f "$AHRS_DIST"/ahrs_*_"$arch".deb
+  rm -f "$AHRS_DIST"/ahrs_*_"$arch".deb "$AHRS_DIST"/libahrs-core*_"$arch".deb "$AHRS_DIST"/python3-ahrsfw_*_"$arch".deb
   cp "$deb" "$AHRS_DIST/"
   say "package: $AHRS_DIST/$(basename "$deb")"
+  # the library packages beside it (libahrs-core1, libahrs-core-dev, python3-ahrsfw on the host)
+  local lib want=(libahrs-core1 libahrs-core-dev)
+  [ -n "$tc" ] || want+=(python3-ahrsfw)
+  for lib in "${want[@]}"; do
+    local f
+    f=$(find "$dir/packages" -maxdepth 1 -name "${lib}_*_$arch.deb" | head -n 1)
+    [ -n "$f" ] || die "cpack made no ${lib}_*_$arch.deb in $dir/packages (log: $dir.cpack.log)"
+    cp "$f" "$AHRS_DIST/"
+    say "package: $AHRS_DIST/$(basename "$f")"
+  done
   printf '%s\n' "$AHRS_DIST/$(basename "$deb")"
 }
 
