@@ -18,19 +18,23 @@ list(APPEND AHRS_LIB_SOURCES ${AHRS_CORE_SOURCES}
   ${CMAKE_SOURCE_DIR}/firmware/io/text_escape.cpp
   ${CMAKE_SOURCE_DIR}/firmware/io/shown.cpp
   ${CMAKE_SOURCE_DIR}/firmware/io/replay_csv.cpp
-  ${CMAKE_BINARY_DIR}/firmware/generated/default_params.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/library.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/c_api.cpp)
+  ${CMAKE_BINARY_DIR}/firmware/generated/default_params.cpp)
 
-add_library(ahrs_lib_objects OBJECT ${AHRS_LIB_SOURCES})
-set_target_properties(ahrs_lib_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
-  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
-target_include_directories(ahrs_lib_objects PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/core/include>
-  PRIVATE ${CMAKE_SOURCE_DIR}/firmware/include)
-target_link_libraries(ahrs_lib_objects PRIVATE Eigen3::Eigen ahrs_tomlpp ZLIB::ZLIB ahrs_warnings)
-target_compile_definitions(ahrs_lib_objects PRIVATE EIGEN_NO_AUTOMATIC_RESIZING AHRS_VERSION="${PROJECT_VERSION}")
+# Two object sets, both position-independent with only the API visible: the sources of core/ and
+# firmware/io again (left out of compile_commands.json: the lint tests analyse them once, as the
+# program's; two entries for one file make cppcheck --project find no file at all), and the API.
+foreach(part reused api)
+  add_library(ahrs_lib_${part} OBJECT)
+  set_target_properties(ahrs_lib_${part} PROPERTIES POSITION_INDEPENDENT_CODE ON
+    CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+  target_include_directories(ahrs_lib_${part} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include
+    ${CMAKE_SOURCE_DIR}/core/include ${CMAKE_SOURCE_DIR}/firmware/include)
+  target_link_libraries(ahrs_lib_${part} PRIVATE Eigen3::Eigen ahrs_tomlpp ZLIB::ZLIB ahrs_warnings)
+  target_compile_definitions(ahrs_lib_${part} PRIVATE EIGEN_NO_AUTOMATIC_RESIZING AHRS_VERSION="${PROJECT_VERSION}")
+endforeach()
+target_sources(ahrs_lib_reused PRIVATE ${AHRS_LIB_SOURCES})
+set_target_properties(ahrs_lib_reused PROPERTIES EXPORT_COMPILE_COMMANDS OFF)
+target_sources(ahrs_lib_api PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src/library.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/c_api.cpp)
 
 # The usual multiarch layout (/usr/lib/<triplet>) for the packages.
 if(CMAKE_LIBRARY_ARCHITECTURE)
@@ -41,7 +45,7 @@ endif()
 
 foreach(kind shared static)
   string(TOUPPER ${kind} KIND)
-  add_library(ahrs-core-${kind} ${KIND} $<TARGET_OBJECTS:ahrs_lib_objects>)
+  add_library(ahrs-core-${kind} ${KIND} $<TARGET_OBJECTS:ahrs_lib_reused> $<TARGET_OBJECTS:ahrs_lib_api>)
   set_target_properties(ahrs-core-${kind} PROPERTIES OUTPUT_NAME ahrs-core EXPORT_NAME ahrs-core-${kind})
   target_include_directories(ahrs-core-${kind} INTERFACE
     $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -81,7 +85,8 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ahrs-core.pc DESTINATION ${AHRS_LIBDIR
 set(AHRS_PYTHON "AUTO" CACHE STRING "Python module ahrsfw (pybind11): AUTO, ON or OFF")
 set_property(CACHE AHRS_PYTHON PROPERTY STRINGS AUTO ON OFF)
 set(AHRS_HAVE_PYTHON OFF)
-if(NOT AHRS_PYTHON STREQUAL "OFF" AND NOT CMAKE_CROSSCOMPILING)
+# Not in the sanitizer build: python3 would need libasan preloaded to import an ASan module.
+if(NOT AHRS_PYTHON STREQUAL "OFF" AND NOT CMAKE_CROSSCOMPILING AND NOT AHRS_SANITIZE)
   if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
     set(Python_EXECUTABLE /usr/bin/python3)
   endif()
@@ -96,7 +101,7 @@ if(NOT AHRS_PYTHON STREQUAL "OFF" AND NOT CMAKE_CROSSCOMPILING)
 endif()
 if(AHRS_PYTHON STREQUAL "ON" AND NOT AHRS_HAVE_PYTHON)
   message(FATAL_ERROR "AHRS_PYTHON=ON but python3-dev, python3-numpy or python3-pybind11 is missing "
-                      "(or this is a cross build: the module is built for the host only)")
+                      "(or this is a cross or sanitizer build: the module is built for the host build only)")
 endif()
 message(STATUS "ahrs: Python module ahrsfw: ${AHRS_HAVE_PYTHON}")
 if(AHRS_HAVE_PYTHON)

@@ -35,7 +35,8 @@ void compare_c_and_cpp(const char* name, bool with_mag) {
   for (int i = 0; i < 4000; ++i) {
     const Synth s = synth(i);
     ASSERT_EQ(cpp.update(0.005f, s.gyr, s.acc, with_mag ? &s.mag : nullptr), ahrs::lib::Status::Ok);
-    ASSERT_EQ(ahrs_core_update(c, 0.005f, s.gyr.data(), s.acc.data(), with_mag ? s.mag.data() : nullptr), AHRS_CORE_OK);
+    ASSERT_EQ(ahrs_core_update(c, 0.005f, s.gyr.data(), s.acc.data(), with_mag ? s.mag.data() : nullptr),
+              AHRS_CORE_OK);
     float q[4];
     ahrs_core_quaternion(c, q);
     ahrs_core_output o;

@@ -25,7 +25,7 @@ if(NOT CMAKE_CROSSCOMPILING)
   endif()
 endif()
 
-# Static analysis of core/ drivers/ hal/ firmware/ over this build's compile_commands.json, label
+# Static analysis of core/ drivers/ hal/ firmware/ lib/ over this build's compile_commands.json, label
 # lint: clang-tidy with the checks of /.clang-tidy (run-clang-tidy, every finding an error) and
 # cppcheck --enable=warning,performance,portability (suppressions: /.ci/cppcheck-suppressions.txt,
 # each with its reason). A missing tool: the test is skipped (exit 77).
@@ -33,7 +33,7 @@ if(NOT CMAKE_CROSSCOMPILING)
   find_program(AHRS_BASH bash)
   find_program(AHRS_RUN_CLANG_TIDY NAMES run-clang-tidy run-clang-tidy-14)
   find_program(AHRS_CPPCHECK cppcheck)
-  set(_ahrs_lint_dirs "^${CMAKE_SOURCE_DIR}/(core|drivers|hal|firmware)/")
+  set(_ahrs_lint_dirs "^${CMAKE_SOURCE_DIR}/(core|drivers|hal|firmware|lib)/")
   if(AHRS_RUN_CLANG_TIDY)
     add_test(NAME lint.clang_tidy
       COMMAND ${AHRS_RUN_CLANG_TIDY} -p ${CMAKE_BINARY_DIR} -j 2 -quiet -extra-arg=-w
@@ -47,7 +47,8 @@ if(NOT CMAKE_CROSSCOMPILING)
               --enable=warning,performance,portability --std=c++20 --error-exitcode=1
               --suppressions-list=${CMAKE_SOURCE_DIR}/.ci/cppcheck-suppressions.txt
               --file-filter=${CMAKE_SOURCE_DIR}/core/* --file-filter=${CMAKE_SOURCE_DIR}/drivers/*
-              --file-filter=${CMAKE_SOURCE_DIR}/hal/* --file-filter=${CMAKE_SOURCE_DIR}/firmware/*)
+              --file-filter=${CMAKE_SOURCE_DIR}/hal/* --file-filter=${CMAKE_SOURCE_DIR}/firmware/*
+              --file-filter=${CMAKE_SOURCE_DIR}/lib/*)
   elseif(AHRS_BASH)
     add_test(NAME lint.cppcheck COMMAND ${AHRS_BASH} -c "echo 'SKIP: cppcheck is not installed (Debian package cppcheck)'; exit 77")
   endif()

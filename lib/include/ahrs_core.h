@@ -19,8 +19,8 @@
 #ifndef AHRS_CORE_H
 #define AHRS_CORE_H
 
-#include <stddef.h>
-#include <stdint.h>
+#include <stddef.h> /* NOLINT(modernize-deprecated-headers): a C header */
+#include <stdint.h> /* NOLINT(modernize-deprecated-headers): a C header */
 
 #ifdef __cplusplus
 extern "C" {
@@ -73,16 +73,16 @@ typedef struct ahrs_core_output {
   int heading_valid;       /* 1: and its heading too */
 } ahrs_core_output;
 
-AHRS_CORE_API_C const char* ahrs_core_version(void);   /* "0.1.0" */
-AHRS_CORE_API_C size_t ahrs_core_state_bytes(void);   /* the bytes the state needs */
+AHRS_CORE_API_C const char* ahrs_core_version(void);         /* "0.1.0" */
+AHRS_CORE_API_C size_t ahrs_core_state_bytes(void);          /* the bytes the state needs */
 AHRS_CORE_API_C const char* ahrs_core_estimator_names(void); /* "ekf|ekf+comp|robust" */
 
 /* Creates the estimator `name` ("robust", "ekf", "ekf+comp"; NULL or "" = the params file's, else
  * "robust") in buf with the built-in parameters, or with params_path (a params TOML as written by
  * `ahrs tune`, read on top of them) when not NULL. Returns the handle (== buf), or NULL with the
  * reason in err (err may be NULL; the message is cut to err_bytes - 1). */
-AHRS_CORE_API_C ahrs_core* ahrs_core_create(void* buf, size_t buf_bytes, const char* name, const char* params_path,
-                                            char* err, size_t err_bytes);
+AHRS_CORE_API_C ahrs_core* ahrs_core_create(void* buf, size_t buf_bytes, const char* name,
+                                            const char* params_path, char* err, size_t err_bytes);
 /* Reads a calibration file (written by `ahrs calibrate`) and applies it in front of the
  * estimator (resets the state). 0 on success, else -1 with err set. */
 AHRS_CORE_API_C int ahrs_core_load_calibration(ahrs_core* e, const char* path, char* err, size_t err_bytes);
@@ -96,11 +96,11 @@ AHRS_CORE_API_C void ahrs_core_destroy(ahrs_core* e);
 AHRS_CORE_API_C void ahrs_core_reset(ahrs_core* e);
 
 /* One sample dt_s after the previous one (ignored on the first); mag_uT NULL: 6-axis. */
-AHRS_CORE_API_C int ahrs_core_update(ahrs_core* e, float dt_s, const float gyr_rads[3], const float acc_ms2[3],
-                                     const float* mag_uT);
+AHRS_CORE_API_C int ahrs_core_update(ahrs_core* e, float dt_s, const float gyr_rads[3],
+                                     const float acc_ms2[3], const float* mag_uT);
 /* One sample at t_s (dt from the timestamps in whole nanoseconds); mag_state AHRS_CORE_MAG_*. */
-AHRS_CORE_API_C int ahrs_core_update_at(ahrs_core* e, double t_s, const float gyr_rads[3], const float acc_ms2[3],
-                                        const float* mag_uT, int mag_state);
+AHRS_CORE_API_C int ahrs_core_update_at(ahrs_core* e, double t_s, const float gyr_rads[3],
+                                        const float acc_ms2[3], const float* mag_uT, int mag_state);
 
 AHRS_CORE_API_C void ahrs_core_quaternion(const ahrs_core* e, float q[4]);
 AHRS_CORE_API_C void ahrs_core_euler_deg(const ahrs_core* e, float rpy_deg[3]);

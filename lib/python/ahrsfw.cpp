@@ -19,7 +19,8 @@ using F32 = py::array_t<float, py::array::c_style | py::array::forcecast>;
 using F64 = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using U8 = py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast>;
 
-std::unique_ptr<ahrs::lib::Estimator> make_estimator(const std::string& name, const std::optional<std::string>& params) {
+std::unique_ptr<ahrs::lib::Estimator> make_estimator(const std::string& name,
+                                                     const std::optional<std::string>& params) {
   auto e = std::make_unique<ahrs::lib::Estimator>();
   std::string error;
   const bool ok = params ? e->configure(name, *params, error) : e->configure(name, error);
@@ -31,21 +32,22 @@ std::unique_ptr<ahrs::lib::Estimator> make_estimator(const std::string& name, co
 Vec3f vec3(const py::handle& h, const char* what) {
   Vec3f v{};
   if (PyTuple_Check(h.ptr()) && PyTuple_GET_SIZE(h.ptr()) == 3) {
-    for (Py_ssize_t i = 0; i < 3; ++i) v[static_cast<std::size_t>(i)] = static_cast<float>(PyFloat_AsDouble(PyTuple_GET_ITEM(h.ptr(), i)));
+    for (Py_ssize_t i = 0; i < 3; ++i)
+      v[static_cast<std::size_t>(i)] = static_cast<float>(PyFloat_AsDouble(PyTuple_GET_ITEM(h.ptr(), i)));
   } else if (PyList_Check(h.ptr()) && PyList_GET_SIZE(h.ptr()) == 3) {
-    for (Py_ssize_t i = 0; i < 3; ++i) v[static_cast<std::size_t>(i)] = static_cast<float>(PyFloat_AsDouble(PyList_GET_ITEM(h.ptr(), i)));
+    for (Py_ssize_t i = 0; i < 3; ++i)
+      v[static_cast<std::size_t>(i)] = static_cast<float>(PyFloat_AsDouble(PyList_GET_ITEM(h.ptr(), i)));
   } else {
     const F32 a = py::cast<F32>(h);
-    if (a.size() != 3) throw py::value_error(std::string(what) + ": expected 3 values, found " + std::to_string(a.size()));
+    if (a.size() != 3)
+      throw py::value_error(std::string(what) + ": expected 3 values, found " + std::to_string(a.size()));
     for (std::size_t i = 0; i < 3; ++i) v[i] = a.data()[i];
   }
   if (PyErr_Occurred() != nullptr) throw py::error_already_set();
   return v;
 }
 
-py::tuple quat_tuple(const ahrs::lib::Quatf& q) {
-  return py::make_tuple(q[0], q[1], q[2], q[3]);
-}
+py::tuple quat_tuple(const ahrs::lib::Quatf& q) { return py::make_tuple(q[0], q[1], q[2], q[3]); }
 
 class PyEstimator {
  public:
@@ -53,7 +55,8 @@ class PyEstimator {
               const std::optional<std::string>& calibration)
       : est_(make_estimator(name, params)), name_(name), dt_(static_cast<float>(1.0 / rate_hz)) {
     if (!(rate_hz > 0.0) || !std::isfinite(rate_hz))
-      throw py::value_error("rate_hz: expected a positive finite sample rate [Hz], found " + std::to_string(rate_hz));
+      throw py::value_error("rate_hz: expected a positive finite sample rate [Hz], found " +
+                            std::to_string(rate_hz));
     if (calibration) {
       ahrs::lib::Conditioning c = est_->conditioning();
       std::string error;
@@ -76,7 +79,8 @@ class PyEstimator {
       const float dt = dt_s.is_none() ? dt_ : py::cast<float>(dt_s);
       st = est_->update(dt, g, a, has_mag ? &m : nullptr);
     }
-    if (st == ahrs::lib::Status::Duplicate) throw py::value_error("t_s: within 1 ns of the previous sample's");
+    if (st == ahrs::lib::Status::Duplicate)
+      throw py::value_error("t_s: within 1 ns of the previous sample's");
     if (st == ahrs::lib::Status::Backwards) throw py::value_error("t_s: before the previous sample's");
     return quat_tuple(est_->quaternion());
   }
@@ -98,7 +102,8 @@ struct RunResult {
 F32 rows3(const py::object& o, const char* what, py::ssize_t n) {
   F32 a = py::cast<F32>(o);
   if (a.ndim() != 2 || a.shape(1) != 3 || (n >= 0 && a.shape(0) != n))
-    throw py::value_error(std::string(what) + ": expected an (N, 3) array" + (n >= 0 ? " with N = " + std::to_string(n) : std::string()));
+    throw py::value_error(std::string(what) + ": expected an (N, 3) array" +
+                          (n >= 0 ? " with N = " + std::to_string(n) : std::string()));
   return a;
 }
 
@@ -120,7 +125,8 @@ RunResult run(const std::string& name, const py::object& t_s, const py::object& 
   std::optional<U8> ms;
   if (!mag_state.is_none()) {
     ms = py::cast<U8>(mag_state);
-    if (ms->ndim() != 1 || ms->shape(0) != n) throw py::value_error("mag_state: expected an (N,) array of 0 (fresh), 1 (held), 2 (invalid)");
+    if (ms->ndim() != 1 || ms->shape(0) != n)
+      throw py::value_error("mag_state: expected an (N,) array of 0 (fresh), 1 (held), 2 (invalid)");
   }
   RunResult r{py::array_t<float>({n, py::ssize_t{4}}), py::array_t<float>({n, py::ssize_t{3}}),
               py::array_t<std::uint32_t>(n)};
@@ -132,7 +138,8 @@ RunResult run(const std::string& name, const py::object& t_s, const py::object& 
   bool ok = false;
   {
     py::gil_scoped_release nogil;
-    ok = ahrs::lib::run(*est, static_cast<std::size_t>(n), t.data(), g.data(), a.data(), mp, msp, q, f, e, error);
+    ok = ahrs::lib::run(*est, static_cast<std::size_t>(n), t.data(), g.data(), a.data(), mp, msp, q, f, e,
+                        error);
   }
   if (!ok) throw py::value_error(error);
   return r;
@@ -206,7 +213,8 @@ void bind_health(py::module_& m) {
       .def_readonly("flags", &ahrs::lib::Health::flags, "the raw flag bits (ahrsfw.FLAG_*)")
       .def_readonly("attitude_valid", &ahrs::lib::Health::attitude_valid,
                     "the quaternion may be used (not initialising, frozen, stalled, gyro invalid)")
-      .def_readonly("heading_valid", &ahrs::lib::Health::heading_valid, "the attitude and its heading may be used")
+      .def_readonly("heading_valid", &ahrs::lib::Health::heading_valid,
+                    "the attitude and its heading may be used")
       .def_readonly("initialising", &ahrs::lib::Health::initialising, "still in the start-up window")
       .def_readonly("rest", &ahrs::lib::Health::rest, "robust: the rest detector says the sensor is still")
       .def_readonly("acc_rejected", &ahrs::lib::Health::acc_rejected, "the accelerometer sample was not used")
@@ -218,8 +226,10 @@ void bind_health(py::module_& m) {
       .def_readonly("mag_age_s", &ahrs::lib::Health::mag_age_s,
                     "robust: time since the last accepted magnetometer update [s]")
       .def("__repr__", [](const ahrs::lib::Health& h) {
-        return "Health(flags=" + std::to_string(h.flags) + ", attitude_valid=" + (h.attitude_valid ? "True" : "False") +
-               ", heading_valid=" + (h.heading_valid ? "True" : "False") + ", rest=" + (h.rest ? "True" : "False") +
+        return "Health(flags=" + std::to_string(h.flags) +
+               ", attitude_valid=" + (h.attitude_valid ? "True" : "False") +
+               ", heading_valid=" + (h.heading_valid ? "True" : "False") +
+               ", rest=" + (h.rest ? "True" : "False") +
                ", mag_disturbed=" + (h.mag_disturbed ? "True" : "False") + ")";
       });
 }
@@ -239,11 +249,12 @@ Estimator(name="robust", rate_hz=100.0, params=None, calibration=None)
 Frames and units: sensor (= body) frame; gyro [rad/s], specific force [m/s^2], field [uT].
 The quaternion turns body vectors into ENU (x east, y north, z up), (w, x, y, z), w >= 0.
 )doc")
-      .def(py::init<const std::string&, double, const std::optional<std::string>&, const std::optional<std::string>&>(),
+      .def(py::init<const std::string&, double, const std::optional<std::string>&,
+                    const std::optional<std::string>&>(),
            py::arg("name") = "robust", py::arg("rate_hz") = 100.0, py::arg("params") = py::none(),
            py::arg("calibration") = py::none())
-      .def("update", &PyEstimator::update, py::arg("gyr"), py::arg("acc"), py::arg("mag") = py::none(), py::kw_only(),
-           py::arg("t_s") = py::none(), py::arg("dt_s") = py::none(), R"doc(
+      .def("update", &PyEstimator::update, py::arg("gyr"), py::arg("acc"), py::arg("mag") = py::none(),
+           py::kw_only(), py::arg("t_s") = py::none(), py::arg("dt_s") = py::none(), R"doc(
 update(gyr, acc, mag=None, *, t_s=None, dt_s=None) -> (w, x, y, z)
 
 One sample: gyr [rad/s], acc [m/s^2], mag [uT] (None: 6-axis, no heading), each three numbers
@@ -252,31 +263,40 @@ nanoseconds, as `ahrs replay` and ahrsfw.run do), else dt_s [s] after the previo
 1 / rate_hz. Returns the body -> ENU quaternion (w, x, y, z). Raises ValueError for a t_s equal to
 (within 1 ns) or before the previous one (the sample is not used).
 )doc")
-      .def("reset", [](PyEstimator& e) { e.get().reset(); }, "Back to the state after construction.")
+      .def(
+          "reset", [](PyEstimator& e) { e.get().reset(); }, "Back to the state after construction.")
       .def_property_readonly("name", &PyEstimator::name, "the estimator's name")
-      .def_property_readonly("quat", [](PyEstimator& e) { return quat_tuple(e.get().quaternion()); },
-                             "the last quaternion, body -> ENU, (w, x, y, z)")
-      .def_property_readonly("euler_deg", [](PyEstimator& e) { return e.get().euler_deg(); },
-                             "the last ZYX (roll, pitch, yaw) [deg] in the estimator's navigation frame (ENU: yaw "
-                             "counter-clockwise from east)")
-      .def_property_readonly("euler_comp_deg", [](PyEstimator& e) { return e.get().output().euler_comp_deg; },
-                             "ekf+comp: the compensated (roll, pitch, yaw) [deg]; others: = euler_deg")
-      .def_property_readonly("gyro_bias", [](PyEstimator& e) { return e.get().gyro_bias_rads(); },
-                             "the gyro bias subtracted from the last sample (x, y, z) [rad/s], sensor frame")
-      .def_property_readonly("flags", [](PyEstimator& e) { return e.get().flags(); },
-                             "the last step's flag bits (ahrsfw.FLAG_*)")
-      .def_property_readonly("health", [](PyEstimator& e) { return e.get().health(); },
-                             "ahrsfw.Health of the last step (rest, magnetometer, accelerometer, validity)");
+      .def_property_readonly(
+          "quat", [](PyEstimator& e) { return quat_tuple(e.get().quaternion()); },
+          "the last quaternion, body -> ENU, (w, x, y, z)")
+      .def_property_readonly(
+          "euler_deg", [](PyEstimator& e) { return e.get().euler_deg(); },
+          "the last ZYX (roll, pitch, yaw) [deg] in the estimator's navigation frame (ENU: yaw "
+          "counter-clockwise from east)")
+      .def_property_readonly(
+          "euler_comp_deg", [](PyEstimator& e) { return e.get().output().euler_comp_deg; },
+          "ekf+comp: the compensated (roll, pitch, yaw) [deg]; others: = euler_deg")
+      .def_property_readonly(
+          "gyro_bias", [](PyEstimator& e) { return e.get().gyro_bias_rads(); },
+          "the gyro bias subtracted from the last sample (x, y, z) [rad/s], sensor frame")
+      .def_property_readonly(
+          "flags", [](PyEstimator& e) { return e.get().flags(); },
+          "the last step's flag bits (ahrsfw.FLAG_*)")
+      .def_property_readonly(
+          "health", [](PyEstimator& e) { return e.get().health(); },
+          "ahrsfw.Health of the last step (rest, magnetometer, accelerometer, validity)");
 }
 
 void bind_batch(py::module_& m) {
   py::class_<RunResult>(m, "RunResult", "The result of ahrsfw.run.")
       .def_readonly("quat", &RunResult::quat, "(N, 4) float32: body -> ENU quaternions (w, x, y, z)")
       .def_readonly("flags", &RunResult::flags, "(N,) uint32: flag bits per sample (ahrsfw.FLAG_*)")
-      .def_readonly("euler_deg", &RunResult::euler_deg, "(N, 3) float32: ZYX roll, pitch, yaw [deg], navigation frame");
-  m.def("run", &run, py::arg("name"), py::arg("t_s"), py::arg("gyr"), py::arg("acc"), py::arg("mag") = py::none(),
-        py::arg("params") = py::none(), py::kw_only(), py::arg("mag_state") = py::none(), py::arg("mag_hold") = false,
-        py::arg("calibration") = py::none(), R"doc(
+      .def_readonly("euler_deg", &RunResult::euler_deg,
+                    "(N, 3) float32: ZYX roll, pitch, yaw [deg], navigation frame");
+  m.def("run", &run, py::arg("name"), py::arg("t_s"), py::arg("gyr"), py::arg("acc"),
+        py::arg("mag") = py::none(), py::arg("params") = py::none(), py::kw_only(),
+        py::arg("mag_state") = py::none(), py::arg("mag_hold") = false, py::arg("calibration") = py::none(),
+        R"doc(
 run(name, t_s, gyr, acc, mag=None, params=None, *, mag_state=None, mag_hold=False, calibration=None) -> RunResult
 
 The estimator `name` ("robust", "ekf", "ekf+comp") over a whole recording, the loop in C++ with the
@@ -293,15 +313,18 @@ void bind_recording(py::module_& m) {
   py::class_<PyRecording>(m, "Recording", "A replay CSV read by ahrsfw.read_replay (units of the file).")
       .def_readonly("path", &PyRecording::path)
       .def_readonly("rate_hz", &PyRecording::rate_hz, "the `rate_hz` metadata, else 1 / median dt [Hz]")
-      .def_readonly("mag_hold", &PyRecording::mag_hold, "the recording's `mag_hold` metadata (False if absent)")
+      .def_readonly("mag_hold", &PyRecording::mag_hold,
+                    "the recording's `mag_hold` metadata (False if absent)")
       .def_readonly("metadata", &PyRecording::metadata, "the `# key: value` lines")
       .def_readonly("t_s", &PyRecording::t_s, "(N,) float64 timestamps [s]")
       .def_readonly("gyr", &PyRecording::gyr, "(N, 3) float32 angular rate [rad/s], sensor frame")
       .def_readonly("acc", &PyRecording::acc, "(N, 3) float32 specific force [m/s^2], sensor frame")
       .def_readonly("mag", &PyRecording::mag, "(N, 3) float32 magnetic field [uT], sensor frame")
-      .def_readonly("ref_q", &PyRecording::ref_q, "(N, 4) float32 reference quaternion sensor -> ENU (w, x, y, z); NaN: none")
+      .def_readonly("ref_q", &PyRecording::ref_q,
+                    "(N, 4) float32 reference quaternion sensor -> ENU (w, x, y, z); NaN: none")
       .def_readonly("moving", &PyRecording::moving, "(N,) int8 moving flag (1 moving, 0 not, -1 no column)")
-      .def_readonly("mag_state", &PyRecording::mag_state, "(N,) uint8 0 fresh, 1 held, 2 invalid (for ahrsfw.run)")
+      .def_readonly("mag_state", &PyRecording::mag_state,
+                    "(N,) uint8 0 fresh, 1 held, 2 invalid (for ahrsfw.run)")
       .def_readonly("warnings", &PyRecording::warnings, "the reader's warnings")
       .def("__len__", [](const PyRecording& r) { return r.t_s.size(); });
   m.def("read_replay", &read_replay, py::arg("path"), R"doc(
@@ -335,14 +358,19 @@ Units: gyro rad/s, specific force m/s^2, field uT, time s; sensor (= body) frame
   m.attr("estimator_names") = std::string(ahrs::lib::estimator_names());
   m.attr("default_estimator") = std::string(ahrs::lib::default_estimator());
   namespace c = ahrs::core;
-  const std::pair<const char*, std::uint32_t> flags[] = {
-      {"FLAG_INITIALISING", c::kFlagInitialising}, {"FLAG_ACC_REJECTED", c::kFlagAccRejected},
-      {"FLAG_MAG_REJECTED", c::kFlagMagRejected},  {"FLAG_MAG_STALE", c::kFlagMagStale},
-      {"FLAG_GYRO_INVALID", c::kFlagGyroInvalid},  {"FLAG_DT_CLAMPED", c::kFlagDtClamped},
-      {"FLAG_REST", c::kFlagRest},                 {"FLAG_MAG_DISTURBED", c::kFlagMagDisturbed},
-      {"FLAG_MAG_OFFSET", c::kFlagMagOffset},      {"FLAG_STATE_RESET", c::kFlagStateReset},
-      {"FLAG_SENSOR_FROZEN", c::kFlagSensorFrozen}, {"FLAG_STALL", c::kFlagStall},
-      {"FLAG_NO_HEADING", c::kFlagNoHeading}};
+  const std::pair<const char*, std::uint32_t> flags[] = {{"FLAG_INITIALISING", c::kFlagInitialising},
+                                                         {"FLAG_ACC_REJECTED", c::kFlagAccRejected},
+                                                         {"FLAG_MAG_REJECTED", c::kFlagMagRejected},
+                                                         {"FLAG_MAG_STALE", c::kFlagMagStale},
+                                                         {"FLAG_GYRO_INVALID", c::kFlagGyroInvalid},
+                                                         {"FLAG_DT_CLAMPED", c::kFlagDtClamped},
+                                                         {"FLAG_REST", c::kFlagRest},
+                                                         {"FLAG_MAG_DISTURBED", c::kFlagMagDisturbed},
+                                                         {"FLAG_MAG_OFFSET", c::kFlagMagOffset},
+                                                         {"FLAG_STATE_RESET", c::kFlagStateReset},
+                                                         {"FLAG_SENSOR_FROZEN", c::kFlagSensorFrozen},
+                                                         {"FLAG_STALL", c::kFlagStall},
+                                                         {"FLAG_NO_HEADING", c::kFlagNoHeading}};
   for (const auto& [name, bit] : flags) m.attr(name) = bit;
   bind_health(m);
   bind_estimator(m);

@@ -10,11 +10,14 @@
 #include "ahrs/ahrs_core.hpp"
 
 static_assert(sizeof(ahrs::lib::Estimator) <= AHRS_CORE_STATE_BYTES, "AHRS_CORE_STATE_BYTES too small (ABI)");
-static_assert(alignof(ahrs::lib::Estimator) <= AHRS_CORE_STATE_ALIGN, "AHRS_CORE_STATE_ALIGN too small (ABI)");
+static_assert(alignof(ahrs::lib::Estimator) <= AHRS_CORE_STATE_ALIGN,
+              "AHRS_CORE_STATE_ALIGN too small (ABI)");
 
 namespace {
 
-ahrs::lib::Estimator* est(ahrs_core* e) noexcept { return std::launder(reinterpret_cast<ahrs::lib::Estimator*>(e)); }
+ahrs::lib::Estimator* est(ahrs_core* e) noexcept {
+  return std::launder(reinterpret_cast<ahrs::lib::Estimator*>(e));
+}
 const ahrs::lib::Estimator* est(const ahrs_core* e) noexcept {
   return std::launder(reinterpret_cast<const ahrs::lib::Estimator*>(e));
 }
@@ -39,6 +42,9 @@ bool guarded(char* err, std::size_t n, F&& f) noexcept {
   return false;
 }
 
+// The estimator, constructed in the caller's buffer (checked for size and alignment).
+ahrs::lib::Estimator* construct_in(void* buf) noexcept { return ::new (buf) ahrs::lib::Estimator(); }
+
 void copy3(const ahrs::lib::Vec3f& v, float* out) noexcept {
   for (std::size_t i = 0; i < 3; ++i) out[i] = v[i];
 }
@@ -61,7 +67,7 @@ ahrs_core* ahrs_core_create(void* buf, size_t buf_bytes, const char* name, const
                   std::to_string(AHRS_CORE_STATE_ALIGN) + ")");
     return nullptr;
   }
-  auto* e = ::new (buf) ahrs::lib::Estimator();
+  ahrs::lib::Estimator* e = construct_in(buf);
   const std::string_view n = name != nullptr ? std::string_view(name) : std::string_view();
   const bool ok = guarded(err, err_bytes, [&](std::string& error) {
     return params_path != nullptr ? e->configure(n, std::string(params_path), error) : e->configure(n, error);
@@ -120,7 +126,8 @@ void ahrs_core_reset(ahrs_core* e) {
   if (e != nullptr) est(e)->reset();
 }
 
-int ahrs_core_update(ahrs_core* e, float dt_s, const float gyr_rads[3], const float acc_ms2[3], const float* mag_uT) {
+int ahrs_core_update(ahrs_core* e, float dt_s, const float gyr_rads[3], const float acc_ms2[3],
+                     const float* mag_uT) {
   if (e == nullptr) return AHRS_CORE_NOT_CONFIGURED;
   const ahrs::lib::Vec3f g{gyr_rads[0], gyr_rads[1], gyr_rads[2]};
   const ahrs::lib::Vec3f a{acc_ms2[0], acc_ms2[1], acc_ms2[2]};
@@ -147,7 +154,9 @@ void ahrs_core_quaternion(const ahrs_core* e, float q[4]) {
   for (std::size_t i = 0; i < 4; ++i) q[i] = v[i];
 }
 void ahrs_core_euler_deg(const ahrs_core* e, float rpy_deg[3]) { copy3(est(e)->euler_deg(), rpy_deg); }
-void ahrs_core_gyro_bias(const ahrs_core* e, float bias_rads[3]) { copy3(est(e)->gyro_bias_rads(), bias_rads); }
+void ahrs_core_gyro_bias(const ahrs_core* e, float bias_rads[3]) {
+  copy3(est(e)->gyro_bias_rads(), bias_rads);
+}
 uint32_t ahrs_core_flags(const ahrs_core* e) { return est(e)->flags(); }
 
 void ahrs_core_get_output(const ahrs_core* e, ahrs_core_output* out) {

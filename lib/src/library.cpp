@@ -44,7 +44,9 @@ core::ConditionerConfig conditioner_config(const Conditioning& c) noexcept {
   return cc;
 }
 
-bool finite3(const Vec3f& v) noexcept { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+bool finite3(const Vec3f& v) noexcept {
+  return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+}
 
 }  // namespace
 
@@ -58,7 +60,8 @@ std::string_view default_estimator() noexcept {
 bool default_params(std::string_view name, Params& out, std::string& error) {
   Params p = firmware::io::default_params();
   if (!name.empty() && !core::parse_estimator_kind(name, p.kind)) {
-    error = "estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + std::string(name) + "'";
+    error = "estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+            std::string(name) + "'";
     return false;
   }
   out = p;
@@ -115,7 +118,8 @@ bool Estimator::configure(std::string_view name, const std::string& params_path,
   Params p = firmware::io::default_params();
   if (!load_params(params_path, p, error)) return false;
   if (!name.empty() && !core::parse_estimator_kind(name, p.kind)) {
-    error = "estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" + std::string(name) + "'";
+    error = "estimator: expected " + std::string(core::estimator_kind_names()) + ", found '" +
+            std::string(name) + "'";
     return false;
   }
   return configure(p, error);
@@ -164,7 +168,8 @@ void Estimator::reset() noexcept {
   m.have_t = false;
 }
 
-Status Estimator::update(float dt_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2, const Vec3f* mag_uT) noexcept {
+Status Estimator::update(float dt_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2,
+                         const Vec3f* mag_uT) noexcept {
   Impl& m = impl(impl_);
   if (m.have_t) {
     const double dt = static_cast<double>(dt_s);
@@ -193,9 +198,12 @@ Status Estimator::update_at(double t_s, const Vec3f& gyr_rads, const Vec3f& acc_
   }
   core::ConditionedSample cs;
   switch (m.cond.condition(s, cs)) {
-    case core::Conditioned::Step: break;
-    case core::Conditioned::Duplicate: return Status::Duplicate;
-    case core::Conditioned::Backwards: return Status::Backwards;
+    case core::Conditioned::Step:
+      break;
+    case core::Conditioned::Duplicate:
+      return Status::Duplicate;
+    case core::Conditioned::Backwards:
+      return Status::Backwards;
   }
   m.t_ns = s.t_ns;
   m.have_t = true;
@@ -208,8 +216,8 @@ const Params& Estimator::params() const noexcept { return impl(impl_).params; }
 const Conditioning& Estimator::conditioning() const noexcept { return impl(impl_).conditioning; }
 const Output& Estimator::output() const noexcept { return impl(impl_).out; }
 
-bool run(Estimator& est, std::size_t n, const double* t_s, const float* gyr, const float* acc, const float* mag,
-         const std::uint8_t* mag_state, float* quat, std::uint32_t* flags, float* euler_deg,
+bool run(Estimator& est, std::size_t n, const double* t_s, const float* gyr, const float* acc,
+         const float* mag, const std::uint8_t* mag_state, float* quat, std::uint32_t* flags, float* euler_deg,
          std::string& error) noexcept {
   if (!est.configured()) {
     error = "the estimator is not configured";
@@ -225,7 +233,8 @@ bool run(Estimator& est, std::size_t n, const double* t_s, const float* gyr, con
     const Status st = est.update_at(t_s[i], g, a, mag != nullptr ? &mv : nullptr, ms);
     if (st != Status::Ok) {
       error = "row " + std::to_string(i + 1) + ": t_s " + std::to_string(t_s[i]) +
-              (st == Status::Duplicate ? " s is within 1 ns of the previous row's" : " s is before the previous row's");
+              (st == Status::Duplicate ? " s is within 1 ns of the previous row's"
+                                       : " s is before the previous row's");
       return false;
     }
     const Output& o = est.output();
@@ -272,7 +281,8 @@ bool read_recording(const std::string& path, Recording& out, std::string& error)
   return true;
 }
 
-BroadRmse broad_rmse(std::size_t n, const float* quat, const float* ref_q, const std::int8_t* moving) noexcept {
+BroadRmse broad_rmse(std::size_t n, const float* quat, const float* ref_q,
+                     const std::int8_t* moving) noexcept {
   core::AccuracyMetric m;
   for (std::size_t i = 0; i < n; ++i) {
     const Quatf q{quat[4 * i], quat[4 * i + 1], quat[4 * i + 2], quat[4 * i + 3]};

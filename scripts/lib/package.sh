@@ -56,8 +56,13 @@ package_build() {
   local targets=(ahrs ahrs-core-shared ahrs-core-static)
   [ -n "$tc" ] || targets+=(ahrsfw)
   say "building ${targets[*]} for $arch in $dir"
-  cmake --build "$dir" --target "${targets[@]}" -j "$AHRS_JOBS" >"$dir.package-build.log" 2>&1 \
-    || { tail -n 60 "$dir.package-build.log" >&2; die "building ahrs for $arch failed (log: $dir.package-build.log)"; }
+  # one target per call: make runs several --target goals in parallel, racing on shared libraries
+  : >"$dir.package-build.log"
+  local t
+  for t in "${targets[@]}"; do
+    cmake --build "$dir" --target "$t" -j "$AHRS_JOBS" >>"$dir.package-build.log" 2>&1 \
+      || { tail -n 60 "$dir.package-build.log" >&2; die "building $t for $arch failed (log: $dir.package-build.log)"; }
+  done
   [ -f "$dir/CPackConfig.cmake" ] || die "$dir/CPackConfig.cmake missing (firmware/packaging/packaging.cmake not included?)"
   rm -rf "$dir/packages"
   say "cpack -G DEB ($arch)"

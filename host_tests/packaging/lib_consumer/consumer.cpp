@@ -17,7 +17,8 @@ int main() {
     if (est.update(0.005f, gyr, acc, &mag) != ahrs::lib::Status::Ok) return 1;
   }
   const ahrs::lib::Quatf q = est.quaternion();
-  std::printf("robust q=%.6f,%.6f,%.6f,%.6f flags=%u valid=%d\n", static_cast<double>(q[0]), static_cast<double>(q[1]),
-              static_cast<double>(q[2]), static_cast<double>(q[3]), est.flags(), est.health().heading_valid ? 1 : 0);
+  std::printf("robust q=%.6f,%.6f,%.6f,%.6f flags=%u valid=%d\n", static_cast<double>(q[0]),
+              static_cast<double>(q[1]), static_cast<double>(q[2]), static_cast<double>(q[3]), est.flags(),
+              est.health().heading_valid ? 1 : 0);
   return 0;
 }

@@ -35,8 +35,8 @@ namespace ahrs::lib {
 using Vec3f = core::Vec3f;
 using Quatf = core::Quatf;
 using Mat3f = std::array<std::array<float, 3>, 3>;  // row-major
-using Params = core::EstimatorParams;              // every parameter, with its unit (estimator.hpp)
-using Output = core::Output;                       // everything one step produced
+using Params = core::EstimatorParams;               // every parameter, with its unit (estimator.hpp)
+using Output = core::Output;                        // everything one step produced
 
 // The library's version ("0.1.0": the project version; the SONAME is libahrs-core.so.1).
 AHRS_CORE_API const char* version() noexcept;
@@ -124,7 +124,8 @@ class AHRS_CORE_API Estimator {
   void reset() noexcept;
 
   // One sample dt_s after the previous one (ignored on the first). mag == nullptr: 6-axis.
-  Status update(float dt_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2, const Vec3f* mag_uT = nullptr) noexcept;
+  Status update(float dt_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2,
+                const Vec3f* mag_uT = nullptr) noexcept;
   // One sample at time t_s (dt from the timestamps in whole nanoseconds, as `ahrs replay` does).
   Status update_at(double t_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2, const Vec3f* mag_uT = nullptr,
                    MagInput mag_state = MagInput::Fresh) noexcept;
@@ -132,7 +133,7 @@ class AHRS_CORE_API Estimator {
   [[nodiscard]] bool configured() const noexcept;
   [[nodiscard]] const Params& params() const noexcept;  // what configure() set
   [[nodiscard]] const Conditioning& conditioning() const noexcept;
-  [[nodiscard]] const Output& output() const noexcept;  // the last step's output, all of it
+  [[nodiscard]] const Output& output() const noexcept;                    // the last step's output, all of it
   [[nodiscard]] Quatf quaternion() const noexcept { return output().q; }  // body -> ENU {w, x, y, z}
   // ZYX roll, pitch, yaw [deg] in the navigation frame of params().ekf.frame (ENU by default);
   // for ekf+comp the compensated angles are output().euler_comp_deg.
