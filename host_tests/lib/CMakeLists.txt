@@ -9,3 +9,11 @@ if(AHRS_HAVE_PYTHON)
   set_tests_properties(lib.python_module PROPERTIES LABELS lib
     ENVIRONMENT "PYTHONPATH=${AHRS_PYTHON_MODULE_DIR};${AHRS_TEST_ENV}" TIMEOUT 300)
 endif()
+
+if(AHRS_HAVE_PYTHON)
+  # docs/library.md's Python example, run as written; its stated figures are what it prints.
+  add_test(NAME lib.docs_python_example
+    COMMAND ${AHRS_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs_example_test.py ${CMAKE_SOURCE_DIR}/docs/library.md)
+  set_tests_properties(lib.docs_python_example PROPERTIES LABELS lib
+    ENVIRONMENT "PYTHONPATH=${AHRS_PYTHON_MODULE_DIR};${AHRS_TEST_ENV}" TIMEOUT 120)
+endif()
