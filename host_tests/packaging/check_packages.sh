@@ -588,7 +588,7 @@ for arch in $ARCHS; do
   check_v "$arch: libahrs-core.so.1: SONAME, $(elf_machine "$arch"), shlibs file, only the API exported" lib_soname "$arch" "$WORK/$arch/libroot"
   check_v "$arch: library packages' Depends cover their NEEDED libraries; -dev = libahrs-core1 (= $version)" lib_depends "$arch"
   check_v "$arch: bare-root install: -dev alone refused; lib + dev (+ python3) install with only their Depends present" bare_root_deps "$arch"
-  check_v "$arch: out-of-tree CMake project (find_package(ahrs-core)) and a pkg-config C program build against the packages and run${arch/amd64/}" consumer_builds "$arch"
+  check_v "$arch: out-of-tree CMake project (find_package(ahrs-core)) and a pkg-config C program build against the packages and run$([ "$arch" = amd64 ] || echo " under qemu")" consumer_builds "$arch"
 done
 case " $ARCHS " in *" amd64 "*)
   if [ -f "$DIST/python3-ahrsfw_${version}_amd64.deb" ]; then
