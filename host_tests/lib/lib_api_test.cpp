@@ -8,6 +8,7 @@
 
 #include "ahrs/ahrs_core.hpp"
 #include "ahrs_core.h"
+#include "test_support.hpp"
 
 namespace {
 
@@ -65,6 +66,29 @@ TEST(LibApi, CApiEqualsCppApiForEveryEstimator) {
     compare_c_and_cpp(name, true);
     compare_c_and_cpp(name, false);
   }
+}
+
+TEST(LibApi, UpdateAndTheCApiNeverAllocate) {
+  ahrs::lib::Estimator e;
+  std::string error;
+  ASSERT_TRUE(e.configure("robust", error)) << error;
+  alignas(AHRS_CORE_STATE_ALIGN) unsigned char buf[AHRS_CORE_STATE_BYTES];
+  ahrs_core* c = ahrs_core_create(buf, sizeof buf, "ekf+comp", nullptr, nullptr, 0);
+  ASSERT_NE(c, nullptr);
+  ahrs::test::HeapGuard guard;
+  for (int i = 0; i < 2000; ++i) {
+    const Synth s = synth(i);
+    (void)e.update(0.005f, s.gyr, s.acc, i % 3 == 0 ? &s.mag : nullptr);
+    (void)e.update_at(10.0 + 0.005 * i, s.gyr, s.acc, &s.mag, ahrs::lib::MagInput::Held);
+    (void)ahrs_core_update(c, 0.005f, s.gyr.data(), s.acc.data(), s.mag.data());
+    ahrs_core_output o;
+    ahrs_core_get_output(c, &o);
+    (void)e.health();
+  }
+  ahrs_core_reset(c);
+  e.reset();
+  EXPECT_EQ(guard.allocations(), 0u);
+  ahrs_core_destroy(c);
 }
 
 TEST(LibApi, TimestampsAndDtGiveTheSameNumbers) {
