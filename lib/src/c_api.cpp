@@ -16,10 +16,10 @@ static_assert(alignof(ahrs::lib::Estimator) <= AHRS_CORE_STATE_ALIGN,
 namespace {
 
 ahrs::lib::Estimator* est(ahrs_core* e) noexcept {
-  return std::launder(reinterpret_cast<ahrs::lib::Estimator*>(e));
+  return std::launder(static_cast<ahrs::lib::Estimator*>(static_cast<void*>(e)));
 }
 const ahrs::lib::Estimator* est(const ahrs_core* e) noexcept {
-  return std::launder(reinterpret_cast<const ahrs::lib::Estimator*>(e));
+  return std::launder(static_cast<const ahrs::lib::Estimator*>(static_cast<const void*>(e)));
 }
 
 void set_error(char* err, std::size_t n, const std::string& msg) noexcept {
@@ -76,7 +76,7 @@ ahrs_core* ahrs_core_create(void* buf, size_t buf_bytes, const char* name, const
     e->~Estimator();
     return nullptr;
   }
-  return reinterpret_cast<ahrs_core*>(e);
+  return static_cast<ahrs_core*>(static_cast<void*>(e));
 }
 
 int ahrs_core_load_calibration(ahrs_core* e, const char* path, char* err, size_t err_bytes) {

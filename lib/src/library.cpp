@@ -28,8 +28,11 @@ struct Impl {
 static_assert(sizeof(Impl) <= Estimator::kImplBytes, "raise Estimator::kImplBytes (an ABI change)");
 static_assert(alignof(Impl) <= 64, "Estimator's storage is 64-byte aligned");
 
-Impl& impl(unsigned char* p) noexcept { return *std::launder(reinterpret_cast<Impl*>(p)); }
-const Impl& impl(const unsigned char* p) noexcept { return *std::launder(reinterpret_cast<const Impl*>(p)); }
+// (through void*: the storage is alignas(64), which -Wcast-align cannot see on 32-bit ARM)
+Impl& impl(unsigned char* p) noexcept { return *std::launder(static_cast<Impl*>(static_cast<void*>(p))); }
+const Impl& impl(const unsigned char* p) noexcept {
+  return *std::launder(static_cast<const Impl*>(static_cast<const void*>(p)));
+}
 
 core::ConditionerConfig conditioner_config(const Conditioning& c) noexcept {
   core::ConditionerConfig cc;
