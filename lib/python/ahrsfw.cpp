@@ -248,6 +248,8 @@ Estimator(name="robust", rate_hz=100.0, params=None, calibration=None)
 
 Frames and units: sensor (= body) frame; gyro [rad/s], specific force [m/s^2], field [uT].
 The quaternion turns body vectors into ENU (x east, y north, z up), (w, x, y, z), w >= 0.
+6-axis (no magnetometer): "robust" runs without a heading (FLAG_NO_HEADING); "ekf" and "ekf+comp"
+initialise by TRIAD, which needs the field: without one they stay initialising.
 )doc")
       .def(py::init<const std::string&, double, const std::optional<std::string>&,
                     const std::optional<std::string>&>(),

@@ -123,7 +123,9 @@ class AHRS_CORE_API Estimator {
   // Back to the state after configure() (the next sample is a first sample).
   void reset() noexcept;
 
-  // One sample dt_s after the previous one (ignored on the first). mag == nullptr: 6-axis.
+  // One sample dt_s after the previous one (ignored on the first). mag == nullptr: 6-axis (robust
+  // runs without a heading; ekf and ekf+comp initialise by TRIAD, which needs the field: they stay
+  // initialising).
   Status update(float dt_s, const Vec3f& gyr_rads, const Vec3f& acc_ms2,
                 const Vec3f* mag_uT = nullptr) noexcept;
   // One sample at time t_s (dt from the timestamps in whole nanoseconds, as `ahrs replay` does).
