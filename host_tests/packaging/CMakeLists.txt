@@ -28,7 +28,7 @@ if(NOT CMAKE_CROSSCOMPILING)
   endif()
 endif()
 
-# Static analysis of core/ drivers/ hal/ firmware/ over this build's compile_commands.json, label
+# Static analysis of core/ drivers/ hal/ firmware/ lib/ over this build's compile_commands.json, label
 # lint: clang-tidy with the checks of /.clang-tidy (scripts/lint-tidy, every finding an error) and
 # cppcheck --enable=warning,performance,portability (suppressions: /.ci/cppcheck-suppressions.txt,
 # each with its reason). A missing tool: the test is skipped (exit 77).
@@ -50,7 +50,8 @@ if(NOT CMAKE_CROSSCOMPILING)
               --enable=warning,performance,portability --std=c++20 --error-exitcode=1
               --suppressions-list=${CMAKE_SOURCE_DIR}/.ci/cppcheck-suppressions.txt
               --file-filter=${CMAKE_SOURCE_DIR}/core/* --file-filter=${CMAKE_SOURCE_DIR}/drivers/*
-              --file-filter=${CMAKE_SOURCE_DIR}/hal/* --file-filter=${CMAKE_SOURCE_DIR}/firmware/*)
+              --file-filter=${CMAKE_SOURCE_DIR}/hal/* --file-filter=${CMAKE_SOURCE_DIR}/firmware/*
+              --file-filter=${CMAKE_SOURCE_DIR}/lib/*)
   elseif(AHRS_BASH)
     add_test(NAME lint.cppcheck COMMAND ${AHRS_BASH} -c "echo 'SKIP: cppcheck is not installed (Debian package cppcheck)'; exit 77")
   endif()
