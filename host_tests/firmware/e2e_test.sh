@@ -293,7 +293,7 @@ PY
   [ "$(grep -c '  |  in-sample' table.txt)" = 2 ] || { cat table.txt; fail "the table lacks the register-path cells"; }
   grep -q "mean (register path): in-sample" table.txt || { cat table.txt; fail "no register-path mean"; }
   # each left-out file's search ran on the other file and its twin only (2 recordings, not 3)
-  [ "$(grep -c '^\[robust cross-validation [12]/2, searched on 2 recordings\]' tune.log)" = 2 ] \
+  [ "$(grep -c '^\[robust cross-validation [12]/2\] .*(searched on 2 recordings)' tune.log)" = 2 ] \
     || { cat tune.log; fail "a left-out file's twin was searched on"; }
   "$ahrs" tune in --robust --register-path /nonexistent --max-samples 2000 >/dev/null 2>err.log
   [ $? = 2 ] && grep -q "no twin /nonexistent/02_" err.log || { cat err.log; fail "a missing twin folder is not exit 2 naming it"; }

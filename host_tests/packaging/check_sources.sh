@@ -31,7 +31,7 @@ verify_unit() {
   local root=$WORK/sdroot out rc=0
   mkdir -p "$root/lib/systemd" "$root/bin" "$root/usr/bin" "$root/usr/lib/systemd/system"
   cp -a /lib/systemd/system "$root/lib/systemd/"
-  cp /bin/kill "$root/bin/"
+  cp -L /bin/sh "$root/bin/sh"  # ExecReload: the shell's kill (dash, Essential)
   cp "$PROG" "$root/usr/bin/ahrs"
   cp "$PKGSRC/ahrs.service" "$root/usr/lib/systemd/system/"
   out=$(systemd-analyze verify --root="$root" ahrs.service 2>&1) || rc=$?
