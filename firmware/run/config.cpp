@@ -7,6 +7,8 @@
 
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/shown.hpp"
+#include "ahrs/firmware/io/text_escape.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include "ahrs/firmware/io/toml.hpp"
@@ -332,6 +334,17 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"heartbeat_hz", number(c.heartbeat_hz, ranges::kHeartbeatHz)},
       {"highres_imu", boolean(c.mavlink_highres_imu)},
   };
+  s["nmea"] = {
+      {"xdr", boolean(c.nmea_xdr)},
+      {"rot", boolean(c.nmea_rot)},
+  };
+  s["signalk"] = {
+      {"label", string_with([&c](const std::string& v) {
+         std::string e = check_signalk_label(v);
+         if (e.empty()) c.signalk_label = v;
+         return e;
+       })},
+  };
   s["mount"] = {{"matrix", mat3(c.mount)}};
   s["heading"] = {
       {"declination_deg", [&c](const toml::node& n) -> std::string {
@@ -540,6 +553,15 @@ std::string check_range(double v, const Range& r) {
   const bool below = r.lo_open ? !(v > r.lo) : !(v >= r.lo);
   if (!std::isfinite(v) || below || v > r.hi)
     return fmt_num(v) + " is out of range " + (r.lo_open ? "(" : "[") + fmt_num(r.lo) + ", " + fmt_num(r.hi) + "]";
+  return {};
+}
+
+std::string check_signalk_label(std::string_view label) {
+  if (label.empty()) return "expected a non-empty source label (e.g. \"ahrs\")";
+  if (label.size() > kSignalkMaxLabel)
+    return "the label is " + std::to_string(label.size()) + " bytes long, at most " + std::to_string(kSignalkMaxLabel) +
+           " are allowed";
+  if (!io::valid_utf8(label)) return "the label is not valid UTF-8";
   return {};
 }
 

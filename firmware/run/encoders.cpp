@@ -4,6 +4,7 @@
 #include <string>
 #include <utility>
 
+#include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
 
@@ -80,23 +81,54 @@ class MavlinkProtocol final : public Encoder {
 // and the declination as the variation, empty without one), $HCHDT (true heading; only with a
 // declination: without one the true heading is not known) and $PTNTHTM (heading relative to the
 // report's north, as $HCHDT's when there is one: gpsd puts both in ATT.heading; pitch, roll, dip, |B|).
+// While the attitude is valid (core::attitude_valid(): a heading is not needed), when switched on
+// ([nmea] xdr, rot): $HCXDR (pitch and roll as the transducers PTCH and ROLL) and $HCROT (rate of
+// turn about the vertical, deg/min).
 class NmeaProtocol final : public Encoder {
  public:
-  explicit NmeaProtocol(const EncoderSettings&) noexcept {}
+  explicit NmeaProtocol(const EncoderSettings& s) noexcept : xdr_(s.nmea_xdr), rot_(s.nmea_rot) {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
-    if (!core::heading_valid(r.est_flags)) return;  // every sentence here carries the heading
-    const bool true_north = r.north == core::North::True;
-    const float decl = true_north ? r.declination_deg : 0.0f;
-    emit(out, nmea_hchdm(buf_, r.heading_mag_deg));
-    emit(out, nmea_hchdg(buf_, r.heading_mag_deg, true_north, decl));
-    if (true_north) emit(out, nmea_hchdt(buf_, r.heading_mag_deg, decl));
-    emit(out, nmea_ptnthtm(buf_, r.heading_mag_deg, decl, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg,
-                           r.mag_dip_deg, r.mag_norm_uT));
+    if (core::heading_valid(r.est_flags)) {  // these sentences carry the heading
+      const bool true_north = r.north == core::North::True;
+      const float decl = true_north ? r.declination_deg : 0.0f;
+      emit(out, nmea_hchdm(buf_, r.heading_mag_deg));
+      emit(out, nmea_hchdg(buf_, r.heading_mag_deg, true_north, decl));
+      if (true_north) emit(out, nmea_hchdt(buf_, r.heading_mag_deg, decl));
+      emit(out, nmea_ptnthtm(buf_, r.heading_mag_deg, decl, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg,
+                             r.mag_dip_deg, r.mag_norm_uT));
+    }
+    if (!core::attitude_valid(r.est_flags)) return;
+    if (xdr_) emit(out, nmea_hcxdr(buf_, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg));
+    if (rot_) emit(out, nmea_hcrot(buf_, vertical_rate_rads(r) * kRadToDeg * 60.0f));
   }
 
  private:
   void emit(MessageOut& out, std::size_t n) noexcept { send(out, buf_.data(), n); }
+  bool xdr_;
+  bool rot_;
   std::array<char, kNmeaMaxSentence + 1> buf_{};
+};
+
+// One SignalK delta per slot while the attitude is valid (signalk_delta(): navigation.attitude,
+// the headings while the heading is valid, headingTrue with a declination, rateOfTurn), with the
+// configured source.label. Nothing while the attitude is not valid.
+class SignalkProtocol final : public Encoder {
+ public:
+  explicit SignalkProtocol(const EncoderSettings& s) {
+    const std::string j = io::json_string(s.signalk_label);  // start-up: may allocate
+    const std::string_view inner = std::string_view(j).substr(1, j.size() - 2);
+    label_len_ = inner.size() <= label_.size() ? inner.size() : 0;  // longer: refused by check_signalk_label
+    inner.copy(label_.data(), label_len_);
+  }
+  void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    if (!core::attitude_valid(r.est_flags)) return;
+    send(out, buf_.data(), signalk_delta(buf_, r, std::string_view(label_.data(), label_len_)));
+  }
+
+ private:
+  std::array<char, kSignalkMaxLabel * 6> label_{};  // escaped: at most 6 bytes per byte (\u00XX)
+  std::size_t label_len_ = 0;
+  std::array<char, kSignalkMaxDelta> buf_{};
 };
 
 // One line per slot, from the first sample on (see text_line()), also while the attitude is not
@@ -144,12 +176,16 @@ constexpr EncoderEntry kEncoders[] = {
      &make<MavlinkProtocol>},
     {"nmea",
      "NMEA 0183: $HCHDM, $HCHDG, $HCHDT (with a declination only), $PTNTHTM (only while the attitude and "
-     "heading are valid)",
+     "heading are valid); $HCXDR (pitch, roll) and $HCROT (rate of turn) while the attitude is valid ([nmea] xdr, rot)",
      &make<NmeaProtocol>},
     {"text",
      "one text line per output: time, quaternion, angles, flags, health (after a '# ahrs text: north=' line, "
      "sent again every 10 s and after a reopen)",
      &make<TextProtocol>},
+    {"signalk",
+     "SignalK delta JSON, one line per slot while the attitude is valid: navigation.attitude, headingMagnetic, "
+     "headingTrue (with a declination), rateOfTurn (SI units)",
+     &make<SignalkProtocol>},
 };
 
 }  // namespace

@@ -35,6 +35,9 @@ EncoderSettings encoder_settings(const RunConfig& cfg) noexcept {
   s.mavlink_compid = static_cast<std::uint8_t>(cfg.mavlink_compid);
   s.heartbeat_period_ns = ns_of(1.0 / cfg.heartbeat_hz);
   s.mavlink_highres_imu = cfg.mavlink_highres_imu;
+  s.nmea_xdr = cfg.nmea_xdr;
+  s.nmea_rot = cfg.nmea_rot;
+  s.signalk_label = cfg.signalk_label;
   return s;
 }
 

@@ -308,6 +308,78 @@ std::size_t nmea_ptnthtm(std::span<char> out, float heading_mag_deg, float decli
   return nmea_finish(w);
 }
 
+std::size_t nmea_hcxdr(std::span<char> out, float pitch_deg, float roll_deg) noexcept {
+  Writer w(out);
+  w.put("$HCXDR,A,");
+  w.fixed(pitch_deg, 1);
+  w.put(",D,PTCH,A,");
+  w.fixed(roll_deg, 1);
+  w.put(",D,ROLL");
+  return nmea_finish(w);
+}
+
+std::size_t nmea_hcrot(std::span<char> out, float rate_deg_per_min) noexcept {
+  Writer w(out);
+  w.put("$HCROT,");
+  w.fixed(rate_deg_per_min, 1);
+  w.put(",A");
+  return nmea_finish(w);
+}
+
+float vertical_rate_rads(const core::AttitudeReport& r) noexcept {
+  const core::Quatf& q = r.q_ned;  // body -> NED: the third row of its rotation matrix
+  const float wx = r.rate_rads[0] - r.gyro_bias_rads[0];
+  const float wy = r.rate_rads[1] - r.gyro_bias_rads[1];
+  const float wz = r.rate_rads[2] - r.gyro_bias_rads[2];
+  const float r20 = 2.0f * (q[1] * q[3] - q[0] * q[2]);
+  const float r21 = 2.0f * (q[2] * q[3] + q[0] * q[1]);
+  const float r22 = 1.0f - 2.0f * (q[1] * q[1] + q[2] * q[2]);
+  return r20 * wx + r21 * wy + r22 * wz;
+}
+
+// ---- SignalK --------------------------------------------------------------------------------
+
+namespace {
+// An angle in [0, 2 pi) from degrees in [0, 360).
+float heading_rad(float deg) noexcept {
+  float a = deg * (kPi / 180.0f);
+  if (a >= 2.0f * kPi) a -= 2.0f * kPi;
+  if (a < 0.0f) a += 2.0f * kPi;
+  return a;
+}
+void sk_value(Writer& w, std::string_view path, float v) noexcept {
+  w.put(",{\"path\":\"");
+  w.put(path);
+  w.put("\",\"value\":");
+  w.fixed(v, 5);
+  w.put('}');
+}
+}  // namespace
+
+std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r, std::string_view label_json) noexcept {
+  if (!core::attitude_valid(r.est_flags)) return 0;
+  const bool heading = core::heading_valid(r.est_flags);
+  Writer w(out);
+  w.put(R"({"context":"vessels.self","updates":[{"source":{"label":")");
+  w.put(label_json);
+  w.put(R"("},"values":[{"path":"navigation.attitude","value":{"roll":)");
+  w.fixed(r.rpy_rad[0], 5);
+  w.put(",\"pitch\":");
+  w.fixed(r.rpy_rad[1], 5);
+  if (heading) {
+    w.put(",\"yaw\":");
+    w.fixed(r.rpy_rad[2], 5);
+  }
+  w.put("}}");
+  if (heading) {
+    sk_value(w, "navigation.headingMagnetic", heading_rad(r.heading_mag_deg));
+    if (r.north == core::North::True) sk_value(w, "navigation.headingTrue", heading_rad(r.heading_deg));
+  }
+  sk_value(w, "navigation.rateOfTurn", vertical_rate_rads(r));
+  w.put("]}]}\n");
+  return w.size();
+}
+
 // ---- text -----------------------------------------------------------------------------------
 
 std::size_t text_line(std::span<char> out, const core::AttitudeReport& r) noexcept {

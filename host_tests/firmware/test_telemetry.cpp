@@ -418,7 +418,9 @@ TEST(Declination, NmeaSendsTheTrueHeadingOnlyWithADeclination) {
   for (const bool known : {false, true}) {
     EncoderSet set;
     const std::string names[] = {"nmea"};
-    ASSERT_EQ(set.create(names, EncoderSettings{}), "");
+    EncoderSettings heading_only;  // the heading sentences ($HCXDR, $HCROT: test_marine.cpp)
+    heading_only.nmea_xdr = heading_only.nmea_rot = false;
+    ASSERT_EQ(set.create(names, heading_only), "");
     Collect c;
     const core::AttitudeReport r = declination_report(12.5f, known);
     set.list()[0]->encode(r, c);

@@ -94,6 +94,9 @@ inline constexpr Range kDeclinationDeg{-180.0, 180.0};
 // "" when `deg` is a usable magnetic declination (finite, in [-180, 180]), otherwise the error
 // saying what is expected (degrees, east positive, west negative).
 [[nodiscard]] std::string check_declination(double deg);
+// "" when `label` can be a SignalK source.label ([signalk] label): 1..kSignalkMaxLabel bytes of
+// valid UTF-8; otherwise what is wrong.
+[[nodiscard]] std::string check_signalk_label(std::string_view label);
 // "" when the chip runs at `hz`: 1000/(1+N) Hz for N = SMPLRT_DIV 0..255, within a relative 1e-5
 // (so the nearest rate as printed, e.g. 16.6667, is accepted); otherwise the error naming the nearest.
 [[nodiscard]] std::string check_chip_rate(double hz);
@@ -132,6 +135,11 @@ struct RunConfig {
   int mavlink_compid = 200;       // MAV_COMP_ID_IMU
   double heartbeat_hz = 1.0;
   bool mavlink_highres_imu = true;
+  // [nmea] xdr, rot: $HCXDR (pitch, roll) and $HCROT (rate of turn) in the nmea protocol
+  bool nmea_xdr = true;
+  bool nmea_rot = true;
+  // [signalk] label: the deltas' source.label (check_signalk_label)
+  std::string signalk_label = "ahrs";
   // [mount]  v_body(FRD) = mount * v_sensor
   Mat3f mount{{{1.0f, 0.0f, 0.0f}, {0.0f, -1.0f, 0.0f}, {0.0f, 0.0f, -1.0f}}};
   // [estimator]  (base: the built-in tuned parameters of the tools, or `params` = FILE)

@@ -98,6 +98,32 @@ std::size_t nmea_hchdt(std::span<char> out, float heading_mag_deg, float declina
 std::size_t nmea_ptnthtm(std::span<char> out, float heading_mag_deg, float declination_deg, float pitch_deg,
                          float roll_deg, float dip_deg, float mag_len_uT) noexcept;
 
+// "$HCXDR,A,<pitch>,D,PTCH,A,<roll>,D,ROLL*hh\r\n": two angular-displacement transducers in
+// degrees with 1 decimal, named as OpenCPN's dashboard and SignalK's XDR converters read them
+// (PTCH: bow up positive; ROLL: heel to starboard positive, i.e. MAVLink's roll, right side down).
+std::size_t nmea_hcxdr(std::span<char> out, float pitch_deg, float roll_deg) noexcept;
+// "$HCROT,<rate of turn>,A*hh\r\n": degrees per minute with 1 decimal, negative = bow turns to port.
+std::size_t nmea_hcrot(std::span<char> out, float rate_deg_per_min) noexcept;
+// The rate of turn about the earth's vertical (down positive: clockwise seen from above, the bow
+// turning to starboard) [rad/s]: the body rate less the estimator's gyro bias, turned into NED by
+// q_ned (its down component).
+[[nodiscard]] float vertical_rate_rads(const core::AttitudeReport& r) noexcept;
+
+// ---- SignalK delta --------------------------------------------------------------------------
+inline constexpr std::size_t kSignalkMaxDelta = 768;  // 400 + the longest escaped label
+inline constexpr std::size_t kSignalkMaxLabel = 64;  // source.label, as configured (before escaping)
+// One SignalK delta (one line of JSON, '\n' at the end) of a report whose attitude is valid:
+//   {"context":"vessels.self","updates":[{"source":{"label":"<label>"},"values":[
+//    {"path":"navigation.attitude","value":{"roll":r,"pitch":p,"yaw":y}},
+//    {"path":"navigation.headingMagnetic","value":h},{"path":"navigation.headingTrue","value":t},
+//    {"path":"navigation.rateOfTurn","value":w}]}]}
+// SI units: radians (5 decimals), rad/s (5 decimals). yaw, headingMagnetic and headingTrue only
+// while the heading is valid (core::heading_valid), headingTrue only with a declination
+// (r.north == True); headings in [0, 2 pi). `label_json` is the label already escaped for a JSON
+// string (without the quotes). No timestamp: the server stamps what it receives. Returns the length,
+// 0 when it does not fit or a value is not finite.
+std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r, std::string_view label_json) noexcept;
+
 // ---- text line ------------------------------------------------------------------------------
 inline constexpr std::size_t kTextMaxLine = 320;
 // "t=<s> q=<w>,<x>,<y>,<z> rpy=<r>,<p>,<y> rpy_comp=<r>,<p>,<y> est=0x<hex> imu=0x<hex>
