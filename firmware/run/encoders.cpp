@@ -1,11 +1,13 @@
 // The telemetry protocols (MAVLink v2, NMEA 0183, text) as Encoders, and their registry. The
 // message formats themselves are in telemetry.cpp.
 #include <array>
+#include <cmath>
 #include <string>
 #include <utility>
 
 #include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
+#include "ahrs/firmware/run/mavlink_component.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
 
 namespace ahrs::firmware::run {
@@ -39,21 +41,31 @@ class MavlinkProtocol final : public Encoder {
  public:
   explicit MavlinkProtocol(const EncoderSettings& s) noexcept
       : mav_(s.mavlink_sysid, s.mavlink_compid),
+        component_(mav_, s.mavlink_sysid, s.mavlink_compid, component_init(s), s.mavlink_host),
         period_ns_(s.heartbeat_period_ns),
-        highres_(s.mavlink_highres_imu) {}
+        period_hz_(component_.heartbeat_hz()) {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
+    component_.slot(r, out);  // answers what the ground station sent (set_reply_input)
+    const std::uint8_t asked = component_.take_requested();
     constexpr std::uint32_t kCritical =
         core::kFlagGyroInvalid | core::kFlagAccRejected | core::kFlagSensorFrozen | core::kFlagStall;
     const bool healthy = (r.est_flags & kCritical) == 0;
+    if (component_.heartbeat_hz() != period_hz_) {  // HEARTBEAT_HZ set live: the period in force from now
+      period_hz_ = component_.heartbeat_hz();
+      period_ns_ = std::llround(1e9 / static_cast<double>(period_hz_));
+      if (started_ && last_heartbeat_ns_ + period_ns_ < next_heartbeat_ns_) next_heartbeat_ns_ = last_heartbeat_ns_ + period_ns_;
+    }
+    const std::int64_t period_ns = period_ns_;
     if (!started_ || r.t_ns >= next_heartbeat_ns_) {
       if (!started_) next_heartbeat_ns_ = r.t_ns;
       started_ = true;
       const std::int64_t behind = r.t_ns - next_heartbeat_ns_;
-      next_heartbeat_ns_ += (behind / period_ns_ + 1) * period_ns_;
+      next_heartbeat_ns_ += (behind / period_ns + 1) * period_ns;
+      last_heartbeat_ns_ = r.t_ns;
       send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
       healthy_sent_ = healthy;
-    } else if (healthy != healthy_sent_) {
-      // The state changed: said at once (an extra HEARTBEAT), not at the next period.
+    } else if (healthy != healthy_sent_ || (asked & 1u) != 0) {
+      // The state changed (said at once, not at the next period), or MAV_CMD_REQUEST_MESSAGE asked.
       send(out, buf_.data(), mav_.heartbeat(buf_, healthy));
       healthy_sent_ = healthy;
     }
@@ -62,17 +74,26 @@ class MavlinkProtocol final : public Encoder {
       send(out, buf_.data(), mav_.attitude(buf_, ms, r));
       send(out, buf_.data(), mav_.attitude_quaternion(buf_, ms, r));
     }
-    if (highres_ && !r.initialising && (r.est_flags & core::kFlagSensorFrozen) == 0)
-      send(out, buf_.data(), mav_.highres_imu(buf_, r));
+    const bool imu_ok = !r.initialising && (r.est_flags & core::kFlagSensorFrozen) == 0;
+    if ((component_.highres_imu() || (asked & 8u) != 0) && imu_ok) send(out, buf_.data(), mav_.highres_imu(buf_, r));
   }
+  void set_reply_input(hal::ByteSink* in) noexcept override { component_.set_input(in); }
 
  private:
+  static MavlinkParamInit component_init(const EncoderSettings& s) noexcept {
+    MavlinkParamInit p = s.mavlink_params;
+    p.heartbeat_hz = static_cast<float>(1e9 / static_cast<double>(s.heartbeat_period_ns));
+    p.highres_imu = s.mavlink_highres_imu;
+    return p;
+  }
   MavlinkEncoder mav_;
+  MavlinkComponent component_;
   std::int64_t period_ns_;
-  bool highres_;
+  float period_hz_;
   bool started_ = false;
   bool healthy_sent_ = true;  // system_status of the last HEARTBEAT sent: ACTIVE
   std::int64_t next_heartbeat_ns_ = 0;
+  std::int64_t last_heartbeat_ns_ = 0;  // of the last periodic HEARTBEAT
   std::array<std::uint8_t, mavlink::kMaxFrame> buf_{};
 };
 

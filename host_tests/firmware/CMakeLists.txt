@@ -1,7 +1,7 @@
 # tests of firmware/run (the `ahrs run` program: encoders, config, loop, interop)
 ahrs_add_test(firmware_run_unit_tests
   SOURCES test_telemetry.cpp test_config.cpp test_loop.cpp test_run_device.cpp
-          test_sim_device.cpp test_user_values.cpp test_marine.cpp
+          test_sim_device.cpp test_user_values.cpp test_marine.cpp test_mavlink_component.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)
 

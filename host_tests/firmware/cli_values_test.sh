@@ -47,7 +47,7 @@ long-values)
   grep -qxF "ahrs run: --device: $(head -c 80 <<<"$big")... (100000 bytes): cannot open: File name too long" err.txt ||
     fail "--device sim-spi:<big>: the length is not said: $(head -c 300 err.txt)"
   "$ahrs" run --protocol "$big" >/dev/null 2>err.txt
-  grep -qxF "ahrs run: --protocol: protocol '$(head -c 80 <<<"$big")... (100000 bytes)' is not one of mavlink | nmea | text (comma-separated), or none" err.txt ||
+  grep -qxF "ahrs run: --protocol: protocol '$(head -c 80 <<<"$big")... (100000 bytes)' is not one of mavlink | nmea | text | signalk (comma-separated), or none" err.txt ||
     fail "--protocol <big>: $(head -c 300 err.txt)"
   echo "OK: $checked option values of 100000 bytes, each answered in less than $limit bytes of stderr"
   ;;

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "ahrs/core/estimator_registry.hpp"
@@ -486,6 +487,12 @@ struct TaggedMessage {
            (bytes[7] | bytes[8] << 8 | bytes[9] << 16) == static_cast<int>(id);
   }
   [[nodiscard]] bool nmea() const { return !bytes.empty() && bytes[0] == '$'; }
+  // An NMEA sentence that carries the heading (not $HCXDR / $HCROT: pitch, roll and the turn rate,
+  // sent while the attitude is valid without a heading).
+  [[nodiscard]] bool nmea_heading() const {
+    const std::string_view s(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+    return nmea() && s.rfind("$HCXDR,", 0) != 0 && s.rfind("$HCROT,", 0) != 0;
+  }
   [[nodiscard]] bool text() const { return bytes.size() > 2 && bytes[0] == 't' && bytes[1] == '='; }
 };
 class TapSink final : public hal::ByteSink {
@@ -600,7 +607,10 @@ TEST_P(FrozenSensorRun, StuckAtIsSeenWithinHalfASecondNothingValidIsSentTheChipI
   int att_before = 0, att_after = 0, nmea_after = 0, critical = 0, frozen_text = 0;
   for (const TaggedMessage& m : r.messages) {
     const bool att = m.mavlink(30) || m.mavlink(31);
-    if (att || m.nmea()) {
+    if (m.nmea()) {
+      EXPECT_TRUE(core::attitude_valid(m.at.flags)) << "NMEA sent at t " << sec(m.at.t_ns);
+    }
+    if (att || m.nmea_heading()) {
       EXPECT_TRUE(core::heading_valid(m.at.flags))
           << (att ? "ATTITUDE" : "NMEA") << " sent at t " << sec(m.at.t_ns) << " s with est flags 0x"
           << std::hex << m.at.flags;
@@ -658,7 +668,7 @@ TEST_P(FrozenSensorRun, NoHeadingIsSentBeforeTheMagnetometerHasSetOne) {
   }
   int nmea = 0;
   for (const TaggedMessage& m : r.messages) {
-    if (m.nmea() || m.mavlink(30) || m.mavlink(31)) {
+    if (m.nmea_heading() || m.mavlink(30) || m.mavlink(31)) {
       EXPECT_EQ(m.at.flags & core::kFlagNoHeading, 0u)
           << "sent at t " << sec(m.at.t_ns) << " s before a heading";
       ++nmea;

@@ -96,7 +96,7 @@ TEST(UserValues, RunConfigErrorsShowAHugeValueCut) {
   const std::string err =
       config_error("[output]\nprotocol = \"" + std::string(10 * 1024 * 1024, 'v') + "\"\n");
   EXPECT_EQ(err, "c.toml:2:12: output.protocol: protocol '" + std::string(80, 'v') +
-                     "... (10485760 bytes)' is not one of mavlink | nmea | text (comma-separated), or none");
+                     "... (10485760 bytes)' is not one of mavlink | nmea | text | signalk (comma-separated), or none");
   expect_cut(config_error("[" + kBig + "]\n"), "an unknown section");
   // the parts of a spec: an I2C address, a drdy line, a web port
   const std::string big_num(1024 * 1024, '9');

@@ -14,6 +14,8 @@
 #include <string_view>
 
 #include "ahrs/core/attitude_report.hpp"
+#include "ahrs/firmware/run/mavlink_params.hpp"
+#include "ahrs/hal/byte_sink.hpp"
 
 namespace ahrs::firmware::run {
 
@@ -38,6 +40,9 @@ class Encoder {
   // The loop opened the output device again (after a failed write, or on SIGHUP): a reader there
   // has not seen what was sent before. Called between slots. No heap; default: nothing.
   virtual void output_reopened() noexcept {}
+  // The transport that carries what the peer sends back (a MAVLink ground station's requests), or
+  // null. Read by the encoder during encode() (non-blocking, bounded). Default: not read.
+  virtual void set_reply_input(hal::ByteSink* in) noexcept { (void)in; }
 };
 
 // Start-up settings an encoder may use (from the run config).
@@ -55,6 +60,10 @@ struct EncoderSettings {
   // SignalK: the deltas' source.label (at most kSignalkMaxLabel bytes; viewed, not owned: the
   // config it comes from outlives the encoders' construction, which copies it).
   std::string_view signalk_label = "ahrs";
+  // MAVLink: the parameters the component reports, and what may change them live (null: the live
+  // parameters DECLINATION, DECL_ENABLE, OUT_RATE_HZ are read-only and no gyro calibration is done).
+  MavlinkParamInit mavlink_params{};
+  MavlinkHost* mavlink_host = nullptr;
 };
 
 struct EncoderEntry {
@@ -65,7 +74,7 @@ struct EncoderEntry {
 
 // Every protocol the program knows, in --protocol order of listing.
 [[nodiscard]] std::span<const EncoderEntry> encoder_registry() noexcept;
-// "mavlink | nmea | text" (for messages and --help).
+// "mavlink | nmea | text | signalk" (for messages and --help).
 [[nodiscard]] std::string encoder_names();
 // The entry called `name`, or nullptr.
 [[nodiscard]] const EncoderEntry* find_encoder(std::string_view name) noexcept;

@@ -22,6 +22,7 @@
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
+#include "ahrs/firmware/run/mavlink_params.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
 #include "ahrs/hal/byte_sink.hpp"
 
@@ -43,7 +44,6 @@ inline constexpr std::uint8_t kResultDenied = 2;
 inline constexpr std::uint8_t kResultUnsupported = 3;
 inline constexpr std::uint8_t kResultFailed = 4;
 inline constexpr std::uint8_t kResultInProgress = 5;
-inline constexpr std::uint8_t kParamTypeUint8 = 1;
 inline constexpr std::uint8_t kParamTypeReal32 = 9;
 inline constexpr std::size_t kParamIdLen = 16;
 
@@ -89,37 +89,6 @@ class FrameParser {
 };
 }  // namespace mavlink
 
-// What a component may change in the running program (live parameters, the gyro bias). Implemented
-// by the loop's owner; every call is between slots' samples, must not block or allocate, and returns
-// false when the change is not possible now (the parameter then keeps its value).
-class MavlinkHost {
- public:
-  virtual bool set_declination(bool known, float deg) noexcept = 0;
-  virtual bool set_output_rate(float hz) noexcept = 0;
-  virtual bool seed_gyro_bias(const core::Vec3f& bias_rads) noexcept = 0;
-
- protected:
-  ~MavlinkHost() = default;
-};
-
-// Start-up values of the parameters (from the run config) and their limits.
-struct MavlinkParamInit {
-  bool declination_known = false;
-  float declination_deg = 0.0f;
-  float output_rate_hz = 50.0f;
-  float sample_rate_hz = 200.0f;
-  float heartbeat_hz = 1.0f;
-  bool highres_imu = true;
-  bool calibration = false;     // a calibration file is applied
-  bool bias_learning = true;
-  float estimator_kind = 0.0f;  // core::EstimatorKind as a number
-  float ekf_sigma_g_rads = 0.0f;
-  float ekf_c_mag = 0.0f;
-  float robust_tau_acc_s = 0.0f;
-  float robust_tau_mag_s = 0.0f;
-  float robust_output_lead_s = 0.0f;
-};
-
 struct ComponentStats {
   std::uint64_t bytes_read = 0;
   std::uint64_t other_target = 0;  // addressed to another system/component: ignored
@@ -143,7 +112,7 @@ class MavlinkComponent {
   struct Param {
     std::string_view name;  // <= 16 chars
     float value;
-    std::uint8_t type;      // MAV_PARAM_TYPE
+    std::uint8_t type;      // MAV_PARAM_TYPE (REAL32 for every one; flags are 0 or 1)
     bool writable;          // PARAM_SET may change it (live)
   };
 
@@ -152,10 +121,9 @@ class MavlinkComponent {
   void set_input(hal::ByteSink* in) noexcept { in_ = in; }
   // Once per output slot: reads what arrived (at most kReadPerSlot bytes), answers it, sends what
   // is pending (a parameter list in progress, a requested message), advances a bias capture.
-  // `requested` gets the ids of messages asked for by MAV_CMD_REQUEST_MESSAGE (the encoder sends them).
   void slot(const core::AttitudeReport& r, MessageOut& out) noexcept;
   // Feeds received bytes directly (tests, fuzzing; slot() calls it with what it read).
-  void receive(std::span<const std::uint8_t> bytes, const core::AttitudeReport& r, MessageOut& out) noexcept;
+  void receive(std::span<const std::uint8_t> bytes, MessageOut& out) noexcept;
 
   [[nodiscard]] std::span<const Param> params() const noexcept { return params_; }
   [[nodiscard]] float heartbeat_hz() const noexcept { return params_[kHeartbeat].value; }
@@ -171,11 +139,11 @@ class MavlinkComponent {
   [[nodiscard]] const ComponentStats& stats() const noexcept { return stats_; }
 
  private:
-  void handle(const mavlink::Frame& f, const core::AttitudeReport& r, MessageOut& out) noexcept;
+  void handle(const mavlink::Frame& f, MessageOut& out) noexcept;
   [[nodiscard]] bool for_us(std::uint8_t target_system, std::uint8_t target_component) noexcept;
   void param_request_read(const mavlink::Frame& f, MessageOut& out) noexcept;
   void param_set(const mavlink::Frame& f, MessageOut& out) noexcept;
-  void command_long(const mavlink::Frame& f, const core::AttitudeReport& r, MessageOut& out) noexcept;
+  void command_long(const mavlink::Frame& f, MessageOut& out) noexcept;
   [[nodiscard]] std::uint8_t request_message(float id) noexcept;
   [[nodiscard]] bool apply(std::size_t index, float v) noexcept;
   void send_param(std::size_t index, MessageOut& out) noexcept;
