@@ -226,6 +226,7 @@ std::string EncoderSet::create(std::span<const std::string> names, const Encoder
   for (const std::string& n : names) {
     const EncoderEntry* e = find_encoder(n);
     if (e == nullptr) return "protocol '" + n + "' is not one of " + encoder_names();
+    if (e->make == nullptr) return "protocol '" + n + "': " + std::string(e->what);
     if (!add(e->make(settings))) return "at most " + std::to_string(kMaxEncoders) + " protocols at once";
   }
   return {};
