@@ -41,7 +41,7 @@ class MavlinkProtocol final : public Encoder {
  public:
   explicit MavlinkProtocol(const EncoderSettings& s) noexcept
       : mav_(s.mavlink_sysid, s.mavlink_compid),
-        component_(mav_, s.mavlink_sysid, s.mavlink_compid, component_init(s), s.mavlink_host),
+        component_(mav_, s.mavlink_sysid, s.mavlink_compid, component_init(s), nullptr),
         period_ns_(s.heartbeat_period_ns),
         period_hz_(component_.heartbeat_hz()) {}
   void encode(const core::AttitudeReport& r, MessageOut& out) noexcept override {
@@ -78,6 +78,7 @@ class MavlinkProtocol final : public Encoder {
     if ((component_.highres_imu() || (asked & 8u) != 0) && imu_ok) send(out, buf_.data(), mav_.highres_imu(buf_, r));
   }
   void set_reply_input(hal::ByteSink* in) noexcept override { component_.set_input(in); }
+  void set_host(MavlinkHost* host) noexcept override { component_.set_host(host); }
 
  private:
   static MavlinkParamInit component_init(const EncoderSettings& s) noexcept {

@@ -129,11 +129,10 @@ MavlinkComponent::MavlinkComponent(MavlinkEncoder& mav, std::uint8_t sysid, std:
       sysid_(sysid),
       compid_(compid),
       host_(host),
-      sample_rate_hz_(in.sample_rate_hz),
       params_{{
-          {"DECLINATION", in.declination_deg, mavlink::kParamTypeReal32, host != nullptr},
-          {"DECL_ENABLE", flag(in.declination_known), mavlink::kParamTypeReal32, host != nullptr},
-          {"OUT_RATE_HZ", in.output_rate_hz, mavlink::kParamTypeReal32, host != nullptr},
+          {"DECLINATION", in.declination_deg, mavlink::kParamTypeReal32, true},
+          {"DECL_ENABLE", flag(in.declination_known), mavlink::kParamTypeReal32, true},
+          {"OUT_RATE_HZ", in.output_rate_hz, mavlink::kParamTypeReal32, false},
           {"SAMPLE_RATE_HZ", in.sample_rate_hz, mavlink::kParamTypeReal32, false},
           {"HEARTBEAT_HZ", in.heartbeat_hz, mavlink::kParamTypeReal32, true},
           {"HIGHRES_IMU", flag(in.highres_imu), mavlink::kParamTypeReal32, true},
@@ -218,16 +217,12 @@ bool MavlinkComponent::apply(std::size_t k, float v) noexcept {
   const double d = static_cast<double>(v);
   switch (k) {
     case kDeclination:
-      if (!inside(d, ranges::kDeclinationDeg)) return false;
+      if (!inside(d, ranges::kDeclinationDeg) || host_ == nullptr) return false;
       if (!host_->set_declination(params_[kDeclEnable].value != 0.0f, v)) return false;
       break;
     case kDeclEnable:
-      if (v != 0.0f && v != 1.0f) return false;
+      if ((v != 0.0f && v != 1.0f) || host_ == nullptr) return false;
       if (!host_->set_declination(v != 0.0f, params_[kDeclination].value)) return false;
-      break;
-    case kOutRate:
-      if (!inside(d, ranges::kOutputRateHz) || v > sample_rate_hz_) return false;
-      if (!host_->set_output_rate(v)) return false;
       break;
     case kHeartbeat:
       if (!inside(d, ranges::kHeartbeatHz)) return false;

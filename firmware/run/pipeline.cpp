@@ -40,6 +40,21 @@ EncoderSettings encoder_settings(const RunConfig& cfg) noexcept {
   s.nmea_xdr = cfg.nmea_xdr;
   s.nmea_rot = cfg.nmea_rot;
   s.signalk_label = cfg.signalk_label;
+  MavlinkParamInit& m = s.mavlink_params;
+  m.declination_known = cfg.declination.known;
+  m.declination_deg = static_cast<float>(cfg.declination.deg);
+  m.output_rate_hz = static_cast<float>(cfg.output_rate_hz);
+  m.sample_rate_hz = static_cast<float>(cfg.sample_rate_hz);
+  m.heartbeat_hz = static_cast<float>(cfg.heartbeat_hz);
+  m.highres_imu = cfg.mavlink_highres_imu;
+  m.calibration = !cfg.calibration_file.empty();
+  m.bias_learning = cfg.bias_learning;
+  m.estimator_kind = static_cast<float>(static_cast<int>(cfg.estimator.kind));
+  m.ekf_sigma_g_rads = cfg.estimator.ekf.sigma_g_rads;
+  m.ekf_c_mag = cfg.estimator.ekf.c_mag;
+  m.robust_tau_acc_s = cfg.estimator.robust.tau_acc_s;
+  m.robust_tau_mag_s = cfg.estimator.robust.tau_mag_s;
+  m.robust_output_lead_s = cfg.estimator.robust.output_lead_s;
   return s;
 }
 

@@ -32,6 +32,7 @@
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/mavlink_host.hpp"
 #include "ahrs/firmware/run/outputs.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
@@ -867,6 +868,9 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
     loop.set_output_blocking(virtual_clock(cfg, dev) && !outs.front()->tty && !outs.front()->spec.to.network());
     if (!(err = attach_outputs(outs, cfg, dev.sample_rate_hz, loop)).empty()) return fail(err);
   }
+  // MAVLink answers on the transport it came from; PARAM_SET / the gyro calibration act through this.
+  RunMavlinkHost mavlink_host(loop, p.estimator, cfg.estimator, cfg.attitude == AttitudeSource::Compensated);
+  attach_replies(p, outs, &mavlink_host);
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);

@@ -4,6 +4,7 @@ list(APPEND AHRS_FIRMWARE_RUN_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/telemetry.cpp
   ${CMAKE_CURRENT_LIST_DIR}/encoders.cpp
   ${CMAKE_CURRENT_LIST_DIR}/mavlink_component.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/mavlink_host.cpp
   ${CMAKE_CURRENT_LIST_DIR}/pipeline.cpp
   ${CMAKE_CURRENT_LIST_DIR}/config.cpp
   ${CMAKE_CURRENT_LIST_DIR}/loop.cpp

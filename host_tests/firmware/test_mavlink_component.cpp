@@ -104,23 +104,19 @@ class Replies final : public MessageOut {
 class FakeHost final : public MavlinkHost {
  public:
   bool set_declination(bool known, float deg) noexcept override {
+    if (!accept) return false;
     decl_known = known;
     decl = deg;
     return true;
-  }
-  bool set_output_rate(float hz) noexcept override {
-    rate = hz;
-    return accept_rate;
   }
   bool seed_gyro_bias(const core::Vec3f& b) noexcept override {
     bias = b;
     ++seeds;
     return true;
   }
+  bool accept = true;
   bool decl_known = false;
   float decl = 0.0f;
-  float rate = 0.0f;
-  bool accept_rate = true;
   core::Vec3f bias{};
   int seeds = 0;
 };
@@ -197,20 +193,19 @@ TEST(MavlinkComponent, ParamSetIsRangeCheckedAsTheConfigAndARejectedValueIsAnswe
   rig.feed(gcs.param_set("DECLINATION", 12.5f));
   rig.feed(gcs.param_set("DECLINATION", 190.0f));  // [heading] declination_deg: [-180, 180]
   rig.feed(gcs.param_set("DECL_ENABLE", 1.0f));
-  rig.feed(gcs.param_set("OUT_RATE_HZ", 400.0f));  // above the sample rate
-  rig.feed(gcs.param_set("OUT_RATE_HZ", 25.0f));
+  rig.feed(gcs.param_set("OUT_RATE_HZ", 25.0f));  // read-only (the output's schedule is set at start-up)
+  rig.feed(gcs.param_set("DECLINATION", -3.25f));
   rig.feed(gcs.param_set("HIGHRES_IMU", 0.5f));    // a flag is 0 or 1
   ASSERT_EQ(rig.out.got.size(), 10u) << "every PARAM_SET answered";
-  const float expect[] = {5.0f, 5.0f, 5.0f, 200.0f, 12.5f, 12.5f, 1.0f, 50.0f, 25.0f, 1.0f};
+  const float expect[] = {5.0f, 5.0f, 5.0f, 200.0f, 12.5f, 12.5f, 1.0f, 50.0f, -3.25f, 1.0f};
   for (std::size_t i = 0; i < 10; ++i) EXPECT_EQ(rig.out.got[i].f32(0), expect[i]) << "answer " << i;
   EXPECT_EQ(rig.comp.stats().param_set_rejected, 6u);
   EXPECT_EQ(rig.comp.heartbeat_hz(), 5.0f);
   EXPECT_TRUE(host.decl_known);
-  EXPECT_EQ(host.decl, 12.5f);
-  EXPECT_EQ(host.rate, 25.0f);
-  host.accept_rate = false;  // the host refuses: the value stays
-  rig.feed(gcs.param_set("OUT_RATE_HZ", 10.0f));
-  EXPECT_EQ(rig.out.got.back().f32(0), 25.0f);
+  EXPECT_EQ(host.decl, -3.25f);
+  host.accept = false;  // the host refuses: the value stays
+  rig.feed(gcs.param_set("DECLINATION", 10.0f));
+  EXPECT_EQ(rig.out.got.back().f32(0), -3.25f);
   // Without a host the live parameters are read-only.
   Rig bare;
   bare.feed(gcs.param_set("DECLINATION", 3.0f));

@@ -43,6 +43,9 @@ class Encoder {
   // The transport that carries what the peer sends back (a MAVLink ground station's requests), or
   // null. Read by the encoder during encode() (non-blocking, bounded). Default: not read.
   virtual void set_reply_input(hal::ByteSink* in) noexcept { (void)in; }
+  // What an answering protocol may change in the run (MAVLink PARAM_SET of a live parameter, a gyro
+  // calibration), or null. Default: not used.
+  virtual void set_host(MavlinkHost* host) noexcept { (void)host; }
 };
 
 // Start-up settings an encoder may use (from the run config).
@@ -60,10 +63,9 @@ struct EncoderSettings {
   // SignalK: the deltas' source.label (at most kSignalkMaxLabel bytes; viewed, not owned: the
   // config it comes from outlives the encoders' construction, which copies it).
   std::string_view signalk_label = "ahrs";
-  // MAVLink: the parameters the component reports, and what may change them live (null: the live
-  // parameters DECLINATION, DECL_ENABLE, OUT_RATE_HZ are read-only and no gyro calibration is done).
+  // MAVLink: the start values of the parameters the component reports (Encoder::set_host says what
+  // may change them live).
   MavlinkParamInit mavlink_params{};
-  MavlinkHost* mavlink_host = nullptr;
 };
 
 struct EncoderEntry {

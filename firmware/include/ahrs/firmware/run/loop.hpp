@@ -267,6 +267,8 @@ class RunLoop final : private MessageOut {
 
   [[nodiscard]] const LoopStats& stats() const noexcept { return stats_; }
   [[nodiscard]] const LoopOptions& options() const noexcept { return opt_; }
+  // Which attitude the reports carry from the next sample on (a declination set live over MAVLink).
+  void set_report_config(const core::ReportConfig& rc) noexcept { opt_.report = rc; }
   [[nodiscard]] const LatencyHistogram& latency() const noexcept { return latency_; }
   [[nodiscard]] const core::Output& last_output() const noexcept { return last_out_; }
   [[nodiscard]] const core::AttitudeReport& last_report() const noexcept { return last_report_; }

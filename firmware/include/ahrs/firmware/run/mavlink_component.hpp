@@ -4,7 +4,8 @@
 //   PARAM_REQUEST_LIST  -> PARAM_VALUE for every parameter (kParamCount, param_index 0..count-1),
 //   PARAM_REQUEST_READ  -> PARAM_VALUE of the one asked for (by name, or by index when index >= 0),
 //   PARAM_SET           -> PARAM_VALUE with the value now in force (unchanged when refused: out of
-//                          the config's range, read-only, or a live change the host refused),
+//                          the config's range, read-only, or a live change the host refused; live:
+//                          DECLINATION, DECL_ENABLE, HEARTBEAT_HZ, HIGHRES_IMU),
 //   COMMAND_LONG        -> COMMAND_ACK always: MAV_CMD_REQUEST_MESSAGE for HEARTBEAT, ATTITUDE,
 //                          ATTITUDE_QUATERNION, HIGHRES_IMU (sent at the next slot), DENIED for any
 //                          other message; MAV_CMD_PREFLIGHT_CALIBRATION gyro = a rest-bias capture
@@ -113,12 +114,14 @@ class MavlinkComponent {
     std::string_view name;  // <= 16 chars
     float value;
     std::uint8_t type;      // MAV_PARAM_TYPE (REAL32 for every one; flags are 0 or 1)
-    bool writable;          // PARAM_SET may change it (live)
+    bool writable;          // PARAM_SET may change it (live; DECLINATION, DECL_ENABLE need a host)
   };
 
   MavlinkComponent(MavlinkEncoder& mav, std::uint8_t sysid, std::uint8_t compid, const MavlinkParamInit& init,
                    MavlinkHost* host) noexcept;
   void set_input(hal::ByteSink* in) noexcept { in_ = in; }
+  // What DECLINATION / DECL_ENABLE and the gyro calibration change (null: they are refused).
+  void set_host(MavlinkHost* host) noexcept { host_ = host; }
   // Once per output slot: reads what arrived (at most kReadPerSlot bytes), answers it, sends what
   // is pending (a parameter list in progress, a requested message), advances a bias capture.
   void slot(const core::AttitudeReport& r, MessageOut& out) noexcept;
@@ -156,7 +159,6 @@ class MavlinkComponent {
   std::uint8_t compid_;
   MavlinkHost* host_;
   hal::ByteSink* in_ = nullptr;
-  float sample_rate_hz_;
   std::array<Param, kParamCount> params_;
   mavlink::FrameParser parser_{};
   std::size_t list_next_ = kParamCount;  // next PARAM_VALUE of a list in progress (kParamCount: none)

@@ -12,7 +12,6 @@ namespace ahrs::firmware::run {
 class MavlinkHost {
  public:
   virtual bool set_declination(bool known, float deg) noexcept = 0;
-  virtual bool set_output_rate(float hz) noexcept = 0;
   virtual bool seed_gyro_bias(const core::Vec3f& bias_rads) noexcept = 0;
 
  protected:
