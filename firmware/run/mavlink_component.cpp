@@ -56,17 +56,18 @@ bool FrameParser::push(std::uint8_t b) noexcept {
       need_ = header + buf_[1] + 2 + (v2 && (buf_[2] & kIncompatSigned) != 0 ? kSignatureLen : 0);
     }
     if (need_ == 0 || n_ < need_) return false;
-    const bool good = complete();
-    if (good) {
+    const Outcome o = complete();
+    if (o != Outcome::Bad) {  // a good frame, or a whole signed one (skipped)
+      raw_len_ = n_;
       n_ = 0;
       need_ = 0;
-      return true;
+      return o == Outcome::Good;
     }
     resync();  // and look again at what followed the bad start byte
   }
 }
 
-bool FrameParser::complete() noexcept {
+FrameParser::Outcome FrameParser::complete() noexcept {
   const bool v2 = buf_[0] == kStx;
   const std::size_t header = v2 ? kHeaderLen : kHeaderV1;
   const std::size_t len = buf_[1];
@@ -75,20 +76,18 @@ bool FrameParser::complete() noexcept {
   const int extra = crc_extra_of(msgid);
   if (extra < 0) {
     ++stats_.unknown;
-    return false;
+    return Outcome::Bad;
   }
   std::uint16_t crc = crc_mcrf4xx(std::span<const std::uint8_t>(buf_.data() + 1, header - 1 + len));
   crc = crc_mcrf4xx_accumulate(static_cast<std::uint8_t>(extra), crc);
   const auto got = static_cast<std::uint16_t>(buf_[header + len] | (buf_[header + len + 1] << 8));
   if (got != crc) {
     ++stats_.crc_errors;
-    return false;
+    return Outcome::Bad;
   }
   if (v2 && (buf_[2] & kIncompatSigned) != 0) {
     ++stats_.signed_frames;  // good CRC, but the signature is not checked: not acted on
-    n_ = 0;
-    need_ = 0;
-    return false;
+    return Outcome::Skipped;
   }
   frame_.version = v2 ? 2 : 1;
   frame_.len = static_cast<std::uint8_t>(len);
@@ -99,7 +98,7 @@ bool FrameParser::complete() noexcept {
   frame_.payload.fill(0);
   std::memcpy(frame_.payload.data(), buf_.data() + header, len);
   ++stats_.frames;
-  return true;
+  return Outcome::Good;
 }
 
 }  // namespace mavlink

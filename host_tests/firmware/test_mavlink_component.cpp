@@ -312,6 +312,26 @@ TEST(MavlinkComponent, GarbageBadCrcSplitAndV1FramesAreFramedRight) {
   EXPECT_EQ(rig.out.got.size(), 1u + MavlinkComponent::kParamsPerSlot) << "the v1 list request answered (v2)";
 }
 
+// Found by the seed corpus of fuzz_mavlink_in: a signed frame (skipped) ended in an underflowed
+// buffer move (a crash).
+TEST(MavlinkComponent, ASignedFrameIsSkippedAndTheNextOneAnswered) {
+  Rig rig;
+  Gcs gcs;
+  std::vector<std::uint8_t> s = gcs.request_list();
+  s[2] = 0x01;  // incompat_flags: signed; CRC again over the changed header, then a 13-byte signature
+  std::uint16_t crc = crc_mcrf4xx(std::span<const std::uint8_t>(s.data() + 1, s.size() - 3));
+  crc = crc_mcrf4xx_accumulate(ml::kParamRequestList.crc_extra, crc);
+  s[s.size() - 2] = static_cast<std::uint8_t>(crc & 0xFF);
+  s[s.size() - 1] = static_cast<std::uint8_t>(crc >> 8);
+  s.insert(s.end(), 13, 0x5A);
+  const auto good = gcs.request_read("EST_KIND");
+  s.insert(s.end(), good.begin(), good.end());
+  rig.feed(s);
+  EXPECT_EQ(rig.comp.parser_stats().signed_frames, 1u);
+  ASSERT_EQ(rig.out.got.size(), 1u);
+  EXPECT_EQ(rig.out.got[0].name(), "EST_KIND");
+}
+
 TEST(MavlinkComponent, AnsweringDoesNotAllocate) {
   FakeHost host;
   Rig rig(&host);

@@ -37,8 +37,10 @@ struct KnownMessage {
   std::uint8_t max_len;  // with extensions
 };
 // MAVLink common.xml: HEARTBEAT, SCALED_IMU, ATTITUDE, ATTITUDE_QUATERNION (+ repr_offset_q),
-// HIGHRES_IMU (+ id).
-constexpr KnownMessage kKnown[] = {{0, 50, 9}, {26, 170, 24}, {30, 39, 28}, {31, 246, 48}, {105, 93, 63}};
+// HIGHRES_IMU (+ id), and the component's answers PARAM_VALUE, COMMAND_ACK (+ progress,
+// result_param2, target_system, target_component).
+constexpr KnownMessage kKnown[] = {{0, 50, 9},    {26, 170, 24}, {30, 39, 28}, {31, 246, 48},
+                                   {105, 93, 63}, {22, 220, 25}, {77, 143, 10}};
 
 std::string hex(unsigned v) {
   char b[16];

@@ -56,6 +56,7 @@ TEST(FuzzCorpus, Params) { EXPECT_GE(replay_corpus("params", fuzz_params), 3u); 
 TEST(FuzzCorpus, Calibration) { EXPECT_GE(replay_corpus("calibration", fuzz_calibration), 3u); }
 TEST(FuzzCorpus, CliSpecs) { EXPECT_GE(replay_corpus("cli_specs", fuzz_cli_specs), 5u); }
 TEST(FuzzCorpus, TomlStrings) { EXPECT_GE(replay_corpus("toml_strings", fuzz_toml_strings), 5u); }
+TEST(FuzzCorpus, MavlinkIn) { EXPECT_GE(replay_corpus("mavlink_in", fuzz_mavlink_in), 6u); }
 TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetry), 3u); }
 TEST(FuzzCorpus, Http) {
 #ifdef AHRS_TEST_UNDER_EMULATOR

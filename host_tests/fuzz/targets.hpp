@@ -30,5 +30,8 @@ int fuzz_http(const std::uint8_t* data, std::size_t size);
 // The writers' strings (io::toml_string, toml_comment, json_string) on arbitrary bytes: valid UTF-8
 // reads back identically through format_calibration / format_params, the rest is refused.
 int fuzz_toml_strings(const std::uint8_t* data, std::size_t size);
+// run::MavlinkComponent on the input as a ground station's byte stream (split at the first byte's
+// chunk size): accepted frames have the spec's CRC, every answer is a valid frame, each command acked.
+int fuzz_mavlink_in(const std::uint8_t* data, std::size_t size);
 
 }  // namespace ahrs::fuzz

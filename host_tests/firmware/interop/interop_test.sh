@@ -3,6 +3,8 @@
 #   interop_test.sh mavlink AHRS WORKDIR [DECL]  node-mavlink (npm, pinned in package.json) decodes the stream
 #   interop_test.sh gpsd    AHRS WORKDIR [DECL]  gpsd 3.22 reads the NMEA stream and reports ATT objects;
 #                                                the raw sentences it relays are checked too
+#   interop_test.sh gcs     AHRS WORKDIR         node-mavlink as a ground station over UDP on 127.0.0.1 talks
+#                                                to the MAVLink component (params, commands: gcs_mavlink.mjs)
 #   interop_test.sh reopen  AHRS WORKDIR         the pty disappears and comes back: the loop reopens it
 #                                                (and the text metadata line is sent again)
 # DECL: run with --declination DECL (east positive): the decoded headings must be the estimate CSV's
@@ -54,14 +56,23 @@ start_ptys() {  # socat pty pair A <-> B in $work
   fail "socat did not create the ptys: $(cat socat.log)"
 }
 
-case "$mode" in
-mavlink)
+# npm_setup PACKAGE_JSON MODULE: the pinned npm packages of PACKAGE_JSON in the work folder (once;
+# again when the file changed). Skips (77) when node/npm are missing or the install fails (offline).
+npm_setup() {
   command -v node >/dev/null || skip "node is not installed"
   command -v npm >/dev/null || skip "npm is not installed"
-  if [ ! -f node_modules/node-mavlink/package.json ] || ! cmp -s "$here/package.json" package.json; then
-    cp "$here/package.json" package.json
-    npm install --no-audit --no-fund --loglevel=error >npm.log 2>&1 || { cat npm.log; fail "npm install failed"; }
+  if [ ! -f "node_modules/$2/package.json" ] || ! cmp -s "$1" package.json; then
+    cp "$1" package.json
+    timeout 600 npm install --no-audit --no-fund --loglevel=error >npm.log 2>&1 ||
+      { sed 's/^/  npm: /' npm.log | tail -20; skip "npm install of $1 failed (no registry?)"; }
   fi
+}
+
+free_udp_port() { python3 -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+
+case "$mode" in
+mavlink)
+  npm_setup "$here/package.json" node-mavlink
   start_ptys
   cp "$here/decode_mavlink.mjs" .   # ESM resolves node_modules next to the script
   node decode_mavlink.mjs "$work/B" 2500 >decoded.jsonl 2>node.log &
@@ -98,6 +109,49 @@ gpsd)
   comp=()
   [ "$kind" = "ekf+comp" ] && comp=(--compensated)
   python3 "$here/check_interop.py" gpsd gpsd.out est.csv --min 40 "${comp[@]}" "${check_decl[@]}" || fail "mismatch"
+  ;;
+gcs)
+  npm_setup "$here/package.json" node-mavlink
+  cp "$here/gcs_mavlink.mjs" .
+  port=$(free_udp_port)
+  timeout 30 node gcs_mavlink.mjs "$port" 7 201 20000 >gcs.json 2>node.log &
+  node_pid=$!
+  pids+=("$node_pid")
+  sleep 0.5
+  timeout 40 "$ahrs" run --device sim-spi:synthetic --synthetic-duration 30 --realtime --duration 25 \
+    --output "mavlink@udp:127.0.0.1:$port" --sysid 7 --compid 201 2>run.log &
+  ahrs_pid=$!
+  pids+=("$ahrs_pid")
+  wait "$node_pid"
+  rc=$?
+  kill -INT "$ahrs_pid" 2>/dev/null
+  wait "$ahrs_pid" 2>/dev/null
+  cat gcs.json
+  [ "$rc" = 0 ] || fail "the ground station failed: $(cat gcs.json node.log)"
+  python3 - gcs.json <<'PY' || fail "mismatch"
+import json, sys
+g = json.load(open(sys.argv[1]))
+names = ["DECLINATION", "DECL_ENABLE", "OUT_RATE_HZ", "SAMPLE_RATE_HZ", "HEARTBEAT_HZ", "HIGHRES_IMU", "CAL_ENABLE",
+         "BIAS_LEARN", "EST_KIND", "EKF_SIGMA_G", "EKF_C_MAG", "ROB_TAU_ACC", "ROB_TAU_MAG", "ROB_LEAD_S"]
+errors = []
+def check(cond, what):
+    if not cond: errors.append(what)
+check(g["count"] == len(names) and g["names"] == names, "PARAM_VALUE list: %s" % g["names"])
+check(g["values"]["SAMPLE_RATE_HZ"] == 200 and g["values"]["OUT_RATE_HZ"] == 50, "values %s" % g["values"])
+check(g["read"] == 1, "PARAM_REQUEST_READ HEARTBEAT_HZ = %s, expected 1" % g["read"])
+check(g["accepted"] == 4, "PARAM_SET HEARTBEAT_HZ 4 answered %s" % g["accepted"])
+check(g["refused"] == 4, "PARAM_SET HEARTBEAT_HZ 50 (out of (0, 10]) answered %s, expected the unchanged 4" % g["refused"])
+r = g["results"]
+check(g["acks"]["request_message"] == r["accepted"], "REQUEST_MESSAGE(ATTITUDE): %s" % g["acks"])
+check(g["acks"]["request_unknown"] == r["denied"], "REQUEST_MESSAGE(9999): %s" % g["acks"])
+check(g["acks"]["unsupported"] == r["unsupported"], "COMPONENT_ARM_DISARM: %s" % g["acks"])
+check(not g["otherAnswered"], "a command for component 1 was answered")
+check(g["seen"]["heartbeats"] >= 1 and g["seen"]["attitude"] > 10, "stream %s" % g["seen"])
+if errors:
+    print("\n".join(errors))
+    sys.exit(1)
+print("gcs: %d params listed, read/set/refused and 3 ACKs as expected" % g["count"])
+PY
   ;;
 reopen)
   start_ptys

@@ -77,14 +77,18 @@ class FrameParser {
   // Feeds one byte; true when it completed a good frame (then frame() holds it until the next call).
   bool push(std::uint8_t b) noexcept;
   [[nodiscard]] const Frame& frame() const noexcept { return frame_; }
+  // The bytes of that frame as received (STX to CRC), valid until the next push().
+  [[nodiscard]] std::span<const std::uint8_t> raw() const noexcept { return {buf_.data(), raw_len_}; }
   [[nodiscard]] const ParserStats& stats() const noexcept { return stats_; }
 
  private:
-  bool complete() noexcept;
+  enum class Outcome : std::uint8_t { Good, Bad, Skipped };
+  Outcome complete() noexcept;
   void resync() noexcept;
   std::array<std::uint8_t, kMaxFrame + 13> buf_{};  // + a v2 signature
   std::size_t n_ = 0;
   std::size_t need_ = 0;  // whole frame length once the header is in
+  std::size_t raw_len_ = 0;
   Frame frame_{};
   ParserStats stats_{};
 };
