@@ -78,7 +78,7 @@ if(NOT CMAKE_CROSSCOMPILING)
     set_tests_properties(firmware.e2e.output_${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
   # real clients through ptys: node-mavlink (npm), gpsd 3.22; and the pty disappearing
-  foreach(mode mavlink gpsd reopen gcs)
+  foreach(mode mavlink gpsd reopen gcs signalk)
     add_test(NAME firmware.interop.${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interop/interop_test.sh ${mode} $<TARGET_FILE:ahrs>
               ${_fw_work}/interop_${mode})

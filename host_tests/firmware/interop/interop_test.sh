@@ -5,6 +5,9 @@
 #                                                the raw sentences it relays are checked too
 #   interop_test.sh gcs     AHRS WORKDIR         node-mavlink as a ground station over UDP on 127.0.0.1 talks
 #                                                to the MAVLink component (params, commands: gcs_mavlink.mjs)
+#   interop_test.sh signalk AHRS WORKDIR         signalk-server (npm, signalk/package.json) on 127.0.0.1 with a
+#                                                UDP input for our deltas and one for our NMEA; its REST API
+#                                                must show what we sent (signalk/check_signalk.py)
 #   interop_test.sh reopen  AHRS WORKDIR         the pty disappears and comes back: the loop reopens it
 #                                                (and the text metadata line is sent again)
 # DECL: run with --declination DECL (east positive): the decoded headings must be the estimate CSV's
@@ -68,6 +71,7 @@ npm_setup() {
   fi
 }
 
+free_tcp_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 free_udp_port() { python3 -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 
 case "$mode" in
@@ -152,6 +156,46 @@ if errors:
     sys.exit(1)
 print("gcs: %d params listed, read/set/refused and 3 ACKs as expected" % g["count"])
 PY
+  ;;
+signalk)
+  npm_setup "$here/signalk/package.json" signalk-server
+  cp "$here/signalk/bind_loopback.cjs" .
+  http=$(free_tcp_port) skp=$(free_udp_port) nmp=$(free_udp_port)
+  rm -rf skconf && mkdir -p skconf
+  cat >skconf/settings.json <<JSON
+{
+  "port": $http,
+  "mdns": false,
+  "interfaces": { "nmea-tcp": false, "tcp": false, "appstore": false, "plugins": false },
+  "pipedProviders": [
+    { "id": "ahrsdelta", "enabled": true,
+      "pipeElements": [ { "type": "providers/simple",
+        "options": { "type": "SignalK", "subOptions": { "type": "udp", "port": $skp } } } ] },
+    { "id": "ahrsnmea", "enabled": true,
+      "pipeElements": [ { "type": "providers/simple",
+        "options": { "type": "NMEA0183", "subOptions": { "type": "udp", "port": $nmp } } } ] }
+  ]
+}
+JSON
+  PORT=$http timeout 120 node -r ./bind_loopback.cjs node_modules/signalk-server/bin/signalk-server -c "$work/skconf" \
+    >sk.log 2>&1 &
+  sk_pid=$!
+  pids+=("$sk_pid")
+  api="http://127.0.0.1:$http/signalk/v1/api/vessels/self/navigation"
+  up=0
+  for _ in $(seq 600); do
+    python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$http/signalk', timeout=1)" 2>/dev/null && { up=1; break; }
+    kill -0 "$sk_pid" 2>/dev/null || break
+    sleep 0.1
+  done
+  [ "$up" = 1 ] || fail "signalk-server did not answer on 127.0.0.1:$http: $(tail -20 sk.log)"
+  "$ahrs" run --device sim-spi:synthetic --realtime --duration 4 --declination 12.5 --output-rate 10 \
+    --output "signalk@udp:127.0.0.1:$skp" --output "nmea@udp:127.0.0.1:$nmp" --output "signalk,nmea@file:$work/sent.txt" \
+    2>run.log || fail "ahrs run exited $?"
+  sleep 1
+  python3 -c "import urllib.request, sys; sys.stdout.write(urllib.request.urlopen('$api', timeout=5).read().decode())" \
+    >navigation.json || fail "GET $api failed: $(tail -20 sk.log)"
+  python3 "$here/signalk/check_signalk.py" navigation.json sent.txt ahrsdelta ahrsnmea || fail "mismatch (navigation.json, sent.txt)"
   ;;
 reopen)
   start_ptys
