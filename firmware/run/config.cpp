@@ -8,8 +8,8 @@
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/text_escape.hpp"
-#include "ahrs/firmware/run/telemetry.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
+#include "ahrs/firmware/run/telemetry.hpp"
 
 #include "ahrs/firmware/io/toml.hpp"
 

@@ -53,7 +53,8 @@ class MavlinkProtocol final : public Encoder {
     if (component_.heartbeat_hz() != period_hz_) {  // HEARTBEAT_HZ set live: the period in force from now
       period_hz_ = component_.heartbeat_hz();
       period_ns_ = std::llround(1e9 / static_cast<double>(period_hz_));
-      if (started_ && last_heartbeat_ns_ + period_ns_ < next_heartbeat_ns_) next_heartbeat_ns_ = last_heartbeat_ns_ + period_ns_;
+      if (started_ && last_heartbeat_ns_ + period_ns_ < next_heartbeat_ns_)
+        next_heartbeat_ns_ = last_heartbeat_ns_ + period_ns_;
     }
     const std::int64_t period_ns = period_ns_;
     if (!started_ || r.t_ns >= next_heartbeat_ns_) {
@@ -75,7 +76,8 @@ class MavlinkProtocol final : public Encoder {
       send(out, buf_.data(), mav_.attitude_quaternion(buf_, ms, r));
     }
     const bool imu_ok = !r.initialising && (r.est_flags & core::kFlagSensorFrozen) == 0;
-    if ((component_.highres_imu() || (asked & 8u) != 0) && imu_ok) send(out, buf_.data(), mav_.highres_imu(buf_, r));
+    if ((component_.highres_imu() || (asked & 8u) != 0) && imu_ok)
+      send(out, buf_.data(), mav_.highres_imu(buf_, r));
   }
   void set_reply_input(hal::ByteSink* in) noexcept override { component_.set_input(in); }
   void set_host(MavlinkHost* host) noexcept override { component_.set_host(host); }
@@ -116,8 +118,8 @@ class NmeaProtocol final : public Encoder {
       emit(out, nmea_hchdm(buf_, r.heading_mag_deg));
       emit(out, nmea_hchdg(buf_, r.heading_mag_deg, true_north, decl));
       if (true_north) emit(out, nmea_hchdt(buf_, r.heading_mag_deg, decl));
-      emit(out, nmea_ptnthtm(buf_, r.heading_mag_deg, decl, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg,
-                             r.mag_dip_deg, r.mag_norm_uT));
+      emit(out, nmea_ptnthtm(buf_, r.heading_mag_deg, decl, r.rpy_rad[1] * kRadToDeg,
+                             r.rpy_rad[0] * kRadToDeg, r.mag_dip_deg, r.mag_norm_uT));
     }
     if (!core::attitude_valid(r.est_flags)) return;
     if (xdr_) emit(out, nmea_hcxdr(buf_, r.rpy_rad[1] * kRadToDeg, r.rpy_rad[0] * kRadToDeg));
@@ -198,14 +200,16 @@ constexpr EncoderEntry kEncoders[] = {
      &make<MavlinkProtocol>},
     {"nmea",
      "NMEA 0183: $HCHDM, $HCHDG, $HCHDT (with a declination only), $PTNTHTM (only while the attitude and "
-     "heading are valid); $HCXDR (pitch, roll) and $HCROT (rate of turn) while the attitude is valid ([nmea] xdr, rot)",
+     "heading are valid); $HCXDR (pitch, roll) and $HCROT (rate of turn) while the attitude is valid ([nmea] "
+     "xdr, rot)",
      &make<NmeaProtocol>},
     {"text",
      "one text line per output: time, quaternion, angles, flags, health (after a '# ahrs text: north=' line, "
      "sent again every 10 s and after a reopen)",
      &make<TextProtocol>},
     {"signalk",
-     "SignalK delta JSON, one line per slot while the attitude is valid: navigation.attitude, headingMagnetic, "
+     "SignalK delta JSON, one line per slot while the attitude is valid: navigation.attitude, "
+     "headingMagnetic, "
      "headingTrue (with a declination), rateOfTurn (SI units)",
      &make<SignalkProtocol>},
 };

@@ -13,9 +13,9 @@ namespace ahrs::firmware::run {
 namespace mavlink {
 
 int crc_extra_of(std::uint32_t msgid) noexcept {
-  constexpr MessageInfo kKnown[] = {kHeartbeat,        kScaledImu,        kAttitude,   kAttitudeQuaternion,
-                                    kHighresImu,       kParamRequestRead, kParamRequestList, kParamValue,
-                                    kParamSet,         kCommandLong,      kCommandAck};
+  constexpr MessageInfo kKnown[] = {kHeartbeat,  kScaledImu,        kAttitude,         kAttitudeQuaternion,
+                                    kHighresImu, kParamRequestRead, kParamRequestList, kParamValue,
+                                    kParamSet,   kCommandLong,      kCommandAck};
   for (const MessageInfo& m : kKnown)
     if (m.id == msgid) return m.crc_extra;
   return -1;
@@ -28,42 +28,62 @@ constexpr std::uint8_t kIncompatSigned = 0x01;
 constexpr std::size_t kSignatureLen = 13;
 }  // namespace
 
+void FrameParser::discard(std::size_t k) noexcept {
+  std::memmove(buf_.data(), buf_.data() + k, n_ - k);
+  n_ -= k;
+  need_ = 0;
+}
+
 void FrameParser::resync() noexcept {
   // Drop the start byte of the bad frame; look for the next start byte in what is buffered.
   std::size_t i = 1;
   while (i < n_ && buf_[i] != kStx && buf_[i] != kStxV1) ++i;
   stats_.garbage += i;
-  std::memmove(buf_.data(), buf_.data() + i, n_ - i);
-  n_ -= i;
-  need_ = 0;
+  discard(i);
 }
 
 bool FrameParser::push(std::uint8_t b) noexcept {
+  if (consumed_ > 0) {  // the frame returned last time leaves the buffer now (its bytes were raw())
+    discard(consumed_);
+    consumed_ = 0;
+  }
   if (n_ == 0 && b != kStx && b != kStxV1) {
     ++stats_.garbage;
     return false;
   }
   buf_[n_++] = b;
+  return scan();
+}
+
+bool FrameParser::poll() noexcept {
+  if (consumed_ > 0) {
+    discard(consumed_);
+    consumed_ = 0;
+  }
+  return scan();
+}
+
+bool FrameParser::scan() noexcept {
   for (;;) {
+    if (n_ > 0 && buf_[0] != kStx && buf_[0] != kStxV1) resync();  // left over after a frame
     if (n_ == 0) return false;
     const bool v2 = buf_[0] == kStx;
-    const std::size_t header = v2 ? kHeaderLen : kHeaderV1;
     if (need_ == 0 && n_ >= 3) {
       if (v2 && (buf_[2] & ~kIncompatSigned) != 0) {  // an incompatibility flag we do not know
         resync();
         continue;
       }
-      need_ = header + buf_[1] + 2 + (v2 && (buf_[2] & kIncompatSigned) != 0 ? kSignatureLen : 0);
+      need_ = (v2 ? kHeaderLen : kHeaderV1) + buf_[1] + 2 + (v2 && (buf_[2] & kIncompatSigned) != 0 ? kSignatureLen : 0);
     }
     if (need_ == 0 || n_ < need_) return false;
     const Outcome o = complete();
-    if (o != Outcome::Bad) {  // a good frame, or a whole signed one (skipped)
-      raw_len_ = n_;
-      n_ = 0;
-      need_ = 0;
-      return o == Outcome::Good;
+    if (o == Outcome::Good) {  // stays in the buffer until the next push/poll (raw())
+      raw_len_ = need_;
+      consumed_ = need_;
+      return true;
     }
-    resync();  // and look again at what followed the bad start byte
+    if (o == Outcome::Skipped) discard(need_);  // a whole signed frame
+    else resync();                              // and look again at what followed the bad start byte
   }
 }
 
@@ -71,8 +91,8 @@ FrameParser::Outcome FrameParser::complete() noexcept {
   const bool v2 = buf_[0] == kStx;
   const std::size_t header = v2 ? kHeaderLen : kHeaderV1;
   const std::size_t len = buf_[1];
-  const std::uint32_t msgid =
-      v2 ? static_cast<std::uint32_t>(buf_[7] | (buf_[8] << 8) | (buf_[9] << 16)) : static_cast<std::uint32_t>(buf_[5]);
+  const std::uint32_t msgid = v2 ? static_cast<std::uint32_t>(buf_[7] | (buf_[8] << 8) | (buf_[9] << 16))
+                                 : static_cast<std::uint32_t>(buf_[5]);
   const int extra = crc_extra_of(msgid);
   if (extra < 0) {
     ++stats_.unknown;
@@ -149,7 +169,8 @@ void MavlinkComponent::slot(const core::AttitudeReport& r, MessageOut& out) noex
   if (in_ != nullptr) {
     const hal::ReadResult rr = in_->read(rx_);
     if (rr.status != hal::Status::Ok && rr.status != hal::Status::NoData) ++stats_.read_failures;
-    if (rr.got > 0) receive(std::span<const std::uint8_t>(rx_.data(), rr.got < rx_.size() ? rr.got : rx_.size()), out);
+    if (rr.got > 0)
+      receive(std::span<const std::uint8_t>(rx_.data(), rr.got < rx_.size() ? rr.got : rx_.size()), out);
   }
   for (std::size_t k = 0; k < kParamsPerSlot && list_next_ < kParamCount; ++k) send_param(list_next_++, out);
   if (capturing_) capture_step(r, out);
@@ -157,12 +178,18 @@ void MavlinkComponent::slot(const core::AttitudeReport& r, MessageOut& out) noex
 
 void MavlinkComponent::receive(std::span<const std::uint8_t> bytes, MessageOut& out) noexcept {
   stats_.bytes_read += bytes.size();
-  for (const std::uint8_t b : bytes)
-    if (parser_.push(b)) handle(parser_.frame(), out);
+  for (const std::uint8_t b : bytes) {
+    bool got = parser_.push(b);
+    while (got) {
+      handle(parser_.frame(), out);
+      got = parser_.poll();
+    }
+  }
 }
 
 bool MavlinkComponent::for_us(std::uint8_t target_system, std::uint8_t target_component) noexcept {
-  const bool ours = (target_system == 0 || target_system == sysid_) && (target_component == 0 || target_component == compid_);
+  const bool ours = (target_system == 0 || target_system == sysid_) &&
+                    (target_component == 0 || target_component == compid_);
   if (!ours) ++stats_.other_target;
   return ours;
 }
@@ -265,11 +292,16 @@ void MavlinkComponent::ack(std::uint16_t command, std::uint8_t result, const mav
 }
 
 std::uint8_t MavlinkComponent::request_message(float id) noexcept {
-  if (id == static_cast<float>(mavlink::kHeartbeat.id)) requested_ |= 1u;
-  else if (id == static_cast<float>(mavlink::kAttitude.id)) requested_ |= 2u;
-  else if (id == static_cast<float>(mavlink::kAttitudeQuaternion.id)) requested_ |= 4u;
-  else if (id == static_cast<float>(mavlink::kHighresImu.id) && highres_imu()) requested_ |= 8u;
-  else return mavlink::kResultDenied;  // a message this component does not send
+  if (id == static_cast<float>(mavlink::kHeartbeat.id))
+    requested_ |= 1u;
+  else if (id == static_cast<float>(mavlink::kAttitude.id))
+    requested_ |= 2u;
+  else if (id == static_cast<float>(mavlink::kAttitudeQuaternion.id))
+    requested_ |= 4u;
+  else if (id == static_cast<float>(mavlink::kHighresImu.id) && highres_imu())
+    requested_ |= 8u;
+  else
+    return mavlink::kResultDenied;  // a message this component does not send
   return mavlink::kResultAccepted;
 }
 
@@ -329,7 +361,8 @@ void MavlinkComponent::capture_step(const core::AttitudeReport& r, MessageOut& o
   ++capture_n_;
   if (r.t_ns - capture_t0_ < kCaptureNs) return;
   core::Vec3f bias{};
-  for (std::size_t i = 0; i < 3; ++i) bias[i] = static_cast<float>(capture_sum_[i] / static_cast<double>(capture_n_));
+  for (std::size_t i = 0; i < 3; ++i)
+    bias[i] = static_cast<float>(capture_sum_[i] / static_cast<double>(capture_n_));
   capturing_ = false;
   const bool ok = host_->seed_gyro_bias(bias);
   ack(mavlink::kCmdPreflightCalibration, ok ? mavlink::kResultAccepted : mavlink::kResultFailed, to, out);

@@ -6,7 +6,8 @@
 namespace ahrs::firmware::run {
 
 bool RunMavlinkHost::set_declination(bool known, float deg) noexcept {
-  loop_.set_report_config(core::report_config(params_, compensated_, core::Declination{known, static_cast<double>(deg)}));
+  loop_.set_report_config(
+      core::report_config(params_, compensated_, core::Declination{known, static_cast<double>(deg)}));
   return true;
 }
 
@@ -15,7 +16,8 @@ bool RunMavlinkHost::seed_gyro_bias(const core::Vec3f& bias_rads) noexcept {
   return true;
 }
 
-void attach_replies(Pipeline& p, std::vector<std::unique_ptr<RunOutput>>& outputs, MavlinkHost* host) noexcept {
+void attach_replies(Pipeline& p, std::vector<std::unique_ptr<RunOutput>>& outputs,
+                    MavlinkHost* host) noexcept {
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     RunOutput& o = *outputs[i];
     for (Encoder* e : (i == 0 ? p.encoders : o.encoders).list()) {

@@ -356,7 +356,8 @@ void sk_value(Writer& w, std::string_view path, float v) noexcept {
 }
 }  // namespace
 
-std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r, std::string_view label_json) noexcept {
+std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r,
+                          std::string_view label_json) noexcept {
   if (!core::attitude_valid(r.est_flags)) return 0;
   const bool heading = core::heading_valid(r.est_flags);
   Writer w(out);

@@ -63,11 +63,14 @@ std::unique_ptr<Encoder> make(std::string_view name, const EncoderSettings& s = 
 
 TEST(MarineNmea, XdrSentenceNamesThePitchAndRollTransducers) {
   std::array<char, kNmeaMaxSentence + 1> b{};
-  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, 3.26f, -12.04f)), sentence("HCXDR,A,3.3,D,PTCH,A,-12.0,D,ROLL"));
+  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, 3.26f, -12.04f)),
+            sentence("HCXDR,A,3.3,D,PTCH,A,-12.0,D,ROLL"));
   // As $PTNTHTM: a small negative value keeps its sign ("-0.0"), an exact zero does not.
-  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, -0.01f, -0.0f)), sentence("HCXDR,A,-0.0,D,PTCH,A,0.0,D,ROLL"));
+  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, -0.01f, -0.0f)),
+            sentence("HCXDR,A,-0.0,D,PTCH,A,0.0,D,ROLL"));
   EXPECT_EQ(nmea_hcxdr(b, std::nanf(""), 0.0f), 0u);
-  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, -90.0f, -180.0f)), sentence("HCXDR,A,-90.0,D,PTCH,A,-180.0,D,ROLL"));
+  EXPECT_EQ(std::string(b.data(), nmea_hcxdr(b, -90.0f, -180.0f)),
+            sentence("HCXDR,A,-90.0,D,PTCH,A,-180.0,D,ROLL"));
 }
 
 TEST(MarineNmea, RotSentenceInDegreesPerMinute) {
@@ -124,7 +127,8 @@ TEST(MarineNmea, NmeaSendsXdrAndRotWhileTheAttitudeIsValidEachSwitchable) {
   EXPECT_EQ(e.msgs[0].rfind("$HCXDR,", 0), 0u);
   EXPECT_EQ(e.msgs[1].rfind("$HCROT,", 0), 0u);
   // An invalid attitude: nothing.
-  for (const std::uint32_t f : {core::kFlagInitialising | 0u, core::kFlagSensorFrozen | 0u, core::kFlagStall | 0u}) {
+  for (const std::uint32_t f :
+       {core::kFlagInitialising | 0u, core::kFlagSensorFrozen | 0u, core::kFlagStall | 0u}) {
     core::AttitudeReport bad = r;
     bad.est_flags = f;
     Collect n;
@@ -142,8 +146,8 @@ TEST(SignalkDelta, OneDeltaWithAttitudeHeadingAndRateOfTurnInSiUnits) {
       R"({"context":"vessels.self","updates":[{"source":{"label":"ahrs"},"values":[)"
       R"({"path":"navigation.attitude","value":{"roll":0.05000,"pitch":-0.10000,"yaw":)" +
       fixed5(r.rpy_rad[2]) + R"(}},{"path":"navigation.headingMagnetic","value":)" +
-      fixed5(30.0f * (3.14159265358979f / 180.0f)) + R"(},{"path":"navigation.rateOfTurn","value":0.08000}]}]})" +
-      "\n";
+      fixed5(30.0f * (3.14159265358979f / 180.0f)) +
+      R"(},{"path":"navigation.rateOfTurn","value":0.08000}]}]})" + "\n";
   EXPECT_EQ(c.msgs[0], expect);
   EXPECT_EQ(c.msgs[0].find("headingTrue"), std::string::npos) << "no declination: no true heading";
 }
@@ -155,8 +159,8 @@ TEST(SignalkDelta, TheTrueHeadingOnlyWithADeclinationAndNoYawWithoutAHeading) {
   r.heading_deg = 40.0f;
   std::array<char, kSignalkMaxDelta> b{};
   const std::string d(b.data(), signalk_delta(b, r, "ahrs"));
-  EXPECT_NE(d.find(R"({"path":"navigation.headingTrue","value":)" + fixed5(40.0f * (3.14159265358979f / 180.0f)) +
-                   "}"),
+  EXPECT_NE(d.find(R"({"path":"navigation.headingTrue","value":)" +
+                   fixed5(40.0f * (3.14159265358979f / 180.0f)) + "}"),
             std::string::npos)
       << d;
   r.est_flags = core::kFlagNoHeading;
@@ -193,15 +197,19 @@ TEST(MarineConfig, NmeaSwitchesAndTheSignalkLabelFromTheRunConfig) {
   EXPECT_TRUE(c.nmea_xdr);
   EXPECT_TRUE(c.nmea_rot);
   EXPECT_EQ(c.signalk_label, "ahrs");
-  ASSERT_EQ(load_config_string("[nmea]\nxdr = false\nrot = false\n[signalk]\nlabel = \"port compass\"\n", "t.toml", c), "");
+  ASSERT_EQ(load_config_string("[nmea]\nxdr = false\nrot = false\n[signalk]\nlabel = \"port compass\"\n",
+                               "t.toml", c),
+            "");
   EXPECT_FALSE(c.nmea_xdr);
   EXPECT_FALSE(c.nmea_rot);
   EXPECT_EQ(c.signalk_label, "port compass");
   RunConfig d;
-  const std::string e = load_config_string("[signalk]\nlabel = \"" + std::string(65, 'x') + "\"\n", "t.toml", d);
+  const std::string e =
+      load_config_string("[signalk]\nlabel = \"" + std::string(65, 'x') + "\"\n", "t.toml", d);
   EXPECT_NE(e.find("t.toml:2"), std::string::npos) << e;
   EXPECT_NE(e.find("at most 64"), std::string::npos) << e;
-  EXPECT_NE(load_config_string("[signalk]\nlabel = \"\"\n", "t.toml", d).find("non-empty"), std::string::npos);
+  EXPECT_NE(load_config_string("[signalk]\nlabel = \"\"\n", "t.toml", d).find("non-empty"),
+            std::string::npos);
   EXPECT_NE(load_config_string("[nmea]\nxdr = 1\n", "t.toml", d), "");
   Protocols p;
   EXPECT_EQ(parse_protocols("signalk,nmea", p), "");

@@ -2,6 +2,7 @@
 // bad CRCs, other targets, v1 frames, split frames), PARAM_VALUE / COMMAND_ACK out.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cstring>
 #include <memory>
@@ -40,7 +41,7 @@ class Gcs {
     std::memcpy(pl.data(), &index, 2);
     pl[2] = kSys;
     pl[3] = kComp;
-    std::strncpy(reinterpret_cast<char*>(pl.data() + 4), name, 16);
+    std::memcpy(pl.data() + 4, name, std::min<std::size_t>(std::strlen(name), 16));
     return frame(ml::kParamRequestRead, pl);
   }
   std::vector<std::uint8_t> param_set(const char* name, float v) {
@@ -48,7 +49,7 @@ class Gcs {
     std::memcpy(pl.data(), &v, 4);
     pl[4] = kSys;
     pl[5] = kComp;
-    std::strncpy(reinterpret_cast<char*>(pl.data() + 6), name, 16);
+    std::memcpy(pl.data() + 6, name, std::min<std::size_t>(std::strlen(name), 16));
     pl[22] = ml::kParamTypeReal32;
     return frame(ml::kParamSet, pl);
   }
@@ -74,9 +75,12 @@ struct Reply {
     std::memcpy(&f, pl.data() + o, 4);
     return f;
   }
-  [[nodiscard]] std::uint16_t u16(std::size_t o) const { return static_cast<std::uint16_t>(pl[o] | (pl[o + 1] << 8)); }
+  [[nodiscard]] std::uint16_t u16(std::size_t o) const {
+    return static_cast<std::uint16_t>(pl[o] | (pl[o + 1] << 8));
+  }
   [[nodiscard]] std::string name() const {
-    return std::string(reinterpret_cast<const char*>(pl.data() + 8), strnlen(reinterpret_cast<const char*>(pl.data() + 8), 16));
+    return std::string(reinterpret_cast<const char*>(pl.data() + 8),
+                       strnlen(reinterpret_cast<const char*>(pl.data() + 8), 16));
   }
 };
 
@@ -86,7 +90,7 @@ class Replies final : public MessageOut {
  public:
   void message(std::span<const std::uint8_t> b) noexcept override {
     for (const std::uint8_t x : b)
-      if (parser_.push(x)) {
+      for (bool more = parser_.push(x); more; more = parser_.poll()) {
         Reply r;
         r.msgid = parser_.frame().msgid;
         r.pl = parser_.frame().payload;
@@ -195,7 +199,7 @@ TEST(MavlinkComponent, ParamSetIsRangeCheckedAsTheConfigAndARejectedValueIsAnswe
   rig.feed(gcs.param_set("DECL_ENABLE", 1.0f));
   rig.feed(gcs.param_set("OUT_RATE_HZ", 25.0f));  // read-only (the output's schedule is set at start-up)
   rig.feed(gcs.param_set("DECLINATION", -3.25f));
-  rig.feed(gcs.param_set("HIGHRES_IMU", 0.5f));    // a flag is 0 or 1
+  rig.feed(gcs.param_set("HIGHRES_IMU", 0.5f));  // a flag is 0 or 1
   ASSERT_EQ(rig.out.got.size(), 10u) << "every PARAM_SET answered";
   const float expect[] = {5.0f, 5.0f, 5.0f, 200.0f, 12.5f, 12.5f, 1.0f, 50.0f, -3.25f, 1.0f};
   for (std::size_t i = 0; i < 10; ++i) EXPECT_EQ(rig.out.got[i].f32(0), expect[i]) << "answer " << i;
@@ -216,9 +220,9 @@ TEST(MavlinkComponent, ParamSetIsRangeCheckedAsTheConfigAndARejectedValueIsAnswe
 TEST(MavlinkComponent, EveryCommandLongIsAcked) {
   Rig rig;
   Gcs gcs;
-  rig.feed(gcs.command(ml::kCmdRequestMessage, {30, 0, 0, 0, 0, 0, 0}));    // ATTITUDE: sent
-  rig.feed(gcs.command(ml::kCmdRequestMessage, {9999, 0, 0, 0, 0, 0, 0}));  // not ours
-  rig.feed(gcs.command(400, {1, 0, 0, 0, 0, 0, 0}));                        // arm: not a thing here
+  rig.feed(gcs.command(ml::kCmdRequestMessage, {30, 0, 0, 0, 0, 0, 0}));       // ATTITUDE: sent
+  rig.feed(gcs.command(ml::kCmdRequestMessage, {9999, 0, 0, 0, 0, 0, 0}));     // not ours
+  rig.feed(gcs.command(400, {1, 0, 0, 0, 0, 0, 0}));                           // arm: not a thing here
   rig.feed(gcs.command(ml::kCmdPreflightCalibration, {0, 0, 1, 0, 0, 0, 0}));  // baro
   rig.feed(gcs.command(ml::kCmdPreflightCalibration, {1, 0, 0, 0, 0, 0, 0}));  // gyro, no host
   ASSERT_EQ(rig.out.got.size(), 5u);
@@ -332,13 +336,31 @@ TEST(MavlinkComponent, ASignedFrameIsSkippedAndTheNextOneAnswered) {
   EXPECT_EQ(rig.out.got[0].name(), "EST_KIND");
 }
 
+// Found by FuzzCorpus.MavlinkInSeededMutations: frames buffered behind a bad start (a v1 "header"
+// whose length reaches into them) were dropped with it when the first of them was returned.
+TEST(MavlinkComponent, FramesFoundWhileResynchronisingAreAllAnswered) {
+  Rig rig;
+  Gcs gcs;
+  std::vector<std::uint8_t> s = {0xFE, 60};  // a v1 start claiming 68 bytes: the three frames below
+  for (const char* n : {"EST_KIND", "BIAS_LEARN", "CAL_ENABLE"}) {
+    const auto f = gcs.request_read(n);
+    s.insert(s.end(), f.begin(), f.end());
+  }
+  rig.feed(s);
+  ASSERT_EQ(rig.out.got.size(), 3u);
+  EXPECT_EQ(rig.out.got[0].name(), "EST_KIND");
+  EXPECT_EQ(rig.out.got[1].name(), "BIAS_LEARN");
+  EXPECT_EQ(rig.out.got[2].name(), "CAL_ENABLE");
+}
+
 TEST(MavlinkComponent, AnsweringDoesNotAllocate) {
   FakeHost host;
   Rig rig(&host);
   Gcs gcs;
   std::vector<std::uint8_t> all;
-  for (const auto& f : {gcs.request_list(), gcs.request_read("DECLINATION"), gcs.param_set("HEARTBEAT_HZ", 2.0f),
-                        gcs.command(ml::kCmdRequestMessage, {0, 0, 0, 0, 0, 0, 0}), gcs.command(400, {})})
+  for (const auto& f :
+       {gcs.request_list(), gcs.request_read("DECLINATION"), gcs.param_set("HEARTBEAT_HZ", 2.0f),
+        gcs.command(ml::kCmdRequestMessage, {0, 0, 0, 0, 0, 0, 0}), gcs.command(400, {})})
     all.insert(all.end(), f.begin(), f.end());
   class Count final : public MessageOut {
    public:
@@ -358,7 +380,9 @@ namespace {
 // A transport whose peer sent `pending` (read() hands it out at most `into.size()` at a time).
 class ReplySink final : public ahrs::hal::ByteSink {
  public:
-  ahrs::hal::WriteResult write(std::span<const std::uint8_t> b) noexcept override { return {ahrs::hal::Status::Ok, b.size()}; }
+  ahrs::hal::WriteResult write(std::span<const std::uint8_t> b) noexcept override {
+    return {ahrs::hal::Status::Ok, b.size()};
+  }
   ahrs::hal::Status reopen() noexcept override { return ahrs::hal::Status::Ok; }
   ahrs::hal::ReadResult read(std::span<std::uint8_t> into) noexcept override {
     const std::size_t n = std::min(into.size(), pending.size() - at);

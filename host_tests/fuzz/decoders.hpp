@@ -34,8 +34,8 @@ struct MavlinkFrame {
 };
 
 // Exactly one unsigned MAVLink v2 frame of a known message (HEARTBEAT, SCALED_IMU, ATTITUDE,
-// ATTITUDE_QUATERNION, HIGHRES_IMU, PARAM_VALUE, COMMAND_ACK): STX, length within the message's (extensions included),
-// truncated per v2 (no trailing zero byte but the first), CRC with the message's CRC_EXTRA.
+// ATTITUDE_QUATERNION, HIGHRES_IMU, PARAM_VALUE, COMMAND_ACK): STX, length within the message's (extensions
+// included), truncated per v2 (no trailing zero byte but the first), CRC with the message's CRC_EXTRA.
 [[nodiscard]] std::string parse_mavlink(std::span<const std::uint8_t> bytes, MavlinkFrame& out);
 
 struct NmeaSentence {

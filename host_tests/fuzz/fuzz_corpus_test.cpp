@@ -57,6 +57,32 @@ TEST(FuzzCorpus, Calibration) { EXPECT_GE(replay_corpus("calibration", fuzz_cali
 TEST(FuzzCorpus, CliSpecs) { EXPECT_GE(replay_corpus("cli_specs", fuzz_cli_specs), 5u); }
 TEST(FuzzCorpus, TomlStrings) { EXPECT_GE(replay_corpus("toml_strings", fuzz_toml_strings), 5u); }
 TEST(FuzzCorpus, MavlinkIn) { EXPECT_GE(replay_corpus("mavlink_in", fuzz_mavlink_in), 6u); }
+// The seeds of mavlink_in mutated from a fixed seed (byte flips, insertions, deletions, splices of
+// two seeds), 20000 inputs: deterministic, so also a regression test between libFuzzer runs.
+TEST(FuzzCorpus, MavlinkInSeededMutations) {
+  std::vector<std::vector<std::uint8_t>> seeds;
+  for (const auto& e : fs::directory_iterator(fs::path(AHRS_FUZZ_CORPUS_DIR) / "mavlink_in"))
+    if (e.is_regular_file()) seeds.push_back(read_bytes(e.path()));
+  ASSERT_GE(seeds.size(), 6u);
+  std::mt19937 rng(1);
+  for (int i = 0; i < 20000; ++i) {
+    std::vector<std::uint8_t> b = seeds[rng() % seeds.size()];
+    const int edits = 1 + static_cast<int>(rng() % 8);
+    for (int k = 0; k < edits && !b.empty(); ++k) {
+      const std::size_t at = rng() % b.size();
+      switch (rng() % 4) {
+        case 0: b[at] = static_cast<std::uint8_t>(rng()); break;
+        case 1: b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), static_cast<std::uint8_t>(rng())); break;
+        case 2: b.erase(b.begin() + static_cast<std::ptrdiff_t>(at)); break;
+        default: {
+          const std::vector<std::uint8_t>& o = seeds[rng() % seeds.size()];
+          b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), o.begin(), o.end());
+        }
+      }
+    }
+    ASSERT_EQ(fuzz_mavlink_in(b.data(), b.size()), 0);
+  }
+}
 TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetry), 3u); }
 TEST(FuzzCorpus, Http) {
 #ifdef AHRS_TEST_UNDER_EMULATOR

@@ -25,18 +25,30 @@ namespace run = firmware::run;
 // CRC_EXTRA from common.xml, independent of the firmware's tables.
 int spec_crc_extra(std::uint32_t id) {
   switch (id) {
-    case 0: return 50;
-    case 26: return 170;
-    case 30: return 39;
-    case 31: return 246;
-    case 105: return 93;
-    case 20: return 214;
-    case 21: return 159;
-    case 22: return 220;
-    case 23: return 168;
-    case 76: return 152;
-    case 77: return 143;
-    default: return -1;
+    case 0:
+      return 50;
+    case 26:
+      return 170;
+    case 30:
+      return 39;
+    case 31:
+      return 246;
+    case 105:
+      return 93;
+    case 20:
+      return 214;
+    case 21:
+      return 159;
+    case 22:
+      return 220;
+    case 23:
+      return 168;
+    case 76:
+      return 152;
+    case 77:
+      return 143;
+    default:
+      return -1;
   }
 }
 
@@ -60,7 +72,8 @@ class Answers final : public run::MessageOut {
     AHRS_FUZZ_CHECK(e.empty(), e);
     AHRS_FUZZ_CHECK(f.sysid == 1 && f.compid == 200, "answer from " + std::to_string(f.sysid));
     if (f.msgid == 22) {
-      AHRS_FUZZ_CHECK(f.u16(4) == run::MavlinkComponent::kParamCount, "param_count " + std::to_string(f.u16(4)));
+      AHRS_FUZZ_CHECK(f.u16(4) == run::MavlinkComponent::kParamCount,
+                      "param_count " + std::to_string(f.u16(4)));
       AHRS_FUZZ_CHECK(f.u16(6) < f.u16(4), "param_index " + std::to_string(f.u16(6)));
       ++values;
     } else if (f.msgid == 77) {
@@ -72,6 +85,26 @@ class Answers final : public run::MessageOut {
   int values = 0;
   int acks = 0;
 };
+
+// A frame the parser accepted: its length and CRC by the spec; counts COMMAND_LONGs for us.
+void check_frame(const run::mavlink::FrameParser& check, int& commands_for_us) {
+  const std::span<const std::uint8_t> raw = check.raw();
+  const bool v2 = raw[0] == 0xFD;
+  const std::size_t header = v2 ? 10 : 6;
+  const std::size_t len = raw[1];
+  AHRS_FUZZ_CHECK(raw.size() == header + len + 2, "frame of " + std::to_string(raw.size()) + " bytes");
+  const run::mavlink::Frame& f = check.frame();
+  const int extra = spec_crc_extra(f.msgid);
+  AHRS_FUZZ_CHECK(extra >= 0, "accepted unknown message " + std::to_string(f.msgid));
+  std::uint16_t crc = crc16_mcrf4xx(raw.subspan(1, header - 1 + len));
+  const auto x = static_cast<std::uint8_t>(extra);
+  crc = crc16_mcrf4xx(std::span<const std::uint8_t>(&x, 1), crc);
+  AHRS_FUZZ_CHECK(crc == (raw[header + len] | (raw[header + len + 1] << 8)), "accepted a bad CRC");
+  if (f.msgid == 76) {
+    const std::uint8_t ts = f.payload[30], tc = f.payload[31];
+    commands_for_us += (ts == 0 || ts == 1) && (tc == 0 || tc == 200) ? 1 : 0;
+  }
+}
 
 }  // namespace
 
@@ -93,23 +126,7 @@ int fuzz_mavlink_in(const std::uint8_t* data, std::size_t size) {
   run::mavlink::FrameParser check;
   int commands_for_us = 0;
   for (std::size_t i = 0; i < size; ++i) {
-    if (!check.push(data[i])) continue;
-    const std::span<const std::uint8_t> raw = check.raw();
-    const bool v2 = raw[0] == 0xFD;
-    const std::size_t header = v2 ? 10 : 6;
-    const std::size_t len = raw[1];
-    AHRS_FUZZ_CHECK(raw.size() == header + len + 2, "frame of " + std::to_string(raw.size()) + " bytes");
-    const run::mavlink::Frame& f = check.frame();
-    const int extra = spec_crc_extra(f.msgid);
-    AHRS_FUZZ_CHECK(extra >= 0, "accepted unknown message " + std::to_string(f.msgid));
-    std::uint16_t crc = crc16_mcrf4xx(raw.subspan(1, header - 1 + len));
-    const auto x = static_cast<std::uint8_t>(extra);
-    crc = crc16_mcrf4xx(std::span<const std::uint8_t>(&x, 1), crc);
-    AHRS_FUZZ_CHECK(crc == (raw[header + len] | (raw[header + len + 1] << 8)), "accepted a bad CRC");
-    if (f.msgid == 76) {
-      const std::uint8_t ts = f.payload[30], tc = f.payload[31];
-      commands_for_us += (ts == 0 || ts == 1) && (tc == 0 || tc == 200) ? 1 : 0;
-    }
+    for (bool got = check.push(data[i]); got; got = check.poll()) check_frame(check, commands_for_us);
   }
   for (std::size_t at = 0; at < size; at += chunk) {
     const std::size_t n = size - at < chunk ? size - at : chunk;
@@ -119,8 +136,8 @@ int fuzz_mavlink_in(const std::uint8_t* data, std::size_t size) {
   }
   for (int k = 0; k < 4; ++k) comp.slot(r, out);  // a list in progress finishes
   // Each COMMAND_LONG for us got an ACK; a gyro calibration may add its final one.
-  AHRS_FUZZ_CHECK(out.acks >= commands_for_us, std::to_string(out.acks) + " acks, " + std::to_string(commands_for_us) +
-                                                  " commands");
+  AHRS_FUZZ_CHECK(out.acks >= commands_for_us,
+                  std::to_string(out.acks) + " acks, " + std::to_string(commands_for_us) + " commands");
   AHRS_FUZZ_CHECK(comp.parser_stats().frames == check.stats().frames, "the split changed the framing");
   const float hb = comp.heartbeat_hz();
   AHRS_FUZZ_CHECK(hb > 0.0f && hb <= 10.0f, "HEARTBEAT_HZ " + std::to_string(hb));

@@ -63,19 +63,22 @@ struct Frame {
 };
 
 struct ParserStats {
-  std::uint64_t frames = 0;        // complete frames with a good CRC
-  std::uint64_t crc_errors = 0;    // complete frames of a known message with a bad CRC
-  std::uint64_t unknown = 0;       // frames of a message id we do not know (CRC not checkable): skipped
-  std::uint64_t signed_frames = 0; // v2 frames with a signature (not verified here): skipped
-  std::uint64_t garbage = 0;       // bytes outside any frame
+  std::uint64_t frames = 0;         // complete frames with a good CRC
+  std::uint64_t crc_errors = 0;     // complete frames of a known message with a bad CRC
+  std::uint64_t unknown = 0;        // frames of a message id we do not know (CRC not checkable): skipped
+  std::uint64_t signed_frames = 0;  // v2 frames with a signature (not verified here): skipped
+  std::uint64_t garbage = 0;        // bytes outside any frame
 };
 
 // Byte-at-a-time MAVLink v1/v2 framing with resynchronisation: after a bad frame the search for the
 // next start byte begins at the byte after the bad frame's start, so a frame hidden in garbage is found.
 class FrameParser {
  public:
-  // Feeds one byte; true when it completed a good frame (then frame() holds it until the next call).
+  // Feeds one byte; true when a good frame is complete (then frame() and raw() hold it until the
+  // next push() or poll()). Bytes buffered after it (found while resynchronising) may hold more
+  // frames: call poll() until it returns false before the next push().
   bool push(std::uint8_t b) noexcept;
+  bool poll() noexcept;
   [[nodiscard]] const Frame& frame() const noexcept { return frame_; }
   // The bytes of that frame as received (STX to CRC), valid until the next push().
   [[nodiscard]] std::span<const std::uint8_t> raw() const noexcept { return {buf_.data(), raw_len_}; }
@@ -85,10 +88,13 @@ class FrameParser {
   enum class Outcome : std::uint8_t { Good, Bad, Skipped };
   Outcome complete() noexcept;
   void resync() noexcept;
+  void discard(std::size_t k) noexcept;
+  bool scan() noexcept;
   std::array<std::uint8_t, kMaxFrame + 13> buf_{};  // + a v2 signature
   std::size_t n_ = 0;
   std::size_t need_ = 0;  // whole frame length once the header is in
   std::size_t raw_len_ = 0;
+  std::size_t consumed_ = 0;  // the length of the frame returned last, still at the buffer's start
   Frame frame_{};
   ParserStats stats_{};
 };
@@ -105,20 +111,33 @@ struct ComponentStats {
 
 class MavlinkComponent {
  public:
-  static constexpr std::size_t kReadPerSlot = 512;   // bytes read from the transport per slot
-  static constexpr std::size_t kParamsPerSlot = 8;   // PARAM_VALUEs of a list sent per slot
+  static constexpr std::size_t kReadPerSlot = 512;           // bytes read from the transport per slot
+  static constexpr std::size_t kParamsPerSlot = 8;           // PARAM_VALUEs of a list sent per slot
   static constexpr std::int64_t kCaptureNs = 2'000'000'000;  // rest-bias capture length (sample time)
-  static constexpr float kCaptureRestRads = 0.035f;  // |rate - first rate| above this: moved
+  static constexpr float kCaptureRestRads = 0.035f;          // |rate - first rate| above this: moved
 
   enum Index : std::uint8_t {
-    kDeclination, kDeclEnable, kOutRate, kSampleRate, kHeartbeat, kHighresImu, kCalEnable, kBiasLearn,
-    kEstKind, kEkfSigmaG, kEkfCMag, kRobTauAcc, kRobTauMag, kRobLead, kParamCount
+    kDeclination,
+    kDeclEnable,
+    kOutRate,
+    kSampleRate,
+    kHeartbeat,
+    kHighresImu,
+    kCalEnable,
+    kBiasLearn,
+    kEstKind,
+    kEkfSigmaG,
+    kEkfCMag,
+    kRobTauAcc,
+    kRobTauMag,
+    kRobLead,
+    kParamCount
   };
   struct Param {
     std::string_view name;  // <= 16 chars
     float value;
-    std::uint8_t type;      // MAV_PARAM_TYPE (REAL32 for every one; flags are 0 or 1)
-    bool writable;          // PARAM_SET may change it (live; DECLINATION, DECL_ENABLE need a host)
+    std::uint8_t type;  // MAV_PARAM_TYPE (REAL32 for every one; flags are 0 or 1)
+    bool writable;      // PARAM_SET may change it (live; DECLINATION, DECL_ENABLE need a host)
   };
 
   MavlinkComponent(MavlinkEncoder& mav, std::uint8_t sysid, std::uint8_t compid, const MavlinkParamInit& init,

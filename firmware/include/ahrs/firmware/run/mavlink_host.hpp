@@ -34,6 +34,7 @@ class RunMavlinkHost final : public MavlinkHost {
 
 // Every encoder of every output gets that output's transport as its reply input and `host`: the
 // first output's are the pipeline's (the loop's sink), the others' their own.
-void attach_replies(Pipeline& p, std::vector<std::unique_ptr<RunOutput>>& outputs, MavlinkHost* host) noexcept;
+void attach_replies(Pipeline& p, std::vector<std::unique_ptr<RunOutput>>& outputs,
+                    MavlinkHost* host) noexcept;
 
 }  // namespace ahrs::firmware::run

@@ -26,7 +26,7 @@ struct MavlinkParamInit {
   float sample_rate_hz = 200.0f;
   float heartbeat_hz = 1.0f;
   bool highres_imu = true;
-  bool calibration = false;     // a calibration file is applied
+  bool calibration = false;  // a calibration file is applied
   bool bias_learning = true;
   float estimator_kind = 0.0f;  // core::EstimatorKind as a number
   float ekf_sigma_g_rads = 0.0f;

@@ -111,7 +111,7 @@ std::size_t nmea_hcrot(std::span<char> out, float rate_deg_per_min) noexcept;
 
 // ---- SignalK delta --------------------------------------------------------------------------
 inline constexpr std::size_t kSignalkMaxDelta = 768;  // 400 + the longest escaped label
-inline constexpr std::size_t kSignalkMaxLabel = 64;  // source.label, as configured (before escaping)
+inline constexpr std::size_t kSignalkMaxLabel = 64;   // source.label, as configured (before escaping)
 // One SignalK delta (one line of JSON, '\n' at the end) of a report whose attitude is valid:
 //   {"context":"vessels.self","updates":[{"source":{"label":"<label>"},"values":[
 //    {"path":"navigation.attitude","value":{"roll":r,"pitch":p,"yaw":y}},
@@ -122,7 +122,8 @@ inline constexpr std::size_t kSignalkMaxLabel = 64;  // source.label, as configu
 // (r.north == True); headings in [0, 2 pi). `label_json` is the label already escaped for a JSON
 // string (without the quotes). No timestamp: the server stamps what it receives. Returns the length,
 // 0 when it does not fit or a value is not finite.
-std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r, std::string_view label_json) noexcept;
+std::size_t signalk_delta(std::span<char> out, const core::AttitudeReport& r,
+                          std::string_view label_json) noexcept;
 
 // ---- text line ------------------------------------------------------------------------------
 inline constexpr std::size_t kTextMaxLine = 320;
