@@ -73,7 +73,8 @@ bool FrameParser::scan() noexcept {
         resync();
         continue;
       }
-      need_ = (v2 ? kHeaderLen : kHeaderV1) + buf_[1] + 2 + (v2 && (buf_[2] & kIncompatSigned) != 0 ? kSignatureLen : 0);
+      need_ = (v2 ? kHeaderLen : kHeaderV1) + buf_[1] + 2 +
+              (v2 && (buf_[2] & kIncompatSigned) != 0 ? kSignatureLen : 0);
     }
     if (need_ == 0 || n_ < need_) return false;
     const Outcome o = complete();
@@ -82,8 +83,10 @@ bool FrameParser::scan() noexcept {
       consumed_ = need_;
       return true;
     }
-    if (o == Outcome::Skipped) discard(need_);  // a whole signed frame
-    else resync();                              // and look again at what followed the bad start byte
+    if (o == Outcome::Skipped)
+      discard(need_);  // a whole signed frame
+    else
+      resync();  // and look again at what followed the bad start byte
   }
 }
 

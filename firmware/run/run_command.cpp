@@ -441,7 +441,8 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "magnetic + declination; NMEA $HCHDM / $HCHDG stay magnetic). Without it (default; [heading] "
       "declination_deg) every stream is relative to magnetic north and no $HCHDT is sent");
   c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
-  c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
+  c.o_compid = app.add_option("--compid", c.compid,
+      "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU; 1 for a ground station that lists only component 1)");
   const WebOptions wd;  // the limits the help states are the server's defaults
   c.o_web = app.add_option(
       "--web", c.web,

@@ -71,9 +71,15 @@ TEST(FuzzCorpus, MavlinkInSeededMutations) {
     for (int k = 0; k < edits && !b.empty(); ++k) {
       const std::size_t at = rng() % b.size();
       switch (rng() % 4) {
-        case 0: b[at] = static_cast<std::uint8_t>(rng()); break;
-        case 1: b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), static_cast<std::uint8_t>(rng())); break;
-        case 2: b.erase(b.begin() + static_cast<std::ptrdiff_t>(at)); break;
+        case 0:
+          b[at] = static_cast<std::uint8_t>(rng());
+          break;
+        case 1:
+          b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), static_cast<std::uint8_t>(rng()));
+          break;
+        case 2:
+          b.erase(b.begin() + static_cast<std::ptrdiff_t>(at));
+          break;
         default: {
           const std::vector<std::uint8_t>& o = seeds[rng() % seeds.size()];
           b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), o.begin(), o.end());
