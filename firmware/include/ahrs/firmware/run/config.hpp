@@ -75,10 +75,10 @@ struct Protocols {
 enum class TransportKind : std::uint8_t { Udp, UdpIn, TcpIn, Tcp, Serial, File, Stdout, Path };
 struct TransportSpec {
   TransportKind kind = TransportKind::Stdout;
-  std::string host;          // udp, udpin, tcpin, tcp: a numeric address (localhost = 127.0.0.1)
-  std::uint16_t port = 0;    // udp, tcp: 1..65535; udpin, tcpin: 0..65535 (0 = a free port)
-  std::string path;          // serial, file, path
-  int baud = 115200;         // serial (serial:PATH:BAUD), path (--baud)
+  std::string host;        // udp, udpin, tcpin, tcp: a numeric address (localhost = 127.0.0.1)
+  std::uint16_t port = 0;  // udp, tcp: 1..65535; udpin, tcpin: 0..65535 (0 = a free port)
+  std::string path;        // serial, file, path
+  int baud = 115200;       // serial (serial:PATH:BAUD), path (--baud)
   [[nodiscard]] bool network() const noexcept {
     return kind == TransportKind::Udp || kind == TransportKind::UdpIn || kind == TransportKind::TcpIn ||
            kind == TransportKind::Tcp;
@@ -90,9 +90,9 @@ struct TransportSpec {
 struct OutputSpec {
   std::vector<std::string> protocols;  // encoder_registry() names, in the order given
   TransportSpec to{};
-  std::string to_text;                 // the transport as written ("udp:127.0.0.1:14550")
-  double rate_hz = 0.0;                // 0 = the run's output rate (--output-rate, rate_hz)
-  std::string origin;                  // "--output" or "FILE:LINE:COLUMN [[output]]", for messages
+  std::string to_text;   // the transport as written ("udp:127.0.0.1:14550")
+  double rate_hz = 0.0;  // 0 = the run's output rate (--output-rate, rate_hz)
+  std::string origin;    // "--output" or "FILE:LINE:COLUMN [[output]]", for messages
 };
 
 // The allowed range of a numeric setting: one table for the config file and the command line.
@@ -126,6 +126,10 @@ inline constexpr Range kDeclinationDeg{-180.0, 180.0};
 // "" when the chip runs at `hz`: 1000/(1+N) Hz for N = SMPLRT_DIV 0..255, within a relative 1e-5
 // (so the nearest rate as printed, e.g. 16.6667, is accepted); otherwise the error naming the nearest.
 [[nodiscard]] std::string check_chip_rate(double hz);
+// The synthetic motion modes (sim-*:synthetic): the moving default, a rest, the six- and twelve-pose
+// sequences of an accelerometer calibration. "" or what was expected.
+inline constexpr const char* kSyntheticMotions[] = {"default", "rest", "poses", "poses12"};
+[[nodiscard]] std::string check_synthetic_motion(const std::string& name);
 
 struct RunConfig {
   // [device]
@@ -138,6 +142,7 @@ struct RunConfig {
   double synthetic_duration_s = 20.0; // length of the synthetic motion (sim-*:synthetic)
   double synthetic_rest_s = 0.0;      // the synthetic sensor rests this long before it moves
   std::uint64_t synthetic_seed = 1;
+  std::string synthetic_motion = "default";  // kSyntheticMotions: default | rest | poses | poses12
   // [device] calibration: the calibration file (firmware/io/calibration_file.hpp) whose corrections
   // the conditioner applies ("" = none; a file without sections = the identity). `calibration`
   // holds them once load_run_calibration (pipeline.hpp) has read the file.
