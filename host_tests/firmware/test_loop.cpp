@@ -12,9 +12,11 @@
 #include <string>
 #include <vector>
 
-#include "ahrs/firmware/run/loop.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
+#include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/mavlink_component.hpp"
+#include "ahrs/firmware/run/mavlink_host.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs;
@@ -823,4 +825,93 @@ TEST(Extension, ANewEstimatorIsOneClassTheLoopStepsThroughTheInterface) {
   // (magnetic: no declination, so no $HCHDT).
   EXPECT_NE(text.find("$HCHDM,0.0,M*"), std::string::npos) << text.substr(0, 200);
   EXPECT_EQ(text.find("$HCHDT"), std::string::npos) << text.substr(0, 200);
+}
+
+// ---- the MAVLink component inside the loop (issue #21 item 2) ---------------------------------
+
+namespace {
+// A transport whose peer (a ground station) sent `pending`: read() hands it out.
+class PeerSink final : public hal::ByteSink {
+ public:
+  hal::WriteResult write(std::span<const std::uint8_t> b) noexcept override {
+    out.insert(out.end(), b.begin(), b.end());
+    return {hal::Status::Ok, b.size()};
+  }
+  hal::Status reopen() noexcept override { return hal::Status::Ok; }
+  hal::ReadResult read(std::span<std::uint8_t> into) noexcept override {
+    const std::size_t n = std::min(into.size(), pending.size() - at);
+    std::memcpy(into.data(), pending.data() + at, n);
+    at += n;
+    return {n > 0 ? hal::Status::Ok : hal::Status::NoData, n};
+  }
+  [[nodiscard]] bool is_open() const noexcept override { return true; }
+  [[nodiscard]] const hal::ErrorInfo& last_error() const noexcept override { return err_; }
+  std::vector<std::uint8_t> pending, out;
+  std::size_t at = 0;
+
+ private:
+  hal::ErrorInfo err_{};
+};
+void gcs_send(PeerSink& s, MavlinkEncoder& gcs, const mavlink::MessageInfo& m,
+              std::span<const std::uint8_t> pl) {
+  std::array<std::uint8_t, mavlink::kMaxFrame> b{};
+  const std::size_t n = gcs.frame(b, m, pl);
+  s.pending.insert(s.pending.end(), b.begin(), b.begin() + static_cast<std::ptrdiff_t>(n));
+}
+void gcs_param_set(PeerSink& s, MavlinkEncoder& gcs, const char* name, float v) {
+  std::array<std::uint8_t, 23> pl{};
+  std::memcpy(pl.data(), &v, 4);
+  pl[4] = 1;
+  pl[5] = 200;
+  std::memcpy(pl.data() + 6, name, std::min<std::size_t>(std::strlen(name), 16));
+  pl[22] = mavlink::kParamTypeReal32;
+  gcs_send(s, gcs, mavlink::kParamSet, pl);
+}
+}  // namespace
+
+TEST(RunLoopMavlink, ADeclinationSetLiveTurnsTheReportsAndAGyroCalibrationIsAcked) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(2000);  // 10 s at rest
+  core::AttitudeEstimator est;
+  RunLoop loop(text_opts(), clock, drdy, imu, est);
+  EncoderSet set;
+  const std::string names[] = {"mavlink"};
+  ASSERT_EQ(set.create(names, EncoderSettings{}), "");
+  loop.set_encoders(set.list());
+  PeerSink peer;
+  loop.set_sink(&peer);
+  RunMavlinkHost host(loop, est, est.params(), false);
+  for (Encoder* e : set.list()) {
+    e->set_reply_input(&peer);
+    e->set_host(&host);
+  }
+  MavlinkEncoder gcs(255, 190);
+  gcs_param_set(peer, gcs, "DECLINATION", 12.5f);
+  gcs_param_set(peer, gcs, "DECL_ENABLE", 1.0f);
+  std::array<std::uint8_t, 33> cmd{};
+  const float one = 1.0f;
+  std::memcpy(cmd.data(), &one, 4);  // param1 = 1: gyro
+  cmd[28] = static_cast<std::uint8_t>(mavlink::kCmdPreflightCalibration & 0xFF);
+  cmd[29] = static_cast<std::uint8_t>(mavlink::kCmdPreflightCalibration >> 8);
+  cmd[30] = 1;
+  cmd[31] = 200;
+  gcs_send(peer, gcs, mavlink::kCommandLong, cmd);
+  ASSERT_FALSE(loop.options().report.has_declination);
+  LoopSignals sig;
+  loop.run(sig);
+  EXPECT_TRUE(loop.options().report.has_declination) << "DECL_ENABLE = 1 set live";
+  EXPECT_FLOAT_EQ(loop.options().report.declination_deg, 12.5f);
+  std::vector<std::uint8_t> results;
+  int values = 0;
+  mavlink::FrameParser p;
+  for (const std::uint8_t b : peer.out)
+    for (bool more = p.push(b); more; more = p.poll()) {
+      if (p.frame().msgid == mavlink::kParamValue.id) ++values;
+      if (p.frame().msgid == mavlink::kCommandAck.id) results.push_back(p.frame().payload[2]);
+    }
+  EXPECT_EQ(values, 2);
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_EQ(results[0], mavlink::kResultInProgress);
+  EXPECT_EQ(results[1], mavlink::kResultAccepted) << "2 s at rest: the bias captured";
 }
