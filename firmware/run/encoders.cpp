@@ -81,6 +81,13 @@ class MavlinkProtocol final : public Encoder {
   }
   void set_reply_input(hal::ByteSink* in) noexcept override { component_.set_input(in); }
   void set_host(MavlinkHost* host) noexcept override { component_.set_host(host); }
+  bool reply_counters(ReplyCounters& c) const noexcept override {
+    const mavlink::ParserStats& p = component_.parser_stats();
+    const ComponentStats& k = component_.stats();
+    c = {k.bytes_read,   p.frames,       p.crc_errors,         p.unknown,      p.signed_frames, p.garbage,
+         k.other_target, k.param_values, k.param_set_rejected, k.command_acks, k.read_failures};
+    return true;
+  }
 
  private:
   static MavlinkParamInit component_init(const EncoderSettings& s) noexcept {

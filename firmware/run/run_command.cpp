@@ -925,6 +925,7 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (cfg.web && !cfg.quiet) print_web_start(*cfg.web, web.port(), cfg.web_root);
   if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(cfg, dev, outs);
   const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
+  print_reply_summary(stderr, p, outs);  // what a ground station sent, per output (when it sent anything)
   if (cfg.web) {
     web.stop();
     print_web_summary(web.stats(), slot.writes());

@@ -134,6 +134,8 @@ gcs)
   wait "$ahrs_pid" 2>/dev/null
   cat gcs.json
   [ "$rc" = 0 ] || fail "the ground station failed: $(cat gcs.json node.log)"
+  grep -q "^  replies        output 1 (mavlink@udp:127.0.0.1:$port): [1-9][0-9]* bytes read, [1-9][0-9]* frames (0 bad CRC" run.log ||
+    fail "no replies line in the summary"
   python3 - gcs.json <<'PY' || fail "mismatch"
 import json, sys
 g = json.load(open(sys.argv[1]))

@@ -31,6 +31,21 @@ class MessageOut {
   ~MessageOut() = default;
 };
 
+// What an answering protocol (the MAVLink component) read and answered, for the run summary.
+struct ReplyCounters {
+  std::uint64_t bytes_read = 0;
+  std::uint64_t frames = 0;         // good frames
+  std::uint64_t crc_errors = 0;     // frames of a known message with a bad CRC (skipped)
+  std::uint64_t unknown = 0;        // frames of a message id not known here (skipped)
+  std::uint64_t signed_frames = 0;  // signed frames (the signature not checked: skipped)
+  std::uint64_t garbage = 0;        // bytes outside any frame
+  std::uint64_t other_target = 0;   // frames for another system or component (ignored)
+  std::uint64_t param_values = 0;   // PARAM_VALUE sent
+  std::uint64_t param_set_rejected = 0;
+  std::uint64_t command_acks = 0;   // COMMAND_ACK sent
+  std::uint64_t read_failures = 0;  // the transport's read() failed
+};
+
 class Encoder {
  public:
   virtual ~Encoder() = default;
@@ -46,6 +61,11 @@ class Encoder {
   // What an answering protocol may change in the run (MAVLink PARAM_SET of a live parameter, a gyro
   // calibration), or null. Default: not used.
   virtual void set_host(MavlinkHost* host) noexcept { (void)host; }
+  // An answering protocol fills `c` and returns true; others: false (the default).
+  virtual bool reply_counters(ReplyCounters& c) const noexcept {
+    (void)c;
+    return false;
+  }
 };
 
 // Start-up settings an encoder may use (from the run config).

@@ -3,6 +3,7 @@
 // to its encoders as their reply input.
 #pragma once
 
+#include <cstdio>
 #include <memory>
 #include <vector>
 
@@ -36,5 +37,8 @@ class RunMavlinkHost final : public MavlinkHost {
 // first output's are the pipeline's (the loop's sink), the others' their own.
 void attach_replies(Pipeline& p, std::vector<std::unique_ptr<RunOutput>>& outputs,
                     MavlinkHost* host) noexcept;
+
+// The summary's line of each output whose answering protocol received bytes ("  replies ...").
+void print_reply_summary(std::FILE* o, Pipeline& p, const std::vector<std::unique_ptr<RunOutput>>& outputs);
 
 }  // namespace ahrs::firmware::run
