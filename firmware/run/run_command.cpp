@@ -32,6 +32,7 @@
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/loop.hpp"
+#include "ahrs/firmware/run/mavlink_host.hpp"
 #include "ahrs/firmware/run/outputs.hpp"
 #include "ahrs/firmware/run/pipeline.hpp"
 #include "ahrs/firmware/run/report_slot.hpp"
@@ -454,7 +455,8 @@ void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "magnetic + declination; NMEA $HCHDM / $HCHDG stay magnetic). Without it (default; [heading] "
       "declination_deg) every stream is relative to magnetic north and no $HCHDT is sent");
   c.o_sysid = app.add_option("--sysid", c.sysid, "MAVLink system id 1..255 (default 1)");
-  c.o_compid = app.add_option("--compid", c.compid, "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU)");
+  c.o_compid = app.add_option("--compid", c.compid,
+      "MAVLink component id 1..255 (default 200, MAV_COMP_ID_IMU; 1 for a ground station that lists only component 1)");
   const WebOptions wd;  // the limits the help states are the server's defaults
   c.o_web = app.add_option(
       "--web", c.web,
@@ -900,6 +902,9 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
                              !outs.front()->spec.to.network());
     if (!(err = attach_outputs(outs, cfg, dev.sample_rate_hz, loop)).empty()) return fail(err);
   }
+  // MAVLink answers on the transport it came from; PARAM_SET / the gyro calibration act through this.
+  RunMavlinkHost mavlink_host(loop, p.estimator, cfg.estimator, cfg.attitude == AttitudeSource::Compensated);
+  attach_replies(p, outs, &mavlink_host);
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
@@ -921,6 +926,7 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (cfg.web && !cfg.quiet) print_web_start(*cfg.web, web.port(), cfg.web_root);
   if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(cfg, dev, outs);
   const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
+  print_reply_summary(stderr, p, outs);  // what a ground station sent, per output (when it sent anything)
   if (cfg.web) {
     web.stop();
     print_web_summary(web.stats(), slot.writes());

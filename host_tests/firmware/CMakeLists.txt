@@ -1,7 +1,8 @@
 # tests of firmware/run (the `ahrs run` program: encoders, config, loop, interop)
 ahrs_add_test(firmware_run_unit_tests
   SOURCES test_telemetry.cpp test_config.cpp test_loop.cpp test_run_device.cpp
-          test_sim_device.cpp test_user_values.cpp test_net_outputs.cpp
+          test_sim_device.cpp test_user_values.cpp test_net_outputs.cpp test_marine.cpp
+          test_mavlink_component.cpp
   LIBS ahrs_firmware
   LABELS firmware unit)
 
@@ -85,7 +86,7 @@ if(NOT CMAKE_CROSSCOMPILING)
     set_tests_properties(firmware.e2e.output_${mode} PROPERTIES LABELS firmware SKIP_RETURN_CODE 77 TIMEOUT 120)
   endforeach()
   # real clients through ptys: node-mavlink (npm), gpsd 3.22; and the pty disappearing
-  foreach(mode mavlink gpsd reopen)
+  foreach(mode mavlink gpsd reopen gcs signalk)
     add_test(NAME firmware.interop.${mode}
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interop/interop_test.sh ${mode} $<TARGET_FILE:ahrs>
               ${_fw_work}/interop_${mode})

@@ -14,6 +14,8 @@
 #include <string_view>
 
 #include "ahrs/core/attitude_report.hpp"
+#include "ahrs/firmware/run/mavlink_params.hpp"
+#include "ahrs/hal/byte_sink.hpp"
 
 namespace ahrs::firmware::run {
 
@@ -29,6 +31,21 @@ class MessageOut {
   ~MessageOut() = default;
 };
 
+// What an answering protocol (the MAVLink component) read and answered, for the run summary.
+struct ReplyCounters {
+  std::uint64_t bytes_read = 0;
+  std::uint64_t frames = 0;         // good frames
+  std::uint64_t crc_errors = 0;     // frames of a known message with a bad CRC (skipped)
+  std::uint64_t unknown = 0;        // frames of a message id not known here (skipped)
+  std::uint64_t signed_frames = 0;  // signed frames (the signature not checked: skipped)
+  std::uint64_t garbage = 0;        // bytes outside any frame
+  std::uint64_t other_target = 0;   // frames for another system or component (ignored)
+  std::uint64_t param_values = 0;   // PARAM_VALUE sent
+  std::uint64_t param_set_rejected = 0;
+  std::uint64_t command_acks = 0;   // COMMAND_ACK sent
+  std::uint64_t read_failures = 0;  // the transport's read() failed
+};
+
 class Encoder {
  public:
   virtual ~Encoder() = default;
@@ -38,6 +55,17 @@ class Encoder {
   // The loop opened the output device again (after a failed write, or on SIGHUP): a reader there
   // has not seen what was sent before. Called between slots. No heap; default: nothing.
   virtual void output_reopened() noexcept {}
+  // The transport that carries what the peer sends back (a MAVLink ground station's requests), or
+  // null. Read by the encoder during encode() (non-blocking, bounded). Default: not read.
+  virtual void set_reply_input(hal::ByteSink* in) noexcept { (void)in; }
+  // What an answering protocol may change in the run (MAVLink PARAM_SET of a live parameter, a gyro
+  // calibration), or null. Default: not used.
+  virtual void set_host(MavlinkHost* host) noexcept { (void)host; }
+  // An answering protocol fills `c` and returns true; others: false (the default).
+  virtual bool reply_counters(ReplyCounters& c) const noexcept {
+    (void)c;
+    return false;
+  }
 };
 
 // Start-up settings an encoder may use (from the run config).
@@ -49,6 +77,15 @@ struct EncoderSettings {
   // The text protocol's metadata line ('# ahrs text: north=...') is sent again every this much
   // sample time after the first slot (and at the first slot after a reopen); 0 = at the start only.
   std::int64_t text_metadata_period_ns = 10'000'000'000;
+  // NMEA: $HCXDR (pitch, roll) and $HCROT (rate of turn) besides the heading sentences.
+  bool nmea_xdr = true;
+  bool nmea_rot = true;
+  // SignalK: the deltas' source.label (at most kSignalkMaxLabel bytes; viewed, not owned: the
+  // config it comes from outlives the encoders' construction, which copies it).
+  std::string_view signalk_label = "ahrs";
+  // MAVLink: the start values of the parameters the component reports (Encoder::set_host says what
+  // may change them live).
+  MavlinkParamInit mavlink_params{};
 };
 
 struct EncoderEntry {
@@ -59,7 +96,7 @@ struct EncoderEntry {
 
 // Every protocol the program knows, in --protocol order of listing.
 [[nodiscard]] std::span<const EncoderEntry> encoder_registry() noexcept;
-// "mavlink | nmea | text" (for messages and --help).
+// "mavlink | nmea | text | signalk" (for messages and --help).
 [[nodiscard]] std::string encoder_names();
 // The entry called `name`, or nullptr.
 [[nodiscard]] const EncoderEntry* find_encoder(std::string_view name) noexcept;
