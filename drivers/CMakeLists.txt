@@ -5,6 +5,7 @@ add_library(ahrs_drivers STATIC
   src/sim_mpu9250.cpp
   src/mpu9250.cpp
   src/mag_adapter.cpp
+  src/ak8963.cpp
   src/bus_accounting.cpp
 )
 target_include_directories(ahrs_drivers PUBLIC include)

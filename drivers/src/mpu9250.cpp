@@ -24,8 +24,9 @@ constexpr std::int64_t kAkSelfTestTimeout_ns = 100'000'000;  // ST1.DRDY in self
 constexpr int kStartGuardSteps = 100000;                     // start(): state-machine steps at most
 constexpr double kNsPerS = 1e9;
 constexpr int kConfigRetries = 2;  // extra attempts for a failed configuration transfer
-constexpr int kMaxPollGlitches = 8;
-constexpr std::uint32_t kFailedCyclesBeforeVerify = 2;  // consecutive failed data cycles -> full read-back  // failed I2C_MST_STATUS polls tolerated per AK8963 operation
+constexpr std::uint32_t kFailedCyclesBeforeVerify = 2;  // consecutive failed data cycles -> full read-back
+// I2C_MST_EN cleared -> H_RESET: the transfer in flight ends first (ArduPilot waits 10 ms).
+constexpr std::int64_t kMasterStopWait_ns = 10'000'000;
 bool is_bus_glitch(Status s) { return s == Status::BusError || s == Status::Nack; }
 // Bytes a bus reads when nothing drives it (pull-ups: 0xFF; a stuck line / SPI during reset: 0x00).
 constexpr std::uint8_t kBusIdleLow = 0x00;
@@ -78,33 +79,13 @@ const char* reg_name(std::uint8_t r) {
   }
 }
 
-// The AK8963 start-up script (reference §6.6): power-down between every mode change.
-enum class MagCheck : std::uint8_t { None, Wia, AsaX, AsaY, AsaZ };
-struct MagOp {
-  bool write;
-  ak::Register reg;
-  std::uint8_t value;
-  std::int64_t wait_ns;
-  MagCheck check;
-};
 constexpr std::uint8_t mode(ak::Mode md, bool bit16) {
   return static_cast<std::uint8_t>(ak::CNTL1::MODE.put(static_cast<std::uint8_t>(md)) | (bit16 ? ak::CNTL1::BIT : 0u));
 }
-constexpr std::array<MagOp, 9> kMagScript{{
-    {true, ak::Register::CNTL2, ak::CNTL2::SRST, ak::kSoftResetWait_ns, MagCheck::None},
-    {false, ak::Register::WIA, 0, 0, MagCheck::Wia},
-    {true, ak::Register::CNTL1, mode(ak::Mode::PowerDown, false), ak::kModeChangeWait_ns, MagCheck::None},
-    {true, ak::Register::CNTL1, mode(ak::Mode::FuseRom, true), ak::kModeChangeWait_ns, MagCheck::None},
-    {false, ak::Register::ASAX, 0, 0, MagCheck::AsaX},
-    {false, ak::Register::ASAY, 0, 0, MagCheck::AsaY},
-    {false, ak::Register::ASAZ, 0, 0, MagCheck::AsaZ},
-    {true, ak::Register::CNTL1, mode(ak::Mode::PowerDown, false), ak::kModeChangeWait_ns, MagCheck::None},
-    {true, ak::Register::CNTL1, mode(ak::Mode::Continuous2, true), ak::kModeChangeWait_ns, MagCheck::None},
-}};
 }  // namespace
 
 Mpu9250::Mpu9250(hal::RegisterBus& bus, hal::Clock& clock, const Mpu9250Config& cfg, MagAdapter* mag) noexcept
-    : bus_(bus), clock_(clock), cfg_(cfg), mag_(mag) {}
+    : bus_(bus), clock_(clock), cfg_(cfg), mag_(mag), ak_(mag, health_) {}
 
 float Mpu9250::sample_rate_hz() const noexcept {
   return m::sample_rate_hz(cfg_.gyro_fchoice_b, static_cast<std::uint8_t>(cfg_.gyro_dlpf), cfg_.smplrt_div);
@@ -217,10 +198,16 @@ Status Mpu9250::rd(Register r, std::span<std::uint8_t> out, hal::Speed speed) no
 Status Mpu9250::check_who_am_i(std::uint8_t v) noexcept {
   if (v == m::kWhoAmIMpu9250 || v == m::kWhoAmIMpu9255) {
     who_am_i_ = v;
+    six_axis_ = false;
+    return Status::Ok;
+  }
+  if (v == m::kWhoAmIMpu6500) {  // sold as MPU-9250 without the AK8963: ArduPilot runs it 6-axis
+    who_am_i_ = v;
+    six_axis_ = true;
     return Status::Ok;
   }
   char d[150];
-  std::snprintf(d, sizeof d, "read 0x%02X = %s; this driver needs 0x71 (MPU-9250) or 0x73 (MPU-9255)", v,
+  std::snprintf(d, sizeof d, "read 0x%02X = %s; this driver needs 0x71 (MPU-9250), 0x73 (MPU-9255) or 0x70 (MPU-6500, 6-axis)", v,
                 who_am_i_meaning(v));
   return err_.set(Status::WrongDevice, "mpu9250", "WHO_AM_I (0x75)", 0, d);
 }
@@ -234,7 +221,7 @@ void Mpu9250::build_table() noexcept {
   n_entries_ = 0;
   health_idx_ = 0;
   const bool spi = bus_.kind() == hal::BusKind::Spi;
-  const bool use_mag = mag_ != nullptr && !mag_suspended_;
+  const bool use_mag = mag_ != nullptr && !six_axis_;
   const bool master = use_mag && mag_->path() == MagPath::InternalMaster;
   const bool bypass = use_mag && mag_->path() == MagPath::Bypass;
   auto exact = [&](Register r, std::uint8_t v, Phase ph) { add(r, v, v, static_cast<std::uint8_t>(~v), ph); };
@@ -358,35 +345,30 @@ bool Mpu9250::request_reset(const char* why) noexcept {
 
 void Mpu9250::begin_recovery() noexcept {
   ++health_.resets;
-  mag_suspended_ = false;  // try the magnetometer again
   recovering_ = true;
   state_ = State::Reset;
   have_imu_ = false;
-  have_mag_block_ = false;
+  ak_.forget_block();
   backlog_ = 0;
+}
+
+Ak8963Timing Mpu9250::ak_timing() const noexcept {
+  Ak8963Timing t;
+  t.op_timeout_ns = mag_op_timeout_ns();
+  t.reset_timeout_ns = cfg_.mag_reset_timeout_ns;
+  return t;
 }
 
 Status Mpu9250::step() noexcept {
   const std::int64_t now = clock_.now_ns();
-  const bool spi = bus_.kind() == hal::BusKind::Spi;
   deadline_ = now;
   switch (state_) {
     case State::Idle:
     case State::Failed:
     case State::Running:
       return state_ == State::Running ? Status::Ok : err_.set(Status::InvalidArgument, "mpu9250", "read", 0, "not started");
-    case State::Reset: {
-      // Aux-bus safety: stop the internal master before H_RESET (reference §6.1). Failures are
-      // expected here when the chip is itself in reset; the probe below decides.
-      (void)bus_.write(m::addr(Register::USER_CTRL), spi ? m::USER_CTRL::I2C_IF_DIS : std::uint8_t{0});
-      (void)bus_.write(m::addr(Register::PWR_MGMT_1), m::PWR_MGMT_1::H_RESET);
-      mag_ok_ = false;
-      have_imu_ = false;
-      deadline_ = now + cfg_.reset_wait_ns;
-      probe_deadline_ = deadline_ + cfg_.probe_timeout_ns;
-      state_ = State::WaitReset;
-      return Status::NoData;
-    }
+    case State::Reset: return state_stop_master(now);
+    case State::StopMaster: return state_reset(now);
     case State::WaitReset:
       if (now < probe_deadline_ - cfg_.probe_timeout_ns) {
         deadline_ = probe_deadline_ - cfg_.probe_timeout_ns;
@@ -394,209 +376,190 @@ Status Mpu9250::step() noexcept {
       }
       state_ = State::Probe;
       [[fallthrough]];
-    case State::Probe: {
-      std::uint8_t v = 0;
-      const Status s = rd(Register::WHO_AM_I, std::span<std::uint8_t>(&v, 1));
-      if (s != Status::Ok || v == kBusIdleLow || v == kBusIdleHigh) {
-        if (now < probe_deadline_) {
-          if (s != Status::Ok) ++health_.bus_errors;  // retried: counted here (else by the caller)
-          deadline_ = now + kProbeRetry_ns;
-          return Status::NoData;
-        }
-        if (s != Status::Ok) return s;  // err_ says which transfer failed and why
-        return check_who_am_i(v);
-      }
-      if (const Status w = check_who_am_i(v); w != Status::Ok) return w;
-      if (spi) {  // right after start-up, so the part cannot fall into I2C mode (PS §7.1)
-        if (const Status w = wr(Register::USER_CTRL, m::USER_CTRL::I2C_IF_DIS); w != Status::Ok) return w;
-      }
-      if (const Status w = wr(Register::SIGNAL_PATH_RESET, m::SIGNAL_PATH_RESET::ALL); w != Status::Ok) return w;
-      deadline_ = now + cfg_.signal_path_reset_wait_ns;
-      state_ = State::WaitSignalPath;
-      return Status::NoData;
-    }
+    case State::Probe: return state_probe(now);
     case State::WaitSignalPath:
       state_ = State::Wake;
       return Status::NoData;  // deadline was set when entering
-    case State::Wake: {
+    case State::Wake:
       if (const Status w = wr(Register::PWR_MGMT_1, m::PWR_MGMT_1::CLKSEL.put(m::PWR_MGMT_1::kClkAutoPll)); w != Status::Ok)
         return w;
       deadline_ = now + cfg_.wake_wait_ns;
       state_ = State::WaitWake;
       return Status::NoData;
-    }
     case State::WaitWake:
       state_ = State::Configure;
       return Status::NoData;
-    case State::Configure: {
-      build_table();
-      if (const Status w = write_phase(Phase::Base); w != Status::Ok) return w;
-      // SLV4 runs once per sample tick: the AK8963 set-up runs at 1 kHz (SMPLRT_DIV 0), not at a
-      // low configured rate (4 Hz: 9 operations x 250 ms); MagStream restores the divider.
-      if (mag_ != nullptr && !mag_suspended_ && mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
-        if (const Status w = wr(Register::SMPLRT_DIV, 0); w != Status::Ok) return w;
-      if (mag_ != nullptr && !mag_suspended_) {
-        mag_->set_master_delay(0);
-        mag_script_ = 0;
-        mag_op_retries_ = 0;
-        mag_poll_glitches_ = 0;
-        mag_phase_ = 0;
-        state_ = State::MagInit;
-      } else {
-        state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
-      }
-      return Status::NoData;
-    }
-    case State::MagInit: {
-      const Status s = mag_step();
-      if (s == Status::NoData) return s;
-      if (s != Status::Ok) {
-        if (!recovering_) return s;  // start(): a missing magnetometer is an error
-        // Recovery: do not let a dead magnetometer stop the IMU. Configure without it, flag the
-        // samples kSampleMagInvalid and try the magnetometer again later (full reconfiguration).
-        if (s == Status::Nack) ++health_.mag_nacks;
-        else ++health_.bus_errors;
-        mag_suspended_ = true;
-        mag_retry_at_ns_ = now + cfg_.mag_retry_ns;
-        state_ = State::Configure;
-        return Status::NoData;
-      }
-      state_ = State::MagStream;
-      return Status::NoData;
-    }
-    case State::MagStream:
-      if (mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
-        if (const Status w = wr(Register::SMPLRT_DIV, cfg_.smplrt_div); w != Status::Ok) return w;
-      if (const Status w = write_phase(Phase::MagStream); w != Status::Ok) return w;
-      mag_->set_master_delay(mag_dly_);
-      mag_ok_ = true;
-      have_mag_block_ = false;
-      last_mag_activity_ns_ = now;
-      next_bypass_read_ns_ = now;
-      state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
-      return Status::NoData;
+    case State::Configure: return state_configure(now);
+    case State::MagInit: return state_mag_init(now);
+    case State::MagStream: return state_mag_stream(now);
     case State::FifoSetup:
       if (const Status w = fifo_reset(); w != Status::Ok) return w;
       state_ = State::Verify;
       return Status::NoData;
-    case State::Verify: {
-      for (std::size_t i = 0; i < n_entries_; ++i) {
-        const Entry& e = table_[i];
-        std::uint8_t v = 0;
-        if (const Status s = rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)); s != Status::Ok) return s;
-        if ((v & e.set) != e.set || (v & e.clear) != 0) {
-          ++health_.bad_register;
-          char d[150];
-          std::snprintf(d, sizeof d, "%s (0x%02X) reads 0x%02X after writing 0x%02X (bits 0x%02X must be set, 0x%02X clear)",
-                        reg_name(e.reg), e.reg, v, e.value, e.set, e.clear);
-          return err_.set(Status::IoError, "mpu9250", "configuration read-back", 0, d);
-        }
-      }
-      std::uint8_t st = 0;
-      if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1)); s != Status::Ok) return s;
-      state_ = State::Running;
-      if (recovering_) pending_flags_ |= kSampleReconfigured;
-      recovering_ = false;
-      return Status::Ok;
-    }
+    case State::Verify: return state_verify();
   }
   return Status::InvalidArgument;
 }
 
-Status Mpu9250::mag_step() noexcept {
-  const std::uint32_t g0 = mag_->glitches();
-  const Status r = mag_step_inner();
-  health_.bus_errors += mag_->glitches() - g0;  // transfers the adapter repeated
-  return r;
-}
-
-Status Mpu9250::mag_step_inner() noexcept {
-  const std::int64_t now = clock_.now_ns();
-  const MagOp& op = kMagScript[mag_script_];
-  // A bus glitch on the host side of a transfer repeats the whole (idempotent) AK8963 operation.
-  auto glitch = [&](Status s) {
-    if (!is_bus_glitch(s) || mag_op_retries_ >= kConfigRetries) return false;
-    ++mag_op_retries_;
-    ++health_.bus_errors;
-    mag_phase_ = 0;
-    deadline_ = now;
-    return true;
-  };
-  if (mag_phase_ == 0) {
-    const Status s = op.write ? mag_->begin_write(ak::addr(op.reg), op.value) : mag_->begin_read(ak::addr(op.reg));
-    if (s != Status::Ok && glitch(s)) return Status::NoData;
-    if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
-    mag_deadline_ = now + mag_op_timeout_ns();
-    mag_phase_ = 1;
+// Aux-bus safety before H_RESET (reference §6.1): H_RESET does not reset the AK8963, so a reset
+// that cuts an internal-master transfer short can leave it holding the auxiliary bus. ArduPilot
+// clears I2C_MST_EN and waits 10 ms first. Done when USER_CTRL says the master runs (failures are
+// expected when the chip is itself in reset; the probe decides).
+Status Mpu9250::state_stop_master(std::int64_t now) noexcept {
+  const bool spi = bus_.kind() == hal::BusKind::Spi;
+  std::uint8_t uc = 0;
+  const bool master_on = bus_.read(m::addr(Register::USER_CTRL), std::span<std::uint8_t>(&uc, 1)) == Status::Ok &&
+                         uc != kBusIdleHigh && (uc & m::USER_CTRL::I2C_MST_EN) != 0;
+  (void)bus_.write(m::addr(Register::USER_CTRL), spi ? m::USER_CTRL::I2C_IF_DIS : std::uint8_t{0});
+  mag_ok_ = false;
+  have_imu_ = false;
+  state_ = State::StopMaster;
+  if (master_on) {
+    master_stopped_ = true;
+    deadline_ = now + kMasterStopWait_ns;
   }
-  if (mag_phase_ == 1) {
-    std::uint8_t v = 0;
-    const Status s = mag_->poll(v);
-    if (s == Status::NoData) {
-      if (now >= mag_deadline_ && mag_poll_glitches_ > 0 && glitch(Status::BusError))
-        return Status::NoData;  // a failed poll may have cleared DONE: repeat the op
-      if (now >= mag_deadline_) {
-        char d[150];
-        std::snprintf(d, sizeof d,
-                      "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set; sample rate %g Hz)",
-                      ak::addr(op.reg), static_cast<long long>(mag_op_timeout_ns() / m::kNsPerMs),
-                      static_cast<double>(sample_rate_hz()));
-        return err_.set(Status::Timeout, "mpu9250", "AK8963", 0, d);
-      }
-      deadline_ = now + kPollPeriod_ns;
-      return Status::NoData;
-    }
-    // An AK8963 NACK (SLV4_NACK) is an answer, not a host-bus glitch: not retried. A failed read
-    // of I2C_MST_STATUS (read-clear) is polled again; if it had cleared DONE, the op times out
-    // and is repeated.
-    const bool ak_nack = s == Status::Nack && mag_->slave_nacked();
-    if (s != Status::Ok && !ak_nack && is_bus_glitch(s) && mag_->path() == MagPath::InternalMaster &&
-        mag_poll_glitches_ < kMaxPollGlitches) {
-      ++mag_poll_glitches_;
-      ++health_.bus_errors;
-      deadline_ = now + kPollPeriod_ns;
-      return Status::NoData;
-    }
-    if (s != Status::Ok && !ak_nack && glitch(s)) return Status::NoData;
-    if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, mag_->last_error().message);
-    mag_op_retries_ = 0;
-    mag_poll_glitches_ = 0;
-    char d[150];
-    switch (op.check) {
-      case MagCheck::Wia:
-        if (v != ak::kWia) {
-          std::snprintf(d, sizeof d,
-                        "WIA (0x00) read 0x%02X, expected 0x48: no AK8963 behind this MPU-9250 (MPU-6500-based board?)", v);
-          return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
-        }
-        break;
-      case MagCheck::AsaX:
-      case MagCheck::AsaY:
-      case MagCheck::AsaZ: {
-        const std::size_t i = static_cast<std::size_t>(op.check) - static_cast<std::size_t>(MagCheck::AsaX);
-        if (v == kBusIdleLow || v == kBusIdleHigh) {
-          std::snprintf(d, sizeof d, "ASA%c (0x%02X) read 0x%02X: fuse ROM not readable (not in fuse-ROM mode?)",
-                        static_cast<char>('X' + i), ak::addr(op.reg), v);
-          return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
-        }
-        asa_[i] = v;
-        asa_scale_[i] = (static_cast<float>(v) + ak::kAsaOffset) / ak::kAsaDivisor;
-        break;
-      }
-      case MagCheck::None:
-        break;
-    }
-    mag_phase_ = 2;
-    deadline_ = now + op.wait_ns;
-    return Status::NoData;
-  }
-  // phase 2: the wait after the op has passed (step() is called again only at deadline_)
-  mag_phase_ = 0;
-  ++mag_script_;
-  if (mag_script_ >= kMagScript.size()) return Status::Ok;
   return Status::NoData;
 }
 
+Status Mpu9250::state_reset(std::int64_t now) noexcept {
+  const bool spi = bus_.kind() == hal::BusKind::Spi;
+  if (master_stopped_) {
+    // The master is idle now: reset it, which also frees a slave left mid-transfer (PX4 pulses
+    // I2C_MST_RST in its reset sequence; during a transfer it would hang the slave itself).
+    (void)bus_.write(m::addr(Register::USER_CTRL),
+                     static_cast<std::uint8_t>((spi ? m::USER_CTRL::I2C_IF_DIS : 0u) | m::USER_CTRL::I2C_MST_RST));
+    master_stopped_ = false;
+  }
+  (void)bus_.write(m::addr(Register::PWR_MGMT_1), m::PWR_MGMT_1::H_RESET);
+  deadline_ = now + cfg_.reset_wait_ns;
+  probe_deadline_ = deadline_ + cfg_.probe_timeout_ns;
+  state_ = State::WaitReset;
+  return Status::NoData;
+}
+
+Status Mpu9250::state_probe(std::int64_t now) noexcept {
+  const bool spi = bus_.kind() == hal::BusKind::Spi;
+  std::uint8_t v = 0;
+  const Status s = rd(Register::WHO_AM_I, std::span<std::uint8_t>(&v, 1));
+  if (s != Status::Ok || v == kBusIdleLow || v == kBusIdleHigh) {
+    if (now < probe_deadline_) {
+      if (s != Status::Ok) ++health_.bus_errors;  // retried: counted here (else by the caller)
+      deadline_ = now + kProbeRetry_ns;
+      return Status::NoData;
+    }
+    if (s != Status::Ok) return s;  // err_ says which transfer failed and why
+    return check_who_am_i(v);
+  }
+  if (const Status w = check_who_am_i(v); w != Status::Ok) return w;
+  if (spi) {  // right after start-up, so the part cannot fall into I2C mode (PS §7.1)
+    if (const Status w = wr(Register::USER_CTRL, m::USER_CTRL::I2C_IF_DIS); w != Status::Ok) return w;
+  }
+  if (const Status w = wr(Register::SIGNAL_PATH_RESET, m::SIGNAL_PATH_RESET::ALL); w != Status::Ok) return w;
+  deadline_ = now + cfg_.signal_path_reset_wait_ns;
+  state_ = State::WaitSignalPath;
+  return Status::NoData;
+}
+
+Status Mpu9250::state_configure(std::int64_t now) noexcept {
+  build_table();
+  if (const Status w = write_phase(Phase::Base); w != Status::Ok) return w;
+  const bool use_mag = mag_ != nullptr && !six_axis_;
+  // SLV4 runs once per sample tick: the AK8963 set-up runs at 1 kHz (SMPLRT_DIV 0), not at a
+  // low configured rate (4 Hz: 9 operations x 250 ms); MagStream restores the divider.
+  if (use_mag && mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
+    if (const Status w = wr(Register::SMPLRT_DIV, 0); w != Status::Ok) return w;
+  if (use_mag) {
+    mag_->set_master_delay(0);
+    ak_.begin(now, ak_timing());
+    state_ = State::MagInit;
+  } else {
+    ak_.off();
+    state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
+  }
+  return Status::NoData;
+}
+
+Status Mpu9250::state_mag_init(std::int64_t now) noexcept {
+  const Status s = ak_.step(now, deadline_);
+  if (s == Status::NoData) return s;
+  if (s != Status::Ok) {
+    err_ = ak_.last_error();
+    if (!recovering_) return s;  // start(): a missing magnetometer is an error
+    // Recovery: a dead magnetometer does not stop the IMU. Stream without it (6-axis, samples
+    // flagged kSampleMagInvalid) and set the AK8963 alone up again later (mag_service()).
+    if (s == Status::Nack) ++health_.mag_nacks;
+    else ++health_.bus_errors;
+    ak_.fail(now + cfg_.mag_retry_ns);
+  }
+  state_ = State::MagStream;
+  return Status::NoData;
+}
+
+Status Mpu9250::state_mag_stream(std::int64_t now) noexcept {
+  if (mag_->path() == MagPath::InternalMaster && cfg_.smplrt_div != 0)
+    if (const Status w = wr(Register::SMPLRT_DIV, cfg_.smplrt_div); w != Status::Ok) return w;
+  if (const Status w = write_phase(Phase::MagStream); w != Status::Ok) return w;
+  mag_->set_master_delay(mag_dly_);
+  mag_ok_ = true;
+  ak_.forget_block();
+  ak_.touch(now);
+  next_bypass_read_ns_ = now;
+  state_ = cfg_.fifo ? State::FifoSetup : State::Verify;
+  return Status::NoData;
+}
+
+Status Mpu9250::state_verify() noexcept {
+  for (std::size_t i = 0; i < n_entries_; ++i) {
+    const Entry& e = table_[i];
+    std::uint8_t v = 0;
+    if (const Status s = rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)); s != Status::Ok) return s;
+    if ((v & e.set) != e.set || (v & e.clear) != 0) {
+      ++health_.bad_register;
+      char d[150];
+      std::snprintf(d, sizeof d, "%s (0x%02X) reads 0x%02X after writing 0x%02X (bits 0x%02X must be set, 0x%02X clear)",
+                    reg_name(e.reg), e.reg, v, e.value, e.set, e.clear);
+      return err_.set(Status::IoError, "mpu9250", "configuration read-back", 0, d);
+    }
+  }
+  std::uint8_t st = 0;
+  if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1)); s != Status::Ok) return s;
+  state_ = State::Running;
+  if (recovering_) pending_flags_ |= kSampleReconfigured;
+  recovering_ = false;
+  return Status::Ok;
+}
+
+// The AK8963 alone, while the IMU streams (PX4 resets only the AK8963): a silent magnetometer is
+// set up again from its soft reset, one transfer per cycle; a failed set-up is retried after
+// mag_retry_ns. Meanwhile the samples are flagged kSampleMagInvalid (6-axis).
+void Mpu9250::mag_service(std::int64_t now) noexcept {
+  if (!mag_ok_) return;
+  switch (ak_.state()) {
+    case Ak8963::State::Off: return;
+    case Ak8963::State::Streaming:
+      if (!ak_.silent(now, mag_silence_timeout_ns())) return;
+      ++health_.mag_resets;
+      err_.set(Status::IoError, "mpu9250", "AK8963", 0,
+               "no new measurement within the silence timeout; setting the AK8963 up again (IMU streaming, 6-axis)");
+      ak_.begin(now, ak_timing());
+      ak_deadline_ = now;
+      return;
+    case Ak8963::State::Backoff:
+      if (now < ak_.retry_at()) return;
+      ++health_.mag_resets;
+      ak_.begin(now, ak_timing());
+      ak_deadline_ = now;
+      return;
+    case Ak8963::State::Init: break;
+  }
+  if (now < ak_deadline_) return;
+  const Status s = ak_.step(now, ak_deadline_);
+  if (s == Status::NoData || s == Status::Ok) return;
+  err_ = ak_.last_error();
+  if (s == Status::Nack) ++health_.mag_nacks;
+  else ++health_.bus_errors;
+  ak_.fail(now + cfg_.mag_retry_ns);
+}
 // ---- data path ---------------------------------------------------------------------------------
 void Mpu9250::health_step(std::int64_t now) noexcept {
   (void)now;
@@ -628,49 +591,6 @@ void Mpu9250::health_step(std::int64_t now) noexcept {
   }
 }
 
-void Mpu9250::convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample& out) noexcept {
-  if (!mag_ok_) {
-    out.flags |= kSampleMagInvalid;
-    return;
-  }
-  bool fresh = false;
-  if (mag8 != nullptr) {
-    const std::uint8_t st1 = mag8[0], st2 = mag8[7];
-    const bool changed = !have_mag_block_ || std::memcmp(mag8, last_mag_block_.data(), kMagBytes) != 0;
-    std::memcpy(last_mag_block_.data(), mag8, kMagBytes);
-    have_mag_block_ = true;
-    if ((st1 & ak::ST1::DRDY) && changed) {
-      last_mag_activity_ns_ = now;
-      if (st2 & ak::ST2::HOFL) {
-        ++health_.mag_overflows;
-        out.flags |= kSampleMagOverflow;
-      } else if (!(st2 & ak::ST2::BITM)) {
-        ++health_.bad_register;  // CNTL1.BIT lost: the AK8963 is not in 16-bit mode
-      } else {
-        std::array<float, 3> h{};
-        for (std::size_t i = 0; i < 3; ++i)
-          h[i] = static_cast<float>(le16(mag8 + 1 + 2 * i)) * asa_scale_[i] * ak::kUtPerLsb16;
-        // AK8963 axes -> accel axes: x = my, y = mx, z = -mz (reference §4)
-        last_mag_uT_ = {h[1], h[0], -h[2]};
-        have_mag_value_ = true;
-        fresh = true;
-      }
-    }
-  }
-  if (fresh) {
-    out.flags |= kSampleMagFresh;
-  } else {
-    ++health_.mag_stale;
-    out.flags |= kSampleMagStale;
-  }
-  if (!have_mag_value_) {
-    out.flags |= kSampleMagInvalid;
-    out.mag_uT = {};
-  } else {
-    out.mag_uT = last_mag_uT_;
-  }
-}
-
 void Mpu9250::convert(const std::uint8_t* imu, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept {
   out.t_ns = t_ns;
   const float alsb = m::kAccelLsbPerG[static_cast<std::size_t>(cfg_.accel_range)];
@@ -686,7 +606,90 @@ void Mpu9250::convert(const std::uint8_t* imu, const std::uint8_t* mag8, std::in
   out.acc_ms2 = a;
   out.gyr_rads = g;
   out.temp_degC = static_cast<float>(be16(imu + 6)) / m::kTempLsbPerDegC + m::kTempOffsetDegC;
-  convert_mag(mag8, clock_.now_ns(), out);
+  if (mag_ok_ && ak_.streaming()) {
+    ak_.fill(mag8, clock_.now_ns(), out);
+  } else {
+    out.flags |= kSampleMagInvalid;  // no magnetometer, or it is being set up again: 6-axis
+  }
+}
+
+// Not running: the start-up / recovery state machine, one step per call.
+Status Mpu9250::read_not_running(std::int64_t now) noexcept {
+  if (state_ == State::Failed) {  // a recovery attempt failed: retry after a pause
+    if (now < deadline_) return Status::NoData;
+    state_ = State::Reset;
+  }
+  if (now < deadline_) return Status::NoData;
+  const Status s = step();
+  if (s == Status::NoData || s == Status::Ok) return Status::NoData;
+  if (s == Status::BusError || s == Status::Nack) ++health_.bus_errors;
+  state_ = State::Failed;  // recovering_ stays true: retry later
+  deadline_ = now + kRecoveryRetry_ns;
+  return s;
+}
+
+// A failed data transfer. Two failed data cycles in a row: the chip may be resetting (it NACKs
+// during its reset), so the whole table is read back before data is delivered again.
+Status Mpu9250::data_failed(Status s) noexcept {
+  ++health_.bus_errors;
+  if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
+  return s;
+}
+
+// This cycle's sensor bytes: one burst from INT_STATUS (register mode) or one FIFO frame. Ok with
+// `imu` (and `mag8` for the internal master) pointing into `buf`; NoData when the FIFO is empty.
+Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t, const std::uint8_t*& imu,
+                          const std::uint8_t*& mag8) noexcept {
+  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
+  if (!cfg_.fifo) {
+    const std::size_t n = 1 + kImuBytes + (master ? kMagBytes : 0u);
+    if (const Status s = rd(Register::INT_STATUS, buf.first(n), hal::Speed::SensorRead); s != Status::Ok)
+      return data_failed(s);
+    imu = buf.data() + 1;
+    if (master) mag8 = buf.data() + 1 + kImuBytes;
+    return Status::Ok;
+  }
+  if (cfg_.int_latched && !cfg_.int_any_read_clears && cfg_.data_ready_interrupt) {
+    // A latched pin stays asserted until INT_STATUS is read; the FIFO path does not read it.
+    std::uint8_t st = 0;
+    if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1), hal::Speed::SensorRead);
+        s != Status::Ok)
+      return data_failed(s);
+  }
+  bool have = false;
+  const bool slv0 = (fifo_sources_ & m::FIFO_EN::SLV_0) != 0;
+  const std::size_t frame = kImuBytes + (slv0 ? kMagBytes : 0u);
+  if (const Status s = read_fifo_frame(buf.first(frame), have); s != Status::Ok) return data_failed(s);
+  if (!have) {
+    health_step(now);
+    return Status::NoData;
+  }
+  imu = buf.data();
+  if (slv0) mag8 = buf.data() + kImuBytes;
+  const float rate = sample_rate_hz();
+  t -= static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
+  return Status::Ok;
+}
+
+// After failed transfers the chip may have reset meanwhile (it does not answer during its reset
+// time): the whole configuration is checked before data is delivered again. False: it had reset.
+bool Mpu9250::verify_all_now(std::int64_t now) noexcept {
+  verify_all_ = false;
+  for (std::size_t i = 0; i < n_entries_ && state_ == State::Running; ++i) {
+    health_idx_ = i;
+    health_step(now);
+  }
+  return state_ == State::Running;
+}
+
+// The bypass path's periodic ST1..ST2 read when due: the block, or nullptr.
+const std::uint8_t* Mpu9250::bypass_read(std::int64_t now, std::span<std::uint8_t> block) noexcept {
+  if (!mag_ok_ || mag_->path() != MagPath::Bypass || now < next_bypass_read_ns_) return nullptr;
+  next_bypass_read_ns_ = now + static_cast<std::int64_t>(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz));
+  if (mag_->read_block(ak::addr(ak::Register::ST1), block) == Status::Ok) return block.data();
+  ++health_.bus_errors;
+  err_.set(Status::BusError, "mpu9250", "AK8963 bypass read", 0, mag_->last_error().message);
+  return nullptr;
 }
 
 Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_events) noexcept {
@@ -699,83 +702,19 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
   const std::int64_t now = clock_.now_ns();
   if (state_ == State::Idle || (state_ == State::Failed && !recovering_))
     return err_.set(Status::InvalidArgument, "mpu9250", "read", 0, "read() before a successful start()");
-  if (state_ != State::Running) {
-    if (state_ == State::Failed) {  // a recovery attempt failed: retry after a pause
-      if (now < deadline_) return Status::NoData;
-      state_ = State::Reset;
-    }
-    if (now < deadline_) return Status::NoData;
-    const Status s = step();
-    if (s == Status::NoData || s == Status::Ok) return Status::NoData;
-    if (s == Status::BusError || s == Status::Nack) ++health_.bus_errors;
-    state_ = State::Failed;  // recovering_ stays true: retry later
-    deadline_ = now + kRecoveryRetry_ns;
-    return s;
-  }
+  if (state_ != State::Running) return read_not_running(now);
 
   // A caller that stalled (no read for half the silence timeout) gives no evidence about the
-  // AK8963: restart its watchdog instead of reconfiguring a healthy chip.
-  if (now - last_read_ns_ > mag_silence_timeout_ns() / 2) last_mag_activity_ns_ = now;
+  // AK8963: restart its watchdog instead of setting up a healthy chip again.
+  if (now - last_read_ns_ > mag_silence_timeout_ns() / 2) ak_.touch(now);
   last_read_ns_ = now;
-  if (mag_suspended_ && now >= mag_retry_at_ns_) {
-    begin_recovery();
-    return Status::NoData;
-  }
   std::array<std::uint8_t, 1 + kImuBytes + kMagBytes> buf{};
-  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   const std::uint8_t* imu = nullptr;
   const std::uint8_t* mag8 = nullptr;
   std::int64_t t = t_ns;
-  if (!cfg_.fifo) {
-    const std::size_t n = 1 + kImuBytes + (master ? kMagBytes : 0u);
-    if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(buf.data(), n), hal::Speed::SensorRead);
-        s != Status::Ok) {
-      ++health_.bus_errors;
-      // Two failed data cycles in a row: the chip may be resetting (it NACKs during its reset).
-      if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
-      return s;
-    }
-    imu = buf.data() + 1;
-    if (master) mag8 = buf.data() + 1 + kImuBytes;
-  } else {
-    if (cfg_.int_latched && !cfg_.int_any_read_clears && cfg_.data_ready_interrupt) {
-      // A latched pin stays asserted until INT_STATUS is read; the FIFO path does not read it.
-      std::uint8_t st = 0;
-      if (const Status s = rd(Register::INT_STATUS, std::span<std::uint8_t>(&st, 1), hal::Speed::SensorRead);
-          s != Status::Ok) {
-        ++health_.bus_errors;
-        if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
-        return s;
-      }
-    }
-    bool have = false;
-    const std::size_t frame = kImuBytes + (master ? kMagBytes : 0u);
-    if (const Status s = read_fifo_frame(std::span<std::uint8_t>(buf.data(), frame), have); s != Status::Ok) {
-      ++health_.bus_errors;
-      // Two failed data cycles in a row: the chip may be resetting (it NACKs during its reset).
-      if (++failed_cycles_ >= kFailedCyclesBeforeVerify) verify_all_ = true;
-      return s;
-    }
-    if (!have) {
-      health_step(now);
-      return Status::NoData;
-    }
-    imu = buf.data();
-    if (master) mag8 = buf.data() + kImuBytes;
-    const float rate = sample_rate_hz();
-    t = t_ns - static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
-  }
+  if (const Status s = read_data(buf, now, t, imu, mag8); s != Status::Ok) return s;
   failed_cycles_ = 0;
-  // After failed transfers the chip may have reset meanwhile (it does not answer during its reset
-  // time): check the whole configuration before delivering data again.
-  if (verify_all_) {
-    verify_all_ = false;
-    for (std::size_t i = 0; i < n_entries_ && state_ == State::Running; ++i) {
-      health_idx_ = i;
-      health_step(now);
-    }
-    if (state_ != State::Running) return Status::NoData;
-  }
+  if (verify_all_ && !verify_all_now(now)) return Status::NoData;
   // A chip that reset reads all-zero sensor registers (asleep, registers at reset values).
   if (std::all_of(imu, imu + kImuBytes, [](std::uint8_t b) { return b == 0; })) {
     ++health_.bad_register;
@@ -792,30 +731,16 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     have_imu_ = true;
   }
   std::array<std::uint8_t, kMagBytes> bypass_block{};
-  if (mag_ok_ && mag_->path() == MagPath::Bypass && now >= next_bypass_read_ns_) {
-    if (mag_->read_block(ak::addr(ak::Register::ST1), bypass_block) == Status::Ok) {
-      mag8 = bypass_block.data();
-    } else {
-      ++health_.bus_errors;
-      err_.set(Status::BusError, "mpu9250", "AK8963 bypass read", 0, mag_->last_error().message);
-    }
-    next_bypass_read_ns_ = now + static_cast<std::int64_t>(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz));
-  }
+  if (const std::uint8_t* b = bypass_read(now, bypass_block); b != nullptr) mag8 = b;
   convert(imu, mag8, t, out);
   out.flags |= pending_flags_;
   pending_flags_ = 0;
   health_step(now);
   if (state_ != State::Running) return Status::NoData;  // the read-back found a reset chip
-  if (mag_ok_ && now - last_mag_activity_ns_ > mag_silence_timeout_ns()) {
-    // The AK8963 stopped measuring (own reset, lost mode): configure everything again.
-    ++health_.bad_register;
-    err_.set(Status::IoError, "mpu9250", "AK8963", 0, "no new measurement within the silence timeout; reconfiguring");
-    begin_recovery();
-  }
+  mag_service(now);
   ++health_.samples;
   return Status::Ok;
 }
-
 Status Mpu9250::read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept {
   have = false;
   std::array<std::uint8_t, 2> c{};
@@ -948,7 +873,7 @@ Status Mpu9250::self_test(SelfTestResult& r) noexcept {
       if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), 0, v)) != Status::Ok) return s;
     if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
-    for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * asa_scale_[i];
+    for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * ak_.asa_scale()[i];
     r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 && std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 &&
                  r.mag_counts[2] >= ak::kSelfTestZMin16 && r.mag_counts[2] <= ak::kSelfTestZMax16;
   }

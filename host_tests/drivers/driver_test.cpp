@@ -178,7 +178,7 @@ TEST(Driver, WhoAmIIdentity) {
   };
   const Case cases[] = {{0x71, Status::Ok, ""},
                         {0x73, Status::Ok, ""},
-                        {0x70, Status::WrongDevice, "read 0x70 = MPU-6500 (accel+gyro only, no AK8963"},
+                        {0x70, Status::Ok, ""},  // MPU-6500: 6-axis (Driver.Mpu6500RunsSixAxis)
                         {0x68, Status::WrongDevice, "read 0x68 = MPU-6050"},
                         {0x5A, Status::WrongDevice, "read 0x5A = unknown device"}};
   for (Path p : {Path::I2cMaster, Path::SpiMaster}) {
@@ -324,7 +324,9 @@ TEST(Driver, SilentMagnetometerIsFoundAtFourHertz) {
     ImuSample s;
     (void)r.step(s);
   }
-  EXPECT_GE(r.drv.health().bad_register, 1u) << "no reconfiguration after 3 s without a measurement";
+  // The AK8963 alone is set up again (the IMU is not reset).
+  EXPECT_GE(r.drv.health().mag_resets, 1u) << "no AK8963 set-up after 3 s without a measurement";
+  EXPECT_EQ(r.drv.health().resets, 0u);
 }
 
 TEST(Driver, FifoModeRoundTrips) {

@@ -280,33 +280,33 @@ TEST(Faults, MagNackCountedThenRecovered) {
     }
     if (p == Path::SpiMaster) { EXPECT_GE(r.drv.health().mag_nacks, 1u); }  // SLV0_NACK seen by the health slot
     if (p == Path::I2cBypass) { EXPECT_GE(r.drv.health().bus_errors, 1u); }  // the bypass read NACKed
-    // After the silence timeout the driver reconfigures; the AK8963 does not answer, so the IMU is
-    // configured without it: samples again within the reset bound, flagged MagInvalid.
-    int n = 0;
-    for (n = 1; n <= 20 + kResetRecoveryCycles; ++n)
-      if (r.step(s) == Status::Ok && (s.flags & kSampleReconfigured)) break;
-    ASSERT_LE(n, 20 + kResetRecoveryCycles) << "not back within the bound";
-    EXPECT_TRUE(s.flags & kSampleReconfigured);
-    EXPECT_TRUE(s.flags & kSampleMagInvalid);
-    EXPECT_TRUE(r.drv.mag_suspended());
-    EXPECT_EQ(r.drv.health().resets, 1u);
-    EXPECT_NE(std::strstr(r.drv.last_error().message, "acknowledge"), nullptr) << r.drv.last_error().message;
+    // After the silence timeout the AK8963 alone is set up again; it does not answer, so the
+    // driver streams 6-axis (kSampleMagInvalid) and retries it later. The IMU never pauses.
     const auto tol = test::tolerance(cfg, r.sim.config());
-    for (int i = 0; i < 100; ++i) {
-      ASSERT_EQ(r.step(s), Status::Ok);
-      EXPECT_TRUE(s.flags & kSampleMagInvalid);
+    int invalid = 0;
+    for (int i = 0; i < 200; ++i) {
+      ASSERT_EQ(r.step(s), Status::Ok) << "cycle " << i << ": " << r.drv.last_error().message;
+      EXPECT_FALSE(s.flags & kSampleReconfigured);
       EXPECT_NEAR(s.gyr_rads[0], r.sim.current().gyr_rads[0], tol.gyr_rads);
+      if (s.flags & kSampleMagInvalid) ++invalid;
     }
+    EXPECT_GT(invalid, 100);
+    EXPECT_TRUE(r.drv.mag_suspended());
+    EXPECT_EQ(r.drv.health().resets, 0u) << "the IMU was reset for a magnetometer fault";
+    EXPECT_EQ(r.drv.health().mag_resets, 1u);
+    EXPECT_NE(std::strstr(r.drv.last_error().message, "acknowledge"), nullptr) << r.drv.last_error().message;
     r.sim.faults().mag_nack = false;
-    // Retried after mag_retry_ns (5 s = 1000 cycles) with a full reconfiguration.
+    // Retried after mag_retry_ns (5 s = 1000 cycles), the AK8963 alone.
     int cycles = 0, fresh = 0;
     while (cycles < 1000 + 2 * kResetRecoveryCycles && fresh == 0) {
       ++cycles;
-      if (r.step(s) == Status::Ok && (s.flags & kSampleMagFresh)) ++fresh;
+      ASSERT_EQ(r.step(s), Status::Ok);
+      if (s.flags & kSampleMagFresh) ++fresh;
     }
     EXPECT_EQ(fresh, 1) << "no fresh magnetometer sample within " << cycles << " cycles";
     EXPECT_FALSE(r.drv.mag_suspended());
-    EXPECT_EQ(r.drv.health().resets, 2u);
+    EXPECT_EQ(r.drv.health().resets, 0u);
+    EXPECT_EQ(r.drv.health().mag_resets, 2u);
   }
 }
 

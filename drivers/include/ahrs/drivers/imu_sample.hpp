@@ -45,6 +45,8 @@ struct HealthCounters {
   std::uint32_t mag_nacks = 0;           // the AK8963 did not acknowledge (I2C_MST_STATUS.SLVn_NACK)
   std::uint32_t fifo_misaligned = 0;     // FIFO count not a whole number of frames -> FIFO reset
   std::uint32_t samples = 0;             // samples delivered by read()
+  std::uint32_t mag_resets = 0;          // the AK8963 alone set up again (silent, or a retry after a failure)
+  std::uint32_t corrupt_reads = 0;       // sensor reads that failed the integrity checks: not delivered
 };
 
 }  // namespace ahrs::drivers

@@ -36,6 +36,7 @@
 #include <cstdint>
 #include <span>
 
+#include "ahrs/drivers/ak8963.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/drivers/mag_adapter.hpp"
 #include "ahrs/drivers/mpu9250_registers.hpp"
@@ -68,7 +69,9 @@ struct Mpu9250Config {
   std::int64_t mag_op_timeout_ns = 50'000'000;
   // No AK8963 measurement this long -> reconfigure; at least kMagSilencePeriods SLV0 read periods.
   std::int64_t mag_silence_timeout_ns = 200'000'000;
-  std::int64_t mag_retry_ns = 5'000'000'000;  // magnetometer lost in a recovery: retry after this
+  std::int64_t mag_retry_ns = 5'000'000'000;  // AK8963 set-up failed while running: retry it after this
+  // After the AK8963's soft reset, WIA is read again every 10 ms until this (PX4: 1 s).
+  std::int64_t mag_reset_timeout_ns = 1'000'000'000;
 };
 
 struct SelfTestResult {
@@ -108,10 +111,14 @@ class Mpu9250 {
   [[nodiscard]] const Mpu9250Config& config() const noexcept { return cfg_; }
   [[nodiscard]] bool running() const noexcept { return state_ == State::Running; }
   [[nodiscard]] std::uint8_t who_am_i() const noexcept { return who_am_i_; }
-  [[nodiscard]] const std::array<std::uint8_t, 3>& asa() const noexcept { return asa_; }
-  [[nodiscard]] bool mag_available() const noexcept { return mag_ok_; }
-  // True while running without the magnetometer after it failed during a recovery.
-  [[nodiscard]] bool mag_suspended() const noexcept { return mag_suspended_; }
+  [[nodiscard]] const std::array<std::uint8_t, 3>& asa() const noexcept { return ak_.asa(); }
+  // True while running 6-axis because the AK8963 is being set up again or waits for its retry
+  // (the IMU streams meanwhile; samples flagged kSampleMagInvalid).
+  [[nodiscard]] bool mag_suspended() const noexcept { return mag_ok_ && !ak_.streaming(); }
+  [[nodiscard]] const Ak8963& magnetometer() const noexcept { return ak_; }
+  // The chip has no magnetometer (WHO_AM_I 0x70, an MPU-6500 sold as MPU-9250): accel + gyro only,
+  // every sample flagged kSampleMagInvalid.
+  [[nodiscard]] bool six_axis() const noexcept { return six_axis_; }
   [[nodiscard]] float sample_rate_hz() const noexcept;
   [[nodiscard]] std::int64_t sample_period_ns() const noexcept;
   // The timeouts in use: the configured ones, raised to follow the sample rate.
@@ -133,7 +140,7 @@ class Mpu9250 {
 
  private:
   enum class State : std::uint8_t {
-    Idle, Reset, WaitReset, Probe, WaitSignalPath, Wake, WaitWake, Configure, MagInit, MagStream,
+    Idle, Reset, StopMaster, WaitReset, Probe, WaitSignalPath, Wake, WaitWake, Configure, MagInit, MagStream,
     FifoSetup, Verify, Running, Failed
   };
   enum class Phase : std::uint8_t { Base, MagStream, Fifo };
@@ -146,8 +153,21 @@ class Mpu9250 {
   };
 
   [[nodiscard]] hal::Status step() noexcept;  // one state-machine step; NoData = wait for deadline_
-  [[nodiscard]] hal::Status mag_step() noexcept;
-  [[nodiscard]] hal::Status mag_step_inner() noexcept;
+  [[nodiscard]] hal::Status state_stop_master(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_reset(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_probe(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_configure(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_mag_init(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_mag_stream(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status state_verify() noexcept;
+  [[nodiscard]] Ak8963Timing ak_timing() const noexcept;
+  void mag_service(std::int64_t now) noexcept;  // the AK8963 alone: watchdog, set-up, retry
+  [[nodiscard]] hal::Status read_not_running(std::int64_t now) noexcept;
+  [[nodiscard]] hal::Status read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t,
+                                      const std::uint8_t*& imu, const std::uint8_t*& mag8) noexcept;
+  [[nodiscard]] hal::Status data_failed(hal::Status s) noexcept;
+  [[nodiscard]] bool verify_all_now(std::int64_t now) noexcept;
+  [[nodiscard]] const std::uint8_t* bypass_read(std::int64_t now, std::span<std::uint8_t> block) noexcept;
   void build_table() noexcept;
   void add(mpu9250::Register r, std::uint8_t value, std::uint8_t set, std::uint8_t clear, Phase ph) noexcept;
   [[nodiscard]] hal::Status write_phase(Phase ph) noexcept;
@@ -160,7 +180,6 @@ class Mpu9250 {
   void health_step(std::int64_t now) noexcept;
   [[nodiscard]] hal::Status read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept;
   void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept;
-  void convert_mag(const std::uint8_t* mag8, std::int64_t now, ImuSample& out) noexcept;
   [[nodiscard]] hal::Status average(int n, std::array<float, 3>& gyr_lsb, std::array<float, 3>& acc_lsb) noexcept;
   [[nodiscard]] hal::Status mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept;
 
@@ -175,6 +194,8 @@ class Mpu9250 {
   std::int64_t deadline_ = 0;
   std::int64_t probe_deadline_ = 0;
   bool recovering_ = false;
+  bool master_stopped_ = false;  // the internal master was running before this reset: pulse I2C_MST_RST
+  bool six_axis_ = false;        // the chip has no magnetometer (WHO_AM_I 0x70, MPU-6500)
   std::uint8_t who_am_i_ = 0;
 
   std::array<Entry, 24> table_{};
@@ -184,20 +205,10 @@ class Mpu9250 {
   std::uint8_t fifo_sources_ = 0;
 
   // magnetometer
-  bool mag_ok_ = false;
+  Ak8963 ak_;
+  bool mag_ok_ = false;  // the periodic ST1..ST2 read (SLV0 or bypass) is configured
   std::uint8_t mag_dly_ = 0;
-  std::size_t mag_script_ = 0;
-  std::uint8_t mag_phase_ = 0;  // 0 begin, 1 poll, 2 wait
-  std::int64_t mag_deadline_ = 0;
-  int mag_op_retries_ = 0;
-  int mag_poll_glitches_ = 0;
-  std::array<std::uint8_t, 3> asa_{};
-  std::array<float, 3> asa_scale_{1.0f, 1.0f, 1.0f};
-  std::array<std::uint8_t, 8> last_mag_block_{};
-  bool have_mag_block_ = false;
-  std::array<float, 3> last_mag_uT_{};
-  bool have_mag_value_ = false;
-  std::int64_t last_mag_activity_ns_ = 0;
+  std::int64_t ak_deadline_ = 0;  // next Ak8963::step() while it is set up during Running
   std::int64_t next_bypass_read_ns_ = 0;
 
   // data path
@@ -207,8 +218,6 @@ class Mpu9250 {
   std::uint32_t backlog_ = 0;
   bool verify_all_ = false;  // set by failed data cycles: read back the whole table next time
   std::uint32_t failed_cycles_ = 0;
-  bool mag_suspended_ = false;  // the magnetometer failed during a recovery: running without it
-  std::int64_t mag_retry_at_ns_ = 0;
   std::int64_t last_read_ns_ = 0;  // time of the previous read() (stall detection)
 };
 
