@@ -27,6 +27,13 @@ constexpr int kConfigRetries = 2;  // extra attempts for a failed configuration 
 constexpr std::uint32_t kFailedCyclesBeforeVerify = 2;  // consecutive failed data cycles -> full read-back
 // I2C_MST_EN cleared -> H_RESET: the transfer in flight ends first (ArduPilot waits 10 ms).
 constexpr std::int64_t kMasterStopWait_ns = 10'000'000;
+// FIFO frame temperature vs TEMP_OUT (ArduPilot's check, reference §6.4): within the first bound of
+// the last register value it passes; otherwise TEMP_OUT is read and the second bound decides.
+constexpr int kFifoTempNear_lsb = 400;
+constexpr int kFifoTempFar_lsb = 800;
+// Corrupt reads in a row after which ST2.BITM is no longer expected (the AK8963 may really have
+// lost its 16-bit mode: its own watchdog then handles it, the IMU must not stop).
+constexpr std::uint32_t kCorruptRunMax = 3;
 bool is_bus_glitch(Status s) { return s == Status::BusError || s == Status::Nack; }
 // Bytes a bus reads when nothing drives it (pull-ups: 0xFF; a stuck line / SPI during reset: 0x00).
 constexpr std::uint8_t kBusIdleLow = 0x00;
@@ -350,6 +357,7 @@ void Mpu9250::begin_recovery() noexcept {
   have_imu_ = false;
   ak_.forget_block();
   backlog_ = 0;
+  st2_bitm_seen_ = false;
 }
 
 Ak8963Timing Mpu9250::ak_timing() const noexcept {
@@ -569,6 +577,8 @@ void Mpu9250::health_step(std::int64_t now) noexcept {
   const std::size_t idx = health_idx_++ % slots;
   std::uint8_t v = 0;
   if (idx == n_entries_) {  // the internal master's NACK bits
+    // Read-clear: not while the AK8963 is set up through SLV4, whose DONE bit it would take.
+    if (ak_.state() == Ak8963::State::Init) return;
     if (rd(Register::I2C_MST_STATUS, std::span<std::uint8_t>(&v, 1)) != Status::Ok) {
       ++health_.bus_errors;
       return;
@@ -647,6 +657,8 @@ Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::in
       return data_failed(s);
     imu = buf.data() + 1;
     if (master) mag8 = buf.data() + 1 + kImuBytes;
+    if (master && !st2_plausible(buf[n - 1])) return corrupt_read("ST2 (the burst's last byte)");
+    corrupt_run_ = 0;
     return Status::Ok;
   }
   if (cfg_.int_latched && !cfg_.int_any_read_clears && cfg_.data_ready_interrupt) {
@@ -666,9 +678,53 @@ Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::in
   }
   imu = buf.data();
   if (slv0) mag8 = buf.data() + kImuBytes;
+  if (slv0 && !st2_plausible(buf[frame - 1])) return fifo_corrupt("ST2 (the frame's last byte)");
+  if (!fifo_temp_plausible(be16(imu + 6))) return fifo_corrupt("its temperature vs TEMP_OUT (ArduPilot's check)");
+  corrupt_run_ = 0;
   const float rate = sample_rate_hz();
   t -= static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
   return Status::Ok;
+}
+
+// ST2 as the last byte of a read: its reserved bits read 0, and BITM mirrors CNTL1.BIT (1 while
+// streaming in 16-bit mode, AKM §8.3.5). A read that lost bit timing on SPI shifts every bit from
+// some point to the end one place late, so the last byte of the read shows it.
+bool Mpu9250::st2_plausible(std::uint8_t st2) noexcept {
+  const auto known = static_cast<std::uint8_t>(ak::ST2::BITM | ak::ST2::HOFL);
+  if (!ak_.streaming()) {  // being set up: ST2 holds whatever the script left
+    st2_bitm_seen_ = false;
+    return true;
+  }
+  const bool ok = (st2 & ~known) == 0 && ((st2 & ak::ST2::BITM) != 0 || !st2_bitm_seen_);
+  if (ok && (st2 & ak::ST2::BITM) != 0) st2_bitm_seen_ = true;
+  if (!ok && ++corrupt_run_ >= kCorruptRunMax) st2_bitm_seen_ = false;
+  return ok;
+}
+
+bool Mpu9250::fifo_temp_plausible(std::int16_t t) noexcept {
+  if (std::abs(t - temp_ref_) < kFifoTempNear_lsb) return true;
+  std::array<std::uint8_t, 2> r{};
+  if (rd(Register::TEMP_OUT_H, r, hal::Speed::SensorRead) != Status::Ok) return true;  // no evidence
+  temp_ref_ = be16(r.data());
+  return std::abs(t - temp_ref_) < kFifoTempFar_lsb;
+}
+
+// A read that failed the integrity checks: counted, not delivered.
+Status Mpu9250::corrupt_read(const char* what) noexcept {
+  ++health_.corrupt_reads;
+  char d[120];
+  std::snprintf(d, sizeof d, "sensor read failed the integrity check on %s: dropped", what);
+  err_.set(Status::IoError, "mpu9250", "sensor read", 0, d);
+  return Status::NoData;
+}
+
+// A FIFO frame that failed them: the alignment is in doubt, so the FIFO is reset (ArduPilot).
+Status Mpu9250::fifo_corrupt(const char* what) noexcept {
+  (void)corrupt_read(what);
+  ++health_.fifo_misaligned;
+  pending_flags_ |= kSampleFifoOverflow;
+  if (const Status s = fifo_reset(); s != Status::Ok) return data_failed(s);
+  return Status::NoData;
 }
 
 // After failed transfers the chip may have reset meanwhile (it does not answer during its reset

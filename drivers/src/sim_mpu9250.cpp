@@ -17,6 +17,11 @@ constexpr std::uint8_t kAkInfoValue = 0x9A;           // INFO content is not doc
 constexpr std::int64_t kAkPowerDownMin_ns = 100'000;  // Twat: >= 100 us in power-down (AKM 6.3)
 constexpr std::uint16_t kAccelTrimReservedBit = 0x0001;  // XA_OFFSET_L bit 0 (RM 4.39)
 constexpr float kNsPerS = 1e9f;
+// An 8-byte SLV0 read at 400 kHz takes ~250 us (reference §6.5): after I2C_MST_EN is cleared, a
+// transfer may still be in flight for this long (generous).
+constexpr std::int64_t kAuxTransferMax_ns = 1'000'000;
+// Bit-timing loss per SensorRead read above the trace limit: this times (hz - max) / max.
+constexpr double kSpiSlipPerRelativeExcess = 0.05;
 
 std::int16_t saturate16(float v, std::int32_t lo, std::int32_t hi) {
   const float r = std::nearbyint(v);
@@ -53,6 +58,7 @@ bool fast_readable(std::uint8_t a) {
 SimMpu9250::SimMpu9250(SampleSource& source, hal::Clock& clock, const SimConfig& cfg) noexcept
     : source_(source), clock_(clock), cfg_(cfg), i2c_view_(*this, hal::BusKind::I2c),
       spi_view_(*this, hal::BusKind::Spi), ak_view_(*this) {
+  rng_ = cfg_.spi_error_seed != 0 ? cfg_.spi_error_seed : 1u;
   reset_registers();
   ak_reset();
   reset_until_ns_ = clock_.now_ns() + cfg_.reset_time_ns;  // power-up time
@@ -102,7 +108,53 @@ void SimMpu9250::inject_power_on_reset(bool include_mag) noexcept {
   ext_hofl_pending_ = false;  // EXT_SENS_DATA is cleared with the registers
   reset_until_ns_ = now_ns() + cfg_.reset_time_ns;
   ++counters_.resets;
-  if (include_mag) ak_reset();
+  if (include_mag) {
+    ak_reset();
+    aux_hung_ = false;  // its power-on reset lets the bus go
+  }
+}
+
+void SimMpu9250::inject_mag_power(bool on) noexcept {
+  mag_off_ = !on;
+  if (on) {
+    ak_reset();
+    aux_hung_ = false;
+  }
+}
+
+// A transfer of the internal master may be running: a slave is enabled and the master runs, or
+// was stopped less than kAuxTransferMax_ns ago (reference §6.1 aux-bus safety).
+bool SimMpu9250::aux_busy() noexcept {
+  bool slaves = slv4_pending_;
+  for (std::uint8_t n = 0; n < 4; ++n) slaves |= (regs_[A(Register::I2C_SLV0_CTRL) + 3 * n] & m::I2C_SLV_CTRL::EN) != 0;
+  const bool on = (regs_[A(Register::USER_CTRL)] & m::USER_CTRL::I2C_MST_EN) != 0;
+  return slaves && (on || now_ns() - mst_stopped_ns_ < kAuxTransferMax_ns);
+}
+
+// SPI above the trace's clock limit: from a random bit on, the host latches each bit one bit late
+// (the bit before it; at the first data bit, the last bit of the address byte).
+void SimMpu9250::spi_timing_errors(std::uint8_t header, std::span<std::uint8_t> out) noexcept {
+  if (cfg_.spi_max_hz == 0 || cfg_.host_spi_read_hz <= cfg_.spi_max_hz) return;
+  auto next = [this] {
+    rng_ ^= rng_ << 13;
+    rng_ ^= rng_ >> 17;
+    rng_ ^= rng_ << 5;
+    return rng_;
+  };
+  const double excess = static_cast<double>(cfg_.host_spi_read_hz - cfg_.spi_max_hz) / cfg_.spi_max_hz;
+  const double p = std::min(1.0, kSpiSlipPerRelativeExcess * excess);
+  if (static_cast<double>(next()) / 4294967296.0 >= p) return;
+  const std::size_t bits = out.size() * 8;
+  const std::size_t from = next() % bits;
+  bool prev = (from == 0) ? (header & 1u) != 0 : ((out[(from - 1) / 8] >> (7 - (from - 1) % 8)) & 1u) != 0;
+  for (std::size_t i = from; i < bits; ++i) {
+    std::uint8_t& b = out[i / 8];
+    const std::uint8_t mask = static_cast<std::uint8_t>(0x80u >> (i % 8));
+    const bool cur = (b & mask) != 0;
+    b = static_cast<std::uint8_t>(prev ? (b | mask) : (b & ~mask));
+    prev = cur;
+  }
+  ++counters_.spi_corrupted_reads;
 }
 
 // ---- data path ---------------------------------------------------------------------------------
@@ -272,8 +324,10 @@ void SimMpu9250::fifo_write_frame() noexcept {
   const std::uint8_t en = regs_[A(Register::FIFO_EN)];
   const std::size_t before = fifo_count_;
   const bool was_full_flag = regs_[A(Register::INT_STATUS)] & m::INT_STATUS::FIFO_OFLOW_INT;
+  std::array<std::uint8_t, 14 + m::kExtSensDataSize> frame{};
+  std::size_t len = 0;
   auto push_range = [&](std::uint8_t first, std::uint8_t n) {
-    for (std::uint8_t i = 0; i < n; ++i) fifo_push(regs_[first + i]);
+    for (std::uint8_t i = 0; i < n && len < frame.size(); ++i) frame[len++] = regs_[first + i];
   };
   if (en & m::FIFO_EN::ACCEL) push_range(A(Register::ACCEL_XOUT_H), 6);
   if (en & m::FIFO_EN::TEMP_OUT) push_range(A(Register::TEMP_OUT_H), 2);
@@ -285,6 +339,14 @@ void SimMpu9250::fifo_write_frame() noexcept {
                        (regs_[A(Register::I2C_MST_CTRL)] & m::I2C_MST_CTRL::SLV_3_FIFO_EN) != 0};
   for (std::uint8_t n = 0; n < 4; ++n)
     if (slv[n]) push_range(static_cast<std::uint8_t>(A(Register::EXT_SENS_DATA_00) + win_off_[n]), win_len_[n]);
+  if (len > 0 && cfg_.fifo_corrupt_above_frames != 0 && fifo_count_ / len > cfg_.fifo_corrupt_above_frames) {
+    // Too much queued: the frame's bytes come one late (a whole frame, shifted by a byte).
+    for (std::size_t i = len - 1; i > 0; --i) frame[i] = frame[i - 1];
+    frame[0] = fifo_last_pushed_;
+    ++counters_.fifo_corrupt_frames;
+  }
+  for (std::size_t i = 0; i < len; ++i) fifo_push(frame[i]);
+  if (len > 0) fifo_last_pushed_ = frame[len - 1];
   const bool now_flag = regs_[A(Register::INT_STATUS)] & m::INT_STATUS::FIFO_OFLOW_INT;
   if (now_flag && (!was_full_flag || before == m::kFifoSize)) ++counters_.fifo_overflows;
 }
@@ -328,6 +390,10 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
   switch (static_cast<Register>(a)) {
     case Register::PWR_MGMT_1:
       if (v & m::PWR_MGMT_1::H_RESET) {  // registers to defaults; the AK8963 (own die) is untouched
+        if (aux_busy() && !aux_hung_) {   // ... and keeps holding the aux bus mid-transfer (§6.1)
+          aux_hung_ = true;
+          ++counters_.aux_hangs;
+        }
         reset_registers();
         reset_until_ns_ = now_ns() + cfg_.reset_time_ns;
         ++counters_.resets;
@@ -338,7 +404,12 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
       return;
     case Register::USER_CTRL: {
       if (v & m::USER_CTRL::FIFO_RST) fifo_head_ = fifo_count_ = 0;
+      if ((regs_[a] & m::USER_CTRL::I2C_MST_EN) && !(v & m::USER_CTRL::I2C_MST_EN)) mst_stopped_ns_ = now_ns();
       if (v & m::USER_CTRL::I2C_MST_RST) {
+        // Idle: the reset clocks the bus free. Mid-transfer it hangs the slave itself (§6.1).
+        const bool busy = aux_busy();
+        if (busy && !aux_hung_) ++counters_.aux_hangs;
+        aux_hung_ = busy;
         slv4_pending_ = false;
         win_off_.fill(0);
         win_len_.fill(0);
@@ -433,6 +504,7 @@ Status SimMpu9250::HostView::read(std::uint8_t reg, std::span<std::uint8_t> out,
     // One full-duplex frame: byte 1 = read flag | address, then out.size() bytes clocked in.
     const std::uint8_t header = static_cast<std::uint8_t>(m::kSpiReadFlag | reg);
     sim_.mpu_read(static_cast<std::uint8_t>(header & m::kSpiAddressMask), out);
+    if (speed == hal::Speed::SensorRead) sim_.spi_timing_errors(header, out);
   } else {
     sim_.mpu_read(reg, out);
   }
@@ -488,6 +560,7 @@ void SimMpu9250::ak_reset() noexcept {
   ak_i2c_disabled_ = false;
   ak_single_pending_ = false;
   ak_powerdown_since_ns_ = now_ns();
+  ak_ready_ns_ = now_ns() + cfg_.ak_reset_time_ns;
 }
 
 void SimMpu9250::ak_process(std::int64_t t_ns) noexcept {

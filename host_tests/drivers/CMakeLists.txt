@@ -1,6 +1,6 @@
 # tests of drivers/ (ahrs_add_test(...))
 ahrs_add_test(drivers_test
-  SOURCES registers_sim_test.cpp driver_test.cpp faults_test.cpp bus_time_test.cpp synthetic_stress_test.cpp
+  SOURCES registers_sim_test.cpp driver_test.cpp faults_test.cpp bus_time_test.cpp synthetic_stress_test.cpp board_test.cpp
   LIBS ahrs_drivers
   LABELS drivers)
 

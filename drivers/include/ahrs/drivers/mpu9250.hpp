@@ -166,6 +166,10 @@ class Mpu9250 {
   [[nodiscard]] hal::Status read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t,
                                       const std::uint8_t*& imu, const std::uint8_t*& mag8) noexcept;
   [[nodiscard]] hal::Status data_failed(hal::Status s) noexcept;
+  [[nodiscard]] bool st2_plausible(std::uint8_t st2) noexcept;
+  [[nodiscard]] bool fifo_temp_plausible(std::int16_t t) noexcept;
+  [[nodiscard]] hal::Status corrupt_read(const char* what) noexcept;
+  [[nodiscard]] hal::Status fifo_corrupt(const char* what) noexcept;
   [[nodiscard]] bool verify_all_now(std::int64_t now) noexcept;
   [[nodiscard]] const std::uint8_t* bypass_read(std::int64_t now, std::span<std::uint8_t> block) noexcept;
   void build_table() noexcept;
@@ -216,6 +220,9 @@ class Mpu9250 {
   bool have_imu_ = false;
   std::uint32_t pending_flags_ = 0;
   std::uint32_t backlog_ = 0;
+  bool st2_bitm_seen_ = false;       // ST2.BITM was 1 since the AK8963 streams (expected from then on)
+  std::uint32_t corrupt_run_ = 0;    // integrity failures in a row
+  std::int16_t temp_ref_ = 0;        // last TEMP_OUT read for the FIFO frame check
   bool verify_all_ = false;  // set by failed data cycles: read back the whole table next time
   std::uint32_t failed_cycles_ = 0;
   std::int64_t last_read_ns_ = 0;  // time of the previous read() (stall detection)

@@ -51,6 +51,19 @@ struct SimConfig {
   std::array<std::int16_t, 3> ak_self_test_counts{20, -30, -1800};
   float self_test_actual_scale = 1.0f;  // actual response / factory response (a worn part: < 0.5)
   float temperature_degC = 30.0f;
+  // AK8963 soft reset / power-up: it does not acknowledge for this long (AKM leaves the SRST time
+  // undocumented; PX4 retries WIA for 1 s, the kernel waits >= 30 ms). 0 = ready at once.
+  std::int64_t ak_reset_time_ns = 0;
+  // SPI read clock of the host for Speed::SensorRead reads, and the trace's limit: above it a read
+  // loses bit timing (MISO arrives late, the host latches the previous bit from a point on) with a
+  // probability growing with the clock: min(1, 0.05 * (hz - max) / max) per read. 0 = no limit.
+  std::uint32_t host_spi_read_hz = 10'000'000;
+  std::uint32_t spi_max_hz = 0;
+  std::uint32_t spi_error_seed = 1;
+  // FIFO frames written while more than this many frames are queued are corrupt (ArduPilot saw it
+  // beyond 32 samples: reference §6.4, D13): the frame's bytes come one late (a whole frame, its
+  // content shifted by one byte). 0 = never.
+  std::uint32_t fifo_corrupt_above_frames = 0;
   // Deliberate model errors, used to prove the tests can fail (never on in normal use).
   bool mutation_wrong_mag_remap = false;  // feeds the AK8963 as if its axes equalled the accel axes
   bool mutation_mag_big_endian = false;   // AK8963 data big-endian instead of little-endian
@@ -91,6 +104,9 @@ struct SimCounters {
   // ... of which the measurement equals the previous one byte for byte (a field steady to one LSB):
   // a host that misses the sample in between cannot tell it from a repeated copy of the old one.
   std::uint32_t ak_overflows_repeated = 0;
+  std::uint32_t spi_corrupted_reads = 0;  // SensorRead reads that lost bit timing (spi_max_hz)
+  std::uint32_t aux_hangs = 0;            // H_RESET cut an internal-master transfer: the AK8963 holds the aux bus
+  std::uint32_t fifo_corrupt_frames = 0;  // frames written shifted (fifo_corrupt_above_frames)
 };
 
 class SimMpu9250 {
@@ -113,6 +129,10 @@ class SimMpu9250 {
 
   // Power-on reset of the chip (brown-out) now; `include_mag` also resets the AK8963.
   void inject_power_on_reset(bool include_mag = true) noexcept;
+  // The AK8963 loses its supply (it stops acknowledging; its registers are gone) / gets it back
+  // (power-on reset: power-down mode, ak_reset_time_ns before it answers).
+  void inject_mag_power(bool on) noexcept;
+  [[nodiscard]] bool aux_hung() const noexcept { return aux_hung_; }
 
   SimFaults& faults() noexcept { return faults_; }
   [[nodiscard]] const SimCounters& counters() const noexcept { return counters_; }
@@ -176,7 +196,11 @@ class SimMpu9250 {
   void ak_measure(bool self_test) noexcept;
   [[nodiscard]] bool ak_read(std::uint8_t reg, std::span<std::uint8_t> out) noexcept;  // false = NACK
   [[nodiscard]] bool ak_write(std::uint8_t reg, std::uint8_t v) noexcept;
-  [[nodiscard]] bool ak_reachable() const noexcept { return !faults_.mag_nack && !ak_i2c_disabled_; }
+  [[nodiscard]] bool ak_reachable() noexcept {
+    return !faults_.mag_nack && !ak_i2c_disabled_ && !aux_hung_ && !mag_off_ && now_ns() >= ak_ready_ns_;
+  }
+  [[nodiscard]] bool aux_busy() noexcept;  // an internal-master transfer may be in flight
+  void spi_timing_errors(std::uint8_t header, std::span<std::uint8_t> out) noexcept;
 
   SampleSource& source_;
   hal::Clock& clock_;
@@ -193,6 +217,7 @@ class SimMpu9250 {
   std::size_t fifo_head_ = 0, fifo_count_ = 0;
   std::uint16_t fifo_count_latched_ = 0;
   std::uint8_t fifo_last_byte_ = 0;
+  std::uint8_t fifo_last_pushed_ = 0;
 
   TruthSample cur_{};
   bool have_sample_ = false;
@@ -210,6 +235,11 @@ class SimMpu9250 {
   bool ak_read_hofl_ = false;       // the last ak_read() read ST1 with DRDY, then ST2 with HOFL
   bool ext_hofl_pending_ = false;   // EXT_SENS_DATA holds such a read the host has not read yet
   bool ak_i2c_disabled_ = false;
+  bool aux_hung_ = false;            // the AK8963 holds the aux bus (a transfer cut by H_RESET)
+  bool mag_off_ = false;             // no supply (inject_mag_power)
+  std::int64_t ak_ready_ns_ = 0;     // soft reset / power-up: no acknowledge before
+  std::int64_t mst_stopped_ns_ = -1'000'000'000'000;  // when I2C_MST_EN last went 1 -> 0
+  std::uint32_t rng_ = 1;
   std::int64_t ak_mode_start_ns_ = 0;
   std::int64_t ak_next_meas_ns_ = 0;
   std::int64_t ak_powerdown_since_ns_ = 0;
