@@ -292,6 +292,12 @@ Section device_section(RunConfig& c) {
       {"gyro_range_dps", one_of(c.gyro_range_dps, {250, 500, 1000, 2000})},
       {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
+      {"spi_read_hz", [&c](const toml::node& n) -> std::string {
+         double v = 0.0;
+         std::string e = number(v, ranges::kSpiReadHz)(n);
+         if (e.empty()) c.spi_read_hz = static_cast<std::uint32_t>(v);
+         return e.empty() ? e : e + " (the MPU-9250 reads sensor registers at up to 20 MHz, PS §7.5)";
+       }},
       {"synthetic_duration_s", number(c.synthetic_duration_s, ranges::kSyntheticDurationS)},
       {"synthetic_rest_s", number(c.synthetic_rest_s, ranges::kSyntheticRestS)},
       {"calibration", string(c.calibration_file)},  // relative to the config file (load_config_string)

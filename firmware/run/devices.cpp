@@ -119,7 +119,7 @@ hal::Clock& select_clocks(const RunConfig& cfg, DeviceStack& dev) {
 }
 
 // A real bus: i2c-dev or spidev.
-std::string open_bus(const DeviceSpec& d, DeviceStack::Impl& im, hal::RegisterBus*& bus) {
+std::string open_bus(const DeviceSpec& d, std::uint32_t spi_read_hz, DeviceStack::Impl& im, hal::RegisterBus*& bus) {
   if (d.kind == DeviceKind::I2c) {
     im.i2c = std::make_unique<hal::I2cBus>();
     if (im.i2c->open(d.path, d.i2c_address) != hal::Status::Ok)
@@ -128,7 +128,9 @@ std::string open_bus(const DeviceSpec& d, DeviceStack::Impl& im, hal::RegisterBu
     return {};
   }
   im.spi = std::make_unique<hal::SpiBus>();
-  if (im.spi->open(d.path) != hal::Status::Ok) return "--device spi:" + d.path + ": " + im.spi->last_error().message;
+  hal::SpiConfig sc;
+  sc.sensor_read_hz = spi_read_hz;
+  if (im.spi->open(d.path, sc) != hal::Status::Ok) return "--device spi:" + d.path + ": " + im.spi->last_error().message;
   bus = im.spi.get();
   return {};
 }
@@ -147,6 +149,15 @@ std::string start_driver(const RunConfig& cfg, const drivers::Mpu9250Config& mc,
     char who[24];
     std::snprintf(who, sizeof who, " (WHO_AM_I 0x%02X)", im.driver->who_am_i());
     dev.description += who;
+  }
+  if (d.kind == DeviceKind::Spi || d.kind == DeviceKind::SimSpi) {
+    char clk[64];
+    std::snprintf(clk, sizeof clk, ", SPI reads %g MHz, writes 1 MHz", static_cast<double>(cfg.spi_read_hz) * 1e-6);
+    dev.description += clk;
+  }
+  if (im.driver->six_axis()) {
+    dev.six_axis = true;
+    dev.description += ", 6-axis (no magnetometer)";
   }
   im.imu = std::make_unique<DriverSource>(*im.driver);
   return {};
@@ -224,7 +235,7 @@ std::string open_device(const RunConfig& cfg, DeviceStack& dev) {
   } else if (!cfg.inject.empty()) {
     return input_error("--inject works on simulated devices only");
   } else {
-    err = open_bus(d, im, bus);
+    err = open_bus(d, cfg.spi_read_hz, im, bus);
   }
   if (!err.empty()) return err;
 

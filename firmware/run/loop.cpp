@@ -312,6 +312,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   }
   if (c.in.mag_fresh && c.in.mag_uT[0] == 0.0f && c.in.mag_uT[1] == 0.0f && c.in.mag_uT[2] == 0.0f)
     mag_zero_seen(s.t_ns);
+  if ((s.flags & drivers::kSampleMagInvalid) != 0) ++stats_.mag_invalid;
   const core::Output out = frozen_guard_.step(est_, c);
   if (frozen_guard_.frozen()) frozen(s.t_ns);
   if (frozen_guard_.resumed()) ++stats_.frozen_resumes;

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <string>
@@ -146,6 +147,8 @@ void print_injected(std::FILE* o, const DeviceStack& dev) {
   std::fprintf(o, "  injected       bus_failures=%u resets=%u mag_overflows=%u (%u read by the host, %u equal "
                "to the measurement before)", c.injected_failures, c.resets, c.ak_overflows, c.ak_overflows_delivered,
                c.ak_overflows_repeated);
+  std::fprintf(o, " spi_slips=%u aux_hangs=%u fifo_corrupt_frames=%u", c.spi_corrupted_reads, c.aux_hangs,
+               c.fifo_corrupt_frames);
   if (dev.sim_drdy != nullptr)
     std::fprintf(o, " drdy_lost=%u drdy_late=%u drdy_passed_unseen=%u drdy_missed_in_timeouts=%u",
                  dev.sim_drdy->injected_missed(), dev.sim_drdy->injected_late(), dev.sim_drdy->passed_unseen(),
@@ -197,6 +200,11 @@ void print_samples(std::FILE* o, const RunConfig& cfg, const DeviceStack& dev, c
         "turn the measured gravity: an offset of hundreds of deg/s, a wrong scale?): not used, flagged "
         "gyro_invalid\n",
         static_cast<unsigned long long>(s.gyro_inconsistent));
+  if (s.mag_invalid > 0)
+    std::fprintf(o,
+                 "  magnetometer   %llu samples 6-axis: the driver had no AK8963 value (none on the chip, lost, or "
+                 "being set up again; flagged mag_invalid)\n",
+                 static_cast<unsigned long long>(s.mag_invalid));
   if (s.mag_zero > 0)
     std::fprintf(o,
                  "  magnetometer   %llu samples read exactly 0, 0, 0 (dead, not connected or not recorded): "
@@ -209,9 +217,10 @@ void print_driver(std::FILE* o, const DeviceStack& dev, const RunLoop& loop, con
   const drivers::HealthCounters h = dev.imu->health();
   std::fprintf(o,
                "  driver health  bus_errors=%u bad_register=%u data_ready_missed=%u fifo_overflows=%u "
-               "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u\n",
+               "mag_overflows=%u mag_stale=%u resets=%u duplicates=%u mag_resets=%u corrupt_reads=%u "
+               "fifo_misaligned=%u\n",
                h.bus_errors, h.bad_register, h.data_ready_missed, h.fifo_overflows, h.mag_overflows,
-               h.mag_stale, h.resets, h.duplicates);
+               h.mag_stale, h.resets, h.duplicates, h.mag_resets, h.corrupt_reads, h.fifo_misaligned);
   if (dev.sim != nullptr) print_injected(o, dev);
   std::fprintf(
       o,
@@ -345,6 +354,9 @@ struct Cli {
   CLI::Option* o_calibration{};
   bool no_bias_learning = false;
   SimErrorArgs sim_errors;
+  double spi_read_hz = 0, sim_spi_max_hz = 0, sim_ak_reset_ms = 0;
+  std::string sim_who_am_i;
+  CLI::Option *o_spi_read{}, *o_sim_spi_max{}, *o_sim_ak_reset{}, *o_sim_who{};
   std::string web, web_root;
   CLI::Option *o_web{}, *o_web_root{};
   CLI::Option *o_device{}, *o_drdy{}, *o_proto{}, *o_serial{}, *o_baud{}, *o_rate{}, *o_att{}, *o_sample_rate{},
@@ -398,6 +410,56 @@ void add_device_options(CLI::App& app, Cli& c) {
       "under SIGSTOP or a starved CPU; repeatable, up to 8: the samples are counted missed and the "
       "estimator re-initialises its attitude after the gap). Example: --inject reset-at:4,drdy-miss:50");
   add_sim_error_options(app, c.sim_errors);
+  c.o_spi_read = app.add_option("--spi-read-hz", c.spi_read_hz,
+      "SPI clock of the sensor-register reads in Hz, 1000000..20000000 (default 10000000, as PX4 and ArduPilot; "
+      "the MPU-9250 allows 20 MHz on a short, clean trace; configuration writes stay at 1 MHz; [device] "
+      "spi_read_hz). spi: and sim-spi: devices");
+  const char* const g = "Simulated board (sim-spi:/sim-i2c:; docs/driver.md)";
+  c.o_sim_spi_max = app.add_option("--sim-spi-max-hz", c.sim_spi_max_hz,
+      "the simulated trace's SPI clock limit in Hz: above it a sensor read loses bit timing (every bit from a "
+      "random point on one bit late) with probability 0.05 * (clock - limit) / limit; the driver's checks count "
+      "such reads as corrupt_reads and drop them (default 0 = no limit)")->group(g);
+  c.o_sim_ak_reset = app.add_option("--sim-ak-reset-ms", c.sim_ak_reset_ms,
+      "the simulated AK8963 answers this many ms after its soft reset or power-up, 0..10000 (default 0; the "
+      "driver reads WIA again every 10 ms for up to 1 s)")->group(g);
+  c.o_sim_who = app.add_option("--sim-who-am-i", c.sim_who_am_i,
+      "the simulated chip's WHO_AM_I, 0x00..0xFF (default 0x71 MPU-9250; 0x70 = an MPU-6500 without the AK8963: "
+      "the run is 6-axis, no heading)")->group(g);
+}
+
+// The simulated board's options and --spi-read-hz. "" or the usage error.
+std::string apply_board_options(const Cli& c, RunConfig& cfg) {
+  std::string e;
+  if (*c.o_spi_read) {
+    if (!check_range(c.spi_read_hz, ranges::kSpiReadHz).empty()) {
+      char d[200];
+      std::snprintf(d, sizeof d,
+                    "--spi-read-hz: %.0f Hz is outside 1000000..20000000 (the MPU-9250 reads sensor registers at up "
+                    "to 20 MHz, PS §7.5; configuration writes run at 1 MHz)",
+                    c.spi_read_hz);
+      return d;
+    }
+    cfg.spi_read_hz = static_cast<std::uint32_t>(c.spi_read_hz);
+  }
+  if (*c.o_sim_spi_max) {
+    if (!(e = check_range(c.sim_spi_max_hz, ranges::kSimSpiMaxHz)).empty()) return "--sim-spi-max-hz: " + e;
+    cfg.sim_spi_max_hz = static_cast<std::uint32_t>(c.sim_spi_max_hz);
+  }
+  if (*c.o_sim_ak_reset) {
+    if (!(e = check_range(c.sim_ak_reset_ms, ranges::kSimAkResetMs)).empty()) return "--sim-ak-reset-ms: " + e;
+    cfg.sim_ak_reset_ms = c.sim_ak_reset_ms;
+  }
+  if (*c.o_sim_who) {
+    char* end = nullptr;
+    const long v = std::strtol(c.sim_who_am_i.c_str(), &end, 0);
+    if (c.sim_who_am_i.empty() || end == nullptr || *end != '\0' || v < 0 || v > 255)
+      return "--sim-who-am-i: expected a byte 0x00..0xFF (e.g. 0x70), found '" + io::shown(c.sim_who_am_i) + "'";
+    cfg.sim_who_am_i = static_cast<int>(v);
+  }
+  const bool sim_given = *c.o_sim_spi_max || *c.o_sim_ak_reset || *c.o_sim_who;
+  if (sim_given && !cfg.device.simulated())
+    return "--sim-spi-max-hz, --sim-ak-reset-ms, --sim-who-am-i: simulated devices (sim-spi:, sim-i2c:) only";
+  return {};
 }
 
 void add_output_options(CLI::App& app, Cli& c, RunConfig& cfg) {
@@ -554,6 +616,7 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
       return "--on-record-error: expected continue or stop, found '" + io::shown(c.on_record_error) + "'";
   }
   if (!(err = apply_numbers(c, cfg)).empty()) return err;
+  if (!(err = apply_board_options(c, cfg)).empty()) return err;
   if (*c.o_rate) cfg.output_rate_given = true;
   if (*c.o_realtime) cfg.realtime = true;
   if (*c.o_mlock) cfg.mlockall = true;
@@ -651,6 +714,11 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
                  north);
   else
     std::fprintf(stderr, "ahrs run: %s, %g Hz, no telemetry output\n", dev.description.c_str(), dev.sample_rate_hz);
+  if (dev.six_axis)
+    std::fprintf(stderr,
+                 "ahrs run: WARNING: WHO_AM_I 0x70: an MPU-6500 (sold as MPU-9250), no AK8963 magnetometer: running "
+                 "6-axis (accelerometer + gyro); no heading (flag no_heading; no NMEA heading, MAVLink yaw not "
+                 "referenced to north)\n");
 }
 
 // --web: the server is in this build and the page's folder is there (a usage error otherwise).

@@ -34,6 +34,12 @@ std::string parse_chip_fault(const std::string& item, const std::string& key, st
     s.dead_tick = tick;
     return {};
   }
+  if (key == "mag-dead-at" || key == "mag-back-at") {
+    (key == "mag-dead-at" ? s.mag_dead_tick : s.mag_back_tick) = tick;
+    if (s.mag_dead_tick != 0 && s.mag_back_tick != 0 && s.mag_back_tick <= s.mag_dead_tick)
+      return "--inject " + item + ": mag-back-at must come after mag-dead-at";
+    return {};
+  }
   if (key == "stuck-at") {
     if (s.n_stuck == ChipFaultSchedule::kMaxResets)
       return "--inject " + item + ": at most " + std::to_string(ChipFaultSchedule::kMaxResets) +
@@ -136,7 +142,7 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
       "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
-      "reset-at:SECONDS, dead-at:SECONDS or pause-at:SECONDS:DURATION";
+      "reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or pause-at:SECONDS:DURATION";
   std::string spec = spec_in;
   while (!spec.empty()) {
     const auto comma = spec.find(',');
@@ -144,7 +150,7 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
     const auto colon = item.find(':');
     const std::string key = item.substr(0, colon);
-    if (key == "reset-at" || key == "dead-at" || key == "stuck-at") {
+    if (key == "reset-at" || key == "dead-at" || key == "stuck-at" || key == "mag-dead-at" || key == "mag-back-at") {
       std::string err = parse_chip_fault(item, key, colon, rate_hz, out.schedule);
       if (!err.empty()) return err;
       continue;
@@ -235,6 +241,14 @@ void SimImuSource::apply_faults() noexcept {
     sim_.faults().stuck_until_reset = true;  // the registers keep this tick's values until a reset
     ++faults_.next_stuck;
   }
+  if (faults_.mag_dead_tick != 0 && !faults_.mag_dead && tick >= faults_.mag_dead_tick) {
+    faults_.mag_dead = true;
+    sim_.inject_mag_power(false);  // the AK8963 alone: the IMU keeps running
+  }
+  if (faults_.mag_back_tick != 0 && !faults_.mag_back && tick >= faults_.mag_back_tick) {
+    faults_.mag_back = true;
+    sim_.inject_mag_power(true);
+  }
   if (faults_.dead_tick != 0 && !faults_.dead && tick >= faults_.dead_tick) {
     faults_.dead = true;
     sim_.inject_power_on_reset(true);  // INT configuration gone: no more edges
@@ -278,7 +292,12 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
 
 std::string open_sim_chip(const RunConfig& cfg, double rate_hz, hal::Clock& clock, hal::VirtualClock* vclock,
                           SimDevice& sim, hal::RegisterBus*& bus) {
-  sim.chip = std::make_unique<drivers::SimMpu9250>(*sim.source, clock);
+  drivers::SimConfig sc;
+  if (cfg.sim_who_am_i >= 0) sc.who_am_i = static_cast<std::uint8_t>(cfg.sim_who_am_i);
+  sc.ak_reset_time_ns = static_cast<std::int64_t>(std::llround(cfg.sim_ak_reset_ms * 1e6));
+  sc.host_spi_read_hz = cfg.spi_read_hz;
+  sc.spi_max_hz = cfg.sim_spi_max_hz;
+  sim.chip = std::make_unique<drivers::SimMpu9250>(*sim.source, clock, sc);
   sim.clock = &clock;
   bus = cfg.device.kind == DeviceKind::SimSpi ? &sim.chip->spi() : &sim.chip->i2c();
   std::string err = parse_fault_spec(cfg.inject, rate_hz, sim.faults);

@@ -44,6 +44,12 @@ if(NOT CMAKE_CROSSCOMPILING)
   add_test(NAME firmware.e2e.mag_zero
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh magzero $<TARGET_FILE:ahrs> ${_fw_work}/mag_zero ${AHRS_BROAD_DIR})
   set_tests_properties(firmware.e2e.mag_zero PROPERTIES LABELS firmware TIMEOUT 120)
+  # the board behaviours of issue #27 with its command lines (docs/driver.md)
+  foreach(mode mag-dead mpu6500 ak-reset spi-refused spi-trace)
+    add_test(NAME firmware.board.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/board_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/board_${mode})
+    set_tests_properties(firmware.board.${mode} PROPERTIES LABELS firmware TIMEOUT 120)
+  endforeach()
   # a saturated accelerometer, a 1000 deg/s gyro offset: flagged, never a confident attitude
   add_test(NAME firmware.e2e.bad_inputs
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh inputs $<TARGET_FILE:ahrs> ${_fw_work}/bad_inputs)

@@ -88,6 +88,11 @@ inline constexpr Range kCpu{-1.0, 1023.0};
 inline constexpr Range kBackoffMinS{0.001, 60.0};
 inline constexpr Range kBackoffMaxS{0.001, 600.0};
 inline constexpr Range kDeclinationDeg{-180.0, 180.0};
+// SPI clock of the sensor-register reads: the PS allows 20 MHz at most (§7.5); PX4 and ArduPilot
+// read at 10-11 MHz. Configuration writes and reads stay at 1 MHz.
+inline constexpr Range kSpiReadHz{1e6, 20e6};
+inline constexpr Range kSimSpiMaxHz{0.0, 1e9};
+inline constexpr Range kSimAkResetMs{0.0, 10000.0};
 }  // namespace ranges
 // "" when v is finite and inside r, otherwise "<v> is out of range [lo, hi]".
 [[nodiscard]] std::string check_range(double v, const Range& r);
@@ -109,6 +114,8 @@ struct RunConfig {
   double synthetic_duration_s = 20.0; // length of the synthetic motion (sim-*:synthetic)
   double synthetic_rest_s = 0.0;      // the synthetic sensor rests this long before it moves
   std::uint64_t synthetic_seed = 1;
+  // [device] spi_read_hz (--spi-read-hz): SPI clock of the sensor reads (spi: and sim-spi: devices)
+  std::uint32_t spi_read_hz = 10'000'000;
   // [device] calibration: the calibration file (firmware/io/calibration_file.hpp) whose corrections
   // the conditioner applies ("" = none; a file without sections = the identity). `calibration`
   // holds them once load_run_calibration (pipeline.hpp) has read the file.
@@ -158,6 +165,10 @@ struct RunConfig {
   bool count_allocations = false;
   std::string inject;           // data-ready fault injection spec (simulated devices)
   SimSensorErrors sim_errors{};  // --sim-hard-iron etc. (sim-*:synthetic only)
+  // The simulated chip's board behaviours (command line only; docs/driver.md):
+  std::uint32_t sim_spi_max_hz = 0;  // --sim-spi-max-hz: trace limit of the SPI read clock (0 = none)
+  double sim_ak_reset_ms = 0.0;      // --sim-ak-reset-ms: AK8963 soft-reset / power-up time
+  int sim_who_am_i = -1;             // --sim-who-am-i: the chip's WHO_AM_I (-1 = 0x71, an MPU-9250)
   bool quiet = false;
 };
 

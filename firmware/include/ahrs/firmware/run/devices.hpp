@@ -62,6 +62,7 @@ struct DeviceStack {
   io::ReplayStream recording;                 // sim-*:FILE, read row by row as the chip needs it
   double sample_rate_hz = 0.0;                // the rate the chip was configured to
   std::string description;                    // for the summary
+  bool six_axis = false;     // the chip has no magnetometer (MPU-6500): accel + gyro, no heading
   bool input_error = false;  // open_device failed on the user's input (recording, --inject, rates): exit 2
   struct Impl;
   std::unique_ptr<Impl> impl;

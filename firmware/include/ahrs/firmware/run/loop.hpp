@@ -157,6 +157,7 @@ struct LoopStats {
   std::uint64_t non_monotonic = 0;     // timestamp went backwards: not stepped
   std::uint64_t gyro_inconsistent =
       0;  // samples whose gyro disagreed with the accelerometer (core::GyroConsistency): not used
+  std::uint64_t mag_invalid = 0;  // samples the driver flagged kSampleMagInvalid (no AK8963 value: 6-axis)
   std::uint64_t mag_zero = 0;  // fresh magnetometer samples of exactly 0, 0, 0 (dead or absent: 6-axis)
   std::uint64_t missed_events = 0;     // data-ready reported missed periods/edges
   std::uint64_t late_events = 0;       // data-ready delivered late

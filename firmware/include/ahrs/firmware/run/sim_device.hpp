@@ -48,6 +48,11 @@ struct ChipFaultSchedule {
   std::size_t next_stuck = 0;
   std::uint32_t dead_tick = 0;  // 0 = never: the chip resets and never answers again
   bool dead = false;
+  // mag-dead-at / mag-back-at: the AK8963 loses its supply / gets it back (0 = never)
+  std::uint32_t mag_dead_tick = 0;
+  std::uint32_t mag_back_tick = 0;
+  bool mag_dead = false;
+  bool mag_back = false;
 };
 
 // Scheduled stalls of the loop (pause-at:SECONDS:DURATION): after reading the sample of that tick
