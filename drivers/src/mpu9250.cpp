@@ -657,8 +657,6 @@ Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::in
       return data_failed(s);
     imu = buf.data() + 1;
     if (master) mag8 = buf.data() + 1 + kImuBytes;
-    if (master && !st2_plausible(buf[n - 1])) return corrupt_read("ST2 (the burst's last byte)");
-    corrupt_run_ = 0;
     return Status::Ok;
   }
   if (cfg_.int_latched && !cfg_.int_any_read_clears && cfg_.data_ready_interrupt) {
@@ -777,6 +775,10 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
     err_.set(Status::IoError, "mpu9250", "sensor registers", 0, "all zero: chip reset or asleep; reconfiguring");
     begin_recovery();
     return Status::NoData;
+  }
+  if (!cfg_.fifo && mag8 != nullptr) {  // (a reset chip, all zero, is found first)
+    if (!st2_plausible(mag8[kMagBytes - 1])) return corrupt_read("ST2 (the burst's last byte)");
+    corrupt_run_ = 0;
   }
   if (!cfg_.fifo) {
     if (have_imu_ && std::memcmp(imu, last_imu_.data(), kImuBytes) == 0) {
@@ -904,36 +906,41 @@ Status Mpu9250::self_test(SelfTestResult& r) noexcept {
       r.accel_pass &= g >= m::kSelfTestAccelMinAbs_g && g <= m::kSelfTestAccelMaxAbs_g;
     }
   }
-  if (mag_ok_) {  // AK8963 self-test (AKM §6.4.5): PD -> ASTC.SELF -> mode 1000 -> DRDY -> data -> ASTC 0 -> PD
-    r.mag_run = true;
-    std::uint8_t v = 0;
-    if (mag_->path() == MagPath::InternalMaster && (s = wr(Register::I2C_SLV0_CTRL, 0)) != Status::Ok) return s;
-    mag_->set_master_delay(0);
-    auto wait_mode = [&] { (void)clock_.sleep_until(clock_.now_ns() + ak::kModeChangeWait_ns); };
-    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
-    wait_mode();
-    // DRDY survives power-down -> mode (AKM 6.4.2): read ST2 so an old measurement is not taken
-    // for the self-test result.
-    if ((s = mag_transfer(false, ak::addr(ak::Register::ST2), 0, v)) != Status::Ok) return s;
-    if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
-    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
-    const std::int64_t end = clock_.now_ns() + kAkSelfTestTimeout_ns;
-    for (;;) {
-      if ((s = mag_transfer(false, ak::addr(ak::Register::ST1), 0, v)) != Status::Ok) return s;
-      if (v & ak::ST1::DRDY) break;
-      if (clock_.now_ns() >= end) return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "ST1.DRDY not set within 100 ms");
-      (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);
-    }
-    std::array<std::uint8_t, 7> d{};
-    for (std::uint8_t i = 0; i < 7; ++i)
-      if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) != Status::Ok) return s;
-    if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), 0, v)) != Status::Ok) return s;
-    if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
-    for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * ak_.asa_scale()[i];
-    r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 && std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 &&
-                 r.mag_counts[2] >= ak::kSelfTestZMin16 && r.mag_counts[2] <= ak::kSelfTestZMax16;
-  }
+  if (mag_ok_) return mag_self_test(r);
   return Status::Ok;
 }
+// AK8963 self-test (AKM §6.4.5): PD -> ASTC.SELF -> mode 1000 -> DRDY -> data -> ASTC 0 -> PD.
+Status Mpu9250::mag_self_test(SelfTestResult& r) noexcept {
+  Status s = Status::Ok;
+  r.mag_run = true;
+  std::uint8_t v = 0;
+  if (mag_->path() == MagPath::InternalMaster && (s = wr(Register::I2C_SLV0_CTRL, 0)) != Status::Ok) return s;
+  mag_->set_master_delay(0);
+  auto wait_mode = [&] { (void)clock_.sleep_until(clock_.now_ns() + ak::kModeChangeWait_ns); };
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
+  wait_mode();
+  // DRDY survives power-down -> mode (AKM 6.4.2): read ST2 so an old measurement is not taken
+  // for the self-test result.
+  if ((s = mag_transfer(false, ak::addr(ak::Register::ST2), 0, v)) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
+  const std::int64_t end = clock_.now_ns() + kAkSelfTestTimeout_ns;
+  for (;;) {
+    if ((s = mag_transfer(false, ak::addr(ak::Register::ST1), 0, v)) != Status::Ok) return s;
+    if (v & ak::ST1::DRDY) break;
+    if (clock_.now_ns() >= end) return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "ST1.DRDY not set within 100 ms");
+    (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);
+  }
+  std::array<std::uint8_t, 7> d{};
+  for (std::uint8_t i = 0; i < 7; ++i)
+    if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), 0, v)) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
+  for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * ak_.asa_scale()[i];
+  r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 && std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 &&
+               r.mag_counts[2] >= ak::kSelfTestZMin16 && r.mag_counts[2] <= ak::kSelfTestZMax16;
+  return Status::Ok;
+}
+
 
 }  // namespace ahrs::drivers

@@ -25,7 +25,10 @@ TEST(BusTime, WireModelReproducesAnchorsLimits) {
   EXPECT_NEAR(w.spi_slow_us, 184.0, 0.5);
   t.fast_reads = 1;
   t.fast_read_bytes = 22;
-  EXPECT_NEAR(wire_time_per_sample(t, 1).spi_us, 9.2, 0.05);
+  BusClocks c20;
+  c20.spi_sensor_hz = 20e6;
+  EXPECT_NEAR(wire_time_per_sample(t, 1, c20).spi_us, 9.2, 0.05);
+  EXPECT_NEAR(wire_time_per_sample(t, 1).spi_us, 18.4, 0.05);  // the default 10 MHz
 }
 
 TEST(BusTime, PerSampleTableFromTheDriversTransfers) {
@@ -41,7 +44,7 @@ TEST(BusTime, PerSampleTableFromTheDriversTransfers) {
                         {"I2C, FIFO + internal master", Path::I2cMaster, true},
                         {"SPI, FIFO + internal master", Path::SpiMaster, true}};
   std::printf("\n| bus path (200 Hz, 1000 samples) | transfers/sample | bytes/sample | I2C 400 kHz us | max rate I2C | "
-              "SPI 1/20 MHz us | max rate SPI | SPI 1 MHz only us | max rate |\n|---|---|---|---|---|---|---|---|---|---|\n");
+              "SPI 1/10 MHz us | max rate SPI | SPI 1 MHz only us | max rate |\n|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& c : cases) {
     Mpu9250Config cfg;
     cfg.fifo = c.fifo;
@@ -73,7 +76,7 @@ TEST(BusTime, PerSampleTableFromTheDriversTransfers) {
     if (c.path == Path::SpiMaster && !c.fifo) {
       EXPECT_EQ(t.fast_reads, 1000u);
       EXPECT_EQ(t.fast_read_bytes, 23000u);
-      EXPECT_NEAR(w.spi_us, 25.6, 0.1);
+      EXPECT_NEAR(w.spi_us, 35.2, 0.1);  // 23 + 1 bytes at 10 MHz, 1 + 1 bytes at 1 MHz
     }
   }
   std::printf("(values in parentheses: that bus is not the one this path runs on; shown for comparison)\n");

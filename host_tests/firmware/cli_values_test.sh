@@ -16,7 +16,7 @@ case "$mode" in
 long-values)
   "$ahrs" run --duration 2 --record rec.csv -q >/dev/null 2>&1 || fail "cannot record rec.csv"
   big=$(head -c 100000 /dev/zero | tr '\0' 'v')
-  limit=2000
+  limit=3000  # a whole run summary (about 2.2 kB) fits; a 100 kB echo does not
   checked=0
   # COMMAND BASE-ARGS...: each option of COMMAND --help with the big value, after BASE-ARGS
   try_command() {

@@ -83,7 +83,7 @@ config)
     run --config divider.toml
   expect 2 "ahrs run: --sample-rate: 16.7 Hz is not 1000/(1+N) Hz for an integer N (nearest: 16.6667 Hz with SMPLRT_DIV 59)" \
     run --sample-rate 16.7
-  expect 2 "ahrs run: --inject 'bogus:1': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, reset-at:SECONDS, dead-at:SECONDS or pause-at:SECONDS:DURATION" \
+  expect 2 "ahrs run: --inject 'bogus:1': expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or pause-at:SECONDS:DURATION" \
     run --inject bogus:1 --duration 1
   expect 2 "ahrs run: --device: /nonexistent.csv: cannot open: No such file or directory" run --device sim-spi:/nonexistent.csv
   "$ahrs" replay /nonexistent.csv >/dev/null 2>err.txt
@@ -114,7 +114,7 @@ config)
   done
   echo "ok: CLI11 errors of run, replay, eval, tune, bench carry the command prefix (exit 2)"
   "$ahrs" run --duration 0.1 --protocol nmea,text --serial /dev/null 2>err.txt || fail "start-up line run"
-  [ "$(head -n 1 err.txt)" = "ahrs run: sim-spi:synthetic (seed 1), 200 Hz, output nmea,text at 50 Hz to /dev/null" ] \
+  [ "$(head -n 1 err.txt)" = "ahrs run: sim-spi:synthetic (seed 1), SPI reads 10 MHz, writes 1 MHz, 200 Hz, output nmea,text at 50 Hz to /dev/null" ] \
     || fail "start-up line: '$(head -n 1 err.txt)'"
   grep -q "  " <(head -n 1 err.txt) && fail "double space in the start-up line"
   echo "OK"

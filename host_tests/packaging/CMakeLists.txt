@@ -13,14 +13,14 @@ if(NOT CMAKE_CROSSCOMPILING)
   endif()
 endif()
 
-# Function length: no function of firmware/ longer than 80 lines (scripts/function-sizes, clang-tidy's
+# Function length: no function of firmware/, drivers/ or hal/ longer than 80 lines (scripts/function-sizes, clang-tidy's
 # readability-function-size over this build's compile_commands.json). Skipped without clang-tidy.
 if(NOT CMAKE_CROSSCOMPILING)
   find_program(AHRS_BASH bash)
   if(AHRS_BASH)
     add_test(NAME lint.function_sizes
       COMMAND ${CMAKE_COMMAND} -E env AHRS_BUILD=${CMAKE_BINARY_DIR}
-              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/function-sizes 80 firmware)
+              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/function-sizes 80 firmware drivers hal)
     set_tests_properties(lint.function_sizes PROPERTIES LABELS lint SKIP_RETURN_CODE 77 TIMEOUT 600)
   endif()
 endif()

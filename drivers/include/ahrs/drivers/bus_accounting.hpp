@@ -45,7 +45,9 @@ class AccountingBus final : public hal::RegisterBus {
 struct BusClocks {
   double i2c_hz = 400e3;
   double spi_config_hz = 1e6;   // PS: 1 MHz for writes and configuration reads
-  double spi_sensor_hz = 20e6;  // PS: 20 MHz for reading sensor and interrupt registers
+  // The driver's default sensor-read clock (ahrs run --spi-read-hz; PS: at most 20 MHz, PX4 and
+  // ArduPilot read at 10-11 MHz).
+  double spi_sensor_hz = 10e6;
 };
 
 struct WireTime {

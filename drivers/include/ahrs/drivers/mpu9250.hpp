@@ -185,6 +185,7 @@ class Mpu9250 {
   [[nodiscard]] hal::Status read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept;
   void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept;
   [[nodiscard]] hal::Status average(int n, std::array<float, 3>& gyr_lsb, std::array<float, 3>& acc_lsb) noexcept;
+  [[nodiscard]] hal::Status mag_self_test(SelfTestResult& r) noexcept;
   [[nodiscard]] hal::Status mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept;
 
   hal::RegisterBus& bus_;
