@@ -13,7 +13,7 @@ using hal::Status;
 namespace {
 constexpr std::int64_t kPollPeriod_ns = 1'000'000;
 constexpr std::int64_t kNsPerMs = 1'000'000;
-constexpr int kOpRetries = 2;       // extra attempts of an operation after a host-bus glitch
+constexpr int kOpRetries = 2;        // extra attempts of an operation after a host-bus glitch
 constexpr int kMaxPollGlitches = 8;  // failed I2C_MST_STATUS polls tolerated per operation
 constexpr std::uint8_t kBusIdleLow = 0x00;
 constexpr std::uint8_t kBusIdleHigh = 0xFF;
@@ -32,7 +32,8 @@ struct Op {
   Check check;
 };
 constexpr std::uint8_t mode(ak::Mode md, bool bit16) {
-  return static_cast<std::uint8_t>(ak::CNTL1::MODE.put(static_cast<std::uint8_t>(md)) | (bit16 ? ak::CNTL1::BIT : 0u));
+  return static_cast<std::uint8_t>(ak::CNTL1::MODE.put(static_cast<std::uint8_t>(md)) |
+                                   (bit16 ? ak::CNTL1::BIT : 0u));
 }
 constexpr std::size_t kSrstOp = 0;
 constexpr std::size_t kWiaOp = 1;
@@ -123,7 +124,8 @@ bool Ak8963::wia_again(std::int64_t now, std::int64_t& deadline) noexcept {
 
 Status Ak8963::begin_op(std::int64_t now, std::int64_t& deadline) noexcept {
   const Op& op = kScript[op_];
-  const Status s = op.write ? io_->begin_write(ak::addr(op.reg), op.value) : io_->begin_read(ak::addr(op.reg));
+  const Status s =
+      op.write ? io_->begin_write(ak::addr(op.reg), op.value) : io_->begin_read(ak::addr(op.reg));
   if (s != Status::Ok && wia_again(now, deadline)) return Status::NoData;
   if (s != Status::Ok && retry_glitch(s, now, deadline)) return Status::NoData;
   if (s != Status::Ok) return err_.set(s, "mpu9250", "AK8963", 0, io_->last_error().message);
@@ -141,7 +143,8 @@ Status Ak8963::poll_op(std::int64_t now, std::int64_t& deadline) noexcept {
       return Status::NoData;  // a failed poll may have cleared DONE: repeat the op
     if (now >= op_deadline_) {
       char d[150];
-      std::snprintf(d, sizeof d, "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set)",
+      std::snprintf(d, sizeof d,
+                    "transfer of AK8963 register 0x%02X not done within %lld ms (I2C_SLV4_DONE never set)",
                     ak::addr(op.reg), static_cast<long long>(timing_.op_timeout_ns / kNsPerMs));
       return err_.set(Status::Timeout, "mpu9250", "AK8963", 0, d);
     }
@@ -174,8 +177,10 @@ Status Ak8963::check(std::uint8_t v, std::int64_t now, std::int64_t& deadline) n
     case Check::Wia:
       if (v != ak::kWia) {
         if (wia_again(now, deadline)) return Status::NoData;
-        std::snprintf(d, sizeof d,
-                      "WIA (0x00) read 0x%02X, expected 0x48: no AK8963 behind this MPU-9250 (MPU-6500-based board?)", v);
+        std::snprintf(
+            d, sizeof d,
+            "WIA (0x00) read 0x%02X, expected 0x48: no AK8963 behind this MPU-9250 (MPU-6500-based board?)",
+            v);
         return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
       }
       break;
@@ -184,7 +189,8 @@ Status Ak8963::check(std::uint8_t v, std::int64_t now, std::int64_t& deadline) n
     case Check::AsaZ: {
       const std::size_t i = static_cast<std::size_t>(op.check) - static_cast<std::size_t>(Check::AsaX);
       if (v == kBusIdleLow || v == kBusIdleHigh) {
-        std::snprintf(d, sizeof d, "ASA%c (0x%02X) read 0x%02X: fuse ROM not readable (not in fuse-ROM mode?)",
+        std::snprintf(d, sizeof d,
+                      "ASA%c (0x%02X) read 0x%02X: fuse ROM not readable (not in fuse-ROM mode?)",
                       static_cast<char>('X' + i), ak::addr(op.reg), v);
         return err_.set(Status::WrongDevice, "mpu9250", "AK8963", 0, d);
       }
@@ -211,7 +217,8 @@ Ak8963::Block Ak8963::decode(const std::uint8_t* mag8, std::int64_t now) noexcep
   if (st2 & ak::ST2::HOFL) return Block::Overflow;
   if (!(st2 & ak::ST2::BITM)) return Block::NoBitm;  // CNTL1.BIT lost: not in 16-bit mode
   std::array<float, 3> h{};
-  for (std::size_t i = 0; i < 3; ++i) h[i] = static_cast<float>(le16(mag8 + 1 + 2 * i)) * asa_scale_[i] * ak::kUtPerLsb16;
+  for (std::size_t i = 0; i < 3; ++i)
+    h[i] = static_cast<float>(le16(mag8 + 1 + 2 * i)) * asa_scale_[i] * ak::kUtPerLsb16;
   // AK8963 axes -> accel axes: x = my, y = mx, z = -mz (reference §4)
   last_uT_ = {h[1], h[0], -h[2]};
   have_value_ = true;
@@ -222,13 +229,18 @@ void Ak8963::fill(const std::uint8_t* block, std::int64_t now, ImuSample& out) n
   bool fresh = false;
   if (block != nullptr) {
     switch (decode(block, now)) {
-      case Block::Fresh: fresh = true; break;
+      case Block::Fresh:
+        fresh = true;
+        break;
       case Block::Overflow:
         ++health_.mag_overflows;
         out.flags |= kSampleMagOverflow;
         break;
-      case Block::NoBitm: ++health_.bad_register; break;
-      case Block::Old: break;
+      case Block::NoBitm:
+        ++health_.bad_register;
+        break;
+      case Block::Old:
+        break;
     }
   }
   if (fresh) {

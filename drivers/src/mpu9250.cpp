@@ -214,8 +214,10 @@ Status Mpu9250::check_who_am_i(std::uint8_t v) noexcept {
     return Status::Ok;
   }
   char d[150];
-  std::snprintf(d, sizeof d, "read 0x%02X = %s; this driver needs 0x71 (MPU-9250), 0x73 (MPU-9255) or 0x70 (MPU-6500, 6-axis)", v,
-                who_am_i_meaning(v));
+  std::snprintf(
+      d, sizeof d,
+      "read 0x%02X = %s; this driver needs 0x71 (MPU-9250), 0x73 (MPU-9255) or 0x70 (MPU-6500, 6-axis)", v,
+      who_am_i_meaning(v));
   return err_.set(Status::WrongDevice, "mpu9250", "WHO_AM_I (0x75)", 0, d);
 }
 
@@ -375,8 +377,10 @@ Status Mpu9250::step() noexcept {
     case State::Failed:
     case State::Running:
       return state_ == State::Running ? Status::Ok : err_.set(Status::InvalidArgument, "mpu9250", "read", 0, "not started");
-    case State::Reset: return state_stop_master(now);
-    case State::StopMaster: return state_reset(now);
+    case State::Reset:
+      return state_stop_master(now);
+    case State::StopMaster:
+      return state_reset(now);
     case State::WaitReset:
       if (now < probe_deadline_ - cfg_.probe_timeout_ns) {
         deadline_ = probe_deadline_ - cfg_.probe_timeout_ns;
@@ -384,7 +388,8 @@ Status Mpu9250::step() noexcept {
       }
       state_ = State::Probe;
       [[fallthrough]];
-    case State::Probe: return state_probe(now);
+    case State::Probe:
+      return state_probe(now);
     case State::WaitSignalPath:
       state_ = State::Wake;
       return Status::NoData;  // deadline was set when entering
@@ -397,14 +402,18 @@ Status Mpu9250::step() noexcept {
     case State::WaitWake:
       state_ = State::Configure;
       return Status::NoData;
-    case State::Configure: return state_configure(now);
-    case State::MagInit: return state_mag_init(now);
-    case State::MagStream: return state_mag_stream(now);
+    case State::Configure:
+      return state_configure(now);
+    case State::MagInit:
+      return state_mag_init(now);
+    case State::MagStream:
+      return state_mag_stream(now);
     case State::FifoSetup:
       if (const Status w = fifo_reset(); w != Status::Ok) return w;
       state_ = State::Verify;
       return Status::NoData;
-    case State::Verify: return state_verify();
+    case State::Verify:
+      return state_verify();
   }
   return Status::InvalidArgument;
 }
@@ -416,8 +425,9 @@ Status Mpu9250::step() noexcept {
 Status Mpu9250::state_stop_master(std::int64_t now) noexcept {
   const bool spi = bus_.kind() == hal::BusKind::Spi;
   std::uint8_t uc = 0;
-  const bool master_on = bus_.read(m::addr(Register::USER_CTRL), std::span<std::uint8_t>(&uc, 1)) == Status::Ok &&
-                         uc != kBusIdleHigh && (uc & m::USER_CTRL::I2C_MST_EN) != 0;
+  const bool master_on =
+      bus_.read(m::addr(Register::USER_CTRL), std::span<std::uint8_t>(&uc, 1)) == Status::Ok &&
+      uc != kBusIdleHigh && (uc & m::USER_CTRL::I2C_MST_EN) != 0;
   (void)bus_.write(m::addr(Register::USER_CTRL), spi ? m::USER_CTRL::I2C_IF_DIS : std::uint8_t{0});
   mag_ok_ = false;
   have_imu_ = false;
@@ -434,8 +444,9 @@ Status Mpu9250::state_reset(std::int64_t now) noexcept {
   if (master_stopped_) {
     // The master is idle now: reset it, which also frees a slave left mid-transfer (PX4 pulses
     // I2C_MST_RST in its reset sequence; during a transfer it would hang the slave itself).
-    (void)bus_.write(m::addr(Register::USER_CTRL),
-                     static_cast<std::uint8_t>((spi ? m::USER_CTRL::I2C_IF_DIS : 0u) | m::USER_CTRL::I2C_MST_RST));
+    (void)bus_.write(
+        m::addr(Register::USER_CTRL),
+        static_cast<std::uint8_t>((spi ? m::USER_CTRL::I2C_IF_DIS : 0u) | m::USER_CTRL::I2C_MST_RST));
     master_stopped_ = false;
   }
   (void)bus_.write(m::addr(Register::PWR_MGMT_1), m::PWR_MGMT_1::H_RESET);
@@ -495,8 +506,10 @@ Status Mpu9250::state_mag_init(std::int64_t now) noexcept {
     if (!recovering_) return s;  // start(): a missing magnetometer is an error
     // Recovery: a dead magnetometer does not stop the IMU. Stream without it (6-axis, samples
     // flagged kSampleMagInvalid) and set the AK8963 alone up again later (mag_service()).
-    if (s == Status::Nack) ++health_.mag_nacks;
-    else ++health_.bus_errors;
+    if (s == Status::Nack)
+      ++health_.mag_nacks;
+    else
+      ++health_.bus_errors;
     ak_.fail(now + cfg_.mag_retry_ns);
   }
   state_ = State::MagStream;
@@ -520,11 +533,13 @@ Status Mpu9250::state_verify() noexcept {
   for (std::size_t i = 0; i < n_entries_; ++i) {
     const Entry& e = table_[i];
     std::uint8_t v = 0;
-    if (const Status s = rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)); s != Status::Ok) return s;
+    if (const Status s = rd(static_cast<Register>(e.reg), std::span<std::uint8_t>(&v, 1)); s != Status::Ok)
+      return s;
     if ((v & e.set) != e.set || (v & e.clear) != 0) {
       ++health_.bad_register;
       char d[150];
-      std::snprintf(d, sizeof d, "%s (0x%02X) reads 0x%02X after writing 0x%02X (bits 0x%02X must be set, 0x%02X clear)",
+      std::snprintf(d, sizeof d,
+                    "%s (0x%02X) reads 0x%02X after writing 0x%02X (bits 0x%02X must be set, 0x%02X clear)",
                     reg_name(e.reg), e.reg, v, e.value, e.set, e.clear);
       return err_.set(Status::IoError, "mpu9250", "configuration read-back", 0, d);
     }
@@ -543,12 +558,14 @@ Status Mpu9250::state_verify() noexcept {
 void Mpu9250::mag_service(std::int64_t now) noexcept {
   if (!mag_ok_) return;
   switch (ak_.state()) {
-    case Ak8963::State::Off: return;
+    case Ak8963::State::Off:
+      return;
     case Ak8963::State::Streaming:
       if (!ak_.silent(now, mag_silence_timeout_ns())) return;
       ++health_.mag_resets;
       err_.set(Status::IoError, "mpu9250", "AK8963", 0,
-               "no new measurement within the silence timeout; setting the AK8963 up again (IMU streaming, 6-axis)");
+               "no new measurement within the silence timeout; setting the AK8963 up again (IMU streaming, "
+               "6-axis)");
       ak_.begin(now, ak_timing());
       ak_deadline_ = now;
       return;
@@ -558,14 +575,17 @@ void Mpu9250::mag_service(std::int64_t now) noexcept {
       ak_.begin(now, ak_timing());
       ak_deadline_ = now;
       return;
-    case Ak8963::State::Init: break;
+    case Ak8963::State::Init:
+      break;
   }
   if (now < ak_deadline_) return;
   const Status s = ak_.step(now, ak_deadline_);
   if (s == Status::NoData || s == Status::Ok) return;
   err_ = ak_.last_error();
-  if (s == Status::Nack) ++health_.mag_nacks;
-  else ++health_.bus_errors;
+  if (s == Status::Nack)
+    ++health_.mag_nacks;
+  else
+    ++health_.bus_errors;
   ak_.fail(now + cfg_.mag_retry_ns);
 }
 // ---- data path ---------------------------------------------------------------------------------
@@ -648,8 +668,8 @@ Status Mpu9250::data_failed(Status s) noexcept {
 
 // This cycle's sensor bytes: one burst from INT_STATUS (register mode) or one FIFO frame. Ok with
 // `imu` (and `mag8` for the internal master) pointing into `buf`; NoData when the FIFO is empty.
-Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t, const std::uint8_t*& imu,
-                          const std::uint8_t*& mag8) noexcept {
+Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t,
+                          const std::uint8_t*& imu, const std::uint8_t*& mag8) noexcept {
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   if (!cfg_.fifo) {
     const std::size_t n = 1 + kImuBytes + (master ? kMagBytes : 0u);
@@ -677,7 +697,8 @@ Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::in
   imu = buf.data();
   if (slv0) mag8 = buf.data() + kImuBytes;
   if (slv0 && !st2_plausible(buf[frame - 1])) return fifo_corrupt("ST2 (the frame's last byte)");
-  if (!fifo_temp_plausible(be16(imu + 6))) return fifo_corrupt("its temperature vs TEMP_OUT (ArduPilot's check)");
+  if (!fifo_temp_plausible(be16(imu + 6)))
+    return fifo_corrupt("its temperature vs TEMP_OUT (ArduPilot's check)");
   corrupt_run_ = 0;
   const float rate = sample_rate_hz();
   t -= static_cast<std::int64_t>(backlog_) * static_cast<std::int64_t>(kNsPerS / static_cast<double>(rate));
@@ -739,7 +760,8 @@ bool Mpu9250::verify_all_now(std::int64_t now) noexcept {
 // The bypass path's periodic ST1..ST2 read when due: the block, or nullptr.
 const std::uint8_t* Mpu9250::bypass_read(std::int64_t now, std::span<std::uint8_t> block) noexcept {
   if (!mag_ok_ || mag_->path() != MagPath::Bypass || now < next_bypass_read_ns_) return nullptr;
-  next_bypass_read_ns_ = now + static_cast<std::int64_t>(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz));
+  next_bypass_read_ns_ =
+      now + static_cast<std::int64_t>(kNsPerS / static_cast<double>(cfg_.mag_read_rate_hz));
   if (mag_->read_block(ak::addr(ak::Register::ST1), block) == Status::Ok) return block.data();
   ++health_.bus_errors;
   err_.set(Status::BusError, "mpu9250", "AK8963 bypass read", 0, mag_->last_error().message);
@@ -917,30 +939,40 @@ Status Mpu9250::mag_self_test(SelfTestResult& r) noexcept {
   if (mag_->path() == MagPath::InternalMaster && (s = wr(Register::I2C_SLV0_CTRL, 0)) != Status::Ok) return s;
   mag_->set_master_delay(0);
   auto wait_mode = [&] { (void)clock_.sleep_until(clock_.now_ns() + ak::kModeChangeWait_ns); };
-  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) !=
+      Status::Ok)
+    return s;
   wait_mode();
   // DRDY survives power-down -> mode (AKM 6.4.2): read ST2 so an old measurement is not taken
   // for the self-test result.
   if ((s = mag_transfer(false, ak::addr(ak::Register::ST2), 0, v)) != Status::Ok) return s;
   if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), ak::ASTC::SELF, v)) != Status::Ok) return s;
-  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) != Status::Ok) return s;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::SelfTest, true), v)) !=
+      Status::Ok)
+    return s;
   const std::int64_t end = clock_.now_ns() + kAkSelfTestTimeout_ns;
   for (;;) {
     if ((s = mag_transfer(false, ak::addr(ak::Register::ST1), 0, v)) != Status::Ok) return s;
     if (v & ak::ST1::DRDY) break;
-    if (clock_.now_ns() >= end) return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "ST1.DRDY not set within 100 ms");
+    if (clock_.now_ns() >= end)
+      return err_.set(Status::Timeout, "mpu9250", "AK8963 self-test", 0, "ST1.DRDY not set within 100 ms");
     (void)clock_.sleep_until(clock_.now_ns() + kPollPeriod_ns);
   }
   std::array<std::uint8_t, 7> d{};
   for (std::uint8_t i = 0; i < 7; ++i)
-    if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) != Status::Ok) return s;
+    if ((s = mag_transfer(false, static_cast<std::uint8_t>(ak::addr(ak::Register::HXL) + i), 0, d[i])) !=
+        Status::Ok)
+      return s;
   if ((s = mag_transfer(true, ak::addr(ak::Register::ASTC), 0, v)) != Status::Ok) return s;
-  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) != Status::Ok) return s;
-  for (std::size_t i = 0; i < 3; ++i) r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * ak_.asa_scale()[i];
-  r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 && std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 &&
-               r.mag_counts[2] >= ak::kSelfTestZMin16 && r.mag_counts[2] <= ak::kSelfTestZMax16;
+  if ((s = mag_transfer(true, ak::addr(ak::Register::CNTL1), mode(ak::Mode::PowerDown, false), v)) !=
+      Status::Ok)
+    return s;
+  for (std::size_t i = 0; i < 3; ++i)
+    r.mag_counts[i] = static_cast<float>(le16(d.data() + 2 * i)) * ak_.asa_scale()[i];
+  r.mag_pass = std::fabs(r.mag_counts[0]) <= ak::kSelfTestXYMax16 &&
+               std::fabs(r.mag_counts[1]) <= ak::kSelfTestXYMax16 && r.mag_counts[2] >= ak::kSelfTestZMin16 &&
+               r.mag_counts[2] <= ak::kSelfTestZMax16;
   return Status::Ok;
 }
-
 
 }  // namespace ahrs::drivers

@@ -126,7 +126,8 @@ void SimMpu9250::inject_mag_power(bool on) noexcept {
 // was stopped less than kAuxTransferMax_ns ago (reference §6.1 aux-bus safety).
 bool SimMpu9250::aux_busy() noexcept {
   bool slaves = slv4_pending_;
-  for (std::uint8_t n = 0; n < 4; ++n) slaves |= (regs_[A(Register::I2C_SLV0_CTRL) + 3 * n] & m::I2C_SLV_CTRL::EN) != 0;
+  for (std::uint8_t n = 0; n < 4; ++n)
+    slaves |= (regs_[A(Register::I2C_SLV0_CTRL) + 3 * n] & m::I2C_SLV_CTRL::EN) != 0;
   const bool on = (regs_[A(Register::USER_CTRL)] & m::USER_CTRL::I2C_MST_EN) != 0;
   return slaves && (on || now_ns() - mst_stopped_ns_ < kAuxTransferMax_ns);
 }
@@ -390,7 +391,7 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
   switch (static_cast<Register>(a)) {
     case Register::PWR_MGMT_1:
       if (v & m::PWR_MGMT_1::H_RESET) {  // registers to defaults; the AK8963 (own die) is untouched
-        if (aux_busy() && !aux_hung_) {   // ... and keeps holding the aux bus mid-transfer (§6.1)
+        if (aux_busy() && !aux_hung_) {  // ... and keeps holding the aux bus mid-transfer (§6.1)
           aux_hung_ = true;
           ++counters_.aux_hangs;
         }
@@ -404,7 +405,8 @@ void SimMpu9250::mpu_write(std::uint8_t reg, std::uint8_t v) noexcept {
       return;
     case Register::USER_CTRL: {
       if (v & m::USER_CTRL::FIFO_RST) fifo_head_ = fifo_count_ = 0;
-      if ((regs_[a] & m::USER_CTRL::I2C_MST_EN) && !(v & m::USER_CTRL::I2C_MST_EN)) mst_stopped_ns_ = now_ns();
+      if ((regs_[a] & m::USER_CTRL::I2C_MST_EN) && !(v & m::USER_CTRL::I2C_MST_EN))
+        mst_stopped_ns_ = now_ns();
       if (v & m::USER_CTRL::I2C_MST_RST) {
         // Idle: the reset clocks the bus free. Mid-transfer it hangs the slave itself (§6.1).
         const bool busy = aux_busy();

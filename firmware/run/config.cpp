@@ -282,7 +282,8 @@ Section device_section(RunConfig& c) {
   return {
       {"device", string_with([&c](const std::string& v) { return parse_device(v, c.device); })},
       {"drdy", string_with([&c](const std::string& v) { return parse_drdy(v, c.drdy); })},
-      {"sample_rate_hz", [&c](const toml::node& n) -> std::string {
+      {"sample_rate_hz",
+       [&c](const toml::node& n) -> std::string {
          double v = 0.0;
          std::string e = number(v, ranges::kSampleRateHz)(n);
          if (e.empty()) e = check_chip_rate(v);
@@ -292,7 +293,8 @@ Section device_section(RunConfig& c) {
       {"gyro_range_dps", one_of(c.gyro_range_dps, {250, 500, 1000, 2000})},
       {"accel_range_g", one_of(c.accel_range_g, {2, 4, 8, 16})},
       {"dlpf_hz", one_of(c.dlpf_hz, {5, 10, 20, 41, 92, 184})},
-      {"spi_read_hz", [&c](const toml::node& n) -> std::string {
+      {"spi_read_hz",
+       [&c](const toml::node& n) -> std::string {
          double v = 0.0;
          std::string e = number(v, ranges::kSpiReadHz)(n);
          if (e.empty()) c.spi_read_hz = static_cast<std::uint32_t>(v);
@@ -301,7 +303,8 @@ Section device_section(RunConfig& c) {
       {"synthetic_duration_s", number(c.synthetic_duration_s, ranges::kSyntheticDurationS)},
       {"synthetic_rest_s", number(c.synthetic_rest_s, ranges::kSyntheticRestS)},
       {"calibration", string(c.calibration_file)},  // relative to the config file (load_config_string)
-      {"synthetic_seed", [&c](const toml::node& n) -> std::string {
+      {"synthetic_seed",
+       [&c](const toml::node& n) -> std::string {
          auto i = n.value_exact<std::int64_t>();
          if (!i || *i < 0) return "expected a non-negative integer";
          c.synthetic_seed = static_cast<std::uint64_t>(*i);

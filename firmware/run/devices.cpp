@@ -119,7 +119,8 @@ hal::Clock& select_clocks(const RunConfig& cfg, DeviceStack& dev) {
 }
 
 // A real bus: i2c-dev or spidev.
-std::string open_bus(const DeviceSpec& d, std::uint32_t spi_read_hz, DeviceStack::Impl& im, hal::RegisterBus*& bus) {
+std::string open_bus(const DeviceSpec& d, std::uint32_t spi_read_hz, DeviceStack::Impl& im,
+                     hal::RegisterBus*& bus) {
   if (d.kind == DeviceKind::I2c) {
     im.i2c = std::make_unique<hal::I2cBus>();
     if (im.i2c->open(d.path, d.i2c_address) != hal::Status::Ok)
@@ -130,7 +131,8 @@ std::string open_bus(const DeviceSpec& d, std::uint32_t spi_read_hz, DeviceStack
   im.spi = std::make_unique<hal::SpiBus>();
   hal::SpiConfig sc;
   sc.sensor_read_hz = spi_read_hz;
-  if (im.spi->open(d.path, sc) != hal::Status::Ok) return "--device spi:" + d.path + ": " + im.spi->last_error().message;
+  if (im.spi->open(d.path, sc) != hal::Status::Ok)
+    return "--device spi:" + d.path + ": " + im.spi->last_error().message;
   bus = im.spi.get();
   return {};
 }
@@ -152,7 +154,8 @@ std::string start_driver(const RunConfig& cfg, const drivers::Mpu9250Config& mc,
   }
   if (d.kind == DeviceKind::Spi || d.kind == DeviceKind::SimSpi) {
     char clk[64];
-    std::snprintf(clk, sizeof clk, ", SPI reads %g MHz, writes 1 MHz", static_cast<double>(cfg.spi_read_hz) * 1e-6);
+    std::snprintf(clk, sizeof clk, ", SPI reads %g MHz, writes 1 MHz",
+                  static_cast<double>(cfg.spi_read_hz) * 1e-6);
     dev.description += clk;
   }
   if (im.driver->six_axis()) {

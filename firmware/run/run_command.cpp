@@ -201,10 +201,11 @@ void print_samples(std::FILE* o, const RunConfig& cfg, const DeviceStack& dev, c
         "gyro_invalid\n",
         static_cast<unsigned long long>(s.gyro_inconsistent));
   if (s.mag_invalid > 0)
-    std::fprintf(o,
-                 "  magnetometer   %llu samples 6-axis: the driver had no AK8963 value (none on the chip, lost, or "
-                 "being set up again; flagged mag_invalid)\n",
-                 static_cast<unsigned long long>(s.mag_invalid));
+    std::fprintf(
+        o,
+        "  magnetometer   %llu samples 6-axis: the driver had no AK8963 value (none on the chip, lost, or "
+        "being set up again; flagged mag_invalid)\n",
+        static_cast<unsigned long long>(s.mag_invalid));
   if (s.mag_zero > 0)
     std::fprintf(o,
                  "  magnetometer   %llu samples read exactly 0, 0, 0 (dead, not connected or not recorded): "
@@ -410,21 +411,30 @@ void add_device_options(CLI::App& app, Cli& c) {
       "under SIGSTOP or a starved CPU; repeatable, up to 8: the samples are counted missed and the "
       "estimator re-initialises its attitude after the gap). Example: --inject reset-at:4,drdy-miss:50");
   add_sim_error_options(app, c.sim_errors);
-  c.o_spi_read = app.add_option("--spi-read-hz", c.spi_read_hz,
-      "SPI clock of the sensor-register reads in Hz, 1000000..20000000 (default 10000000, as PX4 and ArduPilot; "
+  c.o_spi_read = app.add_option(
+      "--spi-read-hz", c.spi_read_hz,
+      "SPI clock of the sensor-register reads in Hz, 1000000..20000000 (default 10000000, as PX4 and "
+      "ArduPilot; "
       "the MPU-9250 allows 20 MHz on a short, clean trace; configuration writes stay at 1 MHz; [device] "
       "spi_read_hz). spi: and sim-spi: devices");
   const char* const g = "Simulated board (sim-spi:/sim-i2c:; docs/driver.md)";
   c.o_sim_spi_max = app.add_option("--sim-spi-max-hz", c.sim_spi_max_hz,
-      "the simulated trace's SPI clock limit in Hz: above it a sensor read loses bit timing (every bit from a "
-      "random point on one bit late) with probability 0.05 * (clock - limit) / limit; the driver's checks count "
-      "such reads as corrupt_reads and drop them (default 0 = no limit)")->group(g);
+                                   "the simulated trace's SPI clock limit in Hz: above it a sensor read "
+                                   "loses bit timing (every bit from a "
+                                   "random point on one bit late) with probability 0.05 * (clock - limit) / "
+                                   "limit; the driver's checks count "
+                                   "such reads as corrupt_reads and drop them (default 0 = no limit)")
+                        ->group(g);
   c.o_sim_ak_reset = app.add_option("--sim-ak-reset-ms", c.sim_ak_reset_ms,
-      "the simulated AK8963 answers this many ms after its soft reset or power-up, 0..10000 (default 0; the "
-      "driver reads WIA again every 10 ms for up to 1 s)")->group(g);
+                                    "the simulated AK8963 answers this many ms after its soft reset or "
+                                    "power-up, 0..10000 (default 0; the "
+                                    "driver reads WIA again every 10 ms for up to 1 s)")
+                         ->group(g);
   c.o_sim_who = app.add_option("--sim-who-am-i", c.sim_who_am_i,
-      "the simulated chip's WHO_AM_I, 0x00..0xFF (default 0x71 MPU-9250; 0x70 = an MPU-6500 without the AK8963: "
-      "the run is 6-axis, no heading)")->group(g);
+                               "the simulated chip's WHO_AM_I, 0x00..0xFF (default 0x71 MPU-9250; 0x70 = an "
+                               "MPU-6500 without the AK8963: "
+                               "the run is 6-axis, no heading)")
+                    ->group(g);
 }
 
 // The simulated board's options and --spi-read-hz. "" or the usage error.
@@ -433,10 +443,11 @@ std::string apply_board_options(const Cli& c, RunConfig& cfg) {
   if (*c.o_spi_read) {
     if (!check_range(c.spi_read_hz, ranges::kSpiReadHz).empty()) {
       char d[200];
-      std::snprintf(d, sizeof d,
-                    "--spi-read-hz: %.0f Hz is outside 1000000..20000000 (the MPU-9250 reads sensor registers at up "
-                    "to 20 MHz, PS §7.5; configuration writes run at 1 MHz)",
-                    c.spi_read_hz);
+      std::snprintf(
+          d, sizeof d,
+          "--spi-read-hz: %.0f Hz is outside 1000000..20000000 (the MPU-9250 reads sensor registers at up "
+          "to 20 MHz, PS §7.5; configuration writes run at 1 MHz)",
+          c.spi_read_hz);
       return d;
     }
     cfg.spi_read_hz = static_cast<std::uint32_t>(c.spi_read_hz);
@@ -446,14 +457,16 @@ std::string apply_board_options(const Cli& c, RunConfig& cfg) {
     cfg.sim_spi_max_hz = static_cast<std::uint32_t>(c.sim_spi_max_hz);
   }
   if (*c.o_sim_ak_reset) {
-    if (!(e = check_range(c.sim_ak_reset_ms, ranges::kSimAkResetMs)).empty()) return "--sim-ak-reset-ms: " + e;
+    if (!(e = check_range(c.sim_ak_reset_ms, ranges::kSimAkResetMs)).empty())
+      return "--sim-ak-reset-ms: " + e;
     cfg.sim_ak_reset_ms = c.sim_ak_reset_ms;
   }
   if (*c.o_sim_who) {
     char* end = nullptr;
     const long v = std::strtol(c.sim_who_am_i.c_str(), &end, 0);
     if (c.sim_who_am_i.empty() || end == nullptr || *end != '\0' || v < 0 || v > 255)
-      return "--sim-who-am-i: expected a byte 0x00..0xFF (e.g. 0x70), found '" + io::shown(c.sim_who_am_i) + "'";
+      return "--sim-who-am-i: expected a byte 0x00..0xFF (e.g. 0x70), found '" + io::shown(c.sim_who_am_i) +
+             "'";
     cfg.sim_who_am_i = static_cast<int>(v);
   }
   const bool sim_given = *c.o_sim_spi_max || *c.o_sim_ak_reset || *c.o_sim_who;
@@ -715,10 +728,11 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
   else
     std::fprintf(stderr, "ahrs run: %s, %g Hz, no telemetry output\n", dev.description.c_str(), dev.sample_rate_hz);
   if (dev.six_axis)
-    std::fprintf(stderr,
-                 "ahrs run: WARNING: WHO_AM_I 0x70: an MPU-6500 (sold as MPU-9250), no AK8963 magnetometer: running "
-                 "6-axis (accelerometer + gyro); no heading (flag no_heading; no NMEA heading, MAVLink yaw not "
-                 "referenced to north)\n");
+    std::fprintf(
+        stderr,
+        "ahrs run: WARNING: WHO_AM_I 0x70: an MPU-6500 (sold as MPU-9250), no AK8963 magnetometer: running "
+        "6-axis (accelerometer + gyro); no heading (flag no_heading; no NMEA heading, MAVLink yaw not "
+        "referenced to north)\n");
 }
 
 // --web: the server is in this build and the page's folder is there (a usage error otherwise).

@@ -142,7 +142,8 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
 std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSpec& out) {
   const std::string usage =
       "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
-      "reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or pause-at:SECONDS:DURATION";
+      "reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or "
+      "pause-at:SECONDS:DURATION";
   std::string spec = spec_in;
   while (!spec.empty()) {
     const auto comma = spec.find(',');
@@ -150,7 +151,8 @@ std::string parse_fault_spec(const std::string& spec_in, double rate_hz, FaultSp
     spec = comma == std::string::npos ? std::string() : spec.substr(comma + 1);
     const auto colon = item.find(':');
     const std::string key = item.substr(0, colon);
-    if (key == "reset-at" || key == "dead-at" || key == "stuck-at" || key == "mag-dead-at" || key == "mag-back-at") {
+    if (key == "reset-at" || key == "dead-at" || key == "stuck-at" || key == "mag-dead-at" ||
+        key == "mag-back-at") {
       std::string err = parse_chip_fault(item, key, colon, rate_hz, out.schedule);
       if (!err.empty()) return err;
       continue;

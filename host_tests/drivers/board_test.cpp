@@ -49,8 +49,8 @@ TEST(Board, DeadMagnetometerIsRecoveredAloneWhileTheImuStreams) {
       if (i > 800 && (s.flags & kSampleMagFresh)) ++fresh_after;
     }
     EXPECT_GT(invalid, 100) << "no 6-axis samples while the magnetometer was dead";
-    EXPECT_GT(fresh_after, 500) << "the magnetometer did not come back: " << r.drv.last_error().message << " state "
-                                << static_cast<int>(r.drv.magnetometer().state());
+    EXPECT_GT(fresh_after, 500) << "the magnetometer did not come back: " << r.drv.last_error().message
+                                << " state " << static_cast<int>(r.drv.magnetometer().state());
     EXPECT_EQ(r.drv.health().resets, 0u);
     EXPECT_GE(r.drv.health().mag_resets, 2u);
     EXPECT_FALSE(r.drv.mag_suspended());
@@ -137,7 +137,8 @@ SpiRun spi_run(std::uint32_t hz, bool fifo) {
     if (r.step(s) != Status::Ok) continue;
     ++out.delivered;
     if (fifo) {
-      EXPECT_LT(std::fabs(std::hypot(s.acc_ms2[0], s.acc_ms2[1], s.acc_ms2[2]) - 9.81f), 6.0f) << "sample " << i;
+      EXPECT_LT(std::fabs(std::hypot(s.acc_ms2[0], s.acc_ms2[1], s.acc_ms2[2]) - 9.81f), 6.0f)
+          << "sample " << i;
       EXPECT_NEAR(s.temp_degC, r.sim.config().temperature_degC, 0.01f) << "sample " << i;
       continue;
     }

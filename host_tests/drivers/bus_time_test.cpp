@@ -43,8 +43,11 @@ TEST(BusTime, PerSampleTableFromTheDriversTransfers) {
                         {"I2C, no magnetometer", Path::NoMag, false},
                         {"I2C, FIFO + internal master", Path::I2cMaster, true},
                         {"SPI, FIFO + internal master", Path::SpiMaster, true}};
-  std::printf("\n| bus path (200 Hz, 1000 samples) | transfers/sample | bytes/sample | I2C 400 kHz us | max rate I2C | "
-              "SPI 1/10 MHz us | max rate SPI | SPI 1 MHz only us | max rate |\n|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf(
+      "\n| bus path (200 Hz, 1000 samples) | transfers/sample | bytes/sample | I2C 400 kHz us | max rate I2C "
+      "| "
+      "SPI 1/10 MHz us | max rate SPI | SPI 1 MHz only us | max rate "
+      "|\n|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& c : cases) {
     Mpu9250Config cfg;
     cfg.fifo = c.fifo;

@@ -14,7 +14,8 @@ using namespace ahrs::firmware::run;
 namespace {
 const char* const kUsage =
     "expected drdy-miss:N, drdy-late:N, fail-every:N, stuck-data, stuck-at:SECONDS, mag-overflow, "
-    "reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or pause-at:SECONDS:DURATION";
+    "reset-at:SECONDS, dead-at:SECONDS, mag-dead-at:SECONDS, mag-back-at:SECONDS or "
+    "pause-at:SECONDS:DURATION";
 }
 
 TEST(InjectSpec, EmptyListInjectsNothing) {

@@ -140,8 +140,21 @@ class Mpu9250 {
 
  private:
   enum class State : std::uint8_t {
-    Idle, Reset, StopMaster, WaitReset, Probe, WaitSignalPath, Wake, WaitWake, Configure, MagInit, MagStream,
-    FifoSetup, Verify, Running, Failed
+    Idle,
+    Reset,
+    StopMaster,
+    WaitReset,
+    Probe,
+    WaitSignalPath,
+    Wake,
+    WaitWake,
+    Configure,
+    MagInit,
+    MagStream,
+    FifoSetup,
+    Verify,
+    Running,
+    Failed
   };
   enum class Phase : std::uint8_t { Base, MagStream, Fifo };
   struct Entry {
@@ -183,7 +196,8 @@ class Mpu9250 {
   void begin_recovery() noexcept;
   void health_step(std::int64_t now) noexcept;
   [[nodiscard]] hal::Status read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept;
-  void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns, ImuSample& out) noexcept;
+  void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns,
+               ImuSample& out) noexcept;
   [[nodiscard]] hal::Status average(int n, std::array<float, 3>& gyr_lsb, std::array<float, 3>& acc_lsb) noexcept;
   [[nodiscard]] hal::Status mag_self_test(SelfTestResult& r) noexcept;
   [[nodiscard]] hal::Status mag_transfer(bool write, std::uint8_t reg, std::uint8_t value, std::uint8_t& out) noexcept;
@@ -221,9 +235,9 @@ class Mpu9250 {
   bool have_imu_ = false;
   std::uint32_t pending_flags_ = 0;
   std::uint32_t backlog_ = 0;
-  bool st2_bitm_seen_ = false;       // ST2.BITM was 1 since the AK8963 streams (expected from then on)
-  std::uint32_t corrupt_run_ = 0;    // integrity failures in a row
-  std::int16_t temp_ref_ = 0;        // last TEMP_OUT read for the FIFO frame check
+  bool st2_bitm_seen_ = false;     // ST2.BITM was 1 since the AK8963 streams (expected from then on)
+  std::uint32_t corrupt_run_ = 0;  // integrity failures in a row
+  std::int16_t temp_ref_ = 0;      // last TEMP_OUT read for the FIFO frame check
   bool verify_all_ = false;  // set by failed data cycles: read back the whole table next time
   std::uint32_t failed_cycles_ = 0;
   std::int64_t last_read_ns_ = 0;  // time of the previous read() (stall detection)

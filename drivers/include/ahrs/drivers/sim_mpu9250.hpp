@@ -105,7 +105,7 @@ struct SimCounters {
   // a host that misses the sample in between cannot tell it from a repeated copy of the old one.
   std::uint32_t ak_overflows_repeated = 0;
   std::uint32_t spi_corrupted_reads = 0;  // SensorRead reads that lost bit timing (spi_max_hz)
-  std::uint32_t aux_hangs = 0;            // H_RESET cut an internal-master transfer: the AK8963 holds the aux bus
+  std::uint32_t aux_hangs = 0;  // H_RESET cut an internal-master transfer: the AK8963 holds the aux bus
   std::uint32_t fifo_corrupt_frames = 0;  // frames written shifted (fifo_corrupt_above_frames)
 };
 
@@ -235,9 +235,9 @@ class SimMpu9250 {
   bool ak_read_hofl_ = false;       // the last ak_read() read ST1 with DRDY, then ST2 with HOFL
   bool ext_hofl_pending_ = false;   // EXT_SENS_DATA holds such a read the host has not read yet
   bool ak_i2c_disabled_ = false;
-  bool aux_hung_ = false;            // the AK8963 holds the aux bus (a transfer cut by H_RESET)
-  bool mag_off_ = false;             // no supply (inject_mag_power)
-  std::int64_t ak_ready_ns_ = 0;     // soft reset / power-up: no acknowledge before
+  bool aux_hung_ = false;         // the AK8963 holds the aux bus (a transfer cut by H_RESET)
+  bool mag_off_ = false;          // no supply (inject_mag_power)
+  std::int64_t ak_ready_ns_ = 0;  // soft reset / power-up: no acknowledge before
   std::int64_t mst_stopped_ns_ = -1'000'000'000'000;  // when I2C_MST_EN last went 1 -> 0
   std::uint32_t rng_ = 1;
   std::int64_t ak_mode_start_ns_ = 0;

@@ -26,7 +26,7 @@ namespace ahrs::hal {
 
 struct SpiConfig {
   std::uint32_t config_hz = 1'000'000;        // writes and Speed::Config reads [Hz], <= 1 MHz
-  std::uint32_t sensor_read_hz = 10'000'000;  // Speed::SensorRead reads [Hz], <= 20 MHz (PX4, ArduPilot: 10 MHz)
+  std::uint32_t sensor_read_hz = 10'000'000;  // Speed::SensorRead reads [Hz], <= 20 MHz (PX4: ~10)
 };
 
 class SpiBus final : public RegisterBus {
