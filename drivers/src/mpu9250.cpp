@@ -277,6 +277,7 @@ void Mpu9250::build_table() noexcept {
   const float ratio = sample_rate_hz() / cfg_.mag_read_rate_hz;
   const float dly_f = std::clamp(std::floor(ratio) - 1.0f, 0.0f, static_cast<float>(m::I2C_SLV4_CTRL::I2C_MST_DLY.max_value()));
   mag_dly_ = master ? static_cast<std::uint8_t>(dly_f) : 0;
+  silence_ns_ = mag_silence_timeout_ns();
   if (master) {
     exact(Register::I2C_SLV0_ADDR,
           static_cast<std::uint8_t>(m::I2C_SLV_ADDR::RNW | m::I2C_SLV_ADDR::ID.put(ak::kI2cAddress)), Phase::MagStream);
@@ -561,7 +562,7 @@ void Mpu9250::mag_service(std::int64_t now) noexcept {
     case Ak8963::State::Off:
       return;
     case Ak8963::State::Streaming:
-      if (!ak_.silent(now, mag_silence_timeout_ns())) return;
+      if (!ak_.silent(now, silence_ns_)) return;
       ++health_.mag_resets;
       err_.set(Status::IoError, "mpu9250", "AK8963", 0,
                "no new measurement within the silence timeout; setting the AK8963 up again (IMU streaming, "
@@ -782,7 +783,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
 
   // A caller that stalled (no read for half the silence timeout) gives no evidence about the
   // AK8963: restart its watchdog instead of setting up a healthy chip again.
-  if (now - last_read_ns_ > mag_silence_timeout_ns() / 2) ak_.touch(now);
+  if (now - last_read_ns_ > silence_ns_ / 2) ak_.touch(now);
   last_read_ns_ = now;
   std::array<std::uint8_t, 1 + kImuBytes + kMagBytes> buf{};
   const std::uint8_t* imu = nullptr;

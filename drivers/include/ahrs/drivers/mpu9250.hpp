@@ -228,6 +228,7 @@ class Mpu9250 {
   bool mag_ok_ = false;  // the periodic ST1..ST2 read (SLV0 or bypass) is configured
   std::uint8_t mag_dly_ = 0;
   std::int64_t ak_deadline_ = 0;  // next Ak8963::step() while it is set up during Running
+  std::int64_t silence_ns_ = 200'000'000;  // mag_silence_timeout_ns() of the running configuration
   std::int64_t next_bypass_read_ns_ = 0;
 
   // data path
