@@ -97,8 +97,12 @@ TEST(MarineNmea, TheRateOfTurnIsAboutTheEarthVerticalLessTheBias) {
 
 TEST(MarineNmea, NmeaSendsXdrAndRotWhileTheAttitudeIsValidEachSwitchable) {
   const core::AttitudeReport r = turning_report();
+  EncoderSettings marine;  // both off by default (cost, bytes); a marine display switches them on
+  EXPECT_FALSE(marine.nmea_xdr);
+  EXPECT_FALSE(marine.nmea_rot);
+  marine.nmea_xdr = marine.nmea_rot = true;
   Collect c;
-  make("nmea")->encode(r, c);
+  make("nmea", marine)->encode(r, c);
   ASSERT_EQ(c.msgs.size(), 5u);  // HDM, HDG, PTNTHTM, XDR, ROT
   EXPECT_EQ(c.msgs[3], sentence("HCXDR,A,-5.7,D,PTCH,A,2.9,D,ROLL"));
   EXPECT_EQ(c.msgs[4], sentence("HCROT,275.0,A")) << "0.08 rad/s = 275.0 deg/min";
@@ -122,7 +126,7 @@ TEST(MarineNmea, NmeaSendsXdrAndRotWhileTheAttitudeIsValidEachSwitchable) {
   core::AttitudeReport nh = r;
   nh.est_flags = core::kFlagNoHeading;
   Collect e;
-  make("nmea")->encode(nh, e);
+  make("nmea", marine)->encode(nh, e);
   ASSERT_EQ(e.msgs.size(), 2u);
   EXPECT_EQ(e.msgs[0].rfind("$HCXDR,", 0), 0u);
   EXPECT_EQ(e.msgs[1].rfind("$HCROT,", 0), 0u);
@@ -132,7 +136,7 @@ TEST(MarineNmea, NmeaSendsXdrAndRotWhileTheAttitudeIsValidEachSwitchable) {
     core::AttitudeReport bad = r;
     bad.est_flags = f;
     Collect n;
-    make("nmea")->encode(bad, n);
+    make("nmea", marine)->encode(bad, n);
     EXPECT_TRUE(n.msgs.empty()) << f;
   }
 }
@@ -194,14 +198,14 @@ TEST(SignalkDelta, TheLabelIsConfigurableAndEscaped) {
 
 TEST(MarineConfig, NmeaSwitchesAndTheSignalkLabelFromTheRunConfig) {
   RunConfig c;
-  EXPECT_TRUE(c.nmea_xdr);
-  EXPECT_TRUE(c.nmea_rot);
-  EXPECT_EQ(c.signalk_label, "ahrs");
-  ASSERT_EQ(load_config_string("[nmea]\nxdr = false\nrot = false\n[signalk]\nlabel = \"port compass\"\n",
-                               "t.toml", c),
-            "");
   EXPECT_FALSE(c.nmea_xdr);
   EXPECT_FALSE(c.nmea_rot);
+  EXPECT_EQ(c.signalk_label, "ahrs");
+  ASSERT_EQ(load_config_string("[nmea]\nxdr = true\nrot = true\n[signalk]\nlabel = \"port compass\"\n",
+                               "t.toml", c),
+            "");
+  EXPECT_TRUE(c.nmea_xdr);
+  EXPECT_TRUE(c.nmea_rot);
   EXPECT_EQ(c.signalk_label, "port compass");
   RunConfig d;
   const std::string e =

@@ -193,7 +193,8 @@ JSON
     sleep 0.1
   done
   [ "$up" = 1 ] || fail "signalk-server did not answer on 127.0.0.1:$http: $(tail -20 sk.log)"
-  "$ahrs" run --device sim-spi:synthetic --realtime --duration 4 --declination 12.5 --output-rate 10 \
+  printf '[nmea]\nxdr = true\nrot = true\n' >marine.toml  # the marine sentences (off by default)
+  "$ahrs" run --config marine.toml --device sim-spi:synthetic --realtime --duration 4 --declination 12.5 --output-rate 10 \
     --output "signalk@udp:127.0.0.1:$skp" --output "nmea@udp:127.0.0.1:$nmp" --output "signalk,nmea@file:$work/sent.txt" \
     2>run.log || fail "ahrs run exited $?"
   sleep 1

@@ -177,8 +177,8 @@ struct RunConfig {
   double heartbeat_hz = 1.0;
   bool mavlink_highres_imu = true;
   // [nmea] xdr, rot: $HCXDR (pitch, roll) and $HCROT (rate of turn) in the nmea protocol
-  bool nmea_xdr = true;
-  bool nmea_rot = true;
+  bool nmea_xdr = false;  // off by default (marine displays: switch on)
+  bool nmea_rot = false;
   // [signalk] label: the deltas' source.label (check_signalk_label)
   std::string signalk_label = "ahrs";
   // [mount]  v_body(FRD) = mount * v_sensor

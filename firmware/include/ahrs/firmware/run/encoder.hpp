@@ -78,8 +78,8 @@ struct EncoderSettings {
   // sample time after the first slot (and at the first slot after a reopen); 0 = at the start only.
   std::int64_t text_metadata_period_ns = 10'000'000'000;
   // NMEA: $HCXDR (pitch, roll) and $HCROT (rate of turn) besides the heading sentences.
-  bool nmea_xdr = true;
-  bool nmea_rot = true;
+  bool nmea_xdr = false;  // off by default: 60 B and ~600 instructions per sample at 50 Hz
+  bool nmea_rot = false;
   // SignalK: the deltas' source.label (at most kSignalkMaxLabel bytes; viewed, not owned: the
   // config it comes from outlives the encoders' construction, which copies it).
   std::string_view signalk_label = "ahrs";
