@@ -100,6 +100,10 @@ inline bool dip_within(float s, float c, float rs, float rc, float sin_th) noexc
 // tau_acc_s (seconds), so a slower update than the sample rate changes nothing that matters, and
 // the correction of the steps in between is summed.
 constexpr float kBiasMotionHz = 100.0f;
+// The offset tracker inside the gate (a weak magnet) is updated at most this often [Hz], with the
+// time since its last update: its low-pass is mag_offset_tau_s (seconds).
+constexpr float kOffsetGateHz = 25.0f;
+constexpr float kOffsetGateDt = 0.95f / kOffsetGateHz;
 constexpr float kMinAccNorm2 = 1e-6f;  // |f|^2 below this: no direction [m^2/s^4]
 constexpr float kMinMagNorm2 = 1e-6f;  // |m|^2 below this: no field [uT^2]
 
@@ -149,6 +153,8 @@ std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!nonneg(p.mag_rate_max_hz)) return "robust.mag_rate_max_hz must be a finite number >= 0 [Hz] (0 = every fresh sample)";
   if (!pos(p.mag_offset_tau_s)) return "robust.mag_offset_tau_s must be a finite number > 0 [s]";
   if (!nonneg(p.mag_offset_min_uT)) return "robust.mag_offset_min_uT must be a finite number >= 0 [uT]";
+  if (!nonneg(p.mag_offset_gate_min_uT))
+    return "robust.mag_offset_gate_min_uT must be a finite number >= 0 [uT]";
   return "";
 }
 
@@ -164,6 +170,9 @@ void RobustEstimator::configure(const EstimatorParams& params) noexcept {
   c_.p0 = params.robust.bias_sigma0_rads * params.robust.bias_sigma0_rads;
   c_.acc_max2 = params.robust.acc_max_ms2 * params.robust.acc_max_ms2;
   c_.mag_max2 = params.robust.mag_max_uT * params.robust.mag_max_uT;
+  c_.new_field_rate2 = params.robust.mag_new_field_rate_rads * params.robust.mag_new_field_rate_rads;
+  c_.off_gate_min2 = params.robust.mag_offset_gate_min_uT * params.robust.mag_offset_gate_min_uT;
+  c_.inv_off_tau = 1.0f / params.robust.mag_offset_tau_s;
   state_resets_ = 0;
   reset();
 }
@@ -217,6 +226,33 @@ void RobustEstimator::seed_gyro_bias(const Vec3f& b) noexcept {
 
 float RobustEstimator::bias_sigma_rads() const noexcept { return std::sqrt(st_.p_bias); }
 float RobustEstimator::mag_ref_dip_deg() const noexcept { return atan2_fast(st_.ref_sdip, st_.ref_cdip) * kRadToDeg; }
+
+// The sensor-frame offset estimate: the residual m - R^T m_ref (the reference field turned into the
+// sensor frame by the current attitude) low-passed with mag_offset_tau_s, and the spread of the
+// residual around it. It starts again from the residual when it has not started or when the field
+// leaves the gate (`jump`: the first sample outside it after tracking inside) with a residual more
+// than twice the gate away from the offset (a strong magnet brought close: tracking the old offset
+// there would take several mag_offset_tau_s).
+void RobustEstimator::track_offset(f4 m, f4 rx, f4 ry, f4 rz, float dtm, bool jump) noexcept {
+  State& st = st_;
+  const float c = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], sn = 2.0f * st.qh[0] * st.qh[1];
+  const float hr = st.ref_cdip * st.ref_norm;
+  // the reference field in the pre-heading frame: R_z(-psi) (0, hr, -vr)
+  const f4 res = m - (rx * (sn * hr) + ry * (c * hr) - rz * (st.ref_sdip * st.ref_norm));
+  const float lim = params_.robust.mag_norm_th * st.ref_norm;
+  const f4 d = res - st.off;
+  const float d2 = dot3(d, d);
+  if (!st.off_started || (jump && st.off_in_gate && d2 > 4.0f * lim * lim)) {
+    st.off = res;
+    st.off_var = 4.0f * lim * lim;  // (twice the gate)^2
+    st.off_started = true;
+  } else {
+    const float ko = dtm * c_.inv_off_tau;
+    st.off += ko * d;
+    st.off_var += ko * (d2 - st.off_var);
+  }
+  st.off_in_gate = !jump;
+}
 
 void RobustEstimator::init_from(f4 a, f4 m, bool mag_ok) noexcept {
   State& st = st_;
@@ -461,13 +497,38 @@ Output RobustEstimator::step(const Sample& s) noexcept {
       float k = dtm / p.tau_mag_s;
       float fx = me[0], fy = me[1];
       const float kr = dtm / p.mag_ref_tau_s;
+      const f4 wb = g - st.bias;  // the sensor turns: |w| above mag_new_field_rate_rads
       if (use) {
         st.ref_norm += kr * (norm - st.ref_norm);
         st.ref_sdip += kr * (sdip - st.ref_sdip);
         st.ref_cdip += kr * (cdip - st.ref_cdip);  // (|(s, c)| stays 1 to the square of the dip's spread)
         if (st.undisturbed_s >= p.mag_new_field_first_s) st.ref_confirmed = true;
         st.cand_valid = false;
-        st.off_started = false;
+        if (p.mag_offset && p.mag_offset_gate) {
+          // A weak magnet on the board: its offset turns with the sensor, so the field stays inside
+          // the gate while its earth-frame direction wobbles with the attitude. The offset tracker
+          // keeps running while the sensor turns (then an earth-frame residual, a heading error,
+          // turns in the sensor frame and averages out; a sensor-frame offset does not). A steady
+          // offset above mag_offset_gate_min_uT corrects the field that steers the heading.
+          // (at most kOffsetGateHz: the low-pass takes seconds, and this runs on most samples)
+          st.off_dt += dtm;
+          if (st.off_dt >= kOffsetGateDt) {
+            if (dot3(wb, wb) > c_.new_field_rate2) track_offset(m, rx, ry, rz, st.off_dt, false);
+            st.off_dt = 0.0f;
+          }
+          // (hysteresis: once used, the offset stays in use down to half mag_offset_gate_min_uT)
+          const float lim = p.mag_norm_th * st.ref_norm;
+          const float o2 = dot3(st.off, st.off);
+          st.off_in_use = st.off_started && st.off_var < lim * lim &&
+                          o2 > (st.off_in_use ? 0.25f * c_.off_gate_min2 : c_.off_gate_min2);
+          if (st.off_in_use) {
+            fx -= dot3(rx, st.off);
+            fy -= dot3(ry, st.off);
+            flags |= kFlagMagOffset;
+          }
+        } else {
+          st.off_started = false;
+        }
       } else {
         if (!in_gate) {
           flags |= kFlagMagDisturbed;
@@ -485,8 +546,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
             st.cand_norm += kr * (norm - st.cand_norm);
             st.cand_sdip += kr * (sdip - st.cand_sdip);
             st.cand_cdip += kr * (cdip - st.cand_cdip);
-            const f4 w = g - st.bias;
-            if (dot3(w, w) > p.mag_new_field_rate_rads * p.mag_new_field_rate_rads) st.cand_s += dtm;
+            if (dot3(wb, wb) > c_.new_field_rate2) st.cand_s += dtm;
             if (st.cand_s >= (st.ref_confirmed ? p.mag_new_field_s : p.mag_new_field_first_s)) {
               const float rn = 1.0f / std::sqrt(st.cand_sdip * st.cand_sdip + st.cand_cdip * st.cand_cdip);
               st.ref_norm = st.cand_norm;
@@ -501,21 +561,8 @@ Output RobustEstimator::step(const Sample& s) noexcept {
         }
         // A sensor-frame offset (a magnet on the board): residual = m - R^T m_ref, low-passed.
         if (!use && p.mag_offset) {
-          const float c = st.qh[0] * st.qh[0] - st.qh[1] * st.qh[1], sn = 2.0f * st.qh[0] * st.qh[1];
-          const float hr = st.ref_cdip * st.ref_norm;
-          // the reference field in the pre-heading frame: R_z(-psi) (0, hr, -vr)
-          const f4 res = m - (rx * (sn * hr) + ry * (c * hr) - rz * (st.ref_sdip * st.ref_norm));
-          const float ko = dtm / p.mag_offset_tau_s;
+          track_offset(m, rx, ry, rz, dtm, true);
           const float lim = p.mag_norm_th * st.ref_norm;
-          if (!st.off_started) {
-            st.off = res;
-            st.off_var = 4.0f * lim * lim;  // (twice the gate)^2
-            st.off_started = true;
-          } else {
-            const f4 d = res - st.off;
-            st.off += ko * d;
-            st.off_var += ko * (dot3(d, d) - st.off_var);
-          }
           if (dot3(st.off, st.off) > p.mag_offset_min_uT * p.mag_offset_min_uT && st.off_var < lim * lim) {
             const f4 mc = m - st.off;
             const float ex = dot3(rx, mc), ey = dot3(ry, mc), ez = dot3(rz, mc);

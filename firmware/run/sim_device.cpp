@@ -101,6 +101,25 @@ std::string parse_numbers(const char* option, const std::string& text, std::arra
   return {};
 }
 
+// --sim-hard-iron-at START:END (with --sim-hard-iron) into e.
+std::string parse_hard_iron_schedule(const SimErrorArgs& a, SimSensorErrors& e) {
+  const std::string& t = a.hard_iron_at;
+  const std::string what = "--sim-hard-iron-at '" + io::shown(t) + "': ";
+  if (a.hard_iron.empty()) return what + "needs --sim-hard-iron=X,Y,Z (the offset it switches on and off)";
+  const char* p = t.c_str();
+  char* end = nullptr;
+  const double on = std::strtod(p, &end);
+  if (end == p || *end != ':' || !std::isfinite(on)) return what + "expected START:END in seconds";
+  p = end + 1;
+  const double off = std::strtod(p, &end);
+  if (end == p || *end != '\0' || !std::isfinite(off)) return what + "expected START:END in seconds";
+  if (!(on >= 0.0 && off > on)) return what + "expected 0 <= START < END";
+  e.hard_iron_scheduled = true;
+  e.hard_iron_on_s = on;
+  e.hard_iron_off_s = off;
+  return {};
+}
+
 }  // namespace
 
 void add_sim_error_options(CLI::App& app, SimErrorArgs& a) {
@@ -108,6 +127,11 @@ void add_sim_error_options(CLI::App& app, SimErrorArgs& a) {
   app.add_option("--sim-hard-iron", a.hard_iron, "magnetometer hard iron X,Y,Z [uT] added to the field (sensor frame)")->group(g);
   app.add_option("--sim-soft-iron", a.soft_iron,
                  "magnetometer soft iron A11,A12,A13,A21,...,A33 (row-major): field = A * true field + hard iron")->group(g);
+  app.add_option("--sim-hard-iron-at", a.hard_iron_at,
+                 "START:END [s]: the --sim-hard-iron offset only for START <= t < END (source time, the rest "
+                 "included: "
+                 "a magnet attached to the board, then removed); default: all the time")
+      ->group(g);
   app.add_option("--sim-gyro-bias", a.gyro_bias, "gyro bias X,Y,Z [deg/s] (default: the synthetic motion's 0.1,-0.15,0.2)")->group(g);
   app.add_option("--sim-acc-offset", a.acc_offset, "accelerometer offset X,Y,Z [m/s^2]")->group(g);
   app.add_option("--sim-acc-scale", a.acc_scale, "accelerometer scale X,Y,Z: acc = scale .* true + offset")->group(g);
@@ -125,6 +149,7 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
   const double det = s[0] * (s[4] * s[8] - s[5] * s[7]) - s[1] * (s[3] * s[8] - s[5] * s[6]) + s[2] * (s[3] * s[7] - s[4] * s[6]);
   if (!(std::fabs(det) > 1e-6))
     return "--sim-soft-iron '" + io::shown(a.soft_iron) + "': the matrix is singular";
+  if (!a.hard_iron_at.empty() && !(err = parse_hard_iron_schedule(a, e)).empty()) return err;
   for (const double k : e.acc_scale)
     if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + io::shown(a.acc_scale) + "': a scale of 0";
   e.gyro_bias_given = !a.gyro_bias.empty();
@@ -256,7 +281,13 @@ std::string open_sim_source(const RunConfig& cfg, double& rate_hz, io::ReplayStr
     sp.duration_s = cfg.duration_s > 0.0 ? cfg.duration_s + 1.0 : cfg.synthetic_duration_s;
     sp.rest_s = cfg.synthetic_rest_s;
     const SimSensorErrors& e = cfg.sim_errors;
-    sp.hard_iron_uT = e.hard_iron_uT;
+    if (e.hard_iron_scheduled) {  // the synthetic motion's magnet on the board: switched in time
+      sp.magnet_offset_uT = e.hard_iron_uT;
+      sp.magnet_on_s = e.hard_iron_on_s;
+      sp.magnet_off_s = e.hard_iron_off_s;
+    } else {
+      sp.hard_iron_uT = e.hard_iron_uT;
+    }
     sp.soft_iron = e.soft_iron;
     sp.acc_offset_ms2 = e.acc_offset_ms2;
     sp.acc_scale = e.acc_scale;

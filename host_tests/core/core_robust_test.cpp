@@ -344,6 +344,61 @@ TEST(RobustSynthetic, MagnetOffsetIsTrackedAndSteersTheHeading) {
   EXPECT_LT(a_on.max_incl, 2.5);
 }
 
+// A weak magnet on the board (issue 23): a sensor-frame offset of 6.9 uT next to a 50 uT field,
+// attached for 60 s of the combined motion and removed again. Its field stays inside the norm/dip
+// gate most of the time, so it is not rejected; without the in-gate offset tracking
+// (mag_offset_gate = false) the heading follows the wobbling field. With it, the offset is tracked
+// while the sensor turns and the corrected field steers the heading (kFlagMagOffset); after the
+// magnet is removed the correction stops.
+TEST(RobustSynthetic, WeakMagnetInsideTheGateIsTracked) {
+  SyntheticMotionParams sp = motion(150.0);
+  sp.magnet_offset_uT = {4.0, -4.0, 4.0};
+  sp.magnet_on_s = 40.0;
+  sp.magnet_off_s = 100.0;
+  SyntheticMotionParams clean = sp;
+  clean.magnet_offset_uT = {0.0, 0.0, 0.0};
+  RobustParams on;
+  RobustParams off = on;
+  off.mag_offset_gate = false;
+  Vec3f off_est{};
+  const auto a = run(sp, on, [&](const RobustEstimator& e, const Rec& r) {
+    if (r.t < 99.0) off_est = e.mag_offset_uT();
+  });
+  const auto b = run(sp, off);
+  const auto z = run(clean, on);
+  const Stats a_on = stats(a, 40.0, 110.0), b_on = stats(b, 40.0, 110.0), z_on = stats(z, 40.0, 110.0);
+  const Stats a_before = stats(a, 10.0, 40.0), a_after = stats(a, 115.0, 151.0);
+  // from 25 s after the magnet came: the offset found (about 5 s) and the heading back (tau_mag_s)
+  const Stats a_late = stats(a, 65.0, 100.0), b_late = stats(b, 65.0, 100.0), z_late = stats(z, 65.0, 100.0);
+  report("weak_magnet_in_gate_tracking", a_on);
+  report("weak_magnet_in_gate_tracking_65_100s", a_late);
+  report("weak_magnet_no_in_gate_tracking_65_100s", b_late);
+  report("weak_magnet_no_in_gate_tracking", b_on);
+  report("weak_magnet_none_same_window", z_on);
+  report("weak_magnet_after", a_after);
+  const double ex = static_cast<double>(off_est[0]) - 4.0, ey = static_cast<double>(off_est[1]) + 4.0,
+               ez = static_cast<double>(off_est[2]) - 4.0;
+  const double oerr = std::sqrt(ex * ex + ey * ey + ez * ez);
+  std::printf("[ numbers  ] weak offset estimate at 99 s: %.1f %.1f %.1f uT (truth 4 -4 4, error %.2f uT)\n",
+              static_cast<double>(off_est[0]), static_cast<double>(off_est[1]),
+              static_cast<double>(off_est[2]), oerr);
+
+  EXPECT_LT(oerr, 2.5);
+  // mostly inside the gate: it is not the rejection that handles it
+  EXPECT_LT(a_on.frac(kFlagMagDisturbed), 0.3);
+  EXPECT_GT(a_on.frac(kFlagMagOffset), 0.4);
+  EXPECT_EQ(b_on.count_flag(kFlagMagOffset), 0u);
+  EXPECT_LT(a_before.frac(kFlagMagOffset), 0.01);
+  EXPECT_LT(a_after.frac(kFlagMagOffset), 0.1);
+  // the first seconds of the magnet are not told apart (the heading follows the field by up to
+  // about 8 deg before the offset is found); after that the heading comes back to what it is
+  // without the magnet, while without the in-gate tracking it stays several degrees off
+  EXPECT_GT(b_on.rms_heading, 1.4 * a_on.rms_heading);
+  EXPECT_GT(b_late.rms_heading, 3.0 * a_late.rms_heading);
+  EXPECT_LT(a_late.rms_heading, z_late.rms_heading + 1.0);
+  EXPECT_LT(a_late.max_heading, 4.0);
+}
+
 // A field disturbance fixed in the earth frame (a magnet next to the path), shorter than the
 // new-field acceptance time: gated, heading held; without gating it turns the heading.
 TEST(RobustSynthetic, ExternalFieldDisturbanceIsGated) {

@@ -157,6 +157,10 @@ struct RobustParams {
   float mag_new_field_rate_rads = 0.35f;  // rotation needed for that time to count [rad/s]
   float mag_offset_tau_s = 5.0f;   // sensor-frame offset estimate low-pass [s]
   float mag_offset_min_uT = 5.0f;  // smaller offsets are not used [uT]
+  // A weak magnet on the board (its field inside the norm/dip gate): while the field is accepted
+  // and the sensor turns faster than mag_new_field_rate_rads, the offset tracker keeps running;
+  // an offset larger than this that stays steady corrects the field that steers the heading [uT]
+  float mag_offset_gate_min_uT = 4.0f;
   float mag_rate_max_hz = 150.0f;  // fresh field samples are used at most this often (0: all) [Hz]
   // mechanisms (off = the ablation of the README)
   bool bias_rest = true;       // bias from rest phases
@@ -164,6 +168,7 @@ struct RobustParams {
   bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
   bool mag_gating = true;      // false: every fresh field sample is used
   bool mag_offset = true;      // sensor-frame offset tracking
+  bool mag_offset_gate = true; // the offset tracked inside the gate too, while turning (weak magnets)
   bool acc_lowpass = true;     // false: first order with tau_acc_s (a complementary filter)
 };
 

@@ -93,6 +93,7 @@ inline constexpr RobustFloatField kRobustFloatFields[] = {
     {"mag_offset_tau_s", &RobustParams::mag_offset_tau_s, "s"},
     {"mag_rate_max_hz", &RobustParams::mag_rate_max_hz, "Hz"},
     {"mag_offset_min_uT", &RobustParams::mag_offset_min_uT, "uT"},
+    {"mag_offset_gate_min_uT", &RobustParams::mag_offset_gate_min_uT, "uT"},
 };
 inline constexpr RobustBoolField kRobustBoolFields[] = {
     {"bias_rest", &RobustParams::bias_rest, "gyro bias from rest phases"},
@@ -100,6 +101,8 @@ inline constexpr RobustBoolField kRobustBoolFields[] = {
     {"heading_only", &RobustParams::heading_only, "the magnetometer turns the heading only"},
     {"mag_gating", &RobustParams::mag_gating, "magnetic disturbance gating against the learned norm and dip"},
     {"mag_offset", &RobustParams::mag_offset, "sensor-frame field offset tracking"},
+    {"mag_offset_gate", &RobustParams::mag_offset_gate,
+     "the offset tracked while the field is inside the gate too (a weak magnet on the board)"},
     {"acc_lowpass", &RobustParams::acc_lowpass, "second-order low-pass of the specific force in the gyro frame (off: first order, a complementary filter)"},
 };
 
@@ -143,6 +146,9 @@ class RobustEstimator final : public Estimator {
     float p0 = 0.0f;                       // bias_sigma0^2
     float dt_tol = 0.0f;                   // a dt further than this from dt recomputes the gains
     float lead_k = 0.0f;                   // output_lead_s / dt
+    float new_field_rate2 = 0.0f;          // mag_new_field_rate_rads^2: the sensor turns
+    float off_gate_min2 = 0.0f;            // mag_offset_gate_min_uT^2
+    float inv_off_tau = 0.0f;              // 1 / mag_offset_tau_s
     float inv_dt = 0.0f;                   // 1 / dt
     std::uint32_t bm_steps = 1;            // the in-motion bias update every bm_steps-th step
     float k_acc_b = 0.0f, lp_a_b = 0.0f, lp_b_b = 0.0f;  // k_acc, lp_a, lp_b for bm_steps * dt
@@ -186,10 +192,14 @@ class RobustEstimator final : public Estimator {
     v4::f4 off{};                // sensor-frame offset estimate [uT]
     float off_var = 0.0f;        // low-passed |residual - off|^2 [uT^2]
     bool off_started = false;
+    bool off_in_gate = false;  // the last offset update was from a field inside the gate
+    bool off_in_use = false;   // the offset corrects the field inside the gate
+    float off_dt = 0.0f;       // field time since the last offset update inside the gate [s]
   };
 
   void set_rate(float dt) noexcept;
   void init_from(v4::f4 a, v4::f4 m, bool mag_ok) noexcept;
+  void track_offset(v4::f4 m, v4::f4 rx, v4::f4 ry, v4::f4 rz, float dtm, bool jump) noexcept;
 
   EstimatorParams params_{};
   Coefficients c_{};

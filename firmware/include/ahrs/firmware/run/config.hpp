@@ -44,6 +44,10 @@ using core::Mat3f;
 //   mag = soft_iron * mag_true + hard_iron;  acc = acc_scale .* acc_true + acc_offset;  gyr += gyro bias
 struct SimSensorErrors {
   std::array<double, 3> hard_iron_uT{};
+  // --sim-hard-iron-at START:END: the hard iron is present only for START <= t < END (source time
+  // from the first sample, the rest included; a magnet attached to the board and removed again)
+  bool hard_iron_scheduled = false;
+  double hard_iron_on_s = 0.0, hard_iron_off_s = 0.0;
   std::array<double, 9> soft_iron{1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major
   std::array<double, 3> acc_offset_ms2{};
   std::array<double, 3> acc_scale{1, 1, 1};
