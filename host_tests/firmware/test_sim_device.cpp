@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <utility>
 
 #include "ahrs/firmware/run/devices.hpp"
 #include "ahrs/firmware/run/sim_device.hpp"
@@ -219,4 +220,34 @@ TEST(SensorSample, TheDriversSaturationFlagsMarkTheSampleInvalid) {
   c = sensor_sample(s);
   EXPECT_TRUE(c.gyr_valid);
   EXPECT_FALSE(c.acc_valid);
+}
+
+// --sim-hard-iron-at START:END (issue 23): the hard iron switched on and off in time (the synthetic
+// motion's magnet on the board); without it the hard iron is there all the time.
+TEST(SimErrors, HardIronScheduleIsParsedAndNeedsTheOffset) {
+  SimErrorArgs a;
+  SimSensorErrors e;
+  a.hard_iron = "3,-3,3";
+  ASSERT_EQ(parse_sim_errors(a, e), "");
+  EXPECT_FALSE(e.hard_iron_scheduled);
+  EXPECT_EQ(e.hard_iron_uT[1], -3.0);
+  a.hard_iron_at = "40:100";
+  ASSERT_EQ(parse_sim_errors(a, e), "");
+  EXPECT_TRUE(e.hard_iron_scheduled);
+  EXPECT_EQ(e.hard_iron_on_s, 40.0);
+  EXPECT_EQ(e.hard_iron_off_s, 100.0);
+  EXPECT_TRUE(e.any);
+  const std::pair<const char*, const char*> bad[] = {
+      {"40", "expected START:END in seconds"}, {"40:", "expected START:END in seconds"},
+      {"a:10", "expected START:END in seconds"}, {"10:10", "expected 0 <= START < END"},
+      {"-1:10", "expected 0 <= START < END"},   {"40:100x", "expected START:END in seconds"},
+  };
+  for (const auto& [text, why] : bad) {
+    a.hard_iron_at = text;
+    const std::string err = parse_sim_errors(a, e);
+    EXPECT_NE(err.find(std::string("--sim-hard-iron-at '") + text + "': " + why), std::string::npos) << err;
+  }
+  SimErrorArgs no_offset;
+  no_offset.hard_iron_at = "40:100";
+  EXPECT_NE(parse_sim_errors(no_offset, e).find("needs --sim-hard-iron=X,Y,Z"), std::string::npos);
 }
