@@ -238,9 +238,9 @@ TEST(SimErrors, HardIronScheduleIsParsedAndNeedsTheOffset) {
   EXPECT_EQ(e.hard_iron_off_s, 100.0);
   EXPECT_TRUE(e.any);
   const std::pair<const char*, const char*> bad[] = {
-      {"40", "expected START:END in seconds"}, {"40:", "expected START:END in seconds"},
+      {"40", "expected START:END in seconds"},   {"40:", "expected START:END in seconds"},
       {"a:10", "expected START:END in seconds"}, {"10:10", "expected 0 <= START < END"},
-      {"-1:10", "expected 0 <= START < END"},   {"40:100x", "expected START:END in seconds"},
+      {"-1:10", "expected 0 <= START < END"},    {"40:100x", "expected START:END in seconds"},
   };
   for (const auto& [text, why] : bad) {
     a.hard_iron_at = text;

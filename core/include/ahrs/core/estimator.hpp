@@ -168,7 +168,7 @@ struct RobustParams {
   bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
   bool mag_gating = true;      // false: every fresh field sample is used
   bool mag_offset = true;      // sensor-frame offset tracking
-  bool mag_offset_gate = true; // the offset tracked inside the gate too, while turning (weak magnets)
+  bool mag_offset_gate = true;  // the offset tracked inside the gate too, while turning (weak magnets)
   bool acc_lowpass = true;     // false: first order with tau_acc_s (a complementary filter)
 };
 
