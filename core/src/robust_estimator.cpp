@@ -173,6 +173,7 @@ void RobustEstimator::configure(const EstimatorParams& params) noexcept {
   c_.new_field_rate2 = params.robust.mag_new_field_rate_rads * params.robust.mag_new_field_rate_rads;
   c_.off_gate_min2 = params.robust.mag_offset_gate_min_uT * params.robust.mag_offset_gate_min_uT;
   c_.inv_off_tau = 1.0f / params.robust.mag_offset_tau_s;
+  c_.settle_s = 3.0f * params.robust.tau_mag_s;
   state_resets_ = 0;
   reset();
 }
@@ -504,7 +505,9 @@ Output RobustEstimator::step(const Sample& s) noexcept {
         st.ref_cdip += kr * (cdip - st.ref_cdip);  // (|(s, c)| stays 1 to the square of the dip's spread)
         if (st.undisturbed_s >= p.mag_new_field_first_s) st.ref_confirmed = true;
         st.cand_valid = false;
-        if (p.mag_offset && p.mag_offset_gate) {
+        // (only once the heading has settled, 3 tau_mag_s of accepted field after the start: before
+        // that the residual is the start-up heading error, and tracking it would slow the heading)
+        if (p.mag_offset && p.mag_offset_gate && st.settle_s >= c_.settle_s) {
           // A weak magnet on the board: its offset turns with the sensor, so the field stays inside
           // the gate while its earth-frame direction wobbles with the attitude. The offset tracker
           // keeps running while the sensor turns (then an earth-frame residual, a heading error,
@@ -528,6 +531,7 @@ Output RobustEstimator::step(const Sample& s) noexcept {
           }
         } else {
           st.off_started = false;
+          st.settle_s += dtm;
         }
       } else {
         if (!in_gate) {

@@ -388,7 +388,12 @@ TEST(RobustSynthetic, WeakMagnetInsideTheGateIsTracked) {
   EXPECT_LT(a_on.frac(kFlagMagDisturbed), 0.3);
   EXPECT_GT(a_on.frac(kFlagMagOffset), 0.4);
   EXPECT_EQ(b_on.count_flag(kFlagMagOffset), 0u);
-  EXPECT_LT(a_before.frac(kFlagMagOffset), 0.01);
+  // without a magnet the tracker may see an apparent offset of a few uT (the attitude error times
+  // the 50 uT field) and correct with it: it must not make the heading worse
+  const Stats zoff_on = stats(run(clean, off), 40.0, 110.0);
+  report("weak_magnet_none_no_in_gate_tracking", zoff_on);
+  EXPECT_LT(z_on.rms_heading, zoff_on.rms_heading + 0.3);
+  EXPECT_LT(a_before.rms_heading, stats(b, 10.0, 40.0).rms_heading + 0.3);
   EXPECT_LT(a_after.frac(kFlagMagOffset), 0.1);
   // the first seconds of the magnet are not told apart (the heading follows the field by up to
   // about 8 deg before the offset is found); after that the heading comes back to what it is

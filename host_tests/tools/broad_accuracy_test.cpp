@@ -39,10 +39,10 @@ constexpr double kDefaultMeanTotal = 2.469;
 // --register-path` searched on all 13 files and their register-path twins (in-sample; the README
 // leads with the leave-one-file-out figure). Replayed here, as `ahrs eval` does.
 const std::map<std::string, double> kRobustTotal = {
-    {"02", 1.275}, {"04", 0.860}, {"07", 0.985}, {"08", 2.597}, {"11", 0.919}, {"15", 1.710}, {"16", 0.483},
-    {"25", 1.639}, {"27", 6.778}, {"28", 1.893}, {"31", 1.389}, {"33", 1.274}, {"34", 1.028},
+    {"02", 1.275}, {"04", 0.860}, {"07", 0.985}, {"08", 2.597}, {"11", 0.919}, {"15", 1.784}, {"16", 0.483},
+    {"25", 1.639}, {"27", 6.778}, {"28", 1.893}, {"31", 1.389}, {"33", 1.280}, {"34", 1.047},
 };
-constexpr double kRobustMeanTotal = 1.756;
+constexpr double kRobustMeanTotal = 1.764;
 constexpr double kRobustMeanInclination = 0.550;
 
 const std::vector<ReplayData>& broad() {

@@ -160,7 +160,7 @@ struct RobustParams {
   // A weak magnet on the board (its field inside the norm/dip gate): while the field is accepted
   // and the sensor turns faster than mag_new_field_rate_rads, the offset tracker keeps running;
   // an offset larger than this that stays steady corrects the field that steers the heading [uT]
-  float mag_offset_gate_min_uT = 4.0f;
+  float mag_offset_gate_min_uT = 2.5f;
   float mag_rate_max_hz = 150.0f;  // fresh field samples are used at most this often (0: all) [Hz]
   // mechanisms (off = the ablation of the README)
   bool bias_rest = true;       // bias from rest phases

@@ -149,6 +149,7 @@ class RobustEstimator final : public Estimator {
     float new_field_rate2 = 0.0f;          // mag_new_field_rate_rads^2: the sensor turns
     float off_gate_min2 = 0.0f;            // mag_offset_gate_min_uT^2
     float inv_off_tau = 0.0f;              // 1 / mag_offset_tau_s
+    float settle_s = 0.0f;                 // 3 tau_mag_s: the heading has settled after this much field
     float inv_dt = 0.0f;                   // 1 / dt
     std::uint32_t bm_steps = 1;            // the in-motion bias update every bm_steps-th step
     float k_acc_b = 0.0f, lp_a_b = 0.0f, lp_b_b = 0.0f;  // k_acc, lp_a, lp_b for bm_steps * dt
@@ -195,6 +196,7 @@ class RobustEstimator final : public Estimator {
     bool off_in_gate = false;  // the last offset update was from a field inside the gate
     bool off_in_use = false;   // the offset corrects the field inside the gate
     float off_dt = 0.0f;       // field time since the last offset update inside the gate [s]
+    float settle_s = 0.0f;     // accepted field time since the (re)initialisation, up to 3 tau_mag_s [s]
   };
 
   void set_rate(float dt) noexcept;
