@@ -113,7 +113,7 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_flag("--ablation", o.ablation,
                "robust estimator: the mean total / inclination RMSE with each mechanism switched off alone "
                "(the [robust] switches: bias_rest, bias_motion, heading_only, mag_gating, mag_offset, "
-               "acc_lowpass; and output_lead_s = 0), as a Markdown table, beside all on");
+               "mag_offset_gate, acc_lowpass; and output_lead_s = 0), as a Markdown table, beside all on");
   app.add_option("--plots", o.plots_dir,
                  "also draw the figures into this folder (created if missing): per file NAME.png and NAME.svg "
                  "(roll, pitch, yaw against the reference over time and their errors, BROAD's total and "
