@@ -28,6 +28,10 @@
 // while the sensor rotates is accepted after mag_new_field_s. A field offset that moves with the
 // sensor (a magnet on the board) is estimated while the field is disturbed and, once it explains
 // the field (norm and dip back at the reference), the offset-corrected field steers the heading.
+// A weak magnet keeps the field inside the gate: the same tracker then runs on accepted samples
+// while the sensor turns (an earth-frame error turns in the sensor frame and averages out, a
+// sensor-frame offset does not), once the heading has settled, and a steady offset above
+// mag_offset_gate_min_uT corrects the field (mag_offset_gate; docs/estimator.md).
 //
 // A stall (dt above dt_max_s: the loop stopped while the chip kept sampling) re-initialises the
 // attitude from that sample (kFlagStall); the bias learned before the gap is kept, and none is
