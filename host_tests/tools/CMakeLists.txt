@@ -52,6 +52,13 @@ if(NOT CMAKE_CROSSCOMPILING)
     set_tests_properties(tools.labels.${mode} PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 300)
   endforeach()
 endif()
+# scripts/broad-tilt-breakdown (where the inclination error is) against `ahrs replay`'s metric on BROAD 02
+if(NOT CMAKE_CROSSCOMPILING)
+  add_test(NAME tools.tilt_breakdown
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tilt_breakdown_test.sh $<TARGET_FILE:ahrs>
+            ${CMAKE_SOURCE_DIR}/scripts/broad-tilt-breakdown ${AHRS_BROAD_DIR})
+  set_tests_properties(tools.tilt_breakdown PROPERTIES LABELS tools SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
 # the README's examples a reader copies (the text line, the options of its commands, the telemetry
 # sizes and what 115200 baud carries) against the program
 if(NOT CMAKE_CROSSCOMPILING)
