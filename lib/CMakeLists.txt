@@ -81,12 +81,20 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ahrs-core.pc DESTINATION ${AHRS_LIBDIR
 
 # ---- the Python module ahrsfw -----------------------------------------------------------------
 # AHRS_PYTHON=AUTO builds it when Debian's python3-dev and python3-pybind11 (pybind11-dev) are there
-# for the target (the host build: /usr/bin/python3, not a python3 earlier in PATH).
+# for the target: in the host build /usr/bin/python3 (not a python3 earlier in PATH); in a cross
+# build the target's Python unpacked into AHRS_PYTHON_SYSROOT (scripts/lib/python-sysroot.sh:
+# headers, the target's pyconfig.h, an interpreter with NumPy for the tests under qemu-user).
 set(AHRS_PYTHON "AUTO" CACHE STRING "Python module ahrsfw (pybind11): AUTO, ON or OFF")
 set_property(CACHE AHRS_PYTHON PROPERTY STRINGS AUTO ON OFF)
+set(AHRS_PYTHON_SYSROOT "" CACHE PATH "cross builds: the target's Python 3 and NumPy, unpacked (scripts/lib/python-sysroot.sh)")
 set(AHRS_HAVE_PYTHON OFF)
+set(_py_why "python3-dev, python3-numpy or python3-pybind11 is missing")
 # Not in the sanitizer build: python3 would need libasan preloaded to import an ASan module.
-if(NOT AHRS_PYTHON STREQUAL "OFF" AND NOT CMAKE_CROSSCOMPILING AND NOT AHRS_SANITIZE)
+if(AHRS_PYTHON STREQUAL "OFF" OR AHRS_SANITIZE)
+  set(_py_why "AHRS_PYTHON=OFF or the sanitizer build")
+elseif(CMAKE_CROSSCOMPILING)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/python/cross_python.cmake)
+else()
   if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
     set(Python_EXECUTABLE /usr/bin/python3)
   endif()
@@ -100,12 +108,16 @@ if(NOT AHRS_PYTHON STREQUAL "OFF" AND NOT CMAKE_CROSSCOMPILING AND NOT AHRS_SANI
   endif()
 endif()
 if(AHRS_PYTHON STREQUAL "ON" AND NOT AHRS_HAVE_PYTHON)
-  message(FATAL_ERROR "AHRS_PYTHON=ON but python3-dev, python3-numpy or python3-pybind11 is missing "
-                      "(or this is a cross or sanitizer build: the module is built for the host build only)")
+  message(FATAL_ERROR "AHRS_PYTHON=ON but ${_py_why}")
 endif()
 message(STATUS "ahrs: Python module ahrsfw: ${AHRS_HAVE_PYTHON}")
-if(AHRS_HAVE_PYTHON)
+if(AHRS_HAVE_PYTHON AND NOT CMAKE_CROSSCOMPILING)
   pybind11_add_module(ahrsfw MODULE python/ahrsfw.cpp)
+  # how the tests run Python with the module of this build importable
+  set(AHRS_PYTHON_TEST_COMMAND ${Python_EXECUTABLE} PARENT_SCOPE)
+  set(AHRS_PYTHON_TEST_ENV "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR}/python" PARENT_SCOPE)
+endif()
+if(AHRS_HAVE_PYTHON)
   target_link_libraries(ahrsfw PRIVATE ahrs-core-static ahrs_warnings)
   set_target_properties(ahrsfw PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/python)
   # Debian's python3 looks in /usr/lib/python3/dist-packages; the extension suffix names the ABI.

@@ -4,16 +4,17 @@ target_compile_definitions(lib_api_test PRIVATE AHRS_SOURCE_DIR="${CMAKE_SOURCE_
 
 if(AHRS_HAVE_PYTHON)
   # The Python module: batch = `ahrs replay --out` (1e-6 on every row), update() loop = batch.
+  # Host: /usr/bin/python3. Cross builds: the target's python3.X from AHRS_PYTHON_SYSROOT under
+  # qemu-user, the program `ahrs` of this build under the toolchain's emulator.
   add_test(NAME lib.python_module
-    COMMAND ${AHRS_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_ahrsfw.py $<TARGET_FILE:ahrs>)
+    COMMAND ${AHRS_PYTHON_TEST_COMMAND} ${CMAKE_CURRENT_SOURCE_DIR}/test_ahrsfw.py
+            ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:ahrs>)
   set_tests_properties(lib.python_module PROPERTIES LABELS lib
-    ENVIRONMENT "PYTHONPATH=${AHRS_PYTHON_MODULE_DIR};${AHRS_TEST_ENV}" TIMEOUT 300)
-endif()
+    ENVIRONMENT "${AHRS_PYTHON_TEST_ENV};${AHRS_TEST_ENV}" TIMEOUT 600)
 
-if(AHRS_HAVE_PYTHON)
   # docs/library.md's Python example, run as written; its stated figures are what it prints.
   add_test(NAME lib.docs_python_example
-    COMMAND ${AHRS_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs_example_test.py ${CMAKE_SOURCE_DIR}/docs/library.md)
+    COMMAND ${AHRS_PYTHON_TEST_COMMAND} ${CMAKE_CURRENT_SOURCE_DIR}/docs_example_test.py ${CMAKE_SOURCE_DIR}/docs/library.md)
   set_tests_properties(lib.docs_python_example PROPERTIES LABELS lib
-    ENVIRONMENT "PYTHONPATH=${AHRS_PYTHON_MODULE_DIR};${AHRS_TEST_ENV}" TIMEOUT 120)
+    ENVIRONMENT "${AHRS_PYTHON_TEST_ENV};${AHRS_TEST_ENV}" TIMEOUT 300)
 endif()

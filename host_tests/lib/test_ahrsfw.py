@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""The Python module ahrsfw against the program: test_ahrsfw.py AHRS_PROGRAM
+"""The Python module ahrsfw against the program: test_ahrsfw.py [EMULATOR...] AHRS_PROGRAM
+(cross builds: the program under qemu-user, e.g. qemu-aarch64 -L /usr/aarch64-linux-gnu build-arm64/firmware/ahrs)
 
 1. ahrsfw.run over a BROAD file = `ahrs replay FILE --out EST.csv` on every row (quaternion to
    1e-6, flags equal), for each estimator (robust on two files);
@@ -17,7 +18,7 @@ import numpy as np
 
 import ahrsfw
 
-prog = sys.argv[1]
+prog = sys.argv[1:]
 broad = os.environ.get("AHRS_BROAD_DIR", "")
 files = sorted(glob.glob(os.path.join(broad, "*.csv.gz")))
 if len(files) < 2:
@@ -34,7 +35,7 @@ def check(ok, what):
 
 def cli_estimates(path, name, tmp):
     out = os.path.join(tmp, "est.csv")
-    subprocess.run([prog, "replay", path, "--estimator", name, "--out", out, "-q"], check=True,
+    subprocess.run([*prog, "replay", path, "--estimator", name, "--out", out, "-q"], check=True,
                    stdout=subprocess.DEVNULL)
     lines = [l for l in open(out) if not l.startswith("#")]
     hdr = lines[0].strip().split(",")

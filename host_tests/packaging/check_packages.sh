@@ -6,11 +6,15 @@
 #   the udev rule, a real dpkg install/upgrade/remove/purge in a scratch root (conffile kept,
 #   service user and groups), the ARM binaries from the packages under qemu-user (replay output
 #   equal to the host build's HOST_BUILD_DIR/firmware/ahrs, bit for bit), and scripts/deploy
-#   (--dry-run, and a run against ssh/scp stand-ins).
+#   (--dry-run, and a run against ssh/scp stand-ins); then libahrs-core1, libahrs-core-dev and
+#   python3-ahrsfw of each architecture: files, Depends, a bare-root install, a consumer built
+#   against them, and the packaged module run (arm64, armhf: by the target's python3.11 under
+#   qemu-user, from the tree scripts/package unpacked: build-ARCH/pysysroot).
 # Prints one line per check (PASS/FAIL/SKIP) and last "N passed, N failed"; exits 1 on a failure.
 # Needs: dpkg, dpkg-deb, readelf, systemd-analyze, qemu-user, the multiarch libraries of the targets.
 # Environment: AHRS_BROAD_DIR (default ../shared/data/broad from the repository),
-#              AHRS_CHECK_ARCHS (default "amd64 arm64 armhf").
+#              AHRS_CHECK_ARCHS (default "amd64 arm64 armhf"),
+#              AHRS_PYSYSROOT_ARM64, AHRS_PYSYSROOT_ARMHF (default build-arm64/pysysroot, build-armhf/pysysroot).
 set -uo pipefail
 
 if [ $# != 2 ]; then
@@ -492,6 +496,18 @@ lib_files() {  # ARCH: the library packages hold exactly these files
     "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfig.cmake" "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfigVersion.cmake" \
     "./usr/lib/$t/libahrs-core.a" "./usr/lib/$t/libahrs-core.so" "./usr/lib/$t/pkgconfig/ahrs-core.pc" | sort | diff -u - "$WORK/dev.files"
 }
+python_files() {  # ARCH: python3-ahrsfw holds the module alone, named with ARCH's ABI tag, for ARCH's machine
+  local arch=$1 t so m
+  t=$(triplet "$arch")
+  dpkg-deb -c "$DIST/python3-ahrsfw_${version}_$arch.deb" | awk '$1 !~ /^d/ {print $1, $2, $6}' >"$WORK/py.files"
+  printf '%s\n' "-rw-r--r-- root/root ./usr/lib/python3/dist-packages/ahrsfw.cpython-311-$t.so" | diff -u - "$WORK/py.files" || return 1
+  mkdir -p "$WORK/$arch/pyroot" && dpkg-deb -x "$DIST/python3-ahrsfw_${version}_$arch.deb" "$WORK/$arch/pyroot"
+  so=$WORK/$arch/pyroot/usr/lib/python3/dist-packages/ahrsfw.cpython-311-$t.so
+  m=$(readelf -h "$so" | sed -n 's/^ *Machine: *//p')
+  [ "$m" = "$(elf_machine "$arch")" ] || { say "$(basename "$so") is for '$m', expected '$(elf_machine "$arch")'"; return 1; }
+  nm -D --defined-only "$so" | awk '{print $3}' | grep -qx PyInit_ahrsfw || { say "PyInit_ahrsfw not exported"; return 1; }
+  echo "$(basename "$so"): $m, exports PyInit_ahrsfw"
+}
 lib_soname() {  # ARCH ROOT: SONAME libahrs-core.so.1, the right machine, shlibs file, only the API exported
   local arch=$1 root=$2 so m
   so=$root/usr/lib/$(triplet "$arch")/libahrs-core.so.1.0.0
@@ -585,20 +601,43 @@ consumer_builds() {  # ARCH: the out-of-tree CMake project and a pkg-config-buil
   readelf -d "$B/consumer_c" | grep -q 'NEEDED.*libahrs-core.so.1' || { say "consumer_c does not link libahrs-core.so.1"; return 1; }
   echo "consumer_cpp (ahrs::ahrs-core), consumer_cpp_static (ahrs::ahrs-core-static), consumer_c, pkg-config C: $want"
 }
-python_from_package() {  # the packaged module (amd64): ahrsfw.run over a BROAD file = the host build's ahrs replay
-  local R=$WORK/libroot-amd64
+# The target's Python to run the packaged arm64/armhf module with under qemu-user: the tree
+# scripts/package unpacked for the cross build (scripts/lib/python-sysroot.sh); AHRS_PYSYSROOT_ARM64 /
+# AHRS_PYSYSROOT_ARMHF override it.
+pysysroot() {  # ARCH
+  case $1 in
+    arm64) echo "${AHRS_PYSYSROOT_ARM64:-$REPO/build-arm64/pysysroot}" ;;
+    armhf) echo "${AHRS_PYSYSROOT_ARMHF:-$REPO/build-armhf/pysysroot}" ;;
+  esac
+}
+python_from_package() {  # ARCH: the packaged module: ahrsfw.run over a BROAD file = the host build's ahrs replay
+  local arch=$1 R=$WORK/libroot-$1 py=(/usr/bin/python3) env=() sr
   [ $replay_ready = 1 ] || { say "no host replay to compare with"; return 1; }
-  PYTHONPATH="$R/usr/lib/python3/dist-packages" /usr/bin/python3 - "$broad_file" "$WORK/host.csv" <<'PY'
-import sys, numpy as np, ahrsfw
+  [ -d "$R/usr/lib/python3/dist-packages" ] || { say "python3-ahrsfw is not installed in $R (bare-root install above)"; return 1; }
+  # the host's estimates as an array (parsing 50 000 CSV rows in an emulated Python takes long)
+  [ -f "$WORK/host-q.npy" ] || /usr/bin/python3 - "$WORK/host.csv" "$WORK/host-q.npy" <<'PY' || return 1
+import sys, numpy as np
+lines = [l for l in open(sys.argv[1]) if not l.startswith("#")]
+hdr = lines[0].strip().split(",")
+d = np.array([[float(x) for x in l.split(",")] for l in lines[1:]])
+np.save(sys.argv[2], d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]])
+PY
+  if [ "$arch" != amd64 ]; then
+    sr=$(pysysroot "$arch")
+    [ -x "$sr/usr/bin/python3.11" ] || { say "no target Python in $sr (scripts/package $arch unpacks it)"; return 1; }
+    case $arch in arm64) py=(qemu-aarch64) ;; armhf) py=(qemu-arm) ;; esac
+    py+=(-L "$sr" "$sr/usr/bin/python3.11")
+    env=(PYTHONHOME="$sr/usr" PYTHONNOUSERSITE=1)
+  fi
+  env "${env[@]}" PYTHONPATH="$R/usr/lib/python3/dist-packages" "${py[@]}" - "$broad_file" "$WORK/host-q.npy" <<'PY'
+import platform, sys, numpy as np, ahrsfw
 assert "/usr/lib/python3/dist-packages/" in ahrsfw.__file__, ahrsfw.__file__  # the package's, not the build's
 rec = ahrsfw.read_replay(sys.argv[1])
 res = ahrsfw.run(ahrsfw.default_estimator, rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state, mag_hold=rec.mag_hold)
-lines = [l for l in open(sys.argv[2]) if not l.startswith("#")]
-hdr = lines[0].strip().split(",")
-d = np.array([[float(x) for x in l.split(",")] for l in lines[1:]])
-diff = np.abs(d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]] - res.quat).max()
-print(f"{ahrsfw.__file__}: {len(rec)} rows, max |dq| {diff:.2g}")
-sys.exit(0 if diff <= 1e-6 and len(d) == len(rec) else 1)
+q = np.load(sys.argv[2])
+diff = np.abs(q - res.quat).max() if q.shape == res.quat.shape else float("inf")
+print(f"{platform.machine()}: {ahrsfw.__file__.split('/libroot-')[-1]}: {len(rec)} rows, max |dq| {diff:.2g}")
+sys.exit(0 if diff <= 1e-6 else 1)
 PY
 }
 for arch in $ARCHS; do
@@ -606,21 +645,23 @@ for arch in $ARCHS; do
     bad "$arch: libahrs-core1_${version}_$arch.deb and libahrs-core-dev_${version}_$arch.deb in $DIST"
     continue
   fi
-  ok "$arch: packages libahrs-core1, libahrs-core-dev$([ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ] && echo ", python3-ahrsfw")"
+  ok "$arch: packages libahrs-core1, libahrs-core-dev"
   check "$arch: libahrs-core1 / libahrs-core-dev files (dpkg-deb -c)" lib_files "$arch"
+  if [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ]; then
+    check_v "$arch: python3-ahrsfw holds ahrsfw.cpython-311-$(triplet "$arch").so alone, a $(elf_machine "$arch") module" python_files "$arch"
+  else
+    bad "$arch: python3-ahrsfw_${version}_$arch.deb in $DIST"
+  fi
   mkdir -p "$WORK/$arch/libroot" && dpkg-deb -x "$DIST/libahrs-core1_${version}_$arch.deb" "$WORK/$arch/libroot"
   check_v "$arch: libahrs-core.so.1: SONAME, $(elf_machine "$arch"), shlibs file, only the API exported" lib_soname "$arch" "$WORK/$arch/libroot"
   check_v "$arch: library packages' Depends cover their NEEDED libraries; -dev = libahrs-core1 (= $version)" lib_depends "$arch"
   check_v "$arch: bare-root install: -dev alone refused; lib + dev (+ python3) install with only their Depends present" bare_root_deps "$arch"
   check_v "$arch: out-of-tree CMake project (find_package(ahrs-core)) and a pkg-config C program build against the packages and run$([ "$arch" = amd64 ] || echo " under qemu")" consumer_builds "$arch"
 done
-case " $ARCHS " in *" amd64 "*)
-  if [ -f "$DIST/python3-ahrsfw_${version}_amd64.deb" ]; then
-    check_v "amd64: the packaged python3-ahrsfw: ahrsfw.run over $(basename "${broad_file:-BROAD}") = host ahrs replay (1e-6)" python_from_package
-  else
-    bad "amd64: python3-ahrsfw_${version}_amd64.deb in $DIST"
-  fi ;;
-esac
+for arch in $ARCHS; do
+  [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ] || continue
+  check_v "$arch: the packaged python3-ahrsfw$([ "$arch" = amd64 ] || echo " under qemu (the target's python3.11)"): ahrsfw.run over $(basename "${broad_file:-BROAD}") = host ahrs replay (1e-6)" python_from_package "$arch"
+done
 
 # ---- scripts/deploy ----------------------------------------------------------------------------------
 SHIMS=$WORK/shims

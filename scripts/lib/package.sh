@@ -1,6 +1,8 @@
 # Shared by scripts/package and scripts/deploy: one Debian package per target architecture.
 # shellcheck shell=bash
 # Needs scripts/lib/common.sh sourced first.
+# shellcheck source=python-sysroot.sh
+source "$AHRS_ROOT/scripts/lib/python-sysroot.sh"
 
 AHRS_DIST=${AHRS_DIST:-$AHRS_ROOT/dist}
 AHRS_PACKAGE_ARCHS=(amd64 arm64 armhf)
@@ -50,11 +52,13 @@ package_build() {
   if [ -z "$tc" ]; then
     configure_build "$dir"
   else
-    configure_build "$dir" -DCMAKE_TOOLCHAIN_FILE="$tc"
+    # the target's Python for the module (downloaded once, unpacked under the build directory)
+    local py
+    py=$(python_sysroot_cmake_arg "$arch" "$dir") || exit 1
+    configure_build "$dir" -DCMAKE_TOOLCHAIN_FILE="$tc" "$py"
   fi
-  # the program, libahrs-core (shared + static) and, in the host build, the Python module ahrsfw
-  local targets=(ahrs ahrs-core-shared ahrs-core-static)
-  [ -n "$tc" ] || targets+=(ahrsfw)
+  # the program, libahrs-core (shared + static) and the Python module ahrsfw
+  local targets=(ahrs ahrs-core-shared ahrs-core-static ahrsfw)
   say "building ${targets[*]} for $arch in $dir"
   # one target per call: make runs several --target goals in parallel, racing on shared libraries
   : >"$dir.package-build.log"
@@ -76,9 +80,8 @@ package_build() {
   rm -f "$AHRS_DIST"/ahrs_*_"$arch".deb "$AHRS_DIST"/libahrs-core*_"$arch".deb "$AHRS_DIST"/python3-ahrsfw_*_"$arch".deb
   cp "$deb" "$AHRS_DIST/"
   say "package: $AHRS_DIST/$(basename "$deb")"
-  # the library packages beside it (libahrs-core1, libahrs-core-dev, python3-ahrsfw on the host)
-  local lib want=(libahrs-core1 libahrs-core-dev)
-  [ -n "$tc" ] || want+=(python3-ahrsfw)
+  # the library packages beside it
+  local lib want=(libahrs-core1 libahrs-core-dev python3-ahrsfw)
   for lib in "${want[@]}"; do
     local f
     f=$(find "$dir/packages" -maxdepth 1 -name "${lib}_*_$arch.deb" | head -n 1)
