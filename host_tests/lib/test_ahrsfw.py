@@ -39,7 +39,7 @@ def cli_estimates(path, name, tmp):
                    stdout=subprocess.DEVNULL)
     lines = [l for l in open(out) if not l.startswith("#")]
     hdr = lines[0].strip().split(",")
-    d = np.array([[float(x) for x in l.split(",")] for l in lines[1:]])
+    d = np.loadtxt(lines[1:], delimiter=",", ndmin=2)  # NumPy's parser: fast under qemu-user too
     return d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]], d[:, hdr.index("flags")].astype(np.uint32)
 
 

@@ -551,18 +551,31 @@ lib_depends() {  # ARCH: Depends of each library package covers its ELF files' N
 }
 # A bare root whose dpkg database has only the base packages the library packages may depend on
 # (at this host's versions): dpkg itself then checks every Depends (no --force-depends).
-bare_root_deps() {  # ARCH
-  local arch=$1 R=$WORK/libroot-$1 p v pkgs=(libc6 libgcc-s1 libstdc++6 zlib1g zlib1g-dev python3 python3-numpy)
+bare_root() {  # ROOT ARCH PKG...: a dpkg database with stand-ins of PKG... (at this host's versions)
+  local R=$1 arch=$2 p v; shift 2
   rm -rf "$R"; mkdir -p "$R/var/lib/dpkg/info" "$R/var/lib/dpkg/updates" "$R/var/lib/dpkg/triggers"
   touch "$R/var/lib/dpkg/available"
   dpkg --root="$R" --add-architecture "$arch" 2>/dev/null || true
-  for p in "${pkgs[@]}"; do
+  for p in "$@"; do
     v=$(dpkg-query -W -f='${Version}' "$p" 2>/dev/null | head -n 1) || true
     [ -n "$v" ] || { say "host has no $p to stand for it"; return 1; }
-    local a=$arch
     printf 'Package: %s\nStatus: install ok installed\nPriority: optional\nMaintainer: x\nArchitecture: %s\nMulti-Arch: same\nVersion: %s\nDescription: stand-in\n\n' \
-      "$p" "$a" "$v" >>"$R/var/lib/dpkg/status"
+      "$p" "$arch" "$v" >>"$R/var/lib/dpkg/status"
   done
+}
+bare_root_deps() {  # ARCH
+  local arch=$1 R=$WORK/libroot-$1 pkgs=(libc6 libgcc-s1 libstdc++6 zlib1g zlib1g-dev python3 python3-numpy)
+  # python3-ahrsfw where python3-numpy is missing: refused (so the install below checks its Depends)
+  local R0=$WORK/libroot-$1-nonumpy
+  bare_root "$R0" "$arch" "${pkgs[@]:0:6}" || return 1
+  if dpkg --root="$R0" --force-not-root --force-script-chrootless --force-architecture -i \
+       "$DIST/libahrs-core1_${version}_$arch.deb" "$DIST/python3-ahrsfw_${version}_$arch.deb" </dev/null >"$WORK/py-alone.log" 2>&1; then
+    say "python3-ahrsfw installed without python3-numpy"; return 1
+  fi
+  grep -q 'depends on python3-numpy' "$WORK/py-alone.log" || { say "unexpected failure: $(tail -n 3 "$WORK/py-alone.log")"; return 1; }
+  echo "python3-ahrsfw without python3-numpy: refused (depends on python3-numpy)"
+  rm -rf "$R0"
+  bare_root "$R" "$arch" "${pkgs[@]}" || return 1
   local D=(dpkg --root="$R" --force-not-root --force-script-chrootless --force-architecture)
   if "${D[@]}" -i "$DIST/libahrs-core-dev_${version}_$arch.deb" </dev/null >"$WORK/dev-alone.log" 2>&1; then
     say "libahrs-core-dev installed without libahrs-core1"; return 1
@@ -570,10 +583,10 @@ bare_root_deps() {  # ARCH
   grep -q 'depends on libahrs-core1' "$WORK/dev-alone.log" || { say "unexpected failure: $(tail -n 3 "$WORK/dev-alone.log")"; return 1; }
   echo "libahrs-core-dev alone: refused (depends on libahrs-core1)"
   "${D[@]}" --configure -a </dev/null >/dev/null 2>&1; "${D[@]}" -r libahrs-core-dev </dev/null >/dev/null 2>&1
-  local debs=("$DIST/libahrs-core1_${version}_$arch.deb" "$DIST/libahrs-core-dev_${version}_$arch.deb")
-  [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ] && debs+=("$DIST/python3-ahrsfw_${version}_$arch.deb")
+  local p debs=("$DIST/libahrs-core1_${version}_$arch.deb" "$DIST/libahrs-core-dev_${version}_$arch.deb"
+                 "$DIST/python3-ahrsfw_${version}_$arch.deb")
   "${D[@]}" -i "${debs[@]}" </dev/null >"$WORK/lib-install.log" 2>&1 || { cat "$WORK/lib-install.log"; return 1; }
-  for p in libahrs-core1 libahrs-core-dev; do
+  for p in libahrs-core1 libahrs-core-dev python3-ahrsfw; do
     [ "$(dpkg-query --admindir="$R/var/lib/dpkg" -W -f='${Status}' "$p")" = "install ok installed" ] || { say "$p not installed"; return 1; }
   done
   echo "installed with only ${pkgs[*]} present: $(for d in "${debs[@]}"; do basename "$d"; done | tr '\n' ' ')"
@@ -648,14 +661,14 @@ for arch in $ARCHS; do
   ok "$arch: packages libahrs-core1, libahrs-core-dev"
   check "$arch: libahrs-core1 / libahrs-core-dev files (dpkg-deb -c)" lib_files "$arch"
   if [ -f "$DIST/python3-ahrsfw_${version}_$arch.deb" ]; then
-    check_v "$arch: python3-ahrsfw holds ahrsfw.cpython-311-$(triplet "$arch").so alone, a $(elf_machine "$arch") module" python_files "$arch"
+    check_v "$arch: python3-ahrsfw holds ahrsfw.cpython-311-$(triplet "$arch").so alone, built for $(elf_machine "$arch")" python_files "$arch"
   else
     bad "$arch: python3-ahrsfw_${version}_$arch.deb in $DIST"
   fi
   mkdir -p "$WORK/$arch/libroot" && dpkg-deb -x "$DIST/libahrs-core1_${version}_$arch.deb" "$WORK/$arch/libroot"
   check_v "$arch: libahrs-core.so.1: SONAME, $(elf_machine "$arch"), shlibs file, only the API exported" lib_soname "$arch" "$WORK/$arch/libroot"
   check_v "$arch: library packages' Depends cover their NEEDED libraries; -dev = libahrs-core1 (= $version)" lib_depends "$arch"
-  check_v "$arch: bare-root install: -dev alone refused; lib + dev (+ python3) install with only their Depends present" bare_root_deps "$arch"
+  check_v "$arch: bare-root install: -dev alone and python3-ahrsfw without numpy refused; lib + dev + python3-ahrsfw install with only their Depends present" bare_root_deps "$arch"
   check_v "$arch: out-of-tree CMake project (find_package(ahrs-core)) and a pkg-config C program build against the packages and run$([ "$arch" = amd64 ] || echo " under qemu")" consumer_builds "$arch"
 done
 for arch in $ARCHS; do

@@ -83,6 +83,13 @@ python_sysroot_ensure() {
                 usr/lib/python3/dist-packages/numpy/__init__.py "usr/lib/$t/libblas.so.3"; do
       [ -e "$root/$need" ] || die "python sysroot: $root/$need missing after unpacking $want"
     done
+    # Bytecode compiled by the host's python3 when it is the same 3.X (bytecode does not depend on
+    # the machine): the interpreter under qemu then loads .pyc files instead of compiling its
+    # standard library and NumPy at every start (seconds of emulated CPU per process).
+    if [ "$(/usr/bin/python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)" = 3.11 ]; then
+      /usr/bin/python3 -m compileall -q -j "$AHRS_JOBS" "$root/usr/lib/python3.11" "$root/usr/lib/python3/dist-packages" \
+        >"$root/.ahrs-compileall.log" 2>&1 || say "python sysroot: some modules not precompiled (they compile when imported; log: $root/.ahrs-compileall.log)"
+    fi
     printf '%s' "$want" >"$root/.ahrs-pysysroot"
   fi
   printf '%s\n' "$root"
