@@ -42,14 +42,15 @@ python_sysroot_download() {
       mv "$debs/partial"/*.deb "$debs/" && rmdir "$debs/partial"
       return 0
     fi
-    # stale package lists (a version gone from the mirror): update once when we may
-    [ "$try" = 1 ] && [ "$(id -u)" = 0 ] && grep -qE '404|Unable to locate|Failed to fetch' "$log" || break
+    # stale package lists (a version gone from the mirror: 404): update once when we may
+    [ "$try" = 1 ] && [ "$(id -u)" = 0 ] && grep -qE '404 +Not Found' "$log" || break
     say "apt-get download failed; running apt-get update once and trying again"
     DEBIAN_FRONTEND=noninteractive apt-get update -qq >>"$log" 2>&1 || break
   done
   rm -rf "$debs/partial"
-  say "$(grep -E '^(E|W|Err):' "$log" | head -n 4)"
-  die "python sysroot: could not download the $arch packages ${miss[*]} from the Debian mirror (apt-get download, log: $log). Is the mirror of /etc/apt/sources.list* reachable, and 'apt-get update' run since 'dpkg --add-architecture $arch'? Downloaded .debs are kept in $debs: a rerun fetches only what is missing."
+  say "apt-get download: $(grep -E '^E: ' "$log" | head -n 1)"
+  [ "$(grep -c '^E: ' "$log")" -le 1 ] || say "(and $(($(grep -c '^E: ' "$log") - 1)) more errors like it)"
+  die "python sysroot: could not download ${#miss[@]} of the ${arch} packages of scripts/lib/python-sysroot.list (the target's Python for the module ahrsfw) from the Debian mirror (log: $log). Is the mirror of /etc/apt/sources.list* reachable, and 'apt-get update' run since 'dpkg --add-architecture $arch'? Downloaded .debs are kept in $debs: a rerun fetches only what is missing."
 }
 
 # python_sysroot_ensure ARCH BUILD_DIR: the tree BUILD_DIR/pysysroot (packages cached in
