@@ -43,7 +43,7 @@ python_sysroot_download() {
       return 0
     fi
     # stale package lists (a version gone from the mirror: 404): update once when we may
-    [ "$try" = 1 ] && [ "$(id -u)" = 0 ] && grep -qE '404 +Not Found' "$log" || break
+    if [ "$try" != 1 ] || [ "$(id -u)" != 0 ] || ! grep -qE '404 +Not Found' "$log"; then break; fi
     say "apt-get download failed; running apt-get update once and trying again"
     DEBIAN_FRONTEND=noninteractive apt-get update -qq >>"$log" 2>&1 || break
   done
