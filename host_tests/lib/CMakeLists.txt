@@ -11,10 +11,14 @@ if(AHRS_HAVE_PYTHON)
             ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:ahrs>)
   set_tests_properties(lib.python_module PROPERTIES LABELS lib
     ENVIRONMENT "${AHRS_PYTHON_TEST_ENV};${AHRS_TEST_ENV}" TIMEOUT 600)
+endif()
 
-  # docs/library.md's Python example, run as written; its stated figures are what it prints.
+if(AHRS_HAVE_PYTHON AND NOT CMAKE_CROSSCOMPILING)
+  # docs/library.md's Python example, run as written; its stated figures are what it prints
+  # (host only: the page is the same for every architecture, and the numbers on arm64/armhf are
+  # lib.python_module's).
   add_test(NAME lib.docs_python_example
     COMMAND ${AHRS_PYTHON_TEST_COMMAND} ${CMAKE_CURRENT_SOURCE_DIR}/docs_example_test.py ${CMAKE_SOURCE_DIR}/docs/library.md)
   set_tests_properties(lib.docs_python_example PROPERTIES LABELS lib
-    ENVIRONMENT "${AHRS_PYTHON_TEST_ENV};${AHRS_TEST_ENV}" TIMEOUT 300)
+    ENVIRONMENT "${AHRS_PYTHON_TEST_ENV};${AHRS_TEST_ENV}" TIMEOUT 120)
 endif()
