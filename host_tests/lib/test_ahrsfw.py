@@ -43,9 +43,12 @@ def cli_estimates(path, name, tmp):
     return d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]], d[:, hdr.index("flags")].astype(np.uint32)
 
 
+recs = {}
 with tempfile.TemporaryDirectory() as tmp:
     for path, name in ((files[0], "robust"), (files[0], "ekf"), (files[0], "ekf+comp"), (files[-1], "robust")):
-        rec = ahrsfw.read_replay(path)
+        if path not in recs:  # each file read once (reading is slow under qemu-user)
+            recs[path] = ahrsfw.read_replay(path)
+        rec = recs[path]
         res = ahrsfw.run(name, rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state, mag_hold=rec.mag_hold)
         q, flags = cli_estimates(path, name, tmp)
         n = len(rec)
@@ -54,7 +57,7 @@ with tempfile.TemporaryDirectory() as tmp:
               f"{os.path.basename(path)} {name}: run() = ahrs replay --out on all {n} rows "
               f"(max |dq| {diff:.2g} <= 1e-6, flags equal)")
 
-    rec = ahrsfw.read_replay(files[0])
+    rec = recs[files[0]]
     res = ahrsfw.run("robust", rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state)
     est = ahrsfw.Estimator("robust", rate_hz=rec.rate_hz)
     g, a, m, t = rec.gyr.tolist(), rec.acc.tolist(), rec.mag.tolist(), rec.t_s.tolist()
