@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""The Python module ahrsfw against the program: test_ahrsfw.py AHRS_PROGRAM
+"""The Python module ahrsfw against the program: test_ahrsfw.py [EMULATOR...] AHRS_PROGRAM
+(cross builds: the program under qemu-user, e.g. qemu-aarch64 -L /usr/aarch64-linux-gnu build-arm64/firmware/ahrs)
 
 1. ahrsfw.run over a BROAD file = `ahrs replay FILE --out EST.csv` on every row (quaternion to
    1e-6, flags equal), for each estimator (robust on two files);
@@ -17,7 +18,7 @@ import numpy as np
 
 import ahrsfw
 
-prog = sys.argv[1]
+prog = sys.argv[1:]
 broad = os.environ.get("AHRS_BROAD_DIR", "")
 files = sorted(glob.glob(os.path.join(broad, "*.csv.gz")))
 if len(files) < 2:
@@ -34,17 +35,20 @@ def check(ok, what):
 
 def cli_estimates(path, name, tmp):
     out = os.path.join(tmp, "est.csv")
-    subprocess.run([prog, "replay", path, "--estimator", name, "--out", out, "-q"], check=True,
+    subprocess.run([*prog, "replay", path, "--estimator", name, "--out", out, "-q"], check=True,
                    stdout=subprocess.DEVNULL)
     lines = [l for l in open(out) if not l.startswith("#")]
     hdr = lines[0].strip().split(",")
-    d = np.array([[float(x) for x in l.split(",")] for l in lines[1:]])
+    d = np.loadtxt(lines[1:], delimiter=",", ndmin=2)  # NumPy's parser: fast under qemu-user too
     return d[:, [hdr.index(c) for c in ("qw", "qx", "qy", "qz")]], d[:, hdr.index("flags")].astype(np.uint32)
 
 
+recs = {}
 with tempfile.TemporaryDirectory() as tmp:
     for path, name in ((files[0], "robust"), (files[0], "ekf"), (files[0], "ekf+comp"), (files[-1], "robust")):
-        rec = ahrsfw.read_replay(path)
+        if path not in recs:  # each file read once (reading is slow under qemu-user)
+            recs[path] = ahrsfw.read_replay(path)
+        rec = recs[path]
         res = ahrsfw.run(name, rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state, mag_hold=rec.mag_hold)
         q, flags = cli_estimates(path, name, tmp)
         n = len(rec)
@@ -53,7 +57,7 @@ with tempfile.TemporaryDirectory() as tmp:
               f"{os.path.basename(path)} {name}: run() = ahrs replay --out on all {n} rows "
               f"(max |dq| {diff:.2g} <= 1e-6, flags equal)")
 
-    rec = ahrsfw.read_replay(files[0])
+    rec = recs[files[0]]
     res = ahrsfw.run("robust", rec.t_s, rec.gyr, rec.acc, rec.mag, mag_state=rec.mag_state)
     est = ahrsfw.Estimator("robust", rate_hz=rec.rate_hz)
     g, a, m, t = rec.gyr.tolist(), rec.acc.tolist(), rec.mag.tolist(), rec.t_s.tolist()
