@@ -16,13 +16,7 @@ namespace m = mpu9250;
 using hal::Status;
 using test::Path;
 using test::Rig;
-
-void warm_up(Rig& r, int n = 50) {
-  for (int i = 0; i < n; ++i) {
-    ImuSample s;
-    ASSERT_EQ(r.step(s), Status::Ok) << r.drv.last_error().message;
-  }
-}
+using test::warm_up;
 
 // The AK8963 loses its supply at 2 s and gets it back at 6 s: the IMU never stops (every cycle
 // delivers a sample: no gap at all), the samples say 6-axis meanwhile, the chip is never reset.

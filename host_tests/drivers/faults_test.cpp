@@ -14,13 +14,7 @@ using hal::Status;
 using m::Register;
 using test::Path;
 using test::Rig;
-
-void warm_up(Rig& r, int n = 50) {
-  for (int i = 0; i < n; ++i) {
-    ImuSample s;
-    ASSERT_EQ(r.step(s), Status::Ok) << r.drv.last_error().message;
-  }
-}
+using test::warm_up;
 
 // Cycles until the next Ok sample; the sample is returned in `s`.
 int cycles_to_ok(Rig& r, ImuSample& s, int limit, int* errors = nullptr, Status* first_error = nullptr) {

@@ -88,4 +88,12 @@ inline void accumulate(Errors& e, const ImuSample& s, const TruthSample& t, cons
   if (s.flags & kSampleMagFresh) ++e.fresh;
 }
 
+// Runs `n` cycles that must each deliver a sample.
+inline void warm_up(Rig& r, int n = 50) {
+  for (int i = 0; i < n; ++i) {
+    ImuSample s;
+    ASSERT_EQ(r.step(s), hal::Status::Ok) << r.drv.last_error().message;
+  }
+}
+
 }  // namespace ahrs::drivers::test

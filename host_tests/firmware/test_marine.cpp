@@ -14,6 +14,7 @@
 #include "ahrs/firmware/run/config.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
+#include "message_sinks.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::run;
@@ -33,13 +34,7 @@ std::string fixed5(float v) {
   return b;
 }
 
-class Collect final : public MessageOut {
- public:
-  void message(std::span<const std::uint8_t> b) noexcept override { msgs.emplace_back(b.begin(), b.end()); }
-  void suppressed() noexcept override { ++suppressed_n; }
-  std::vector<std::string> msgs;
-  int suppressed_n = 0;
-};
+using ahrs::test::Collect;
 
 // A valid report: level, heading 30 deg magnetic, turning at 0.1 rad/s (body z) with a 0.02 rad/s bias.
 core::AttitudeReport turning_report() {
@@ -224,11 +219,7 @@ TEST(MarineEncoders, NoHeapPerSlot) {
   const std::unique_ptr<Encoder> nmea = make("nmea");
   const std::unique_ptr<Encoder> sk = make("signalk");
   core::AttitudeReport r = turning_report();
-  class Count final : public MessageOut {
-   public:
-    void message(std::span<const std::uint8_t> b) noexcept override { bytes += b.size(); }
-    std::size_t bytes = 0;
-  } count;
+  ahrs::test::CountBytes count;
   ahrs::test::HeapGuard g;
   for (int i = 0; i < 1000; ++i) {
     r.rpy_rad[0] = 0.001f * static_cast<float>(i);

@@ -13,6 +13,7 @@
 #include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/firmware/run/mavlink_component.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
+#include "message_sinks.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::run;
@@ -362,11 +363,7 @@ TEST(MavlinkComponent, AnsweringDoesNotAllocate) {
        {gcs.request_list(), gcs.request_read("DECLINATION"), gcs.param_set("HEARTBEAT_HZ", 2.0f),
         gcs.command(ml::kCmdRequestMessage, {0, 0, 0, 0, 0, 0, 0}), gcs.command(400, {})})
     all.insert(all.end(), f.begin(), f.end());
-  class Count final : public MessageOut {
-   public:
-    void message(std::span<const std::uint8_t> b) noexcept override { bytes += b.size(); }
-    std::size_t bytes = 0;
-  } count;
+  ahrs::test::CountBytes count;
   ahrs::test::HeapGuard g;
   for (int i = 0; i < 200; ++i) {
     rig.comp.receive(all, count);

@@ -23,6 +23,7 @@
 #include "ahrs/firmware/run/telemetry.hpp"
 #include "ahrs/hal/linux/linux_clock.hpp"
 #include "ahrs/hal/linux/net_sinks.hpp"
+#include "loopback.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs;
@@ -30,46 +31,14 @@ using namespace ahrs::firmware::run;
 
 namespace {
 
-#ifdef AHRS_TEST_UNDER_EMULATOR
-#define SKIP_UNDER_EMULATOR() GTEST_SKIP() << "sockets: host only (qemu-user)"
-#else
-#define SKIP_UNDER_EMULATOR() (void)0
-#endif
+using test::loopback;
+using test::port_of;
 
 bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
-sockaddr_in loopback(std::uint16_t port) {
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(port);
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  return a;
-}
-
-std::uint16_t port_of(int fd) {
-  sockaddr_in a{};
-  socklen_t len = sizeof a;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  return ntohs(a.sin_port);
-}
-
-int udp_bound() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  const sockaddr_in a = loopback(0);
-  EXPECT_EQ(::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a), 0);
-  const int big = 4 << 20;
-  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
-  return fd;
-}
-
-int tcp_connect(std::uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  const int big = 4 << 20;
-  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
-  const sockaddr_in a = loopback(port);
-  EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a), 0);
-  return fd;
-}
+constexpr int kBigRcvBuf = 4 << 20;
+int udp_bound() { return test::udp_bound(kBigRcvBuf); }
+int tcp_connect(std::uint16_t port) { return test::tcp_connect(port, kBigRcvBuf); }
 
 // Everything queued on `fd` now (the loop has ended: nothing more comes).
 std::vector<std::string> drain_datagrams(int fd) {

@@ -13,6 +13,7 @@
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"
+#include "message_sinks.hpp"
 #include "test_support.hpp"
 
 using namespace ahrs::firmware::run;
@@ -327,13 +328,7 @@ float angle_deg(const core::Quatf& a, const core::Quatf& b) {
   return 2.0f * std::asin(std::fmin(1.0f, v)) / kDegF;
 }
 
-class Collect final : public MessageOut {
- public:
-  void message(std::span<const std::uint8_t> b) noexcept override { msgs.emplace_back(b.begin(), b.end()); }
-  void suppressed() noexcept override { ++suppressed_n; }
-  std::vector<std::string> msgs;
-  int suppressed_n = 0;
-};
+using ahrs::test::Collect;
 }  // namespace
 
 // Issue #11: a message with a non-finite value is not sent, and the loop is told (it counts them).

@@ -17,15 +17,16 @@
 #include <string>
 #include <vector>
 
+#include "loopback.hpp"
+
 namespace {
 
 using ahrs::hal::Status;
 
-#ifdef AHRS_TEST_UNDER_EMULATOR
-#define SKIP_UNDER_EMULATOR() GTEST_SKIP() << "sockets: host only (qemu-user)"
-#else
-#define SKIP_UNDER_EMULATOR() (void)0
-#endif
+using ahrs::test::loopback;
+using ahrs::test::port_of;
+using ahrs::test::tcp_connect;
+using ahrs::test::udp_bound;
 
 struct Fd {
   int fd = -1;
@@ -40,35 +41,6 @@ struct Fd {
     fd = -1;
   }
 };
-
-sockaddr_in loopback(std::uint16_t port) {
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(port);
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  return a;
-}
-
-std::uint16_t port_of(int fd) {
-  sockaddr_in a{};
-  socklen_t len = sizeof a;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  return ntohs(a.sin_port);
-}
-
-int udp_bound() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  const sockaddr_in a = loopback(0);
-  EXPECT_EQ(::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a), 0);
-  return fd;
-}
-
-int tcp_connect(std::uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  const sockaddr_in a = loopback(port);
-  EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a), 0);
-  return fd;
-}
 
 // Reads what arrives on `fd` until `n` bytes or `polls` x 10 ms (2 s).
 std::string read_n(int fd, std::size_t n, int polls = 200) {
