@@ -1,8 +1,7 @@
 // The paper's EKF + error compensator, per METHOD.md. See attitude_estimator.hpp.
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/frames.hpp"
 #include "ahrs/core/robust_estimator.hpp"
-#include "ahrs/core/vec4.hpp"
+#include "ahrs/core/rotation.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -459,7 +458,7 @@ void EstimatorKernel::predict(const Coef& coef_, Cols& p, f4& q, f4 w, float dt)
   float c = 1.0f, sc = 1.0f;
   const float a2 = h * h * dot4(w, w);  // (theta/2)^2, theta = |w| dt
   if (a2 < 0.0625f) {
-    // cos_sinc_sq's series (quaternion.hpp), cos in lane 0 and sinc in lane 1 at once
+    // cos_sinc_sq's series (rotation_eigen.hpp), cos in lane 0 and sinc in lane 1 at once
     const f4 a2v{a2, a2, a2, a2};
     const f4 cs = f4{1.0f, 1.0f, 1.0f, 1.0f} -
                   a2v * (f4{0.5f, 1.0f / 6.0f, 0.0f, 0.0f} -
@@ -618,7 +617,7 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
     store4(wn, st.wn_prev);
   }
 
-  // sensor -> ENU (frames.hpp's enu_from_ned), w >= 0: quat_positive done on the lanes (the sign
+  // body -> ENU (rotation.hpp's enu_from_ned), w >= 0: quat_positive done on the lanes (the sign
   // bit of w moved out of all four, so w = -0 becomes +0 as in quat_positive).
   f4 qe = q;
   if (coef_.ned) {
@@ -630,7 +629,7 @@ Output AttitudeEstimator::finish(std::uint32_t flags, const Sample* smp, bool co
   qe = v4::from_bits(v4::bits(qe) ^ v4::bits(sign_w));
   std::memcpy(o.q.data(), &qe, sizeof qe);
 
-  // ZYX Euler angles (vec4.hpp), of the nav-frame q.
+  // ZYX Euler angles (rotation.hpp's v4::euler_zyx_rad), of the nav-frame q.
   const f4 rpy = v4::euler_zyx_rad(q) * kRadToDeg;
   const float roll = rpy[0], pitch = rpy[1], yaw = rpy[2];
   o.euler_deg = {roll, pitch, yaw};

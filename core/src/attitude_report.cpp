@@ -3,7 +3,7 @@
 
 #include <cmath>
 
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 
 namespace ahrs::core {
 

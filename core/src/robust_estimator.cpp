@@ -5,8 +5,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "ahrs/core/quaternion.hpp"
-#include "ahrs/core/vec4.hpp"
+#include "ahrs/core/rotation.hpp"
+#include "ahrs/core/rotation_eigen.hpp"
 
 namespace ahrs::core {
 

@@ -27,7 +27,7 @@ ahrs_add_test(core_robust_test SOURCES core_robust_test.cpp LIBS ahrs_core ahrs_
 # the estimator registry, AnyEstimator, the Estimator interface's bias contract, robust step heap
 ahrs_add_test(core_registry_test SOURCES core_registry_test.cpp LIBS ahrs_core LABELS core)
 
-# the frame / rotation module (frames.hpp): quaternion, matrix, Euler, ENU/NED, mount, heading
+# the quaternion / rotation module (rotation.hpp): quaternion, matrix, Euler, ENU/NED, mount, heading
 ahrs_add_test(core_frames_test SOURCES core_frames_test.cpp LIBS ahrs_core LABELS core)
 
 # the sample conditioner (calibration, mount, dt, magnetometer hold) and the attitude report

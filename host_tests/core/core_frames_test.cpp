@@ -1,7 +1,7 @@
-// The frame / rotation module (core/include/ahrs/core/frames.hpp): round trips quaternion <->
+// The frame / rotation module (core/include/ahrs/core/rotation.hpp): round trips quaternion <->
 // matrix <-> Euler in float and double, ENU/NED of known attitudes, a 90 degree mount, heading wrap,
 // is_rotation's rejections.
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// Property tests of the quaternion / EKF building blocks (core/include/ahrs/core/quaternion.hpp) and
+// Property tests of the quaternion / EKF building blocks (core/include/ahrs/core/rotation_eigen.hpp) and
 // of TRIAD (METHOD.md sections 0-4, 6).
 #include <gtest/gtest.h>
 
@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/quaternion.hpp"
-#include "ahrs/core/vec4.hpp"
+#include "ahrs/core/rotation.hpp"
+#include "ahrs/core/rotation_eigen.hpp"
 #include "reference_ekf.hpp"
 
 namespace {

@@ -6,9 +6,9 @@
 
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/core/frames.hpp"
 #include "ahrs/core/frozen_sensor.hpp"
 #include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/core/rotation.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 
 #include <algorithm>

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
 #include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/params_file.hpp"

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "ahrs/core/attitude_report.hpp"
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
 #include "ahrs/firmware/run/telemetry.hpp"

@@ -123,7 +123,7 @@ TEST(EulerMetric, NedEnuConversion) {
   EXPECT_NEAR(deg(be.total_rad), 0.0, 1e-3);
 }
 
-// metrics.hpp's double names are frames.hpp's templates (one code): bit for bit, and a braced list
+// metrics.hpp's double names are rotation.hpp's templates (one code): bit for bit, and a braced list
 // still means double where metrics.hpp is included.
 TEST(EulerMetric, DoubleNamesAreTheFramesModule) {
   const Quatd q = axis_angle(0.3, -0.4, 0.8, 123.0);

@@ -18,7 +18,7 @@
 #include "ahrs/core/estimator_iface.hpp"
 #include "ahrs/core/estimator_registry.hpp"  // to_string / parse_estimator_kind
 #include "ahrs/core/gyro_bias.hpp"
-#include "ahrs/core/quaternion.hpp"
+#include "ahrs/core/rotation_eigen.hpp"
 
 namespace ahrs::core {
 

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "ahrs/core/estimator.hpp"
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 
 namespace ahrs::core {
 

@@ -14,7 +14,7 @@
 #include <cstddef>
 
 #include "ahrs/core/estimator.hpp"
-#include "ahrs/core/frames.hpp"  // Vec3d, Quatd and the templates these wrap
+#include "ahrs/core/rotation.hpp"  // Vec3d, Quatd and the templates these wrap
 
 namespace ahrs::core {
 
@@ -31,7 +31,7 @@ struct BroadError {
 // Wraps an angle difference to (-180, 180] degrees.
 [[nodiscard]] double wrap_deg(double a) noexcept;
 
-// The double versions of frames.hpp's euler_zyx_deg, quat_from_euler_zyx_deg, nav_to_enu and
+// The double versions of rotation.hpp's euler_zyx_deg, quat_from_euler_zyx_deg, nav_to_enu and
 // enu_to_nav (thin wrappers, kept so that a braced list argument, e.g. nav_to_enu({1, 0, 0, 0},
 // frame), still means double where this header is included; a Quatd / Vec3d argument gives the same
 // function through either name).

@@ -47,7 +47,7 @@
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_iface.hpp"
-#include "ahrs/core/vec4.hpp"
+#include "ahrs/core/rotation.hpp"
 
 #include <string_view>
 
@@ -158,7 +158,7 @@ class RobustEstimator final : public Estimator {
     std::uint32_t bm_steps = 1;            // the in-motion bias update every bm_steps-th step
     float k_acc_b = 0.0f, lp_a_b = 0.0f, lp_b_b = 0.0f;  // k_acc, lp_a, lp_b for bm_steps * dt
   };
-  // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (vec4.hpp).
+  // Vectors are 4 lanes [x, y, z, 0]; quaternions [w, x, y, z] (rotation.hpp's v4).
   struct State {
     bool initialised = false;
     bool stalled = false;       // re-initialising after a stall (a gap longer than dt_max_s)

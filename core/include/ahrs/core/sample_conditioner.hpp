@@ -20,7 +20,7 @@
 #include <cstdint>
 
 #include "ahrs/core/estimator.hpp"
-#include "ahrs/core/frames.hpp"
+#include "ahrs/core/rotation.hpp"
 
 namespace ahrs::core {
 

@@ -10,7 +10,7 @@
 #include <cstdint>
 
 #include "ahrs/core/estimator.hpp"
-#include "ahrs/core/quaternion.hpp"
+#include "ahrs/core/rotation_eigen.hpp"
 
 namespace ahrs::core {
 

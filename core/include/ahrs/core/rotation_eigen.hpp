@@ -1,16 +1,7 @@
-// Quaternion and rotation helpers (METHOD.md section 0): Hamilton product, scalar first {w,x,y,z},
-// q = q_nb maps body (sensor) vectors to the navigation frame: v^n = q (x) [0, v^b] (x) q*.
-//
-// These are the Eigen-vector forms used by TRIAD, the synthetic IMU and the tests (the EKF kernel's
-// own types); the std::array API (Quatf, Vec3f, Mat3f) for everything else is frames.hpp. Where a
-// function here has a frames.hpp twin the arithmetic is the same except where noted:
-//   quat_mul, quat_conj        = frames.hpp quat_mul, quat_conj
-//   dcm_from_quat              = matrix_from_quat (Eigen column-major storage, same elements)
-//   rotate_body_to_nav         = rotate
-//   quat_from_dcm              = quat_from_matrix, but normalised with Eigen's normalize()
-//                                (vectorised sum of squares: may differ in the last bit)
-//   euler_zyx (radians)        = euler_zyx_rad, except that yaw -pi is not mapped to +pi
-//   wrap_deg (float)           no twin in frames.hpp (metrics.hpp has the double one)
+// The Eigen forms of the quaternion / rotation module (rotation.hpp has the conventions and the
+// table of twins): the EKF's own types (Quat4, V3, M3, M4) and its building blocks (Xi, Omega, the
+// transition matrix, the nav-vector measurement and its Jacobian), TRIAD's quat_from_dcm, and the
+// scalar fast paths of the estimators (atan2_fast, cos_sinc, wrap_deg).
 //
 // Header-only, fixed-size float, allocation-free, exception-free, no OS headers.
 #pragma once
@@ -18,6 +9,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>  // cross()
 #include <cmath>
+
+#include "ahrs/core/rotation.hpp"
 
 namespace ahrs::core {
 
