@@ -40,7 +40,7 @@ function(ahrs_add_test name)
   if(CMAKE_CROSSCOMPILING)
     # The test runs under qemu-user (CMAKE_CROSSCOMPILING_EMULATOR). qemu-user 7.2 (Debian 12) hangs
     # (aarch64) or crashes (arm) in pthread_create on this workplace's kernel: multi-threaded tests
-    # skip themselves there (see README, "Known limits").
+    # skip themselves there (see docs/known-limits.md).
     target_compile_definitions(${name} PRIVATE AHRS_TEST_UNDER_EMULATOR=1)
   endif()
   gtest_discover_tests(${name}

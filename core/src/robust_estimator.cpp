@@ -225,11 +225,8 @@ void RobustEstimator::seed_gyro_bias(const Vec3f& b) noexcept {
   st_.bias = finite3(b) ? clamp4(vec3(b), params_.robust.bias_limit_rads) : kZero4;
 }
 
-float RobustEstimator::bias_sigma_rads() const noexcept { return std::sqrt(st_.p_bias); }
-float RobustEstimator::mag_ref_dip_deg() const noexcept { return atan2_fast(st_.ref_sdip, st_.ref_cdip) * kRadToDeg; }
-
-// The sensor-frame offset estimate: the residual m - R^T m_ref (the reference field turned into the
-// sensor frame by the current attitude) low-passed with mag_offset_tau_s, and the spread of the
+// The body-frame offset estimate: the residual m - R^T m_ref (the reference field turned into the
+// body frame by the current attitude) low-passed with mag_offset_tau_s, and the spread of the
 // residual around it. It starts again from the residual when it has not started or when the field
 // leaves the gate (`jump`: the first sample outside it after tracking inside) with a residual more
 // than twice the gate away from the offset (a strong magnet brought close: tracking the old offset

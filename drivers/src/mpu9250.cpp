@@ -113,11 +113,6 @@ std::int64_t Mpu9250::mag_silence_timeout_ns() const noexcept {
   return std::max(cfg_.mag_silence_timeout_ns, kMagSilencePeriods * read_period);
 }
 
-std::size_t Mpu9250::burst_bytes() const noexcept {
-  const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
-  return (cfg_.fifo ? 0u : 1u) + kImuBytes + (master ? kMagBytes : 0u);
-}
-
 // ---- validation --------------------------------------------------------------------------------
 Status Mpu9250::validate(const Mpu9250Config& c, hal::BusKind bus, const MagAdapter* mag, hal::ErrorInfo& err) noexcept {
   char d[160];
@@ -590,8 +585,7 @@ void Mpu9250::mag_service(std::int64_t now) noexcept {
   ak_.fail(now + cfg_.mag_retry_ns);
 }
 // ---- data path ---------------------------------------------------------------------------------
-void Mpu9250::health_step(std::int64_t now) noexcept {
-  (void)now;
+void Mpu9250::health_step() noexcept {
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   const std::size_t slots = n_entries_ + (master ? 1u : 0u);
   if (slots == 0) return;
@@ -669,8 +663,8 @@ Status Mpu9250::data_failed(Status s) noexcept {
 
 // This cycle's sensor bytes: one burst from INT_STATUS (register mode) or one FIFO frame. Ok with
 // `imu` (and `mag8` for the internal master) pointing into `buf`; NoData when the FIFO is empty.
-Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t,
-                          const std::uint8_t*& imu, const std::uint8_t*& mag8) noexcept {
+Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t& t, const std::uint8_t*& imu,
+                          const std::uint8_t*& mag8) noexcept {
   const bool master = mag_ok_ && mag_->path() == MagPath::InternalMaster;
   if (!cfg_.fifo) {
     const std::size_t n = 1 + kImuBytes + (master ? kMagBytes : 0u);
@@ -692,7 +686,7 @@ Status Mpu9250::read_data(std::span<std::uint8_t> buf, std::int64_t now, std::in
   const std::size_t frame = kImuBytes + (slv0 ? kMagBytes : 0u);
   if (const Status s = read_fifo_frame(buf.first(frame), have); s != Status::Ok) return data_failed(s);
   if (!have) {
-    health_step(now);
+    health_step();
     return Status::NoData;
   }
   imu = buf.data();
@@ -749,11 +743,11 @@ Status Mpu9250::fifo_corrupt(const char* what) noexcept {
 
 // After failed transfers the chip may have reset meanwhile (it does not answer during its reset
 // time): the whole configuration is checked before data is delivered again. False: it had reset.
-bool Mpu9250::verify_all_now(std::int64_t now) noexcept {
+bool Mpu9250::verify_all_now() noexcept {
   verify_all_ = false;
   for (std::size_t i = 0; i < n_entries_ && state_ == State::Running; ++i) {
     health_idx_ = i;
-    health_step(now);
+    health_step();
   }
   return state_ == State::Running;
 }
@@ -789,9 +783,9 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
   const std::uint8_t* imu = nullptr;
   const std::uint8_t* mag8 = nullptr;
   std::int64_t t = t_ns;
-  if (const Status s = read_data(buf, now, t, imu, mag8); s != Status::Ok) return s;
+  if (const Status s = read_data(buf, t, imu, mag8); s != Status::Ok) return s;
   failed_cycles_ = 0;
-  if (verify_all_ && !verify_all_now(now)) return Status::NoData;
+  if (verify_all_ && !verify_all_now()) return Status::NoData;
   // A chip that reset reads all-zero sensor registers (asleep, registers at reset values).
   if (std::all_of(imu, imu + kImuBytes, [](std::uint8_t b) { return b == 0; })) {
     ++health_.bad_register;
@@ -816,7 +810,7 @@ Status Mpu9250::read(std::int64_t t_ns, ImuSample& out, std::uint32_t missed_eve
   convert(imu, mag8, t, out);
   out.flags |= pending_flags_;
   pending_flags_ = 0;
-  health_step(now);
+  health_step();
   if (state_ != State::Running) return Status::NoData;  // the read-back found a reset chip
   mag_service(now);
   ++health_.samples;

@@ -170,19 +170,6 @@ bool CsvOutput::open_path(const std::string& path, std::string& error) {
   return true;
 }
 
-void CsvOutput::attach_file(std::FILE* f) noexcept {
-  (void)close();
-  reset_counts();
-  gz_.reset();
-  path_.clear();
-  if (f == nullptr) return;
-  std::fflush(f);
-  fd_ = ::fileno(f);
-  owned_ = false;
-  struct stat st {};
-  regular_ = fd_ >= 0 && ::fstat(fd_, &st) == 0 && S_ISREG(st.st_mode);
-}
-
 // One write(2) per block (more only when the kernel takes part of it). On a failure the complete
 // lines that reached the file stay, a partial last line is cut off, the rest is dropped.
 bool CsvOutput::write_block() noexcept {
@@ -279,11 +266,6 @@ bool ReplayCsvWriter::open(const std::string& path, bool with_reference, std::st
   return true;
 }
 
-void ReplayCsvWriter::attach(std::FILE* f, bool with_reference) noexcept {
-  attach_file(f);
-  with_ref_ = with_reference;
-}
-
 bool ReplayCsvWriter::header() noexcept {
   if (!is_open()) return false;
   if (header_done_) return true;
@@ -353,8 +335,6 @@ bool ReplayCsvWriter::write_row(const ReplayRow& row) noexcept {
 
 bool EstimateCsvWriter::open(const std::string& path, std::string& error) { return open_path(path, error); }
 
-void EstimateCsvWriter::attach(std::FILE* f) noexcept { attach_file(f); }
-
 bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const char* source) noexcept {
   char v[384];
   bool ok = metadata("program", "ahrs " AHRS_VERSION);
@@ -403,10 +383,13 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
     if ((k.rfind("robust.", 0) == 0) == robust || k == "estimator") used += (used.empty() ? "" : " ") + k;
   ok = metadata("params_not_builtin", used.empty() ? "(none: all built-in)" : used.c_str()) && ok;
   ok = metadata("source", source != nullptr ? source : "") && ok;
-  ok = metadata("quaternion", "qw,qx,qy,qz: Hamilton, scalar first, sensor -> earth in ENU (x east, y north, z up), w >= 0") && ok;
-  ok = metadata("euler_frame", p.ekf.frame == core::NavFrame::Ned
-                                   ? "NED (roll/pitch/yaw ZYX of sensor -> NED, degrees; yaw clockwise from magnetic north)"
-                                   : "ENU (roll/pitch/yaw ZYX of sensor -> ENU, degrees; yaw counter-clockwise from east)") &&
+  ok = metadata("quaternion",
+                "qw,qx,qy,qz: Hamilton, scalar first, body -> ENU (x east, y north, z up), w >= 0") &&
+       ok;
+  ok = metadata("euler_frame",
+                p.ekf.frame == core::NavFrame::Ned
+                    ? "NED (roll/pitch/yaw ZYX of body -> NED, degrees; yaw clockwise from magnetic north)"
+                    : "ENU (roll/pitch/yaw ZYX of body -> ENU, degrees; yaw counter-clockwise from east)") &&
        ok;
   ok = metadata("north", "magnetic (qw..qz, yaw_deg and yaw_comp_deg are relative to magnetic north: the "
                          "estimator's own frame, which the magnetometer defines; true heading = magnetic heading + "

@@ -132,7 +132,6 @@ class LineReader {
       if (!fill(error)) return -1;
     }
   }
-  [[nodiscard]] std::uint64_t total() const noexcept { return total_; }
   [[nodiscard]] std::uint64_t compressed_offset() const noexcept {
     const auto o = f_ != nullptr ? gzoffset(f_) : -1;  // z_off_t: 64-bit on armhf with large-file support
     return o > 0 ? static_cast<std::uint64_t>(o) : 0;
@@ -269,8 +268,6 @@ class ReplayParser {
   Step on_line(std::string_view line, bool terminated);
   [[nodiscard]] const ReplayRow& row() const noexcept { return row_; }
   [[nodiscard]] std::size_t line_no() const noexcept { return line_no_; }
-  [[nodiscard]] std::size_t rows() const noexcept { return rows_; }
-  [[nodiscard]] bool have_header() const noexcept { return have_header_; }
   // At the end of the file: the header and at least one row seen; else false with the error.
   bool check_complete();
   // The nominal rate: metadata rate_hz if present and valid, else 1 / median dt of `t`.

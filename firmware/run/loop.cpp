@@ -469,12 +469,11 @@ const char* errno_text(int e) noexcept {
   return std::strerror(e);
 #endif
 }
-const char* errno_name(int e) noexcept {
+const char* errno_name([[maybe_unused]] int e) noexcept {
 #if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 32))
   const char* n = strerrorname_np(e);
   return n != nullptr ? n : "?";
 #else
-  (void)e;
   return "?";
 #endif
 }

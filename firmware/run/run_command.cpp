@@ -786,7 +786,7 @@ int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& de
 void print_start(const RunConfig& cfg, const DeviceStack& dev) {
   std::string protocols;  // "mavlink,nmea": one space between fields, none doubled
   for (const std::string& n : cfg.protocols.names) protocols += (protocols.empty() ? "" : ",") + n;
-  // With a declination the streams' north is said (without one: magnetic, as README "Protocols" says).
+  // With a declination the streams' north is said (without one: magnetic, as docs/run.md "Protocols" says).
   char north[96] = "";
   if (cfg.declination.known)
     std::snprintf(north, sizeof north, ", true north (declination %g deg %s)", std::fabs(cfg.declination.deg),
@@ -809,9 +809,7 @@ void print_start(const RunConfig& cfg, const DeviceStack& dev) {
 }
 
 // The outputs of --output / [[output]], one line each (after the start line).
-void print_outputs_start(const RunConfig& cfg, const DeviceStack& dev,
-                         const std::vector<std::unique_ptr<RunOutput>>& outs) {
-  (void)cfg;
+void print_outputs_start(const DeviceStack& dev, const std::vector<std::unique_ptr<RunOutput>>& outs) {
   for (std::size_t i = 0; i < outs.size(); ++i) {
     const RunOutput& o = *outs[i];
     std::fprintf(stderr, "ahrs run: %s at %g Hz\n", o.label.c_str(),
@@ -1006,7 +1004,7 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (!(err = apply_realtime(cfg)).empty()) return fail(err);
   if (!cfg.quiet) print_start(cfg, dev);
   if (cfg.web && !cfg.quiet) print_web_start(*cfg.web, web.port(), cfg.web_root);
-  if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(cfg, dev, outs);
+  if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(dev, outs);
   const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
   print_reply_summary(stderr, p, outs);  // what a ground station sent, per output (when it sent anything)
   if (cfg.web) {

@@ -126,7 +126,6 @@ class Packer {
     u8(static_cast<std::uint8_t>(v & 0xFF));
     u8(static_cast<std::uint8_t>(v >> 8));
   }
-  void i16(std::int16_t v) noexcept { u16(static_cast<std::uint16_t>(v)); }
   void u32(std::uint32_t v) noexcept {
     for (int i = 0; i < 4; ++i) u8(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
   }
@@ -139,7 +138,6 @@ class Packer {
     std::memcpy(&bits, &v, sizeof bits);
     u32(bits);
   }
-  [[nodiscard]] std::size_t size() const noexcept { return n_; }
   // false once a non-finite float was packed: the message is then not sent.
   [[nodiscard]] bool finite() const noexcept { return finite_; }
 

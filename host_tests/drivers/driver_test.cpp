@@ -19,7 +19,7 @@ using test::Rig;
 
 constexpr Path kAllPaths[] = {Path::I2cMaster, Path::SpiMaster, Path::I2cBypass, Path::NoMag};
 
-test::Errors run(Rig& r, int n, const Mpu9250Config& cfg) {
+test::Errors run(Rig& r, int n) {
   test::Errors e;
   for (int i = 0; i < n; ++i) {
     ImuSample s;
@@ -31,7 +31,6 @@ test::Errors run(Rig& r, int n, const Mpu9250Config& cfg) {
     EXPECT_EQ(s.t_ns, r.sim.current_time_ns());
     EXPECT_NEAR(s.temp_degC, r.sim.config().temperature_degC, 0.5f / m::kTempLsbPerDegC + 1e-4f);
   }
-  (void)cfg;
   return e;
 }
 
@@ -43,7 +42,7 @@ TEST(Driver, StartsOnEveryPathAndRoundTripsWithinQuantisation) {
     ASSERT_EQ(r.drv.start(), Status::Ok) << r.drv.last_error().message;
     EXPECT_EQ(r.drv.who_am_i(), m::kWhoAmIMpu9250);
     const auto tol = test::tolerance(cfg, r.sim.config());
-    const auto e = run(r, 2000, cfg);
+    const auto e = run(r, 2000);
     EXPECT_GE(e.samples, 1990);
     EXPECT_LE(e.gyr, tol.gyr_rads);
     EXPECT_LE(e.acc, tol.acc_ms2);
@@ -122,7 +121,7 @@ TEST(Driver, EachConfigurationPathReachesTheRegisters) {
       EXPECT_EQ(bool(r.sim.peek(Register::I2C_MST_DELAY_CTRL) & m::I2C_MST_DELAY_CTRL::I2C_SLV0_DLY_EN), dly > 0);
       const auto tol = test::tolerance(cfg, r.sim.config());
       const int n = static_cast<int>(c.rate_hz * 0.5f);  // 0.5 s
-      const auto e = run(r, n, cfg);
+      const auto e = run(r, n);
       EXPECT_GE(e.samples, n - 1);
       EXPECT_LE(e.gyr, tol.gyr_rads);
       EXPECT_LE(e.acc, tol.acc_ms2);
@@ -238,7 +237,7 @@ TEST(Driver, WrongMagModelIsCaught) {
     Mpu9250Config cfg;
     Rig r(Path::SpiMaster, cfg, {}, sc);
     ASSERT_EQ(r.drv.start(), Status::Ok);
-    const auto e = run(r, 400, cfg);
+    const auto e = run(r, 400);
     EXPECT_GT(e.mag, 10.0f * test::tolerance(cfg, sc).mag_uT) << "mutation " << mutation << " not detected";
   }
 }
@@ -290,7 +289,7 @@ TEST(Driver, StartsAndStreamsAtLowSampleRates) {
       EXPECT_GE(r.drv.mag_op_timeout_ns(), Mpu9250::kSlv4TimeoutPeriods * r.drv.sample_period_ns());
       const int n = static_cast<int>(rate * 15.0);
       const auto tol = test::tolerance(cfg, r.sim.config());
-      const auto e = run(r, n, cfg);
+      const auto e = run(r, n);
       EXPECT_EQ(e.samples, n);
       EXPECT_LE(e.gyr, tol.gyr_rads);
       EXPECT_LE(e.mag, tol.mag_uT);
@@ -338,7 +337,7 @@ TEST(Driver, FifoModeRoundTrips) {
     ASSERT_EQ(r.drv.start(), Status::Ok) << r.drv.last_error().message;
     EXPECT_TRUE(r.sim.peek(Register::CONFIG) & m::CONFIG::FIFO_MODE);
     const auto tol = test::tolerance(cfg, r.sim.config());
-    const auto e = run(r, 1000, cfg);
+    const auto e = run(r, 1000);
     EXPECT_GE(e.samples, 990);
     EXPECT_LE(e.gyr, tol.gyr_rads);
     EXPECT_LE(e.acc, tol.acc_ms2);
@@ -359,7 +358,7 @@ TEST(Driver, FifoModeRoundTrips) {
   ASSERT_EQ(r.drv.start(), Status::Ok);
   EXPECT_EQ(r.drv.mag_slave_delay(), 4);
   const auto tol = test::tolerance(cfg, r.sim.config());
-  const auto e = run(r, 1000, cfg);
+  const auto e = run(r, 1000);
   EXPECT_EQ(e.samples, 1000);
   EXPECT_LE(e.gyr, tol.gyr_rads);
   EXPECT_LE(e.mag, tol.mag_uT);

@@ -732,7 +732,7 @@ TEST(RunLoop, NoHeapInsideTheLoopWithTheRobustEstimator) {
 }
 
 // ---- extension points: a new protocol and a new estimator are one class each -----------------
-// (README "Layout": the files a new protocol or estimator touches.)
+// (docs/architecture.md, "The sample path": the files a new protocol or estimator touches.)
 
 namespace {
 

@@ -95,7 +95,7 @@ TEST(ReportSlot, WritesAllocateNothing) {
 // two writes) and the readers never go back in time. Runs in the ASan+UBSan build too.
 TEST(ReportSlot, ConcurrentReadersGetWholeFramesInOrder) {
 #ifdef AHRS_TEST_UNDER_EMULATOR
-  GTEST_SKIP() << "qemu-user hangs in pthread_create on this kernel (README, Known limits)";
+  GTEST_SKIP() << "qemu-user hangs in pthread_create on this kernel (docs/known-limits.md)";
 #endif
   ReportSlot slot;
   constexpr std::uint64_t kWrites = 300000;
@@ -332,7 +332,8 @@ struct Served {
     if (!web_available()) GTEST_SKIP() << "built without cpp-httplib (libcpp-httplib-dev)"; \
   } while (0)
 #ifdef AHRS_TEST_UNDER_EMULATOR
-#define SKIP_SERVER_TEST() GTEST_SKIP() << "qemu-user hangs in pthread_create on this kernel (README, Known limits)"
+#define SKIP_SERVER_TEST() \
+  GTEST_SKIP() << "qemu-user hangs in pthread_create on this kernel (docs/known-limits.md)"
 #else
 #define SKIP_SERVER_TEST() SKIP_WITHOUT_WEB()
 #endif

@@ -150,20 +150,4 @@ bool parse_fixed(std::string_view s, int decimals, double& v) {
   return r.ec == std::errc{} && r.ptr == s.data() + s.size();
 }
 
-bool parse_fixed_list(std::string_view s, int decimals, std::size_t n, std::vector<double>& v) {
-  v.clear();
-  std::size_t start = 0;
-  for (;;) {
-    std::size_t c = s.find(',', start);
-    const std::string_view item = s.substr(start, c == std::string_view::npos ? std::string_view::npos : c - start);
-    double x = 0.0;
-    if (!parse_fixed(item, decimals, x)) return false;
-    v.push_back(x);
-    if (c == std::string_view::npos) break;
-    start = c + 1;
-  }
-  return v.size() == n;
-}
-
-
 }  // namespace ahrs::fuzz

@@ -52,7 +52,5 @@ struct NmeaSentence {
 // A decimal number as the encoders write it: -?[0-9]+(.[0-9]+)? with exactly `decimals` digits
 // after the point (decimals < 0: any). False for anything else (nan, inf, exponents, spaces).
 [[nodiscard]] bool parse_fixed(std::string_view s, int decimals, double& v);
-// Comma-separated list of such numbers, exactly `n` of them.
-[[nodiscard]] bool parse_fixed_list(std::string_view s, int decimals, std::size_t n, std::vector<double>& v);
 
 }  // namespace ahrs::fuzz

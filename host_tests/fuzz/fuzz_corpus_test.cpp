@@ -93,7 +93,7 @@ TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetr
 TEST(FuzzCorpus, Http) {
 #ifdef AHRS_TEST_UNDER_EMULATOR
   // The target starts the live view's server threads: qemu-user hangs (aarch64) or crashes (arm) in
-  // pthread_create on this workplace's kernel (README, Known limits), as for firmware_web_test.
+  // pthread_create on this workplace's kernel (docs/known-limits.md), as for firmware_web_test.
   GTEST_SKIP() << "qemu-user: no server threads";
 #else
   EXPECT_GE(replay_corpus("http", fuzz_http), 8u);

@@ -23,10 +23,7 @@ namespace {
 
 using ahrs::hal::Status;
 
-using ahrs::test::loopback;
-using ahrs::test::port_of;
-using ahrs::test::tcp_connect;
-using ahrs::test::udp_bound;
+using namespace ahrs::test;  // loopback.hpp: loopback, port_of, udp_bound, tcp_connect
 
 struct Fd {
   int fd = -1;

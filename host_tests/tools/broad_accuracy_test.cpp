@@ -52,7 +52,6 @@ const std::vector<ReplayData>& broad() {
     loaded = true;
     std::vector<std::string> files;
     for (const auto& [k, v] : kEkfTotal) {
-      (void)v;
       const std::string f = ahrs::test::broad_file(k);
       if (f.empty()) return data;
       files.push_back(f);
@@ -100,7 +99,6 @@ TEST(BroadAccuracy, EkfAndCompensatorOnAllDeveloperFiles) {
 TEST(BroadAccuracy, BuiltInDefaultIsTheRobustEstimatorOnAll13Files) {
   std::vector<std::string> files;
   for (const auto& [k, v] : kRobustTotal) {
-    (void)v;
     const std::string f = ahrs::test::broad_file(k);
     ASSERT_FALSE(f.empty()) << "BROAD file " << k << " not found in " << ahrs::test::broad_dir();
     files.push_back(f);

@@ -28,7 +28,7 @@ enum class Regulator : std::uint8_t {
   Offline,  // the paper's Eq. 28 whole-record mean: needs two passes (tools only)
 };
 
-// Output flags (a bit set; documented in the README, written to the estimate CSV).
+// Output flags (a bit set; written to the estimate CSV, whose flags metadata line names each bit).
 enum OutputFlag : std::uint32_t {
   kFlagInitialising = 1u << 0,  // still collecting the TRIAD window; q not valid yet
   kFlagAccRejected = 1u << 1,   // accelerometer unusable (|f| ~ 0 or non-finite): no update
@@ -162,7 +162,7 @@ struct RobustParams {
   // an offset larger than this that stays steady corrects the field that steers the heading [uT]
   float mag_offset_gate_min_uT = 2.5f;
   float mag_rate_max_hz = 150.0f;  // fresh field samples are used at most this often (0: all) [Hz]
-  // mechanisms (off = the ablation of the README)
+  // mechanisms (off = the ablation of docs/accuracy.md)
   bool bias_rest = true;       // bias from rest phases
   bool bias_motion = true;     // bias from the tilt correction in motion
   bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
@@ -204,7 +204,7 @@ struct Sample {
 };
 
 struct Output {
-  Quatf q{1.0f, 0.0f, 0.0f, 0.0f};  // sensor -> earth in ENU (always ENU here), unit, w >= 0
+  Quatf q{1.0f, 0.0f, 0.0f, 0.0f};  // body -> ENU (always ENU here), unit, w >= 0
   Vec3f euler_deg{};                // ZYX roll, pitch, yaw of the EKF, in the nav frame of params
   Vec3f euler_comp_deg{};           // after the compensator (== euler_deg for EstimatorKind::Ekf)
   Vec3f psi_deg{};                  // error prediction filter state Psi_k [deg]

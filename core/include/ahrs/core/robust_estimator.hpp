@@ -2,7 +2,7 @@
 // the heading kept apart, for recordings with bias drift, fast translation and magnetic disturbances.
 //
 // Not the paper's method (that stays AttitudeEstimator). The design, argued with measurements in
-// the README ("Estimator: robust"):
+// docs/estimators.md ("Estimator: robust"):
 //
 //   q = q_head (x) q_tilt (x) q_gyr
 //
@@ -18,7 +18,7 @@
 //
 // Gyro bias: one shared variance P, three means. At rest (low-passed gyro and accelerometer steady
 // for rest_min_s) the low-passed gyro is measured directly; in motion the tilt correction rate,
-// mapped back into the sensor frame through the equally low-passed rotation, measures the bias
+// mapped back into the body frame through the equally low-passed rotation, measures the bias
 // (horizontal earth axes only). P grows with bias_forget_s, the estimate is clipped to
 // +-bias_limit_rads, and it survives reinitialise() and can be seeded (seed_gyro_bias).
 //
@@ -29,8 +29,8 @@
 // sensor (a magnet on the board) is estimated while the field is disturbed and, once it explains
 // the field (norm and dip back at the reference), the offset-corrected field steers the heading.
 // A weak magnet keeps the field inside the gate: the same tracker then runs on accepted samples
-// while the sensor turns (an earth-frame error turns in the sensor frame and averages out, a
-// sensor-frame offset does not), once the heading has settled, and a steady offset above
+// while the sensor turns (an earth-frame error turns in the body frame and averages out, a
+// body-fixed offset does not), once the heading has settled, and a steady offset above
 // mag_offset_gate_min_uT corrects the field (mag_offset_gate; docs/weak-magnets.md).
 //
 // A stall (dt above dt_max_s: the loop stopped while the chip kept sampling) re-initialises the
@@ -125,11 +125,9 @@ class RobustEstimator final : public Estimator {
 
   // Diagnostics.
   bool initialised() const noexcept { return st_.initialised; }
-  float bias_sigma_rads() const noexcept;
   bool resting() const noexcept { return st_.rest_s >= params_.robust.rest_min_s; }
   Vec3f mag_offset_uT() const noexcept { return {st_.off[0], st_.off[1], st_.off[2]}; }
   float mag_ref_norm_uT() const noexcept { return st_.ref_norm; }
-  float mag_ref_dip_deg() const noexcept;
   // Times the state was found non-finite and started again (kFlagStateReset) since configure().
   std::uint32_t state_resets() const noexcept { return state_resets_; }
 
@@ -194,7 +192,7 @@ class RobustEstimator final : public Estimator {
     float mag_dt_s = 0.0f;       // since the previous fresh field sample [s]
     float cand_norm = 0.0f, cand_sdip = 0.0f, cand_cdip = 1.0f, cand_s = 0.0f;  // a new field, steady time
     bool cand_valid = false;
-    v4::f4 off{};                // sensor-frame offset estimate [uT]
+    v4::f4 off{};                // body-frame offset estimate [uT]
     float off_var = 0.0f;        // low-passed |residual - off|^2 [uT^2]
     bool off_started = false;
     bool off_in_gate = false;  // the last offset update was from a field inside the gate

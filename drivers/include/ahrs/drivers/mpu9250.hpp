@@ -130,9 +130,6 @@ class Mpu9250 {
   static constexpr std::int64_t kMagSilencePeriods = 4;
   [[nodiscard]] std::uint8_t mag_slave_delay() const noexcept { return mag_dly_; }
   [[nodiscard]] std::uint32_t backlog() const noexcept { return backlog_; }
-  [[nodiscard]] std::size_t config_entries() const noexcept { return n_entries_; }
-  // Bytes per burst / FIFO frame the driver reads each cycle.
-  [[nodiscard]] std::size_t burst_bytes() const noexcept;
 
   // Checks a configuration without touching the bus; Ok or InvalidArgument with `err` set.
   [[nodiscard]] static hal::Status validate(const Mpu9250Config& cfg, hal::BusKind bus, const MagAdapter* mag,
@@ -176,14 +173,14 @@ class Mpu9250 {
   [[nodiscard]] Ak8963Timing ak_timing() const noexcept;
   void mag_service(std::int64_t now) noexcept;  // the AK8963 alone: watchdog, set-up, retry
   [[nodiscard]] hal::Status read_not_running(std::int64_t now) noexcept;
-  [[nodiscard]] hal::Status read_data(std::span<std::uint8_t> buf, std::int64_t now, std::int64_t& t,
-                                      const std::uint8_t*& imu, const std::uint8_t*& mag8) noexcept;
+  [[nodiscard]] hal::Status read_data(std::span<std::uint8_t> buf, std::int64_t& t, const std::uint8_t*& imu,
+                                      const std::uint8_t*& mag8) noexcept;
   [[nodiscard]] hal::Status data_failed(hal::Status s) noexcept;
   [[nodiscard]] bool st2_plausible(std::uint8_t st2) noexcept;
   [[nodiscard]] bool fifo_temp_plausible(std::int16_t t) noexcept;
   [[nodiscard]] hal::Status corrupt_read(const char* what) noexcept;
   [[nodiscard]] hal::Status fifo_corrupt(const char* what) noexcept;
-  [[nodiscard]] bool verify_all_now(std::int64_t now) noexcept;
+  [[nodiscard]] bool verify_all_now() noexcept;
   [[nodiscard]] const std::uint8_t* bypass_read(std::int64_t now, std::span<std::uint8_t> block) noexcept;
   void build_table() noexcept;
   void add(mpu9250::Register r, std::uint8_t value, std::uint8_t set, std::uint8_t clear, Phase ph) noexcept;
@@ -194,7 +191,7 @@ class Mpu9250 {
                                hal::Speed speed = hal::Speed::Config) noexcept;
   [[nodiscard]] hal::Status check_who_am_i(std::uint8_t v) noexcept;
   void begin_recovery() noexcept;
-  void health_step(std::int64_t now) noexcept;
+  void health_step() noexcept;
   [[nodiscard]] hal::Status read_fifo_frame(std::span<std::uint8_t> frame, bool& have) noexcept;
   void convert(const std::uint8_t* imu14, const std::uint8_t* mag8, std::int64_t t_ns,
                ImuSample& out) noexcept;

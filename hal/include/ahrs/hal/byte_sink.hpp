@@ -39,19 +39,13 @@ class ByteSink {
   [[nodiscard]] virtual Status reopen() noexcept = 0;
   // Non-blocking read of bytes that arrived from the peer(s) (e.g. MAVLink from a ground
   // station). Never blocks. Default: nothing arrives.
-  [[nodiscard]] virtual ReadResult read(std::span<std::uint8_t> into) noexcept {
-    (void)into;
-    return {};
-  }
+  [[nodiscard]] virtual ReadResult read(std::span<std::uint8_t> /*into*/) noexcept { return {}; }
   // Flushes buffered data to the device (files), no-op for ttys.
   [[nodiscard]] virtual Status flush() noexcept { return Status::Ok; }
   // After a ShortWrite: waits until the device takes bytes again, at most timeout_ns (a signal
   // ends the wait early). Ok (writable, or the device gone: write() tells), Timeout, or a
   // failure. For callers that may block (an output on a virtual clock). Default: Ok at once.
-  [[nodiscard]] virtual Status wait_writable(std::int64_t timeout_ns) noexcept {
-    (void)timeout_ns;
-    return Status::Ok;
-  }
+  [[nodiscard]] virtual Status wait_writable(std::int64_t /*timeout_ns*/) noexcept { return Status::Ok; }
   // Bytes write() accepted that are not on the device yet (a file's buffer): lost if the sink is
   // closed while its device refuses them.
   [[nodiscard]] virtual std::size_t pending_bytes() const noexcept { return 0; }

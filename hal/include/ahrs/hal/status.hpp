@@ -1,6 +1,6 @@
 // Status codes and error context shared by every HAL interface and backend.
 //
-// Rules (see README "Errors"):
+// Rules (see docs/architecture.md, "HAL"):
 //  * data-path calls return a Status, never throw;
 //  * "no data yet" (NoData / Timeout) is never the same value as a failure;
 //  * the last failure's context (device path, errno and its text) is kept in a fixed

@@ -59,12 +59,11 @@ class CsvOutput {
   [[nodiscard]] bool torn() const noexcept { return torn_; }
   // True when the file is written gzip-compressed (a path ending in ".gz").
   [[nodiscard]] bool compressed() const noexcept { return gz_ != nullptr; }
-  // The path given to open() ("-" = standard output), "" when attached.
+  // The path given to open() ("-" = standard output).
   [[nodiscard]] const char* path() const noexcept { return path_.c_str(); }
 
  protected:
   [[nodiscard]] bool open_path(const std::string& path, std::string& error);  // "-" = stdout
-  void attach_file(std::FILE* f) noexcept;
   // Room for one line of up to kMaxLine bytes at line(): writes the block first when needed.
   // False when that write lost rows (the line can still be committed).
   [[nodiscard]] bool make_room() noexcept;
@@ -109,8 +108,6 @@ class ReplayCsvWriter : public CsvOutput {
   // then one row per write_row(). Floats with 9 significant digits (exact float32 round trip).
   // Opens `path` for writing ("-" = stdout). Returns false with `error` set.
   [[nodiscard]] bool open(const std::string& path, bool with_reference, std::string& error);
-  // Uses an already open FILE* (flushed, then written through its descriptor; not closed by close()).
-  void attach(std::FILE* f, bool with_reference) noexcept;
   // Header, written to the file at once (written by the first write_row if not called).
   [[nodiscard]] bool header() noexcept;
   // One sample. t_s in seconds; status = SampleFlag bits (+ kStatusSensorDropout). False when
@@ -128,9 +125,7 @@ class ReplayCsvWriter : public CsvOutput {
 // with metadata (program version, estimator and parameters, source, nav frame of the Euler angles).
 class EstimateCsvWriter : public CsvOutput {
  public:
-
   [[nodiscard]] bool open(const std::string& path, std::string& error);
-  void attach(std::FILE* f) noexcept;
   // Standard metadata block: program, version, estimator kind and every parameter, source, frame,
   // north (magnetic: the rows are the estimator's own attitude).
   [[nodiscard]] bool standard_metadata(const core::EstimatorParams& params, const char* source) noexcept;

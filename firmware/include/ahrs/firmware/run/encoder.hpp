@@ -57,15 +57,12 @@ class Encoder {
   virtual void output_reopened() noexcept {}
   // The transport that carries what the peer sends back (a MAVLink ground station's requests), or
   // null. Read by the encoder during encode() (non-blocking, bounded). Default: not read.
-  virtual void set_reply_input(hal::ByteSink* in) noexcept { (void)in; }
+  virtual void set_reply_input(hal::ByteSink* /*in*/) noexcept {}
   // What an answering protocol may change in the run (MAVLink PARAM_SET of a live parameter, a gyro
   // calibration), or null. Default: not used.
-  virtual void set_host(MavlinkHost* host) noexcept { (void)host; }
+  virtual void set_host(MavlinkHost* /*host*/) noexcept {}
   // An answering protocol fills `c` and returns true; others: false (the default).
-  virtual bool reply_counters(ReplyCounters& c) const noexcept {
-    (void)c;
-    return false;
-  }
+  virtual bool reply_counters(ReplyCounters& /*c*/) const noexcept { return false; }
 };
 
 // Start-up settings an encoder may use (from the run config).

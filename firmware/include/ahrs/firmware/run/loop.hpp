@@ -47,9 +47,7 @@ class ImuSource {
   // lets the driver notice the reset and run its non-blocking recovery (one state-machine step per
   // call). Ok = the device answered with a sample (`out`; the loop does not step it: it has no
   // data-ready time), NoData = nothing (e.g. recovering), a failure status otherwise.
-  [[nodiscard]] virtual hal::Status service(std::int64_t now_ns, drivers::ImuSample& out) noexcept {
-    (void)now_ns;
-    (void)out;
+  [[nodiscard]] virtual hal::Status service(std::int64_t /*now_ns*/, drivers::ImuSample& /*out*/) noexcept {
     return hal::Status::NoData;
   }
   // True while the source is not delivering samples because the device is being configured again
@@ -59,19 +57,13 @@ class ImuSource {
   // Asks the device to reset the chip (its reset recovery: H_RESET, reconfiguration; the driver
   // then delivers kSampleReconfigured). The loop calls it when the sensor data are frozen. True
   // when a reset was started; false when the source cannot reset (the default) or is not running.
-  [[nodiscard]] virtual bool reset_device(const char* why) noexcept {
-    (void)why;
-    return false;
-  }
+  [[nodiscard]] virtual bool reset_device(const char* /*why*/) noexcept { return false; }
   // True once a finite source (a recording, a synthetic motion of fixed length) is exhausted.
   [[nodiscard]] virtual bool finished() const noexcept { return false; }
   [[nodiscard]] virtual drivers::HealthCounters health() const noexcept = 0;
   // The time of the sample just read in the source's own time base (a recording's t_s), when
   // the source has one: the loop then writes t_s in that base. False otherwise.
-  [[nodiscard]] virtual bool source_time_ns(std::int64_t& t_ns) const noexcept {
-    (void)t_ns;
-    return false;
-  }
+  [[nodiscard]] virtual bool source_time_ns(std::int64_t& /*t_ns*/) const noexcept { return false; }
   // Text of the last failure (fixed storage inside the source).
   [[nodiscard]] virtual const char* last_error() const noexcept = 0;
 };

@@ -1,6 +1,6 @@
 // Message formats of `ahrs run`'s telemetry: MAVLink v2 frames, NMEA 0183 sentences and a text line,
 // each written into a caller-owned fixed buffer (no heap, no exceptions) from a core::AttitudeReport.
-// The protocols that send them are Encoders (encoder.hpp). See README "Telemetry".
+// The protocols that send them are Encoders (encoder.hpp). See docs/run.md "Protocols".
 #pragma once
 
 #include <array>
@@ -48,10 +48,6 @@ class MavlinkEncoder {
  public:
   MavlinkEncoder(std::uint8_t sysid = 1, std::uint8_t compid = 200) noexcept
       : sysid_(sysid), compid_(compid) {}
-  void set_ids(std::uint8_t sysid, std::uint8_t compid) noexcept {
-    sysid_ = sysid;
-    compid_ = compid;
-  }
   // Each returns the frame length written into `out` (0 if `out` is smaller than kMaxFrame).
   std::size_t heartbeat(std::span<std::uint8_t> out, bool healthy) noexcept;
   // ATTITUDE (rpy_rad, rate_rads), ATTITUDE_QUATERNION (q_ned, rate_rads), HIGHRES_IMU (body-frame
