@@ -55,7 +55,14 @@ if(NOT CMAKE_CROSSCOMPILING)
   elseif(AHRS_BASH)
     add_test(NAME lint.cppcheck COMMAND ${AHRS_BASH} -c "echo 'SKIP: cppcheck is not installed (Debian package cppcheck)'; exit 77")
   endif()
-  foreach(_t lint.clang_tidy lint.cppcheck)
+  # Functions nothing calls (cppcheck unusedFunction over the program, lib/ and the tests; suppressions:
+  # /.ci/cppcheck-unused-suppressions.txt). One process: about 12 s of CPU.
+  if(AHRS_BASH)
+    add_test(NAME lint.unused_functions
+      COMMAND ${CMAKE_COMMAND} -E env CPPCHECK=${AHRS_CPPCHECK}
+              ${AHRS_BASH} ${CMAKE_SOURCE_DIR}/scripts/lint-unused ${CMAKE_BINARY_DIR})
+  endif()
+  foreach(_t lint.clang_tidy lint.cppcheck lint.unused_functions)
     if(TEST ${_t})
       set_tests_properties(${_t} PROPERTIES LABELS lint SKIP_RETURN_CODE 77 TIMEOUT 900)
     endif()
