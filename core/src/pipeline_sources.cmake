@@ -7,4 +7,5 @@ list(APPEND AHRS_CORE_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/attitude_report.cpp
   ${CMAKE_CURRENT_LIST_DIR}/frozen_sensor.cpp
   ${CMAKE_CURRENT_LIST_DIR}/calibration_fit.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/gyro_temperature.cpp
 )

@@ -138,6 +138,8 @@ std::string_view validate_robust_params(const RobustParams& p) noexcept {
   if (!pos(p.bias_sigma_motion_rads) || p.bias_sigma_motion_rads > 1.0f) return "robust.bias_sigma_motion_rads must be in (0, 1] [rad/s]";
   if (!pos(p.bias_forget_s)) return "robust.bias_forget_s must be a finite number > 0 [s]";
   if (!pos(p.bias_limit_rads) || p.bias_limit_rads > 1.0f) return "robust.bias_limit_rads must be in (0, 1] [rad/s]";
+  if (!(p.bias_sigma_start_rads >= 0.0f && p.bias_sigma_start_rads <= p.bias_sigma0_rads))
+    return "robust.bias_sigma_start_rads must be in [0, bias_sigma0_rads] [rad/s]";
   if (!finite3(p.bias_seed_rads)) return "robust.bias_seed_rads must be finite [rad/s]";
   for (float b : p.bias_seed_rads)
     if (std::fabs(b) > p.bias_limit_rads) return "robust.bias_seed_rads must lie within +-bias_limit_rads [rad/s]";
@@ -205,7 +207,8 @@ void RobustEstimator::set_rate(float dt) noexcept {
 void RobustEstimator::reset() noexcept {
   st_ = State{};
   const RobustParams& p = params_.robust;
-  st_.p_bias = p.bias_sigma0_rads * p.bias_sigma0_rads;
+  const float sigma_start = p.bias_sigma_start_rads > 0.0f ? p.bias_sigma_start_rads : p.bias_sigma0_rads;
+  st_.p_bias = sigma_start * sigma_start;
   seed_gyro_bias(p.bias_seed_rads);
 }
 

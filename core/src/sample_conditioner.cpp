@@ -1,6 +1,7 @@
 // SampleConditioner: calibration, mount rotation, dt, magnetometer hold. See the header.
 #include "ahrs/core/sample_conditioner.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -46,9 +47,12 @@ const char* SampleConditioner::configure(const ConditionerConfig& cfg) noexcept 
     return "calibration: the accelerometer matrix is not finite or singular";
   if (!finite(c.mag_matrix) || !(std::fabs(det3(c.mag_matrix)) > 1e-6f))
     return "calibration: the magnetometer matrix is not finite or singular";
+  if (c.gyro_temp.enabled && validate_gyro_temp(c.gyro_temp)[0] != '\0')
+    return "calibration: the gyro temperature model is not usable (order, range or coefficients)";
   cfg_ = cfg;
-  calibrated_ = !is_zero(c.gyro_bias_rads) || !is_zero(c.acc_offset_ms2) || !is_zero(c.mag_offset_uT) ||
-                !is_identity(c.acc_matrix) || !is_identity(c.mag_matrix);
+  temp_stats_ = GyroTempStats{};
+  calibrated_ = c.gyro_temp.enabled || !is_zero(c.gyro_bias_rads) || !is_zero(c.acc_offset_ms2) ||
+                !is_zero(c.mag_offset_uT) || !is_identity(c.acc_matrix) || !is_identity(c.mag_matrix);
   // A signed permutation has exactly one +-1 per row (a rotation's other entries are then 0).
   permutation_ = true;
   for (std::size_t i = 0; i < 3 && permutation_; ++i) {
@@ -76,6 +80,26 @@ Vec3f SampleConditioner::to_body(const Vec3f& v) const noexcept {
   return mat_vec(cfg_.mount, v);
 }
 
+// The gyro bias to subtract: bias(T) with a temperature model and a die temperature, else the
+// calibration's fixed one.
+Vec3f SampleConditioner::gyro_bias(const SensorSample& s) noexcept {
+  const Calibration& c = cfg_.calibration;
+  if (!c.gyro_temp.enabled) return c.gyro_bias_rads;
+  if (!s.temp_valid || !std::isfinite(s.temp_degC)) {
+    ++temp_stats_.no_temperature;
+    return c.gyro_bias_rads;
+  }
+  int side = 0;
+  const Vec3f b = gyro_temp_bias(c.gyro_temp, s.temp_degC, side);
+  GyroTempStats& st = temp_stats_;
+  st.min_seen_degC = st.applied == 0 ? s.temp_degC : std::min(st.min_seen_degC, s.temp_degC);
+  st.max_seen_degC = st.applied == 0 ? s.temp_degC : std::max(st.max_seen_degC, s.temp_degC);
+  ++st.applied;
+  st.below += side < 0 ? 1u : 0u;
+  st.above += side > 0 ? 1u : 0u;
+  return b;
+}
+
 Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSample& out) noexcept {
   if (have_prev_ && s.t_ns == prev_t_ns_) return Conditioned::Duplicate;
   if (have_prev_ && s.t_ns < prev_t_ns_) return Conditioned::Backwards;
@@ -86,8 +110,9 @@ Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSampl
   out.in.dt_s = static_cast<float>(static_cast<double>(out.dt_ns) * 1e-9);
   if (calibrated_) {
     const Calibration& c = cfg_.calibration;
-    const Vec3f g{s.gyr_rads[0] - c.gyro_bias_rads[0], s.gyr_rads[1] - c.gyro_bias_rads[1],
-                  s.gyr_rads[2] - c.gyro_bias_rads[2]};
+    const Vec3f bg = gyro_bias(s);
+    out.gyro_cal_bias_rads = bg;
+    const Vec3f g{s.gyr_rads[0] - bg[0], s.gyr_rads[1] - bg[1], s.gyr_rads[2] - bg[2]};
     const Vec3f a =
         mat_vec(c.acc_matrix, Vec3f{s.acc_ms2[0] - c.acc_offset_ms2[0], s.acc_ms2[1] - c.acc_offset_ms2[1],
                                     s.acc_ms2[2] - c.acc_offset_ms2[2]});
@@ -98,6 +123,7 @@ Conditioned SampleConditioner::condition(const SensorSample& s, ConditionedSampl
     out.in.acc_ms2 = to_body(a);
     out.in.mag_uT = to_body(m);
   } else {
+    out.gyro_cal_bias_rads = Vec3f{};
     out.in.gyr_rads = to_body(s.gyr_rads);
     out.in.acc_ms2 = to_body(s.acc_ms2);
     out.in.mag_uT = to_body(s.mag_uT);

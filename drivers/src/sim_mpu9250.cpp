@@ -17,6 +17,11 @@ constexpr std::uint8_t kAkInfoValue = 0x9A;           // INFO content is not doc
 constexpr std::int64_t kAkPowerDownMin_ns = 100'000;  // Twat: >= 100 us in power-down (AKM 6.3)
 constexpr std::uint16_t kAccelTrimReservedBit = 0x0001;  // XA_OFFSET_L bit 0 (RM 4.39)
 constexpr float kNsPerS = 1e9f;
+// Temperature sensor (reference §4, PS Table 4, D1): 333.87 LSB/degC, 0 LSB at 21 degC. Written here
+// from the reference, apart from the driver's constants.
+constexpr float kTempSensitivityLsbPerDegC = 333.87f;
+constexpr float kTempZeroLsbDegC = 21.0f;
+constexpr float kDegToRad = 0.017453292519943295f;
 // An 8-byte SLV0 read at 400 kHz takes ~250 us (reference §6.5): after I2C_MST_EN is cleared, a
 // transfer may still be in flight for this long (generous).
 constexpr std::int64_t kAuxTransferMax_ns = 1'000'000;
@@ -169,6 +174,7 @@ void SimMpu9250::render_data() noexcept {
   const float fs_div = static_cast<float>(1u << gfs), afs_div = static_cast<float>(1u << afs);
   const std::uint8_t pm2 = regs_[A(Register::PWR_MGMT_2)];
   std::uint8_t* d = &regs_[A(Register::ACCEL_XOUT_H)];
+  const std::array<float, 3> tbias = gyro_temp_bias_rads();
   for (std::uint8_t i = 0; i < 3; ++i) {
     // accel: truth + (trim - factory trim) in 2048 LSB/g + self-test response (scaled by 2^-FS)
     const std::uint8_t h = static_cast<std::uint8_t>(A(Register::XA_OFFSET_H) + 3 * i);
@@ -182,14 +188,28 @@ void SimMpu9250::render_data() noexcept {
     // gyro: truth + OFFS * 4 / 2^FS (additive, D3) + self-test response
     const std::uint8_t go = static_cast<std::uint8_t>(A(Register::XG_OFFSET_H) + 2 * i);
     const auto offs = get_be(&regs_[go]);
-    float g = cur_.gyr_rads[i] / m::kRadPerDeg * glsb + static_cast<float>(offs) * 4.0f / fs_div;
+    float g = (cur_.gyr_rads[i] + tbias[i]) / m::kRadPerDeg * glsb + static_cast<float>(offs) * 4.0f / fs_div;
     if (gc & (m::GYRO_CONFIG::XGYRO_CTEN >> i)) g += cfg_.gyro_self_test_response_lsb[i] * cfg_.self_test_actual_scale / fs_div;
     const bool g_off = pm2 & (m::PWR_MGMT_2::DIS_XG >> i);
     put_be(d + 8 + 2 * i, g_off ? std::int16_t{0} : saturate16(g, m::kRawMin, m::kRawMax));
   }
   rendered_ = true;
-  put_be(d + 6, saturate16((cfg_.temperature_degC - m::kTempOffsetDegC) * m::kTempLsbPerDegC, m::kRawMin,
-                           m::kRawMax));
+  put_be(d + 6, saturate16((die_temperature_degC() - kTempZeroLsbDegC) * kTempSensitivityLsbPerDegC,
+                           m::kRawMin, m::kRawMax));
+}
+
+float SimMpu9250::die_temperature_degC() const noexcept {
+  if (!(cfg_.temp_ramp_s > 0.0)) return cfg_.temperature_degC;
+  const double t = static_cast<double>(cur_.t_ns - first_src_t_ns_) * 1e-9;
+  const double f = std::clamp(t / cfg_.temp_ramp_s, 0.0, 1.0);
+  return static_cast<float>(static_cast<double>(cfg_.temperature_degC) +
+                            f * static_cast<double>(cfg_.temperature_end_degC - cfg_.temperature_degC));
+}
+
+std::array<float, 3> SimMpu9250::gyro_temp_bias_rads() const noexcept {
+  const float dt = die_temperature_degC() - cfg_.gyro_tempco_ref_degC;
+  return {cfg_.gyro_tempco_dps[0] * dt * kDegToRad, cfg_.gyro_tempco_dps[1] * dt * kDegToRad,
+          cfg_.gyro_tempco_dps[2] * dt * kDegToRad};
 }
 
 Status SimMpu9250::advance(std::int64_t& t_ns) noexcept {
@@ -200,7 +220,10 @@ Status SimMpu9250::advance(std::int64_t& t_ns) noexcept {
     return st;
   }
   if (st != Status::Ok) return st;
-  if (!have_sample_) time_offset_ns_ = clock_.now_ns() - s.t_ns;
+  if (!have_sample_) {
+    time_offset_ns_ = clock_.now_ns() - s.t_ns;
+    first_src_t_ns_ = s.t_ns;
+  }
   cur_ = s;
   cur_t_ns_ = std::max(cur_t_ns_, s.t_ns + time_offset_ns_);
   have_sample_ = true;

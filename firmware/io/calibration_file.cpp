@@ -106,6 +106,77 @@ KeyReader mat3(core::Mat3f core::Calibration::*m) {
   };
 }
 
+// ---- [gyro_temperature] --------------------------------------------------------------------
+
+constexpr double kTempMin = static_cast<double>(core::kGyroTempMinDegC);
+constexpr double kTempMax = static_cast<double>(core::kGyroTempMaxDegC);
+
+KeyReader temp_order() {
+  return [](const toml::node& n, CalibrationFile& c) -> std::string {
+    auto i = n.value_exact<std::int64_t>();
+    if (!i || (*i != 1 && *i != 3)) return "expected 1 (linear) or 3 (cubic)";
+    c.cal.gyro_temp.order = static_cast<int>(*i);
+    return {};
+  };
+}
+
+KeyReader temp_ref() {
+  return [](const toml::node& n, CalibrationFile& c) -> std::string {
+    double v = 0.0;
+    std::string e = read_number(n, v);
+    if (e.empty() && !(v >= kTempMin && v <= kTempMax)) e = "expected -60 to 150 [deg C]";
+    if (e.empty()) c.cal.gyro_temp.ref_degC = static_cast<float>(v);
+    return e;
+  };
+}
+
+KeyReader temp_range() {
+  return [](const toml::node& n, CalibrationFile& c) -> std::string {
+    const toml::array* a = n.as_array();
+    if (a == nullptr || a->size() != 2) return "expected [low, high] in deg C";
+    double lo = 0.0, hi = 0.0;
+    std::string e = read_number((*a)[0], lo);
+    if (e.empty()) e = read_number((*a)[1], hi);
+    if (!e.empty()) return e;
+    if (!(lo >= kTempMin && hi <= kTempMax && lo < hi)) return "expected -60 <= low < high <= 150 [deg C]";
+    c.cal.gyro_temp.lo_degC = static_cast<float>(lo);
+    c.cal.gyro_temp.hi_degC = static_cast<float>(hi);
+    return {};
+  };
+}
+
+KeyReader temp_coeff(std::size_t axis) {
+  return [axis](const toml::node& n, CalibrationFile& c) -> std::string {
+    const toml::array* a = n.as_array();
+    if (a == nullptr || a->empty() || a->size() > 4)
+      return "expected an array of 2 (linear) or 4 (cubic) numbers";
+    for (std::size_t k = 0; k < a->size(); ++k) {
+      double v = 0.0;
+      std::string e = read_number((*a)[k], v);
+      if (e.empty() && std::fabs(v) > 1.0) e = "magnitude above 1";
+      if (!e.empty()) return "element " + std::to_string(k) + ": " + e;
+      c.cal.gyro_temp.coeff[k][axis] = static_cast<float>(v);
+    }
+    c.gyro_temp_terms[axis] = static_cast<int>(a->size());
+    return {};
+  };
+}
+
+// After the section's keys: all of them there, and the model usable. "" or what is wrong.
+std::string check_gyro_temp(const toml::table& t, CalibrationFile& c) {
+  for (const char* k : {"order", "ref_degC", "range_degC", "coeff_x", "coeff_y", "coeff_z"})
+    if (t.get(k) == nullptr) return std::string("gyro_temperature.") + k + " is missing";
+  core::GyroTempModel& m = c.cal.gyro_temp;
+  for (const int n : c.gyro_temp_terms)
+    if (n != m.order + 1)
+      return "gyro_temperature: order " + std::to_string(m.order) + " needs " + std::to_string(m.order + 1) +
+             " coefficients per axis (coeff_x, coeff_y, coeff_z), found " + std::to_string(n);
+  m.enabled = true;
+  const char* why = core::validate_gyro_temp(m);
+  if (why[0] != '\0') return std::string("gyro_temperature: ") + why;
+  return {};
+}
+
 using Schema = std::map<std::string, std::map<std::string, KeyReader>>;
 
 const Schema& schema() {
@@ -114,7 +185,8 @@ const Schema& schema() {
        {{"who_am_i", text(&CalibrationFile::who_am_i)},
         {"bus", text(&CalibrationFile::bus)},
         {"date", text(&CalibrationFile::date)},
-        {"temperature_degC", [](const toml::node& n, CalibrationFile& c) {
+        {"temperature_degC",
+         [](const toml::node& n, CalibrationFile& c) {
            std::string e = number(&CalibrationFile::temperature_degC, -60.0, 150.0)(n, c);
            c.has_temperature = e.empty();
            return e;
@@ -135,6 +207,16 @@ const Schema& schema() {
         {"residual_uT", number(&CalibrationFile::mag_residual_uT, 0.0, 5000.0)},
         {"coverage", number(&CalibrationFile::mag_coverage, 0.0, 1.0)},
         {"samples", count(&CalibrationFile::mag_samples)}}},
+      {"gyro_temperature",
+       {{"order", temp_order()},
+        {"ref_degC", temp_ref()},
+        {"range_degC", temp_range()},
+        {"coeff_x", temp_coeff(0)},
+        {"coeff_y", temp_coeff(1)},
+        {"coeff_z", temp_coeff(2)},
+        {"residual_rads", [](const toml::node& n,
+                             CalibrationFile& c) { return read_vec3(n, c.gyro_temp_residual_rads, 1.0); }},
+        {"points", count(&CalibrationFile::gyro_temp_points)}}},
   };
   return s;
 }
@@ -166,6 +248,14 @@ bool apply_section(const std::string& name, const std::string& sec, const toml::
   if (sec == "gyro") c.has_gyro = true;
   if (sec == "accel") c.has_accel = true;
   if (sec == "mag") c.has_mag = true;
+  if (sec == "gyro_temperature") {
+    const std::string e = check_gyro_temp(t, c);
+    if (!e.empty()) {
+      error = at(name, t.source()) + e;
+      return false;
+    }
+    c.has_gyro_temp = true;
+  }
   return true;
 }
 
@@ -206,6 +296,23 @@ std::string vec(const core::Vec3f& v) { return "[" + num(v[0]) + ", " + num(v[1]
 
 std::string mat(const core::Mat3f& m) { return "[" + vec(m[0]) + ", " + vec(m[1]) + ", " + vec(m[2]) + "]"; }
 
+// The [gyro_temperature] section of c ("" without one).
+std::string format_gyro_temp(const CalibrationFile& c) {
+  if (!c.has_gyro_temp) return {};
+  const core::GyroTempModel& m = c.cal.gyro_temp;
+  std::string s =
+      "\n[gyro_temperature]\n# bias(T) = sum_k coeff[k] (T - ref_degC)^k [rad/s], T clamped to range_degC\n";
+  s += "order = " + std::to_string(m.order) + "\nref_degC = " + num(m.ref_degC) + "\nrange_degC = [" +
+       num(m.lo_degC) + ", " + num(m.hi_degC) + "]\n";
+  for (std::size_t ax = 0; ax < 3; ++ax) {
+    s += std::string("coeff_") + "xyz"[ax] + " = [";
+    for (int k = 0; k <= m.order; ++k) s += (k ? ", " : "") + num(m.coeff[static_cast<std::size_t>(k)][ax]);
+    s += "]\n";
+  }
+  return s + "residual_rads = " + vec(c.gyro_temp_residual_rads) +
+         "\npoints = " + std::to_string(c.gyro_temp_points) + "\n";
+}
+
 }  // namespace
 
 bool parse_calibration_text(const std::string& name, const std::string& text, CalibrationFile& out,
@@ -240,6 +347,7 @@ std::string format_calibration(const CalibrationFile& c) {
     s += "\n[mag]\noffset_uT = " + vec(c.cal.mag_offset_uT) + "\nmatrix = " + mat(c.cal.mag_matrix) +
          "\nfield_uT = " + num(c.mag_field_uT) + "\nresidual_uT = " + num(c.mag_residual_uT) +
          "\ncoverage = " + num(c.mag_coverage) + "\nsamples = " + std::to_string(c.mag_samples) + "\n";
+  s += format_gyro_temp(c);
   return s;
 }
 
@@ -289,12 +397,20 @@ std::string bias_learning_off_note(const core::Calibration& cal) {
 
 std::string describe_calibration(const std::string& path, const CalibrationFile& c) {
   std::string s = "calibration " + path + ": ";
-  if (!c.has_gyro && !c.has_accel && !c.has_mag)
+  if (!c.has_gyro && !c.has_accel && !c.has_mag && !c.has_gyro_temp)
     return s + "no [gyro], [accel] or [mag] section yet: the identity (sensor values used as measured; "
                "`ahrs calibrate gyro|accel|mag --out " + path + "` adds them)";
   if (c.has_gyro) s += "[gyro] ";
   if (c.has_accel) s += "[accel] ";
   if (c.has_mag) s += "[mag] ";
+  if (c.has_gyro_temp) {
+    char b[160];
+    std::snprintf(b, sizeof b, "[gyro_temperature] (%s bias(T) over %.1f to %.1f deg C%s) ",
+                  c.cal.gyro_temp.order == 3 ? "cubic" : "linear",
+                  static_cast<double>(c.cal.gyro_temp.lo_degC), static_cast<double>(c.cal.gyro_temp.hi_degC),
+                  c.has_gyro ? ", in place of the [gyro] bias" : "");
+    s += b;
+  }
   s += "applied";
   if (!c.bus.empty() || !c.date.empty())
     s += " (fitted on " + (c.bus.empty() ? std::string("?") : c.bus) + (c.date.empty() ? "" : ", " + c.date) + ")";

@@ -826,6 +826,8 @@ core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
   s.gyr_rads = row.gyr_rads;
   s.acc_ms2 = row.acc_ms2;
   s.mag_uT = row.mag_uT;
+  // A replay CSV has no die temperature column: a gyro temperature model does nothing on it.
+  s.temp_valid = false;
   const bool finite = std::isfinite(row.mag_uT[0]) && std::isfinite(row.mag_uT[1]) && std::isfinite(row.mag_uT[2]);
   if ((row.status & kStatusMagUnusable) != 0 || !finite) s.mag = core::MagState::Invalid;
   else if (!row.mag_fresh) s.mag = core::MagState::Held;

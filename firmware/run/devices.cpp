@@ -9,6 +9,7 @@
 #include "ahrs/drivers/mag_adapter.hpp"
 #include "ahrs/drivers/mpu9250.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
+#include "ahrs/drivers/synthetic_motion.hpp"
 #include "ahrs/firmware/run/sim_device.hpp"
 #include "ahrs/hal/linux/gpio_data_ready.hpp"
 #include "ahrs/hal/linux/i2c_bus.hpp"
@@ -198,6 +199,7 @@ std::string open_simulated(const RunConfig& cfg, double rate_hz, hal::Clock& clo
   hal::VirtualClock* vclock = &clock == &im.vclock ? &im.vclock : nullptr;
   std::string err = open_sim_chip(cfg, rate_hz, clock, vclock, im.sim, bus);
   dev.sim = im.sim.chip.get();
+  dev.synthetic = dynamic_cast<const drivers::SyntheticMotion*>(im.sim.source.get());
   if (!err.empty()) return err;
   if (im.sim.drdy) {
     dev.sim_drdy = im.sim.drdy.get();

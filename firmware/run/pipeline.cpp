@@ -5,11 +5,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace ahrs::firmware::run {
 
 namespace {
 std::int64_t ns_of(double seconds) { return static_cast<std::int64_t>(std::llround(seconds * 1e9)); }
+// The least initial gyro bias std with a temperature model [rad/s] (0.1 deg/s): what the model
+// leaves on a real part between fitted points (hysteresis, the die warming unevenly), above the
+// residual a fit on few points claims.
+constexpr float kGyroTempBiasSigmaMinRads = 0.0017453292f;
 }  // namespace
 
 LoopOptions loop_options(const RunConfig& cfg, const DeviceStack& dev) {
@@ -90,6 +95,20 @@ std::string load_run_calibration(RunConfig& cfg, std::string& note) {
   if (!io::load_calibration_file(cfg.calibration_file, f, err)) return "calibration: " + err;
   cfg.calibration = f.cal;
   note = io::describe_calibration(cfg.calibration_file, f);
+  if (f.has_gyro_temp) {
+    // The robust estimator starts from the model's bias with the model's uncertainty instead of
+    // robust.bias_sigma0_rads: 3x the fit's largest residual RMS, at least kGyroTempBiasSigmaMinRads.
+    float res = 0.0f;
+    for (const float r : f.gyro_temp_residual_rads) res = std::max(res, r);
+    core::RobustParams& rp = cfg.estimator.robust;
+    rp.bias_sigma_start_rads = std::min(rp.bias_sigma0_rads, std::max(kGyroTempBiasSigmaMinRads, 3.0f * res));
+    char b[160];
+    std::snprintf(b, sizeof b,
+                  "; robust estimator: initial gyro bias std %.3f deg/s (the model's) instead of %.3f",
+                  static_cast<double>(rp.bias_sigma_start_rads) * 57.29577951308232,
+                  static_cast<double>(rp.bias_sigma0_rads) * 57.29577951308232);
+    note += b;
+  }
   return {};
 }
 

@@ -23,6 +23,7 @@
 #include "ahrs/core/frames.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/drivers/sim_mpu9250.hpp"
+#include "ahrs/drivers/synthetic_motion.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/io/calibration_file.hpp"
 #include "ahrs/firmware/io/csv_writers.hpp"
@@ -96,10 +97,16 @@ std::string apply_realtime(const RunConfig& c) {
 // frame (after the mount rotation): the reference is turned into it. No heap.
 class TruthObserver final : public SampleObserver {
  public:
-  TruthObserver(const drivers::SimMpu9250& sim, const core::Mat3f& mount, core::NavFrame frame)
-      : sim_(sim), sensor_from_body_(core::quat_conj(core::quat_from_matrix(mount))), frame_(frame) {}
-  void on_sample(const core::ConditionedSample&, const core::Output& out) noexcept override {
+  TruthObserver(const drivers::SimMpu9250& sim, const drivers::SyntheticMotion* motion,
+                const core::Mat3f& mount, core::NavFrame frame)
+      : sim_(sim),
+        motion_(motion),
+        mount_(mount),
+        sensor_from_body_(core::quat_conj(core::quat_from_matrix(mount))),
+        frame_(frame) {}
+  void on_sample(const core::ConditionedSample& s, const core::Output& out) noexcept override {
     const drivers::TruthSample& t = sim_.current();
+    if (motion_ != nullptr) track_bias(s, out);
     if (!t.has_ref || (out.flags & core::kFlagInitialising)) return;
     const core::Quatf ref_body = core::quat_mul(t.ref_q, sensor_from_body_);
     // An attitude the outputs say is not valid (frozen sensor, gyro invalid) is not scored with the
@@ -116,9 +123,41 @@ class TruthObserver final : public SampleObserver {
   const core::AccuracyMetric& raw() const { return metric_; }
   const core::AccuracyMetric& comp() const { return metric_comp_; }
   const core::AccuracyMetric& invalid() const { return metric_invalid_; }
+  // |estimator bias + calibration bias - true bias| [rad/s] (synthetic motion only: bias_known()):
+  // at the first sample 1 s after the first one, and at the last one.
+  bool bias_known() const { return bias_at_1s_ >= 0.0f; }
+  float bias_error_at_1s() const { return bias_at_1s_; }
+  float bias_error_last() const { return bias_last_; }
 
  private:
+  void track_bias(const core::ConditionedSample& s, const core::Output& out) noexcept {
+    const drivers::TruthSample& t = sim_.current();
+    if (s.first && !have_t0_) {
+      t0_ns_ = t.t_ns;
+      have_t0_ = true;
+    }
+    const double ts = static_cast<double>(t.t_ns - t0_ns_) * 1e-9;
+    const std::array<double, 3> b = motion_->gyro_bias_rads_at(static_cast<double>(t.t_ns) * 1e-9);
+    const std::array<float, 3> bt = sim_.gyro_temp_bias_rads();
+    const core::Vec3f truth_body =
+        core::mat_vec(mount_, core::Vec3f{static_cast<float>(b[0]) + bt[0], static_cast<float>(b[1]) + bt[1],
+                                          static_cast<float>(b[2]) + bt[2]});
+    const core::Vec3f cal_body = core::mat_vec(mount_, s.gyro_cal_bias_rads);
+    float e2 = 0.0f;
+    for (std::size_t i = 0; i < 3; ++i) {
+      const float d = out.gyro_bias_rads[i] + cal_body[i] - truth_body[i];
+      e2 += d * d;
+    }
+    bias_last_ = std::sqrt(e2);
+    if (bias_at_1s_ < 0.0f && ts >= 1.0) bias_at_1s_ = bias_last_;
+  }
+
   const drivers::SimMpu9250& sim_;
+  const drivers::SyntheticMotion* motion_;
+  core::Mat3f mount_;
+  std::int64_t t0_ns_ = 0;
+  bool have_t0_ = false;
+  float bias_at_1s_ = -1.0f, bias_last_ = 0.0f;
   core::Quatf sensor_from_body_;
   core::NavFrame frame_;
   core::AccuracyMetric metric_{};
@@ -271,6 +310,34 @@ void print_estimator(std::FILE* o, const RunConfig& cfg, const LoopStats& s) {
   }
 }
 
+// The summary's gyro temperature line (a [gyro_temperature] model in the calibration): where it
+// was applied, and the samples outside its range (clamped to the edge's value) or without a die
+// temperature (the [gyro] bias then).
+void print_gyro_temperature(std::FILE* o, const RunConfig& cfg, const RunLoop& loop) {
+  const core::GyroTempModel& m = cfg.calibration.gyro_temp;
+  if (!m.enabled) return;
+  const core::GyroTempStats& t = loop.conditioner().gyro_temp_stats();
+  std::fprintf(o, "  gyro temp      %s bias(T) fitted over %.1f to %.1f deg C applied on %llu samples",
+               m.order == 3 ? "cubic" : "linear", static_cast<double>(m.lo_degC),
+               static_cast<double>(m.hi_degC), static_cast<unsigned long long>(t.applied));
+  if (t.applied > 0)
+    std::fprintf(o, " (die temperature %.2f to %.2f deg C)", static_cast<double>(t.min_seen_degC),
+                 static_cast<double>(t.max_seen_degC));
+  std::fprintf(o, "\n");
+  if (t.below > 0 || t.above > 0)
+    std::fprintf(
+        o,
+        "  WARNING        the die temperature left the model's fitted range on %llu samples (%llu below, "
+        "%llu "
+        "above): the bias of the range's edge was used there (refit over a wider range: ahrs calibrate "
+        "gyro-temperature)\n",
+        static_cast<unsigned long long>(t.below + t.above), static_cast<unsigned long long>(t.below),
+        static_cast<unsigned long long>(t.above));
+  if (t.no_temperature > 0)
+    std::fprintf(o, "                 %llu samples without a die temperature: the [gyro] bias instead\n",
+                 static_cast<unsigned long long>(t.no_temperature));
+}
+
 // The summary's telemetry lines.
 void print_telemetry(std::FILE* o, const LoopStats& s, double span_s) {
   std::fprintf(
@@ -308,6 +375,13 @@ void print_accuracy(std::FILE* o, const RunConfig& cfg, const TruthObserver& t) 
   } else {
     std::fprintf(o, "  accuracy       no moving samples with a reference to score\n");
   }
+  if (t.bias_known())
+    std::fprintf(
+        o,
+        "  gyro bias      error vs known truth |estimate + calibration - true|: %.4f deg/s at t = 1 s, %.4f "
+        "deg/s at the end\n",
+        static_cast<double>(t.bias_error_at_1s()) * 57.29577951308232,
+        static_cast<double>(t.bias_error_last()) * 57.29577951308232);
   const core::BroadRmse inv = t.invalid().broad();
   if (inv.n > 0)
     std::fprintf(o,
@@ -329,6 +403,7 @@ void print_summary(const RunConfig& cfg, const DeviceStack& dev, const RunLoop& 
   print_samples(o, cfg, dev, s, span_s, wall_s);
   print_driver(o, dev, loop, s);
   print_estimator(o, cfg, s);
+  print_gyro_temperature(o, cfg, loop);
   print_telemetry(o, s, span_s);
   print_recording(o, rec, est);
   if (truth) print_accuracy(o, cfg, *truth);
@@ -992,7 +1067,8 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
   std::unique_ptr<TruthObserver> truth;
   if (dev.sim) {
-    truth = std::make_unique<TruthObserver>(*dev.sim, cfg.mount, p.loop->options().report.frame);
+    truth =
+        std::make_unique<TruthObserver>(*dev.sim, dev.synthetic, cfg.mount, p.loop->options().report.frame);
     loop.set_observer(truth.get());
   }
   // The live view: started before the real-time options, so that its threads keep the normal

@@ -126,6 +126,30 @@ std::string parse_hard_iron_schedule(const SimErrorArgs& a, SimSensorErrors& e) 
   return {};
 }
 
+// --sim-temperature START[:END] and --sim-gyro-tempco X,Y,Z into e.
+std::string parse_sim_temperature(const SimErrorArgs& a, SimSensorErrors& e) {
+  if (!a.gyro_tempco.empty()) {
+    std::string err = parse_numbers("--sim-gyro-tempco", a.gyro_tempco, e.gyro_tempco_dps);
+    if (!err.empty()) return err;
+    for (const double k : e.gyro_tempco_dps)
+      if (std::fabs(k) > 1.0)
+        return "--sim-gyro-tempco '" + io::shown(a.gyro_tempco) + "': at most 1 deg/s per deg C per axis";
+  }
+  if (a.temperature.empty()) return {};
+  const std::string what = "--sim-temperature '" + io::shown(a.temperature) +
+                           "': expected START[:END] in deg C, each in [-40, 85] (the chip's operating range)";
+  const auto colon = a.temperature.find(':');
+  double t0 = 0.0, t1 = 0.0;
+  if (!whole_number(a.temperature.substr(0, colon), t0)) return what;
+  t1 = t0;
+  if (colon != std::string::npos && !whole_number(a.temperature.substr(colon + 1), t1)) return what;
+  if (!(t0 >= -40.0 && t0 <= 85.0 && t1 >= -40.0 && t1 <= 85.0)) return what;
+  e.temperature_given = true;
+  e.temp_start_degC = t0;
+  e.temp_end_degC = t1;
+  return {};
+}
+
 }  // namespace
 
 void add_sim_error_options(CLI::App& app, SimErrorArgs& a) {
@@ -141,6 +165,15 @@ void add_sim_error_options(CLI::App& app, SimErrorArgs& a) {
   app.add_option("--sim-gyro-bias", a.gyro_bias, "gyro bias X,Y,Z [deg/s] (default: the synthetic motion's 0.1,-0.15,0.2)")->group(g);
   app.add_option("--sim-acc-offset", a.acc_offset, "accelerometer offset X,Y,Z [m/s^2]")->group(g);
   app.add_option("--sim-acc-scale", a.acc_scale, "accelerometer scale X,Y,Z: acc = scale .* true + offset")->group(g);
+  app.add_option("--sim-temperature", a.temperature,
+                 "die temperature START[:END] [deg C, -40..85]: one value, or a linear ramp from START to END "
+                 "over the run (--duration, else --synthetic-duration); written to TEMP_OUT as (T - 21) * "
+                 "333.87 (default 30; any sim device)")
+      ->group(g);
+  app.add_option("--sim-gyro-tempco", a.gyro_tempco,
+                 "gyro zero-rate drift X,Y,Z [deg/s per deg C]: tempco * (T - 25 deg C) is added to the gyro "
+                 "(on top of --sim-gyro-bias; any sim device)")
+      ->group(g);
 }
 
 std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
@@ -156,6 +189,7 @@ std::string parse_sim_errors(const SimErrorArgs& a, SimSensorErrors& out) {
   if (!(std::fabs(det) > 1e-6))
     return "--sim-soft-iron '" + io::shown(a.soft_iron) + "': the matrix is singular";
   if (!a.hard_iron_at.empty() && !(err = parse_hard_iron_schedule(a, e)).empty()) return err;
+  if (!(err = parse_sim_temperature(a, e)).empty()) return err;
   for (const double k : e.acc_scale)
     if (!(std::fabs(k) > 1e-3)) return "--sim-acc-scale '" + io::shown(a.acc_scale) + "': a scale of 0";
   e.gyro_bias_given = !a.gyro_bias.empty();
@@ -335,6 +369,13 @@ std::string open_sim_chip(const RunConfig& cfg, double rate_hz, hal::Clock& cloc
   sc.ak_reset_time_ns = static_cast<std::int64_t>(std::llround(cfg.sim_ak_reset_ms * 1e6));
   sc.host_spi_read_hz = cfg.spi_read_hz;
   sc.spi_max_hz = cfg.sim_spi_max_hz;
+  const SimSensorErrors& e = cfg.sim_errors;
+  if (e.temperature_given) {
+    sc.temperature_degC = static_cast<float>(e.temp_start_degC);
+    sc.temperature_end_degC = static_cast<float>(e.temp_end_degC);
+    sc.temp_ramp_s = cfg.duration_s > 0.0 ? cfg.duration_s : cfg.synthetic_duration_s;
+  }
+  for (std::size_t i = 0; i < 3; ++i) sc.gyro_tempco_dps[i] = static_cast<float>(e.gyro_tempco_dps[i]);
   sim.chip = std::make_unique<drivers::SimMpu9250>(*sim.source, clock, sc);
   sim.clock = &clock;
   bus = cfg.device.kind == DeviceKind::SimSpi ? &sim.chip->spi() : &sim.chip->i2c();

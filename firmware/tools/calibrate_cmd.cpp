@@ -1,6 +1,7 @@
-// ahrs calibrate gyro|accel|mag (--from REC.csv[.gz] | --device DEV) --out FILE: fits a calibration
-// (core/calibration_fit.hpp) from a recording or from a live capture on a device (opened as `ahrs run`
-// opens it: firmware/run devices + pipeline, the loop's samples seen through a SampleObserver) and
+// ahrs calibrate gyro|accel|mag|gyro-temperature (--from REC.csv[.gz] | --device DEV) --out FILE: fits a
+// calibration (core/calibration_fit.hpp, core/gyro_temperature.hpp) from a recording or from a live capture
+// on a device (opened as `ahrs run` opens it: firmware/run devices + pipeline, the loop's samples seen
+// through a SampleObserver) and
 // writes it into a calibration file (firmware/io/calibration_file.hpp), keeping the other sections of
 // an existing FILE. SIGINT / SIGTERM end a live capture without writing anything.
 #include <CLI/CLI.hpp>
@@ -17,6 +18,7 @@
 #include <vector>
 
 #include "ahrs/core/calibration_fit.hpp"
+#include "ahrs/core/gyro_temperature.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/io/calibration_file.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
@@ -54,10 +56,20 @@ constexpr const char* kCalibrateHelp =
     "         and down once; 12 or more poses add the cross-axis terms), a few seconds each, moving in between\n"
     "  mag    hard and soft iron: turn the device slowly through all orientations (upside down included)\n"
     "         away from steel and magnets; refused below the coverage threshold\n"
+    "  gyro-temperature  the gyro bias over the die temperature: the device rests while it warms up\n"
+    "         (start it cold: power it on after a night outside, or warm it with the hand off it).\n"
+    "         Every 1 s still window (as `gyro` judges rest; moving windows are skipped) gives a\n"
+    "         point (temperature, bias); linear and cubic least-squares fits per axis, the cubic kept\n"
+    "         only when its largest per-axis residual RMS is below 0.8x the linear one's and lower by\n"
+    "         more than 0.003 deg/s. Refused (exit 1) below 10 deg C of temperature range or 8 still\n"
+    "         windows. Needs a die temperature: a live device (a replay CSV has none: --from is\n"
+    "         refused with the reason). Writes [gyro_temperature], which `ahrs run` applies as\n"
+    "         bias(T) of every sample in place of [gyro] bias_rads (outside the range: the edge\n"
+    "         value, said in the summary)\n"
     "The fit goes into --out as its section ([gyro], [accel], [mag]); the other sections of an existing file are\n"
     "kept, and the file is replaced atomically (a new file renamed over it). `ahrs run/replay/eval --calibration\n"
     "FILE` apply it (see docs/calibration.md). A live capture lasts --duration seconds (default: gyro 10,\n"
-    "accel 90, mag 60); Ctrl-C (SIGINT) or SIGTERM ends it without writing anything.\n"
+    "accel 90, mag 60, gyro-temperature 1200); Ctrl-C (SIGINT) or SIGTERM ends it without writing anything.\n"
     "Exit codes: 0 written, 1 the fit was refused (the reason is printed) or the device failed, 2 usage or input\n"
     "error, 130 interrupted (nothing written).";
 
@@ -93,6 +105,7 @@ class Capture {
     ++n_;
     temp_sum_ += static_cast<double>(temp_degC);
     if (sensor_ == "gyro") rest_.add(gyr, acc);
+    if (sensor_ == "gyro-temperature") temp_.add(gyr, acc, temp_degC);
     if (sensor_ == "accel") return poses_.add(gyr, acc);
     if (sensor_ == "mag" && mag_fresh) {
       const core::Vec3d m{static_cast<double>(mag[0]), static_cast<double>(mag[1]), static_cast<double>(mag[2])};
@@ -114,6 +127,8 @@ class Capture {
   [[nodiscard]] std::size_t mag_samples() const noexcept { return mag_.size(); }
   [[nodiscard]] double mean_temp_degC() const noexcept { return n_ ? temp_sum_ / static_cast<double>(n_) : 0.0; }
   [[nodiscard]] const core::RestAccumulator& rest() const noexcept { return rest_; }
+  [[nodiscard]] core::GyroTempCollector& temperature() noexcept { return temp_; }
+  [[nodiscard]] const core::GyroTempCollector& temperature() const noexcept { return temp_; }
   [[nodiscard]] core::PoseCollector& poses() noexcept { return poses_; }
   [[nodiscard]] const std::vector<core::Vec3d>& mag() const noexcept { return mag_; }
   [[nodiscard]] const std::string& sensor() const noexcept { return sensor_; }
@@ -121,6 +136,7 @@ class Capture {
  private:
   std::string sensor_;
   core::RestAccumulator rest_;
+  core::GyroTempCollector temp_;  // 200-sample windows (1 s at the default 200 Hz)
   core::PoseCollector poses_;
   std::vector<core::Vec3d> mag_;
   core::Vec3d lo_{}, hi_{};
@@ -180,9 +196,53 @@ int fit_mag(const CalibrateOptions& o, const Capture& c, io::CalibrationFile& ou
   return 0;
 }
 
+constexpr double kRadToDeg = 57.29577951308232;
+
+int fit_gyro_temperature(const Capture& c, io::CalibrationFile& out) {
+  const core::GyroTempCollector& col = c.temperature();
+  if (col.points().empty() && col.no_temperature_windows() > 0)
+    return std::fprintf(stderr,
+                        "ahrs calibrate gyro-temperature: refused: the samples carry no die temperature (a "
+                        "replay CSV has none): capture live with --device\n"),
+           1;
+  const core::GyroTempFit f = core::fit_gyro_temperature(col.points());
+  if (!f.ok)
+    return std::fprintf(stderr,
+                        "ahrs calibrate gyro-temperature: refused: %s (%zu still windows, %zu moving)\n",
+                        f.reason.c_str(), col.points().size(), col.moving_windows()),
+           1;
+  const core::GyroTempModel& m = f.model;
+  std::printf(
+      "gyro-temperature: %zu still windows (%zu moving skipped) over %.2f to %.2f deg C (%.1f deg C wide)\n",
+      f.points, col.moving_windows(), f.lo_degC, f.hi_degC, f.hi_degC - f.lo_degC);
+  std::printf(
+      "  model %s (residual RMS, largest axis: linear %.4f deg/s, cubic %.4f deg/s), reference %.2f deg C\n",
+      m.order == 3 ? "cubic" : "linear", f.linear_residual_rads * kRadToDeg,
+      f.cubic_residual_rads * kRadToDeg, static_cast<double>(m.ref_degC));
+  for (std::size_t ax = 0; ax < 3; ++ax) {
+    int side = 0;
+    const double b_lo = static_cast<double>(core::gyro_temp_bias(m, m.lo_degC, side)[ax]) * kRadToDeg;
+    const double b_hi = static_cast<double>(core::gyro_temp_bias(m, m.hi_degC, side)[ax]) * kRadToDeg;
+    std::printf(
+        "  %c: bias %.4f deg/s at %.1f deg C, %.4f at %.1f, slope at the reference %.5f deg/s per deg C, "
+        "residual %.4f deg/s\n",
+        "xyz"[ax], b_lo, static_cast<double>(m.lo_degC), b_hi, static_cast<double>(m.hi_degC),
+        static_cast<double>(m.coeff[1][ax]) * kRadToDeg, f.residual_rads[ax] * kRadToDeg);
+  }
+  out.has_gyro_temp = true;
+  out.cal.gyro_temp = m;
+  out.gyro_temp_terms = {m.order + 1, m.order + 1, m.order + 1};
+  out.gyro_temp_residual_rads = {static_cast<float>(f.residual_rads[0]),
+                                 static_cast<float>(f.residual_rads[1]),
+                                 static_cast<float>(f.residual_rads[2])};
+  out.gyro_temp_points = static_cast<long>(f.points);
+  return 0;
+}
+
 // Fits the chosen sensor from the capture; 0 ok (out filled), 1 refused.
 int fit_sensor(const CalibrateOptions& o, Capture& c, io::CalibrationFile& out) {
   if (o.sensor == "gyro") return fit_gyro(c, out);
+  if (o.sensor == "gyro-temperature") return fit_gyro_temperature(c, out);
   if (o.sensor == "accel") return fit_accel(c, out);
   return fit_mag(o, c, out);
 }
@@ -199,7 +259,7 @@ int capture_recording(const char* prog, const CalibrateOptions& o, Capture& c, s
   for (const io::ReplayRow& r : d.rows) {
     const double t = r.t_s - t0;
     if (t >= o.start_s && (o.duration_s <= 0.0 || t < o.start_s + o.duration_s))
-      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, 0.0f);
+      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, std::nanf(""));  // no temperature column
   }
   const std::string* src = d.meta("source");
   bus = src != nullptr ? *src : "recording " + o.from;
@@ -222,6 +282,10 @@ bool install_signals() {
 }
 
 const char* prompt(const std::string& sensor) {
+  if (sensor == "gyro-temperature")
+    return "Put the board down on something steady, cold (just powered on), and do not touch it while it\n"
+           "warms up (no fan on it; a boat at the dock, a robot or a drone on the bench). The wider the\n"
+           "temperature range the better: 10 deg C at least.";
   if (sensor == "gyro")
     return "Put the board down on something steady and do not touch it (no fan, no vibration) until the capture ends.";
   if (sensor == "accel")
@@ -241,13 +305,14 @@ class LiveCapture final : public run::SampleObserver {
   void on_sample(const core::ConditionedSample& s, const core::Output&) noexcept override {
     if (s.first) t0_ns_ = s.t_ns;
     const double t = static_cast<double>(s.t_ns - t0_ns_) * 1e-9;
+    temp_now_ = s.temp_degC;
     if (c_.add(s.in.gyr_rads, s.in.acc_ms2, s.in.mag_uT, s.in.mag_fresh, s.temp_degC)) {
       const core::Vec3d& p = c_.poses().poses().back();
       std::fprintf(stderr, "%s  pose %zu held: acc %.2f %.2f %.2f m/s^2 - turn the board to another face\n",
                    tty_ ? "\r\033[K" : "", c_.poses().poses().size(), p[0], p[1], p[2]);
     }
     if (t >= next_s_) {
-      next_s_ = t + (tty_ ? 0.5 : 5.0);
+      next_s_ = t + (tty_ ? 0.5 : c_.sensor() == "gyro-temperature" ? 30.0 : 5.0);
       progress(t);
     }
   }
@@ -258,7 +323,16 @@ class LiveCapture final : public run::SampleObserver {
  private:
   void progress(double t) const {
     std::fprintf(stderr, "%s  %5.1f / %.0f s: ", tty_ ? "\r\033[K" : "", t, duration_s_);
-    if (c_.sensor() == "gyro") {
+    if (c_.sensor() == "gyro-temperature") {
+      const core::GyroTempCollector& col = c_.temperature();
+      const auto& p = col.points();
+      double lo = p.empty() ? 0.0 : p.front().temp_degC, hi = lo;
+      for (const core::GyroTempPoint& q : p) lo = std::min(lo, q.temp_degC), hi = std::max(hi, q.temp_degC);
+      std::fprintf(stderr,
+                   "%zu still windows, %zu moving; die temperature %.2f deg C now, %.2f to %.2f seen "
+                   "(%.1f of 10 deg C needed)",
+                   p.size(), col.moving_windows(), static_cast<double>(temp_now_), lo, hi, hi - lo);
+    } else if (c_.sensor() == "gyro") {
       const core::GyroBiasFit f = c_.rest().fit();
       const double limit = core::RestFitOptions{}.max_gyr_std_rads;
       std::fprintf(stderr, "%zu samples, gyro std %.4f rad/s (%s %.3f%s), bias so far %.3f %.3f %.3f deg/s",
@@ -282,6 +356,7 @@ class LiveCapture final : public run::SampleObserver {
   bool tty_;
   std::int64_t t0_ns_ = 0;
   double next_s_ = 0.0;
+  float temp_now_ = 0.0f;
 };
 
 // The run configuration of a capture: the device as `ahrs run` opens it, sensor frame (identity
@@ -320,7 +395,11 @@ bool wait_for_enter(const run::RunConfig& cfg) {
 
 // --device: the capture through the run loop. 0, or the exit code.
 int capture_live(const char* prog, const CalibrateOptions& o, Capture& c, io::CalibrationFile& file) {
-  const double duration_s = o.duration_s > 0.0 ? o.duration_s : o.sensor == "gyro" ? 10.0 : o.sensor == "accel" ? 90.0 : 60.0;
+  const double duration_s = o.duration_s > 0.0                 ? o.duration_s
+                            : o.sensor == "gyro"               ? 10.0
+                            : o.sensor == "accel"              ? 90.0
+                            : o.sensor == "gyro-temperature"   ? 1200.0
+                                                               : 60.0;
   run::RunConfig cfg;
   std::string err = capture_config(o, duration_s, cfg);
   if (!err.empty()) return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), 2;
@@ -333,8 +412,13 @@ int capture_live(const char* prog, const CalibrateOptions& o, Capture& c, io::Ca
     return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), 1;
   std::fprintf(stderr, "ahrs calibrate %s on %s, %.0f s at %g Hz.\n%s\n", o.sensor.c_str(), dev.description.c_str(),
                duration_s, dev.sample_rate_hz, prompt(o.sensor));
-  if (!wait_for_enter(cfg)) return std::fprintf(stderr, "\n%s: cancelled: nothing written\n", prog), kExitInterrupted;
-  c.reserve_mag(static_cast<std::size_t>(duration_s * 110.0) + 16);  // the AK8963 at 100 Hz: no growth in the loop
+  if (!wait_for_enter(cfg))
+    return std::fprintf(stderr, "\n%s: cancelled: nothing written\n", prog), kExitInterrupted;
+  c.reserve_mag(static_cast<std::size_t>(duration_s * 110.0) +
+                16);  // the AK8963 at 100 Hz: no growth in the loop
+  c.temperature() =
+      core::GyroTempCollector(static_cast<std::size_t>(std::lround(dev.sample_rate_hz)));  // 1 s windows
+  c.temperature().reserve(static_cast<std::size_t>(duration_s * dev.sample_rate_hz / 200.0) + 16);
   LiveCapture live(c, o, duration_s);
   p.loop->set_observer(&live);
   p.loop->run(g_signals);
@@ -353,7 +437,9 @@ int capture_live(const char* prog, const CalibrateOptions& o, Capture& c, io::Ca
 }
 
 void add_options(CLI::App& app, CalibrateOptions& o) {
-  app.add_option("sensor", o.sensor, "gyro | accel | mag")->required()->check(CLI::IsMember({"gyro", "accel", "mag"}));
+  app.add_option("sensor", o.sensor, "gyro | accel | mag | gyro-temperature")
+      ->required()
+      ->check(CLI::IsMember({"gyro", "accel", "mag", "gyro-temperature"}));
   auto* from = app.add_option("--from", o.from, "the recording (replay CSV, plain or gzip)");
   auto* dev = app.add_option("--device", o.device,
       "capture live from this device, as `ahrs run --device`: i2c:/dev/i2c-N:0x68 | spi:/dev/spidevB.C | "
@@ -364,7 +450,7 @@ void add_options(CLI::App& app, CalibrateOptions& o) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--duration", o.duration_s,
                  "--from: use this many seconds (default 0: to the end); --device: capture this long (default gyro 10, "
-                 "accel 90, mag 60)")->check(CLI::NonNegativeNumber);
+                 "accel 90, mag 60, gyro-temperature 1200)")->check(CLI::NonNegativeNumber);
   app.add_option("--min-coverage", o.min_coverage, "mag: the fraction of the sphere of directions required (default 0.5)")
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--sample-rate", o.sample_rate_hz, "--device: chip output data rate in Hz (default 200)");
@@ -413,7 +499,8 @@ int cmd_calibrate(int argc, char** argv) {
     std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str());
     return 1;
   }
-  std::printf("written: [%s] in %s\n", o.sensor.c_str(), o.out.c_str());
+  std::printf("written: [%s] in %s\n", o.sensor == "gyro-temperature" ? "gyro_temperature" : o.sensor.c_str(),
+              o.out.c_str());
   return 0;
 }
 

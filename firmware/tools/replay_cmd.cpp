@@ -56,6 +56,10 @@ bool load_calibration_option(const std::string& path, core::Calibration& cal, st
   }
   cal = f.cal;
   note = io::describe_calibration(path, f);
+  if (f.has_gyro_temp)
+    note +=
+        "; its [gyro_temperature] model does nothing here: a replay CSV has no die temperature (the [gyro] "
+        "bias, if any, is applied instead)";
   return true;
 }
 }  // namespace tools

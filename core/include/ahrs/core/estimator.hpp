@@ -145,6 +145,11 @@ struct RobustParams {
   float bias_forget_s = 100.0f;          // time for the variance to grow back to sigma0^2 [s]
   float bias_limit_rads = 0.035f;        // |bias| per axis is clipped here [rad/s] (2 deg/s)
   Vec3f bias_seed_rads{};                // start value of the bias (e.g. from a calibration) [rad/s]
+  // Initial std of the bias when > 0 (in place of bias_sigma0_rads; the variance still grows back
+  // to sigma0^2 over bias_forget_s): `ahrs run` sets it when a gyro temperature model corrects the
+  // gyro, whose residual bias is then known to be small. 0 = bias_sigma0_rads. Not in the parameter
+  // tables: it follows the calibration, not the estimator's tuning [rad/s].
+  float bias_sigma_start_rads = 0.0f;
   // magnetometer
   float mag_norm_th = 0.1f;        // accepted |B| within +-th * reference [-]
   float mag_dip_th_deg = 10.0f;    // accepted dip within +-th of the reference [deg]

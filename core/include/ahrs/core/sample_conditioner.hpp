@@ -2,7 +2,8 @@
 //
 //   SensorSample (sensor frame, timestamp, magnetometer state)
 //     -> calibration (gyro bias, accelerometer and magnetometer corrections; identity until a
-//        calibration is loaded)
+//        calibration is loaded; with a gyro temperature model the gyro bias is bias(T) of the
+//        sample's die temperature instead of the fixed one: gyro_temperature.hpp)
 //     -> mount rotation (v_body = mount * v_sensor), once
 //     -> dt from the timestamps, duplicate / backwards detection
 //     -> magnetometer hold (the AK8963 measures at 100 Hz; in between the last value is held)
@@ -21,6 +22,7 @@
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/frames.hpp"
+#include "ahrs/core/gyro_temperature.hpp"
 
 namespace ahrs::core {
 
@@ -38,6 +40,7 @@ struct SensorSample {
   Vec3f acc_ms2{};
   Vec3f mag_uT{};
   float temp_degC = 0.0f;
+  bool temp_valid = true;  // false: no die temperature (a replay CSV has none): no temperature model
   MagState mag = MagState::Fresh;
   bool gyr_valid = true;  // false: the driver flagged the gyro (saturated): Sample::gyr_valid
   bool acc_valid = true;  // false: the driver flagged the accelerometer (saturated): Sample::acc_valid
@@ -52,6 +55,17 @@ struct Calibration {
   Mat3f acc_matrix{{{1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}, {0.0f, 0.0f, 1.0f}}};
   Vec3f mag_offset_uT{};
   Mat3f mag_matrix{{{1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}, {0.0f, 0.0f, 1.0f}}};
+  // Gyro bias over die temperature ([gyro_temperature]): when enabled it replaces gyro_bias_rads on
+  // every sample with a die temperature (gyr = gyr_raw - bias(T)); samples without one
+  // (SensorSample::temp_valid false, or not finite) get gyro_bias_rads.
+  GyroTempModel gyro_temp{};
+};
+
+// What the temperature model did since configure(): samples it corrected, those clamped to the
+// fitted range's edge (below / above it), those without a die temperature, and the range seen.
+struct GyroTempStats {
+  std::uint64_t applied = 0, below = 0, above = 0, no_temperature = 0;
+  float min_seen_degC = 0.0f, max_seen_degC = 0.0f;  // valid when applied > 0
 };
 
 struct ConditionerConfig {
@@ -80,6 +94,7 @@ struct ConditionedSample {
   std::int64_t t_ns = 0;   // the sample's timestamp
   std::int64_t dt_ns = 0;  // since the previous stepped sample (0 on the first)
   float temp_degC = 0.0f;
+  Vec3f gyro_cal_bias_rads{};  // the gyro bias the calibration subtracted (sensor frame)
   bool first = true;  // the first stepped sample (since reset())
   // Consecutive stepped samples with gyro + accelerometer identical bit for bit, this one included
   // (1 = it differs from the previous one).
@@ -97,6 +112,7 @@ class SampleConditioner {
   }
   [[nodiscard]] Conditioned condition(const SensorSample& s, ConditionedSample& out) noexcept;
   [[nodiscard]] const ConditionerConfig& config() const noexcept { return cfg_; }
+  [[nodiscard]] const GyroTempStats& gyro_temp_stats() const noexcept { return temp_stats_; }
   // v_body = mount * v_sensor for any sensor-frame vector (e.g. for a reference attitude).
   [[nodiscard]] Vec3f to_body(const Vec3f& v_sensor) const noexcept;
 
@@ -108,6 +124,8 @@ class SampleConditioner {
   std::array<std::uint8_t, 3> axis_{0, 1, 2};
   Vec3f sign_{1.0f, 1.0f, 1.0f};
   bool calibrated_ = false;  // a calibration other than the identity is configured
+  GyroTempStats temp_stats_{};
+  [[nodiscard]] Vec3f gyro_bias(const SensorSample& s) noexcept;
   bool have_prev_ = false;
   std::int64_t prev_t_ns_ = 0;
   // frozen-sensor detection: the raw bits of the previous stepped sample's gyro and accelerometer

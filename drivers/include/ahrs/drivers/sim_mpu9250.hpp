@@ -50,7 +50,16 @@ struct SimConfig {
   std::array<float, 3> accel_self_test_response_lsb{7000.0f, 7300.0f, 9000.0f};  // at FS 0
   std::array<std::int16_t, 3> ak_self_test_counts{20, -30, -1800};
   float self_test_actual_scale = 1.0f;  // actual response / factory response (a worn part: < 0.5)
+  // Die temperature (TEMP_OUT = (T - 21) * 333.87, reference §4 / PS Table 4): temperature_degC, or
+  // with temp_ramp_s > 0 a linear ramp from temperature_degC (first sample) to temperature_end_degC
+  // (at temp_ramp_s of source time), held after.
   float temperature_degC = 30.0f;
+  float temperature_end_degC = 30.0f;
+  double temp_ramp_s = 0.0;
+  // The gyro's zero-rate output over temperature: gyro_tempco_dps[i] * (T - gyro_tempco_ref_degC)
+  // [deg/s] is added to axis i (on top of the source's own bias). 0 = none (the default).
+  std::array<float, 3> gyro_tempco_dps{};
+  float gyro_tempco_ref_degC = 25.0f;  // the datasheet's specification temperature (PS Table 1)
   // AK8963 soft reset / power-up: it does not acknowledge for this long (AKM leaves the SRST time
   // undocumented; PX4 retries WIA for 1 s, the kernel waits >= 30 ms). 0 = ready at once.
   std::int64_t ak_reset_time_ns = 0;
@@ -124,6 +133,10 @@ class SimMpu9250 {
   // The truth of the sample currently in the data registers.
   [[nodiscard]] const TruthSample& current() const noexcept { return cur_; }
   [[nodiscard]] std::int64_t current_time_ns() const noexcept { return cur_t_ns_; }
+  // The die temperature of the current sample, and the gyro bias the temperature model adds to it
+  // (sensor axes, rad/s; on top of the source's own bias).
+  [[nodiscard]] float die_temperature_degC() const noexcept;
+  [[nodiscard]] std::array<float, 3> gyro_temp_bias_rads() const noexcept;
   // Truth (accel axes) of the last AK8963 measurement.
   [[nodiscard]] const std::array<float, 3>& last_mag_truth_uT() const noexcept { return mag_truth_; }
 
@@ -224,6 +237,7 @@ class SimMpu9250 {
   bool rendered_ = false;  // data registers written since the last reset
   bool exhausted_ = false;
   std::int64_t cur_t_ns_ = 0;
+  std::int64_t first_src_t_ns_ = 0;  // the source time of the first sample (the temperature ramp's start)
   std::int64_t time_offset_ns_ = 0;
   std::int64_t reset_until_ns_ = 0;
   std::uint32_t tick_ = 0;

@@ -8,12 +8,18 @@
 //   [accel]   offset_ms2 = [x, y, z]  matrix = [[..], [..], [..]]  residual_ms2 = 0.004  poses = 6
 //   [mag]     offset_uT = [x, y, z]   matrix = [[..], [..], [..]]  field_uT = 48.1  residual_uT = 0.3
 //             coverage = 0.97  samples = 3000
+//   [gyro_temperature]              # `ahrs calibrate gyro-temperature`: bias(T), core/gyro_temperature.hpp
+//   order = 1 (linear) or 3 (cubic)  ref_degC = 35.0  range_degC = [20.1, 49.9]
+//   coeff_x = [c0, c1 (, c2, c3)]  coeff_y = [...]  coeff_z = [...]   # rad/s per degC^k of (T - ref)^k
+//   residual_rads = [x, y, z]  points = 150
+//   With it the conditioner subtracts bias(T) of the die temperature instead of [gyro] bias_rads.
 //
 // Applied as  gyr = gyr_raw - bias;  acc = matrix (acc_raw - offset);  mag = matrix (mag_raw - offset).
 // A file of another format_version, a non-finite value, a singular matrix or an unknown key is an
 // error naming file:line:column and the key.
 #pragma once
 
+#include <array>
 #include <string>
 
 #include "ahrs/core/sample_conditioner.hpp"
@@ -37,6 +43,11 @@ struct CalibrationFile {
   long accel_poses = 0;
   double mag_field_uT = 0.0, mag_residual_uT = 0.0, mag_coverage = 0.0;
   long mag_samples = 0;
+  // [gyro_temperature] (the model itself is cal.gyro_temp)
+  bool has_gyro_temp = false;
+  core::Vec3f gyro_temp_residual_rads{};
+  long gyro_temp_points = 0;
+  std::array<int, 3> gyro_temp_terms{};  // coefficients read per axis (the reader checks order + 1)
 };
 
 // Reads `path` into `out` (a fresh CalibrationFile). False with `error` ("file:line:col: key: what").

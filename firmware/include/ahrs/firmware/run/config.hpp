@@ -54,6 +54,13 @@ struct SimSensorErrors {
   bool gyro_bias_given = false;           // false: the synthetic motion's own bias
   std::array<double, 3> gyro_bias_dps{};
   bool any = false;                       // one of them was given
+  // The chip's die temperature and the gyro's zero-rate drift with it (any simulated device, the
+  // recordings' too: the chip model adds them): --sim-temperature START[:END] [deg C], a linear ramp
+  // over the run (--duration, else --synthetic-duration); --sim-gyro-tempco X,Y,Z [deg/s per deg C]
+  // about 25 deg C (drivers::SimConfig::gyro_tempco_ref_degC).
+  bool temperature_given = false;
+  double temp_start_degC = 30.0, temp_end_degC = 30.0;
+  std::array<double, 3> gyro_tempco_dps{};
 };
 
 // Where the live view listens (`--web ADDR:PORT`, [output] web).

@@ -17,6 +17,7 @@
 namespace ahrs::drivers {
 class SimMpu9250;
 class SimDataReady;
+class SyntheticMotion;
 }  // namespace ahrs::drivers
 
 namespace ahrs::firmware::run {
@@ -58,6 +59,7 @@ struct DeviceStack {
   hal::DataReady* drdy = nullptr;
   ImuSource* imu = nullptr;
   drivers::SimMpu9250* sim = nullptr;         // simulated devices only
+  const drivers::SyntheticMotion* synthetic = nullptr;  // sim-*:synthetic: the motion (its true gyro bias)
   drivers::SimDataReady* sim_drdy = nullptr;  // when the sim's own data-ready is used
   io::ReplayStream recording;                 // sim-*:FILE, read row by row as the chip needs it
   double sample_rate_hz = 0.0;                // the rate the chip was configured to

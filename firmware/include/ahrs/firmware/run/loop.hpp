@@ -270,6 +270,7 @@ class RunLoop final : private MessageOut {
 
   [[nodiscard]] const LoopStats& stats() const noexcept { return stats_; }
   [[nodiscard]] const LoopOptions& options() const noexcept { return opt_; }
+  [[nodiscard]] const core::SampleConditioner& conditioner() const noexcept { return conditioner_; }
   // Which attitude the reports carry from the next sample on (a declination set live over MAVLink).
   void set_report_config(const core::ReportConfig& rc) noexcept { opt_.report = rc; }
   [[nodiscard]] const LatencyHistogram& latency() const noexcept { return latency_; }

@@ -28,8 +28,10 @@ namespace ahrs::firmware::run {
 //   --sim-hard-iron=X,Y,Z [uT]   --sim-hard-iron-at=START:END [s]   --sim-soft-iron=A11,A12,...,A33
 //   (row-major)   --sim-gyro-bias=X,Y,Z [deg/s]
 //   --sim-acc-offset=X,Y,Z [m/s^2]   --sim-acc-scale=X,Y,Z
+//   --sim-temperature=START[:END] [deg C]   --sim-gyro-tempco=X,Y,Z [deg/s per deg C]
 struct SimErrorArgs {
   std::string hard_iron, hard_iron_at, soft_iron, gyro_bias, acc_offset, acc_scale;
+  std::string temperature, gyro_tempco;
 };
 void add_sim_error_options(CLI::App& app, SimErrorArgs& args);
 // The given ones into `out` (finite numbers, the soft iron non-singular). "" or the error naming the option.
