@@ -175,6 +175,60 @@ TEST(Sim, QuantisationSaturationAndBigEndian) {
   EXPECT_EQ(d[9], 0x00);
 }
 
+// TEMP_OUT from the reference's formula (§4, PS Table 4, D1): raw = (T - 21) * 333.87, big-endian;
+// its example: 45 deg C reads 8013. A ramp over temp_ramp_s of source time, held after; the gyro's
+// zero-rate drift tempco * (T - 25) in the gyro registers (131 LSB per deg/s at +-250).
+TEST(Sim, DieTemperatureRegisterRampAndGyroTempco) {
+  SyntheticMotionParams p;
+  p.moving = false;
+  p.noise = false;
+  p.gyro_bias_dps = {0.0f, 0.0f, 0.0f};
+  p.rate_hz = 100.0;
+  p.duration_s = 30.0;
+  hal::VirtualClock clock{0};
+  SyntheticMotion src(p);
+  SimConfig c;
+  c.temperature_degC = 45.0f;
+  c.temperature_end_degC = 15.0f;
+  c.temp_ramp_s = 20.0;
+  c.gyro_tempco_dps = {0.5f, -1.0f, 0.25f};
+  SimMpu9250 sim(src, clock, c);
+  clock.advance(200'000'000);
+  auto read_all = [&](std::array<std::int16_t, 7>& v) {
+    std::array<std::uint8_t, 14> d{};
+    ASSERT_EQ(sim.i2c().read(m::addr(Register::ACCEL_XOUT_H), d), Status::Ok);
+    for (std::size_t i = 0; i < 7; ++i)
+      v[i] = static_cast<std::int16_t>(static_cast<std::uint16_t>((d[2 * i] << 8) | d[2 * i + 1]));
+  };
+  std::int64_t t = 0;
+  std::array<std::int16_t, 7> v{};
+  auto expect_at = [&](double temp) {
+    read_all(v);
+    EXPECT_NEAR(v[3], (temp - 21.0) * 333.87, 0.51) << temp;  // TEMP_OUT
+    EXPECT_NEAR(sim.die_temperature_degC(), temp, 1e-4);
+    const double dt = temp - 25.0;
+    EXPECT_NEAR(v[4], 0.5 * dt * 131.0, 0.51) << temp;  // GYRO_XOUT, FS 0
+    EXPECT_NEAR(v[5], -1.0 * dt * 131.0, 0.51) << temp;
+    EXPECT_NEAR(v[6], 0.25 * dt * 131.0, 0.51) << temp;
+  };
+  ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 0: the start of the ramp
+  expect_at(45.0);
+  EXPECT_EQ(v[3], 8013);  // the reference's example
+  for (int i = 0; i < 1000; ++i) ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 10 s: half way
+  expect_at(30.0);
+  for (int i = 0; i < 1500; ++i) ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 25 s: held at the end
+  expect_at(15.0);
+  // one value (no ramp): the default config reads 30 deg C
+  SyntheticMotion src2(p);
+  SimMpu9250 flat(src2, clock);
+  clock.advance(200'000'000);  // past its power-up reset
+  ASSERT_EQ(flat.advance(t), Status::Ok);
+  std::array<std::uint8_t, 2> r{};
+  ASSERT_EQ(flat.i2c().read(m::addr(Register::TEMP_OUT_H), r), Status::Ok);
+  EXPECT_EQ(static_cast<std::int16_t>(static_cast<std::uint16_t>((r[0] << 8) | r[1])),
+            static_cast<std::int16_t>(std::lround((30.0 - 21.0) * 333.87)));
+}
+
 TEST(Sim, InternalMasterSlv0CopiesWithDelayAndSlv4) {
   SimOnly s;
   auto& b = s.sim.i2c();
