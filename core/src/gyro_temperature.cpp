@@ -177,6 +177,7 @@ GyroTempFit fit_gyro_temperature(const std::vector<GyroTempPoint>& pts, const Gy
     return f;
   }
   if (!(hi - lo >= opt.min_range_degC)) {
+    f.too_narrow = true;
     f.reason =
         fmt("the die temperature spans %.1f deg C (at least %.1f needed): start the capture cold and let "
             "the device warm up (or heat it) while it rests",

@@ -61,8 +61,8 @@ constexpr const char* kCalibrateHelp =
     "         Every 1 s still window (as `gyro` judges rest; moving windows are skipped) gives a\n"
     "         point (temperature, bias); linear and cubic least-squares fits per axis, the cubic kept\n"
     "         only when its largest per-axis residual RMS is below 0.8x the linear one's and lower by\n"
-    "         more than 0.003 deg/s. Refused (exit 1) below 10 deg C of temperature range or 8 still\n"
-    "         windows. Needs a die temperature: a live device (a replay CSV has none: --from is\n"
+    "         more than 0.003 deg/s. Refused below 10 deg C of temperature range (exit 2) or 8 still\n"
+    "         windows (exit 1). Needs a die temperature: a live device (a replay CSV has none: --from is\n"
     "         refused with the reason). Writes [gyro_temperature], which `ahrs run` applies as\n"
     "         bias(T) of every sample in place of [gyro] bias_rads (outside the range: the edge\n"
     "         value, said in the summary)\n"
@@ -71,7 +71,8 @@ constexpr const char* kCalibrateHelp =
     "FILE` apply it (see docs/calibration.md). A live capture lasts --duration seconds (default: gyro 10,\n"
     "accel 90, mag 60, gyro-temperature 1200); Ctrl-C (SIGINT) or SIGTERM ends it without writing anything.\n"
     "Exit codes: 0 written, 1 the fit was refused (the reason is printed) or the device failed, 2 usage or input\n"
-    "error, 130 interrupted (nothing written).";
+    "error (gyro-temperature: also a temperature range under 10 deg C, with the reason), 130 interrupted\n"
+    "(nothing written).";
 
 std::string utc_now() {
   const std::time_t t = std::time(nullptr);
@@ -210,7 +211,7 @@ int fit_gyro_temperature(const Capture& c, io::CalibrationFile& out) {
     return std::fprintf(stderr,
                         "ahrs calibrate gyro-temperature: refused: %s (%zu still windows, %zu moving)\n",
                         f.reason.c_str(), col.points().size(), col.moving_windows()),
-           1;
+           f.too_narrow ? 2 : 1;  // too narrow a range: exit 2, as the help says
   const core::GyroTempModel& m = f.model;
   std::printf(
       "gyro-temperature: %zu still windows (%zu moving skipped) over %.2f to %.2f deg C (%.1f deg C wide)\n",
@@ -328,10 +329,10 @@ class LiveCapture final : public run::SampleObserver {
       const auto& p = col.points();
       double lo = p.empty() ? 0.0 : p.front().temp_degC, hi = lo;
       for (const core::GyroTempPoint& q : p) lo = std::min(lo, q.temp_degC), hi = std::max(hi, q.temp_degC);
-      std::fprintf(stderr,
-                   "%zu still windows, %zu moving; die temperature %.2f deg C now, %.2f to %.2f seen "
-                   "(%.1f of 10 deg C needed)",
-                   p.size(), col.moving_windows(), static_cast<double>(temp_now_), lo, hi, hi - lo);
+      std::fprintf(stderr, "%zu still windows, %zu moving; die temperature %.2f deg C now", p.size(),
+                   col.moving_windows(), static_cast<double>(temp_now_));
+      if (!p.empty())
+        std::fprintf(stderr, ", still windows over %.2f to %.2f (%.1f of 10 deg C needed)", lo, hi, hi - lo);
     } else if (c_.sensor() == "gyro") {
       const core::GyroBiasFit f = c_.rest().fit();
       const double limit = core::RestFitOptions{}.max_gyr_std_rads;

@@ -51,6 +51,13 @@ if(NOT CMAKE_CROSSCOMPILING)
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/board_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/board_${mode})
     set_tests_properties(firmware.board.${mode} PROPERTIES LABELS firmware TIMEOUT 120)
   endforeach()
+  # gyro bias over die temperature (issue #24): the issue's command lines with known truth, the refusals
+  foreach(mode known-truth refusals)
+    add_test(NAME firmware.e2e.gyro_temperature_${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/gyro_temperature_test.sh ${mode} $<TARGET_FILE:ahrs>
+              ${_fw_work}/gyro_temperature_${mode})
+    set_tests_properties(firmware.e2e.gyro_temperature_${mode} PROPERTIES LABELS firmware TIMEOUT 120)
+  endforeach()
   # a saturated accelerometer, a 1000 deg/s gyro offset: flagged, never a confident attitude
   add_test(NAME firmware.e2e.bad_inputs
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/stall_test.sh inputs $<TARGET_FILE:ahrs> ${_fw_work}/bad_inputs)
