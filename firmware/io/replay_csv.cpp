@@ -33,11 +33,12 @@ enum Col : int {
   kQw, kQx, kQy, kQz,
   kMoving,
   kStatus,
+  kTemp,  // optional die temperature [deg C]: a gyro temperature calibration needs it
   kNumKnown
 };
 constexpr const char* kKnownNames[kNumKnown] = {
     "t_s",    "gyr_x",  "gyr_y",  "gyr_z",  "acc_x",  "acc_y", "acc_z",  "mag_x",
-    "mag_y",  "mag_z",  "ref_qw", "ref_qx", "ref_qy", "ref_qz", "moving", "status"};
+    "mag_y",  "mag_z",  "ref_qw", "ref_qx", "ref_qy", "ref_qz", "moving", "status", "temp_degC"};
 
 std::string where(const std::string& path, std::size_t line, std::size_t col) {
   return path + ":" + std::to_string(line) + ":" + std::to_string(col) + ": ";
@@ -439,6 +440,7 @@ bool ReplayParser::header_columns(bool terminated) {
   out_.has_ref = nref == 4;
   out_.has_moving = idx_[kMoving] >= 0;
   out_.has_status = idx_[kStatus] >= 0;
+  out_.has_temp = idx_[kTemp] >= 0;
   if (options_.require_reference && !out_.has_ref) {
     error_ = where(path_, line_no_, 1) +
              "expected ref_qw, ref_qx, ref_qy, ref_qz columns (a reference is needed), found none";
@@ -533,6 +535,12 @@ bool ReplayParser::row_reference_and_moving(ReplayRow& r) {
     if (f == "0") r.moving = 0;
     else if (f == "1") r.moving = 1;
     else return fail(kMoving, "expected 0 or 1, found " + show(f));
+  }
+  if (out_.has_temp) {
+    float v = 0.0f;
+    const std::string why = parse_number(field(kTemp).first, false, v);
+    if (!why.empty()) return fail(kTemp, why);
+    r.temp_degC = v;
   }
   return true;
 }
@@ -826,8 +834,10 @@ core::SensorSample sensor_sample(const ReplayRow& row) noexcept {
   s.gyr_rads = row.gyr_rads;
   s.acc_ms2 = row.acc_ms2;
   s.mag_uT = row.mag_uT;
-  // A replay CSV has no die temperature column: a gyro temperature model does nothing on it.
-  s.temp_valid = false;
+  // A replay CSV without a temp_degC column (the recorder writes none): a gyro temperature model
+  // does nothing on it.
+  s.temp_degC = row.temp_degC;
+  s.temp_valid = std::isfinite(row.temp_degC);
   const bool finite = std::isfinite(row.mag_uT[0]) && std::isfinite(row.mag_uT[1]) && std::isfinite(row.mag_uT[2]);
   if ((row.status & kStatusMagUnusable) != 0 || !finite) s.mag = core::MagState::Invalid;
   else if (!row.mag_fresh) s.mag = core::MagState::Held;

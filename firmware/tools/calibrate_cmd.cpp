@@ -62,10 +62,10 @@ constexpr const char* kCalibrateHelp =
     "         point (temperature, bias); linear and cubic least-squares fits per axis, the cubic kept\n"
     "         only when its largest per-axis residual RMS is below 0.8x the linear one's and lower by\n"
     "         more than 0.003 deg/s. Refused below 10 deg C of temperature range (exit 2) or 8 still\n"
-    "         windows (exit 1). Needs a die temperature: a live device (a replay CSV has none: --from is\n"
-    "         refused with the reason). Writes [gyro_temperature], which `ahrs run` applies as\n"
-    "         bias(T) of every sample in place of [gyro] bias_rads (outside the range: the edge\n"
-    "         value, said in the summary)\n"
+    "         windows (exit 1). Needs a die temperature: a live device, or --from a recording with a\n"
+    "         temp_degC column (`ahrs run --record` writes none: refused with the reason). Writes\n"
+    "         [gyro_temperature], which `ahrs run` applies as bias(T) of every sample in place of\n"
+    "         [gyro] bias_rads (outside the range: the edge value, said in the summary)\n"
     "The fit goes into --out as its section ([gyro], [accel], [mag]); the other sections of an existing file are\n"
     "kept, and the file is replaced atomically (a new file renamed over it). `ahrs run/replay/eval --calibration\n"
     "FILE` apply it (see docs/calibration.md). A live capture lasts --duration seconds (default: gyro 10,\n"
@@ -203,8 +203,9 @@ int fit_gyro_temperature(const Capture& c, io::CalibrationFile& out) {
   const core::GyroTempCollector& col = c.temperature();
   if (col.points().empty() && col.no_temperature_windows() > 0)
     return std::fprintf(stderr,
-                        "ahrs calibrate gyro-temperature: refused: the samples carry no die temperature (a "
-                        "replay CSV has none): capture live with --device\n"),
+                        "ahrs calibrate gyro-temperature: refused: the samples carry no die temperature (the "
+                        "recording has no temp_degC column; `ahrs run --record` writes none): capture live "
+                        "with --device\n"),
            1;
   const core::GyroTempFit f = core::fit_gyro_temperature(col.points());
   if (!f.ok)
@@ -260,7 +261,7 @@ int capture_recording(const char* prog, const CalibrateOptions& o, Capture& c, s
   for (const io::ReplayRow& r : d.rows) {
     const double t = r.t_s - t0;
     if (t >= o.start_s && (o.duration_s <= 0.0 || t < o.start_s + o.duration_s))
-      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, std::nanf(""));  // no temperature column
+      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, r.temp_degC);  // nan without a temp_degC column
   }
   const std::string* src = d.meta("source");
   bus = src != nullptr ? *src : "recording " + o.from;

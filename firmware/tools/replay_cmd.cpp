@@ -58,8 +58,8 @@ bool load_calibration_option(const std::string& path, core::Calibration& cal, st
   note = io::describe_calibration(path, f);
   if (f.has_gyro_temp)
     note +=
-        "; its [gyro_temperature] model does nothing here: a replay CSV has no die temperature (the [gyro] "
-        "bias, if any, is applied instead)";
+        "; its [gyro_temperature] model needs a temp_degC column (the BROAD files and `ahrs run --record` "
+        "recordings have none: there it does nothing, the [gyro] bias, if any, is applied instead)";
   return true;
 }
 }  // namespace tools

@@ -16,7 +16,8 @@
 #     A range under 10 deg C: exit 2 with the reason; a device that moves: exit 1; --from a replay CSV
 #     (no die temperature): exit 1 with the reason; a bad [gyro_temperature] table at `ahrs run`:
 #     exit 2 naming file:line:column; a bad --sim-temperature / --sim-gyro-tempco: exit 2 naming the
-#     option; `ahrs replay --calibration` with a model says it does nothing there.
+#     option; `ahrs replay --calibration` with a model says it needs a temp_degC column. --from a
+#     recording with a temp_degC column (the recording above, a column and a drift added) fits it.
 set -uo pipefail
 mode=$1 ahrs=$2 work=$3
 mkdir -p "$work" && cd "$work" || exit 1
@@ -91,8 +92,28 @@ refusals)
     "$ahrs" calibrate gyro-temperature --device sim-spi:synthetic --sim-temperature 20:50 --duration 60 --out M.toml
   "$ahrs" run --device sim-spi:synthetic --synthetic-motion rest --duration 20 --protocol none --record rec.csv \
     >/dev/null 2>rec.log || fail "record: exit $?"
-  expect_error 1 "the samples carry no die temperature (a replay CSV has none)" \
+  expect_error 1 "the samples carry no die temperature (the recording has no temp_degC column" \
     "$ahrs" calibrate gyro-temperature --from rec.csv --out R.toml
+  # the same recording with a temp_degC column (a ramp 20 -> 40 deg C and a drift of 0.05 deg/s per deg C
+  # on x added to the gyro): --from fits it
+  /usr/bin/python3 - rec.csv temp.csv <<'PY' || fail "could not write temp.csv"
+import math, sys
+rows = [l.rstrip("\n") for l in open(sys.argv[1]) if not l.startswith("#")]
+head, data = rows[0].split(","), rows[1:]
+gx = head.index("gyr_x")
+with open(sys.argv[2], "w") as f:
+    f.write(rows[0] + ",temp_degC\n")
+    for i, line in enumerate(data):
+        v = line.split(",")
+        t = 20.0 + 20.0 * i / len(data)
+        v[gx] = repr(float(v[gx]) + 0.05 * (t - 30.0) * math.pi / 180)
+        f.write(",".join(v) + f",{t:.3f}\n")
+PY
+  "$ahrs" calibrate gyro-temperature --from temp.csv --out R.toml >from.out 2>from.err ||
+    fail "--from temp.csv: exit $? ($(cat from.err))"
+  slope=$(sed -n 's/^  x: .* slope at the reference \([-0-9.]*\) deg\/s per deg C.*/\1/p' from.out)
+  awk -v s="$slope" 'BEGIN { exit !(s != "" && s > 0.049 && s < 0.051) }' || fail "--from: slope '$slope' ($(cat from.out))"
+  echo "ok (--from a recording with temp_degC): $(grep '^  x:' from.out)"
   printf 'format_version = 1\n[gyro_temperature]\norder = 2\n' >bad.toml
   expect_error 2 "bad.toml:3:9: gyro_temperature.order: expected 1 (linear) or 3 (cubic)" \
     "$ahrs" run --device sim-spi:synthetic --duration 1 --protocol none --calibration bad.toml
@@ -107,7 +128,7 @@ refusals)
     "$ahrs" run --device sim-spi:synthetic --duration 1 --protocol none --sim-gyro-tempco 0.1,0.2
   printf 'format_version = 1\n[gyro_temperature]\norder = 1\nref_degC = 30\nrange_degC = [20, 40]\n%s\n%s\n%s\n' \
     'coeff_x = [0.001, 0.0001]' 'coeff_y = [0, 0]' 'coeff_z = [0, 0]' >ok.toml
-  expect_error 0 "its [gyro_temperature] model does nothing here: a replay CSV has no die temperature" \
+  expect_error 0 "its [gyro_temperature] model needs a temp_degC column (the BROAD files and" \
     "$ahrs" replay rec.csv --calibration ok.toml --out est.csv
   ;;
 *)

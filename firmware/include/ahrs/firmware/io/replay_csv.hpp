@@ -13,6 +13,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -46,6 +47,7 @@ struct ReplayRow {
   std::int8_t moving = -1;  // 0/1; -1 when the file has no `moving` column
   std::uint32_t status = 0; // 0 when the file has no `status` column
   bool mag_fresh = true;    // from `status` (not stale/overflow/invalid) and finite mag
+  float temp_degC = std::numeric_limits<float>::quiet_NaN();  // optional `temp_degC` column; nan without
 };
 
 struct ReplayWarning {
@@ -60,6 +62,7 @@ struct ReplayInfo {
   bool has_ref = false;
   bool has_moving = false;
   bool has_status = false;
+  bool has_temp = false;  // a `temp_degC` column (die temperature): ahrs calibrate gyro-temperature --from
   double rate_hz = 0.0;       // metadata rate_hz, else 1 / median(dt) (ReplayStream: of the
                               // first kLookaheadRows rows)
   std::size_t gap_count = 0;  // dt > 3 nominal periods
