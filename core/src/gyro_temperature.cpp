@@ -54,7 +54,10 @@ bool fit_order(const std::vector<GyroTempPoint>& pts, double mid, double half, s
     const double x = (p.temp_degC - mid) / half;
     std::array<double, N> phi{};
     double xp = 1.0;
-    for (std::size_t k = 0; k < N; ++k, xp *= x) phi[k] = xp;
+    for (std::size_t k = 0; k < N; ++k) {
+      phi[k] = xp;
+      xp *= x;
+    }
     for (std::size_t i = 0; i < N; ++i) {
       for (std::size_t j = 0; j < N; ++j) ata[i][j] += phi[i] * phi[j];
       for (std::size_t ax = 0; ax < 3; ++ax) atb[i][ax] += phi[i] * p.bias_rads[ax];
@@ -92,8 +95,10 @@ GyroTempModel to_model(const std::array<Vec3d, N>& coef, double mid, double half
   m.lo_degC = static_cast<float>(lo);
   m.hi_degC = static_cast<float>(hi);
   double hk = 1.0;
-  for (std::size_t k = 0; k < N; ++k, hk *= half)
+  for (std::size_t k = 0; k < N; ++k) {
     for (std::size_t ax = 0; ax < 3; ++ax) m.coeff[k][ax] = static_cast<float>(coef[k][ax] / hk);
+    hk *= half;
+  }
   return m;
 }
 

@@ -136,7 +136,7 @@ std::string parse_sim_temperature(const SimErrorArgs& a, SimSensorErrors& e) {
         return "--sim-gyro-tempco '" + io::shown(a.gyro_tempco) + "': at most 1 deg/s per deg C per axis";
   }
   if (a.temperature.empty()) return {};
-  const std::string what = "--sim-temperature '" + io::shown(a.temperature) +
+  std::string what = "--sim-temperature '" + io::shown(a.temperature) +
                            "': expected START[:END] in deg C, each in [-40, 85] (the chip's operating range)";
   const auto colon = a.temperature.find(':');
   double t0 = 0.0, t1 = 0.0;
@@ -165,10 +165,11 @@ void add_sim_error_options(CLI::App& app, SimErrorArgs& a) {
   app.add_option("--sim-gyro-bias", a.gyro_bias, "gyro bias X,Y,Z [deg/s] (default: the synthetic motion's 0.1,-0.15,0.2)")->group(g);
   app.add_option("--sim-acc-offset", a.acc_offset, "accelerometer offset X,Y,Z [m/s^2]")->group(g);
   app.add_option("--sim-acc-scale", a.acc_scale, "accelerometer scale X,Y,Z: acc = scale .* true + offset")->group(g);
-  app.add_option("--sim-temperature", a.temperature,
-                 "die temperature START[:END] [deg C, -40..85]: one value, or a linear ramp from START to END "
-                 "over the run (--duration, else --synthetic-duration); written to TEMP_OUT as (T - 21) * "
-                 "333.87 (default 30; any sim device)")
+  app.add_option(
+         "--sim-temperature", a.temperature,
+         "die temperature START[:END] [deg C, -40..85]: one value, or a linear ramp from START to END "
+         "over the run (--duration, else --synthetic-duration); written to TEMP_OUT as (T - 21) * "
+         "333.87 (default 30; any sim device)")
       ->group(g);
   app.add_option("--sim-gyro-tempco", a.gyro_tempco,
                  "gyro zero-rate drift X,Y,Z [deg/s per deg C]: tempco * (T - 25 deg C) is added to the gyro "

@@ -261,7 +261,7 @@ int capture_recording(const char* prog, const CalibrateOptions& o, Capture& c, s
   for (const io::ReplayRow& r : d.rows) {
     const double t = r.t_s - t0;
     if (t >= o.start_s && (o.duration_s <= 0.0 || t < o.start_s + o.duration_s))
-      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, r.temp_degC);  // nan without a temp_degC column
+      (void)c.add(r.gyr_rads, r.acc_ms2, r.mag_uT, r.mag_fresh, r.temp_degC);  // nan without temp_degC
   }
   const std::string* src = d.meta("source");
   bus = src != nullptr ? *src : "recording " + o.from;
@@ -397,11 +397,11 @@ bool wait_for_enter(const run::RunConfig& cfg) {
 
 // --device: the capture through the run loop. 0, or the exit code.
 int capture_live(const char* prog, const CalibrateOptions& o, Capture& c, io::CalibrationFile& file) {
-  const double duration_s = o.duration_s > 0.0                 ? o.duration_s
-                            : o.sensor == "gyro"               ? 10.0
-                            : o.sensor == "accel"              ? 90.0
-                            : o.sensor == "gyro-temperature"   ? 1200.0
-                                                               : 60.0;
+  const double duration_s = o.duration_s > 0.0               ? o.duration_s
+                            : o.sensor == "gyro"             ? 10.0
+                            : o.sensor == "accel"            ? 90.0
+                            : o.sensor == "gyro-temperature" ? 1200.0
+                                                             : 60.0;
   run::RunConfig cfg;
   std::string err = capture_config(o, duration_s, cfg);
   if (!err.empty()) return std::fprintf(stderr, "%s: %s\n", prog, io::shown_message(err).c_str()), 2;

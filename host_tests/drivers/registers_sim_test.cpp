@@ -213,7 +213,7 @@ TEST(Sim, DieTemperatureRegisterRampAndGyroTempco) {
   };
   ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 0: the start of the ramp
   expect_at(45.0);
-  EXPECT_EQ(v[3], 8013);  // the reference's example
+  EXPECT_EQ(v[3], 8013);                                                 // the reference's example
   for (int i = 0; i < 1000; ++i) ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 10 s: half way
   expect_at(30.0);
   for (int i = 0; i < 1500; ++i) ASSERT_EQ(sim.advance(t), Status::Ok);  // t = 25 s: held at the end

@@ -731,6 +731,40 @@ TEST(RunLoop, NoHeapInsideTheLoopWithTheRobustEstimator) {
   EXPECT_GT(loop.stats().samples, 20000u);
 }
 
+// The gyro temperature model (a cubic [gyro_temperature]) applied on every sample: no heap either,
+// and every sample counted (the script's die temperature, 0 deg C, lies below the range: clamped).
+TEST(RunLoop, NoHeapInsideTheLoopWithTheGyroTemperatureModel) {
+  hal::VirtualClock clock;
+  ScriptDrdy drdy(clock);
+  ScriptImu imu(200 * 60);
+  core::EstimatorParams p;
+  p.kind = core::EstimatorKind::Robust;
+  core::AnyEstimator est(p);
+  MemSink sink;
+  LoopOptions o = text_opts();
+  core::GyroTempModel& m = o.conditioner.calibration.gyro_temp;
+  m.enabled = true;
+  m.order = 3;
+  m.ref_degC = 35.0f;
+  m.lo_degC = 20.0f;
+  m.hi_degC = 50.0f;
+  m.coeff[0] = {0.005f, -0.008f, 0.004f};
+  m.coeff[1] = {3e-4f, -5e-4f, 2e-4f};
+  m.coeff[3] = {1e-8f, 0.0f, -1e-8f};
+  RunLoop loop(o, clock, drdy, imu, est);
+  ASSERT_TRUE(loop.ok()) << loop.error();
+  use_protocols(loop, {"mavlink", "nmea", "text"});
+  loop.set_sink(&sink);
+  LoopSignals sig;
+  test::HeapGuard guard;
+  loop.run(sig);
+  EXPECT_EQ(guard.allocations(), 0u);
+  EXPECT_GT(loop.stats().samples, 10000u);
+  const core::GyroTempStats& t = loop.conditioner().gyro_temp_stats();
+  EXPECT_EQ(t.applied, loop.stats().samples);
+  EXPECT_EQ(t.below, t.applied);
+}
+
 // ---- extension points: a new protocol and a new estimator are one class each -----------------
 // (README "Layout": the files a new protocol or estimator touches.)
 

@@ -31,7 +31,8 @@ void check_fit(const std::vector<core::GyroTempPoint>& pts, const char* what) {
     AHRS_FUZZ_CHECK(!f.reason.empty(), std::string(what) + ": a refused fit without a reason");
     return;
   }
-  AHRS_FUZZ_CHECK(core::validate_gyro_temp(f.model)[0] == '\0', std::string(what) + ": the fit is not usable");
+  AHRS_FUZZ_CHECK(core::validate_gyro_temp(f.model)[0] == '\0',
+                  std::string(what) + ": the fit is not usable");
   for (const core::Vec3f& c : f.model.coeff) finite(c, what);
   for (const double r : f.residual_rads) AHRS_FUZZ_CHECK(std::isfinite(r), std::string(what) + ": residual");
 }

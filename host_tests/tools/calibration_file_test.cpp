@@ -86,8 +86,9 @@ TEST(CalibrationFile, RefusalsNameTheLineTheKeyAndWhatIsWrong) {
   EXPECT_EQ(error_of("format_version = 1\n[mag]\nofset_uT = [1, 2, 3]\n"),
             "cal.toml:3:1: unknown key 'mag.ofset_uT' (known in [mag]: coverage, field_uT, matrix, offset_uT, "
             "residual_uT, samples)");
-  EXPECT_EQ(error_of("format_version = 1\n[baro]\nx = 1\n"),
-            "cal.toml:2:2: unknown key 'baro' (known: format_version, accel, device, gyro, gyro_temperature, mag)");
+  EXPECT_EQ(
+      error_of("format_version = 1\n[baro]\nx = 1\n"),
+      "cal.toml:2:2: unknown key 'baro' (known: format_version, accel, device, gyro, gyro_temperature, mag)");
   EXPECT_EQ(error_of("format_version = 1\n[mag]\ncoverage = 1.5\n"), "cal.toml:3:12: mag.coverage: 1.5 is out of range [0, 1]");
 }
 
@@ -150,23 +151,27 @@ TEST(CalibrationFile, BadGyroTemperatureTablesAreRefusedWithFileAndLine) {
     EXPECT_NE(at, std::string::npos) << from;
     return t.replace(at, from.size(), to);
   };
-  EXPECT_EQ(error_of(with("order = 1", "order = 2")), "cal.toml:3:9: gyro_temperature.order: expected 1 (linear) or 3 (cubic)");
+  EXPECT_EQ(error_of(with("order = 1", "order = 2")),
+            "cal.toml:3:9: gyro_temperature.order: expected 1 (linear) or 3 (cubic)");
   EXPECT_EQ(error_of(with("ref_degC = 35.0", "ref_degC = nan")),
             "cal.toml:4:12: gyro_temperature.ref_degC: the value is not finite");
   EXPECT_EQ(error_of(with("range_degC = [20.0, 50.0]", "range_degC = [50.0, 20.0]")),
             "cal.toml:5:14: gyro_temperature.range_degC: expected -60 <= low < high <= 150 [deg C]");
   EXPECT_EQ(error_of(with("coeff_y = [-0.008, -0.0005]", "coeff_y = [-0.008, \"x\"]")),
             "cal.toml:7:11: gyro_temperature.coeff_y: element 1: expected a number");
-  EXPECT_EQ(error_of(with("coeff_z = [0.005, 0.00017]", "coeff_z = [0.005, 0.00017, 0, 0]")),
-            "cal.toml:2:1: gyro_temperature: order 1 needs 2 coefficients per axis (coeff_x, coeff_y, coeff_z), "
-            "found 4");
-  EXPECT_EQ(error_of(with("coeff_z = [0.005, 0.00017]\n", "")), "cal.toml:2:1: gyro_temperature.coeff_z is missing");
+  EXPECT_EQ(
+      error_of(with("coeff_z = [0.005, 0.00017]", "coeff_z = [0.005, 0.00017, 0, 0]")),
+      "cal.toml:2:1: gyro_temperature: order 1 needs 2 coefficients per axis (coeff_x, coeff_y, coeff_z), "
+      "found 4");
+  EXPECT_EQ(error_of(with("coeff_z = [0.005, 0.00017]\n", "")),
+            "cal.toml:2:1: gyro_temperature.coeff_z is missing");
   EXPECT_EQ(error_of(with("ref_degC = 35.0", "ref_degC = 55.0")),
             "cal.toml:2:1: gyro_temperature: the reference must lie inside the range");
   // 0.5 rad/s per deg C over 15 deg C: 7.5 rad/s at the edge
   EXPECT_EQ(error_of(with("coeff_x = [0.005, 0.00035]", "coeff_x = [0.005, 0.5]")),
             "cal.toml:2:1: gyro_temperature: the bias exceeds 1 rad/s (57 deg/s) inside the range");
-  EXPECT_EQ(error_of(with("order = 1", "order = 1\nslope = 3")),
-            "cal.toml:4:1: unknown key 'gyro_temperature.slope' (known in [gyro_temperature]: coeff_x, coeff_y, "
-            "coeff_z, order, points, range_degC, ref_degC, residual_rads)");
+  EXPECT_EQ(
+      error_of(with("order = 1", "order = 1\nslope = 3")),
+      "cal.toml:4:1: unknown key 'gyro_temperature.slope' (known in [gyro_temperature]: coeff_x, coeff_y, "
+      "coeff_z, order, points, range_degC, ref_degC, residual_rads)");
 }

@@ -65,7 +65,7 @@ struct GyroTempFitOptions {
 
 struct GyroTempFit {
   bool ok = false;
-  std::string reason;  // why refused (empty when ok)
+  std::string reason;       // why refused (empty when ok)
   bool too_narrow = false;  // refused because the points span less than min_range_degC
   GyroTempModel model{};
   std::size_t points = 0;
