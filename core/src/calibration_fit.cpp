@@ -31,30 +31,6 @@ std::string fmt(const char* f, double a, double b = 0.0) {
   return buf;
 }
 
-// The general quadric u^T Q u + 2 g^T u = 1 through unit-scale points (least squares). False when
-// the normal equations are singular (the points lie on a plane, a line, ...).
-bool fit_quadric(const std::vector<V3>& u, bool diagonal, M3& q, V3& g) {
-  constexpr int kFull = 9;
-  Eigen::Matrix<double, kFull, kFull> ata = Eigen::Matrix<double, kFull, kFull>::Zero();
-  Eigen::Matrix<double, kFull, 1> atb = Eigen::Matrix<double, kFull, 1>::Zero();
-  for (const V3& p : u) {
-    Eigen::Matrix<double, kFull, 1> r;
-    r << p.x() * p.x(), p.y() * p.y(), p.z() * p.z(), 2 * p.x() * p.y(), 2 * p.x() * p.z(), 2 * p.y() * p.z(),
-        2 * p.x(), 2 * p.y(), 2 * p.z();
-    if (diagonal) r.segment<3>(3).setZero();
-    ata += r * r.transpose();
-    atb += r;
-  }
-  if (diagonal)
-    for (int i = 3; i < 6; ++i) ata(i, i) = 1.0;  // the cross terms are fixed at 0
-  const Eigen::FullPivLU<Eigen::Matrix<double, kFull, kFull>> lu(ata);
-  if (lu.rank() < kFull) return false;
-  const Eigen::Matrix<double, kFull, 1> x = lu.solve(atb);
-  q << x[0], x[3], x[4], x[3], x[1], x[5], x[4], x[5], x[2];
-  g << x[6], x[7], x[8];
-  return x.allFinite();
-}
-
 // Offset and shape of the ellipsoid through `points`: m (p - offset) lies on the unit sphere.
 // Empty string on success, else why not.
 std::string ellipsoid(const std::vector<Vec3d>& points, bool diagonal, V3& offset, M3& m) {
@@ -65,22 +41,18 @@ std::string ellipsoid(const std::vector<Vec3d>& points, bool diagonal, V3& offse
   for (const Vec3d& p : points) s2 += (ev(p) - c0).squaredNorm();
   const double s = std::sqrt(s2 / static_cast<double>(points.size()));
   if (!(s > 0.0) || !std::isfinite(s)) return "all points are the same (or not finite)";
-  std::vector<V3> u;
-  u.reserve(points.size());
-  for (const Vec3d& p : points) u.push_back((ev(p) - c0) / s);
-  M3 q;
-  V3 g;
-  if (!fit_quadric(u, diagonal, q, g)) return "the points do not determine an ellipsoid (they lie on a plane or a curve)";
-  const Eigen::FullPivLU<M3> qlu(q);
-  if (qlu.rank() < 3) return "the fitted quadric is degenerate";
-  const V3 uo = -qlu.solve(g);
-  const double k = 1.0 + uo.dot(q * uo);
-  if (!(k > 0.0)) return "the fitted quadric is not an ellipsoid";
-  const Eigen::SelfAdjointEigenSolver<M3> es(q / k);
-  if (es.info() != Eigen::Success || !(es.eigenvalues().minCoeff() > 0.0))
-    return "the fitted quadric is not an ellipsoid (an axis is not positive)";
-  m = es.eigenvectors() * es.eigenvalues().cwiseSqrt().asDiagonal() * es.eigenvectors().transpose() / s;
-  offset = c0 + s * uo;
+  QuadricNormals nq;
+  for (const Vec3d& p : points) {
+    const V3 u = (ev(p) - c0) / s;
+    nq.add({u.x(), u.y(), u.z()});
+  }
+  Vec3d uo{};
+  Mat3d mu{};
+  const char* why = solve_quadric(nq, diagonal ? QuadricModel::Diagonal : QuadricModel::Ellipsoid, uo, mu);
+  if (why != nullptr) return why;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) m(i, j) = mu[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)] / s;
+  offset = c0 + s * ev(uo);
   return {};
 }
 
@@ -101,6 +73,104 @@ void score(const std::vector<Vec3d>& points, const V3& offset, const M3& m, Elli
 }
 
 }  // namespace
+
+// ---- quadric normal equations ------------------------------------------------------------------
+
+void QuadricNormals::add(const Vec3d& p) noexcept {
+  const double x = p[0], y = p[1], z = p[2];
+  const std::array<double, kTerms> r = {x * x,     y * y, z * z, 2 * x * y, 2 * x * z,
+                                        2 * y * z, 2 * x, 2 * y, 2 * z};
+  for (std::size_t i = 0; i < kTerms; ++i) {
+    for (std::size_t j = i; j < kTerms; ++j) ata_[i * kTerms + j] += r[i] * r[j];
+    atb_[i] += r[i];
+  }
+  ++n_;
+}
+
+namespace {
+
+using M9 = Eigen::Matrix<double, 9, 9>;
+using V9 = Eigen::Matrix<double, 9, 1>;
+
+// The model's design as rows of weights on the Ellipsoid design terms (unused rows zero).
+M9 projection(QuadricModel model) {
+  M9 t = M9::Zero();
+  switch (model) {
+    case QuadricModel::Ellipsoid:
+      t.setIdentity();
+      break;
+    case QuadricModel::Diagonal:
+      for (int i : {0, 1, 2, 6, 7, 8}) t(i, i) = 1.0;
+      break;
+    case QuadricModel::Sphere:  // a, gx, gy, gz
+      t(0, 0) = t(0, 1) = t(0, 2) = 1.0;
+      t(6, 6) = t(7, 7) = t(8, 8) = 1.0;
+      break;
+    case QuadricModel::Circle:  // a, gx, gy
+      t(0, 0) = t(0, 1) = 1.0;
+      t(6, 6) = t(7, 7) = 1.0;
+      break;
+  }
+  return t;
+}
+
+}  // namespace
+
+const char* solve_quadric(const QuadricNormals& nq, QuadricModel model, Vec3d& uo_out,
+                          Mat3d& m_out) noexcept {
+  constexpr int kN = 9;
+  M9 ata;
+  V9 atb;
+  for (int i = 0; i < kN; ++i) {
+    atb[i] = nq.atb()[static_cast<std::size_t>(i)];
+    for (int j = i; j < kN; ++j) ata(i, j) = ata(j, i) = nq.ata()[static_cast<std::size_t>(i * kN + j)];
+  }
+  if (!ata.allFinite() || !atb.allFinite()) return "the points are not finite";
+  const M9 t = projection(model);
+  M9 red = t * ata * t.transpose();
+  const V9 rb = t * atb;
+  for (int i = 0; i < kN; ++i)
+    if (t.row(i).isZero()) red(i, i) = 1.0;  // a term the model does not have: fixed at 0
+  const Eigen::FullPivLU<M9> lu(red);
+  if (lu.rank() < kN) return "the points do not determine an ellipsoid (they lie on a plane or a curve)";
+  const V9 x = lu.solve(rb);
+  if (!x.allFinite()) return "the fit is not finite";
+  // The model's unknowns back on the Ellipsoid terms (Q, g).
+  const V9 e = t.transpose() * x;
+  M3 q;
+  q << e[0], e[3], e[4], e[3], e[1], e[5], e[4], e[5], e[2];
+  V3 g(e[6], e[7], e[8]);
+  if (model == QuadricModel::Sphere) q = x[0] * M3::Identity();
+  if (model == QuadricModel::Circle) {
+    q = x[0] * M3::Identity();
+    q(2, 2) = 0.0;
+  }
+  if (model == QuadricModel::Circle) {
+    if (!(std::fabs(q(0, 0)) > 0.0)) return "the fitted quadric is degenerate";
+    const V3 uo(-g.x() / q(0, 0), -g.y() / q(0, 0), 0.0);
+    const double k = 1.0 + q(0, 0) * (uo.x() * uo.x() + uo.y() * uo.y());
+    if (!(k > 0.0) || !(q(0, 0) / k > 0.0)) return "the fitted quadric is not a circle";
+    const double sc = std::sqrt(q(0, 0) / k);
+    if (!std::isfinite(sc) || !uo.allFinite()) return "the fit is not finite";
+    uo_out = {uo.x(), uo.y(), 0.0};
+    m_out = {{{sc, 0.0, 0.0}, {0.0, sc, 0.0}, {0.0, 0.0, sc}}};
+    return nullptr;
+  }
+  const Eigen::FullPivLU<M3> qlu(q);
+  if (qlu.rank() < 3) return "the fitted quadric is degenerate";
+  const V3 uo = -qlu.solve(g);
+  const double k = 1.0 + uo.dot(q * uo);
+  if (!(k > 0.0)) return "the fitted quadric is not an ellipsoid";
+  const Eigen::SelfAdjointEigenSolver<M3> es(q / k);
+  if (es.info() != Eigen::Success || !(es.eigenvalues().minCoeff() > 0.0))
+    return "the fitted quadric is not an ellipsoid (an axis is not positive)";
+  const M3 m = es.eigenvectors() * es.eigenvalues().cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
+  if (!m.allFinite() || !uo.allFinite()) return "the fit is not finite";
+  uo_out = {uo.x(), uo.y(), uo.z()};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) m_out[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)] = m(i, j);
+  return nullptr;
+}
 
 // ---- rest --------------------------------------------------------------------------------------
 
@@ -144,21 +214,25 @@ GyroBiasFit RestAccumulator::fit(const RestFitOptions& opt) const {
 
 // ---- coverage -------------------------------------------------------------------------------------
 
-double direction_coverage(const std::vector<Vec3d>& points, const Vec3d& offset) {
+std::size_t direction_bin(const Vec3d& dv) noexcept {
   constexpr std::size_t kLon = 12, kLat = kCoverageBins / kLon;
-  std::array<bool, kCoverageBins> seen{};
-  for (const Vec3d& p : points) {
-    const V3 d = ev(p) - ev(offset);
-    const double n = d.norm();
-    if (!(n > 0.0) || !std::isfinite(n)) continue;
-    // equal-area bands: z / |d| in [-1, 1] in kLat bands of equal height (Archimedes)
-    auto lat = static_cast<std::size_t>((d.z() / n + 1.0) * 0.5 * static_cast<double>(kLat));
-    lat = std::min(lat, kLat - 1);
-    const double a = std::atan2(d.y(), d.x()) + kPi;  // [0, 2 pi]
-    auto lon = static_cast<std::size_t>(a / (2.0 * kPi) * static_cast<double>(kLon));
-    lon = std::min(lon, kLon - 1);
-    seen[lat * kLon + lon] = true;
-  }
+  const V3 d = ev(dv);
+  const double n = d.norm();
+  if (!(n > 0.0) || !std::isfinite(n)) return kCoverageBins;
+  // equal-area bands: z / |d| in [-1, 1] in kLat bands of equal height (Archimedes)
+  auto lat = static_cast<std::size_t>((d.z() / n + 1.0) * 0.5 * static_cast<double>(kLat));
+  lat = std::min(lat, kLat - 1);
+  const double a = std::atan2(d.y(), d.x()) + kPi;  // [0, 2 pi]
+  auto lon = static_cast<std::size_t>(a / (2.0 * kPi) * static_cast<double>(kLon));
+  lon = std::min(lon, kLon - 1);
+  return lat * kLon + lon;
+}
+
+double direction_coverage(const std::vector<Vec3d>& points, const Vec3d& offset) {
+  std::array<bool, kCoverageBins + 1> seen{};
+  for (const Vec3d& p : points)
+    seen[direction_bin({p[0] - offset[0], p[1] - offset[1], p[2] - offset[2]})] = true;
+  seen[kCoverageBins] = false;
   return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / static_cast<double>(kCoverageBins);
 }
 

@@ -71,6 +71,14 @@ const char* SampleConditioner::configure(const ConditionerConfig& cfg) noexcept 
   return "";
 }
 
+bool SampleConditioner::set_mag_calibration(const Vec3f& offset_uT, const Mat3f& matrix) noexcept {
+  if (!finite(offset_uT) || !finite(matrix) || !(std::fabs(det3(matrix)) > 1e-6f)) return false;
+  cfg_.calibration.mag_offset_uT = offset_uT;
+  cfg_.calibration.mag_matrix = matrix;
+  calibrated_ = true;
+  return true;
+}
+
 Vec3f SampleConditioner::to_body(const Vec3f& v) const noexcept {
   if (permutation_) return {sign_[0] * v[axis_[0]], sign_[1] * v[axis_[1]], sign_[2] * v[axis_[2]]};
   return mat_vec(cfg_.mount, v);

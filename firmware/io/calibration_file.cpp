@@ -7,6 +7,9 @@
 #include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -199,6 +202,45 @@ bool apply(const std::string& name, const toml::table& root, CalibrationFile& c,
   return true;
 }
 
+// The directory entry of a renamed file reaches the disk (best effort: not every file system can).
+void sync_directory(const std::string& path) {
+  const auto slash = path.rfind('/');
+  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const int fd = open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd < 0) return;
+  (void)fsync(fd);
+  close(fd);
+}
+
+// PATH (when it exists) becomes PATH.bak, atomically, while PATH stays: a hard link replaces the old
+// .bak; on a file system without links, a copy written as the file itself is. False with `error`.
+bool keep_previous(const std::string& path, std::string& error) {
+  if (access(path.c_str(), F_OK) != 0) return true;
+  const std::string bak = path + ".bak", bak_tmp = path + ".bak.tmp";
+  std::remove(bak_tmp.c_str());
+  if (link(path.c_str(), bak_tmp.c_str()) != 0) {
+    std::string text, e;
+    std::FILE* f = nullptr;
+    if (!read_text_file(path, text, e) || (f = std::fopen(bak_tmp.c_str(), "w")) == nullptr) {
+      error = bak + ": cannot keep the previous file: " + (e.empty() ? std::strerror(errno) : e);
+      return false;
+    }
+    const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 &&
+                    fsync(fileno(f)) == 0;
+    if (std::fclose(f) != 0 || !ok) {
+      error = bak + ": cannot keep the previous file: write failed (" + path + " is unchanged)";
+      std::remove(bak_tmp.c_str());
+      return false;
+    }
+  }
+  if (std::rename(bak_tmp.c_str(), bak.c_str()) != 0) {
+    error = bak + ": cannot keep the previous file: " + std::strerror(errno);
+    std::remove(bak_tmp.c_str());
+    return false;
+  }
+  return true;
+}
+
 std::string num(double v) { return toml_float(v); }
 std::string num(float v) { return toml_float(v); }
 
@@ -243,7 +285,8 @@ std::string format_calibration(const CalibrationFile& c) {
   return s;
 }
 
-bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error) {
+bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error,
+                           bool keep_backup) {
   // TOML strings are UTF-8: a value that is not cannot be written so that it reads back the same.
   for (const auto& [key, value] : {std::pair<const char*, const std::string*>{"[device] who_am_i", &c.who_am_i},
                                    {"[device] bus", &c.bus},
@@ -260,11 +303,25 @@ bool save_calibration_file(const std::string& path, const CalibrationFile& c, st
     error = tmp + ": cannot open for writing: " + std::strerror(errno);
     return false;
   }
+  // Written whole and flushed to the disk before it replaces anything: a full disk or a power cut
+  // leaves the old file as it was (at most a stray FILE.tmp).
   const std::string text = format_calibration(c);
-  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  const int saved = errno;
-  if (std::fclose(f) != 0 || !ok) {
-    error = tmp + ": write failed: " + std::strerror(ok ? errno : saved);
+  bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0;
+  int saved = errno;
+  if (ok && fsync(fileno(f)) != 0 && errno != EINVAL && errno != EROFS) {
+    ok = false;
+    saved = errno;
+  }
+  if (std::fclose(f) != 0 && ok) {
+    ok = false;
+    saved = errno;
+  }
+  if (!ok) {
+    error = tmp + ": write failed: " + std::strerror(saved) + " (" + path + " is unchanged)";
+    std::remove(tmp.c_str());
+    return false;
+  }
+  if (keep_backup && !keep_previous(path, error)) {
     std::remove(tmp.c_str());
     return false;
   }
@@ -273,6 +330,7 @@ bool save_calibration_file(const std::string& path, const CalibrationFile& c, st
     std::remove(tmp.c_str());
     return false;
   }
+  sync_directory(path);
   return true;
 }
 

@@ -466,6 +466,9 @@ std::map<std::string, Section> make_schema(RunConfig& c) {
       {"realtime", boolean(c.realtime)},
   };
   s["estimator"] = estimator_section(c);
+  s["calibration"] = {
+      {"learn_mag", boolean(c.learn_mag)},
+  };
   return s;
 }
 

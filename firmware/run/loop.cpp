@@ -304,7 +304,8 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   // Duplicates and time going backwards are counted and not stepped (the conditioner says which):
   // a repeated sample carries no new information and a non-positive dt has no meaning.
   core::ConditionedSample& c = cond_;  // a member: no per-sample initialisation
-  const core::Conditioned verdict = conditioner_.condition(sensor_sample(s), c);
+  const core::SensorSample raw = sensor_sample(s);
+  const core::Conditioned verdict = conditioner_.condition(raw, c);
   if (verdict == core::Conditioned::Duplicate) {
     ++stats_.duplicates;
     return;
@@ -355,6 +356,7 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   const double t_s = static_cast<double>(s.t_ns - origin_ns_) * 1e-9;
   write_records(t_s, s, out);
   if (observer_) observer_->on_sample(c, out);
+  if (learner_ != nullptr) learn(raw, c, out, t_s);
 
   bool report_made = false;
   if (s.t_ns >= next_output_ns_) {
@@ -368,6 +370,17 @@ void RunLoop::process(const hal::DataReadyEvent& ev, const drivers::ImuSample& s
   }
   if (n_channels_ > 0) report_made = emit_channels(s, out, report_made);
   if (slot_ != nullptr && s.t_ns >= next_publish_ns_) publish(s, out, report_made);
+}
+
+// The online magnetometer fit: the raw (sensor-frame, uncalibrated) field, what the estimator made
+// of it; an accepted fit corrects the field from the next sample on.
+void RunLoop::learn(const core::SensorSample& raw, const core::ConditionedSample& c, const core::Output& out,
+                    double t_s) noexcept {
+  learner_->step(t_s, c.first ? 0.0f : c.in.dt_s, raw.mag_uT, raw.mag == core::MagState::Fresh, raw.acc_ms2,
+                 raw.gyr_rads, out.flags);
+  core::Vec3f off{};
+  core::Mat3f m{};
+  if (learner_->take_update(off, m) && conditioner_.set_mag_calibration(off, m)) ++stats_.mag_learned;
 }
 
 // A frozen sample (held by the guard): counted; a chip reset is asked for at the first one of an

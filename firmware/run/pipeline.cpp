@@ -2,6 +2,7 @@
 #include "ahrs/firmware/run/pipeline.hpp"
 
 #include "ahrs/firmware/io/calibration_file.hpp"
+#include "ahrs/firmware/io/toml_precheck.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -84,11 +85,26 @@ std::string build_pipeline(const RunConfig& cfg, DeviceStack& dev, Pipeline& p) 
 std::string load_run_calibration(RunConfig& cfg, std::string& note) {
   note.clear();
   cfg.calibration = core::Calibration{};
+  cfg.calibration_field_uT = 0.0;
+  if (cfg.learn_mag && cfg.learn_file.empty()) cfg.learn_file = cfg.calibration_file;
+  if (cfg.learn_mag && cfg.learn_file.empty())
+    return "[calibration] learn_mag = true: no file to save the learned fit in: set [device] calibration = "
+           "\"FILE\" or give --learn-calibration FILE";
   if (cfg.calibration_file.empty()) return {};
   io::CalibrationFile f;
   std::string err;
-  if (!io::load_calibration_file(cfg.calibration_file, f, err)) return "calibration: " + err;
+  if (!io::load_calibration_file(cfg.calibration_file, f, err)) {
+    // A half-written or corrupt file is refused; the previous version (FILE.bak) is not taken in
+    // its place: which of the two is right is the user's call.
+    std::string bak, bak_err;
+    if (cfg.learn_mag && io::read_text_file(cfg.calibration_file + ".bak", bak, bak_err))
+      return "calibration: " + err + " (" + cfg.calibration_file +
+             ".bak, the version before the last save, is not " +
+             "used in its place: copy it over the file to go back to it)";
+    return "calibration: " + err;
+  }
   cfg.calibration = f.cal;
+  if (f.has_mag) cfg.calibration_field_uT = f.mag_field_uT;
   note = io::describe_calibration(cfg.calibration_file, f);
   return {};
 }

@@ -356,6 +356,8 @@ struct Cli {
   CLI::Option* o_declination{};
   std::string calibration_path;
   CLI::Option* o_calibration{};
+  std::string learn_path;
+  CLI::Option* o_learn{};
   bool no_bias_learning = false;
   SimErrorArgs sim_errors;
   double spi_read_hz = 0, sim_spi_max_hz = 0, sim_ak_reset_ms = 0;
@@ -571,6 +573,12 @@ void add_run_options(CLI::App& app, Cli& c, RunConfig& cfg) {
       "calibration file (written by `ahrs calibrate`; [device] calibration in the config): its gyro bias, "
       "accelerometer and magnetometer corrections are applied to every sample before the estimator. A file "
       "without sections is the identity (said at start-up); a missing or malformed file is an error (exit 2)");
+  c.o_learn = app.add_option(
+      "--learn-calibration", c.learn_path,
+      "FILE: learn the magnetometer calibration while running ([calibration] learn_mag = true) and save an "
+      "accepted fit to FILE at the end (atomically; the previous FILE kept as FILE.bak). Without "
+      "--calibration, "
+      "an existing FILE is the start calibration. docs/calibration.md");
   app.add_flag("--no-bias-learning", c.no_bias_learning,
       "the estimator learns no gyro bias (robots that cannot sit still at start-up; [estimator] bias_learning = "
       "false): ekf: no start-up rest window; robust: no bias from rest phases or motion. The calibration file's "
@@ -666,6 +674,12 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   }
   if (*c.o_web_root) cfg.web_root = c.web_root;
   if (*c.o_calibration) cfg.calibration_file = c.calibration_path;
+  if (*c.o_learn) {
+    if (c.learn_path.empty()) return "--learn-calibration: expected a file name";
+    cfg.learn_mag = true;
+    cfg.learn_file = c.learn_path;
+    if (!*c.o_calibration && access(c.learn_path.c_str(), F_OK) == 0) cfg.calibration_file = c.learn_path;
+  }
   if (c.no_bias_learning) cfg.bias_learning = false;
   if (!(err = parse_sim_errors(c.sim_errors, cfg.sim_errors)).empty()) return err;
   if (!cfg.bias_learning) core::disable_gyro_bias_learning(cfg.estimator);
@@ -743,6 +757,51 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
       return "--estimates " + cfg.estimates + ": write failed: " + std::strerror(estimates.error_number());
   }
   return {};
+}
+
+// The summary's line of the online magnetometer fit; an accepted fit saved to cfg.learn_file (the
+// start file's other sections kept). False when saving failed (said).
+bool report_learning(const char* prog, const RunConfig& cfg, const core::MagLearner& l) {
+  const core::MagLearnerStatus& s = l.status();
+  const core::MagFitQuality& f = s.fit;
+  char last[160];
+  if (f.valid)
+    std::snprintf(last, sizeof last, "%s fit, offset %.2f %.2f %.2f uT", core::mag_model_name(f.model),
+                  static_cast<double>(f.offset_uT[0]), static_cast<double>(f.offset_uT[1]),
+                  static_cast<double>(f.offset_uT[2]));
+  else
+    std::snprintf(last, sizeof last, "%s fit refused: %s", core::mag_model_name(f.model), f.refused);
+  std::fprintf(
+      stderr,
+      "  mag learning   %s after %u fits (last: %s; coverage %.0f %%, residual %.2f uT, field %.1f uT, "
+      "dip %.1f deg); the applied calibration's residual %.2f uT; tilt %.1f deg RMS; %u candidates, "
+      "%u discarded, %u accepted, %u refinements%s\n",
+      core::mag_learn_state_name(s.state), s.fits, last, 100.0 * static_cast<double>(f.coverage),
+      static_cast<double>(f.residual_uT), static_cast<double>(f.field_uT), static_cast<double>(f.dip_deg),
+      static_cast<double>(s.applied.residual_uT), static_cast<double>(s.tilt_deg), s.candidates, s.discarded,
+      s.accepted, s.refined, s.accepted > 0 ? "" : " (nothing saved)");
+  if (s.accepted == 0) return true;
+  io::CalibrationFile doc;
+  std::string err;
+  if (!cfg.calibration_file.empty() && !io::load_calibration_file(cfg.calibration_file, doc, err)) doc = {};
+  doc.cal.mag_offset_uT = l.applied_offset();
+  doc.cal.mag_matrix = l.applied_matrix();
+  doc.has_mag = true;
+  doc.mag_field_uT = l.applied_field_uT();
+  doc.mag_residual_uT = s.applied.residual_uT;
+  doc.mag_coverage = s.applied.coverage;
+  doc.mag_samples = s.applied.points;
+  if (!io::save_calibration_file(cfg.learn_file, doc, err, true)) {
+    std::fprintf(stderr, "%s: the learned magnetometer calibration was not saved: %s\n", prog,
+                 io::shown_message(err).c_str());
+    return false;
+  }
+  const core::Vec3f& o = doc.cal.mag_offset_uT;
+  std::fprintf(stderr,
+               "  mag learned    offset %.2f %.2f %.2f uT saved to %s (the previous file kept as %s.bak)\n",
+               static_cast<double>(o[0]), static_cast<double>(o[1]), static_cast<double>(o[2]),
+               io::shown(cfg.learn_file).c_str(), io::shown(cfg.learn_file).c_str());
+  return true;
 }
 
 // Runs the loop and prints the summary; the exit code.
@@ -990,6 +1049,14 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
+  std::unique_ptr<core::MagLearner> learner;  // large (its store): on the heap, before the loop starts
+  if (cfg.learn_mag) {
+    learner = std::make_unique<core::MagLearner>();
+    const char* le = learner->configure(core::MagLearnerParams{}, cfg.calibration,
+                                        static_cast<float>(cfg.calibration_field_uT));
+    if (*le != '\0') return fail(le);
+    loop.set_mag_learner(learner.get());
+  }
   std::unique_ptr<TruthObserver> truth;
   if (dev.sim) {
     truth = std::make_unique<TruthObserver>(*dev.sim, cfg.mount, p.loop->options().report.frame);
@@ -1007,7 +1074,8 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (!cfg.quiet) print_start(cfg, dev);
   if (cfg.web && !cfg.quiet) print_web_start(*cfg.web, web.port(), cfg.web_root);
   if (!cfg.quiet && !cfg.outputs.empty()) print_outputs_start(cfg, dev, outs);
-  const int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
+  int rc = run_and_report(prog, cfg, dev, loop, truth.get(), recorder, estimates, outs);
+  if (learner && !report_learning(prog, cfg, *learner) && rc == 0) rc = 1;
   print_reply_summary(stderr, p, outs);  // what a ground station sent, per output (when it sent anything)
   if (cfg.web) {
     web.stop();

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -78,6 +79,44 @@ struct MagFitOptions {
 // quadric through the points (least squares), its centre and shape. The matrix has determinant 1
 // (it corrects the shape, not the size), so `radius` is the field norm after the fit.
 [[nodiscard]] EllipsoidFit fit_magnetometer(const std::vector<Vec3d>& points, const MagFitOptions& opt = {});
+
+// ---- the quadric normal equations (shared by fit_magnetometer and the online MagLearner) ---------
+
+// What solve_quadric fits through the accumulated points u (centred and scaled by the caller):
+//   Ellipsoid  u^T Q u + 2 g^T u = 1, Q symmetric (9 unknowns: hard and soft iron)
+//   Diagonal   the same with Q diagonal (6 unknowns)
+//   Sphere     a |u|^2 + 2 g^T u = 1 (4 unknowns: a hard iron, no shape)
+//   Circle     a (x^2 + y^2) + 2 (gx x + gy y) = 1 (3 unknowns: the centre in the x-y plane only,
+//              for a field that turns about z; the caller puts z along the vertical)
+enum class QuadricModel : std::uint8_t { Ellipsoid, Diagonal, Sphere, Circle };
+
+// Accumulated normal equations of the Ellipsoid design [x^2, y^2, z^2, 2xy, 2xz, 2yz, 2x, 2y, 2z]
+// = 1 (double, fixed size, allocation-free): every model's equations are a projection of these.
+class QuadricNormals {
+ public:
+  static constexpr std::size_t kTerms = 9;
+  void add(const Vec3d& u) noexcept;
+  void clear() noexcept { *this = QuadricNormals{}; }
+  [[nodiscard]] std::size_t count() const noexcept { return n_; }
+  [[nodiscard]] const std::array<double, kTerms * kTerms>& ata() const noexcept { return ata_; }
+  [[nodiscard]] const std::array<double, kTerms>& atb() const noexcept { return atb_; }
+
+ private:
+  std::array<double, kTerms * kTerms> ata_{};  // row-major
+  std::array<double, kTerms> atb_{};
+  std::size_t n_ = 0;
+};
+
+// The centre `uo` and shape `m` of the model through the accumulated points: m (u - uo) lies on the
+// unit sphere (Circle: uo[2] = 0 and m = the scale of the x-y circle times the identity). nullptr
+// on success, else why not (a static message): singular equations (the points lie on a plane or a
+// curve), a degenerate quadric, not an ellipsoid, or a non-finite result. Allocation-free.
+[[nodiscard]] const char* solve_quadric(const QuadricNormals& nq, QuadricModel model, Vec3d& uo,
+                                        Mat3d& m) noexcept;
+
+// The kCoverageBins direction bin of `d` (as direction_coverage counts it); kCoverageBins when d is
+// zero or not finite.
+[[nodiscard]] std::size_t direction_bin(const Vec3d& d) noexcept;
 
 // ---- accelerometer from static poses -------------------------------------------------------------
 

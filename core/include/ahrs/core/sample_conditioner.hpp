@@ -97,6 +97,9 @@ class SampleConditioner {
   }
   [[nodiscard]] Conditioned condition(const SensorSample& s, ConditionedSample& out) noexcept;
   [[nodiscard]] const ConditionerConfig& config() const noexcept { return cfg_; }
+  // Replaces the magnetometer correction from the next sample on (core::MagLearner's accepted fit).
+  // False (nothing changed) when it is not finite or the matrix is singular.
+  bool set_mag_calibration(const Vec3f& offset_uT, const Mat3f& matrix) noexcept;
   // v_body = mount * v_sensor for any sensor-frame vector (e.g. for a reference attitude).
   [[nodiscard]] Vec3f to_body(const Vec3f& v_sensor) const noexcept;
 

@@ -45,8 +45,11 @@ struct CalibrationFile {
                                           std::string& error);
 // The TOML text of `c` (the sections it has).
 [[nodiscard]] std::string format_calibration(const CalibrationFile& c);
-// Writes `c` to `path` (via a temporary file renamed over it). False with `error`.
-[[nodiscard]] bool save_calibration_file(const std::string& path, const CalibrationFile& c, std::string& error);
+// Writes `c` to `path` atomically: PATH.tmp in the same directory, flushed and fsync'ed, renamed
+// over PATH (the directory synced). keep_backup: the file it replaces is kept as PATH.bak first.
+// False with `error`; a failed write (a full disk) leaves PATH as it was.
+[[nodiscard]] bool save_calibration_file(const std::string& path, const CalibrationFile& c,
+                                         std::string& error, bool keep_backup = false);
 // One line for the user saying what `c` (read from `path`) corrects, e.g.
 //   calibration /etc/ahrs/calibration.toml: [gyro] [mag] applied (fitted on spi:/dev/spidev0.0, 2026-12-16T22:41:00Z)
 // or, for a file with no [gyro], [accel] or [mag] section (the packaged /etc/ahrs/calibration.toml):

@@ -159,6 +159,13 @@ struct RunConfig {
   // holds them once load_run_calibration (pipeline.hpp) has read the file.
   std::string calibration_file;
   core::Calibration calibration{};
+  double calibration_field_uT = 0.0;  // the file's [mag] field_uT (0: none)
+  // [calibration] learn_mag = true / --learn-calibration FILE: the magnetometer calibration is
+  // learned while running (core::MagLearner) and an accepted fit saved to learn_file at the end
+  // (io::save_calibration_file: atomic, the previous file kept as FILE.bak). learn_file "" with
+  // learn_mag: the [device] calibration file.
+  bool learn_mag = false;
+  std::string learn_file;
   // [output]
   Protocols protocols{{"text"}};
   std::string serial = "-";

@@ -17,6 +17,7 @@
 #include "ahrs/core/estimator_iface.hpp"
 #include "ahrs/core/frozen_sensor.hpp"
 #include "ahrs/core/gyro_check.hpp"
+#include "ahrs/core/mag_learner.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/drivers/imu_sample.hpp"
 #include "ahrs/firmware/run/encoder.hpp"
@@ -198,6 +199,7 @@ struct LoopStats {
   bool record_stopped = false;         // a lost row ended the run (RecordErrorPolicy::Stop)
   std::uint64_t est_flag_counts[core::kOutputFlagCount] = {};  // per OutputFlag bit: steps with it set
   core::Vec3f gyro_bias_rads{};  // the estimator's gyro bias at the last sample [rad/s]
+  std::uint64_t mag_learned = 0;  // learned magnetometer fits applied (set_mag_learner)
   std::int64_t first_t_ns = 0;
   std::int64_t last_t_ns = 0;
   std::int64_t wall_start_ns = 0;      // loop clock at start and end
@@ -261,6 +263,10 @@ class RunLoop final : private MessageOut {
     record_report_ = report;
   }
   void set_observer(SampleObserver* o) noexcept { observer_ = o; }
+  // The online magnetometer fit (--learn-calibration; null: none). Stepped after the estimator on
+  // every sample with the raw field and the estimator's flags; a fit it accepts replaces the
+  // conditioner's magnetometer correction from the next sample on (LoopStats::mag_learned).
+  void set_mag_learner(core::MagLearner* l) noexcept { learner_ = l; }
   // The slot the live view reads (null: none). The loop writes the report and its counters into
   // it every publish_period_ns of sample time: a seqlock write, no wait, no heap.
   void set_report_slot(ReportSlot* slot) noexcept { slot_ = slot; }
@@ -313,6 +319,8 @@ class RunLoop final : private MessageOut {
   void flush_records() noexcept;
   void record_failed(const io::CsvOutput& w, const char* option) noexcept;
   void mag_zero_seen(std::int64_t t_ns) noexcept;
+  void learn(const core::SensorSample& raw, const core::ConditionedSample& c, const core::Output& out,
+             double t_s) noexcept;
 
   LoopOptions opt_;
   hal::Clock& clock_;
@@ -335,6 +343,7 @@ class RunLoop final : private MessageOut {
   io::ReplayCsvWriter* record_ = nullptr;
   io::EstimateCsvWriter* estimates_ = nullptr;
   SampleObserver* observer_ = nullptr;
+  core::MagLearner* learner_ = nullptr;
   ReportSlot* slot_ = nullptr;
   LiveFrame frame_{};                  // what publish() writes into slot_ (a member: no stack copy per call)
   std::int64_t next_publish_ns_ = 0;
