@@ -9,7 +9,7 @@
 option(AHRS_FUZZ "Build the libFuzzer targets (clang, with AHRS_SANITIZE=ON)" OFF)
 
 set(AHRS_FUZZ_TARGETS replay_csv replay_csv_gzip run_config params calibration cli_specs telemetry http toml_strings
-    mavlink_in)
+    mavlink_in mag_fit)
 set(AHRS_FUZZ_COMMON decoders.cpp fuzz_check.cpp replay_checks.cpp)
 set(_fuzz_sources)
 foreach(t ${AHRS_FUZZ_TARGETS})

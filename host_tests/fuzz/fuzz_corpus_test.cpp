@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <random>
 #include <fstream>
@@ -87,6 +88,36 @@ TEST(FuzzCorpus, MavlinkInSeededMutations) {
       }
     }
     ASSERT_EQ(fuzz_mavlink_in(b.data(), b.size()), 0);
+  }
+}
+TEST(FuzzCorpus, MagFit) { EXPECT_GE(replay_corpus("mag_fit", fuzz_mag_fit), 4u); }
+// fuzz_mag_fit on inputs from a fixed seed (random bytes of both decodings, and field samples on a
+// sphere, a plane, a line and one point with noise): deterministic and short.
+TEST(FuzzCorpus, MagFitSeededInputs) {
+  std::mt19937 rng(20261222);
+  for (int n = 0; n < 60; ++n) {
+    std::vector<std::uint8_t> b(1 + 12 * (20 + rng() % 300));
+    for (std::uint8_t& x : b) x = static_cast<std::uint8_t>(rng());
+    const int shape = n % 5;  // 0: random bytes; 1 sphere, 2 plane, 3 line, 4 one point (int16 records)
+    if (shape > 0) {
+      b[0] = static_cast<std::uint8_t>(1u | (rng() & 2u));
+      std::normal_distribution<double> g(0.0, 1.0);
+      for (std::size_t i = 1; i + 12 <= b.size(); i += 12) {
+        double v[3] = {g(rng), g(rng), g(rng)};
+        const double r = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + 1e-9;
+        for (double& x : v) x = 50.0 * x / r;
+        if (shape == 2) v[2] = 0.0;
+        if (shape == 3) v[1] = v[2] = 0.0;
+        if (shape == 4) v[0] = v[1] = v[2] = 20.0;
+        const double off[3] = {25.0, -15.0, 10.0};
+        for (int k = 0; k < 3; ++k) {
+          const auto q = static_cast<std::int16_t>(std::lround((v[k] + off[k] + 0.3 * g(rng)) / 0.005));
+          std::memcpy(&b[i + 2 * static_cast<std::size_t>(k)], &q, 2);
+        }
+      }
+    }
+    SCOPED_TRACE(n);
+    EXPECT_EQ(fuzz_mag_fit(b.data(), b.size()), 0);
   }
 }
 TEST(FuzzCorpus, Telemetry) { EXPECT_GE(replay_corpus("telemetry", fuzz_telemetry), 3u); }

@@ -33,5 +33,8 @@ int fuzz_toml_strings(const std::uint8_t* data, std::size_t size);
 // run::MavlinkComponent on the input as a ground station's byte stream (split at the first byte's
 // chunk size): accepted frames have the spec's CRC, every answer is a valid frame, each command acked.
 int fuzz_mavlink_in(const std::uint8_t* data, std::size_t size);
+// The magnetometer fits (core::solve_quadric, fit_magnetometer, core::MagLearner) on arbitrary field
+// samples: a refusal or a finite result; what the learner applies is finite and non-singular.
+int fuzz_mag_fit(const std::uint8_t* data, std::size_t size);
 
 }  // namespace ahrs::fuzz
