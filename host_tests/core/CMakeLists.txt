@@ -41,3 +41,6 @@ ahrs_add_test(core_property_test SOURCES core_property_test.cpp LIBS ahrs_core L
 
 # samples the estimators cannot trust: a stall (gap > dt_max_s), invalid gyro / accel, a dead magnetometer
 ahrs_add_test(core_input_validity_test SOURCES core_input_validity_test.cpp LIBS ahrs_core ahrs_drivers LABELS core)
+
+# the online magnetometer fit (core/src/mag_learner.cpp): learned, refused, model choice, no heap
+ahrs_add_test(core_mag_learner_test SOURCES core_mag_learner_test.cpp LIBS ahrs_core LABELS core)
