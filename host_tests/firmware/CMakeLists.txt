@@ -69,6 +69,13 @@ if(NOT CMAKE_CROSSCOMPILING)
               ${_fw_work}/first_${mode} ${CMAKE_SOURCE_DIR} ${AHRS_BROAD_DIR})
     set_tests_properties(firmware.first_minutes.${mode} PROPERTIES LABELS firmware TIMEOUT 180 SKIP_RETURN_CODE 77)
   endforeach()
+  # the magnetometer calibration learned in place (issue #24): the known-truth command lines, a
+  # temporary board magnet not learned, corrupt / full-disk calibration files
+  foreach(mode truth magnet files)
+    add_test(NAME firmware.mag_learn.${mode}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mag_learn_test.sh ${mode} $<TARGET_FILE:ahrs> ${_fw_work}/mag_learn_${mode})
+    set_tests_properties(firmware.mag_learn.${mode} PROPERTIES LABELS firmware TIMEOUT 120)
+  endforeach()
   # register path (simulated chip + driver) vs sample replay on BROAD files, within 5 %
   add_test(NAME firmware.e2e.broad_register_path
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.sh broad $<TARGET_FILE:ahrs> ${_fw_work}/e2e_broad
