@@ -791,16 +791,17 @@ bool report_learning(const char* prog, const RunConfig& cfg, const core::MagLear
   doc.mag_residual_uT = s.applied.residual_uT;
   doc.mag_coverage = s.applied.coverage;
   doc.mag_samples = s.applied.points;
+  const bool had_file = access(cfg.learn_file.c_str(), F_OK) == 0;
   if (!io::save_calibration_file(cfg.learn_file, doc, err, true)) {
     std::fprintf(stderr, "%s: the learned magnetometer calibration was not saved: %s\n", prog,
                  io::shown_message(err).c_str());
     return false;
   }
   const core::Vec3f& o = doc.cal.mag_offset_uT;
-  std::fprintf(stderr,
-               "  mag learned    offset %.2f %.2f %.2f uT saved to %s (the previous file kept as %s.bak)\n",
-               static_cast<double>(o[0]), static_cast<double>(o[1]), static_cast<double>(o[2]),
-               io::shown(cfg.learn_file).c_str(), io::shown(cfg.learn_file).c_str());
+  const std::string shown = io::shown(cfg.learn_file);
+  std::fprintf(stderr, "  mag learned    offset %.2f %.2f %.2f uT saved to %s%s\n", static_cast<double>(o[0]),
+               static_cast<double>(o[1]), static_cast<double>(o[2]), shown.c_str(),
+               had_file ? (" (the previous file kept as " + shown + ".bak)").c_str() : "");
   return true;
 }
 

@@ -72,6 +72,7 @@ struct EvalOptions {
   std::string params_path, estimator, regulator = "fixed";
   std::string calibration_path, calibration_note;  // --calibration, io::describe_calibration of it
   core::Calibration calibration{};
+  bool learn_mag = false;  // --learn-mag
   bool no_bias_learning = false;
   bool json = false, markdown = false, quiet = false, placebo = false, ablation = false;
   unsigned threads = 0;
@@ -100,6 +101,11 @@ void add_eval_options(CLI::App& app, EvalOptions& o) {
   app.add_option("--calibration", o.calibration_path,
                  "calibration file (written by `ahrs calibrate`) applied to every row of every file before the "
                  "estimator (one board's calibration for all the recordings)");
+  app.add_flag(
+      "--learn-mag", o.learn_mag,
+      "learn the magnetometer calibration in place on each file (as `ahrs run --learn-calibration`, from "
+      "the --calibration file or the identity); an accepted fit corrects the rows after it "
+      "(docs/calibration.md)");
   app.add_flag("--no-bias-learning", o.no_bias_learning,
                "the estimator learns no gyro bias (as `ahrs run --no-bias-learning`); the --calibration file's "
                "[gyro] bias is the only correction");
@@ -292,6 +298,21 @@ void print_text(const EvalReport& r) {
   }
 }
 
+// --learn-mag: what the online magnetometer fit did per file (stderr: the tables stay as they are).
+void print_learning(const std::vector<FileEval>& ev) {
+  for (const FileEval& f : ev) {
+    const core::MagLearnerStatus& s = f.ekf.mag_status;
+    std::fprintf(stderr,
+                 "mag learning %s: %s after %u fits, last %s%s%s (coverage %.0f %%, residual %.2f uT, "
+                 "applied %.2f uT), "
+                 "%u candidates, %u accepted, %u refinements\n",
+                 f.trial.c_str(), core::mag_learn_state_name(s.state), s.fits,
+                 core::mag_model_name(s.fit.model), s.fit.valid ? "" : " refused: ", s.fit.refused,
+                 100.0 * static_cast<double>(s.fit.coverage), static_cast<double>(s.fit.residual_uT),
+                 static_cast<double>(s.applied.residual_uT), s.candidates, s.accepted, s.refined);
+  }
+}
+
 // Evaluates the files (and fits the compensator) and prints the tables of the chosen output.
 int evaluate_and_print(const char* prog, const EvalOptions& o, const std::vector<io::ReplayData>& data,
                        const core::EstimatorParams& base, const std::string& source) {
@@ -305,6 +326,7 @@ int evaluate_and_print(const char* prog, const EvalOptions& o, const std::vector
   so.regulator = base.comp.regulator;
   so.placebo = o.placebo && r.comp;
   so.calibration = o.calibration;
+  so.learn_mag = o.learn_mag;
   if (o.placebo && (o.json || o.markdown || !r.comp)) {
     std::fprintf(stderr, "%s: --placebo needs --estimator ekf+comp and the text output\n", prog);
     return 2;
@@ -312,6 +334,7 @@ int evaluate_and_print(const char* prog, const EvalOptions& o, const std::vector
   core::CompensatorParams pooled;
   std::string error;
   if (!evaluate_set(data, base, so, r.ev, pooled, error)) return fail(prog, error, 1);
+  if (o.learn_mag) print_learning(r.ev);
   r.cv = r.comp && r.ev.size() >= 2;
   r.placebo = so.placebo;
   r.source = source;
@@ -367,6 +390,11 @@ int cmd_eval(int argc, char** argv) {
   }
   std::vector<io::ReplayData> data;
   if (!load_scored(files, data, o.max_samples, o.threads, o.quiet, error)) return fail(prog, error, 2);
+  if (o.ablation && o.learn_mag)
+    return fail(prog, "--learn-mag is not applied by --ablation: leave one of them out", 2);
+  if (o.learn_mag)
+    o.calibration_note += std::string(o.calibration_note.empty() ? "" : "\n") +
+                          "magnetometer calibration learned in place on each file (--learn-mag)";
   if (o.ablation) return print_ablation(prog, o, data, base, source);
   return evaluate_and_print(prog, o, data, base, source);
 }

@@ -45,6 +45,10 @@ RowRunner::RowRunner(const core::EstimatorParams& params, const RunOptions& opti
     cc.calibration = core::Calibration{};
     (void)conditioner_.configure(cc);
   }
+  if (options.learn_mag) {
+    learner_ = std::make_unique<core::MagLearner>();
+    if (*learner_->configure(core::MagLearnerParams{}, cc.calibration, 0.0f) != '\0') learner_.reset();
+  }
 }
 
 bool RowRunner::step(const io::ReplayRow& row, std::string& error) {
@@ -58,6 +62,14 @@ bool RowRunner::step(const io::ReplayRow& row, std::string& error) {
   }
   const core::NavFrame frame = params_.ekf.frame;
   const core::Output o = est_.step(cs.in);
+  if (learner_) {
+    const core::SensorSample raw = io::sensor_sample(row);
+    learner_->step(row.t_s - t0_, cs.first ? 0.0f : cs.in.dt_s, raw.mag_uT, raw.mag == core::MagState::Fresh,
+                   raw.acc_ms2, raw.gyr_rads, o.flags);
+    core::Vec3f off{};
+    core::Mat3f m{};
+    if (learner_->take_update(off, m) && conditioner_.set_mag_calibration(off, m)) ++r_.mag_accepted;
+  }
   for (std::size_t b = 0; b < r_.flag_counts.size(); ++b)
     if ((o.flags & (1u << b)) != 0) ++r_.flag_counts[b];
   const bool init = (o.flags & core::kFlagInitialising) != 0;
@@ -107,6 +119,7 @@ bool RowRunner::step(const io::ReplayRow& row, std::string& error) {
 
 bool RowRunner::finish(const std::string& path, RunResult& out, std::string& error) {
   r_.samples = i_;
+  if (learner_) r_.mag_status = learner_->status();
   if (p_n_ != 0)
     for (std::size_t c = 0; c < 3; ++c) r_.p_mean[c] = p_sum_[c] / static_cast<double>(p_n_);
   out = r_;
@@ -306,6 +319,7 @@ bool ekf_pass(const std::vector<io::ReplayData>& data, const core::EstimatorPara
     ro.max_samples = o.max_samples;
     ro.collect_fit = true;
     ro.calibration = o.calibration;
+    ro.learn_mag = o.learn_mag;
     out[i].trial = trial_name(data[i]);
     if (!data[i].has_ref || !data[i].has_moving) {
       errs[i] = data[i].path + ": no ref_q*/moving columns: cannot be scored";
@@ -345,6 +359,7 @@ bool compensate_file(const io::ReplayData& d, const core::EstimatorParams& base,
   RunOptions ro;
   ro.max_samples = o.max_samples;
   ro.calibration = o.calibration;
+  ro.learn_mag = o.learn_mag;
   Fits others = all;
   for (std::size_t c = 0; c < 3; ++c) others[c].subtract(f.ekf.fit[c]);
   f.gains_in = base.comp;

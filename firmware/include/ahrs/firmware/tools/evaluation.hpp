@@ -6,14 +6,16 @@
 #include <array>
 #include <cstddef>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/core/lsq.hpp"
+#include "ahrs/core/mag_learner.hpp"
 #include "ahrs/core/metrics.hpp"
+#include "ahrs/core/sample_conditioner.hpp"
 #include "ahrs/firmware/io/csv_writers.hpp"
 #include "ahrs/firmware/io/replay_csv.hpp"
 
@@ -32,6 +34,9 @@ struct RunOptions {
   // Sensor corrections (a calibration file's, `--calibration`) the conditioner applies to every row
   // before the estimator; the identity by default.
   core::Calibration calibration{};
+  // `ahrs eval --learn-mag`: core::MagLearner runs on the rows (as in `ahrs run --learn-calibration`,
+  // starting from `calibration`) and its accepted fits correct the following rows.
+  bool learn_mag = false;
   // Called for every row once the estimator has stepped it (i: 0-based row index): the per-row data
   // of the plots (tools/plot.hpp). Returning false ends the run with a write error.
   std::function<bool(std::size_t i, const io::ReplayRow& row, const core::Output& out)> on_row;
@@ -48,6 +53,8 @@ struct RunResult {
   std::size_t samples = 0;
   std::size_t initialising = 0;   // rows with kFlagInitialising
   std::array<std::size_t, core::kOutputFlagCount> flag_counts{};  // rows with OutputFlag bit i set
+  std::uint32_t mag_accepted = 0;       // RunOptions::learn_mag: fits the learner accepted
+  core::MagLearnerStatus mag_status{};  // ... and its state at the last row
   core::EstimatorParams params{}; // what was actually run (after the offline regulator's pass)
 };
 
@@ -70,6 +77,7 @@ class RowRunner {
   bool scored_;
   core::AnyEstimator est_;
   core::SampleConditioner conditioner_;
+  std::unique_ptr<core::MagLearner> learner_;  // RunOptions::learn_mag
   RunResult r_;
   core::Vec3d p_sum_{};
   std::size_t p_n_ = 0;
@@ -129,6 +137,7 @@ struct SetEvalOptions {
   // Regulator of the evaluated compensator: Fixed uses the fitted eps; Running / Offline replace it.
   core::Regulator regulator = core::Regulator::Fixed;
   core::Calibration calibration{};  // applied to every file's rows (RunOptions::calibration)
+  bool learn_mag = false;           // RunOptions::learn_mag
 };
 
 // Pass 1: the EKF (base.ekf) over every file, collecting the per-file least squares. Pass 2 (if
