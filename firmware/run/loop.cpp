@@ -443,6 +443,15 @@ void RunLoop::publish(const drivers::ImuSample& s, const core::Output& out, bool
   f.drdy_missed_driver = h.data_ready_missed;
   f.resets = h.resets;
   f.mag_overflows = h.mag_overflows;
+  if (learner_ != nullptr) {
+    const core::MagLearnerStatus& ls = learner_->status();
+    f.mag_learn = 1u + static_cast<std::uint32_t>(ls.state);
+    f.mag_learn_coverage = ls.fit.coverage;
+    f.mag_learn_residual_uT = ls.applied.residual_uT;
+    f.mag_learn_field_uT = ls.applied.field_uT;
+    f.mag_learn_dip_deg = ls.applied.dip_deg;
+    f.mag_learn_age_s = ls.age_s;
+  }
   f.n_outputs = 0;
   if (sink_ != nullptr) live_output(f.per_output[f.n_outputs++], primary_counters());
   for (std::size_t i = 0; i < n_channels_ && f.n_outputs < f.per_output.size(); ++i)

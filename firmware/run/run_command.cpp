@@ -764,7 +764,8 @@ std::string open_recorders(const RunConfig& cfg, const DeviceStack& dev, io::Rep
 bool report_learning(const char* prog, const RunConfig& cfg, const core::MagLearner& l) {
   const core::MagLearnerStatus& s = l.status();
   const core::MagFitQuality& f = s.fit;
-  char last[160];
+  char last[160], age[48] = "not learned this run";
+  if (s.age_s >= 0.0f) std::snprintf(age, sizeof age, "%.0f s", static_cast<double>(s.age_s));
   if (f.valid)
     std::snprintf(last, sizeof last, "%s fit, offset %.2f %.2f %.2f uT", core::mag_model_name(f.model),
                   static_cast<double>(f.offset_uT[0]), static_cast<double>(f.offset_uT[1]),
@@ -774,12 +775,12 @@ bool report_learning(const char* prog, const RunConfig& cfg, const core::MagLear
   std::fprintf(
       stderr,
       "  mag learning   %s after %u fits (last: %s; coverage %.0f %%, residual %.2f uT, field %.1f uT, "
-      "dip %.1f deg); the applied calibration's residual %.2f uT; tilt %.1f deg RMS; %u candidates, "
+      "dip %.1f deg); the applied calibration's residual %.2f uT, age %s; tilt %.1f deg RMS; %u candidates, "
       "%u discarded, %u accepted, %u refinements%s\n",
       core::mag_learn_state_name(s.state), s.fits, last, 100.0 * static_cast<double>(f.coverage),
       static_cast<double>(f.residual_uT), static_cast<double>(f.field_uT), static_cast<double>(f.dip_deg),
-      static_cast<double>(s.applied.residual_uT), static_cast<double>(s.tilt_deg), s.candidates, s.discarded,
-      s.accepted, s.refined, s.accepted > 0 ? "" : " (nothing saved)");
+      static_cast<double>(s.applied.residual_uT), age, static_cast<double>(s.tilt_deg), s.candidates,
+      s.discarded, s.accepted, s.refined, s.accepted > 0 ? "" : " (nothing saved)");
   if (s.accepted == 0) return true;
   io::CalibrationFile doc;
   std::string err;

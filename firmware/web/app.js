@@ -280,6 +280,15 @@
     setText('c-mag-used', String(f.mag_used), f.mag_used);
     setText('c-mag-rejected', String(f.mag_rejected), f.mag_rejected);
     setText('c-mag-ovf', String(f.mag_overflows), f.mag_overflows);
+    if (!f.mag_learn)
+      setText('c-mag-learn', 'off');
+    else
+      setText(
+          'c-mag-learn',
+          ['collecting', 'consistent', 'candidate', 'accepted'][f.mag_learn - 1] + ', coverage ' +
+              fmt(100 * f.mag_learn_coverage, 0) + ' %, residual ' + fmt(f.mag_learn_residual, 2) +
+              ' µT, field ' + fmt(f.mag_learn_field, 1) + ' µT, dip ' + fmt(f.mag_learn_dip, 1) + '°, age ' +
+              (f.mag_learn_age < 0 ? '–' : fmt(f.mag_learn_age, 0) + ' s'));
     setText('c-bias', f.bias.map((v) => fmt(v, 3)).join(' '), f.bias.join(','));
     setText('c-field', fmt(f.field, 1) + ' µT, ' + fmt(f.dip, 1) + '°');
     setText('c-temp', fmt(f.temp, 1) + ' °C');

@@ -94,6 +94,12 @@ struct LiveFrame {
   std::uint32_t drdy_missed_driver = 0;
   std::uint32_t resets = 0;
   std::uint32_t mag_overflows = 0;
+  // The online magnetometer fit (--learn-calibration): mag_learn = 0 off, else 1 + core::MagLearnState;
+  // its last fit's coverage [0..1], residual, field norm, dip, and the applied fit's age (-1: not this run).
+  std::uint32_t mag_learn = 0;
+  float mag_learn_coverage = 0.0f, mag_learn_residual_uT = 0.0f, mag_learn_field_uT = 0.0f,
+        mag_learn_dip_deg = 0.0f;
+  float mag_learn_age_s = -1.0f;
   std::uint32_t n_outputs = 0;  // per_output[0 .. n_outputs) in the order of --output / [[output]]
   std::array<LiveOutput, kLiveOutputs> per_output{};
 };
