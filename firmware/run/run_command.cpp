@@ -806,6 +806,18 @@ bool report_learning(const char* prog, const RunConfig& cfg, const core::MagLear
   return true;
 }
 
+// --learn-calibration / learn_mag: the online magnetometer fit, stepped by the loop (large, its store:
+// on the heap, before the loop starts). "" or the error.
+std::string attach_learner(const RunConfig& cfg, RunLoop& loop, std::unique_ptr<core::MagLearner>& learner) {
+  if (!cfg.learn_mag) return {};
+  learner = std::make_unique<core::MagLearner>();
+  const char* e = learner->configure(core::MagLearnerParams{}, cfg.calibration,
+                                     static_cast<float>(cfg.calibration_field_uT));
+  if (*e != '\0') return e;
+  loop.set_mag_learner(learner.get());
+  return {};
+}
+
 // Runs the loop and prints the summary; the exit code.
 int run_and_report(const char* prog, const RunConfig& cfg, const DeviceStack& dev, RunLoop& loop,
                    const TruthObserver* truth, io::ReplayCsvWriter& recorder,
@@ -1051,14 +1063,8 @@ int start_and_run(const char* prog, const RunConfig& cfg) {
   if (!cfg.record.empty()) loop.set_recorder(&recorder);
   if (!cfg.estimates.empty()) loop.set_estimates(&estimates);
   loop.set_record_errors(cfg.stop_on_record_error ? RecordErrorPolicy::Stop : RecordErrorPolicy::Continue, stderr);
-  std::unique_ptr<core::MagLearner> learner;  // large (its store): on the heap, before the loop starts
-  if (cfg.learn_mag) {
-    learner = std::make_unique<core::MagLearner>();
-    const char* le = learner->configure(core::MagLearnerParams{}, cfg.calibration,
-                                        static_cast<float>(cfg.calibration_field_uT));
-    if (*le != '\0') return fail(le);
-    loop.set_mag_learner(learner.get());
-  }
+  std::unique_ptr<core::MagLearner> learner;
+  if (!(err = attach_learner(cfg, loop, learner)).empty()) return fail(err);
   std::unique_ptr<TruthObserver> truth;
   if (dev.sim) {
     truth = std::make_unique<TruthObserver>(*dev.sim, cfg.mount, p.loop->options().report.frame);

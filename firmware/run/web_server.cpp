@@ -81,6 +81,23 @@ bool is_regular(const std::string& p) {
 
 }  // namespace
 
+// The online magnetometer fit (0: off; 1 collecting, 2 consistent, 3 candidate, 4 accepted) and,
+// when on, its quality signals.
+void mag_learn_json(std::string& o, const LiveFrame& f) {
+  u64(o, "mag_learn", f.mag_learn);
+  if (f.mag_learn == 0) return;
+  key(o, "mag_learn_coverage");
+  num(o, static_cast<double>(f.mag_learn_coverage), 3);
+  key(o, "mag_learn_residual");
+  num(o, static_cast<double>(f.mag_learn_residual_uT), 2);
+  key(o, "mag_learn_field");
+  num(o, static_cast<double>(f.mag_learn_field_uT), 2);
+  key(o, "mag_learn_dip");
+  num(o, static_cast<double>(f.mag_learn_dip_deg), 2);
+  key(o, "mag_learn_age");
+  num(o, static_cast<double>(f.mag_learn_age_s), 1);
+}
+
 std::string live_frame_json(const LiveFrame& f, std::uint32_t seq) {
   const core::AttitudeReport& r = f.report;
   std::string o;
@@ -139,20 +156,7 @@ std::string live_frame_json(const LiveFrame& f, std::uint32_t seq) {
   u64(o, "mag_rejected", f.mag_rejected);
   u64(o, "outputs", f.outputs);
   u64(o, "bytes_dropped", f.bytes_dropped);
-  // The online magnetometer fit (0: off; 1 collecting, 2 consistent, 3 candidate, 4 accepted).
-  u64(o, "mag_learn", f.mag_learn);
-  if (f.mag_learn != 0) {
-    key(o, "mag_learn_coverage");
-    num(o, static_cast<double>(f.mag_learn_coverage), 3);
-    key(o, "mag_learn_residual");
-    num(o, static_cast<double>(f.mag_learn_residual_uT), 2);
-    key(o, "mag_learn_field");
-    num(o, static_cast<double>(f.mag_learn_field_uT), 2);
-    key(o, "mag_learn_dip");
-    num(o, static_cast<double>(f.mag_learn_dip_deg), 2);
-    key(o, "mag_learn_age");
-    num(o, static_cast<double>(f.mag_learn_age_s), 1);
-  }
+  mag_learn_json(o, f);
   // Per output (--output / [[output]] order; /api/info's "outputs" has their labels).
   key(o, "out");
   o += '[';
