@@ -229,10 +229,11 @@ std::size_t direction_bin(const Vec3d& dv) noexcept {
 }
 
 double direction_coverage(const std::vector<Vec3d>& points, const Vec3d& offset) {
-  std::array<bool, kCoverageBins + 1> seen{};
-  for (const Vec3d& p : points)
-    seen[direction_bin({p[0] - offset[0], p[1] - offset[1], p[2] - offset[2]})] = true;
-  seen[kCoverageBins] = false;
+  std::array<bool, kCoverageBins> seen{};
+  for (const Vec3d& p : points) {
+    const std::size_t b = direction_bin({p[0] - offset[0], p[1] - offset[1], p[2] - offset[2]});
+    if (b < kCoverageBins) seen[b] = true;
+  }
   return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / static_cast<double>(kCoverageBins);
 }
 

@@ -291,7 +291,8 @@ void MagLearner::score_chunk() noexcept {
       acc_.s2[w] += nrm * nrm;
       acc_.d1[w] += dip;
       acc_.d2[w] += dip * dip;
-      acc_.seen[w][direction_bin({c.x(), c.y(), c.z()})] = true;
+      const std::size_t bin = direction_bin({c.x(), c.y(), c.z()});
+      if (bin < kBins) acc_.seen[w][bin] = true;
     }
   }
   if (cursor_ >= kStore) phase_ = Phase::Decide;

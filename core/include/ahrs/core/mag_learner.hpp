@@ -153,7 +153,7 @@ class MagLearner {
     const char* why = nullptr;
     // scoring sums: [0] the fit, [1] the applied calibration
     std::array<double, 2> ns{}, s1{}, s2{}, d1{}, d2{};
-    std::array<std::array<bool, kBins + 1>, 2> seen{};
+    std::array<std::array<bool, kBins>, 2> seen{};
   };
   void intake(double t_s, const Vec3f& mag, const Vec3f& up) noexcept;
   void advance(double t_s) noexcept;
