@@ -14,12 +14,15 @@ using V3 = Eigen::Vector3d;
 using M3 = Eigen::Matrix3d;
 constexpr double kRadToDeg = 57.29577951308232;
 
-V3 ev(const Vec3f& v) { return {v[0], v[1], v[2]}; }
+V3 ev(const Vec3f& v) {
+  return {static_cast<double>(v[0]), static_cast<double>(v[1]), static_cast<double>(v[2])};
+}
 V3 ev(const Vec3d& v) { return {v[0], v[1], v[2]}; }
 M3 em(const Mat3f& m) {
   M3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r(i, j) = m[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)];
+    for (int j = 0; j < 3; ++j)
+      r(i, j) = static_cast<double>(m[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)]);
   return r;
 }
 M3 em(const Mat3d& m) {
@@ -190,7 +193,8 @@ void MagLearner::advance(double t_s) noexcept {
 
 void MagLearner::begin_fit() noexcept {
   acc_ = Accum{};
-  acc_.c0 = {applied_off_[0], applied_off_[1], applied_off_[2]};
+  acc_.c0 = {static_cast<double>(applied_off_[0]), static_cast<double>(applied_off_[1]),
+             static_cast<double>(applied_off_[2])};
   acc_.scale = applied_field_ > 0.0f ? static_cast<double>(applied_field_) : 50.0;
   // The level frame: z along the store's mean accelerometer direction (up), x and y horizontal.
   const V3 z = ev(up_mean_).normalized();
