@@ -44,3 +44,5 @@ ahrs_add_test(core_input_validity_test SOURCES core_input_validity_test.cpp LIBS
 
 # gyro bias over die temperature: the fit (linear / cubic, refusals), the model, the conditioner applying it
 ahrs_add_test(core_gyro_temperature_test SOURCES core_gyro_temperature_test.cpp LIBS ahrs_core LABELS core)
+# the online magnetometer fit (core/src/mag_learner.cpp): learned, refused, model choice, no heap
+ahrs_add_test(core_mag_learner_test SOURCES core_mag_learner_test.cpp LIBS ahrs_core LABELS core)
