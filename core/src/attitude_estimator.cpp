@@ -1,7 +1,6 @@
 // The paper's EKF + error compensator, per METHOD.md. See attitude_estimator.hpp.
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/frames.hpp"
-#include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/core/vec4.hpp"
 
 #include <algorithm>
@@ -26,34 +25,6 @@ bool finite3(const Vec3f& v) noexcept {
 V3 to_v3(const Vec3f& v) noexcept { return V3(v[0], v[1], v[2]); }
 
 }  // namespace
-
-namespace {
-namespace R = param_range;
-bool in(float v, const ParamRange& r) noexcept { return in_range(static_cast<double>(v), r); }
-bool in3(const Vec3f& v, const ParamRange& r) noexcept { return in(v[0], r) && in(v[1], r) && in(v[2], r); }
-}  // namespace
-
-std::string_view validate_params(const EstimatorParams& p) noexcept {
-  const EkfParams& e = p.ekf;
-  if (!in(e.sigma_g_rads, R::kSigmaGRads)) return "ekf.sigma_g_rads must be in (0, 10] [rad/s]";
-  if (!in(e.kc, R::kKc)) return "ekf.kc must be in (0, 1] (U = kc + kr*alpha must stay > 0)";
-  if (!in(e.kr_per_rad, R::kKrPerRad)) return "ekf.kr_per_rad must be in [0, 10] [1/rad]";
-  if (!in(e.c_mag, R::kCMag)) return "ekf.c_mag must be in (0, 1e6]";
-  if (!in(e.sigma0_rad, R::kSigma0Rad)) return "ekf.sigma0_rad must be in (0, 3.2] [rad]";
-  if (!in(e.init_window_s, R::kInitWindowS)) return "ekf.init_window_s must be in [0, 60] [s]";
-  if (!in(e.dt_max_s, R::kDtMaxS)) return "ekf.dt_max_s must be in (0, 10] [s]";
-  const CompensatorParams& c = p.comp;
-  if (!in3(c.kp, R::kCompGain)) return "comp.kp must be in [-100, 100] each [deg/deg]";
-  if (!in3(c.ki, R::kCompGain)) return "comp.ki must be in [-100, 100] each [deg/(deg s)]";
-  if (!in3(c.eps_deg, R::kCompDeg)) return "comp.eps_deg must be in [-180, 180] each [deg]";
-  if (!in3(c.psi0_deg, R::kCompDeg)) return "comp.psi0_deg must be in [-180, 180] each [deg]";
-  const GyroBiasParams& b = p.gyro_bias;
-  if (!in(b.window_s, R::kBiasWindowS)) return "gyro_bias.window_s must be in [0, 600] [s]";
-  if (!in(b.min_rest_s, R::kBiasWindowS)) return "gyro_bias.min_rest_s must be in [0, 600] [s]";
-  if (!in(b.rest_gyr_rads, R::kBiasRestGyrRads)) return "gyro_bias.rest_gyr_rads must be in (0, 10] [rad/s]";
-  if (!in(b.rest_acc_ms2, R::kBiasRestAccMs2)) return "gyro_bias.rest_acc_ms2 must be in (0, 100] [m/s^2]";
-  return validate_robust_params(p.robust);
-}
 
 bool triad(const V3& f_b, const V3& m_b, const V3& up_n, const V3& north_n, Quat4& q) noexcept {
   const float fn = f_b.norm();

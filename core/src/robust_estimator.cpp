@@ -115,46 +115,11 @@ bool finite3(const Vec3f& v) noexcept {
 inline float gain_of(float dt, float tau) noexcept { return 1.0f - std::exp(-dt / tau); }
 
 
-bool pos(float x) noexcept { return std::isfinite(x) && x > 0.0f; }
-bool nonneg(float x) noexcept { return std::isfinite(x) && x >= 0.0f; }
-
 }  // namespace
 
-std::string_view validate_robust_params(const RobustParams& p) noexcept {
-  if (!pos(p.tau_acc_s)) return "robust.tau_acc_s must be a finite number > 0 [s]";
-  if (!pos(p.acc_lp_zeta) || p.acc_lp_zeta > 10.0f) return "robust.acc_lp_zeta must be in (0, 10] [-]";
-  if (!pos(p.gyr_max_rads) || p.gyr_max_rads > 1000.0f) return "robust.gyr_max_rads must be in (0, 1000] [rad/s]";
-  if (!pos(p.acc_max_ms2) || p.acc_max_ms2 > 10000.0f) return "robust.acc_max_ms2 must be in (0, 10000] [m/s^2]";
-  if (!pos(p.mag_max_uT) || p.mag_max_uT > 1e5f) return "robust.mag_max_uT must be in (0, 1e5] [uT]";
-  if (!nonneg(p.output_lead_s) || p.output_lead_s > 0.1f) return "robust.output_lead_s must be in [0, 0.1] [s]";
-  if (!pos(p.tau_mag_s)) return "robust.tau_mag_s must be a finite number > 0 [s]";
-  if (!pos(p.dt_max_s)) return "robust.dt_max_s must be a finite number > 0 [s]";
-  if (!pos(p.rest_tau_s)) return "robust.rest_tau_s must be a finite number > 0 [s]";
-  if (!pos(p.rest_gyr_rads)) return "robust.rest_gyr_rads must be a finite number > 0 [rad/s]";
-  if (!pos(p.rest_acc_ms2)) return "robust.rest_acc_ms2 must be a finite number > 0 [m/s^2]";
-  if (!nonneg(p.rest_min_s)) return "robust.rest_min_s must be a finite number >= 0 [s]";
-  if (!pos(p.bias_sigma0_rads) || p.bias_sigma0_rads > 1.0f) return "robust.bias_sigma0_rads must be in (0, 1] [rad/s]";
-  if (!pos(p.bias_sigma_rest_rads) || p.bias_sigma_rest_rads > 1.0f) return "robust.bias_sigma_rest_rads must be in (0, 1] [rad/s]";
-  if (!pos(p.bias_sigma_motion_rads) || p.bias_sigma_motion_rads > 1.0f) return "robust.bias_sigma_motion_rads must be in (0, 1] [rad/s]";
-  if (!pos(p.bias_forget_s)) return "robust.bias_forget_s must be a finite number > 0 [s]";
-  if (!pos(p.bias_limit_rads) || p.bias_limit_rads > 1.0f) return "robust.bias_limit_rads must be in (0, 1] [rad/s]";
-  if (!finite3(p.bias_seed_rads)) return "robust.bias_seed_rads must be finite [rad/s]";
+std::string_view robust_param_rules(const RobustParams& p) noexcept {
   for (float b : p.bias_seed_rads)
-    if (std::fabs(b) > p.bias_limit_rads) return "robust.bias_seed_rads must lie within +-bias_limit_rads [rad/s]";
-  if (!pos(p.mag_norm_th) || p.mag_norm_th >= 1.0f) return "robust.mag_norm_th must be in (0, 1) [-]";
-  if (!pos(p.mag_dip_th_deg) || p.mag_dip_th_deg > 90.0f) return "robust.mag_dip_th_deg must be in (0, 90] [deg]";
-  if (!pos(p.mag_ref_tau_s)) return "robust.mag_ref_tau_s must be a finite number > 0 [s]";
-  if (!nonneg(p.mag_undisturbed_s)) return "robust.mag_undisturbed_s must be a finite number >= 0 [s]";
-  if (!nonneg(p.mag_reject_max_s)) return "robust.mag_reject_max_s must be a finite number >= 0 [s]";
-  if (!nonneg(p.mag_reject_gain) || p.mag_reject_gain > 1.0f) return "robust.mag_reject_gain must be in [0, 1] [-]";
-  if (!nonneg(p.mag_new_field_s)) return "robust.mag_new_field_s must be a finite number >= 0 [s]";
-  if (!nonneg(p.mag_new_field_first_s)) return "robust.mag_new_field_first_s must be a finite number >= 0 [s]";
-  if (!nonneg(p.mag_new_field_rate_rads)) return "robust.mag_new_field_rate_rads must be a finite number >= 0 [rad/s]";
-  if (!nonneg(p.mag_rate_max_hz)) return "robust.mag_rate_max_hz must be a finite number >= 0 [Hz] (0 = every fresh sample)";
-  if (!pos(p.mag_offset_tau_s)) return "robust.mag_offset_tau_s must be a finite number > 0 [s]";
-  if (!nonneg(p.mag_offset_min_uT)) return "robust.mag_offset_min_uT must be a finite number >= 0 [uT]";
-  if (!nonneg(p.mag_offset_gate_min_uT))
-    return "robust.mag_offset_gate_min_uT must be a finite number >= 0 [uT]";
+    if (!(std::fabs(b) <= p.bias_limit_rads)) return "robust.bias_seed_rads must lie within +-bias_limit_rads [rad/s]";
   return "";
 }
 

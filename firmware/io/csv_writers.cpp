@@ -385,11 +385,15 @@ bool EstimateCsvWriter::standard_metadata(const core::EstimatorParams& p, const 
   ok = metadata("gyro_bias", v) && ok;
   if (p.kind == core::EstimatorKind::Robust) {
     std::string r;
-    for (const auto& f : core::kRobustFloatFields) {
-      std::snprintf(v, sizeof v, "%s%s=%.9g", r.empty() ? "" : " ", f.key, d(p.robust.*f.member));
-      r += v;
+    // the table's numbers, then its flags (the table lists them in that order; bias_seed_rads not)
+    for (const auto& f : core::kRobustFields) {
+      if (f.type == core::ParamType::Number) {
+        std::snprintf(v, sizeof v, "%s%s=%.9g", r.empty() ? "" : " ", f.key, d(p.robust.*f.num));
+        r += v;
+      } else if (f.type == core::ParamType::Flag) {
+        r += std::string(" ") + f.key + (p.robust.*f.flag ? "=true" : "=false");
+      }
     }
-    for (const auto& f : core::kRobustBoolFields) r += std::string(" ") + f.key + (p.robust.*f.member ? "=true" : "=false");
     ok = metadata("robust", r.c_str()) && ok;
   }
   // Where the values came from: the keys (of this estimator kind) whose value is not the built-in

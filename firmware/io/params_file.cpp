@@ -6,15 +6,16 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <span>
 #include <sstream>
+#include <vector>
 #include "ahrs/firmware/io/text_escape.hpp"
 #include "ahrs/firmware/io/toml.hpp"
 
 #include "ahrs/firmware/io/shown.hpp"
 #include "ahrs/firmware/io/toml_precheck.hpp"
 
-#include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 
 namespace ahrs::firmware::io {
 
@@ -51,20 +52,20 @@ namespace {
 
 std::string at(const std::string& name, const toml::source_region& src) { return toml_where(name, src) + ": "; }
 
-namespace R = core::param_range;
-
 std::string fmt_num(double v) {
   std::ostringstream o;
   o << v;
   return o.str();
 }
 
-// "[lo, hi]" or "(lo, hi]"
+// "[lo, hi]", "(lo, hi]", "(lo, hi)"
 std::string range_text(const core::ParamRange& r) {
-  return (r.lo_open ? "(" : "[") + fmt_num(r.lo) + ", " + fmt_num(r.hi) + "]";
+  char b[64];
+  core::format_range(r, b, sizeof b);
+  return b;
 }
 
-// A number inside `r` (the same ranges as the run config's [estimator] section).
+// A number inside `r` (the table's range: the run config's [estimator] section reads the same).
 bool get_float(const std::string& name, const std::string& key, const toml::node& n, const core::ParamRange& r,
                float& out, std::string& error) {
   double v = 0.0;
@@ -118,103 +119,47 @@ const toml::source_region& key_source(const toml::key& k, const toml::node& v) {
   return k.source().begin.line != 0 ? k.source() : v.source();
 }
 
-// One key of [robust]; known = false if it is none of them.
-bool set_robust(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
-                core::RobustParams& r, std::string& error, bool& known) {
+// "\"a\" or \"b\"", "\"a\", \"b\" or \"c\"": the names of a Choice parameter.
+std::string choice_list(std::span<const core::ParamChoice> choices) {
+  std::string list;
+  for (std::size_t i = 0; i < choices.size(); ++i)
+    list += std::string(i == 0 ? "" : i + 1 == choices.size() ? " or " : ", ") + "\"" + choices[i].name + "\"";
+  return list;
+}
+
+// One key of a section from its table; known = false if the table has no such key.
+template <class B>
+bool set_field(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
+               const core::ParamSection<B>& sec, B& block, std::string& error, bool& known) {
   known = false;
-  for (const auto& f : core::kRobustFloatFields) {
+  for (const core::ParamField<B>& f : sec.fields) {
     if (key2 != f.key) continue;
     known = true;
-    if (!get_float(name, full, v2, R::kRobustFloat, r.*f.member, error)) return false;
-  }
-  for (const auto& f : core::kRobustBoolFields) {
-    if (key2 != f.key) continue;
-    known = true;
-    const auto* b = v2.as_boolean();
-    if (b == nullptr) {
-      error = at(name, v2.source()) + full + ": expected true or false";
-      return false;
-    }
-    r.*f.member = b->get();
-  }
-  if (key2 == "bias_seed_rads") {
-    known = true;
-    if (!get_vec3(name, full, v2, R::kRobustBiasSeed, r.bias_seed_rads, error)) return false;
-  }
-  return true;
-}
-
-// ekf.frame and ekf.vertical.
-bool set_ekf_choice(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
-                    core::EkfParams& e, std::string& error) {
-  std::string s;
-  if (!get_string(name, full, v2, s, error)) return false;
-  if (key2 == "frame") {
-    if (s == "enu") e.frame = core::NavFrame::Enu;
-    else if (s == "ned") e.frame = core::NavFrame::Ned;
-    else {
-      error = at(name, v2.source()) + full + ": expected \"enu\" or \"ned\", found '" + shown(s) + "'";
-      return false;
-    }
-  } else {
-    if (s == "measured") e.vertical = core::Vertical::Measured;
-    else if (s == "predicted") e.vertical = core::Vertical::Predicted;
-    else {
-      error =
-          at(name, v2.source()) + full + ": expected \"measured\" or \"predicted\", found '" + shown(s) + "'";
-      return false;
+    switch (f.type) {
+      case core::ParamType::Number: return get_float(name, full, v2, f.range, block.*f.num, error);
+      case core::ParamType::Vec3: return get_vec3(name, full, v2, f.range, block.*f.vec, error);
+      case core::ParamType::Flag: {
+        const auto* b = v2.as_boolean();
+        if (b == nullptr) {
+          error = at(name, v2.source()) + full + ": expected true or false";
+          return false;
+        }
+        block.*f.flag = b->get();
+        return true;
+      }
+      case core::ParamType::Choice: {
+        std::string s;
+        if (!get_string(name, full, v2, s, error)) return false;
+        for (const core::ParamChoice& c : f.choices) {
+          if (s != c.name) continue;
+          f.set_choice(block, c.value);
+          return true;
+        }
+        error = at(name, v2.source()) + full + ": expected " + choice_list(f.choices) + ", found '" + shown(s) + "'";
+        return false;
+      }
     }
   }
-  return true;
-}
-
-// One key of [ekf]; known = false if it is none of them.
-bool set_ekf(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
-             core::EkfParams& e, std::string& error, bool& known) {
-  known = true;
-  if (key2 == "sigma_g_rads") return get_float(name, full, v2, R::kSigmaGRads, e.sigma_g_rads, error);
-  if (key2 == "kc") return get_float(name, full, v2, R::kKc, e.kc, error);
-  if (key2 == "kr_per_rad") return get_float(name, full, v2, R::kKrPerRad, e.kr_per_rad, error);
-  if (key2 == "c_mag") return get_float(name, full, v2, R::kCMag, e.c_mag, error);
-  if (key2 == "sigma0_rad") return get_float(name, full, v2, R::kSigma0Rad, e.sigma0_rad, error);
-  if (key2 == "init_window_s") return get_float(name, full, v2, R::kInitWindowS, e.init_window_s, error);
-  if (key2 == "dt_max_s") return get_float(name, full, v2, R::kDtMaxS, e.dt_max_s, error);
-  if (key2 == "frame" || key2 == "vertical") return set_ekf_choice(name, full, key2, v2, e, error);
-  known = false;
-  return true;
-}
-
-// One key of [gyro_bias]; known = false if it is none of them.
-bool set_gyro_bias(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
-                   core::GyroBiasParams& b, std::string& error, bool& known) {
-  known = true;
-  if (key2 == "window_s") return get_float(name, full, v2, R::kBiasWindowS, b.window_s, error);
-  if (key2 == "min_rest_s") return get_float(name, full, v2, R::kBiasWindowS, b.min_rest_s, error);
-  if (key2 == "rest_gyr_rads") return get_float(name, full, v2, R::kBiasRestGyrRads, b.rest_gyr_rads, error);
-  if (key2 == "rest_acc_ms2") return get_float(name, full, v2, R::kBiasRestAccMs2, b.rest_acc_ms2, error);
-  known = false;
-  return true;
-}
-
-// One key of [compensator]; known = false if it is none of them.
-bool set_compensator(const std::string& name, const std::string& full, const std::string& key2,
-                     const toml::node& v2, core::CompensatorParams& c, std::string& error, bool& known) {
-  known = true;
-  if (key2 == "kp") return get_vec3(name, full, v2, R::kCompGain, c.kp, error);
-  if (key2 == "ki") return get_vec3(name, full, v2, R::kCompGain, c.ki, error);
-  if (key2 == "eps_deg") return get_vec3(name, full, v2, R::kCompDeg, c.eps_deg, error);
-  if (key2 == "psi0_deg") return get_vec3(name, full, v2, R::kCompDeg, c.psi0_deg, error);
-  if (key2 == "regulator") {
-    std::string s;
-    if (!get_string(name, full, v2, s, error)) return false;
-    if (!parse_regulator(s, c.regulator)) {
-      error = at(name, v2.source()) + full + ": expected \"fixed\", \"running\" or \"offline\", found '" +
-              shown(s) + "'";
-      return false;
-    }
-    return true;
-  }
-  known = false;
   return true;
 }
 
@@ -224,12 +169,11 @@ bool apply_section(const std::string& name, const std::string& key, const toml::
   for (auto&& [k2, v2] : t) {
     const std::string key2(k2.str());
     const std::string full = key + "." + shown(key2);  // for the messages
-    bool known = true;
+    bool known = false;
     bool ok = true;
-    if (key == "robust") ok = set_robust(name, full, key2, v2, p.robust, error, known);
-    else if (key == "ekf") ok = set_ekf(name, full, key2, v2, p.ekf, error, known);
-    else if (key == "gyro_bias") ok = set_gyro_bias(name, full, key2, v2, p.gyro_bias, error, known);
-    else ok = set_compensator(name, full, key2, v2, p.comp, error, known);
+    core::for_each_param_section(p, [&](const auto& sec, auto& block) {
+      if (key == sec.section) ok = set_field(name, full, key2, v2, sec, block, error, known);
+    });
     if (!ok) return false;
     if (!known) {
       error = at(name, key_source(k2, v2)) + "unknown key '" + full + "'";
@@ -237,6 +181,28 @@ bool apply_section(const std::string& name, const std::string& key, const toml::
     }
   }
   return true;
+}
+
+bool is_section(const std::string& key) {
+  bool found = false;
+  const core::EstimatorParams any{};
+  core::for_each_param_section(any, [&](const auto& sec, const auto&) {
+    found = found || key == sec.section;
+  });
+  return found;
+}
+
+// "[ekf], [compensator], [gyro_bias] or [robust]"
+std::string section_list() {
+  std::vector<std::string> names;
+  const core::EstimatorParams any{};
+  core::for_each_param_section(any, [&](const auto& sec, const auto&) {
+    names.push_back(std::string("[") + sec.section + "]");
+  });
+  std::string list;
+  for (std::size_t i = 0; i < names.size(); ++i)
+    list += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + names[i];
+  return list;
 }
 
 bool apply(const std::string& name, const toml::table& root, core::EstimatorParams& p, std::string& error) {
@@ -250,18 +216,18 @@ bool apply(const std::string& name, const toml::table& root, core::EstimatorPara
                 std::string(core::estimator_kind_names()) + ", found '" + shown(s) + "'";
         return false;
       }
-    } else if (key == "robust" || key == "ekf" || key == "compensator" || key == "gyro_bias") {
+    } else if (is_section(key)) {
       const toml::table* t = section_table(name, key, v, error);
       if (t == nullptr || !apply_section(name, key, *t, p, error)) return false;
     } else {
-      error = at(name, key_source(k, v)) + "unknown key '" + shown(key) +
-              "' (expected estimator, [ekf], [compensator], [gyro_bias] or [robust])";
+      error = at(name, key_source(k, v)) + "unknown key '" + shown(key) + "' (expected estimator, " +
+              section_list() + ")";
       return false;
     }
   }
-  const std::string_view why = core::validate_params(p);
+  const core::ParamProblem why = core::validate_params(p);
   if (!why.empty()) {
-    error = name + ": " + std::string(why);
+    error = name + ": " + std::string(why.message());
     return false;
   }
   return true;
@@ -283,6 +249,17 @@ bool load_params_file(const std::string& path, core::EstimatorParams& params, st
   return read_text_file(path, text, error) && parse_params_text(path, text, params, error);
 }
 
+namespace {
+// The name of a Choice parameter's value ("?" for a value that has none).
+template <class B>
+const char* choice_name(const core::ParamField<B>& f, const B& block) {
+  const std::uint8_t v = f.get_choice(block);
+  for (const core::ParamChoice& c : f.choices)
+    if (c.value == v) return c.name;
+  return "?";
+}
+}  // namespace
+
 std::string format_params(const core::EstimatorParams& p, const std::string& comment) {
   // Every number through toml_float (reads back bit-identical, -0.0 stays a float), every string
   // through toml_string, the comment through toml_comment (no control character breaks the file).
@@ -293,34 +270,17 @@ std::string format_params(const core::EstimatorParams& p, const std::string& com
     kv(k, "[" + toml_float(v[0]) + ", " + toml_float(v[1]) + ", " + toml_float(v[2]) + "]");
   };
   kv("estimator", toml_string(core::to_string(p.kind)));
-  const auto& e = p.ekf;
-  s += "\n[ekf]\n";
-  f("sigma_g_rads", e.sigma_g_rads);
-  f("kc", e.kc);
-  f("kr_per_rad", e.kr_per_rad);
-  f("c_mag", e.c_mag);
-  f("sigma0_rad", e.sigma0_rad);
-  f("init_window_s", e.init_window_s);
-  f("dt_max_s", e.dt_max_s);
-  kv("frame", toml_string(to_string(e.frame)));
-  kv("vertical", toml_string(to_string(e.vertical)));
-  const auto& c = p.comp;
-  s += "\n[compensator]\n";
-  v3("kp", c.kp);
-  v3("ki", c.ki);
-  v3("eps_deg", c.eps_deg);
-  v3("psi0_deg", c.psi0_deg);
-  kv("regulator", toml_string(to_string(c.regulator)));
-  const auto& b = p.gyro_bias;
-  s += "\n[gyro_bias]\n";
-  f("window_s", b.window_s);
-  f("min_rest_s", b.min_rest_s);
-  f("rest_gyr_rads", b.rest_gyr_rads);
-  f("rest_acc_ms2", b.rest_acc_ms2);
-  s += "\n[robust]\n";
-  for (const auto& rf : core::kRobustFloatFields) f(rf.key, p.robust.*rf.member);
-  for (const auto& rf : core::kRobustBoolFields) kv(rf.key, p.robust.*rf.member ? "true" : "false");
-  v3("bias_seed_rads", p.robust.bias_seed_rads);
+  core::for_each_param_section(p, [&](const auto& sec, const auto& block) {
+    s += std::string("\n[") + sec.section + "]\n";
+    for (const auto& fd : sec.fields) {
+      switch (fd.type) {
+        case core::ParamType::Number: f(fd.key, block.*fd.num); break;
+        case core::ParamType::Vec3: v3(fd.key, block.*fd.vec); break;
+        case core::ParamType::Flag: kv(fd.key, block.*fd.flag ? "true" : "false"); break;
+        case core::ParamType::Choice: kv(fd.key, toml_string(choice_name(fd, block))); break;
+      }
+    }
+  });
   return s;
 }
 

@@ -3,7 +3,7 @@
 
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/drivers/mpu9250_registers.hpp"
-#include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/shown.hpp"
@@ -97,16 +97,6 @@ Handler integer(int& dst, const Range& r) {
   };
 }
 
-Handler number_f(float& dst, double lo, double hi, bool lo_open = false) {
-  return [&dst, lo, hi, lo_open](const toml::node& n) -> std::string {
-    double v = 0.0;
-    auto h = number(v, lo, hi, lo_open);
-    std::string e = h(n);
-    if (e.empty()) dst = static_cast<float>(v);
-    return e;
-  };
-}
-
 Handler one_of(int& dst, std::vector<int> allowed) {
   return [&dst, allowed](const toml::node& n) -> std::string {
     auto i = n.value_exact<std::int64_t>();
@@ -159,22 +149,6 @@ Handler choice(E& dst, std::vector<std::pair<std::string, E>> options) {
     }
     return "\"" + shown(s) + "\" is not one of " + list;
   });
-}
-
-Handler vec3(core::Vec3f& dst, double lo, double hi) {
-  return [&dst, lo, hi](const toml::node& n) -> std::string {
-    const toml::array* a = n.as_array();
-    if (!a || a->size() != 3) return "expected an array of 3 numbers";
-    core::Vec3f v{};
-    for (std::size_t i = 0; i < 3; ++i) {
-      double d = 0.0;
-      std::string e = number(d, lo, hi)((*a)[i]);
-      if (!e.empty()) return "element " + std::to_string(i) + ": " + e;
-      v[i] = static_cast<float>(d);
-    }
-    dst = v;
-    return {};
-  };
 }
 
 Handler mat3(Mat3f& dst) {
@@ -239,11 +213,57 @@ std::string apply(const toml::table& root, const std::string& file, std::map<std
   return {};
 }
 
-// [estimator]: the estimator kind and every parameter of core::EstimatorParams.
+// A number inside a parameter table's range (core/param_table.hpp; the params files read the same).
+Handler param_number(float& dst, const core::ParamRange& r) {
+  return [&dst, r](const toml::node& n) -> std::string {
+    double v = 0.0;
+    if (!as_number(n, v)) return "expected a number";
+    if (!core::in_range(v, r)) {
+      char range[64];
+      core::format_range(r, range, sizeof range);
+      return fmt_num(v) + " is out of range " + range;
+    }
+    dst = static_cast<float>(v);
+    return {};
+  };
+}
+
+Handler param_vec3(core::Vec3f& dst, const core::ParamRange& r) {
+  return [&dst, r](const toml::node& n) -> std::string {
+    const toml::array* a = n.as_array();
+    if (!a || a->size() != 3) return "expected an array of 3 numbers";
+    core::Vec3f v{};
+    for (std::size_t i = 0; i < 3; ++i) {
+      std::string e = param_number(v[i], r)((*a)[i]);
+      if (!e.empty()) return "element " + std::to_string(i) + ": " + e;
+    }
+    dst = v;
+    return {};
+  };
+}
+
+// A Choice parameter by name; `except` is a name the run config does not take.
+template <class B>
+Handler param_choice(B& block, const core::ParamField<B>& f, const char* except) {
+  return string_with([&block, &f, except](const std::string& s) -> std::string {
+    std::string list;
+    for (const core::ParamChoice& c : f.choices) {
+      if (except != nullptr && std::string_view(c.name) == except) continue;
+      if (s == c.name) {
+        f.set_choice(block, c.value);
+        return {};
+      }
+      list += (list.empty() ? "\"" : ", \"") + std::string(c.name) + "\"";
+    }
+    return "\"" + shown(s) + "\" is not one of " + list;
+  });
+}
+
+// [estimator]: the estimator kind and every parameter of core::EstimatorParams, from the
+// estimators' tables: the EKF's keys as they are (`sigma_g_rads`, `kp`), gyro_bias_<key> and
+// robust_<key> (ParamSection::config_prefix).
 Section estimator_section(RunConfig& c) {
   core::EstimatorParams& ep = c.estimator;
-  namespace R = core::param_range;  // the ranges the params files use too (estimator.hpp)
-  const auto num = [](float& dst, const core::ParamRange& r) { return number_f(dst, r.lo, r.hi, r.lo_open); };
   Section e = {
       {"params", [](const toml::node&) { return std::string(); }},  // handled before the others
       {"mag_hold", boolean(c.mag_hold)},
@@ -252,31 +272,19 @@ Section estimator_section(RunConfig& c) {
          if (core::parse_estimator_kind(v, ep.kind)) return {};
          return "\"" + shown(v) + "\" is not one of " + std::string(core::estimator_kind_names());
        })},
-      {"frame", choice(ep.ekf.frame, {{"enu", core::NavFrame::Enu}, {"ned", core::NavFrame::Ned}})},
-      {"vertical", choice(ep.ekf.vertical, {{"measured", core::Vertical::Measured}, {"predicted", core::Vertical::Predicted}})},
-      {"sigma_g_rads", num(ep.ekf.sigma_g_rads, R::kSigmaGRads)},
-      {"kc", num(ep.ekf.kc, R::kKc)},
-      {"kr_per_rad", num(ep.ekf.kr_per_rad, R::kKrPerRad)},
-      {"c_mag", num(ep.ekf.c_mag, R::kCMag)},
-      {"sigma0_rad", num(ep.ekf.sigma0_rad, R::kSigma0Rad)},
-      {"init_window_s", num(ep.ekf.init_window_s, R::kInitWindowS)},
-      {"dt_max_s", num(ep.ekf.dt_max_s, R::kDtMaxS)},
-      {"kp", vec3(ep.comp.kp, R::kCompGain.lo, R::kCompGain.hi)},
-      {"ki", vec3(ep.comp.ki, R::kCompGain.lo, R::kCompGain.hi)},
-      {"eps_deg", vec3(ep.comp.eps_deg, R::kCompDeg.lo, R::kCompDeg.hi)},
-      {"psi0_deg", vec3(ep.comp.psi0_deg, R::kCompDeg.lo, R::kCompDeg.hi)},
-      {"regulator", choice(ep.comp.regulator, {{"fixed", core::Regulator::Fixed}, {"running", core::Regulator::Running}})},
-      {"gyro_bias_window_s", num(ep.gyro_bias.window_s, R::kBiasWindowS)},
-      {"gyro_bias_min_rest_s", num(ep.gyro_bias.min_rest_s, R::kBiasWindowS)},
-      {"gyro_bias_rest_gyr_rads", num(ep.gyro_bias.rest_gyr_rads, R::kBiasRestGyrRads)},
-      {"gyro_bias_rest_acc_ms2", num(ep.gyro_bias.rest_acc_ms2, R::kBiasRestAccMs2)},
   };
-  // The robust estimator's parameters as robust_<name> (core::kRobustFloatFields / kRobustBoolFields);
-  // their ranges are checked by core::validate_params after the file is read.
-  for (const auto& f : core::kRobustFloatFields)
-    e[std::string("robust_") + f.key] = num(ep.robust.*f.member, R::kRobustFloat);
-  for (const auto& f : core::kRobustBoolFields) e[std::string("robust_") + f.key] = boolean(ep.robust.*f.member);
-  e["robust_bias_seed_rads"] = vec3(ep.robust.bias_seed_rads, R::kRobustBiasSeed.lo, R::kRobustBiasSeed.hi);
+  core::for_each_param_section(ep, [&e](const auto& sec, auto& block) {
+    for (const auto& f : sec.fields) {
+      const std::string key = std::string(sec.config_prefix) + f.key;
+      switch (f.type) {
+        case core::ParamType::Number: e[key] = param_number(block.*f.num, f.range); break;
+        case core::ParamType::Vec3: e[key] = param_vec3(block.*f.vec, f.range); break;
+        case core::ParamType::Flag: e[key] = boolean(block.*f.flag); break;
+        // the offline regulator needs two passes over a recording: tools only
+        case core::ParamType::Choice: e[key] = param_choice(block, f, "offline"); break;
+      }
+    }
+  });
   return e;
 }
 

@@ -18,6 +18,7 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_report.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/frames.hpp"
@@ -696,8 +697,8 @@ std::string apply_overrides(const Cli& c, RunConfig& cfg) {
   cfg.inject = c.inject;
   if (!(err = validate(cfg)).empty()) return err;
   fit_input_limits(cfg, cfg.estimator);
-  const std::string_view perr = core::validate_params(cfg.estimator);
-  if (!perr.empty()) return "estimator parameters: " + std::string(perr);
+  const core::ParamProblem perr = core::validate_params(cfg.estimator);
+  if (!perr.empty()) return "estimator parameters: " + std::string(perr.message());
   return {};
 }
 

@@ -27,6 +27,7 @@ constexpr Command kCommands[] = {
     {"eval", ahrs::firmware::cmd_eval, "evaluate every recording of a folder; per-file tables and means"},
     {"bench", ahrs::firmware::cmd_bench, "time the estimator step over an in-memory buffer"},
     {"calibrate", ahrs::firmware::cmd_calibrate, "fit gyro bias, accelerometer or magnetometer calibration from a recording"},
+    {"params", ahrs::firmware::cmd_params, "list the estimators' parameters: keys, units, ranges, defaults"},
 };
 
 void usage(std::FILE* out) {

@@ -158,14 +158,15 @@ int print_ablation(const char* prog, const EvalOptions& o, const std::vector<io:
   std::printf("|---|---|---|---|---|\n");
   std::printf("| (none: all on) | %.2f | %.2f | – | %.2f |\n", t0, all_on.inclination_deg,
               *std::max_element(all_on.per_file_total_deg.begin(), all_on.per_file_total_deg.end()));
-  for (const auto& f : core::kRobustBoolFields) {
+  for (const auto& f : core::kRobustFields) {
+    if (f.type != core::ParamType::Flag) continue;
     core::EstimatorParams p = base;
-    if (!(p.robust.*f.member)) continue;
-    p.robust.*f.member = false;
+    if (!(p.robust.*f.flag)) continue;
+    p.robust.*f.flag = false;
     MeanRmse m;
     if (!mean_rmse(scored, p, o.threads, o.max_samples, m, error, o.calibration)) return fail(prog, error, 1);
     const double t = m.total_deg;
-    std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.what, t, m.inclination_deg,
+    std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.help, t, m.inclination_deg,
                 100.0 * (t - t0) / t0, *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
   }
   if (base.robust.output_lead_s > 0.0f) {  // the output lead, a number: off is 0

@@ -8,6 +8,7 @@ list(APPEND AHRS_FIRMWARE_TOOLS_SOURCES
   ${CMAKE_CURRENT_LIST_DIR}/eval_cmd.cpp
   ${CMAKE_CURRENT_LIST_DIR}/bench_main.cpp
   ${CMAKE_CURRENT_LIST_DIR}/calibrate_cmd.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/params_cmd.cpp
 )
 # The figures (ahrs replay --plot, ahrs eval --plots): plot.cpp finds scripts/plot_attitude.py in
 # the source tree when it is not installed beside the binary (../share/ahrs) or in /usr/share/ahrs.

@@ -13,7 +13,7 @@
 
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
-#include "ahrs/core/robust_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
@@ -27,17 +27,13 @@ bool resolve_params(const std::string& params_path, const std::string& estimator
 
 namespace {
 
-constexpr std::size_t kNumSearch = 5;
-const char* const kSearchNames[kNumSearch] = {"sigma_g_rads", "kc", "kr_per_rad", "c_mag", "sigma0_rad"};
+// The EKF parameters `--ekf` searches: kEkfFields' tune positions (attitude_estimator.hpp).
+constexpr std::size_t kNumSearch = core::tune_count<core::EkfParams>(core::kEkfFields);
+
+const char* search_name(std::size_t j) { return core::tune_field<core::EkfParams>(core::kEkfFields, j)->key; }
 
 float& search_param(core::EkfParams& e, std::size_t j) {
-  switch (j) {
-    case 0: return e.sigma_g_rads;
-    case 1: return e.kc;
-    case 2: return e.kr_per_rad;
-    case 3: return e.c_mag;
-    default: return e.sigma0_rad;
-  }
+  return e.*(core::tune_field<core::EkfParams>(core::kEkfFields, j)->num);
 }
 
 struct Search {
@@ -64,11 +60,14 @@ struct Search {
     cache[key] = c;
     ++evaluations;
     if (progress != nullptr) {
-      char item[200];
-      std::snprintf(item, sizeof item, "sigma_g=%.4g kc=%.4g kr=%.4g c=%.4g sigma0=%.4g -> mean total %.4f deg",
-                    static_cast<double>(key[0]), static_cast<double>(key[1]), static_cast<double>(key[2]),
-                    static_cast<double>(key[3]), static_cast<double>(key[4]), c);
-      progress->step(item);
+      std::string item;
+      char v[64];
+      for (std::size_t j = 0; j < kNumSearch; ++j) {
+        std::snprintf(v, sizeof v, "%s=%.4g ", search_name(j), static_cast<double>(key[j]));
+        item += v;
+      }
+      std::snprintf(v, sizeof v, "-> mean total %.4f deg", c);
+      progress->step(item + v);
     }
     return true;
   }
@@ -133,7 +132,7 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
       if (!s.cost(t, c[k++], error)) return false;
     }
     char line[200];
-    std::snprintf(line, sizeof line, "  %-13s %-10.4g  %+.2f %% / %+.2f %%\n", kSearchNames[j],
+    std::snprintf(line, sizeof line, "  %-13s %-10.4g  %+.2f %% / %+.2f %%\n", search_name(j),
                   static_cast<double>(search_param(best, j)), 100.0 * (c[0] - best_c) / best_c,
                   100.0 * (c[1] - best_c) / best_c);
     flat += line;
@@ -143,18 +142,31 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
 
 // ---- robust estimator: coordinate search over kRobustSearch (log space), cost = mean over the
 // files of (total + inclination) RMSE, so that neither the heading nor the tilt is traded away.
-const char* const kRobustSearch[] = {"tau_acc_s", "acc_lp_zeta", "tau_mag_s",        "rest_gyr_rads",
-                                     "rest_acc_ms2",       "bias_sigma_rest_rads", "bias_sigma_motion_rads",
-                                     "bias_forget_s",      "mag_norm_th",      "mag_dip_th_deg",
-                                     "mag_ref_tau_s",      "mag_reject_max_s", "mag_new_field_s", "mag_offset_tau_s",
-                                     "output_lead_s"};
-// The parameters searched: kRobustSearch, or the list of `--robust-search`.
-std::vector<std::string> g_robust_search(std::begin(kRobustSearch), std::end(kRobustSearch));
+// The parameters searched: kRobustFields' tune positions (robust_estimator.hpp), or the list of
+// `--robust-search`.
+std::vector<std::string> default_robust_search() {
+  std::vector<std::string> names;
+  for (std::size_t j = 0; j < core::tune_count<core::RobustParams>(core::kRobustFields); ++j)
+    names.emplace_back(core::tune_field<core::RobustParams>(core::kRobustFields, j)->key);
+  return names;
+}
+std::vector<std::string> g_robust_search = default_robust_search();
+
+std::string join(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "" : ",") + n;
+  return s;
+}
+
+// The [robust] number parameter `key`, or nullptr.
+const core::ParamField<core::RobustParams>* robust_number(const std::string& key) {
+  for (const auto& f : core::kRobustFields)
+    if (f.type == core::ParamType::Number && key == f.key) return &f;
+  return nullptr;
+}
 
 float& robust_param(core::RobustParams& r, std::size_t j) {
-  for (const auto& f : core::kRobustFloatFields)
-    if (g_robust_search[j] == f.key) return r.*f.member;
-  return r.tau_acc_s;  // unreachable: every name was checked against the field table
+  return r.*(robust_number(g_robust_search[j])->num);  // every name was checked against the table
 }
 
 bool robust_cost(const std::vector<const io::ReplayData*>& files, const core::EstimatorParams& p, unsigned threads,
@@ -253,7 +265,7 @@ constexpr const char* kTuneHelp =
     "the\n"
     "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first "
     "searches\n"
-    "sigma_g, Kc, Kr, c and sigma0 (coordinate search in log space on the mean BROAD total RMSE of the "
+    "the [ekf] parameters of `ahrs params` marked tune (coordinate search in log space on the mean BROAD total RMSE of the "
     "EKF).\n"
     "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. "
     "Deterministic.\n"
@@ -278,8 +290,9 @@ void add_tune_options(CLI::App& app, TuneOptions& o) {
   app.add_flag("--ekf", o.ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
   app.add_flag("--robust", o.robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
   app.add_option("--robust-search", o.search_list,
-                 "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list "
-                 "(each must be > 0 at the start: the search is multiplicative)");
+                 "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list " +
+                     join(default_robust_search()) +
+                     " (each must be > 0 at the start: the search is multiplicative; `ahrs params` lists them all)");
   app.add_option("--register-path", o.register_path,
                  "with --robust: DIR holds each file's register-path twin under the same name (what the firmware sees "
                  "on a board: the simulated chip's int16 samples, the AK8963 at 100 Hz held; scripts/register-path-set "
@@ -310,9 +323,7 @@ int check_search_options(const char* prog, const TuneOptions& o) {
     while (a <= list.size()) {
       const std::size_t b = std::min(list.find(',', a), list.size());
       const std::string k = list.substr(a, b - a);
-      bool known = false;
-      for (const auto& f : core::kRobustFloatFields) known = known || k == f.key;
-      if (!known) {
+      if (robust_number(k) == nullptr) {
         std::fprintf(stderr, "%s: --robust-search: '%s' is not a [robust] number parameter\n", prog,
                      io::shown(k).c_str());
         return 2;

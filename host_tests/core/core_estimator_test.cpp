@@ -7,6 +7,7 @@
 #include <random>
 #include <string_view>
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/synthetic.hpp"
 #include "reference_ekf.hpp"
@@ -148,6 +149,7 @@ TEST(CoreEstimator, CovarianceSymmetricPsdAndQuaternionUnitOverLongRandomRuns) {
 
 TEST(CoreEstimator, PsiNormInvariantUnderThePredictionFilter) {
   EstimatorParams p;
+  p.kind = EstimatorKind::EkfComp;  // the compensator runs (the default kind is robust)
   p.comp.psi0_deg = {1.0f, -2.0f, 0.5f};
   AttitudeEstimator est(p);
   SyntheticParams sp;
@@ -167,6 +169,7 @@ TEST(CoreEstimator, PsiNormInvariantUnderThePredictionFilter) {
 
 TEST(CoreEstimator, PsiFirstStepUsesZeroInitialDerivative) {
   EstimatorParams p;
+  p.kind = EstimatorKind::EkfComp;
   AttitudeEstimator est(p);
   SyntheticImu imu;
   const Sample s0 = imu.next();
@@ -187,6 +190,7 @@ TEST(CoreEstimator, PsiFirstStepUsesZeroInitialDerivative) {
 
 TEST(CoreEstimator, CompensatorAppliesGainsAndRegulators) {
   EstimatorParams p;
+  p.kind = EstimatorKind::EkfComp;
   p.comp.kp = {2.0f, -3.0f, 0.5f};
   p.comp.ki = {0.1f, 0.2f, -0.3f};
   p.comp.eps_deg = {1.0f, 2.0f, 3.0f};
@@ -393,18 +397,18 @@ TEST(CoreEstimator, EstimatorNamesRoundTrip) {
 
 TEST(CoreEstimator, ValidateParams) {
   EstimatorParams p;
-  EXPECT_EQ(validate_params(p), std::string_view(""));
+  EXPECT_TRUE(validate_params(p).empty()) << validate_params(p).message();
   p.ekf.sigma_g_rads = 0;
-  EXPECT_NE(validate_params(p).find("sigma_g_rads"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("sigma_g_rads"), std::string_view::npos);
   p = {};
   p.ekf.kc = -1;
-  EXPECT_NE(validate_params(p).find("kc"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("kc"), std::string_view::npos);
   p = {};
   p.comp.kp[1] = NAN;
-  EXPECT_NE(validate_params(p).find("comp.kp"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("compensator.kp"), std::string_view::npos);
   p = {};
   p.ekf.init_window_s = -1;
-  EXPECT_NE(validate_params(p).find("init_window_s"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("init_window_s"), std::string_view::npos);
 }
 
 }  // namespace

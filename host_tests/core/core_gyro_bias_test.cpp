@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/gyro_bias.hpp"
 
@@ -138,6 +139,7 @@ TEST(EstimatorWithGyroBias, RemovesTheDriftOfABiasedGyro) {
   p.ekf.sigma_g_rads = 0.00125f;  // trust the gyro: the drift then shows
   p.ekf.kc = 1.2e-5f;
   p.ekf.kr_per_rad = 2.5e-4f;
+  p.gyro_bias.window_s = 0.0f;  // off first (the shipped default is 5 s)
   Vec3f b_off{}, b_on{};
   const float yaw_off = yaw_after(p, b_off);
   p.gyro_bias = window(5.0f);
@@ -151,8 +153,8 @@ TEST(EstimatorWithGyroBias, RemovesTheDriftOfABiasedGyro) {
 
 TEST(EstimatorWithGyroBias, WhenOffTheOtherBiasFieldsDoNotMatter) {
   EstimatorParams a;
+  a.gyro_bias.window_s = 0.0f;  // off (the shipped default is 5 s)
   EstimatorParams b = a;
-  b.gyro_bias.window_s = 0.0f;
   b.gyro_bias.rest_gyr_rads = 1.0f;  // other fields must not matter when off
   AttitudeEstimator ea(a), eb(b);
   Noise z;
@@ -170,10 +172,10 @@ TEST(EstimatorWithGyroBias, WhenOffTheOtherBiasFieldsDoNotMatter) {
 TEST(EstimatorWithGyroBias, ValidateRejectsBadWindows) {
   EstimatorParams p;
   p.gyro_bias.window_s = -1.0f;
-  EXPECT_NE(validate_params(p).find("gyro_bias.window_s"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("gyro_bias.window_s"), std::string_view::npos);
   p.gyro_bias.window_s = 5.0f;
   p.gyro_bias.rest_gyr_rads = 0.0f;
-  EXPECT_NE(validate_params(p).find("gyro_bias.rest_gyr_rads"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("gyro_bias.rest_gyr_rads"), std::string_view::npos);
 }
 
 }  // namespace

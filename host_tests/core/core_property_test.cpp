@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
@@ -179,16 +180,16 @@ TEST(EstimatorProperty, EkfStateCheckResetsABrokenStateAndCountsIt) {
   }
 }
 
-// The acceptance ranges are one table (param_range) that validate_params applies.
+// The acceptance ranges are the tables' (kEkfFields, ...) that validate_params applies.
 TEST(EstimatorProperty, ValidateParamsAppliesTheSharedRanges) {
   EstimatorParams p;
   EXPECT_TRUE(validate_params(p).empty());
   p.ekf.sigma_g_rads = 1e10f;
-  EXPECT_NE(validate_params(p).find("ekf.sigma_g_rads must be in (0, 10]"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("ekf.sigma_g_rads must be in (0, 10]"), std::string_view::npos);
   p = EstimatorParams{};
   p.ekf.sigma0_rad = 1e30f;
-  EXPECT_NE(validate_params(p).find("ekf.sigma0_rad"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("ekf.sigma0_rad"), std::string_view::npos);
   p = EstimatorParams{};
-  p.ekf.sigma_g_rads = static_cast<float>(param_range::kSigmaGRads.hi);
+  p.ekf.sigma_g_rads = static_cast<float>(kEkfFields[0].range.hi);  // sigma_g_rads: (0, 10]
   EXPECT_TRUE(validate_params(p).empty());
 }

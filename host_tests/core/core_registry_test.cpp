@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
@@ -112,13 +113,13 @@ TEST(RobustEstimator, ValidateNamesTheField) {
   p.kind = EstimatorKind::Robust;
   EXPECT_TRUE(validate_params(p).empty());
   p.robust.mag_norm_th = 1.5f;
-  EXPECT_NE(validate_params(p).find("robust.mag_norm_th"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("robust.mag_norm_th"), std::string_view::npos);
   p = EstimatorParams{};
   p.robust.tau_acc_s = std::numeric_limits<float>::infinity();
-  EXPECT_NE(validate_params(p).find("robust.tau_acc_s"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("robust.tau_acc_s"), std::string_view::npos);
   p = EstimatorParams{};
   p.robust.bias_seed_rads = {0.1f, 0.0f, 0.0f};  // beyond bias_limit_rads
-  EXPECT_NE(validate_params(p).find("robust.bias_seed_rads"), std::string_view::npos);
+  EXPECT_NE(validate_params(p).message().find("robust.bias_seed_rads"), std::string_view::npos);
 }
 
 // Finite but absurd samples (issue 11's 1e20 rad/s gyro row) are rejected like non-finite ones:

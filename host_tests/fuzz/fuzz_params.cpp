@@ -38,7 +38,8 @@ void check_finite(const core::EstimatorParams& p) {
   finite(p.gyro_bias.min_rest_s, "gyro_bias.min_rest_s");
   finite(p.gyro_bias.rest_gyr_rads, "gyro_bias.rest_gyr_rads");
   finite(p.gyro_bias.rest_acc_ms2, "gyro_bias.rest_acc_ms2");
-  for (const auto& f : core::kRobustFloatFields) finite(p.robust.*f.member, f.key);
+  for (const auto& f : core::kRobustFields)
+    if (f.type == core::ParamType::Number) finite(p.robust.*f.num, f.key);
   finite(p.robust.bias_seed_rads, "robust.bias_seed_rads");
 }
 

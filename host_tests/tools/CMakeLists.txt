@@ -62,6 +62,11 @@ if(NOT CMAKE_CROSSCOMPILING)
   # README.md and docs/: every relative link and anchor resolves, every page is reachable, README short
   add_test(NAME tools.docs_links COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${CMAKE_SOURCE_DIR})
   set_tests_properties(tools.docs_links PROPERTIES LABELS tools)
+  # docs/estimators.md's parameter table is `ahrs params --markdown` (the estimators' tables)
+  add_test(NAME tools.params_docs
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/params_docs_test.sh $<TARGET_FILE:ahrs> ${CMAKE_SOURCE_DIR}/docs/estimators.md
+            ${CMAKE_CURRENT_BINARY_DIR}/work/params_docs)
+  set_tests_properties(tools.params_docs PROPERTIES LABELS tools TIMEOUT 60)
 endif()
 # The figures (ahrs replay --plot, ahrs eval --plots; scripts/plot_attitude.py with Debian's
 # python3-matplotlib, which scripts/lib/common.sh installs): the program and the script together.

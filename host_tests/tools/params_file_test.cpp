@@ -4,6 +4,7 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/report.hpp"
 
@@ -81,13 +82,36 @@ TEST(ParamsFile, RobustSectionRoundTripsAndErrorsNameTheKey) {
   e = error_of("[robust]\nmag_gating = 1\n");
   EXPECT_NE(e.find("p.toml:2:14: robust.mag_gating: expected true or false"), std::string::npos) << e;
   e = error_of("[robust]\nmag_norm_th = 2\n");
-  EXPECT_NE(e.find("robust.mag_norm_th must be in (0, 1)"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:2:15: robust.mag_norm_th: 2 is out of range (0, 1)"), std::string::npos) << e;
 }
 
 TEST(ParamsFile, BuiltInDefaultsParse) {
   EstimatorParams d = default_params();
   EXPECT_TRUE(ahrs::core::validate_params(d).empty());
   EXPECT_GT(d.ekf.sigma_g_rads, 0.0f);
+}
+
+// One source of defaults: the blocks' member initialisers are the shipped default_params.toml, every
+// key of every table is in that file, and a default-constructed estimator runs them.
+TEST(ParamsFile, DefaultConstructedIsTheShippedSet) {
+  const std::string shipped = ahrs::firmware::io::default_params_toml();
+  const EstimatorParams defaults{};
+  ahrs::core::for_each_param_section(defaults, [&shipped](const auto& sec, const auto&) {
+    const std::size_t at = shipped.find(std::string("\n[") + sec.section + "]\n");
+    ASSERT_NE(at, std::string::npos) << "default_params.toml has no [" << sec.section << "]";
+    const std::size_t next = shipped.find("\n[", at + 1);
+    const std::string body = shipped.substr(at, next == std::string::npos ? std::string::npos : next - at);
+    for (const auto& f : sec.fields)
+      EXPECT_NE(body.find(std::string("\n") + f.key + " = "), std::string::npos)
+          << "default_params.toml [" << sec.section << "] lacks " << f.key;
+  });
+  std::string differing, same;
+  compare_params(EstimatorParams{}, default_params(), differing, same);
+  EXPECT_EQ(differing, "") << "the initialisers in core/include/ahrs/core/estimator.hpp differ from "
+                              "firmware/tools/default_params.toml in these keys";
+  EXPECT_EQ(format_params(EstimatorParams{}, ""), format_params(default_params(), ""));
+  EXPECT_EQ(format_params(ahrs::core::RobustEstimator{}.params(), ""), format_params(default_params(), ""));
+  EXPECT_EQ(format_params(ahrs::core::AttitudeEstimator{}.params(), ""), format_params(default_params(), ""));
 }
 
 TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
@@ -106,7 +130,7 @@ TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
   e = error_of("[compensator]\nkp = [0, 1000, 0]\n");
   EXPECT_NE(e.find("compensator.kp[1]: 1000 is out of range [-100, 100]"), std::string::npos) << e;
   e = error_of("[robust]\ntau_acc_s = 1e10\n");
-  EXPECT_NE(e.find("p.toml:2:13: robust.tau_acc_s: 1e+10 is out of range [0, 1e+09]"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:2:13: robust.tau_acc_s: 1e+10 is out of range (0, 1e+09]"), std::string::npos) << e;
   e = error_of("[ekf]\nframe = \"nwu\"\n");
   EXPECT_NE(e.find("p.toml:2:9: ekf.frame: expected \"enu\" or \"ned\", found 'nwu'"), std::string::npos) << e;
   e = error_of("[compensator]\nkp = [1, 2]\n");

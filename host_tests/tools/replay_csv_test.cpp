@@ -403,6 +403,7 @@ TEST(EstimateCsvWriter, HeaderMetadataAndNoHeapPerRow) {
   std::string err;
   ASSERT_TRUE(w.open(path, err)) << err;
   ahrs::core::EstimatorParams p;
+  p.kind = ahrs::core::EstimatorKind::EkfComp;
   p.ekf.frame = ahrs::core::NavFrame::Ned;
   ASSERT_TRUE(w.standard_metadata(p, "some/file.csv.gz"));
   Output o;

@@ -5,6 +5,7 @@
 #include <new>
 
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/metrics.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
@@ -76,9 +77,9 @@ bool load_params(const std::string& path, Params& params, std::string& error) {
 }
 
 bool check_params(const Params& params, std::string& error) {
-  const std::string_view why = core::validate_params(params);
+  const core::ParamProblem why = core::validate_params(params);
   if (why.empty()) return true;
-  error = std::string(why);
+  error = std::string(why.message());
   return false;
 }
 

@@ -1,7 +1,7 @@
 // ahrs::core::AttitudeEstimator: the paper's 4-state quaternion EKF (METHOD.md sections 1-6)
 // followed by the attitude error compensator (sections 7-8).
 //
-// Layout (STYLE.md): EstimatorParams (estimator.hpp; tunables with units and defaults), Coefficients
+// Layout (STYLE.md): EstimatorParams (estimator.hpp: defaults; the tables below: units, ranges), Coefficients
 // (derived in configure() only), State (everything that changes per sample; reset() touches only
 // it). Fixed-size float, allocation-free, OS-free, exception-free.
 //
@@ -18,13 +18,53 @@
 #include "ahrs/core/estimator_iface.hpp"
 #include "ahrs/core/estimator_registry.hpp"  // to_string / parse_estimator_kind
 #include "ahrs/core/gyro_bias.hpp"
+#include "ahrs/core/param_table.hpp"
 #include "ahrs/core/quaternion.hpp"
 
 namespace ahrs::core {
 
-// Why params cannot be used (a static message naming the field and the rule), or "" when they can.
-// configure() does not check: callers that take parameters from users call this first.
-std::string_view validate_params(const EstimatorParams& params) noexcept;
+// The EKF's parameter tables (param_table.hpp): the params file's [ekf], [compensator] and
+// [gyro_bias] sections, the run config's [estimator] keys (no prefix, gyro_bias_*), `ahrs tune
+// --ekf`'s search (tune = its order) and the docs table. Defaults: the members' initialisers.
+inline constexpr ParamChoice kFrameChoices[] = {{"enu", static_cast<std::uint8_t>(NavFrame::Enu)},
+                                                {"ned", static_cast<std::uint8_t>(NavFrame::Ned)}};
+inline constexpr ParamChoice kVerticalChoices[] = {{"measured", static_cast<std::uint8_t>(Vertical::Measured)},
+                                                   {"predicted", static_cast<std::uint8_t>(Vertical::Predicted)}};
+inline constexpr ParamChoice kRegulatorChoices[] = {{"fixed", static_cast<std::uint8_t>(Regulator::Fixed)},
+                                                    {"running", static_cast<std::uint8_t>(Regulator::Running)},
+                                                    {"offline", static_cast<std::uint8_t>(Regulator::Offline)}};
+// clang-format off
+inline constexpr ParamField<EkfParams> kEkfFields[] = {
+    param_number("sigma_g_rads", &EkfParams::sigma_g_rads, "rad/s", {0.0, 10.0, true}, "per-sample gyro noise std incl. unmodelled bias (Q)", 1),
+    param_number("kc", &EkfParams::kc, "-", {0.0, 1.0, true}, "constant part of the measurement variance U = kc + kr alpha (> 0)", 2),
+    param_number("kr_per_rad", &EkfParams::kr_per_rad, "1/rad", {0.0, 10.0, false}, "alpha-proportional part of U", 3),
+    param_number("c_mag", &EkfParams::c_mag, "-", {0.0, 1e6, true}, "magnetometer / accelerometer variance ratio", 4),
+    param_number("sigma0_rad", &EkfParams::sigma0_rad, "rad", {0.0, 3.2, true}, "initial attitude std per axis", 5),
+    param_number("init_window_s", &EkfParams::init_window_s, "s", {0.0, 60.0, false}, "TRIAD averaging window (0: the first sample only)"),
+    param_number("dt_max_s", &EkfParams::dt_max_s, "s", {0.0, 10.0, true}, "a larger dt is a gap: no prediction, flagged"),
+    param_choice<&EkfParams::frame>("frame", kFrameChoices, "navigation frame of the Euler angles"),
+    param_choice<&EkfParams::vertical>("vertical", kVerticalChoices, "vertical of the accelerometer update (METHOD.md A4)"),
+};
+inline constexpr ParamField<CompensatorParams> kCompensatorFields[] = {
+    param_vec3("kp", &CompensatorParams::kp, "deg/deg", {-100.0, 100.0, false}, "proportional gain per channel (roll, pitch, yaw)"),
+    param_vec3("ki", &CompensatorParams::ki, "deg/(deg s)", {-100.0, 100.0, false}, "integral gain per channel"),
+    param_vec3("eps_deg", &CompensatorParams::eps_deg, "deg", {-180.0, 180.0, false}, "regulator constant (regulator fixed)"),
+    param_vec3("psi0_deg", &CompensatorParams::psi0_deg, "deg", {-180.0, 180.0, false}, "initial Psi; the gains are specific to it"),
+    param_choice<&CompensatorParams::regulator>("regulator", kRegulatorChoices, "fixed: eps above; running: causal running mean; offline: Eq. 28 whole-record mean (tools only)"),
+};
+inline constexpr ParamField<GyroBiasParams> kGyroBiasFields[] = {
+    param_number("window_s", &GyroBiasParams::window_s, "s", {0.0, 600.0, false}, "start-up rest to average (0: off, the paper's EKF)"),
+    param_number("min_rest_s", &GyroBiasParams::min_rest_s, "s", {0.0, 600.0, false}, "a shorter rest before motion: no bias"),
+    param_number("rest_gyr_rads", &GyroBiasParams::rest_gyr_rads, "rad/s", {0.0, 10.0, true}, "|gyr - running mean| above this is motion"),
+    param_number("rest_acc_ms2", &GyroBiasParams::rest_acc_ms2, "m/s^2", {0.0, 100.0, true}, "| |acc| - running mean of |acc| | above this is motion"),
+};
+// clang-format on
+static_assert(tune_order_valid<EkfParams>(kEkfFields), "kEkfFields: tune positions 1..n, each once, numbers only");
+inline constexpr ParamSection<EkfParams> kEkfSection{"ekf", "", kEkfFields, "ekf, ekf+comp"};
+inline constexpr ParamSection<CompensatorParams> kCompensatorSection{"compensator", "", kCompensatorFields,
+                                                                     "ekf+comp"};
+inline constexpr ParamSection<GyroBiasParams> kGyroBiasSection{"gyro_bias", "gyro_bias_", kGyroBiasFields,
+                                                               "ekf, ekf+comp"};
 
 // TRIAD (METHOD.md section 2, corrected): the rotation C_b^n that maps the measured specific force
 // f to u_n (up) and the horizontal part of m to the horizontal part of n_n. Returns false (q left

@@ -10,9 +10,10 @@
 #include <array>
 #include <cstdint>
 
+#include "ahrs/core/param_table.hpp"  // Vec3f, ParamRange
+
 namespace ahrs::core {
 
-using Vec3f = std::array<float, 3>;
 using Quatf = std::array<float, 4>;  // Hamilton, scalar first: {w, x, y, z}
 
 enum class NavFrame : std::uint8_t { Ned, Enu };
@@ -58,38 +59,18 @@ inline constexpr unsigned kOutputFlagCount = 13;
   return attitude_valid(flags) && (flags & kFlagNoHeading) == 0;
 }
 
-// The accepted range of a parameter: [lo, hi], or (lo, hi] when lo_open. One table read by
-// validate_params, the run config's [estimator] section and the params files (firmware/io).
-struct ParamRange {
-  double lo;
-  double hi;
-  bool lo_open;
-};
-namespace param_range {
-inline constexpr ParamRange kSigmaGRads{0.0, 10.0, true};       // ekf.sigma_g_rads
-inline constexpr ParamRange kKc{0.0, 1.0, true};                // ekf.kc (U = kc + kr alpha > 0)
-inline constexpr ParamRange kKrPerRad{0.0, 10.0, false};        // ekf.kr_per_rad
-inline constexpr ParamRange kCMag{0.0, 1e6, true};              // ekf.c_mag
-inline constexpr ParamRange kSigma0Rad{0.0, 3.2, true};         // ekf.sigma0_rad
-inline constexpr ParamRange kInitWindowS{0.0, 60.0, false};     // ekf.init_window_s
-inline constexpr ParamRange kDtMaxS{0.0, 10.0, true};           // ekf.dt_max_s
-inline constexpr ParamRange kCompGain{-100.0, 100.0, false};    // compensator.kp, compensator.ki (each)
-inline constexpr ParamRange kCompDeg{-180.0, 180.0, false};     // compensator.eps_deg, psi0_deg (each)
-inline constexpr ParamRange kBiasWindowS{0.0, 600.0, false};    // gyro_bias.window_s, min_rest_s
-inline constexpr ParamRange kBiasRestGyrRads{0.0, 10.0, true};  // gyro_bias.rest_gyr_rads
-inline constexpr ParamRange kBiasRestAccMs2{0.0, 100.0, true};  // gyro_bias.rest_acc_ms2
-inline constexpr ParamRange kRobustFloat{0.0, 1e9, false};      // every robust float (narrower: validate_params)
-inline constexpr ParamRange kRobustBiasSeed{-1.0, 1.0, false};  // robust.bias_seed_rads (each) [rad/s]
-}  // namespace param_range
-// v inside r (false for NaN and inf).
-inline bool in_range(double v, const ParamRange& r) noexcept {
-  return (r.lo_open ? v > r.lo : v >= r.lo) && v <= r.hi;
-}
+// The parameter blocks. Every default here is the shipped value (firmware/tools/default_params.toml,
+// what `ahrs run`, `replay` and `eval` use; host_tests check that the two agree): a default-
+// constructed estimator is the one the program runs. Each block's table (key, unit, range, help)
+// is next to its estimator: kEkfFields, kCompensatorFields, kGyroBiasFields in
+// attitude_estimator.hpp, kRobustFields in robust_estimator.hpp; estimator_params.hpp validates
+// them. The paper's method exactly: firmware/tools/paper_params.toml.
 
+// AttitudeEstimator's EKF (`ahrs tune --ekf` on the BROAD files from tune_start.toml).
 struct EkfParams {
-  float sigma_g_rads = 0.005f;    // per-sample gyro noise std incl. unmodelled bias [rad/s]
-  float kc = 3e-6f;               // constant part of U [dimensionless variance]
-  float kr_per_rad = 1e-3f;       // alpha-proportional part of U [1/rad]
+  float sigma_g_rads = 0.00125f;  // per-sample gyro noise std incl. unmodelled bias [rad/s]
+  float kc = 1.2e-5f;             // constant part of U [dimensionless variance]
+  float kr_per_rad = 2.5e-4f;     // alpha-proportional part of U [1/rad]
   float c_mag = 30.0f;            // magnetometer / accelerometer variance ratio [-]
   float sigma0_rad = 0.1f;        // initial attitude std per axis [rad]
   float init_window_s = 0.0f;     // TRIAD averaging window [s]; 0 = first sample only
@@ -98,35 +79,36 @@ struct EkfParams {
   Vertical vertical = Vertical::Measured;
 };
 
+// The compensator of ekf+comp (gains fitted by `ahrs tune` on the EKF above).
 struct CompensatorParams {
-  Vec3f kp = {0.0f, 0.0f, 0.0f};    // proportional gain per channel (roll, pitch, yaw) [deg/deg]
-  Vec3f ki = {0.0f, 0.0f, 0.0f};    // integral gain per channel [deg/(deg s)]
-  Vec3f eps_deg = {0.0f, 0.0f, 0.0f};  // regulator constant (Regulator::Fixed) [deg]
+  Vec3f kp = {0.0407782644f, 0.00710212067f, 0.496833742f};     // proportional gain per channel (roll, pitch, yaw) [deg/deg]
+  Vec3f ki = {0.0029625101f, -0.00454998808f, -0.0353863128f};  // integral gain per channel [deg/(deg s)]
+  Vec3f eps_deg = {-0.0934256613f, 0.568306208f, 0.41789794f};  // regulator constant (Regulator::Fixed) [deg]
   Vec3f psi0_deg = {1.0f, 1.0f, 1.0f};  // initial Psi [deg]; gains are specific to it
   Regulator regulator = Regulator::Fixed;
 };
 
 // The gyro bias estimated over the rest at start-up (gyro_bias.hpp); not in the paper (whose EKF
-// has no bias state), so off by default here: window_s = 0 runs the paper's method exactly.
+// has no bias state): window_s = 0 runs the paper's method exactly.
 struct GyroBiasParams {
-  float window_s = 0.0f;        // rest to average [s]; 0 = off (no bias is subtracted)
+  float window_s = 5.0f;        // rest to average [s]; 0 = off (no bias is subtracted)
   float min_rest_s = 1.0f;      // shorter rest before motion: no bias (stays 0) [s]
   float rest_gyr_rads = 0.05f;  // |gyr - running mean| above this is motion [rad/s]
   float rest_acc_ms2 = 0.5f;    // | |acc| - running mean of |acc| | above this is motion [m/s^2]
 };
 
-// RobustEstimator (robust_estimator.hpp). Defaults: the values `ahrs tune --robust` found on the 13
-// BROAD developer files (firmware/tools/default_params.toml holds the shipped set).
+// RobustEstimator (robust_estimator.hpp): the values `ahrs tune --robust` found on the 13 BROAD
+// developer files and their register-path twins, from the design values of robust_start.toml.
 struct RobustParams {
-  float tau_acc_s = 3.0f;   // low-pass of the specific force in I: 1 / natural frequency [s]
-  float acc_lp_zeta = 0.7071f;  // its damping (1: two equal first-order stages; 0.707: Butterworth) [-]
+  float tau_acc_s = 2.12132025f;     // low-pass of the specific force in I: 1 / natural frequency [s]
+  float acc_lp_zeta = 0.353549987f;  // its damping (1: two equal first-order stages; 0.707: Butterworth) [-]
   float tau_mag_s = 9.0f;   // heading correction time constant [s]
   float dt_max_s = 0.1f;    // a larger dt is a gap: no prediction, flag set [s]
   // The output (only: not the frames the samples are compared in) is turned this far ahead at the
   // current rate, to make up for the sensor's own delay (the MPU-9250's gyro DLPF: 2.9 ms at
   // 184 Hz, 5.9 ms at 41 Hz; BROAD's IMU lags its optical reference by about one 3.5 ms sample).
   // 0 = off [s]
-  float output_lead_s = 0.003f;
+  float output_lead_s = 0.00212132046f;
   // Samples beyond these are rejected (flagged), like non-finite ones: the MPU-9250's largest full
   // scales (2000 deg/s, 16 g) and the AK8963's (4912 uT), each + 15 %.
   // The EKF (AttitudeEstimator) applies the same three limits.
@@ -135,13 +117,13 @@ struct RobustParams {
   float mag_max_uT = 5650.0f;
   // rest detector: low-passed gyro and accelerometer, deviations below the thresholds for rest_min_s
   float rest_tau_s = 0.5f;
-  float rest_gyr_rads = 0.035f;  // |gyr - lp| and |lp| limit [rad/s] (2 deg/s)
+  float rest_gyr_rads = 0.14f;   // |gyr - lp| and |lp| limit [rad/s] (8 deg/s)
   float rest_acc_ms2 = 0.5f;     // |acc - lp| limit [m/s^2]
   float rest_min_s = 1.5f;
   // gyro bias (one variance shared by the three axes)
-  float bias_sigma0_rads = 0.0087f;      // initial std [rad/s] (0.5 deg/s)
-  float bias_sigma_rest_rads = 0.0005f;  // rest measurement std, per rest_tau_s [rad/s]
-  float bias_sigma_motion_rads = 0.002f; // motion measurement std, per tau_acc_s [rad/s]
+  float bias_sigma0_rads = 0.0087f;       // initial std [rad/s] (0.5 deg/s)
+  float bias_sigma_rest_rads = 2.5e-4f;   // rest measurement std, per rest_tau_s [rad/s]
+  float bias_sigma_motion_rads = 0.0226274189f;  // motion measurement std, per tau_acc_s [rad/s]
   float bias_forget_s = 100.0f;          // time for the variance to grow back to sigma0^2 [s]
   float bias_limit_rads = 0.035f;        // |bias| per axis is clipped here [rad/s] (2 deg/s)
   Vec3f bias_seed_rads{};                // start value of the bias (e.g. from a calibration) [rad/s]
@@ -162,7 +144,7 @@ struct RobustParams {
   // an offset larger than this that stays steady corrects the field that steers the heading [uT]
   float mag_offset_gate_min_uT = 2.5f;
   float mag_rate_max_hz = 150.0f;  // fresh field samples are used at most this often (0: all) [Hz]
-  // mechanisms (off = the ablation of the README)
+  // mechanisms (off = the ablation of docs/estimators.md)
   bool bias_rest = true;       // bias from rest phases
   bool bias_motion = true;     // bias from the tilt correction in motion
   bool heading_only = true;    // false: the field corrects the whole attitude (tilt too)
@@ -172,8 +154,11 @@ struct RobustParams {
   bool acc_lowpass = true;     // false: first order with tau_acc_s (a complementary filter)
 };
 
+// The estimator kind and its parameters. The params file holds every block (an `--estimator`
+// option may select another kind than the file): kinds ekf and ekf+comp read ekf, comp and
+// gyro_bias; robust reads robust (its input limits gyr/acc/mag_max are the EKF's too).
 struct EstimatorParams {
-  EstimatorKind kind = EstimatorKind::EkfComp;
+  EstimatorKind kind = EstimatorKind::Robust;
   EkfParams ekf{};
   CompensatorParams comp{};
   GyroBiasParams gyro_bias{};

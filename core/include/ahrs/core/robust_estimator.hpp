@@ -47,68 +47,63 @@
 
 #include "ahrs/core/estimator.hpp"
 #include "ahrs/core/estimator_iface.hpp"
+#include "ahrs/core/param_table.hpp"
 #include "ahrs/core/vec4.hpp"
 
 #include <string_view>
 
 namespace ahrs::core {
 
-// Why p cannot be used (a static message naming the field and the rule), or "".
-std::string_view validate_robust_params(const RobustParams& p) noexcept;
+// What the table's ranges cannot say (one field against another), or "" (estimator_params.hpp).
+std::string_view robust_param_rules(const RobustParams& p) noexcept;
 
-// The parameters by name, for params files, the run config and `ahrs tune` (one table, here).
-struct RobustFloatField {
-  const char* key;
-  float RobustParams::*member;
-  const char* unit;
+// The robust estimator's parameter table (param_table.hpp): the params file's [robust] section, the
+// run config's robust_<key> under [estimator], `ahrs tune --robust`'s default search (tune = its
+// order) and the docs table. Defaults: the members' initialisers (estimator.hpp).
+// clang-format off
+inline constexpr ParamField<RobustParams> kRobustFields[] = {
+    param_number("tau_acc_s", &RobustParams::tau_acc_s, "s", kPositive, "low-pass of the specific force in I: 1 / natural frequency", 1),
+    param_number("acc_lp_zeta", &RobustParams::acc_lp_zeta, "-", {0.0, 10.0, true}, "its damping (1: two equal first-order stages; 0.707: Butterworth)", 2),
+    param_number("tau_mag_s", &RobustParams::tau_mag_s, "s", kPositive, "heading correction time constant", 3),
+    param_number("dt_max_s", &RobustParams::dt_max_s, "s", kPositive, "a larger dt is a gap: no prediction, flagged"),
+    param_number("output_lead_s", &RobustParams::output_lead_s, "s", {0.0, 0.1, false}, "the output turned this far ahead at the current rate (the sensor's delay; 0: off)", 15),
+    param_number("gyr_max_rads", &RobustParams::gyr_max_rads, "rad/s", {0.0, 1000.0, true}, "gyro samples beyond this are rejected (the EKF's limit too)"),
+    param_number("acc_max_ms2", &RobustParams::acc_max_ms2, "m/s^2", {0.0, 10000.0, true}, "accelerometer samples beyond this are rejected (the EKF's too)"),
+    param_number("mag_max_uT", &RobustParams::mag_max_uT, "uT", {0.0, 1e5, true}, "magnetometer samples beyond this are rejected (the EKF's too)"),
+    param_number("rest_tau_s", &RobustParams::rest_tau_s, "s", kPositive, "rest detector low-pass"),
+    param_number("rest_gyr_rads", &RobustParams::rest_gyr_rads, "rad/s", kPositive, "rest: |gyr - lp| and |lp| below this", 4),
+    param_number("rest_acc_ms2", &RobustParams::rest_acc_ms2, "m/s^2", kPositive, "rest: |acc - lp| below this", 5),
+    param_number("rest_min_s", &RobustParams::rest_min_s, "s", kNonNegative, "rest: for this long"),
+    param_number("bias_sigma0_rads", &RobustParams::bias_sigma0_rads, "rad/s", {0.0, 1.0, true}, "initial gyro bias std"),
+    param_number("bias_sigma_rest_rads", &RobustParams::bias_sigma_rest_rads, "rad/s", {0.0, 1.0, true}, "rest measurement std, per rest_tau_s", 6),
+    param_number("bias_sigma_motion_rads", &RobustParams::bias_sigma_motion_rads, "rad/s", {0.0, 1.0, true}, "motion measurement std, per tau_acc_s", 7),
+    param_number("bias_forget_s", &RobustParams::bias_forget_s, "s", kPositive, "time for the bias variance to grow back to sigma0^2", 8),
+    param_number("bias_limit_rads", &RobustParams::bias_limit_rads, "rad/s", {0.0, 1.0, true}, "|bias| per axis is clipped here"),
+    param_number("mag_norm_th", &RobustParams::mag_norm_th, "-", {0.0, 1.0, true, true}, "accepted |B| within +-th * reference", 9),
+    param_number("mag_dip_th_deg", &RobustParams::mag_dip_th_deg, "deg", {0.0, 90.0, true}, "accepted dip within +-th of the reference", 10),
+    param_number("mag_ref_tau_s", &RobustParams::mag_ref_tau_s, "s", kPositive, "reference norm / dip learning", 11),
+    param_number("mag_undisturbed_s", &RobustParams::mag_undisturbed_s, "s", kNonNegative, "time inside the gate before samples are used again"),
+    param_number("mag_reject_max_s", &RobustParams::mag_reject_max_s, "s", kNonNegative, "gyro-only at most this long, then ...", 12),
+    param_number("mag_reject_gain", &RobustParams::mag_reject_gain, "-", {0.0, 1.0, false}, "... the heading gain is scaled by this"),
+    param_number("mag_new_field_s", &RobustParams::mag_new_field_s, "s", kNonNegative, "a steady new field (with rotation) is accepted after", 13),
+    param_number("mag_new_field_first_s", &RobustParams::mag_new_field_first_s, "s", kNonNegative, "the same before any field was confirmed"),
+    param_number("mag_new_field_rate_rads", &RobustParams::mag_new_field_rate_rads, "rad/s", kNonNegative, "rotation needed for that time to count"),
+    param_number("mag_offset_tau_s", &RobustParams::mag_offset_tau_s, "s", kPositive, "sensor-frame field offset low-pass", 14),
+    param_number("mag_rate_max_hz", &RobustParams::mag_rate_max_hz, "Hz", kNonNegative, "fresh field samples used at most this often (0: every one)"),
+    param_number("mag_offset_min_uT", &RobustParams::mag_offset_min_uT, "uT", kNonNegative, "smaller offsets are not used"),
+    param_number("mag_offset_gate_min_uT", &RobustParams::mag_offset_gate_min_uT, "uT", kNonNegative, "a steady offset above this, tracked inside the gate, corrects the field (a weak magnet)"),
+    param_flag("bias_rest", &RobustParams::bias_rest, "gyro bias from rest phases"),
+    param_flag("bias_motion", &RobustParams::bias_motion, "gyro bias from the tilt correction in motion"),
+    param_flag("heading_only", &RobustParams::heading_only, "the magnetometer turns the heading only"),
+    param_flag("mag_gating", &RobustParams::mag_gating, "magnetic disturbance gating against the learned norm and dip"),
+    param_flag("mag_offset", &RobustParams::mag_offset, "sensor-frame field offset tracking"),
+    param_flag("mag_offset_gate", &RobustParams::mag_offset_gate, "the offset tracked while the field is inside the gate too (a weak magnet on the board)"),
+    param_flag("acc_lowpass", &RobustParams::acc_lowpass, "second-order low-pass of the specific force in the gyro frame (off: first order, a complementary filter)"),
+    param_vec3("bias_seed_rads", &RobustParams::bias_seed_rads, "rad/s", {-1.0, 1.0, false}, "start value of the gyro bias (within +-bias_limit_rads)"),
 };
-struct RobustBoolField {
-  const char* key;
-  bool RobustParams::*member;
-  const char* what;  // the mechanism it switches
-};
-inline constexpr RobustFloatField kRobustFloatFields[] = {
-    {"tau_acc_s", &RobustParams::tau_acc_s, "s"},
-    {"acc_lp_zeta", &RobustParams::acc_lp_zeta, "-"},
-    {"tau_mag_s", &RobustParams::tau_mag_s, "s"},
-    {"dt_max_s", &RobustParams::dt_max_s, "s"},
-    {"output_lead_s", &RobustParams::output_lead_s, "s"},
-    {"gyr_max_rads", &RobustParams::gyr_max_rads, "rad/s"},
-    {"acc_max_ms2", &RobustParams::acc_max_ms2, "m/s^2"},
-    {"mag_max_uT", &RobustParams::mag_max_uT, "uT"},
-    {"rest_tau_s", &RobustParams::rest_tau_s, "s"},
-    {"rest_gyr_rads", &RobustParams::rest_gyr_rads, "rad/s"},
-    {"rest_acc_ms2", &RobustParams::rest_acc_ms2, "m/s^2"},
-    {"rest_min_s", &RobustParams::rest_min_s, "s"},
-    {"bias_sigma0_rads", &RobustParams::bias_sigma0_rads, "rad/s"},
-    {"bias_sigma_rest_rads", &RobustParams::bias_sigma_rest_rads, "rad/s"},
-    {"bias_sigma_motion_rads", &RobustParams::bias_sigma_motion_rads, "rad/s"},
-    {"bias_forget_s", &RobustParams::bias_forget_s, "s"},
-    {"bias_limit_rads", &RobustParams::bias_limit_rads, "rad/s"},
-    {"mag_norm_th", &RobustParams::mag_norm_th, "-"},
-    {"mag_dip_th_deg", &RobustParams::mag_dip_th_deg, "deg"},
-    {"mag_ref_tau_s", &RobustParams::mag_ref_tau_s, "s"},
-    {"mag_undisturbed_s", &RobustParams::mag_undisturbed_s, "s"},
-    {"mag_reject_max_s", &RobustParams::mag_reject_max_s, "s"},
-    {"mag_reject_gain", &RobustParams::mag_reject_gain, "-"},
-    {"mag_new_field_s", &RobustParams::mag_new_field_s, "s"},
-    {"mag_new_field_first_s", &RobustParams::mag_new_field_first_s, "s"},
-    {"mag_new_field_rate_rads", &RobustParams::mag_new_field_rate_rads, "rad/s"},
-    {"mag_offset_tau_s", &RobustParams::mag_offset_tau_s, "s"},
-    {"mag_rate_max_hz", &RobustParams::mag_rate_max_hz, "Hz"},
-    {"mag_offset_min_uT", &RobustParams::mag_offset_min_uT, "uT"},
-    {"mag_offset_gate_min_uT", &RobustParams::mag_offset_gate_min_uT, "uT"},
-};
-inline constexpr RobustBoolField kRobustBoolFields[] = {
-    {"bias_rest", &RobustParams::bias_rest, "gyro bias from rest phases"},
-    {"bias_motion", &RobustParams::bias_motion, "gyro bias from the tilt correction in motion"},
-    {"heading_only", &RobustParams::heading_only, "the magnetometer turns the heading only"},
-    {"mag_gating", &RobustParams::mag_gating, "magnetic disturbance gating against the learned norm and dip"},
-    {"mag_offset", &RobustParams::mag_offset, "sensor-frame field offset tracking"},
-    {"mag_offset_gate", &RobustParams::mag_offset_gate,
-     "the offset tracked while the field is inside the gate too (a weak magnet on the board)"},
-    {"acc_lowpass", &RobustParams::acc_lowpass, "second-order low-pass of the specific force in the gyro frame (off: first order, a complementary filter)"},
-};
+// clang-format on
+static_assert(tune_order_valid<RobustParams>(kRobustFields), "kRobustFields: tune positions 1..n, each once, numbers only");
+inline constexpr ParamSection<RobustParams> kRobustSection{"robust", "robust_", kRobustFields, "robust"};
 
 class RobustEstimator final : public Estimator {
  public:
