@@ -43,8 +43,8 @@ int cmd_bench(int argc, char** argv) {
   long long samples = 1000000;
   app.add_option("--estimator", estimator,
                  "estimator: " + std::string(core::estimator_kind_names()) +
-                     " (core defaults: the paper's parameters for ekf and ekf+comp), or default (the built-in "
-                     "default_params.toml: what ahrs run, replay and eval use)")
+                     " (the core defaults, which are the shipped parameters, with that kind), or default (the "
+                     "built-in default_params.toml as it is, kind included: what ahrs run, replay and eval use)")
       ->capture_default_str();
   app.add_option("--samples", samples, "number of estimator steps (>= 0)")->capture_default_str();
   try {

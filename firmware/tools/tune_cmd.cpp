@@ -140,7 +140,7 @@ bool ekf_search(const std::vector<const io::ReplayData*>& files, const core::Est
   return true;
 }
 
-// ---- robust estimator: coordinate search over kRobustSearch (log space), cost = mean over the
+// ---- robust estimator: coordinate search over g_robust_search (log space), cost = mean over the
 // files of (total + inclination) RMSE, so that neither the heading nor the tilt is traded away.
 // The parameters searched: kRobustFields' tune positions (robust_estimator.hpp), or the list of
 // `--robust-search`.

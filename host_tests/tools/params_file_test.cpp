@@ -91,20 +91,9 @@ TEST(ParamsFile, BuiltInDefaultsParse) {
   EXPECT_GT(d.ekf.sigma_g_rads, 0.0f);
 }
 
-// One source of defaults: the blocks' member initialisers are the shipped default_params.toml, every
-// key of every table is in that file, and a default-constructed estimator runs them.
+// One source of defaults: the blocks' member initialisers are the shipped default_params.toml (a key
+// the file leaves out keeps its initialiser), and a default-constructed estimator runs them.
 TEST(ParamsFile, DefaultConstructedIsTheShippedSet) {
-  const std::string shipped = ahrs::firmware::io::default_params_toml();
-  const EstimatorParams defaults{};
-  ahrs::core::for_each_param_section(defaults, [&shipped](const auto& sec, const auto&) {
-    const std::size_t at = shipped.find(std::string("\n[") + sec.section + "]\n");
-    ASSERT_NE(at, std::string::npos) << "default_params.toml has no [" << sec.section << "]";
-    const std::size_t next = shipped.find("\n[", at + 1);
-    const std::string body = shipped.substr(at, next == std::string::npos ? std::string::npos : next - at);
-    for (const auto& f : sec.fields)
-      EXPECT_NE(body.find(std::string("\n") + f.key + " = "), std::string::npos)
-          << "default_params.toml [" << sec.section << "] lacks " << f.key;
-  });
   std::string differing, same;
   compare_params(EstimatorParams{}, default_params(), differing, same);
   EXPECT_EQ(differing, "") << "the initialisers in core/include/ahrs/core/estimator.hpp differ from "

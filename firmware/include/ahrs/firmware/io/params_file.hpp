@@ -1,29 +1,18 @@
 // Estimator parameter files (TOML, read with toml++): what `ahrs tune` writes and what
 // `ahrs run/replay/eval/tune --params` read. Every key is optional: an absent key keeps the value of
 // the parameters the file is read on top of, which every caller takes from default_params() (the
-// built-in firmware/tools/default_params.toml). Unknown keys and values outside their range
-// (core::param_range, the same table as the run config's [estimator] section) are errors with
-// file:line:column naming the key and the range:
+// built-in firmware/tools/default_params.toml). The sections and keys are the estimators' parameter
+// tables (core/include/ahrs/core/estimator_params.hpp; `ahrs params` lists them with units, ranges
+// and defaults):
 //
-//   estimator = "ekf+comp"            # "ekf" | "ekf+comp" | "robust"
-//   [ekf]
-//   sigma_g_rads = 0.005              # (0, 10]
-//   kc = 3e-6                         # (0, 1]
-//   kr_per_rad = 1e-3                 # [0, 10]
-//   c_mag = 30.0                      # (0, 1e6]
-//   sigma0_rad = 0.1                  # (0, 3.2]
-//   init_window_s = 0.0               # [0, 60]
-//   dt_max_s = 0.1                    # (0, 10]
-//   frame = "enu"                     # "enu" | "ned"
-//   vertical = "measured"             # "measured" | "predicted"
-//   [compensator]
-//   kp = [0.0, 0.0, 0.0]              # roll, pitch, yaw [deg/deg], each in [-100, 100]
-//   ki = [0.0, 0.0, 0.0]              # [deg/(deg s)], each in [-100, 100]
-//   eps_deg = [0.0, 0.0, 0.0]         # regulator constant for regulator = "fixed" [deg], [-180, 180]
-//   psi0_deg = [1.0, 1.0, 1.0]        # Psi_0 [deg], [-180, 180]; the gains are specific to it
-//   regulator = "fixed"               # "fixed" | "running" | "offline"
-//   [gyro_bias]                       # window_s, min_rest_s [0, 600]; rest_gyr_rads (0, 10]; rest_acc_ms2 (0, 100]
-//   [robust]                          # core::kRobustFloatFields in [0, 1e9] (then validate_params), bools
+//   estimator = "robust"              # "ekf" | "ekf+comp" | "robust"
+//   [ekf]                             # kEkfFields (attitude_estimator.hpp)
+//   [compensator]                     # kCompensatorFields (vectors: [roll, pitch, yaw])
+//   [gyro_bias]                       # kGyroBiasFields
+//   [robust]                          # kRobustFields (robust_estimator.hpp)
+//
+// Unknown keys and values outside their table's range are errors with file:line:column naming the
+// key and the range; then core::validate_params (rules between fields) runs on the result.
 #pragma once
 
 #include <string>
