@@ -16,8 +16,8 @@ void format_range(const ParamRange& r, char* out, std::size_t n) noexcept {
   std::snprintf(out, n, "%s%g, %g%s", r.lo_open ? "(" : "[", r.lo, r.hi, r.hi_open ? ")" : "]");
 }
 
-void ParamProblem::set_out_of_range(const char* section, const char* key, const ParamRange& r, const char* unit,
-                                    bool each) noexcept {
+void ParamProblem::set_out_of_range(const char* section, const char* key, const ParamRange& r,
+                                    const char* unit, bool each) noexcept {
   char range[64];
   format_range(r, range, sizeof range);
   const int n = std::snprintf(text_.data(), text_.size(), "%s.%s must be in %s%s [%s]", section, key, range,
@@ -55,13 +55,15 @@ bool check_section(const ParamSection<B>& s, const B& b, ParamProblem& out) noex
       }
       case ParamType::Choice: {
         const std::uint8_t v = f.get_choice(b);
-        if (std::none_of(f.choices.begin(), f.choices.end(), [v](const ParamChoice& c) { return c.value == v; })) {
+        if (std::none_of(f.choices.begin(), f.choices.end(),
+                         [v](const ParamChoice& c) { return c.value == v; })) {
           out.set_not_a_choice(s.section, f.key);
           return false;
         }
         break;
       }
-      case ParamType::Flag: break;
+      case ParamType::Flag:
+        break;
     }
   }
   return true;

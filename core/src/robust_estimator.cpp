@@ -114,12 +114,12 @@ bool finite3(const Vec3f& v) noexcept {
 
 inline float gain_of(float dt, float tau) noexcept { return 1.0f - std::exp(-dt / tau); }
 
-
 }  // namespace
 
 std::string_view robust_param_rules(const RobustParams& p) noexcept {
   for (float b : p.bias_seed_rads)
-    if (!(std::fabs(b) <= p.bias_limit_rads)) return "robust.bias_seed_rads must lie within +-bias_limit_rads [rad/s]";
+    if (!(std::fabs(b) <= p.bias_limit_rads))
+      return "robust.bias_seed_rads must lie within +-bias_limit_rads [rad/s]";
   return "";
 }
 

@@ -123,21 +123,27 @@ const toml::source_region& key_source(const toml::key& k, const toml::node& v) {
 std::string choice_list(std::span<const core::ParamChoice> choices) {
   std::string list;
   for (std::size_t i = 0; i < choices.size(); ++i)
-    list += std::string(i == 0 ? "" : i + 1 == choices.size() ? " or " : ", ") + "\"" + choices[i].name + "\"";
+    list += std::string(i == 0                    ? ""
+                        : i + 1 == choices.size() ? " or "
+                                                  : ", ") +
+            "\"" + choices[i].name + "\"";
   return list;
 }
 
 // One key of a section from its table; known = false if the table has no such key.
 template <class B>
-bool set_field(const std::string& name, const std::string& full, const std::string& key2, const toml::node& v2,
-               const core::ParamSection<B>& sec, B& block, std::string& error, bool& known) {
+bool set_field(const std::string& name, const std::string& full, const std::string& key2,
+               const toml::node& v2, const core::ParamSection<B>& sec, B& block, std::string& error,
+               bool& known) {
   known = false;
   for (const core::ParamField<B>& f : sec.fields) {
     if (key2 != f.key) continue;
     known = true;
     switch (f.type) {
-      case core::ParamType::Number: return get_float(name, full, v2, f.range, block.*f.num, error);
-      case core::ParamType::Vec3: return get_vec3(name, full, v2, f.range, block.*f.vec, error);
+      case core::ParamType::Number:
+        return get_float(name, full, v2, f.range, block.*f.num, error);
+      case core::ParamType::Vec3:
+        return get_vec3(name, full, v2, f.range, block.*f.vec, error);
       case core::ParamType::Flag: {
         const auto* b = v2.as_boolean();
         if (b == nullptr) {
@@ -155,7 +161,8 @@ bool set_field(const std::string& name, const std::string& full, const std::stri
           f.set_choice(block, c.value);
           return true;
         }
-        error = at(name, v2.source()) + full + ": expected " + choice_list(f.choices) + ", found '" + shown(s) + "'";
+        error = at(name, v2.source()) + full + ": expected " + choice_list(f.choices) + ", found '" +
+                shown(s) + "'";
         return false;
       }
     }
@@ -186,9 +193,8 @@ bool apply_section(const std::string& name, const std::string& key, const toml::
 bool is_section(const std::string& key) {
   bool found = false;
   const core::EstimatorParams any{};
-  core::for_each_param_section(any, [&](const auto& sec, const auto&) {
-    found = found || key == sec.section;
-  });
+  core::for_each_param_section(any,
+                               [&](const auto& sec, const auto&) { found = found || key == sec.section; });
   return found;
 }
 
@@ -196,9 +202,8 @@ bool is_section(const std::string& key) {
 std::string section_list() {
   std::vector<std::string> names;
   const core::EstimatorParams any{};
-  core::for_each_param_section(any, [&](const auto& sec, const auto&) {
-    names.push_back(std::string("[") + sec.section + "]");
-  });
+  core::for_each_param_section(
+      any, [&](const auto& sec, const auto&) { names.push_back(std::string("[") + sec.section + "]"); });
   std::string list;
   for (std::size_t i = 0; i < names.size(); ++i)
     list += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + names[i];
@@ -274,10 +279,18 @@ std::string format_params(const core::EstimatorParams& p, const std::string& com
     s += std::string("\n[") + sec.section + "]\n";
     for (const auto& fd : sec.fields) {
       switch (fd.type) {
-        case core::ParamType::Number: f(fd.key, block.*fd.num); break;
-        case core::ParamType::Vec3: v3(fd.key, block.*fd.vec); break;
-        case core::ParamType::Flag: kv(fd.key, block.*fd.flag ? "true" : "false"); break;
-        case core::ParamType::Choice: kv(fd.key, toml_string(choice_name(fd, block))); break;
+        case core::ParamType::Number:
+          f(fd.key, block.*fd.num);
+          break;
+        case core::ParamType::Vec3:
+          v3(fd.key, block.*fd.vec);
+          break;
+        case core::ParamType::Flag:
+          kv(fd.key, block.*fd.flag ? "true" : "false");
+          break;
+        case core::ParamType::Choice:
+          kv(fd.key, toml_string(choice_name(fd, block)));
+          break;
       }
     }
   });

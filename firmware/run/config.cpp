@@ -1,9 +1,9 @@
 // `ahrs run` configuration: TOML file parsing with file:line:column errors, device/drdy specs.
 #include "ahrs/firmware/run/config.hpp"
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/drivers/mpu9250_registers.hpp"
-#include "ahrs/core/estimator_params.hpp"
 
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/io/shown.hpp"
@@ -277,11 +277,19 @@ Section estimator_section(RunConfig& c) {
     for (const auto& f : sec.fields) {
       const std::string key = std::string(sec.config_prefix) + f.key;
       switch (f.type) {
-        case core::ParamType::Number: e[key] = param_number(block.*f.num, f.range); break;
-        case core::ParamType::Vec3: e[key] = param_vec3(block.*f.vec, f.range); break;
-        case core::ParamType::Flag: e[key] = boolean(block.*f.flag); break;
+        case core::ParamType::Number:
+          e[key] = param_number(block.*f.num, f.range);
+          break;
+        case core::ParamType::Vec3:
+          e[key] = param_vec3(block.*f.vec, f.range);
+          break;
+        case core::ParamType::Flag:
+          e[key] = boolean(block.*f.flag);
+          break;
         // the offline regulator needs two passes over a recording: tools only
-        case core::ParamType::Choice: e[key] = param_choice(block, f, "offline"); break;
+        case core::ParamType::Choice:
+          e[key] = param_choice(block, f, "offline");
+          break;
       }
     }
   });

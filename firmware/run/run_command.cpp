@@ -18,8 +18,8 @@
 #include <string>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_report.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/frames.hpp"
 #include "ahrs/core/metrics.hpp"

@@ -167,7 +167,8 @@ int print_ablation(const char* prog, const EvalOptions& o, const std::vector<io:
     if (!mean_rmse(scored, p, o.threads, o.max_samples, m, error, o.calibration)) return fail(prog, error, 1);
     const double t = m.total_deg;
     std::printf("| %s = false (%s) | %.2f | %.2f | %+.0f %% | %.2f |\n", f.key, f.help, t, m.inclination_deg,
-                100.0 * (t - t0) / t0, *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
+                100.0 * (t - t0) / t0,
+                *std::max_element(m.per_file_total_deg.begin(), m.per_file_total_deg.end()));
   }
   if (base.robust.output_lead_s > 0.0f) {  // the output lead, a number: off is 0
     core::EstimatorParams p = base;

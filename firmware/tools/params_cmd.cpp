@@ -60,7 +60,8 @@ std::string markdown() {
   const core::EstimatorParams defaults{};
   core::for_each_param_section(defaults, [&s](const auto& sec, const auto& block) {
     s += std::string("`[") + sec.section + "]` (" + sec.estimators + "; run config: `[estimator]` " +
-         (sec.config_prefix[0] != '\0' ? std::string("`") + sec.config_prefix + "<key>`" : std::string("`<key>`")) +
+         (sec.config_prefix[0] != '\0' ? std::string("`") + sec.config_prefix + "<key>`"
+                                       : std::string("`<key>`")) +
          ")\n\n| key | unit | range | default | tune | meaning |\n|---|---|---|---|---|---|\n";
     for (const auto& f : sec.fields) {
       std::string def, range;
@@ -83,7 +84,8 @@ std::string text() {
       describe(f, block, def, range);
       char line[512];
       std::snprintf(line, sizeof line, "  %-24s %-12s %-16s %-28s %s%s\n", f.key, f.unit, def.c_str(),
-                    range.c_str(), f.help, f.tune > 0 ? (" (tune " + std::to_string(f.tune) + ")").c_str() : "");
+                    range.c_str(), f.help,
+                    f.tune > 0 ? (" (tune " + std::to_string(f.tune) + ")").c_str() : "");
       s += line;
     }
   });
@@ -111,9 +113,10 @@ int cmd_params(int argc, char** argv) {
     std::fprintf(stderr, "%s: --markdown and --toml are two outputs: give one\n", argv[0]);
     return 2;
   }
-  const std::string out = md     ? markdown()
-                          : toml ? io::format_params(core::EstimatorParams{}, "the estimators' defaults (ahrs params --toml)")
-                                 : text();
+  const std::string out =
+      md     ? markdown()
+      : toml ? io::format_params(core::EstimatorParams{}, "the estimators' defaults (ahrs params --toml)")
+             : text();
   return std::fwrite(out.data(), 1, out.size(), stdout) == out.size() && std::fflush(stdout) == 0 ? 0 : 1;
 }
 

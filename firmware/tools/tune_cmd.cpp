@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "ahrs/core/attitude_estimator.hpp"
-#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/estimator_params.hpp"
+#include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/firmware/commands.hpp"
 #include "ahrs/firmware/io/params_file.hpp"
 #include "ahrs/firmware/tools/evaluation.hpp"
@@ -265,7 +265,8 @@ constexpr const char* kTuneHelp =
     "the\n"
     "fitted gains (regulator \"fixed\"). --cross-validate adds a leave-one-file-out table; --ekf first "
     "searches\n"
-    "the [ekf] parameters of `ahrs params` marked tune (coordinate search in log space on the mean BROAD total RMSE of the "
+    "the [ekf] parameters of `ahrs params` marked tune (coordinate search in log space on the mean BROAD "
+    "total RMSE of the "
     "EKF).\n"
     "EKF parameters start from --params, else the built-in firmware/tools/default_params.toml. "
     "Deterministic.\n"
@@ -289,10 +290,11 @@ void add_tune_options(CLI::App& app, TuneOptions& o) {
   app.add_flag("--cross-validate", o.cross, "leave-one-file-out: fit on the others, apply to the left-out file; table");
   app.add_flag("--ekf", o.ekf, "search the EKF parameters first (about 50 EKF passes over the files; with --cross-validate also one search per left-out file: minutes; progress on stderr)");
   app.add_flag("--robust", o.robust, "search the robust estimator's parameters instead (coordinate search in log space on the mean total + inclination RMSE, about 150 passes over the files; with --cross-validate one more search per left-out file: tens of minutes; progress on stderr); writes estimator \"robust\"");
-  app.add_option("--robust-search", o.search_list,
-                 "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list " +
-                     join(default_robust_search()) +
-                     " (each must be > 0 at the start: the search is multiplicative; `ahrs params` lists them all)");
+  app.add_option(
+      "--robust-search", o.search_list,
+      "with --robust: the [robust] parameters to search, comma-separated, instead of the built-in list " +
+          join(default_robust_search()) +
+          " (each must be > 0 at the start: the search is multiplicative; `ahrs params` lists them all)");
   app.add_option("--register-path", o.register_path,
                  "with --robust: DIR holds each file's register-path twin under the same name (what the firmware sees "
                  "on a board: the simulated chip's int16 samples, the AK8963 at 100 Hz held; scripts/register-path-set "

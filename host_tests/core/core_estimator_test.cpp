@@ -7,8 +7,8 @@
 #include <random>
 #include <string_view>
 
-#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/synthetic.hpp"
 #include "reference_ekf.hpp"
 #include "test_support.hpp"

@@ -6,8 +6,8 @@
 #include <cmath>
 #include <random>
 
-#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/gyro_bias.hpp"
 
 namespace {

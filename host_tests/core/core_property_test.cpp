@@ -11,9 +11,9 @@
 #include <string>
 #include <vector>
 
-#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
 #include "ahrs/core/estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 
 using namespace ahrs::core;

@@ -6,8 +6,8 @@
 #include <cmath>
 #include <limits>
 
-#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/attitude_estimator.hpp"
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/estimator_registry.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/core/synthetic.hpp"

@@ -119,7 +119,8 @@ TEST(ParamsFile, ErrorsNameFileLineAndColumn) {
   e = error_of("[compensator]\nkp = [0, 1000, 0]\n");
   EXPECT_NE(e.find("compensator.kp[1]: 1000 is out of range [-100, 100]"), std::string::npos) << e;
   e = error_of("[robust]\ntau_acc_s = 1e10\n");
-  EXPECT_NE(e.find("p.toml:2:13: robust.tau_acc_s: 1e+10 is out of range (0, 1e+09]"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:2:13: robust.tau_acc_s: 1e+10 is out of range (0, 1e+09]"), std::string::npos)
+      << e;
   e = error_of("[ekf]\nframe = \"nwu\"\n");
   EXPECT_NE(e.find("p.toml:2:9: ekf.frame: expected \"enu\" or \"ned\", found 'nwu'"), std::string::npos) << e;
   e = error_of("[compensator]\nkp = [1, 2]\n");

@@ -28,11 +28,13 @@ namespace ahrs::core {
 // --ekf`'s search (tune = its order) and the docs table. Defaults: the members' initialisers.
 inline constexpr ParamChoice kFrameChoices[] = {{"enu", static_cast<std::uint8_t>(NavFrame::Enu)},
                                                 {"ned", static_cast<std::uint8_t>(NavFrame::Ned)}};
-inline constexpr ParamChoice kVerticalChoices[] = {{"measured", static_cast<std::uint8_t>(Vertical::Measured)},
-                                                   {"predicted", static_cast<std::uint8_t>(Vertical::Predicted)}};
-inline constexpr ParamChoice kRegulatorChoices[] = {{"fixed", static_cast<std::uint8_t>(Regulator::Fixed)},
-                                                    {"running", static_cast<std::uint8_t>(Regulator::Running)},
-                                                    {"offline", static_cast<std::uint8_t>(Regulator::Offline)}};
+inline constexpr ParamChoice kVerticalChoices[] = {
+    {"measured", static_cast<std::uint8_t>(Vertical::Measured)},
+    {"predicted", static_cast<std::uint8_t>(Vertical::Predicted)}};
+inline constexpr ParamChoice kRegulatorChoices[] = {
+    {"fixed", static_cast<std::uint8_t>(Regulator::Fixed)},
+    {"running", static_cast<std::uint8_t>(Regulator::Running)},
+    {"offline", static_cast<std::uint8_t>(Regulator::Offline)}};
 // clang-format off
 inline constexpr ParamField<EkfParams> kEkfFields[] = {
     param_number("sigma_g_rads", &EkfParams::sigma_g_rads, "rad/s", {0.0, 10.0, true}, "per-sample gyro noise std incl. unmodelled bias (Q)", 1),
@@ -59,7 +61,8 @@ inline constexpr ParamField<GyroBiasParams> kGyroBiasFields[] = {
     param_number("rest_acc_ms2", &GyroBiasParams::rest_acc_ms2, "m/s^2", {0.0, 100.0, true}, "| |acc| - running mean of |acc| | above this is motion"),
 };
 // clang-format on
-static_assert(tune_order_valid<EkfParams>(kEkfFields), "kEkfFields: tune positions 1..n, each once, numbers only");
+static_assert(tune_order_valid<EkfParams>(kEkfFields),
+              "kEkfFields: tune positions 1..n, each once, numbers only");
 inline constexpr ParamSection<EkfParams> kEkfSection{"ekf", "", kEkfFields, "ekf, ekf+comp"};
 inline constexpr ParamSection<CompensatorParams> kCompensatorSection{"compensator", "", kCompensatorFields,
                                                                      "ekf+comp"};

@@ -81,7 +81,8 @@ struct EkfParams {
 
 // The compensator of ekf+comp (gains fitted by `ahrs tune` on the EKF above).
 struct CompensatorParams {
-  Vec3f kp = {0.0407782644f, 0.00710212067f, 0.496833742f};     // proportional gain per channel (roll, pitch, yaw) [deg/deg]
+  // proportional gain per channel (roll, pitch, yaw) [deg/deg]
+  Vec3f kp = {0.0407782644f, 0.00710212067f, 0.496833742f};
   Vec3f ki = {0.0029625101f, -0.00454998808f, -0.0353863128f};  // integral gain per channel [deg/(deg s)]
   Vec3f eps_deg = {-0.0934256613f, 0.568306208f, 0.41789794f};  // regulator constant (Regulator::Fixed) [deg]
   Vec3f psi0_deg = {1.0f, 1.0f, 1.0f};  // initial Psi [deg]; gains are specific to it
@@ -121,8 +122,8 @@ struct RobustParams {
   float rest_acc_ms2 = 0.5f;     // |acc - lp| limit [m/s^2]
   float rest_min_s = 1.5f;
   // gyro bias (one variance shared by the three axes)
-  float bias_sigma0_rads = 0.0087f;       // initial std [rad/s] (0.5 deg/s)
-  float bias_sigma_rest_rads = 2.5e-4f;   // rest measurement std, per rest_tau_s [rad/s]
+  float bias_sigma0_rads = 0.0087f;              // initial std [rad/s] (0.5 deg/s)
+  float bias_sigma_rest_rads = 2.5e-4f;          // rest measurement std, per rest_tau_s [rad/s]
   float bias_sigma_motion_rads = 0.0226274189f;  // motion measurement std, per tau_acc_s [rad/s]
   float bias_forget_s = 100.0f;          // time for the variance to grow back to sigma0^2 [s]
   float bias_limit_rads = 0.035f;        // |bias| per axis is clipped here [rad/s] (2 deg/s)

@@ -54,9 +54,9 @@ template <class Block>
 struct ParamField {
   const char* key;  // the name in a params file's section (and, with the section's prefix, the run config)
   ParamType type;
-  float Block::*num = nullptr;   // Number
-  Vec3f Block::*vec = nullptr;   // Vec3
-  bool Block::*flag = nullptr;   // Flag
+  float Block::*num = nullptr;                                  // Number
+  Vec3f Block::*vec = nullptr;                                  // Vec3
+  bool Block::*flag = nullptr;                                  // Flag
   std::uint8_t (*get_choice)(const Block&) noexcept = nullptr;  // Choice: the enum's value
   void (*set_choice)(Block&, std::uint8_t) noexcept = nullptr;  // Choice: set it
   std::span<const ParamChoice> choices{};                       // Choice: the names
@@ -109,7 +109,8 @@ struct MemberOf<E B::*> {
 
 // A Choice parameter of enum member M, with its names: param_choice<&EkfParams::frame>(...).
 template <auto M>
-constexpr auto param_choice(const char* key, std::span<const ParamChoice> choices, const char* help) noexcept {
+constexpr auto param_choice(const char* key, std::span<const ParamChoice> choices,
+                            const char* help) noexcept {
   using B = typename detail::MemberOf<decltype(M)>::Block;
   using E = typename detail::MemberOf<decltype(M)>::Type;
   ParamField<B> f{key, ParamType::Choice};
@@ -153,7 +154,7 @@ struct ParamSection {
   const char* section;        // "ekf", "compensator", "gyro_bias", "robust"
   const char* config_prefix;  // "", "", "gyro_bias_", "robust_"
   std::span<const ParamField<Block>> fields;
-  const char* estimators;     // which --estimator reads it (for the docs): "ekf, ekf+comp", ...
+  const char* estimators;  // which --estimator reads it (for the docs): "ekf, ekf+comp", ...
 };
 
 }  // namespace ahrs::core

@@ -102,7 +102,8 @@ inline constexpr ParamField<RobustParams> kRobustFields[] = {
     param_vec3("bias_seed_rads", &RobustParams::bias_seed_rads, "rad/s", {-1.0, 1.0, false}, "start value of the gyro bias (within +-bias_limit_rads)"),
 };
 // clang-format on
-static_assert(tune_order_valid<RobustParams>(kRobustFields), "kRobustFields: tune positions 1..n, each once, numbers only");
+static_assert(tune_order_valid<RobustParams>(kRobustFields),
+              "kRobustFields: tune positions 1..n, each once, numbers only");
 inline constexpr ParamSection<RobustParams> kRobustSection{"robust", "robust_", kRobustFields, "robust"};
 
 class RobustEstimator final : public Estimator {

@@ -11,6 +11,6 @@ int cmd_tune(int argc, char** argv);    // firmware/tools: compensator / EKF par
 int cmd_eval(int argc, char** argv);    // firmware/tools: tables over a folder of recordings
 int cmd_bench(int argc, char** argv);   // firmware/tools: estimator step cost
 int cmd_calibrate(int argc, char** argv);  // firmware/tools: calibration fits from a recording
-int cmd_params(int argc, char** argv);  // firmware/tools: the estimators' parameter tables
+int cmd_params(int argc, char** argv);     // firmware/tools: the estimators' parameter tables
 
 }  // namespace ahrs::firmware
