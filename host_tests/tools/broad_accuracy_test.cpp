@@ -20,7 +20,7 @@ using namespace ahrs::firmware::io;
 namespace {
 
 // Measured BROAD total RMSE [deg] of the paper's EKF alone (METHOD.md section 4 parameters: the
-// defaults of core::EstimatorParams, no gyro bias stage), per file; METHOD.md section 10's numpy
+// METHOD.md section 4's values, no gyro bias stage), per file; METHOD.md section 10's numpy
 // prototype: 1.85 4.59 3.92 7.44 3.85 9.65 4.04 4.89.
 const std::map<std::string, double> kEkfTotal = {
     {"02", 1.851}, {"07", 4.591}, {"11", 3.920}, {"16", 7.438},
@@ -70,8 +70,13 @@ const std::vector<ReplayData>& broad() {
 TEST(BroadAccuracy, EkfAndCompensatorOnAllDeveloperFiles) {
   const auto& data = broad();
   ASSERT_EQ(data.size(), 8u) << "BROAD files not found in " << ahrs::test::broad_dir();
-  const ahrs::core::EstimatorParams base{};  // the paper's method: METHOD.md section 4, no bias stage
-  ASSERT_EQ(base.gyro_bias.window_s, 0.0f);
+  // the paper's method (firmware/tools/paper_params.toml): METHOD.md section 4, no bias stage; the
+  // compensator gains are fitted below
+  ahrs::core::EstimatorParams base{};
+  base.kind = ahrs::core::EstimatorKind::EkfComp;
+  base.ekf = {0.005f, 3e-6f, 1e-3f, 30.0f, 0.1f, 0.0f, 0.1f};
+  base.comp.kp = base.comp.ki = base.comp.eps_deg = {0.0f, 0.0f, 0.0f};
+  base.gyro_bias.window_s = 0.0f;
   SetEvalOptions so;
   so.quiet = true;
   std::vector<FileEval> ev;
