@@ -55,6 +55,13 @@ void describe(const core::ParamField<B>& f, const B& defaults, std::string& def,
   }
 }
 
+// A table cell: '|' escaped.
+std::string cell(const std::string& t) {
+  std::string s;
+  for (char c : t) s += c == '|' ? std::string("\\|") : std::string(1, c);
+  return s;
+}
+
 std::string markdown() {
   std::string s;
   const core::EstimatorParams defaults{};
@@ -67,7 +74,7 @@ std::string markdown() {
       std::string def, range;
       describe(f, block, def, range);
       s += std::string("| `") + f.key + "` | " + f.unit + " | " + range + " | " + def + " | " +
-           (f.tune > 0 ? std::to_string(f.tune) : std::string()) + " | " + f.help + " |\n";
+           (f.tune > 0 ? std::to_string(f.tune) : std::string()) + " | " + cell(f.help) + " |\n";
     }
     s += "\n";
   });
