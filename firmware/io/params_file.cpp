@@ -178,8 +178,9 @@ bool apply_section(const std::string& name, const std::string& key, const toml::
     const std::string full = key + "." + shown(key2);  // for the messages
     bool known = false;
     bool ok = true;
+    const toml::node& value = v2;  // a structured binding cannot be captured before clang 16
     core::for_each_param_section(p, [&](const auto& sec, auto& block) {
-      if (key == sec.section) ok = set_field(name, full, key2, v2, sec, block, error, known);
+      if (key == sec.section) ok = set_field(name, full, key2, value, sec, block, error, known);
     });
     if (!ok) return false;
     if (!known) {
