@@ -69,8 +69,9 @@ struct ParamField {
 };
 
 template <class Block>
-constexpr ParamField<Block> param_number(const char* key, float Block::*m, const char* unit, const ParamRange& r,
-                                         const char* help, std::uint8_t tune = 0) noexcept {
+constexpr ParamField<Block> param_number(const char* key, float Block::*m, const char* unit,
+                                         const ParamRange& r, const char* help,
+                                         std::uint8_t tune = 0) noexcept {
   ParamField<Block> f{key, ParamType::Number};
   f.num = m;
   f.unit = unit;
@@ -80,8 +81,8 @@ constexpr ParamField<Block> param_number(const char* key, float Block::*m, const
   return f;
 }
 template <class Block>
-constexpr ParamField<Block> param_vec3(const char* key, Vec3f Block::*m, const char* unit, const ParamRange& r,
-                                       const char* help) noexcept {
+constexpr ParamField<Block> param_vec3(const char* key, Vec3f Block::*m, const char* unit,
+                                       const ParamRange& r, const char* help) noexcept {
   ParamField<Block> f{key, ParamType::Vec3};
   f.vec = m;
   f.unit = unit;
