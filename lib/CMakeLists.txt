@@ -57,7 +57,11 @@ endforeach()
 set_target_properties(ahrs-core-shared PROPERTIES EXPORT_NAME ahrs-core
   VERSION ${AHRS_LIB_SOVERSION}.0.0 SOVERSION ${AHRS_LIB_SOVERSION})
 # Only the API leaves the shared library; a missing symbol is a link error, not a load error.
-target_link_options(ahrs-core-shared PRIVATE -Wl,--no-undefined)
+# (Not with clang's sanitizers: their runtime is linked into the executable, and the shared
+# library's references to it resolve when the program loads it.)
+if(NOT (AHRS_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang"))
+  target_link_options(ahrs-core-shared PRIVATE -Wl,--no-undefined)
+endif()
 
 install(TARGETS ahrs-core-shared EXPORT ahrs-core-targets
   LIBRARY DESTINATION ${AHRS_LIBDIR} COMPONENT libahrs-core1 NAMELINK_COMPONENT libahrs-core-dev)

@@ -136,6 +136,18 @@ configure_build() {
   fi
 }
 
+# sanitizer_configure DIR: the ASan + UBSan build, clang, shared by scripts/test's asan stage and
+# scripts/fuzz (one build serves both: the unit tests under the sanitizers and the libFuzzer
+# targets). Build type "Fuzz": -O1 with line tables (about half the compile time of gcc -O2 with the
+# sanitizers; ASan reports name lines); -fsanitize=fuzzer-no-link gives the libraries libFuzzer's
+# coverage. gcc's host build stays the warning gate (clang's extra warnings are not errors here).
+sanitizer_configure() {
+  configure_build "$1" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DAHRS_FUZZ=ON -DAHRS_SANITIZE=ON \
+    -DCMAKE_BUILD_TYPE=Fuzz "-DCMAKE_C_FLAGS_FUZZ=-O1 -gline-tables-only" \
+    "-DCMAKE_CXX_FLAGS_FUZZ=-O1 -gline-tables-only" -DCMAKE_C_FLAGS=-fsanitize=fuzzer-no-link \
+    "-DCMAKE_CXX_FLAGS=-fsanitize=fuzzer-no-link ${AHRS_FUZZ_CXXFLAGS:-}"
+}
+
 # host_program_current: true when the last build of `ahrs` succeeded and no project source, CMake
 # file or installed package changed since it started (the build is then not asked: ~1.5 s saved).
 host_program_current() {
