@@ -190,6 +190,8 @@ void RobustEstimator::reinitialise() noexcept {
   st_.ref_confirmed = keep.ref_confirmed;
 }
 
+float RobustEstimator::bias_sigma_rads() const noexcept { return std::sqrt(st_.p_bias); }
+
 void RobustEstimator::seed_gyro_bias(const Vec3f& b) noexcept {
   st_.bias = finite3(b) ? clamp4(vec3(b), params_.robust.bias_limit_rads) : kZero4;
 }

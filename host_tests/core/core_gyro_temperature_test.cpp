@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "ahrs/core/estimator_params.hpp"
 #include "ahrs/core/gyro_temperature.hpp"
 #include "ahrs/core/robust_estimator.hpp"
 #include "ahrs/core/sample_conditioner.hpp"
@@ -261,9 +262,9 @@ TEST(RobustEstimator, TheInitialBiasSigmaFollowsTheStartParameter) {
   RobustEstimator e(p);
   EXPECT_FLOAT_EQ(e.bias_sigma_rads(), p.robust.bias_sigma0_rads);
   p.robust.bias_sigma_start_rads = 0.0017f;
-  ASSERT_EQ(validate_robust_params(p.robust), "");
+  ASSERT_EQ(validate_params(p).message(), "");
   RobustEstimator f(p);
   EXPECT_FLOAT_EQ(f.bias_sigma_rads(), 0.0017f);
   p.robust.bias_sigma_start_rads = 2.0f * p.robust.bias_sigma0_rads;
-  EXPECT_NE(validate_robust_params(p.robust), "");
+  EXPECT_NE(validate_params(p).message(), "");
 }

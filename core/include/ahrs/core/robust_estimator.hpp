@@ -121,6 +121,7 @@ class RobustEstimator final : public Estimator {
 
   // Diagnostics.
   bool initialised() const noexcept { return st_.initialised; }
+  float bias_sigma_rads() const noexcept;  // the gyro bias's standard deviation [rad/s]
   bool resting() const noexcept { return st_.rest_s >= params_.robust.rest_min_s; }
   Vec3f mag_offset_uT() const noexcept { return {st_.off[0], st_.off[1], st_.off[2]}; }
   float mag_ref_norm_uT() const noexcept { return st_.ref_norm; }
