@@ -51,7 +51,7 @@ foreach(kind shared static)
     $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
     $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/core/include>
     $<INSTALL_INTERFACE:include>)
-  target_compile_features(ahrs-core-${kind} INTERFACE cxx_std_17)
+  target_compile_features(ahrs-core-${kind} INTERFACE cxx_std_20)
   target_link_libraries(ahrs-core-${kind} PRIVATE ZLIB::ZLIB)
 endforeach()
 set_target_properties(ahrs-core-shared PROPERTIES EXPORT_NAME ahrs-core
@@ -69,8 +69,9 @@ install(TARGETS ahrs-core-static EXPORT ahrs-core-targets
   ARCHIVE DESTINATION ${AHRS_LIBDIR} COMPONENT libahrs-core-dev)
 install(FILES include/ahrs_core.h DESTINATION include COMPONENT libahrs-core-dev)
 install(FILES include/ahrs/ahrs_core.hpp DESTINATION include/ahrs COMPONENT libahrs-core-dev)
-install(FILES ${CMAKE_SOURCE_DIR}/core/include/ahrs/core/estimator.hpp DESTINATION include/ahrs/core
-  COMPONENT libahrs-core-dev)
+# estimator.hpp (the parameter structs) and param_table.hpp, which it includes (Vec3f, ParamRange)
+install(FILES ${CMAKE_SOURCE_DIR}/core/include/ahrs/core/estimator.hpp ${CMAKE_SOURCE_DIR}/core/include/ahrs/core/param_table.hpp
+  DESTINATION include/ahrs/core COMPONENT libahrs-core-dev)
 install(EXPORT ahrs-core-targets NAMESPACE ahrs:: DESTINATION ${AHRS_LIBDIR}/cmake/ahrs-core
   COMPONENT libahrs-core-dev)
 include(CMakePackageConfigHelpers)

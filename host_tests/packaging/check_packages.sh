@@ -491,7 +491,8 @@ lib_files() {  # ARCH: the library packages hold exactly these files
   dpkg-deb -c "$DIST/libahrs-core1_${version}_$arch.deb" | awk '$1 !~ /^[dl]/ {print $6}' | sort >"$WORK/lib1.files"
   printf '%s\n' "./usr/lib/$t/libahrs-core.so.1.0.0" | diff -u - "$WORK/lib1.files" || return 1
   dpkg-deb -c "$DIST/libahrs-core-dev_${version}_$arch.deb" | awk '$1 !~ /^d/ {print $6}' | sort >"$WORK/dev.files"
-  printf '%s\n' ./usr/include/ahrs/ahrs_core.hpp ./usr/include/ahrs/core/estimator.hpp ./usr/include/ahrs_core.h \
+  printf '%s\n' ./usr/include/ahrs/ahrs_core.hpp ./usr/include/ahrs/core/estimator.hpp ./usr/include/ahrs/core/param_table.hpp \
+    ./usr/include/ahrs_core.h \
     "./usr/lib/$t/cmake/ahrs-core/ahrs-core-targets-release.cmake" "./usr/lib/$t/cmake/ahrs-core/ahrs-core-targets.cmake" \
     "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfig.cmake" "./usr/lib/$t/cmake/ahrs-core/ahrs-coreConfigVersion.cmake" \
     "./usr/lib/$t/libahrs-core.a" "./usr/lib/$t/libahrs-core.so" "./usr/lib/$t/pkgconfig/ahrs-core.pc" | sort | diff -u - "$WORK/dev.files"
